@@ -1,0 +1,297 @@
+"""Typed configuration: the dataclasses behind ``conf/`` and the checks every run starts with.
+
+The dataclasses are registered in Hydra's ConfigStore, so a misspelt key or a wrong type in a
+YAML file or an override is an error before anything runs. :func:`validate` then checks
+values and cross-checks (bands against the sample rate, the target against the gate's beat
+window, ...) and raises :class:`ConfigError` naming the key, the value and what is allowed.
+
+Groups (``conf/<group>/<option>.yaml``):
+
+``system``   the transceiver hardware: laser, chirp, LO, photodiode, RF filters
+``scene``    the target: range, range gate, reflectivity, received power
+``receiver`` the detector (``envelope`` as the thesis, ``iq`` linear) and the range read-out
+``sim``      how to compute it: fidelity, trials, pulses, dtype, device, seed, taps
+``budget``   link-budget conventions: ``physical`` (default) or ``thesis`` (its numbers)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+
+@dataclass
+class SystemConfig:
+    """Transceiver hardware (thesis sections 3.3, 4.2 and 5.3). SI units."""
+
+    name: str = MISSING
+    # laser and transmitter (eq. 3-2)
+    wavelength_m: float = 1319e-9
+    transmit_power_w: float = 10e-3
+    optical_amplifier_gain_db: float = 23.0
+    aperture_diameter_m: float = 1.0
+    system_efficiency: float = 0.3
+    # chirp waveform (eq. 4-1) and modulation (eq. 4-2)
+    chirp_start_hz: float = 100e6
+    chirp_bandwidth_hz: float = 260e6
+    pulse_length_s: float = 40e-6
+    pri_s: float = 100e-6
+    chirp_phase_rad: float = 0.0
+    modulation_index: float = 1.0
+    modulation: str = "field"  # field | intensity
+    # local oscillator and photodiode (eqs. 3-12, 3-13, 3-16)
+    lo_power_w: float = 1e-3
+    if_offset_hz: float = 600e6
+    polarization_angle_rad: float = 0.0
+    responsivity_a_w: float = 0.7
+    nep_w_rthz: float = 2.4e-11
+    dark_current_a: float = 1e-9
+    receiver_bandwidth_hz: float = 800e6
+    # optional RF amplifier after the photoreceiver (thesis 4.2-2-2 a)
+    rf_amplifier: bool = False
+    rf_amplifier_gain_db: float = 30.0
+    rf_amplifier_noise_figure_db: float = 5.5
+    load_resistance_ohm: float = 50.0
+    # RF chain (thesis 5.3): BPF1 -> x cos(2 pi f_up t) -> BPF2 -> |.| -> LPF1 -> dechirp -> LPF2
+    bpf1_low_hz: float = 160e6
+    bpf1_high_hz: float = 1.06e9
+    upconversion_hz: float = 3e9
+    bpf2_low_hz: float = 3.2e9
+    bpf2_high_hz: float = 4.0e9
+    lpf1_hz: float = 467e6
+    lpf2_hz: float = 10.7e6
+    filter_shape: str = "brickwall"  # brickwall | butterworth
+    filter_order: int = 8
+
+
+@dataclass
+class SceneConfig:
+    """One extended Lambertian target seen through a range gate."""
+
+    name: str = MISSING
+    range_m: float = 600e3
+    gate_m: float = 599.9e3
+    reflectivity: float = 0.5
+    extinction_per_m: float = 0.0
+    input_power_dbm: Optional[float] = None  # null: the link budget's received power
+    phase_rad: float = 0.0  # optical phase of the return relative to the LO
+
+
+@dataclass
+class ReceiverConfig:
+    """What follows the RF chain: the detector and the range read-out."""
+
+    name: str = MISSING
+    detector: str = "envelope"  # envelope (thesis) | iq (linear I/Q)
+    estimator: str = "candan"  # candan | parabolic
+    detection_pfa: float = 1e-4  # per-cell false-alarm probability of the simple threshold
+
+
+@dataclass
+class SimConfig:
+    """How the scene is computed."""
+
+    name: str = MISSING
+    fidelity: str = "passband"  # passband | budget
+    trials: int = 8
+    pulses: int = 10
+    seed: int = 0
+    dtype: str = "float32"  # float32 | float64
+    device: str = "auto"  # cpu | cuda | auto
+    max_memory_gb: float = 2.0
+    passband_carrier_hz: float = 2e9  # stand-in for the optical carrier (thesis 5.3)
+    passband_sample_rate_hz: float = 10e9
+    decimate_dechirp: bool = True  # dechirp at the lowest alias-free rate (exact); false: literal chain
+    thermal_noise: bool = True
+    shot_noise: bool = True
+    taps: list[str] = field(default_factory=list)
+    plots: bool = True
+
+
+@dataclass
+class BudgetConfig:
+    """Conventions of the link budget (see ``torchladar.budget`` and docs/reproduction.md)."""
+
+    name: str = MISSING
+    aperture_constant: float = 1.0  # K_a of eq. 3-4
+    near_field: bool = True
+    solid_angle: str = "cone"  # cone (physical) | theta_squared (eq. 3-3 as written)
+    coherent_factor: float = 2.0  # 2: mean square of eq. 3-16; 1: eq. 3-19
+    incoherent_shot_current_a: Optional[float] = None  # null: resp*P_r + I_dark
+    coherent_shot_current_a: Optional[float] = None  # null: resp*(P_lo + P_r) + I_dark
+    electron_charge_c: Optional[float] = None  # null: CODATA
+
+
+@dataclass
+class Config:
+    system: SystemConfig = MISSING
+    scene: SceneConfig = MISSING
+    receiver: ReceiverConfig = MISSING
+    sim: SimConfig = MISSING
+    budget: BudgetConfig = MISSING
+
+
+def register_configs() -> None:
+    """Register the schemas; ``conf/config.yaml`` and each group option extend them."""
+    cs = ConfigStore.instance()
+    cs.store(name="torchladar_schema", node=Config)
+    for group, node in [
+        ("system", SystemConfig),
+        ("scene", SceneConfig),
+        ("receiver", ReceiverConfig),
+        ("sim", SimConfig),
+        ("budget", BudgetConfig),
+    ]:
+        cs.store(group=group, name="schema", node=node)
+
+
+# -------------------------------------------------------------------------------- validation
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range or inconsistent; the message names the key."""
+
+
+def _check(ok: bool, key: str, value: Any, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"{key} = {value!r} is invalid: {allowed}")
+
+
+def _positive(cfg: Any, prefix: str, *names: str) -> None:
+    for n in names:
+        v = getattr(cfg, n)
+        _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{prefix}.{n}", v,
+               "must be a finite number > 0")
+
+
+def _non_negative(cfg: Any, prefix: str, *names: str) -> None:
+    for n in names:
+        v = getattr(cfg, n)
+        _check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, f"{prefix}.{n}", v,
+               "must be a finite number >= 0")
+
+
+def _fraction(cfg: Any, prefix: str, *names: str) -> None:
+    for n in names:
+        v = getattr(cfg, n)
+        _check(isinstance(v, (int, float)) and 0 < v <= 1, f"{prefix}.{n}", v, "must be in (0, 1]")
+
+
+def _choice(cfg: Any, prefix: str, name: str, options: tuple[str, ...]) -> None:
+    v = getattr(cfg, name)
+    _check(v in options, f"{prefix}.{name}", v, f"must be one of {', '.join(options)}")
+
+
+def validate_system(s: Any) -> None:
+    p = "system"
+    _positive(s, p, "wavelength_m", "transmit_power_w", "aperture_diameter_m", "chirp_start_hz",
+              "chirp_bandwidth_hz", "pulse_length_s", "pri_s", "lo_power_w", "if_offset_hz",
+              "responsivity_a_w", "receiver_bandwidth_hz", "load_resistance_ohm", "bpf1_low_hz",
+              "bpf1_high_hz", "upconversion_hz", "bpf2_low_hz", "bpf2_high_hz", "lpf1_hz", "lpf2_hz")
+    _non_negative(s, p, "nep_w_rthz", "dark_current_a", "rf_amplifier_noise_figure_db")
+    _fraction(s, p, "system_efficiency", "modulation_index")
+    _choice(s, p, "modulation", ("field", "intensity"))
+    _choice(s, p, "filter_shape", ("brickwall", "butterworth"))
+    _check(isinstance(s.filter_order, int) and 1 <= s.filter_order <= 64, "system.filter_order",
+           s.filter_order, "must be an integer in [1, 64]")
+    _check(s.pri_s >= s.pulse_length_s, "system.pri_s", s.pri_s,
+           f"must be >= system.pulse_length_s = {s.pulse_length_s}")
+    _check(s.bpf1_low_hz < s.bpf1_high_hz, "system.bpf1_low_hz", s.bpf1_low_hz,
+           f"must be below system.bpf1_high_hz = {s.bpf1_high_hz}")
+    _check(s.bpf2_low_hz < s.bpf2_high_hz, "system.bpf2_low_hz", s.bpf2_low_hz,
+           f"must be below system.bpf2_high_hz = {s.bpf2_high_hz}")
+    _check(s.bpf1_low_hz < s.if_offset_hz < s.bpf1_high_hz, "system.if_offset_hz", s.if_offset_hz,
+           f"must lie inside BPF1 ({s.bpf1_low_hz:g}, {s.bpf1_high_hz:g}) Hz")
+    chirp_stop = s.chirp_start_hz + s.chirp_bandwidth_hz
+    _check(s.lpf1_hz >= chirp_stop, "system.lpf1_hz", s.lpf1_hz,
+           f"must pass the chirp: >= chirp stop frequency {chirp_stop:g} Hz")
+    _check(s.lpf2_hz < s.chirp_start_hz, "system.lpf2_hz", s.lpf2_hz,
+           f"must be below system.chirp_start_hz = {s.chirp_start_hz:g} (it must reject the sum "
+           "terms of the dechirp)")
+    _check(s.lpf2_hz * s.pulse_length_s >= 16, "system.lpf2_hz", s.lpf2_hz,
+           f"the range window must hold at least 16 bins of 1/T = {1 / s.pulse_length_s:g} Hz")
+
+
+def validate_scene(sc: Any, s: Any) -> None:
+    _positive(sc, "scene", "range_m", "gate_m")
+    _fraction(sc, "scene", "reflectivity")
+    _non_negative(sc, "scene", "extinction_per_m")
+    if sc.input_power_dbm is not None:
+        v = sc.input_power_dbm
+        _check(isinstance(v, (int, float)) and math.isfinite(v) and v <= 60, "scene.input_power_dbm",
+               v, "must be a finite power in dBm (<= 60 dBm), or null for the link budget's value")
+    if s is not None:
+        from torchladar.constants import SPEED_OF_LIGHT_M_S as c
+
+        k = s.chirp_bandwidth_hz / s.pulse_length_s
+        beat = 2 * k * (sc.range_m - sc.gate_m) / c
+        lo, hi = 2.0 / s.pulse_length_s, s.lpf2_hz - 2.0 / s.pulse_length_s
+        window = (sc.gate_m + c * lo / (2 * k), sc.gate_m + c * hi / (2 * k))
+        _check(lo <= beat <= hi, "scene.range_m", sc.range_m,
+               f"must lie inside the gate's beat window: with scene.gate_m = {sc.gate_m:g} the beat "
+               f"frequency {beat:g} Hz must be in [{lo:g}, {hi:g}] Hz, i.e. range in "
+               f"[{window[0]:.6g}, {window[1]:.6g}] m")
+
+
+def validate_receiver(r: Any) -> None:
+    _choice(r, "receiver", "detector", ("envelope", "iq"))
+    _choice(r, "receiver", "estimator", ("candan", "parabolic"))
+    _check(isinstance(r.detection_pfa, (int, float)) and 0 < r.detection_pfa < 1,
+           "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")
+
+
+def validate_sim(m: Any, s: Any) -> None:
+    _choice(m, "sim", "fidelity", ("passband", "budget"))
+    _choice(m, "sim", "dtype", ("float32", "float64"))
+    _choice(m, "sim", "device", ("cpu", "cuda", "auto"))
+    for n in ("trials", "pulses"):
+        v = getattr(m, n)
+        _check(isinstance(v, int) and v >= 1, f"sim.{n}", v, "must be an integer >= 1")
+    _positive(m, "sim", "max_memory_gb", "passband_carrier_hz", "passband_sample_rate_hz")
+    _check(isinstance(m.seed, int) and m.seed >= 0, "sim.seed", m.seed, "must be an integer >= 0")
+    from torchladar.receiver import TAP_NAMES  # noqa: PLC0415
+
+    for t in m.taps:
+        _check(t in TAP_NAMES, "sim.taps", t, f"each tap must be one of {', '.join(TAP_NAMES)}")
+    if s is not None and m.fidelity == "passband":
+        fs, fc = m.passband_sample_rate_hz, m.passband_carrier_hz
+        nyq = fs / 2
+        _check(fc > s.if_offset_hz + s.receiver_bandwidth_hz, "sim.passband_carrier_hz", fc,
+               f"must exceed system.if_offset_hz + system.receiver_bandwidth_hz = "
+               f"{s.if_offset_hz + s.receiver_bandwidth_hz:g} Hz so the LO stays at a positive frequency "
+               "and the optical-frequency terms fall outside the photoreceiver band")
+        _check(2 * fc + s.chirp_start_hz + s.chirp_bandwidth_hz < fs - s.receiver_bandwidth_hz,
+               "sim.passband_sample_rate_hz", fs,
+               f"too low for the stand-in carrier {fc:g} Hz: the double-frequency terms (up to "
+               f"{2 * fc + s.chirp_start_hz + s.chirp_bandwidth_hz:g} Hz) would alias into the "
+               f"photoreceiver band; need > {2 * fc + s.chirp_start_hz + s.chirp_bandwidth_hz + s.receiver_bandwidth_hz:g} Hz")
+        for key in ("bpf1_high_hz", "bpf2_high_hz", "receiver_bandwidth_hz", "upconversion_hz"):
+            v = getattr(s, key)
+            _check(v < nyq, f"system.{key}", v,
+                   f"must be below the Nyquist frequency sim.passband_sample_rate_hz/2 = {nyq:g} Hz")
+        n = round(s.pulse_length_s * fs)
+        one_pulse_gb = 24 * n / 2**30  # a few float64/complex64 copies of one pulse
+        _check(m.max_memory_gb >= one_pulse_gb, "sim.max_memory_gb", m.max_memory_gb,
+               f"too small for one pulse of {n} samples: need at least {one_pulse_gb:.3f} GB")
+
+
+def validate_budget(b: Any) -> None:
+    _positive(b, "budget", "aperture_constant", "coherent_factor")
+    _choice(b, "budget", "solid_angle", ("cone", "theta_squared"))
+    for n in ("incoherent_shot_current_a", "coherent_shot_current_a", "electron_charge_c"):
+        v = getattr(b, n)
+        _check(v is None or (isinstance(v, (int, float)) and v > 0), f"budget.{n}", v,
+               "must be null or a number > 0")
+
+
+def validate(cfg: Any) -> None:
+    """Check a composed :class:`Config` (or DictConfig of one); raise :class:`ConfigError`."""
+    validate_system(cfg.system)
+    validate_scene(cfg.scene, cfg.system)
+    validate_receiver(cfg.receiver)
+    validate_sim(cfg.sim, cfg.system)
+    validate_budget(cfg.budget)

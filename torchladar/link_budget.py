@@ -1,0 +1,143 @@
+"""The thesis's link budget (chapter 3) assembled from a configuration.
+
+:class:`LinkBudget` evaluates the functions of :mod:`torchladar.budget` in the order of the
+thesis's numerical example: beam (3-4) -> gain (3-3) -> spot (3-7) -> cross-section (3-6) ->
+received power (3-2) -> direct-detection SNR (3-14) -> coherent SNR (3-19) -> pulse
+compression (3-24) -> coherent integration (3-25) -> range accuracy (3-1) and resolution (3-23).
+
+>>> from torchladar.link_budget import LinkBudget
+>>> b = LinkBudget.thesis_example()
+>>> round(b.range_resolution_m, 4)
+0.5765
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from torchladar import budget as lb
+from torchladar.constants import ELECTRON_CHARGE_C
+from torchladar.units import db_to_ratio, ratio_to_db, watts_to_dbm
+
+
+@dataclass(frozen=True)
+class LinkBudget:
+    """Every quantity of the chapter-3 example, as floats in SI units (dB where suffixed)."""
+
+    beamwidth_sq_rad2: float
+    transmitter_gain: float
+    illuminated_area_m2: float
+    cross_section_m2: float
+    received_power_w: float
+    incoherent_signal_power_a2: float
+    thermal_noise_power_a2: float
+    incoherent_shot_noise_power_a2: float
+    snr_incoherent_db: float
+    coherent_signal_power_a2: float
+    coherent_shot_noise_power_a2: float
+    snr_coherent_db: float
+    compression_gain_db: float
+    integration_gain_db: float
+    snr_final_db: float
+    range_accuracy_m: float
+    range_resolution_m: float
+    near_field: bool
+    snr_stretch_db: float
+    """Output SNR of a linear stretch receiver (:func:`torchladar.budget.stretch_output_snr`),
+    the physically derived counterpart of ``snr_final_db``."""
+
+    @classmethod
+    def from_config(cls, system: Any, scene: Any, budget: Any, pulses: int) -> "LinkBudget":
+        """Evaluate the budget for the ``system``, ``scene`` and ``budget`` config groups."""
+        s, b = system, budget
+        q = ELECTRON_CHARGE_C if b.electron_charge_c is None else b.electron_charge_c
+        theta_sq = lb.beamwidth_sq_rad2(s.aperture_diameter_m, scene.range_m, s.wavelength_m,
+                                        b.aperture_constant, b.near_field)
+        gain = lb.transmitter_gain(lb.beam_solid_angle_sr(theta_sq, b.solid_angle))
+        area = lb.illuminated_area_m2(scene.range_m, theta_sq)
+        sigma = lb.target_cross_section_m2(scene.reflectivity, area)
+        p_r = lb.received_power_w(
+            s.transmit_power_w, gain, sigma, scene.range_m, lb.aperture_area_m2(s.aperture_diameter_m),
+            db_to_ratio(s.optical_amplifier_gain_db), s.system_efficiency, scene.extinction_per_m)
+        resp, bw = s.responsivity_a_w, s.receiver_bandwidth_hz
+        thermal = lb.thermal_noise_power_a2(resp, s.nep_w_rthz, bw)
+
+        i_inc = b.incoherent_shot_current_a
+        if i_inc is None:
+            i_inc = lb.photocurrent_a(resp, p_r) + s.dark_current_a
+        shot_inc = lb.shot_noise_power_a2(i_inc, bw, q)
+        sig_inc = lb.direct_signal_power_a2(resp, p_r)
+
+        i_coh = b.coherent_shot_current_a
+        if i_coh is None:
+            i_coh = lb.photocurrent_a(resp, s.lo_power_w + p_r) + s.dark_current_a
+        shot_coh = lb.shot_noise_power_a2(i_coh, bw, q)
+        sig_coh = lb.coherent_signal_power_a2(resp, p_r, s.lo_power_w, s.polarization_angle_rad,
+                                              b.coherent_factor)
+        snr_coh = sig_coh / (thermal + shot_coh)
+        comp = lb.compression_ratio(s.chirp_bandwidth_hz, s.pulse_length_s)
+        integ = lb.integration_gain(pulses)
+        snr_final = snr_coh * comp * integ
+        stretch = lb.stretch_output_snr(snr_coh, bw, s.pulse_length_s, s.modulation_index, pulses,
+                                        s.modulation)
+        near = bool(scene.range_m < lb.near_field_limit_m(s.aperture_diameter_m, s.wavelength_m))
+        f = float
+        return cls(
+            beamwidth_sq_rad2=f(theta_sq), transmitter_gain=f(gain), illuminated_area_m2=f(area),
+            cross_section_m2=f(sigma), received_power_w=f(p_r),
+            incoherent_signal_power_a2=f(sig_inc), thermal_noise_power_a2=f(thermal),
+            incoherent_shot_noise_power_a2=f(shot_inc),
+            snr_incoherent_db=f(ratio_to_db(sig_inc / (thermal + shot_inc))),
+            coherent_signal_power_a2=f(sig_coh), coherent_shot_noise_power_a2=f(shot_coh),
+            snr_coherent_db=f(ratio_to_db(snr_coh)), compression_gain_db=f(ratio_to_db(comp)),
+            integration_gain_db=f(ratio_to_db(integ)), snr_final_db=f(ratio_to_db(snr_final)),
+            range_accuracy_m=f(lb.range_accuracy_m(s.chirp_bandwidth_hz, snr_final)),
+            range_resolution_m=f(lb.range_resolution_m(s.chirp_bandwidth_hz)),
+            near_field=near, snr_stretch_db=f(ratio_to_db(stretch)),
+        )
+
+    @classmethod
+    def thesis_example(cls, convention: str = "physical", pulses: int = 10) -> "LinkBudget":
+        """The chapter-3 example from ``conf/`` (``convention``: ``physical`` or ``thesis``)."""
+        from torchladar.app import compose
+
+        cfg = compose(["system=thesis_link_budget", "scene=thesis_600km", f"budget={convention}",
+                       f"sim.pulses={pulses}"])
+        return cls.from_config(cfg.system, cfg.scene, cfg.budget, pulses)
+
+    RESULT_KEYS = ("received_power_w", "snr_incoherent_db", "snr_coherent_db", "compression_gain_db",
+                   "integration_gain_db", "snr_final_db", "range_accuracy_m", "range_resolution_m")
+
+    def results(self) -> dict[str, float]:
+        """The ``budget`` keys of results.json (DESIGN.md), plus every other quantity."""
+        d = asdict(self)
+        head = {k: d.pop(k) for k in self.RESULT_KEYS}
+        return {**head, **d}
+
+    def table(self) -> str:
+        """A readable table of the budget."""
+        rows = [
+            ("beamwidth^2 theta_T^2 (3-4)", f"{self.beamwidth_sq_rad2:.4g} rad^2",
+             "near field" if self.near_field else "far field"),
+            ("transmitter gain G_t (3-3)", f"{self.transmitter_gain:.4g}", ""),
+            ("illuminated area A_ill (3-7)", f"{self.illuminated_area_m2:.4g} m^2", ""),
+            ("cross-section sigma (3-6)", f"{self.cross_section_m2:.4g} m^2", ""),
+            ("received power P_r (3-2)", f"{self.received_power_w:.4g} W",
+             f"{watts_to_dbm(self.received_power_w):.2f} dBm"),
+            ("direct: signal power (3-10)", f"{self.incoherent_signal_power_a2:.4g} A^2", ""),
+            ("thermal noise (3-12)", f"{self.thermal_noise_power_a2:.4g} A^2", ""),
+            ("direct: shot noise (3-13)", f"{self.incoherent_shot_noise_power_a2:.4g} A^2", ""),
+            ("direct-detection SNR (3-14)", f"{self.snr_incoherent_db:.2f} dB", ""),
+            ("coherent: signal power", f"{self.coherent_signal_power_a2:.4g} A^2", ""),
+            ("coherent: shot noise (3-13)", f"{self.coherent_shot_noise_power_a2:.4g} A^2", ""),
+            ("coherent SNR (3-19)", f"{self.snr_coherent_db:.2f} dB", ""),
+            ("compression gain B*T (3-24)", f"{self.compression_gain_db:.2f} dB", ""),
+            ("integration gain N (3-25)", f"{self.integration_gain_db:.2f} dB", ""),
+            ("final SNR (thesis method)", f"{self.snr_final_db:.2f} dB", ""),
+            ("range accuracy (3-1)", f"{self.range_accuracy_m:.4g} m", ""),
+            ("range resolution (3-23)", f"{self.range_resolution_m:.4g} m", ""),
+            ("stretch-receiver output SNR", f"{self.snr_stretch_db:.2f} dB", "B_rec*T, one sideband"),
+        ]
+        w = max(len(r[0]) for r in rows)
+        return "\n".join(f"  {a:<{w}}  {b:>16}  {c}".rstrip() for a, b, c in rows)

@@ -1,0 +1,98 @@
+"""Square-law heterodyne detection and the photodiode's noise (thesis eqs. 3-12, 3-13, 4-6, 4-7).
+
+Passband model (thesis section 5.3): the received field and the LO are real fields on a
+stand-in optical carrier ``f_c`` (2 GHz), in units where the mean of ``E**2`` is the power [W]:
+
+``E_r(t) = sqrt(2*P_in) * e(t - dtau) * cos(2*pi*f_c*(t - dtau) + phi)``
+``E_lo(t) = sqrt(2*P_lo) * cos(2*pi*(f_c - f_IF)*t)``   (the AOM shifts the LO down by f_IF)
+``i(t) = resp * [E_r**2 + E_lo**2 + 2*cos(gamma/2)*E_r*E_lo]``
+
+with ``e`` the modulation envelope of unit mean power (:func:`torchladar.waveform.modulation_envelope`).
+After the photoreceiver's low-pass this is DESIGN.md's
+``resp*[P_r(t) + P_lo + 2*cos(gamma/2)*sqrt(P_r(t)*P_lo)*cos(2*pi*f_IF*t + dphi)]``.
+
+Noise: white Gaussian current with one-sided PSD ``S = (resp*NEP)**2 + 2*q*(resp*(P_lo + P_in)
++ I_dark)`` [A^2/Hz] (:func:`torchladar.budget.noise_psd_a2_hz`), plus an optional RF amplifier's
+input-referred ``(F - 1)*k_B*T0/R_load``, band-limited to the photoreceiver. Sampled at fs,
+white noise of one-sided PSD S has per-sample variance ``S*fs/2``; its unnormalised rfft bins
+are circular complex Gaussian with ``E|X_k|**2 = n*S*fs/2``. The noise is drawn directly as
+those bins, and only in the band that the filters pass.
+
+Precision: the deterministic photocurrent is formed in float64: the LO's DC term is 10^4 to
+10^8 times the IF amplitude and float32 would round the IF term away before BPF1 removes it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from torchladar.budget import noise_psd_a2_hz
+from torchladar.constants import BOLTZMANN_J_K, ELECTRON_CHARGE_C, ROOM_TEMPERATURE_K
+from torchladar.rng import randn_per_trial
+from torchladar.units import db_to_ratio
+
+
+def received_field(t_s: torch.Tensor, envelope: torch.Tensor, power_w: torch.Tensor,
+                   carrier_hz: float, delay_offset_s: torch.Tensor, phase_rad: float) -> torch.Tensor:
+    """``E_r(t)`` on the stand-in carrier [sqrt(W)], float64; ``envelope`` is ``e(t - dtau)``."""
+    cycles = carrier_hz * (t_s - delay_offset_s) + phase_rad / (2 * math.pi)
+    return torch.sqrt(2.0 * power_w) * envelope * torch.cos(2 * math.pi * (cycles - torch.floor(cycles)))
+
+
+def lo_field(t_s: torch.Tensor, lo_power_w: float, carrier_hz: float, if_offset_hz: float
+             ) -> torch.Tensor:
+    """``E_lo(t)`` [sqrt(W)], float64, at ``f_c - f_IF``."""
+    cycles = (carrier_hz - if_offset_hz) * t_s
+    return math.sqrt(2.0 * lo_power_w) * torch.cos(2 * math.pi * (cycles - torch.floor(cycles)))
+
+
+def square_law(e_r: torch.Tensor, e_lo: torch.Tensor, responsivity_a_w: float,
+               polarization_angle_rad: float = 0.0) -> torch.Tensor:
+    """Photocurrent ``resp*|E_r + E_lo|**2`` [A] with the polarisation factor on the cross term."""
+    pol = math.cos(polarization_angle_rad / 2.0)
+    return responsivity_a_w * (e_r * e_r + e_lo * e_lo + 2.0 * pol * e_r * e_lo)
+
+
+def photodiode_noise_psd_a2_hz(
+    responsivity_a_w: float, nep_w_rthz: float, lo_power_w: float, input_power_w: torch.Tensor,
+    dark_current_a: float, thermal: bool = True, shot: bool = True,
+    amplifier_noise_figure_db: float | None = None, load_resistance_ohm: float = 50.0,
+) -> torch.Tensor:
+    """One-sided PSD of the current noise at the photodiode output [A^2/Hz] (float64 tensor).
+
+    ``thermal``/``shot`` switch each source; an RF amplifier with noise figure F adds
+    ``(F - 1)*k_B*T0/R_load`` referred to its input current.
+    """
+    p_in = torch.as_tensor(input_power_w, dtype=torch.float64)
+    mean_current = responsivity_a_w * (lo_power_w + p_in) + dark_current_a
+    psd = torch.zeros_like(p_in)
+    if thermal:
+        psd = psd + noise_psd_a2_hz(responsivity_a_w, nep_w_rthz, 0.0)
+    if shot:
+        psd = psd + 2.0 * ELECTRON_CHARGE_C * mean_current
+    if amplifier_noise_figure_db is not None:
+        psd = psd + (db_to_ratio(amplifier_noise_figure_db) - 1.0) * BOLTZMANN_J_K * ROOM_TEMPERATURE_K / load_resistance_ohm
+    return psd
+
+
+def white_noise_spectrum(psd_a2_hz: torch.Tensor, n: int, sample_rate_hz: float, bins: tuple[int, int],
+                         trials: range, pulses: int, seed: int, stream: int = 0,
+                         dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu"
+                         ) -> torch.Tensor:
+    """The rfft bins ``[k0, k1)`` of white noise with one-sided PSD ``psd_a2_hz``.
+
+    Returns ``(len(trials), pulses, k1 - k0)`` complex. ``psd_a2_hz``: scalar or ``(trials, 1, 1)``.
+    The DC and Nyquist bins, if inside, are real with the full variance ``n*S*fs/2``.
+    """
+    k0, k1 = bins
+    g = randn_per_trial(trials, (pulses, k1 - k0, 2), seed, stream, dtype=dtype, device=device)
+    spec = torch.view_as_complex(g)
+    var = torch.as_tensor(psd_a2_hz, dtype=torch.float64) * (n * sample_rate_hz / 2.0)
+    scale = torch.sqrt(var / 2.0).to(device=device, dtype=dtype)
+    spec = spec * scale
+    edges = [k for k in (0, n // 2 if n % 2 == 0 else -1) if k0 <= k < k1]
+    for k in edges:
+        spec[..., k - k0] = spec[..., k - k0].real * math.sqrt(2.0) + 0j
+    return spec

@@ -1,0 +1,183 @@
+"""The receiver: the thesis's envelope-detector chain, and a linear I/Q chain beside it.
+
+Envelope (``detector="envelope"``, thesis sections 4.2-2 and 5.3)::
+
+    z --photoreceiver--> [rf_amplifier] --bpf1--> z_filt --upconverter--> z3gig --bpf2--> z3g_filt
+      --detector |.|--> rect_z3gbp --lpf1--> rect_z3gfilt --[resample]--> --mean_removal-->
+      --dechirp x m(t)--> mult --lpf2--> --range_spectrum--> presum_fft --integration--> Y
+
+I/Q (``detector="iq"``)::
+
+    z --photoreceiver--> [rf_amplifier] --bpf1--> z_filt --iq_demodulator--> iq
+      --dechirp x exp(+j*2*pi*phase(t))--> mult --lpf2--> --range_spectrum--> presum_fft
+      --integration--> Y
+
+The front end (photoreceiver, amplifier, BPF1) is linear, so the simulator runs it once on the
+deterministic float64 photocurrent and adds the noise after it (:meth:`Receiver.front_end`);
+``forward`` runs the whole chain on any photocurrent.
+
+Taps: any stage output can be kept by name (the thesis's names where it has them); only the
+requested taps are materialised. ``resample`` (to ``dechirp_rate_hz``) is exact: the LPF1
+output (or the complex envelope) is band-limited below the new Nyquist frequency, and the
+new rate holds the dechirp product without aliasing.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable
+
+import torch
+from torch import nn
+
+from torchladar.signal import Signal
+from torchladar.stages import (
+    BandFilter, CoherentIntegration, Dechirp, Gain, IQDemodulator, LinearDetector, MeanRemoval,
+    Mixer, RangeSpectrum, Resampler,
+)
+
+#: taps of the scene/photodetector (``y_ret``, ``y_LO``, ``za``) and of the receiver
+TAP_NAMES = ("y_ret", "y_LO", "za", "z", "z_filt", "z3gig", "z3g_filt", "rect_z3gbp",
+             "rect_z3gfilt", "iq", "mult", "presum_fft")
+ENVELOPE_TAPS = ("z", "z_filt", "z3gig", "z3g_filt", "rect_z3gbp", "rect_z3gfilt", "mult", "presum_fft")
+IQ_TAPS = ("z", "z_filt", "iq", "mult", "presum_fft")
+
+
+def dechirp_rate_hz(sample_rate_hz: float, n: int, content_hz: float, chirp_stop_hz: float) -> float:
+    """The lowest rate ``fs/D`` (D a divisor of n) with ``fs/D >= 2*(content + chirp_stop)``.
+
+    ``content_hz`` is the highest frequency of the signal entering the dechirp; the product
+    with the chirp then reaches ``content + chirp_stop``, below the new Nyquist frequency.
+    """
+    need = 2.0 * (content_hz + chirp_stop_hz)
+    best = 1
+    for d in range(1, n + 1):
+        if sample_rate_hz / d < need:
+            break
+        if n % d == 0:
+            best = d
+    return sample_rate_hz / best
+
+
+class Receiver(nn.Module):
+    """The receive chain as named stage modules in the thesis's order.
+
+    Parameters mirror ``conf/system`` and ``conf/receiver``; frequencies in Hz, times in s.
+    ``dechirp_rate_hz=None`` keeps the input rate to the end (the literal chain).
+    """
+
+    def __init__(self, *, detector: str, receiver_bandwidth_hz: float, bpf1_hz: tuple[float, float],
+                 upconversion_hz: float, bpf2_hz: tuple[float, float], lpf1_hz: float, lpf2_hz: float,
+                 if_offset_hz: float, chirp_start_hz: float, chirp_rate_hz_s: float,
+                 pulse_length_s: float, chirp_phase_rad: float = 0.0, filter_shape: str = "brickwall",
+                 filter_order: int = 8, rf_amplifier_gain_db: float | None = None,
+                 dechirp_rate_hz: float | None = None):
+        super().__init__()
+        if detector not in ("envelope", "iq"):
+            raise ValueError(f"detector = {detector!r} is invalid: use 'envelope' or 'iq'")
+        self.detector = detector
+        self.dechirp_rate_hz = dechirp_rate_hz
+        shape = dict(shape=filter_shape, order=filter_order)
+        front: dict[str, nn.Module] = {"photoreceiver": BandFilter(0.0, receiver_bandwidth_hz, **shape)}
+        if rf_amplifier_gain_db is not None:
+            front["rf_amplifier"] = Gain(rf_amplifier_gain_db)
+        front["bpf1"] = BandFilter(*bpf1_hz, **shape)
+        self.front = nn.ModuleDict(front)
+        chirp = dict(start_hz=chirp_start_hz, rate_hz_s=chirp_rate_hz_s, duration_s=pulse_length_s,
+                     phase_rad=chirp_phase_rad)
+        if detector == "envelope":
+            back = {
+                "upconverter": Mixer(upconversion_hz),
+                "bpf2": BandFilter(*bpf2_hz, **shape),
+                "detector": LinearDetector(),
+                "lpf1": BandFilter(0.0, lpf1_hz, **shape),
+                "resample": Resampler(dechirp_rate_hz) if dechirp_rate_hz else nn.Identity(),
+                "mean_removal": MeanRemoval(),
+                "dechirp": Dechirp(**chirp, analytic=False),
+            }
+            self.stage_taps = {"bpf1": "z_filt", "upconverter": "z3gig", "bpf2": "z3g_filt",
+                               "detector": "rect_z3gbp", "lpf1": "rect_z3gfilt", "dechirp": "mult"}
+        else:
+            back = {
+                "iq_demodulator": IQDemodulator(if_offset_hz, dechirp_rate_hz or 0.0),
+                "dechirp": Dechirp(**chirp, analytic=True),
+            }
+            self.stage_taps = {"bpf1": "z_filt", "iq_demodulator": "iq", "dechirp": "mult"}
+        back["lpf2"] = BandFilter(0.0, lpf2_hz, **shape)
+        self.back = nn.ModuleDict(back)
+        self.range_spectrum = RangeSpectrum(lpf2_hz)
+        self.integration = CoherentIntegration()
+
+    @classmethod
+    def from_config(cls, system: Any, receiver: Any, input_rate_hz: float, n: int,
+                    decimate: bool = True) -> "Receiver":
+        s = system
+        stop = s.chirp_start_hz + s.chirp_bandwidth_hz
+        if receiver.detector == "envelope":
+            content = s.lpf1_hz
+        else:
+            hi = min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
+            content = max(abs(s.bpf1_low_hz - s.if_offset_hz), abs(hi - s.if_offset_hz))
+        rate = dechirp_rate_hz(input_rate_hz, n, content, stop) if decimate else None
+        if receiver.detector == "iq" and rate is None:
+            rate = input_rate_hz
+        return cls(
+            detector=receiver.detector, receiver_bandwidth_hz=s.receiver_bandwidth_hz,
+            bpf1_hz=(s.bpf1_low_hz, s.bpf1_high_hz), upconversion_hz=s.upconversion_hz,
+            bpf2_hz=(s.bpf2_low_hz, s.bpf2_high_hz), lpf1_hz=s.lpf1_hz, lpf2_hz=s.lpf2_hz,
+            if_offset_hz=s.if_offset_hz, chirp_start_hz=s.chirp_start_hz,
+            chirp_rate_hz_s=s.chirp_bandwidth_hz / s.pulse_length_s, pulse_length_s=s.pulse_length_s,
+            chirp_phase_rad=s.chirp_phase_rad, filter_shape=s.filter_shape, filter_order=s.filter_order,
+            rf_amplifier_gain_db=s.rf_amplifier_gain_db if s.rf_amplifier else None,
+            dechirp_rate_hz=rate,
+        )
+
+    @property
+    def tap_names(self) -> tuple[str, ...]:
+        return ENVELOPE_TAPS if self.detector == "envelope" else IQ_TAPS
+
+    def check_taps(self, taps: Iterable[str]) -> None:
+        for t in taps:
+            if t not in TAP_NAMES:
+                raise ValueError(f"unknown tap {t!r}: use one of {', '.join(TAP_NAMES)}")
+
+    def front_end(self, z: Signal, stop_before: str | None = None) -> Signal:
+        """Photoreceiver -> [RF amplifier] -> BPF1 (linear); ``stop_before="bpf1"`` gives z."""
+        for name, stage in self.front.items():
+            if name == stop_before:
+                break
+            z = stage(z)
+        return z
+
+    def back_end(self, z_filt: Signal, want: Iterable[str] = (), taps: dict | None = None) -> torch.Tensor:
+        """Everything after BPF1; returns the integrated range spectrum ``(..., K)``.
+
+        ``want``: tap names to store (as samples, except ``presum_fft``) into ``taps``.
+        """
+        want = set(want)
+        sig = z_filt
+        if "z_filt" in want:
+            taps["z_filt"] = sig.samples()
+        for name, stage in self.back.items():
+            sig = stage(sig)
+            tap = self.stage_taps.get(name)
+            if tap in want:
+                taps[tap] = sig.samples()
+        per_pulse = self.range_spectrum(sig)
+        if "presum_fft" in want:
+            taps["presum_fft"] = per_pulse
+        return self.integration(per_pulse)
+
+    def range_bins(self, n: int, sample_rate_hz: float) -> range:
+        """The DFT bins of the range window at the dechirp's rate (given the input n and rate)."""
+        rate = self.dechirp_rate_hz or sample_rate_hz
+        return self.range_spectrum.bins(round(n * rate / sample_rate_hz), rate)
+
+    def output_bin_hz(self, n: int, sample_rate_hz: float) -> float:
+        return sample_rate_hz / n  # resampling keeps the bin width 1/T
+
+    def forward(self, z: torch.Tensor, sample_rate_hz: float, want: Iterable[str] = (),
+                taps: dict | None = None) -> torch.Tensor:
+        """The full chain on a photocurrent ``z`` ``(trials, pulses, n)`` [A] at ``sample_rate_hz``."""
+        taps = {} if taps is None else taps
+        return self.back_end(self.front_end(Signal.from_samples(z, sample_rate_hz)), want, taps)

@@ -1,0 +1,231 @@
+"""The receiver's stages (thesis sections 4.2-2 and 5.3), each a small module on a :class:`Signal`.
+
+Each stage maps ``Signal -> Signal`` and works in the domain that suits it: filters and exact
+frequency shifts on the spectrum, the rectifier and the dechirp on the samples. Shapes are
+``(trials, pulses, n)`` throughout (any leading shape works).
+
+======================  ==============================================  ===========
+stage                   what it computes                                domain
+======================  ==============================================  ===========
+:class:`BandFilter`     FFT-mask band/low-pass (:mod:`torchladar.filters`) spectrum
+:class:`Gain`           an RF amplifier's voltage gain ``sqrt(G)``          either
+:class:`Mixer`          ``x(t)*cos(2*pi*f*t)`` (up-conversion)              spectrum*
+:class:`LinearDetector` full-wave rectifier ``|x|`` (the envelope detector) samples
+:class:`Resampler`      exact rate change of a band-limited signal          spectrum
+:class:`MeanRemoval`    subtract the mean over the pulse (zero the DC bin)  spectrum
+:class:`IQDemodulator`  complex envelope ``x_a(t)*exp(-j*2*pi*f_IF*t)``     spectrum*
+:class:`Dechirp`        multiply by the reference chirp ``m(t - tau_g)``    samples
+:class:`RangeSpectrum`  the DFT bins of the range window, normalised by n   spectrum
+:class:`CoherentIntegration` mean over pulses (eq. 3-25)                    spectrum
+======================  ==============================================  ===========
+
+(*) exact bin shifts when the frequency is a whole number of bins ``fs/n``, otherwise the
+same operation on the samples.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from torchladar.filters import MaskFilter
+from torchladar.signal import Signal
+from torchladar.waveform import analytic_chirp, chirp
+
+
+def _whole_bins(freq_hz: float, sig: Signal) -> int | None:
+    k = freq_hz / sig.bin_hz
+    return round(k) if abs(k - round(k)) < 1e-9 else None
+
+
+def _real_spectrum_at(x: torch.Tensor, m: torch.Tensor, n: int) -> torch.Tensor:
+    """Bins ``m`` (any integers) of the full DFT of a real signal, from its rfft bins ``x``."""
+    m = m % n
+    upper = m > n // 2
+    vals = x[..., torch.where(upper, n - m, m)]
+    return torch.where(upper, vals.conj(), vals)
+
+
+def _time_axis(sig: Signal, device) -> torch.Tensor:
+    return torch.arange(sig.n, dtype=torch.float64, device=device) / sig.sample_rate_hz
+
+
+class BandFilter(nn.Module):
+    """A named FFT-mask filter stage (brick wall or Butterworth magnitude)."""
+
+    def __init__(self, low_hz: float, high_hz: float, shape: str = "brickwall", order: int = 8):
+        super().__init__()
+        self.filter = MaskFilter(low_hz, high_hz, shape, order)
+
+    def forward(self, sig: Signal) -> Signal:
+        spec = sig.spectrum()
+        mask = self.filter.mask(sig.n, sig.sample_rate_hz, onesided=not sig.is_complex,
+                                dtype=spec.dtype, device=spec.device)
+        return Signal.from_spectrum(spec * mask, sig.n, sig.sample_rate_hz, sig.is_complex)
+
+
+class Gain(nn.Module):
+    """Amplitude gain ``sqrt(10**(gain_db/10))`` (power gain in dB); its noise is added upstream."""
+
+    def __init__(self, gain_db: float):
+        super().__init__()
+        self.gain = math.sqrt(10.0 ** (gain_db / 10.0))
+
+    def forward(self, sig: Signal) -> Signal:
+        if sig._spectrum is not None:
+            return Signal.from_spectrum(sig._spectrum * self.gain, sig.n, sig.sample_rate_hz, sig.is_complex)
+        return Signal.from_samples(sig.samples() * self.gain, sig.sample_rate_hz)
+
+
+class Mixer(nn.Module):
+    """Multiply a real signal by ``cos(2*pi*f*t)``: ``Y(f) = [X(f - f0) + X(f + f0)]/2``."""
+
+    def __init__(self, freq_hz: float):
+        super().__init__()
+        self.freq_hz = float(freq_hz)
+
+    def forward(self, sig: Signal) -> Signal:
+        if sig.is_complex:
+            raise ValueError("Mixer expects a real signal")
+        k0 = _whole_bins(self.freq_hz, sig)
+        if k0 is None:
+            t = _time_axis(sig, sig.samples().device)
+            lo = torch.cos(2 * math.pi * torch.frac(self.freq_hz * t)).to(sig.samples().dtype)
+            return Signal.from_samples(sig.samples() * lo, sig.sample_rate_hz)
+        x = sig.spectrum()
+        n, half = sig.n, sig.n // 2 + 1
+        k = torch.arange(half, device=x.device)
+        y = 0.5 * (_real_spectrum_at(x, k - k0, n) + _real_spectrum_at(x, k + k0, n))
+        return Signal.from_spectrum(y, n, sig.sample_rate_hz, False)
+
+
+class LinearDetector(nn.Module):
+    """The thesis's linear (envelope) detector: full-wave rectification ``|x|``."""
+
+    def forward(self, sig: Signal) -> Signal:
+        return Signal.from_samples(sig.samples().abs(), sig.sample_rate_hz)
+
+
+class Resampler(nn.Module):
+    """Exact rate change of a band-limited signal (spectrum truncation, :meth:`Signal.resample`)."""
+
+    def __init__(self, sample_rate_hz: float):
+        super().__init__()
+        self.sample_rate_hz = float(sample_rate_hz)
+
+    def forward(self, sig: Signal) -> Signal:
+        if self.sample_rate_hz == sig.sample_rate_hz:
+            return sig
+        return sig.resample(self.sample_rate_hz)
+
+
+class MeanRemoval(nn.Module):
+    """Subtract the mean over the pulse; identical to zeroing the DC bin of its DFT."""
+
+    def forward(self, sig: Signal) -> Signal:
+        spec = sig.spectrum().clone()
+        spec[..., 0] = 0
+        return Signal.from_spectrum(spec, sig.n, sig.sample_rate_hz, sig.is_complex)
+
+
+class IQDemodulator(nn.Module):
+    """Linear I/Q demodulation of a real IF signal to its complex envelope at ``sample_rate_hz``.
+
+    ``e(t) = x_a(t)*exp(-j*2*pi*f_IF*t)`` with ``x_a`` the analytic signal (spectrum ``2*X(f)``
+    for ``f > 0``), so ``A*cos(2*pi*f_IF*t + phi)`` becomes ``A*exp(j*phi)``. The output rate
+    must hold the envelope's band; the IF band must have been filtered (BPF1) beforehand.
+    """
+
+    def __init__(self, if_hz: float, sample_rate_hz: float):
+        super().__init__()
+        self.if_hz, self.sample_rate_hz = float(if_hz), float(sample_rate_hz)
+
+    def forward(self, sig: Signal) -> Signal:
+        if sig.is_complex:
+            raise ValueError("IQDemodulator expects a real signal")
+        k_if = _whole_bins(self.if_hz, sig)
+        if k_if is None:
+            x = sig.samples()
+            t = _time_axis(sig, x.device)
+            spec = torch.fft.fft(x)
+            spec[..., (sig.n + 1) // 2:] = 0  # analytic signal: keep f > 0, doubled
+            spec[..., 1:(sig.n + 1) // 2] *= 2
+            xa = torch.fft.ifft(spec)
+            e = xa * torch.polar(torch.ones_like(t), -2 * math.pi * torch.frac(self.if_hz * t)).to(xa.dtype)
+            return Signal.from_samples(e, sig.sample_rate_hz).resample(self.sample_rate_hz)
+        x = sig.spectrum()
+        n_out = round(sig.n * self.sample_rate_hz / sig.sample_rate_hz)
+        half = n_out // 2
+        lo_k, hi_k = max(1, k_if - half + 1), min(x.shape[-1], k_if + half)
+        out = x.new_zeros(x.shape[:-1] + (n_out,))
+        # rfft bin k -> baseband bin k - k_if (negative ones wrap to the top of the array)
+        idx = torch.arange(lo_k, hi_k, device=x.device) - k_if
+        out[..., idx % n_out] = 2.0 * x[..., lo_k:hi_k]
+        return Signal.from_spectrum(out * (n_out / sig.n), n_out, self.sample_rate_hz, True)
+
+
+class Dechirp(nn.Module):
+    """Multiply by the reference chirp ``m(t)`` (real) or ``exp(+j*2*pi*phase(t))`` (complex).
+
+    The reference starts at the window start, i.e. it is the transmitted chirp delayed to the
+    range gate. It is built in float64 (:mod:`torchladar.waveform`) and cached per
+    (n, fs, dtype, device).
+    """
+
+    def __init__(self, start_hz: float, rate_hz_s: float, duration_s: float, phase_rad: float = 0.0,
+                 analytic: bool = False):
+        super().__init__()
+        self.start_hz, self.rate_hz_s, self.duration_s = start_hz, rate_hz_s, duration_s
+        self.phase_rad, self.analytic = phase_rad, analytic
+        self._cache: dict[tuple, torch.Tensor] = {}
+
+    def reference(self, n: int, sample_rate_hz: float, dtype: torch.dtype, device) -> torch.Tensor:
+        key = (n, sample_rate_hz, dtype, torch.device(device))
+        ref = self._cache.get(key)
+        if ref is None:
+            t = torch.arange(n, dtype=torch.float64, device=device) / sample_rate_hz
+            if self.analytic:
+                ref = analytic_chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad,
+                                     dtype=dtype)
+            else:
+                ref = chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad, dtype=dtype)
+            self._cache[key] = ref
+        return ref
+
+    def forward(self, sig: Signal) -> Signal:
+        x = sig.samples()
+        if self.analytic and not x.is_complex():
+            raise ValueError("the analytic (I/Q) dechirp expects a complex envelope")
+        ref = self.reference(sig.n, sig.sample_rate_hz, x.dtype, x.device)
+        return Signal.from_samples(x * ref, sig.sample_rate_hz)
+
+
+class RangeSpectrum(nn.Module):
+    """The DFT bins ``1..K`` of the range window ``(0, f_max]``, divided by n.
+
+    With this normalisation a tone ``A*exp(j*2*pi*f*t)`` on a bin centre gives ``|Y| = A`` and
+    a real ``A*cos(...)`` gives ``A/2``. Output: ``(..., K)`` complex.
+    """
+
+    def __init__(self, max_hz: float):
+        super().__init__()
+        self.max_hz = float(max_hz)
+
+    def bins(self, sig_or_n, sample_rate_hz: float | None = None) -> range:
+        n, fs = (sig_or_n.n, sig_or_n.sample_rate_hz) if isinstance(sig_or_n, Signal) else (sig_or_n, sample_rate_hz)
+        return range(1, int(math.floor(self.max_hz * n / fs + 1e-9)) + 1)
+
+    def forward(self, sig: Signal) -> torch.Tensor:
+        b = self.bins(sig)
+        return sig.spectrum()[..., b.start:b.stop] / sig.n
+
+
+class CoherentIntegration(nn.Module):
+    """Coherent integration, eq. 3-25: the mean of the N pulses' complex spectra (dim -2)."""
+
+    def forward(self, spec: torch.Tensor) -> torch.Tensor:
+        if spec.shape[-2] == 1:
+            return spec[..., 0, :]  # one pulse: nothing to integrate
+        return spec.mean(dim=-2)

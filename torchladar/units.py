@@ -1,0 +1,75 @@
+"""Decibel conversions that work on Python floats, NumPy arrays and torch tensors.
+
+``ratio_to_db(0.0)`` is ``-inf`` and ``watts_to_dbm(0.0)`` is ``-inf``: a zero power is a
+legitimate value (a switched-off noise source), never an exception. Negative inputs are
+not powers; they give ``nan`` (never a silent finite number).
+
+Examples
+--------
+>>> watts_to_dbm(1e-3)
+0.0
+>>> dbm_to_watts(-90.0)
+1e-12
+>>> ratio_to_db(0.0)
+-inf
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TypeVar
+
+import numpy as np
+import torch
+
+Value = TypeVar("Value", float, np.ndarray, torch.Tensor)
+
+
+def _log10(x):
+    if isinstance(x, torch.Tensor):
+        return torch.log10(x)
+    if isinstance(x, np.ndarray):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log10(x)
+    x = float(x)
+    if x > 0.0:
+        return math.log10(x)
+    return -math.inf if x == 0.0 else math.nan
+
+
+def _pow10(x):
+    if isinstance(x, torch.Tensor):
+        return torch.pow(10.0, x)
+    if isinstance(x, np.ndarray):
+        return np.power(10.0, x)
+    return 10.0 ** float(x)
+
+
+def ratio_to_db(ratio: Value) -> Value:
+    """Power ratio -> dB: ``10*log10(ratio)``."""
+    return 10.0 * _log10(ratio)
+
+
+def db_to_ratio(db: Value) -> Value:
+    """dB -> power ratio: ``10**(db/10)``."""
+    return _pow10(db / 10.0)
+
+
+def watts_to_dbw(power_w: Value) -> Value:
+    """Power [W] -> [dBW]."""
+    return ratio_to_db(power_w)
+
+
+def dbw_to_watts(power_dbw: Value) -> Value:
+    """Power [dBW] -> [W]."""
+    return db_to_ratio(power_dbw)
+
+
+def watts_to_dbm(power_w: Value) -> Value:
+    """Power [W] -> [dBm] (0 dBm = 1 mW)."""
+    return ratio_to_db(power_w) + 30.0
+
+
+def dbm_to_watts(power_dbm: Value) -> Value:
+    """Power [dBm] -> [W]."""
+    return db_to_ratio(power_dbm - 30.0)
