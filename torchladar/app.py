@@ -54,7 +54,7 @@ def run(cfg: DictConfig, out_dir: Path | None = None, echo=print) -> dict[str, A
         if out_dir is not None and cfg.sim.plots:
             from torchladar.plots import save_figures
 
-            for path in save_figures(outcome, out_dir):
+            for path in save_figures(outcome, out_dir, sim):
                 echo(f"figure: {path}")
     results["config"] = OmegaConf.to_container(cfg, resolve=True)
     if out_dir is not None:

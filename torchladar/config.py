@@ -16,9 +16,10 @@ Groups (``conf/<group>/<option>.yaml``):
 
 from __future__ import annotations
 
+import difflib
 import math
-from dataclasses import dataclass, field
-from typing import Any, Optional
+from dataclasses import dataclass, field, fields
+from typing import Any, Optional, get_type_hints
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
@@ -288,8 +289,39 @@ def validate_budget(b: Any) -> None:
                "must be null or a number > 0")
 
 
+def validate_keys(cfg: Any) -> None:
+    """Reject keys the schemas do not define.
+
+    Hydra's ``+key=value`` override force-adds a key even to a typed node, so a misspelt
+    ``+system.lo_pwer_w=1`` composes without error and would otherwise be silently ignored.
+    """
+    nodes = [("", cfg, Config)] + [(k, getattr(cfg, k), t) for k, t in get_type_hints(Config).items()]
+    for prefix, node, schema in nodes:
+        if not hasattr(node, "keys"):  # a dataclass instance cannot hold extra keys
+            continue
+        known = [f.name for f in fields(schema)]
+        for key in (k for k in node.keys() if k not in known):
+            hint = difflib.get_close_matches(key, known, n=1)
+            _check(False, f"{prefix}.{key}" if prefix else key, node[key],
+                   f"unknown key (not in {schema.__name__})" + (f"; did you mean {hint[0]!r}?" if hint else ""))
+
+
+def validate_keys(cfg: Any) -> None:
+    """Reject keys the schema does not know (Hydra's ``+key=value`` can add them)."""
+    from dataclasses import fields
+
+    for group, schema in (("system", SystemConfig), ("scene", SceneConfig), ("receiver", ReceiverConfig),
+                          ("sim", SimConfig), ("budget", BudgetConfig)):
+        known = {f.name for f in fields(schema)}
+        for key in cfg[group]:
+            _check(key in known, f"{group}.{key}", cfg[group][key],
+                   f"unknown key: {group} has {', '.join(sorted(known))}")
+
+
 def validate(cfg: Any) -> None:
     """Check a composed :class:`Config` (or DictConfig of one); raise :class:`ConfigError`."""
+    validate_keys(cfg)
+    validate_keys(cfg)
     validate_system(cfg.system)
     validate_scene(cfg.scene, cfg.system)
     validate_receiver(cfg.receiver)

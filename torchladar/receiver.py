@@ -19,7 +19,9 @@ deterministic float64 photocurrent and adds the noise after it (:meth:`Receiver.
 Taps: any stage output can be kept by name (the thesis's names where it has them); only the
 requested taps are materialised. ``resample`` (to ``dechirp_rate_hz``) is exact: the LPF1
 output (or the complex envelope) is band-limited below the new Nyquist frequency, and the
-new rate holds the dechirp product without aliasing.
+new rate holds the dechirp product without aliasing, except for the spectral tails of the
+time-limited reference chirp (measured 115 dB (envelope) and 91 dB (iq) below the range
+peak; ``tests/test_chain.py``).
 """
 
 from __future__ import annotations

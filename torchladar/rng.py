@@ -4,8 +4,10 @@ Trial ``i`` of a run seeded with ``seed`` draws its noise from a ``torch.Generat
 by ``numpy.random.SeedSequence(seed, spawn_key=(i, stream))``: independent, reproducible
 streams (NumPy's recommended spawning scheme), one per trial and per noise ``stream``.
 Splitting the trials into chunks, or running trial 7 on its own, draws the same numbers.
-(CUDA and CPU generators produce different sequences for the same seed: results agree across
-devices statistically, not sample by sample.)
+The normals are always drawn in float32 and cast, so a float64 run sees the same noise as a
+float32 run and the two can be compared sample by sample (float32 normals are exact to 2^-24,
+far below any statistic a run reports). CUDA and CPU generators produce different sequences
+for the same seed: results agree across devices statistically, not sample by sample.
 
 >>> a = randn_per_trial(range(4), (2, 3), seed=1)
 >>> b = torch.cat([randn_per_trial(range(0, 1), (2, 3), seed=1),
@@ -34,9 +36,9 @@ def randn_per_trial(trials: Iterable[int], shape: tuple[int, ...], seed: int, st
                     ) -> torch.Tensor:
     """Standard normal draws ``(len(trials), *shape)``, each trial from its own stream."""
     trials = list(trials)
-    out = torch.empty((len(trials),) + tuple(shape), dtype=dtype, device=device)
+    out = torch.empty((len(trials),) + tuple(shape), dtype=torch.float32, device=device)
     gen = torch.Generator(device=device)
     for row, trial in enumerate(trials):
         gen.manual_seed(trial_seed(seed, trial, stream))
-        torch.randn(shape, generator=gen, dtype=dtype, device=device, out=out[row])
-    return out
+        torch.randn(shape, generator=gen, dtype=torch.float32, device=device, out=out[row])
+    return out.to(dtype)

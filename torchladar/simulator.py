@@ -223,18 +223,23 @@ class Simulator:
         z = self.receiver.front_end(za_sig, "bpf1").spectrum().to(cdtype) if "z" in want else None
         return z_filt, z, taps
 
-    def _noise(self, trials: range, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
-        full = torch.zeros((len(trials), self.cfg.sim.pulses, self.n // 2 + 1), device=self.device,
+    def _noise(self, trials: range, pulses: int, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
+        full = torch.zeros((len(trials), pulses, self.n // 2 + 1), device=self.device,
                            dtype=torch.complex64 if self.dtype == torch.float32 else torch.complex128)
         full[..., bins[0]:bins[1]] = white_noise_spectrum(
-            psd, self.n, self.sample_rate_hz, bins, trials, self.cfg.sim.pulses, self.cfg.sim.seed, stream,
+            psd, self.n, self.sample_rate_hz, bins, trials, pulses, self.cfg.sim.seed, stream,
             self.dtype, self.device)
         return full
 
     # --------------------------------------------------------------------------------- the run
 
-    def run_chunk(self, trials: range, want=()) -> tuple[torch.Tensor, dict]:
-        """Integrated range spectra ``(len(trials), K)`` (or ``(1, K)`` noise-free) and taps."""
+    def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
+        """Integrated range spectra ``(len(trials), K)`` (or ``(1, K)`` noise-free) and taps.
+
+        ``pulses`` (default ``sim.pulses``): the first pulses of each trial are the same
+        whatever the count, so ``pulses=1`` is a cheap snapshot of pulse 0.
+        """
+        pulses = self.cfg.sim.pulses if pulses is None else pulses
         scene = self.scene.select(slice(trials.start, trials.stop)) if self.scene.per_trial else self.scene
         taps: dict[str, torch.Tensor] = {}
         if self.scene.per_trial or want:
@@ -249,9 +254,9 @@ class Simulator:
             psd = self.noise_psd_a2_hz
             if self.scene.per_trial and psd.numel() > 1:
                 psd = psd[trials.start:trials.stop]
-            noise = self._noise(trials, self._noise_bins, 0, psd)
+            noise = self._noise(trials, pulses, self._noise_bins, 0, psd)
             if "z" in want:
-                wide = self._noise(trials, self._photoreceiver_bins, 1, psd)
+                wide = self._noise(trials, pulses, self._photoreceiver_bins, 1, psd)
                 k0, k1 = self._noise_bins
                 wide[..., k0:k1] = noise[..., k0:k1]
                 zn = self.receiver.front_end(Signal.from_spectrum(wide, n, fs, False), "bpf1").spectrum()
@@ -306,9 +311,7 @@ class Simulator:
         snr = output_snr(Y, true_idx)
         detected = detect(Y, true_idx, cfg.receiver.detection_pfa)
         p_in = self.scene.input_power_w
-        rates = {}
-        for t in taps:
-            rates[t] = self._tap_rate(t)
+        rates = {t: self.tap_rate_hz(t) for t in taps}
         results = {
             "fidelity": sim.fidelity, "detector": cfg.receiver.detector, "trials": sim.trials,
             "pulses": sim.pulses, "dtype": sim.dtype, "device": str(self.device), "seed": sim.seed,
@@ -329,10 +332,17 @@ class Simulator:
         range_axis = self.scene.gate_m + 299_792_458.0 * beat_axis / (2 * self.chirp_rate_hz_s)
         return Outcome(results, Y, beat_axis, range_axis, est, true_range, taps, rates)
 
-    def _tap_rate(self, tap: str) -> float:
-        late = {"mult", "iq"} | ({"rect_z3gfilt"} if False else set())
-        if tap in late and self.receiver.dechirp_rate_hz:
+    def tap_rate_hz(self, tap: str) -> float:
+        """Sample rate of a tap (for ``presum_fft``: its bin spacing 1/T)."""
+        if tap in ("mult", "iq") and self.receiver.dechirp_rate_hz:
             return self.receiver.dechirp_rate_hz
         if tap == "presum_fft":
-            return 1.0 / self.cfg.system.pulse_length_s  # bin spacing
+            return 1.0 / self.cfg.system.pulse_length_s
         return self.sample_rate_hz
+
+    def snapshot(self) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
+        """Every tap of trial 0, pulse 0 (one pulse: cheap), for figures; with their rates."""
+        want = ("y_ret", "y_LO", "za") + self.receiver.tap_names
+        with torch.no_grad():
+            _, taps = self.run_chunk(range(0, 1), want, pulses=1)
+        return ({k: v[0, 0].cpu() for k, v in taps.items()}, {k: self.tap_rate_hz(k) for k in taps})

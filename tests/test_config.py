@@ -1,0 +1,128 @@
+"""Every config option composes; bad values are rejected at construction, naming the key."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra.errors import ConfigCompositionException
+from omegaconf.errors import ValidationError
+
+from torchladar.app import CONF_DIR, compose, run
+from torchladar.config import ConfigError, validate
+from torchladar.simulator import Simulator
+
+
+@pytest.mark.parametrize("group", ["system", "scene", "receiver", "sim", "budget"])
+def test_every_option_composes_and_validates(group):
+    for option in sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml")):
+        cfg = compose([f"{group}={option}"])
+        validate(cfg)
+        assert cfg[group].name == option
+
+
+def test_thesis_parameter_sets():
+    ch3 = compose(["system=thesis_link_budget"]).system
+    sim53 = compose(["system=thesis_simulation"]).system
+    assert (ch3.responsivity_a_w, ch3.lo_power_w) == (0.7, 1e-3)
+    assert (sim53.responsivity_a_w, sim53.lo_power_w, sim53.modulation_index) == (1.0, 0.5e-3, 0.9)
+
+
+BAD = [
+    # (override, key named in the message)
+    ("sim.passband_sample_rate_hz=5e9", "sim.passband_sample_rate_hz"),  # too low for the 2 GHz carrier
+    ("system.bpf2_high_hz=5.5e9", "system.bpf2_high_hz"),  # above Nyquist
+    ("system.bpf1_low_hz=1.2e9", "system.bpf1_low_hz"),  # low above high
+    ("system.bpf2_low_hz=4.1e9", "system.bpf2_low_hz"),
+    ("system.if_offset_hz=1.1e9", "system.if_offset_hz"),  # LO offset outside BPF1
+    ("scene.range_m=600500", "scene.range_m"),  # outside the gate's beat window
+    ("scene.range_m=599800", "scene.range_m"),  # before the gate
+    ("sim.trials=0", "sim.trials"),
+    ("sim.pulses=0", "sim.pulses"),
+    ("system.lo_power_w=-1e-3", "system.lo_power_w"),
+    ("system.transmit_power_w=0", "system.transmit_power_w"),
+    ("system.aperture_diameter_m=-1", "system.aperture_diameter_m"),
+    ("system.chirp_bandwidth_hz=0", "system.chirp_bandwidth_hz"),
+    ("system.receiver_bandwidth_hz=0", "system.receiver_bandwidth_hz"),
+    ("system.modulation_index=0", "system.modulation_index"),
+    ("system.modulation_index=1.5", "system.modulation_index"),
+    ("system.system_efficiency=1.2", "system.system_efficiency"),
+    ("system.nep_w_rthz=-1e-12", "system.nep_w_rthz"),
+    ("system.modulation=phase", "system.modulation"),
+    ("system.lpf2_hz=150e6", "system.lpf2_hz"),
+    ("receiver.detector=square", "receiver.detector"),
+    ("sim.fidelity=warp", "sim.fidelity"),
+    ("sim.dtype=float16", "sim.dtype"),
+    ("sim.max_memory_gb=1e-6", "sim.max_memory_gb"),
+    ("sim.taps=[nonsense]", "sim.taps"),
+    ("scene.reflectivity=0", "scene.reflectivity"),
+    ("scene.input_power_dbm=100", "scene.input_power_dbm"),
+    ("budget.solid_angle=sphere", "budget.solid_angle"),
+]
+
+
+@pytest.mark.parametrize("override,key", BAD)
+def test_bad_values_are_rejected_naming_the_key(override, key):
+    cfg = compose([override, "sim.trials=1000000000" if "sim.trials" not in override else "sim.pulses=1"])
+    with pytest.raises(ConfigError) as err:
+        Simulator.from_config(cfg)  # validation runs before anything is allocated
+    msg = str(err.value)
+    assert msg.startswith(key + " = "), msg
+    assert "invalid" in msg
+
+
+def test_tap_not_in_this_receiver_is_rejected():
+    with pytest.raises(ConfigError, match="sim.taps"):
+        Simulator.from_config(compose(["receiver.detector=iq", "sim.taps=[z3gig]"]))
+
+
+@pytest.mark.parametrize("override", ["system.lo_power_w=abc", "sim.trials=2.5", "system.no_such_key=1",
+                                      "scene.rnage_m=5", "sim.taps=z"])
+def test_wrong_type_or_unknown_key_is_a_composition_error(override):
+    with pytest.raises((ConfigCompositionException, ValidationError)):
+        compose([override])
+
+
+def test_key_forced_in_with_plus_is_rejected_by_validation():
+    with pytest.raises(ConfigError, match="system.no_such_key = 1 is invalid: unknown key"):
+        validate(compose(["+system.no_such_key=1"]))
+
+
+def test_run_writes_results_json_with_design_keys(tmp_path):
+    cfg = compose(["sim.trials=2", "sim.pulses=2", "sim.plots=false"])
+    results = run(cfg, tmp_path, echo=lambda *_: None)
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    assert on_disk["budget"] == results["budget"]
+    for key in ["received_power_w", "snr_incoherent_db", "snr_coherent_db", "compression_gain_db",
+                "integration_gain_db", "snr_final_db", "range_accuracy_m", "range_resolution_m"]:
+        assert isinstance(on_disk["budget"][key], float)
+    for key in ["fidelity", "detector", "trials", "pulses", "output_snr_db", "range_rmse_m", "range_bias_m",
+                "detection_probability", "runtime_s", "stages"]:
+        assert key in on_disk["simulation"]
+    assert on_disk["simulation"]["trials"] == 2
+
+
+def test_budget_only_fidelity_skips_the_simulation(tmp_path):
+    results = run(compose(["sim.fidelity=budget"]), tmp_path, echo=lambda *_: None)
+    assert "simulation" not in results
+
+
+@pytest.mark.slow
+def test_cli_runs_and_reports_config_errors_cleanly(tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "torchladar", "sim.trials=2", "sim.pulses=1",
+                         f"hydra.run.dir={tmp_path}/run"], capture_output=True, text=True, timeout=600)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads((tmp_path / "run" / "results.json").read_text())["simulation"]["pulses"] == 1
+    assert (tmp_path / "run" / "taps.png").exists() and (tmp_path / "run" / "range_spectrum.png").exists()
+    bad = subprocess.run([sys.executable, "-m", "torchladar", "system.lo_power_w=-1",
+                          f"hydra.run.dir={tmp_path}/bad"], capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2
+    assert "system.lo_power_w = -1" in bad.stderr and "Traceback" not in bad.stderr
+    sweep = subprocess.run([sys.executable, "-m", "torchladar", "-m", "sim.fidelity=budget",
+                            "system.lo_power_w=1e-4,1e-3", f"hydra.sweep.dir={tmp_path}/sweep"],
+                           capture_output=True, text=True, timeout=600)
+    assert sweep.returncode == 0, sweep.stderr
+    assert len(list(Path(tmp_path / "sweep").glob("*/results.json"))) == 2
