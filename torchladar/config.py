@@ -306,21 +306,8 @@ def validate_keys(cfg: Any) -> None:
                    f"unknown key (not in {schema.__name__})" + (f"; did you mean {hint[0]!r}?" if hint else ""))
 
 
-def validate_keys(cfg: Any) -> None:
-    """Reject keys the schema does not know (Hydra's ``+key=value`` can add them)."""
-    from dataclasses import fields
-
-    for group, schema in (("system", SystemConfig), ("scene", SceneConfig), ("receiver", ReceiverConfig),
-                          ("sim", SimConfig), ("budget", BudgetConfig)):
-        known = {f.name for f in fields(schema)}
-        for key in cfg[group]:
-            _check(key in known, f"{group}.{key}", cfg[group][key],
-                   f"unknown key: {group} has {', '.join(sorted(known))}")
-
-
 def validate(cfg: Any) -> None:
     """Check a composed :class:`Config` (or DictConfig of one); raise :class:`ConfigError`."""
-    validate_keys(cfg)
     validate_keys(cfg)
     validate_system(cfg.system)
     validate_scene(cfg.scene, cfg.system)
