@@ -12,8 +12,15 @@ defaults:
 hydra:
   run:
     dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  # a sweep (-m) writes one job directory per point: runs/multirun/<date>/<time>/<num>_<overrides>/
+  # (hydra.sweep.dir=<dir> names it; rerunning into the same dir resumes, see docs/sweeps.md)
   sweep:
     dir: runs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
   job:
     chdir: false
+    config:
+      override_dirname:
+        # keys that do not change the physics stay out of the job directory names (hydra.* and
+        # hydra/launcher overrides never enter them); the <num>_ prefix keeps the names unique
+        exclude_keys: [sim.plots, sim.resume, sim.taps, sim.max_memory_gb]

@@ -8,7 +8,6 @@ import math
 import pytest
 import torch
 
-import torchladar.simulator as simulator_module
 from torchladar import budget as lb
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.simulator import Simulator
@@ -55,18 +54,20 @@ def test_noise_power_in_band_equals_psd_times_bandwidth(short_cfg, thermal, shot
         assert measured == pytest.approx(psd * (high - low), rel=0.03)
     # Nothing above the photoreceiver bandwidth. In float32 the tap z also carries the rounding of
     # the LO's 0.7 mA DC (eps*0.7 mA ~ 4e-11 A, ~110 dB below the noise); float64 shows the mask.
-    out64 = Simulator.from_config(cfg.copy(), input_power_w=0.0)
-    out64.dtype = torch.float64
-    z64 = out64.run().taps["z"]
+    cfg64 = short_cfg("sim.trials=2", "sim.pulses=2", "sim.taps=[z]", "sim.dtype=float64")
+    z64 = Simulator.from_config(cfg64, input_power_w=0.0).run().taps["z"]
     assert float(band_power(z64, 10e9, 820e6, 5e9).mean()) < 1e-20 * psd * 800e6
 
 
-def test_zero_psd_draws_no_random_numbers(short_cfg, monkeypatch):
+@pytest.mark.parametrize("fidelity", ["passband", "if", "baseband", "beat"])
+def test_zero_psd_draws_no_random_numbers(short_cfg, monkeypatch, fidelity):
     def boom(*args, **kwargs):
         raise AssertionError("random numbers drawn for a zero-PSD noise source")
 
-    monkeypatch.setattr(simulator_module, "white_noise_spectrum", boom)
-    cfg = short_cfg("sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=3")
+    for module in ("passband", "baseband", "beat"):
+        name = "white_noise_spectrum" if module == "passband" else "randn_per_trial"
+        monkeypatch.setattr(f"torchladar.levels.{module}.{name}", boom)
+    cfg = short_cfg("sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=3", f"sim.fidelity={fidelity}")
     out = Simulator.from_config(cfg, input_power_w=1e-12).run()
     assert out.results["detection_probability"] == 1.0
 
@@ -139,12 +140,11 @@ def test_photodiode_snr_equals_link_budget_coherent_snr(cfg):
     s = c.system
     with_signal = Simulator.from_config(c, budget=budget).snapshot()[0]
     signal = float(band_power(with_signal["za"], 10e9, s.bpf1_low_hz, s.bpf1_high_hz))
-    noise_only = Simulator.from_config(c, input_power_w=budget.received_power_w).run()
+    noisy = Simulator.from_config(c, input_power_w=budget.received_power_w).run()
     # remove the deterministic part from z to keep only its noise
-    z_det = Simulator.from_config(c.copy(), input_power_w=budget.received_power_w)
-    z_det.noise_free = True
-    clean = z_det.run_chunk(range(0, 1), ("z",))[1]["z"]
-    noise = float(band_power(noise_only.taps["z"] - clean, 10e9, 0.0, s.receiver_bandwidth_hz).mean())
+    quiet = cfg("sim.trials=1", "sim.pulses=1", "sim.taps=[z]", "sim.thermal_noise=false", "sim.shot_noise=false")
+    clean = Simulator.from_config(quiet, input_power_w=budget.received_power_w).run().taps["z"]
+    noise = float(band_power(noisy.taps["z"] - clean, 10e9, 0.0, s.receiver_bandwidth_hz).mean())
     measured_db = 10 * math.log10(signal / noise)
     assert measured_db == pytest.approx(budget.snr_coherent_db, abs=0.3)
 

@@ -105,9 +105,11 @@ def test_run_writes_results_json_with_design_keys(tmp_path):
     assert on_disk["simulation"]["trials"] == 2
 
 
-def test_budget_only_fidelity_skips_the_simulation(tmp_path):
-    results = run(compose(["sim.fidelity=budget"]), tmp_path, echo=lambda *_: None)
-    assert "simulation" not in results
+def test_budget_fidelity_gives_the_same_keys_in_closed_form(tmp_path):
+    results = run(compose(["sim.fidelity=budget", "sim.plots=false"]), tmp_path, echo=lambda *_: None)
+    full = run(compose(["sim.trials=2", "sim.pulses=1", "sim.plots=false"]), tmp_path, echo=lambda *_: None)
+    assert set(results["simulation"]) == set(full["simulation"])
+    assert results["simulation"]["fidelity"] == "budget"
 
 
 @pytest.mark.slow

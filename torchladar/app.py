@@ -3,18 +3,29 @@
 Composes ``conf/config.yaml`` with the command-line overrides, validates it, prints the link
 budget, runs the simulation at the configured fidelity and writes ``results.json`` (and
 figures) into the run directory, ``runs/<date>/<time>/`` (``runs/multirun/...`` for ``-m``).
+
+``results.json`` is written atomically (a temporary file, then ``os.replace``) with a top-level
+``"complete": true``, so a file that exists is whole. With ``sim.resume=true`` (the default) a job
+whose run directory already holds complete results for the same configuration is skipped:
+rerunning a sweep into the same ``hydra.sweep.dir`` computes only the jobs that are not done.
+A job that fails leaves ``error.txt`` (and no ``results.json``) in its run directory; in a
+multirun a configuration error fails that job only, and the launcher goes on with the others.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
+import os
 import sys
+import traceback
 from pathlib import Path
 from typing import Any, Sequence
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchladar.config import ConfigError, register_configs, validate
@@ -43,36 +54,100 @@ def run(cfg: DictConfig, out_dir: Path | None = None, echo=print) -> dict[str, A
          f"receiver={cfg.receiver.detector} fidelity={cfg.sim.fidelity}")
     echo(f"link budget ({cfg.budget.name} conventions):\n{budget.table()}")
     results: dict[str, Any] = {"budget": budget.results()}
-    if cfg.sim.fidelity != "budget":
-        from torchladar.simulator import Simulator
+    from torchladar.simulator import Simulator
 
-        sim = Simulator.from_config(cfg, budget=budget)
-        echo(sim.plan_text())
-        outcome = sim.run()
-        results["simulation"] = outcome.results
-        echo(outcome.report(budget))
-        if out_dir is not None and cfg.sim.plots:
-            from torchladar.plots import save_figures
+    sim = Simulator.from_config(cfg, budget=budget)
+    echo(sim.plan_text())
+    outcome = sim.run()
+    results["simulation"] = outcome.results
+    echo(outcome.report(budget))
+    if out_dir is not None and cfg.sim.plots:
+        from torchladar.plots import save_figures
 
-            for path in save_figures(outcome, out_dir, sim):
-                echo(f"figure: {path}")
+        for path in save_figures(outcome, out_dir, sim):
+            echo(f"figure: {path}")
     results["config"] = OmegaConf.to_container(cfg, resolve=True)
+    results["complete"] = True
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        path = out_dir / "results.json"
-        path.write_text(json.dumps(results, indent=2, allow_nan=False))
+        path = out_dir / RESULTS
+        write_json_atomic(path, results)
         echo(f"results: {path}")
     return results
 
 
+RESULTS = "results.json"
+ERROR = "error.txt"
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Write ``obj`` as JSON to ``path`` so that readers see the old file or the whole new one."""
+    text = json.dumps(obj, indent=2, allow_nan=False)  # fails before anything is written
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _comparable(config: Any) -> Any:
+    """A config as plain JSON data, without the keys that do not change results (``sim.resume``)."""
+    data = copy.deepcopy(json.loads(json.dumps(config, allow_nan=False)))
+    if isinstance(data, dict) and isinstance(data.get("sim"), dict):
+        data["sim"].pop("resume", None)
+    return data
+
+
+def complete_results(cfg: DictConfig, out_dir: Path) -> Path | None:
+    """``out_dir/results.json`` if it is complete and was computed from this very config, else None."""
+    path = out_dir / RESULTS
+    try:
+        stored = json.loads(path.read_text())
+        if not (isinstance(stored, dict) and stored.get("complete") is True and "config" in stored):
+            return None
+        same = _comparable(stored["config"]) == _comparable(OmegaConf.to_container(cfg, resolve=True))
+    except (OSError, ValueError, TypeError):
+        return None
+    return path if same else None
+
+
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def _hydra_main(cfg: DictConfig) -> None:
-    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    hydra_cfg = HydraConfig.get()
+    out_dir = Path(hydra_cfg.runtime.output_dir)
+    if cfg.sim.resume:
+        done = complete_results(cfg, out_dir)
+        if done is not None:
+            print(f"skipping: complete results exist: {done}")
+            return
+    # a job that runs starts clean: no stale results (of another config) or error from before
+    for name in (RESULTS, ERROR):
+        (out_dir / name).unlink(missing_ok=True)
     try:
         run(cfg, out_dir)
     except ConfigError as err:
-        print(f"torchladar: configuration error: {err}", file=sys.stderr)
+        message = f"torchladar: configuration error: {err}"
+        print(message, file=sys.stderr)
+        _record_failure(out_dir, message)
+        if hydra_cfg.mode == RunMode.MULTIRUN:
+            raise  # fails this job only: the launcher runs the rest, then reports it (exit 1)
         sys.exit(2)
+    except BaseException as err:  # noqa: BLE001 - recorded for torchladar.collect, then re-raised
+        _record_failure(out_dir, "".join(traceback.format_exception(err)).rstrip())
+        raise
+
+
+def _record_failure(out_dir: Path, message: str) -> None:
+    """Leave ``error.txt`` in the run directory for ``torchladar.collect`` (best effort)."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / ERROR).write_text(message + "\n")
+    except OSError:
+        pass
 
 
 def main() -> None:

@@ -97,7 +97,9 @@ class SimConfig:
     """How the scene is computed."""
 
     name: str = MISSING
-    fidelity: str = "passband"  # passband | budget
+    fidelity: str = "passband"  # passband | if | baseband | beat | budget | auto
+    tolerance_db: float = 0.5  # auto: the largest output-SNR error allowed against passband
+    baseband_sample_rate_hz: float = 1.25e9  # complex-envelope rate of the baseband level
     trials: int = 8
     pulses: int = 10
     seed: int = 0
@@ -111,6 +113,7 @@ class SimConfig:
     shot_noise: bool = True
     taps: list[str] = field(default_factory=list)
     plots: bool = True
+    resume: bool = True  # skip a job whose run dir holds complete results for the same config
 
 
 @dataclass
@@ -246,7 +249,8 @@ def validate_receiver(r: Any) -> None:
 
 
 def validate_sim(m: Any, s: Any) -> None:
-    _choice(m, "sim", "fidelity", ("passband", "budget"))
+    _choice(m, "sim", "fidelity", ("passband", "if", "baseband", "beat", "budget", "auto"))
+    _positive(m, "sim", "tolerance_db", "baseband_sample_rate_hz")
     _choice(m, "sim", "dtype", ("float32", "float64"))
     _choice(m, "sim", "device", ("cpu", "cuda", "auto"))
     for n in ("trials", "pulses"):
@@ -258,7 +262,19 @@ def validate_sim(m: Any, s: Any) -> None:
 
     for t in m.taps:
         _check(t in TAP_NAMES, "sim.taps", t, f"each tap must be one of {', '.join(TAP_NAMES)}")
-    if s is not None and m.fidelity == "passband":
+    if s is not None and m.fidelity in ("baseband", "auto"):
+        fs = m.baseband_sample_rate_hz
+        n = s.pulse_length_s * fs
+        _check(abs(n - round(n)) < 1e-6 * n, "sim.baseband_sample_rate_hz", fs,
+               f"must give a whole number of samples per pulse (T*fs = {n:g})")
+        need = s.lpf1_hz + s.chirp_start_hz + s.chirp_bandwidth_hz + s.lpf2_hz
+        _check(fs > need, "sim.baseband_sample_rate_hz", fs,
+               f"must exceed LPF1 + chirp stop + LPF2 = {need:g} Hz so the dechirp does not alias "
+               "into the range window")
+        band = min(s.bpf1_high_hz, s.receiver_bandwidth_hz) - s.bpf1_low_hz
+        _check(fs >= band, "sim.baseband_sample_rate_hz", fs,
+               f"must hold the IF band ({band:g} Hz wide) as a complex envelope")
+    if s is not None and m.fidelity in ("passband", "if", "auto"):
         fs, fc = m.passband_sample_rate_hz, m.passband_carrier_hz
         nyq = fs / 2
         _check(fc > s.if_offset_hz + s.receiver_bandwidth_hz, "sim.passband_carrier_hz", fc,

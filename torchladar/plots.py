@@ -85,5 +85,6 @@ def save_figures(outcome, out_dir: Path, simulator=None) -> list[Path]:
     paths = [plot_range_spectrum(outcome, out_dir / "range_spectrum.png")]
     if simulator is not None:
         snap, rates = simulator.snapshot()
-        paths.append(plot_taps(snap, rates, out_dir / "taps.png"))
+        if snap:
+            paths.append(plot_taps(snap, rates, out_dir / "taps.png"))
     return paths

@@ -5,14 +5,17 @@ chirp (:mod:`~torchladar.waveform`) -> target delay and power (:mod:`~torchladar
 square-law detection and noise (:mod:`~torchladar.photodetector`) -> receiver chain
 (:mod:`~torchladar.receiver`) -> range read-out and figures of merit (:mod:`~torchladar.estimation`).
 
-What it does not need to do, it does not do:
+``sim.fidelity`` picks how (:mod:`torchladar.levels`): ``passband`` (the thesis's chain),
+``if``, ``baseband``, ``beat``, ``budget`` (closed form) or ``auto``. The simulator builds the
+level's plan (printed, saved as ``stages``) and obeys it. What a scene does not need, it does not do:
 
-* the deterministic photocurrent (fields, square law, photoreceiver, BPF1) is computed once
-  per scene in float64 and broadcast over trials and pulses;
-* noise is drawn directly as the DFT bins that survive the photoreceiver and BPF1, per trial
-  from its own stream (:mod:`~torchladar.rng`), so chunking never changes a result;
+* the deterministic signal is computed once per scene in float64 and broadcast over trials
+  and pulses;
+* noise is drawn directly in the band that survives the filters, per trial from its own
+  stream (:mod:`~torchladar.rng`), so chunking never changes a result;
 * a noise source with zero PSD draws nothing; a noise-free run computes one pulse;
-* only tapped intermediates are kept; trials run in chunks sized to ``sim.max_memory_gb``.
+* only tapped intermediates are kept; only the range-window bins are kept at the end;
+  trials run in chunks sized to ``sim.max_memory_gb``.
 
 >>> from torchladar.app import compose
 >>> cfg = compose(["sim.trials=2", "sim.pulses=1", "scene.input_power_dbm=-60"])
@@ -33,16 +36,15 @@ import torch
 from tqdm.auto import tqdm
 
 from torchladar.budget import beat_frequency_hz
-from torchladar.config import validate
+from torchladar.config import ConfigError, validate
+from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m, output_snr
-from torchladar.photodetector import (
-    lo_field, photodiode_noise_psd_a2_hz, received_field, square_law, white_noise_spectrum,
-)
-from torchladar.receiver import Receiver
+from torchladar.levels import LEVELS, BeatLevel, Setup
+from torchladar.levels.auto import choose
+from torchladar.levels.closed_form import closed_form
+from torchladar.levels.common import chunk_size
 from torchladar.scene import Scene
-from torchladar.signal import Signal
 from torchladar.units import dbm_to_watts, watts_to_dbm
-from torchladar.waveform import chirp, modulation_envelope
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
@@ -93,36 +95,25 @@ class Outcome:
 
 
 class Simulator:
-    """A batched run of the configured scene. Build it with :meth:`from_config`."""
+    """A batched run of the configured scene at ``sim.fidelity``. Build it with :meth:`from_config`."""
 
     def __init__(self, cfg: Any, scene: Scene):
         validate(cfg)
-        s, sim = cfg.system, cfg.sim
         self.cfg, self.scene = cfg, scene
-        self.device = resolve_device(sim.device)
-        self.dtype = DTYPES[sim.dtype]
-        self.sample_rate_hz = float(sim.passband_sample_rate_hz)
-        self.n = round(s.pulse_length_s * self.sample_rate_hz)
-        self.chirp_rate_hz_s = s.chirp_bandwidth_hz / s.pulse_length_s
-        self.receiver = Receiver.from_config(s, cfg.receiver, self.sample_rate_hz, self.n,
-                                             decimate=sim.decimate_dechirp)
-        self.taps = tuple(sim.taps)
-        bad = [t for t in self.taps if t not in self.receiver.tap_names + ("y_ret", "y_LO", "za")]
-        if bad:
-            from torchladar.config import ConfigError
-
-            raise ConfigError(f"sim.taps = {bad} is invalid for receiver.detector = "
-                              f"{cfg.receiver.detector!r}: its taps are y_ret, y_LO, za, "
-                              + ", ".join(self.receiver.tap_names))
-        self.noise_psd_a2_hz = photodiode_noise_psd_a2_hz(
-            s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, scene.power_w(), s.dark_current_a,
-            thermal=sim.thermal_noise, shot=sim.shot_noise,
-            amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
-            load_resistance_ohm=s.load_resistance_ohm)
-        self.noise_free = bool(torch.all(self.noise_psd_a2_hz == 0))
-        self._noise_bins = self._band_bins(stop_before=None)
-        self._photoreceiver_bins = self._band_bins(stop_before="bpf1")
-        self._signal_cache: tuple | None = None
+        self.device = resolve_device(cfg.sim.device)
+        self.dtype = DTYPES[cfg.sim.dtype]
+        self.setup = Setup(cfg, scene, self.device, self.dtype)
+        self.fidelity, self.fidelity_reason = cfg.sim.fidelity, "as configured"
+        if self.fidelity == "auto":
+            self.fidelity, self.fidelity_reason = choose(cfg, float(scene.input_power_w.mean()))
+        if self.fidelity == "budget":
+            if cfg.sim.taps:
+                raise ConfigError(f"sim.taps = {list(cfg.sim.taps)} is invalid for sim.fidelity = 'budget': "
+                                  "the closed form has no signals to tap")
+            self.level = BeatLevel(self.setup)
+        else:
+            self.level = LEVELS[self.fidelity](self.setup)
+        self.taps = tuple(cfg.sim.taps)
 
     @classmethod
     def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None) -> "Simulator":
@@ -141,148 +132,72 @@ class Simulator:
                       input_power_w, cfg.scene.phase_rad)
         return cls(cfg, scene)
 
+    # conveniences that reach into the setup and the level
+    chirp_rate_hz_s = property(lambda self: self.setup.chirp_rate_hz_s)
+    noise_psd_a2_hz = property(lambda self: self.setup.noise_psd_a2_hz)
+    noise_free = property(lambda self: self.setup.noise_free)
+    receiver = property(lambda self: getattr(self.level, "receiver", None))
+
+    def run_chunk(self, trials: range, want=(), pulses: int | None = None):
+        """Integrated range spectra ``(len(trials), K)`` (``(1, K)`` when noise-free) and taps.
+
+        ``pulses`` (default ``sim.pulses``): the first pulses of a trial are the same whatever
+        the count, so ``pulses=1`` is a cheap snapshot of pulse 0.
+        """
+        return self.level.run_chunk(trials, want, pulses)
+
+    def tap_rate_hz(self, tap: str) -> float:
+        """Sample rate of a tap (for ``presum_fft``: its bin spacing 1/T)."""
+        return self.level.tap_rate_hz(tap)
+
+    def snapshot(self) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
+        """Every tap of trial 0, pulse 0 (one pulse: cheap), for figures; with their rates."""
+        if self.fidelity == "budget":
+            return {}, {}
+        with torch.no_grad():
+            _, taps = self.level.run_chunk(range(0, 1), self.level.tap_names, pulses=1)
+        return ({k: v[0, 0].cpu() for k, v in taps.items()}, {k: self.level.tap_rate_hz(k) for k in taps})
+
     # ------------------------------------------------------------------------------ the plan
 
-    def _band_bins(self, stop_before: str | None) -> tuple[int, int]:
-        """rfft bins where the front end (up to ``stop_before``) passes anything."""
-        ones = Signal.from_spectrum(torch.ones(self.n // 2 + 1, dtype=torch.complex128), self.n,
-                                    self.sample_rate_hz, False)
-        nz = torch.nonzero(self.receiver.front_end(ones, stop_before).spectrum().abs() > 0).flatten()
-        return (int(nz[0]), int(nz[-1]) + 1) if nz.numel() else (0, 0)
-
     def chunk_trials(self) -> int:
-        """Trials per chunk for the memory budget (about 8 complex copies of a trial's pulses)."""
-        item = torch.empty((), dtype=self.dtype).element_size() * 2
         pulses = 1 if self.noise_free else self.cfg.sim.pulses
-        per_trial = 8 * pulses * self.n * item
-        return max(1, min(self.cfg.sim.trials, int(self.cfg.sim.max_memory_gb * 2**30 // per_trial)))
+        return chunk_size(self.cfg.sim.trials, self.level.bytes_per_trial(pulses), self.cfg.sim.max_memory_gb)
 
     def plan(self) -> list[dict[str, Any]]:
         """The stages that will run: name, domain, rate, shape per trial, dtype, notes."""
-        sim, n, fs = self.cfg.sim, self.n, self.sample_rate_hz
-        pulses = 1 if self.noise_free else sim.pulses
-        scene_rows = self.scene.range_m.numel() if self.scene.per_trial else 1
-        k0, k1 = self._noise_bins
-        rows = [
-            dict(stage="waveform+scene", domain="samples", rate_hz=fs, shape=[scene_rows, 1, n], dtype="float64",
-                 note="chirp, fields; once per scene, broadcast over trials and pulses"),
-            dict(stage="square_law", domain="samples", rate_hz=fs, shape=[scene_rows, 1, n], dtype="float64",
-                 note="resp*|E_r + E_lo|^2"),
-            dict(stage="noise", domain="spectrum", rate_hz=fs, shape=[pulses, k1 - k0], dtype=sim.dtype,
-                 note="skipped: zero PSD" if self.noise_free else
-                 f"{2 * pulses * (k1 - k0)} normals per trial, bins {k0}..{k1 - 1} only"),
-        ]
-        for name in self.receiver.front:
-            rows.append(dict(stage=name, domain="spectrum", rate_hz=fs, shape=[scene_rows, 1, n // 2 + 1],
-                             dtype="float64", note="deterministic part; noise added after"))
-        rate, m, cplx = fs, n, False
-        for name, stage in self.receiver.back.items():
-            if name in ("resample", "iq_demodulator") and self.receiver.dechirp_rate_hz:
-                rate = self.receiver.dechirp_rate_hz
-                m = round(n * rate / fs)
-                cplx = cplx or name == "iq_demodulator"
-            if isinstance(stage, torch.nn.Identity):
-                continue
-            domain = "samples" if name in ("detector", "dechirp") else "spectrum"
-            rows.append(dict(stage=name, domain=domain, rate_hz=rate, shape=[pulses, m], dtype=sim.dtype,
-                             note="complex" if cplx else "real"))
-        K = len(self.receiver.range_bins(n, fs))
-        rows.append(dict(stage="range_spectrum", domain="spectrum", rate_hz=rate, shape=[pulses, K],
-                         dtype=sim.dtype, note=f"bins 1..{K} of the range window"))
-        rows.append(dict(stage="integration", domain="spectrum", rate_hz=rate, shape=[K], dtype=sim.dtype,
-                         note="skipped: one pulse" if pulses == 1 else f"mean of {pulses} pulses"))
-        return rows
+        if self.fidelity == "budget":
+            return [dict(stage="closed_form", domain="-", rate_hz=0.0, shape=[len(self.setup.window_bins)],
+                         dtype="float64", note="beat-level expectations; no random numbers")]
+        return self.level.plan()
 
     def plan_text(self) -> str:
         chunk = self.chunk_trials()
         chunks = math.ceil(self.cfg.sim.trials / chunk)
-        lines = [f"plan: {self.cfg.sim.trials} trials in {chunks} chunk(s) of <= {chunk}, "
-                 f"n = {self.n} samples per pulse at {self.sample_rate_hz / 1e9:g} GS/s, device {self.device}"]
+        lines = [f"plan: fidelity {self.fidelity} ({self.fidelity_reason}); {self.cfg.sim.trials} trials in "
+                 f"{chunks} chunk(s) of <= {chunk}; device {self.device}"]
         for r in self.plan():
-            lines.append(f"  {r['stage']:<16} {r['domain']:<8} {r['rate_hz'] / 1e9:>7.3f} GS/s  "
-                         f"{str(r['shape']):<18} {r['dtype']:<8} {r['note']}")
+            rate = f"{r['rate_hz'] / 1e9:8.4f} GS/s" if r["rate_hz"] else " " * 13
+            lines.append(f"  {r['stage']:<16} {r['domain']:<8} {rate}  {str(r['shape']):<18} {r['dtype']:<8} {r['note']}")
         return "\n".join(lines)
-
-    # ------------------------------------------------------------------------- deterministic part
-
-    def deterministic(self, scene: Scene, want=()) -> tuple[torch.Tensor, torch.Tensor | None, dict]:
-        """Spectra (after BPF1, and after the photoreceiver if ``z`` is tapped) of the noise-free
-        photocurrent, float64 -> the simulation dtype; plus the field/photocurrent taps."""
-        s, sim, dev = self.cfg.system, self.cfg.sim, self.device
-        t = torch.arange(self.n, dtype=torch.float64, device=dev) / self.sample_rate_hz
-        dtau = scene.delay_offset_s().to(dev)
-        m = chirp(t - dtau, s.chirp_start_hz, self.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
-        env = modulation_envelope(m, s.modulation_index, s.modulation)
-        e_r = received_field(t, env, scene.power_w().to(dev), sim.passband_carrier_hz, dtau, scene.phase_rad)
-        e_lo = lo_field(t, s.lo_power_w, sim.passband_carrier_hz, s.if_offset_hz)
-        za = square_law(e_r, e_lo, s.responsivity_a_w, s.polarization_angle_rad)
-        taps = {k: v for k, v in (("y_ret", e_r), ("y_LO", e_lo.expand_as(e_r)), ("za", za)) if k in want}
-        za_sig = Signal.from_samples(za, self.sample_rate_hz)
-        cdtype = torch.complex64 if self.dtype == torch.float32 else torch.complex128
-        z_filt = self.receiver.front_end(za_sig).spectrum().to(cdtype)
-        z = self.receiver.front_end(za_sig, "bpf1").spectrum().to(cdtype) if "z" in want else None
-        return z_filt, z, taps
-
-    def _noise(self, trials: range, pulses: int, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
-        full = torch.zeros((len(trials), pulses, self.n // 2 + 1), device=self.device,
-                           dtype=torch.complex64 if self.dtype == torch.float32 else torch.complex128)
-        full[..., bins[0]:bins[1]] = white_noise_spectrum(
-            psd, self.n, self.sample_rate_hz, bins, trials, pulses, self.cfg.sim.seed, stream,
-            self.dtype, self.device)
-        return full
 
     # --------------------------------------------------------------------------------- the run
 
-    def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
-        """Integrated range spectra ``(len(trials), K)`` (or ``(1, K)`` noise-free) and taps.
-
-        ``pulses`` (default ``sim.pulses``): the first pulses of each trial are the same
-        whatever the count, so ``pulses=1`` is a cheap snapshot of pulse 0.
-        """
-        pulses = self.cfg.sim.pulses if pulses is None else pulses
-        scene = self.scene.select(slice(trials.start, trials.stop)) if self.scene.per_trial else self.scene
-        taps: dict[str, torch.Tensor] = {}
-        if self.scene.per_trial or want:
-            z_filt, z, taps = self.deterministic(scene, want)
-        else:
-            if self._signal_cache is None:
-                self._signal_cache = self.deterministic(scene)[:1]
-            (z_filt,) = self._signal_cache
-            z = None
-        fs, n = self.sample_rate_hz, self.n
-        if not self.noise_free:
-            psd = self.noise_psd_a2_hz
-            if self.scene.per_trial and psd.numel() > 1:
-                psd = psd[trials.start:trials.stop]
-            noise = self._noise(trials, pulses, self._noise_bins, 0, psd)
-            if "z" in want:
-                wide = self._noise(trials, pulses, self._photoreceiver_bins, 1, psd)
-                k0, k1 = self._noise_bins
-                wide[..., k0:k1] = noise[..., k0:k1]
-                zn = self.receiver.front_end(Signal.from_spectrum(wide, n, fs, False), "bpf1").spectrum()
-                taps["z"] = Signal.from_spectrum(z + zn, n, fs, False).samples()
-            noise = self.receiver.front_end(Signal.from_spectrum(noise, n, fs, False)).spectrum()
-            spec = z_filt + noise
-        else:
-            spec = z_filt
-            if "z" in want:
-                taps["z"] = Signal.from_spectrum(z, n, fs, False).samples()
-        y = self.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), want, taps)
-        return y, taps
-
     def run(self, progress: bool | None = None) -> Outcome:
         """Run all trials (in memory-bounded chunks) and compute the figures of merit."""
-        sim, s = self.cfg.sim, self.cfg.system
+        sim = self.cfg.sim
         if self.device.type == "cuda":
             torch.cuda.synchronize()
         start = time.perf_counter()
+        if self.fidelity == "budget":
+            return self._closed_form_outcome(start)
         chunk = self.chunk_trials()
         starts = range(0, sim.trials, chunk)
-        show = sys.stderr.isatty() and len(starts) > 1 if progress is None else progress
+        show = (sys.stderr.isatty() and len(starts) > 1) if progress is None else progress
         spectra, tap_parts = [], {}
         with torch.no_grad():
             for a in tqdm(starts, desc="trials", unit="chunk", disable=not show):
-                y, taps = self.run_chunk(range(a, min(a + chunk, sim.trials)), self.taps)
+                y, taps = self.level.run_chunk(range(a, min(a + chunk, sim.trials)), self.taps)
                 spectra.append(y)
                 for k, v in taps.items():
                     tap_parts.setdefault(k, []).append(v)
@@ -296,53 +211,64 @@ class Simulator:
             Y = Y.expand(sim.trials, -1)
         return self._outcome(Y, {k: torch.cat(v).cpu() for k, v in tap_parts.items()}, runtime)
 
-    def _outcome(self, Y: torch.Tensor, taps: dict, runtime_s: float) -> Outcome:
-        cfg, s, sim = self.cfg, self.cfg.system, self.cfg.sim
-        bins = self.receiver.range_bins(self.n, self.sample_rate_hz)
-        bin_hz = 1.0 / s.pulse_length_s
-        beat_axis = torch.arange(bins.start, bins.stop, dtype=torch.float64) * bin_hz
+    def _truth(self):
+        su, sim, s = self.setup, self.cfg.sim, self.cfg.system
+        bins = su.window_bins
         true_range = self.scene.range_m.expand(sim.trials) if not self.scene.per_trial else self.scene.range_m
-        true_beat = beat_frequency_hz(true_range, self.chirp_rate_hz_s, self.scene.gate_m)
-        true_idx = (torch.round(true_beat / bin_hz).long() - bins.start).clamp(0, len(bins) - 1)
-        dft_len = round(self.n * (self.receiver.dechirp_rate_hz or self.sample_rate_hz) / self.sample_rate_hz)
-        est = estimate_range_m(Y, bins.start, bin_hz, self.chirp_rate_hz_s, self.scene.gate_m,
-                               cfg.receiver.estimator, dft_len)
-        err = est - true_range
-        snr = output_snr(Y, true_idx)
-        detected = detect(Y, true_idx, cfg.receiver.detection_pfa)
-        p_in = self.scene.input_power_w
-        rates = {t: self.tap_rate_hz(t) for t in taps}
-        results = {
-            "fidelity": sim.fidelity, "detector": cfg.receiver.detector, "trials": sim.trials,
-            "pulses": sim.pulses, "dtype": sim.dtype, "device": str(self.device), "seed": sim.seed,
-            "input_power_w": float(p_in.mean()), "input_power_dbm": float(watts_to_dbm(float(p_in.mean()))),
+        true_beat = beat_frequency_hz(true_range, su.chirp_rate_hz_s, self.scene.gate_m)
+        true_idx = (torch.round(true_beat * s.pulse_length_s).long() - bins.start).clamp(0, len(bins) - 1)
+        return true_range, true_beat, true_idx
+
+    def _common_results(self, runtime_s: float, true_beat) -> dict[str, Any]:
+        cfg, s, sim = self.cfg, self.cfg.system, self.cfg.sim
+        p_in = float(self.scene.input_power_w.mean())
+        return {
+            "fidelity": self.fidelity, "fidelity_requested": sim.fidelity, "fidelity_reason": self.fidelity_reason,
+            "detector": cfg.receiver.detector, "trials": sim.trials, "pulses": sim.pulses, "dtype": sim.dtype,
+            "device": str(self.device), "seed": sim.seed,
+            "input_power_w": p_in, "input_power_dbm": float(watts_to_dbm(p_in)),
             "beat_frequency_hz": float(true_beat.mean()),
-            **snr,
-            "range_rmse_m": float(torch.sqrt(torch.mean(err**2))),
-            "range_bias_m": float(err.mean()),
-            "range_std_m": float(err.std()) if sim.trials > 1 else 0.0,
-            "range_resolution_m": 299_792_458.0 / (2 * s.chirp_bandwidth_hz),
-            "detection_probability": float(detected.double().mean()),
+            "range_resolution_m": SPEED_OF_LIGHT_M_S / (2 * s.chirp_bandwidth_hz),
             "detection_pfa": cfg.receiver.detection_pfa,
             "noise_psd_a2_hz": float(self.noise_psd_a2_hz.mean()),
             "runtime_s": runtime_s,
             "runtime_per_pulse_s": runtime_s / (sim.trials * sim.pulses),
             "stages": self.plan(),
         }
-        range_axis = self.scene.gate_m + 299_792_458.0 * beat_axis / (2 * self.chirp_rate_hz_s)
+
+    def _axes(self):
+        su = self.setup
+        beat_axis = torch.arange(su.window_bins.start, su.window_bins.stop, dtype=torch.float64) / su.system.pulse_length_s
+        return beat_axis, self.scene.gate_m + SPEED_OF_LIGHT_M_S * beat_axis / (2 * su.chirp_rate_hz_s)
+
+    def _outcome(self, Y: torch.Tensor, taps: dict, runtime_s: float) -> Outcome:
+        cfg, s = self.cfg, self.cfg.system
+        su = self.setup
+        true_range, true_beat, true_idx = self._truth()
+        est = estimate_range_m(Y, su.window_bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, self.scene.gate_m,
+                               cfg.receiver.estimator, self.level.dft_length)
+        err = est - true_range
+        detected = detect(Y, true_idx, cfg.receiver.detection_pfa)
+        results = self._common_results(runtime_s, true_beat)
+        results.update(output_snr(Y, true_idx))
+        results.update({
+            "range_rmse_m": float(torch.sqrt(torch.mean(err**2))),
+            "range_bias_m": float(err.mean()),
+            "range_std_m": float(err.std()) if cfg.sim.trials > 1 else 0.0,
+            "detection_probability": float(detected.double().mean()),
+        })
+        beat_axis, range_axis = self._axes()
+        rates = {t: self.level.tap_rate_hz(t) for t in taps}
         return Outcome(results, Y, beat_axis, range_axis, est, true_range, taps, rates)
 
-    def tap_rate_hz(self, tap: str) -> float:
-        """Sample rate of a tap (for ``presum_fft``: its bin spacing 1/T)."""
-        if tap in ("mult", "iq") and self.receiver.dechirp_rate_hz:
-            return self.receiver.dechirp_rate_hz
-        if tap == "presum_fft":
-            return 1.0 / self.cfg.system.pulse_length_s
-        return self.sample_rate_hz
-
-    def snapshot(self) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
-        """Every tap of trial 0, pulse 0 (one pulse: cheap), for figures; with their rates."""
-        want = ("y_ret", "y_LO", "za") + self.receiver.tap_names
-        with torch.no_grad():
-            _, taps = self.run_chunk(range(0, 1), want, pulses=1)
-        return ({k: v[0, 0].cpu() for k, v in taps.items()}, {k: self.tap_rate_hz(k) for k in taps})
+    def _closed_form_outcome(self, start: float) -> Outcome:
+        true_range, true_beat, true_idx = self._truth()
+        cf = closed_form(self.level, true_idx)
+        est = cf.pop("range_estimates_m")
+        Y = self.level.tone_bins(self.scene)
+        Y = Y.expand(self.cfg.sim.trials, -1) if Y.shape[0] == 1 else Y
+        results = self._common_results(time.perf_counter() - start, true_beat)
+        results.update(cf)
+        beat_axis, range_axis = self._axes()
+        return Outcome(results, Y.to(torch.complex64 if self.dtype == torch.float32 else torch.complex128),
+                       beat_axis, range_axis, est, true_range, {}, {})

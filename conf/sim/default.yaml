@@ -3,6 +3,8 @@ defaults:
   - schema
 name: default
 fidelity: passband
+tolerance_db: 0.5
+baseband_sample_rate_hz: 1.25e9
 trials: 8
 pulses: 10
 seed: 0
@@ -16,3 +18,4 @@ thermal_noise: true
 shot_noise: true
 taps: []
 plots: true
+resume: true

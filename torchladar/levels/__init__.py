@@ -1,0 +1,24 @@
+"""The fidelity ladder: one scene, several ways to compute it (DESIGN.md, "Fidelity ladder").
+
+=============  ==============================================================  ==========
+level          what it computes                                                module
+=============  ==============================================================  ==========
+``passband``   thesis section 5.3 as written: stand-in carrier, 10 GS/s         passband
+``if``         the photocurrent in closed form at IF, the RF chain at 10 GS/s   passband
+``baseband``   the IF band's complex envelope at 1.25 GS/s                      baseband
+``beat``       the dechirped beat signal at ~2x LPF2, in the range window only  beat
+``budget``     closed form: the beat level's expectations, no random numbers    closed_form
+``auto``       the cheapest level whose calibrated error is within tolerance    auto
+=============  ==============================================================  ==========
+"""
+
+from torchladar.levels.baseband import BasebandLevel
+from torchladar.levels.beat import BeatLevel
+from torchladar.levels.common import Setup
+from torchladar.levels.passband import IFLevel, PassbandLevel
+
+LEVELS = {"passband": PassbandLevel, "if": IFLevel, "baseband": BasebandLevel, "beat": BeatLevel}
+#: cheapest first
+COST_ORDER = ("budget", "beat", "baseband", "if", "passband")
+
+__all__ = ["LEVELS", "COST_ORDER", "Setup", "PassbandLevel", "IFLevel", "BasebandLevel", "BeatLevel"]

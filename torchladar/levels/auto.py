@@ -1,0 +1,59 @@
+"""``auto``: pick the cheapest level whose measured error for this kind of scene is in tolerance.
+
+The calibration table ``torchladar/calibration.json`` is written by ``python -m torchladar.bench``
+and shipped with the package: for each receiver, level and photodiode CNR of its scene grid, the
+output-SNR error against ``passband`` and its Monte Carlo uncertainty. For a scene, ``auto``
+finds the calibrated CNR nearest to the scene's (the link budget's coherent SNR in B_rec, eq.
+3-19) and takes, cheapest first, the first level whose error bound ``|error| + 2*sigma`` is at
+most ``sim.tolerance_db``; ``passband`` is the reference and always qualifies.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from importlib import resources
+from typing import Any
+
+from torchladar import budget as lb
+from torchladar.levels import COST_ORDER
+
+CALIBRATION_FILE = "calibration.json"
+
+
+def load_calibration() -> dict | None:
+    try:
+        text = resources.files("torchladar").joinpath(CALIBRATION_FILE).read_text()
+    except (FileNotFoundError, OSError):
+        return None
+    return json.loads(text)
+
+
+def scene_cnr_db(cfg: Any, input_power_w: float) -> float:
+    s = cfg.system
+    snr = lb.coherent_snr(s.responsivity_a_w, input_power_w, s.lo_power_w, s.nep_w_rthz, s.receiver_bandwidth_hz,
+                          s.dark_current_a, s.polarization_angle_rad)
+    return 10 * math.log10(float(snr)) if float(snr) > 0 else -math.inf
+
+
+def choose(cfg: Any, input_power_w: float, calibration: dict | None = None) -> tuple[str, str]:
+    """The level ``auto`` runs and why (one sentence)."""
+    calibration = load_calibration() if calibration is None else calibration
+    tol = cfg.sim.tolerance_db
+    if not calibration:
+        return "passband", "no calibration table shipped; passband is the reference"
+    cnr = scene_cnr_db(cfg, input_power_w)
+    det = cfg.receiver.detector
+    for level in COST_ORDER:
+        if level == "passband":
+            break
+        rows = [r for r in calibration["entries"] if r["detector"] == det and r["fidelity"] == level]
+        if not rows:
+            continue
+        near = min(rows, key=lambda r: abs(r["cnr_db"] - cnr))
+        bound = abs(near["snr_error_db"]) + 2 * near["snr_error_sigma_db"]
+        if math.isfinite(bound) and bound <= tol:
+            return level, (f"{level}: calibrated output-SNR error {near['snr_error_db']:+.2f} +/- "
+                           f"{near['snr_error_sigma_db']:.2f} dB at CNR {near['cnr_db']:.0f} dB (scene: {cnr:.1f} dB), "
+                           f"within sim.tolerance_db = {tol:g} dB; cheaper levels were not")
+    return "passband", f"no cheaper level is calibrated within sim.tolerance_db = {tol:g} dB at CNR {cnr:.1f} dB"

@@ -1,0 +1,156 @@
+"""``baseband``: the IF band as its complex envelope at ``sim.baseband_sample_rate_hz`` (1.25 GS/s).
+
+The photocurrent's IF band is synthesised directly as a complex envelope about f_IF
+(:mod:`torchladar.levels.common`), through the front end's equivalent baseband response
+(photoreceiver x BPF1, and BPF2 for the envelope receiver):
+
+* signal: ``A0*e(t - dtau)*exp(j*theta)`` plus the direct-detection term
+  ``resp*P_in*e**2`` (its analytic signal in closed form: DC, the chirp and, for field
+  modulation, twice the chirp), shifted by ``-f_IF``; computed once per scene in float64;
+* noise: circular complex Gaussian DFT bins of two-sided PSD 2S, drawn only in the band;
+* envelope receiver: the up-converted BPF2 output is ``Re{(1/2)*x*exp(j*2*pi*(f_IF + f_up)*t)}``
+  and an ideal envelope detector's low-pass output is ``(2/pi)*|x|/2`` (the full-wave
+  rectifier's mean); then LPF1, mean removal, the real dechirp, LPF2;
+* I/Q receiver: the complex envelope is exactly what the passband chain's I/Q demodulator
+  produces, so the level is exact for it (statistically: the noise is drawn differently).
+
+What it leaves out (measured by ``python -m torchladar.bench``): the rectifier's harmonics and
+the aliasing of them at 10 GS/s; ``|x|``'s own harmonics above 625 MHz alias at this rate.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+from torch import nn
+
+from torchladar.levels.common import Setup
+from torchladar.levels.passband import window_rows
+from torchladar.rng import randn_per_trial
+from torchladar.signal import Signal
+from torchladar.stages import BandFilter, CoherentIntegration, Dechirp, LinearDetector, MeanRemoval, RangeSpectrum
+from torchladar.waveform import chirp, chirp_gate, chirp_phase_cycles, modulation_envelope
+
+
+class BasebandLevel:
+    name = "baseband"
+
+    def __init__(self, setup: Setup):
+        self.setup = setup
+        s, sim, rcv = setup.system, setup.cfg.sim, setup.cfg.receiver
+        self.envelope = rcv.detector == "envelope"
+        self.sample_rate_hz = float(sim.baseband_sample_rate_hz)
+        self.n = round(s.pulse_length_s * self.sample_rate_hz)
+        self.dft_length = self.n
+        nu = torch.fft.fftfreq(self.n, d=1.0 / self.sample_rate_hz, dtype=torch.float64)
+        self.response = setup.baseband_response(nu, with_bpf2=self.envelope).to(setup.device)
+        nz = torch.nonzero(self.response > 0).flatten()
+        self.noise_index = nz.to(setup.device)
+        shape = dict(shape=s.filter_shape, order=s.filter_order)
+        chirp_args = dict(start_hz=s.chirp_start_hz, rate_hz_s=setup.chirp_rate_hz_s, duration_s=s.pulse_length_s,
+                          phase_rad=s.chirp_phase_rad)
+        if self.envelope:
+            stages = {"detector": LinearDetector(), "lpf1": BandFilter(0.0, s.lpf1_hz, **shape),
+                      "mean_removal": MeanRemoval(), "dechirp": Dechirp(**chirp_args, analytic=False)}
+            self.stage_taps = {"detector": "rect_z3gbp", "lpf1": "rect_z3gfilt", "dechirp": "mult"}
+        else:
+            stages = {"dechirp": Dechirp(**chirp_args, analytic=True)}
+            self.stage_taps = {"dechirp": "mult"}
+        stages["lpf2"] = BandFilter(0.0, s.lpf2_hz, **shape)
+        self.back = nn.ModuleDict(stages)
+        self.range_spectrum = RangeSpectrum(s.lpf2_hz)
+        self.integration = CoherentIntegration()
+        self.tap_names = ("iq",) + tuple(self.stage_taps.values()) + ("presum_fft",)
+        setup.tap_check(sim.taps, self.tap_names, self.name)
+        self._cache: torch.Tensor | None = None
+
+    def envelope_spectrum(self, scene) -> torch.Tensor:
+        """DFT of the noise-free complex envelope after the front end, ``(scenes, 1, n)``."""
+        su, s = self.setup, self.setup.system
+        dev = su.device
+        t = torch.arange(self.n, dtype=torch.float64, device=dev) / self.sample_rate_hz
+        dtau = scene.delay_offset_s().to(dev)
+        tr = t - dtau
+        m = chirp(tr, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
+        env = modulation_envelope(m, s.modulation_index, s.modulation)
+        theta = su.if_phase_rad(scene).to(dev)
+        x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
+        x = x + self._direct_detection(tr, scene) * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
+        return torch.fft.fft(x) * self.response
+
+    def _direct_detection(self, tr: torch.Tensor, scene) -> torch.Tensor:
+        """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain), complex128."""
+        su, s = self.setup, self.setup.system
+        a = s.modulation_index
+        gate = chirp_gate(tr, s.pulse_length_s)
+        phase = 2 * math.pi * chirp_phase_cycles(tr, s.chirp_start_hz, su.chirp_rate_hz_s, s.chirp_phase_rad)
+        one = torch.exp(1j * phase) * gate
+        if s.modulation == "field":  # (1 + a*m)^2/(1 + a^2/2), analytic: DC + 2a e^{j psi} + a^2/2 e^{j 2 psi}
+            two = torch.exp(2j * phase) * gate
+            dc = (1 + a * a / 2 * gate) / (1 + a * a / 2)
+            analytic = dc + (2 * a * one + a * a / 2 * two) / (1 + a * a / 2)
+        else:  # 1 + a*m
+            analytic = 1 + a * one
+        p = scene.power_w().to(tr.device)
+        return s.responsivity_a_w * p * su.voltage_gain * analytic
+
+    def bytes_per_trial(self, pulses: int) -> float:
+        return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size()
+
+    def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
+        su = self.setup
+        pulses = su.cfg.sim.pulses if pulses is None else pulses
+        scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
+        if su.scene.per_trial or self._cache is None:
+            spec = self.envelope_spectrum(scene).to(su.cdtype)
+            if not su.scene.per_trial:
+                self._cache = spec
+        else:
+            spec = self._cache
+        if not su.noise_free:
+            psd = su.noise_psd_a2_hz
+            if su.scene.per_trial and psd.numel() > 1:
+                psd = psd[trials.start:trials.stop]
+            g = torch.view_as_complex(randn_per_trial(trials, (pulses, self.noise_index.numel(), 2), su.cfg.sim.seed,
+                                                      0, su.dtype, su.device))
+            # complex white noise, two-sided PSD 2S: E|N_k|^2 = n * (2S * fs)
+            scale = torch.sqrt(psd * (self.n * 2 * self.sample_rate_hz) / 2).to(su.device, su.dtype)
+            noise = torch.zeros((len(trials), pulses, self.n), dtype=su.cdtype, device=su.device)
+            noise[..., self.noise_index] = g * scale * self.response[self.noise_index].to(su.dtype)
+            spec = spec + noise
+        taps: dict[str, torch.Tensor] = {}
+        sig = Signal.from_spectrum(spec, self.n, self.sample_rate_hz, True)
+        if "iq" in want:
+            taps["iq"] = sig.samples()
+        if self.envelope:  # the up-conversion halves the amplitude; the rectifier's mean is 2/pi
+            sig = Signal.from_samples(sig.samples() * (1 / math.pi), self.sample_rate_hz)
+        for name, stage in self.back.items():
+            sig = stage(sig)
+            tap = self.stage_taps.get(name)
+            if tap in want:
+                taps[tap] = sig.samples()
+        per_pulse = self.range_spectrum(sig)
+        if "presum_fft" in want:
+            taps["presum_fft"] = per_pulse
+        return self.integration(per_pulse), taps
+
+    def tap_rate_hz(self, tap: str) -> float:
+        return 1.0 / self.setup.system.pulse_length_s if tap == "presum_fft" else self.sample_rate_hz
+
+    def plan(self) -> list[dict[str, Any]]:
+        su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
+        pulses = 1 if su.noise_free else sim.pulses
+        scenes = su.scene.range_m.numel() if su.scene.per_trial else 1
+        k = self.noise_index.numel()
+        rows = [dict(stage="complex_envelope", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
+                     note="IF band in closed form, through the front end's baseband response; once per scene"),
+                dict(stage="noise", domain="spectrum", rate_hz=fs, shape=[pulses, k], dtype=sim.dtype,
+                     note="skipped: zero PSD" if su.noise_free else f"{2 * pulses * k} normals per trial, in band only")]
+        for name in self.back:
+            domain = "samples" if name in ("detector", "dechirp") else "spectrum"
+            note = {"detector": "ideal envelope (2/pi)|x|/2", "dechirp": "complex" if not self.envelope else "real"}
+            rows.append(dict(stage=name, domain=domain, rate_hz=fs, shape=[pulses, n], dtype=sim.dtype,
+                             note=note.get(name, "")))
+        return rows + window_rows(su, pulses, fs)

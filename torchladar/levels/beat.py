@@ -1,0 +1,186 @@
+"""``beat``: the dechirped beat signal synthesised directly, at about twice the LPF2 cut-off.
+
+Nothing before the range window is simulated. The deterministic beat tone is computed once
+per scene at the passband chain's dechirp rate and only its range-window DFT bins are kept;
+the noise is drawn at the beat rate ``fs_b = (2K + 2)/T`` (21.45 MS/s for the thesis) with the
+statistics the chain would give it.
+
+Linear (I/Q) receiver, exact: the chirp's lower sideband ``A0*(c1/2)*exp(-j*psi(t - dtau))``
+dechirped by ``exp(+j*psi(t))`` is the tone ``B*exp(j*(2*pi*f_b*t + phi_b))`` for ``t >= dtau``,
+``B = A0*(c1/2)*H(-f_r(t))``, ``f_b = k*dtau``, ``phi_b = theta + 2*pi*(f0*dtau - k*dtau**2/2)``,
+with ``H`` the front end's baseband response at the sideband's instantaneous frequency
+``f_r(t) = f0 + k*(t - dtau)``. The dechirp maps the complex white noise (two-sided PSD 2S
+through ``|H|**2``) onto white noise of PSD ``2S*|H(-f_i(t))|**2``, ``f_i = f0 + k*t``.
+What it leaves out: the carrier and the sum-frequency chirp, whose spectral tails reach the
+range window at -60 to -90 dB.
+
+Envelope receiver, linearised above threshold: a strong carrier ``A0*c0`` turns the rectifier
+into a coherent AM demodulator, ``(2/pi)*|x/2| ~ (A0/pi)*[c0 + (c1/2)*(H(-f_r) + H(f_r))*cos(psi_r)] + n_I/pi``
+(``n_I``: the noise component in phase with the carrier). After the real dechirp: a real
+tone of amplitude ``(A0*c1/(4*pi))*(H(-f_r) + H(f_r))*H_LPF1(f_r)`` and real noise of two-sided PSD
+``(S/(4*pi**2))*(|H(f_i)|**2 + |H(-f_i)|**2)*|H_LPF1(f_i)|**2`` (``H`` includes BPF2). This
+keeps the photoreceiver's clipping of the upper sideband; it drops the rectifier's
+signal x noise and noise x noise products, so it is wrong below threshold (the benchmark
+shows by how much, and ``auto`` does not pick it there).
+
+Coherent integration of N pulses of independent noise is drawn as one pulse of noise with
+1/N of the variance (exact in distribution) unless per-pulse taps are requested.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+
+from torchladar.filters import band_mask
+from torchladar.levels.common import Setup
+from torchladar.receiver import dechirp_rate_hz
+from torchladar.rng import randn_per_trial
+from torchladar.waveform import chirp_gate
+
+
+class BeatLevel:
+    name = "beat"
+    tap_names = ("mult", "presum_fft")
+
+    def __init__(self, setup: Setup):
+        self.setup = setup
+        s, sim = setup.system, setup.cfg.sim
+        self.envelope = setup.cfg.receiver.detector == "envelope"
+        setup.tap_check(sim.taps, self.tap_names, self.name)
+        K = len(setup.window_bins)
+        self.n_beat = 2 * K + 2
+        self.sample_rate_hz = self.n_beat / s.pulse_length_s
+        # the deterministic tone at the rate the passband chain dechirps at
+        fs_pb = float(sim.passband_sample_rate_hz)
+        n_pb = round(s.pulse_length_s * fs_pb)
+        stop = s.chirp_start_hz + s.chirp_bandwidth_hz
+        content = s.lpf1_hz if self.envelope else max(abs(s.bpf1_low_hz - s.if_offset_hz),
+                                                      abs(min(s.bpf1_high_hz, s.receiver_bandwidth_hz) - s.if_offset_hz))
+        self.tone_rate_hz = dechirp_rate_hz(fs_pb, n_pb, content, stop)
+        self.dft_length = round(s.pulse_length_s * self.tone_rate_hz)
+        shape = dict(shape=s.filter_shape, order=s.filter_order)
+        f_bins = torch.tensor(list(setup.window_bins), dtype=torch.float64) / s.pulse_length_s
+        self.lpf2 = band_mask(f_bins, 0.0, s.lpf2_hz, **shape).to(setup.device)
+        t = torch.arange(self.n_beat, dtype=torch.float64) / self.sample_rate_hz
+        self.noise_std = torch.sqrt(self._noise_profile(t) * self.sample_rate_hz).to(setup.device)  # per unit S
+        self._cache: torch.Tensor | None = None
+
+    def _h(self, nu: torch.Tensor) -> torch.Tensor:
+        return self.setup.baseband_response(nu, with_bpf2=self.envelope)
+
+    def _lpf1(self, f: torch.Tensor) -> torch.Tensor:
+        s = self.setup.system
+        return band_mask(f.abs(), 0.0, s.lpf1_hz, s.filter_shape, s.filter_order)
+
+    def _noise_profile(self, t: torch.Tensor) -> torch.Tensor:
+        """Two-sided PSD of the dechirped noise near 0 Hz, per unit S, at times t (float64)."""
+        s = self.setup.system
+        f_i = s.chirp_start_hz + self.setup.chirp_rate_hz_s * t
+        if self.envelope:
+            return (self._h(f_i) ** 2 + self._h(-f_i) ** 2) * self._lpf1(f_i) ** 2 / (4 * math.pi**2)
+        return 2 * self._h(-f_i) ** 2
+
+    def tone_bins(self, scene) -> torch.Tensor:
+        """Range-window DFT bins (normalised by n) of the noise-free beat, ``(scenes, K)``."""
+        su, s = self.setup, self.setup.system
+        n = self.dft_length
+        t = torch.arange(n, dtype=torch.float64) / self.tone_rate_hz
+        dtau = scene.delay_offset_s().reshape(-1, 1)
+        k = su.chirp_rate_hz_s
+        gate = chirp_gate(t - dtau, s.pulse_length_s)
+        f_r = s.chirp_start_hz + k * (t - dtau)
+        c0, c1 = su.envelope_harmonics
+        a0 = su.if_amplitude_a(scene).reshape(-1, 1)
+        cycles = k * dtau * t + s.chirp_start_hz * dtau - 0.5 * k * dtau**2
+        phase = 2 * math.pi * (cycles - torch.floor(cycles))
+        if self.envelope:
+            amp = a0 * c1 / (4 * math.pi) * (self._h(-f_r) + self._h(f_r)) * self._lpf1(f_r) * gate
+            x = amp * torch.cos(phase)
+            spec = torch.fft.rfft(x)
+        else:
+            theta = su.if_phase_rad(scene).reshape(-1, 1)
+            amp = a0 * c1 / 2 * self._h(-f_r) * gate
+            spec = torch.fft.fft(amp * torch.exp(1j * (phase + theta)))
+        b = su.window_bins
+        return spec[:, b.start:b.stop] / n * self.lpf2.cpu()
+
+    def bytes_per_trial(self, pulses: int) -> float:
+        return 8 * pulses * self.n_beat * torch.empty((), dtype=self.setup.cdtype).element_size()
+
+    def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
+        su = self.setup
+        pulses = su.cfg.sim.pulses if pulses is None else pulses
+        per_pulse = bool(want)
+        scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
+        if su.scene.per_trial or self._cache is None:
+            tone = self.tone_bins(scene).to(su.device, su.cdtype)
+            if not su.scene.per_trial:
+                self._cache = tone
+        else:
+            tone = self._cache
+        y = tone.unsqueeze(-2)  # (scenes, 1, K)
+        if not su.noise_free:
+            draws = pulses if per_pulse else 1
+            psd = su.noise_psd_a2_hz
+            if su.scene.per_trial and psd.numel() > 1:
+                psd = psd[trials.start:trials.stop]
+            scale = torch.sqrt(psd).reshape(-1, 1, 1).to(su.device, su.dtype) * self.noise_std.to(su.dtype)
+            if not per_pulse:
+                scale = scale / math.sqrt(pulses)  # the mean of N independent pulses
+            shape = (draws, self.n_beat) if self.envelope else (draws, self.n_beat, 2)
+            g = randn_per_trial(trials, shape, su.cfg.sim.seed, 0, su.dtype, su.device)
+            if self.envelope:
+                noise = torch.fft.rfft(g * scale)
+            else:
+                noise = torch.fft.fft(torch.view_as_complex(g) * (scale / math.sqrt(2)))
+            b = su.window_bins
+            y = y + noise[..., b.start:b.stop] / self.n_beat * self.lpf2.to(su.dtype)
+        taps = {}
+        if "presum_fft" in want:
+            taps["presum_fft"] = y.expand(len(trials), pulses, -1)
+        if "mult" in want:
+            taps["mult"] = self._beat_samples(y.expand(len(trials), pulses, -1))
+        return y.mean(-2) if y.shape[-2] > 1 else y[..., 0, :], taps
+
+    def _beat_samples(self, window: torch.Tensor) -> torch.Tensor:
+        """The band-limited dechirped signal at the beat rate from its range-window bins."""
+        b = self.setup.window_bins
+        if self.envelope:
+            full = window.new_zeros(window.shape[:-1] + (self.n_beat // 2 + 1,))
+            full[..., b.start:b.stop] = window * self.n_beat
+            return torch.fft.irfft(full, n=self.n_beat)
+        full = window.new_zeros(window.shape[:-1] + (self.n_beat,))
+        full[..., b.start:b.stop] = window * self.n_beat
+        return torch.fft.ifft(full)
+
+    def tap_rate_hz(self, tap: str) -> float:
+        return 1.0 / self.setup.system.pulse_length_s if tap == "presum_fft" else self.sample_rate_hz
+
+    def expected_noise_per_bin(self) -> torch.Tensor:
+        """``E|N_k|^2`` of one pulse in the range window (the mean of the PSD profile over T)."""
+        profile = (self.noise_std.cpu() ** 2).mean() / self.sample_rate_hz  # mean two-sided PSD per unit S
+        return self.setup.noise_psd_a2_hz.reshape(-1).cpu() * profile / self.setup.system.pulse_length_s
+
+    def plan(self) -> list[dict[str, Any]]:
+        su, sim = self.setup, self.setup.cfg.sim
+        K = len(su.window_bins)
+        pulses = 1 if su.noise_free else sim.pulses
+        draws = pulses if sim.taps else 1
+        scenes = su.scene.range_m.numel() if su.scene.per_trial else 1
+        model = "envelope, linearised above threshold" if self.envelope else "I/Q, exact"
+        return [
+            dict(stage="beat_tone", domain="spectrum", rate_hz=self.tone_rate_hz, shape=[scenes, K], dtype="float64",
+                 note=f"{model}; bins of the range window only; once per scene"),
+            dict(stage="noise", domain="samples", rate_hz=self.sample_rate_hz, shape=[draws, self.n_beat],
+                 dtype=sim.dtype, note="skipped: zero PSD" if su.noise_free else
+                 ("non-stationary PSD profile" if self.envelope else "white") +
+                 ("" if draws == pulses or pulses == 1 else f"; {pulses} pulses drawn as one (variance/{pulses})")),
+            dict(stage="range_spectrum", domain="spectrum", rate_hz=self.sample_rate_hz, shape=[draws, K],
+                 dtype=sim.dtype, note=f"bins 1..{K}"),
+            dict(stage="integration", domain="spectrum", rate_hz=self.sample_rate_hz, shape=[K], dtype=sim.dtype,
+                 note="skipped: one pulse" if pulses == 1 else
+                 ("mean of pulses" if draws > 1 else "folded into the noise draw")),
+        ]

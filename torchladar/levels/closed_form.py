@@ -1,0 +1,78 @@
+"""``budget``: the run's figures of merit in closed form, without a random number.
+
+The deterministic range-window spectrum is the beat level's (:meth:`BeatLevel.tone_bins`); the
+noise in each bin has the expectation ``E|N_k|**2`` of the beat level's noise model, divided
+by N for N pulses. Then, as DESIGN.md defines them,
+
+* output SNR: ``S = |Y_k_t|**2 + N_bin``, ``N = N_bin + mean over the far bins of |Y_k|**2``
+  (the deterministic sidelobes count as noise there too), ``SNR = (S - N)/N``;
+* range: the estimator applied to the noise-free spectrum gives the bias; the spread is eq.
+  3-1, ``sigma_R = c/(2*B*sqrt(2*SNR))``; RMSE = sqrt(bias**2 + sigma_R**2);
+* detection: a known tone of SNR ``s`` in circular Gaussian noise exceeds ``eta = -ln(Pfa)``
+  times the noise power with probability ``Q1(sqrt(2*s), sqrt(2*eta))`` (Marcum Q).
+
+Exact in expectation for the linear receiver; for the envelope receiver only above threshold.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from torchladar.budget import range_accuracy_m
+from torchladar.estimation import GUARD_BINS, estimate_range_m
+
+
+def marcum_q1(a: torch.Tensor | float, b: torch.Tensor | float, points: int = 20001) -> torch.Tensor:
+    """First-order Marcum Q function ``Q1(a, b) = int_b^inf x*exp(-(x^2 + a^2)/2)*I0(a*x) dx``.
+
+    Trapezoidal quadrature of the Rice density (with the scaled Bessel ``i0e`` for range), to
+    ~1e-8 absolute. Broadcasts over ``a`` and ``b``.
+    """
+    a = torch.as_tensor(a, dtype=torch.float64)
+    b = torch.as_tensor(b, dtype=torch.float64)
+    a, b = torch.broadcast_tensors(a, b)
+    top = torch.maximum(a, b) + 40.0
+    u = torch.linspace(0.0, 1.0, points, dtype=torch.float64)
+    x = b.unsqueeze(-1) + (top - b).unsqueeze(-1) * u
+    pdf = x * torch.exp(-0.5 * (x - a.unsqueeze(-1)) ** 2) * torch.special.i0e(a.unsqueeze(-1) * x)
+    return torch.trapezoid(pdf, x, dim=-1).clamp(0.0, 1.0)
+
+
+def closed_form(level, true_idx: torch.Tensor) -> dict:
+    """Figures of merit of the beat-level model ``level`` in expectation."""
+    su = level.setup
+    s, cfg = su.system, su.cfg
+    pulses = cfg.sim.pulses
+    tone = level.tone_bins(su.scene)  # (scenes, K)
+    n_bin = level.expected_noise_per_bin() / pulses  # (scenes,)
+    trials = cfg.sim.trials
+    tone = tone.expand(trials, -1) if tone.shape[0] == 1 else tone
+    n_bin = n_bin.expand(trials) if n_bin.numel() == 1 else n_bin
+    p = tone.abs() ** 2
+    kt = true_idx.reshape(-1, 1)
+    idx = torch.arange(p.shape[-1]).unsqueeze(0)
+    far = (idx - kt).abs() > GUARD_BINS
+    sig = p.gather(-1, kt).squeeze(-1) + n_bin
+    noise = n_bin + (p * far).sum(-1) / far.sum(-1)
+    S, N = float(sig.mean()), float(noise.mean())
+    snr = (S - N) / N if N > 0 else math.inf
+    bins = su.window_bins
+    est = estimate_range_m(tone, bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, su.scene.gate_m,
+                           cfg.receiver.estimator, level.dft_length)
+    truth = su.scene.range_m.expand(trials) if su.scene.range_m.numel() == 1 else su.scene.range_m
+    bias = est - truth
+    snr_bin = p.gather(-1, kt).squeeze(-1) / torch.where(n_bin > 0, n_bin, torch.full_like(n_bin, math.inf))
+    spread = range_accuracy_m(s.chirp_bandwidth_hz, snr_bin.clamp_min(1e-300))
+    eta = -math.log(cfg.receiver.detection_pfa)
+    pd = marcum_q1(torch.sqrt(2 * snr_bin), math.sqrt(2 * eta))
+    db = 10 * math.log10(snr) if snr > 0 and math.isfinite(snr) else None
+    return {
+        "signal_power": S, "noise_power": N, "output_snr": snr, "output_snr_db": db,
+        "output_snr_db_ci95": [db, db],
+        "range_rmse_m": float(torch.sqrt(torch.mean(bias**2 + spread**2))),
+        "range_bias_m": float(bias.mean()), "range_std_m": float(spread.mean()),
+        "detection_probability": float(pd.mean()),
+        "range_estimates_m": est,
+    }

@@ -1,0 +1,120 @@
+"""What every fidelity level shares: the scene's delays and phases, the IF amplitude, the
+envelope's chirp harmonics, the front end's equivalent baseband response, and the noise PSD.
+
+Conventions (DESIGN.md, and :mod:`torchladar.photodetector`): the IF current is
+``A0*e(t - dtau)*cos(2*pi*f_IF*t + theta)`` with ``A0 = 2*resp*cos(gamma/2)*sqrt(P_lo*P_in)``
+(times the RF amplifier's voltage gain), ``e`` the modulation envelope of unit mean power and
+``theta = phi - 2*pi*f_c*dtau`` (``f_c`` the passband level's stand-in carrier: every level
+keeps this phase so that all of them agree sample by sample). Its complex envelope about f_IF
+is ``A0*e*exp(j*theta)``; real white noise of one-sided PSD S becomes complex noise of
+two-sided PSD 2S.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import torch
+
+from torchladar.filters import band_mask
+from torchladar.photodetector import photodiode_noise_psd_a2_hz
+from torchladar.scene import Scene
+from torchladar.waveform import modulation_envelope
+
+
+@dataclass
+class Setup:
+    """The configuration and scene of a run, with the quantities all levels derive from them."""
+
+    cfg: Any
+    scene: Scene
+    device: torch.device
+    dtype: torch.dtype
+
+    @property
+    def system(self):
+        return self.cfg.system
+
+    @property
+    def cdtype(self) -> torch.dtype:
+        return torch.complex64 if self.dtype == torch.float32 else torch.complex128
+
+    @property
+    def chirp_rate_hz_s(self) -> float:
+        return self.system.chirp_bandwidth_hz / self.system.pulse_length_s
+
+    @property
+    def window_bins(self) -> range:
+        """DFT bins 1..K of the range window (0, f_LPF2], at 1/T Hz."""
+        s = self.system
+        return range(1, int(math.floor(s.lpf2_hz * s.pulse_length_s + 1e-9)) + 1)
+
+    @cached_property
+    def noise_psd_a2_hz(self) -> torch.Tensor:
+        """One-sided PSD S of the photodiode's current noise [A^2/Hz], ``(trials or 1, 1, 1)``."""
+        s, sim = self.system, self.cfg.sim
+        return photodiode_noise_psd_a2_hz(
+            s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, self.scene.power_w(), s.dark_current_a,
+            thermal=sim.thermal_noise, shot=sim.shot_noise,
+            amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
+            load_resistance_ohm=s.load_resistance_ohm)
+
+    @property
+    def noise_free(self) -> bool:
+        return bool(torch.all(self.noise_psd_a2_hz == 0))
+
+    @property
+    def voltage_gain(self) -> float:
+        s = self.system
+        return math.sqrt(10 ** (s.rf_amplifier_gain_db / 10)) if s.rf_amplifier else 1.0
+
+    def if_amplitude_a(self, scene: Scene) -> torch.Tensor:
+        """``A0`` [A], ``(trials or 1, 1, 1)``, float64, including the RF amplifier's gain."""
+        s = self.system
+        pol = math.cos(s.polarization_angle_rad / 2)
+        return 2 * s.responsivity_a_w * pol * torch.sqrt(s.lo_power_w * scene.power_w()) * self.voltage_gain
+
+    def if_phase_rad(self, scene: Scene) -> torch.Tensor:
+        """``theta = phi - 2*pi*f_c*dtau`` [rad], ``(trials or 1, 1, 1)``, float64."""
+        cycles = self.cfg.sim.passband_carrier_hz * scene.delay_offset_s()
+        return scene.phase_rad - 2 * math.pi * (cycles - torch.floor(cycles))
+
+    @cached_property
+    def envelope_harmonics(self) -> tuple[float, float]:
+        """``c0, c1``: the mean and first chirp harmonic of the envelope ``e(m)`` for ``m = cos``."""
+        s = self.system
+        th = torch.arange(4096, dtype=torch.float64) * (2 * math.pi / 4096)
+        spec = torch.fft.rfft(modulation_envelope(torch.cos(th), s.modulation_index, s.modulation)) / 4096
+        return float(spec[0].real), float(2 * spec[1].abs())
+
+    def baseband_response(self, nu_hz: torch.Tensor, with_bpf2: bool) -> torch.Tensor:
+        """The front end seen by the complex envelope at offset ``nu`` from f_IF (float64).
+
+        ``H_photoreceiver(f_IF + nu) * H_bpf1(f_IF + nu) [* H_bpf2(f_IF + f_up + nu)]``; zero
+        where ``f_IF + nu <= 0`` (the complex envelope holds positive IF frequencies only).
+        """
+        s = self.system
+        shape = dict(shape=s.filter_shape, order=s.filter_order)
+        f = s.if_offset_hz + nu_hz.to(torch.float64)
+        h = band_mask(f.abs(), 0.0, s.receiver_bandwidth_hz, **shape) * band_mask(
+            f.abs(), s.bpf1_low_hz, s.bpf1_high_hz, **shape)
+        if with_bpf2:
+            h = h * band_mask((f + s.upconversion_hz).abs(), s.bpf2_low_hz, s.bpf2_high_hz, **shape)
+        return torch.where(f > 0, h, torch.zeros_like(h))
+
+    def tap_check(self, taps, available: tuple[str, ...], level: str) -> None:
+        bad = [t for t in taps if t not in available]
+        if bad:
+            from torchladar.config import ConfigError
+
+            raise ConfigError(f"sim.taps = {bad} is invalid for sim.fidelity = {level!r} with "
+                              f"receiver.detector = {self.cfg.receiver.detector!r}: its taps are "
+                              + ", ".join(available))
+
+
+def chunk_size(trials: int, bytes_per_trial: float, max_memory_gb: float) -> int:
+    """Trials per chunk so that a chunk's working set stays within ``max_memory_gb``."""
+    return max(1, min(trials, int(max_memory_gb * 2**30 // max(bytes_per_trial, 1))))

@@ -1,0 +1,197 @@
+"""``passband`` and ``if``: the thesis's chain sample by sample at the passband rate (10 GS/s).
+
+``passband`` (thesis section 5.3): real fields on the 2 GHz stand-in carrier and the square
+law of their sum (:mod:`torchladar.photodetector`). ``if``: no optical carrier; the
+photocurrent is written in closed form at IF (DESIGN.md),
+``resp*[P_in*e(t - dtau)**2 + P_lo] + A0*e(t - dtau)*cos(2*pi*f_IF*t + theta)``:
+the square law without its double-frequency terms, which the photoreceiver removes anyway.
+Both then run the same :class:`~torchladar.receiver.Receiver`.
+
+The deterministic photocurrent and the linear front end (photoreceiver, amplifier, BPF1) run
+once per scene in float64; noise is drawn as the DFT bins the front end passes
+(:func:`~torchladar.photodetector.white_noise_spectrum`) and added after BPF1.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+
+from torchladar.levels.common import Setup
+from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
+from torchladar.receiver import Receiver
+from torchladar.signal import Signal
+from torchladar.waveform import chirp, modulation_envelope
+
+
+class PassbandLevel:
+    name = "passband"
+    field_taps = ("y_ret", "y_LO", "za")
+
+    def __init__(self, setup: Setup):
+        self.setup = setup
+        cfg = setup.cfg
+        s, sim = cfg.system, cfg.sim
+        self.sample_rate_hz = float(sim.passband_sample_rate_hz)
+        self.n = round(s.pulse_length_s * self.sample_rate_hz)
+        self.receiver = Receiver.from_config(s, cfg.receiver, self.sample_rate_hz, self.n,
+                                             decimate=sim.decimate_dechirp).to(setup.device)
+        self.tap_names = self.field_taps + self.receiver.tap_names
+        setup.tap_check(sim.taps, self.tap_names, self.name)
+        self.noise_bins = self._band_bins(stop_before=None)
+        self.photoreceiver_bins = self._band_bins(stop_before="bpf1")
+        self.dechirp_rate_hz = self.receiver.dechirp_rate_hz or self.sample_rate_hz
+        self.dft_length = round(self.n * self.dechirp_rate_hz / self.sample_rate_hz)
+        self._cache: torch.Tensor | None = None
+
+    def _band_bins(self, stop_before: str | None) -> tuple[int, int]:
+        """rfft bins where the front end (up to ``stop_before``) passes anything."""
+        ones = Signal.from_spectrum(torch.ones(self.n // 2 + 1, dtype=torch.complex128), self.n,
+                                    self.sample_rate_hz, False)
+        nz = torch.nonzero(self.receiver.front_end(ones, stop_before).spectrum().abs() > 0).flatten()
+        return (int(nz[0]), int(nz[-1]) + 1) if nz.numel() else (0, 0)
+
+    # ------------------------------------------------------------------------- deterministic part
+
+    def photocurrent(self, scene, want=()) -> tuple[torch.Tensor, dict]:
+        """The noise-free photocurrent (float64, ``(scenes, 1, n)``) and the field taps."""
+        su, s, sim = self.setup, self.setup.system, self.setup.cfg.sim
+        t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
+        dtau = scene.delay_offset_s().to(su.device)
+        m = chirp(t - dtau, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
+        env = modulation_envelope(m, s.modulation_index, s.modulation)
+        e_r = received_field(t, env, scene.power_w().to(su.device), sim.passband_carrier_hz, dtau,
+                             scene.phase_rad)
+        e_lo = lo_field(t, s.lo_power_w, sim.passband_carrier_hz, s.if_offset_hz)
+        za = square_law(e_r, e_lo, s.responsivity_a_w, s.polarization_angle_rad)
+        taps = {k: v for k, v in (("y_ret", e_r), ("y_LO", e_lo.expand_as(e_r)), ("za", za)) if k in want}
+        return za, taps
+
+    def deterministic(self, scene, want=()) -> tuple[torch.Tensor, torch.Tensor | None, dict]:
+        """Spectra after BPF1 (and after the photoreceiver if ``z`` is tapped), float64 -> the
+        simulation dtype, and the photocurrent taps."""
+        za, taps = self.photocurrent(scene, want)
+        za_sig = Signal.from_samples(za, self.sample_rate_hz)
+        cd = self.setup.cdtype
+        z_filt = self.receiver.front_end(za_sig).spectrum().to(cd)
+        z = self.receiver.front_end(za_sig, "bpf1").spectrum().to(cd) if "z" in want else None
+        return z_filt, z, taps
+
+    def _noise(self, trials: range, pulses: int, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
+        su = self.setup
+        full = torch.zeros((len(trials), pulses, self.n // 2 + 1), device=su.device, dtype=su.cdtype)
+        full[..., bins[0]:bins[1]] = white_noise_spectrum(
+            psd, self.n, self.sample_rate_hz, bins, trials, pulses, su.cfg.sim.seed, stream, su.dtype, su.device)
+        return full
+
+    # --------------------------------------------------------------------------------- the run
+
+    def bytes_per_trial(self, pulses: int) -> float:
+        """About 8 complex copies of a trial's pulses at the passband rate."""
+        return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size()
+
+    def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
+        su = self.setup
+        pulses = su.cfg.sim.pulses if pulses is None else pulses
+        scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
+        taps: dict[str, torch.Tensor] = {}
+        if su.scene.per_trial or want:
+            z_filt, z, taps = self.deterministic(scene, want)
+        else:
+            if self._cache is None:
+                self._cache = self.deterministic(scene)[0]
+            z_filt, z = self._cache, None
+        fs, n = self.sample_rate_hz, self.n
+        spec = z_filt
+        if not su.noise_free:
+            psd = su.noise_psd_a2_hz
+            if su.scene.per_trial and psd.numel() > 1:
+                psd = psd[trials.start:trials.stop]
+            noise = self._noise(trials, pulses, self.noise_bins, 0, psd)
+            if "z" in want:
+                wide = self._noise(trials, pulses, self.photoreceiver_bins, 1, psd)
+                k0, k1 = self.noise_bins
+                wide[..., k0:k1] = noise[..., k0:k1]
+                z = z + self.receiver.front_end(Signal.from_spectrum(wide, n, fs, False), "bpf1").spectrum()
+            spec = z_filt + self.receiver.front_end(Signal.from_spectrum(noise, n, fs, False)).spectrum()
+        if "z" in want:
+            taps["z"] = Signal.from_spectrum(z, n, fs, False).samples()
+        y = self.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), want, taps)
+        return y, taps
+
+    def tap_rate_hz(self, tap: str) -> float:
+        if tap in ("mult", "iq"):
+            return self.dechirp_rate_hz
+        if tap == "presum_fft":
+            return 1.0 / self.setup.system.pulse_length_s
+        return self.sample_rate_hz
+
+    def plan(self) -> list[dict[str, Any]]:
+        su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
+        pulses = 1 if su.noise_free else sim.pulses
+        rows_scene = su.scene.range_m.numel() if su.scene.per_trial else 1
+        k0, k1 = self.noise_bins
+        rows = self.source_rows(rows_scene) + [
+            dict(stage="noise", domain="spectrum", rate_hz=fs, shape=[pulses, k1 - k0], dtype=sim.dtype,
+                 note="skipped: zero PSD" if su.noise_free else
+                 f"{2 * pulses * (k1 - k0)} normals per trial, rfft bins {k0}..{k1 - 1} only"),
+        ]
+        for name in self.receiver.front:
+            rows.append(dict(stage=name, domain="spectrum", rate_hz=fs, shape=[rows_scene, 1, n // 2 + 1],
+                             dtype="float64", note="deterministic part once; noise added after"))
+        rate, m, cplx = fs, n, False
+        for name, stage in self.receiver.back.items():
+            if name in ("resample", "iq_demodulator"):
+                rate, m = self.dechirp_rate_hz, self.dft_length
+                cplx = cplx or name == "iq_demodulator"
+            if isinstance(stage, torch.nn.Identity):
+                continue
+            domain = "samples" if name in ("detector", "dechirp") else "spectrum"
+            rows.append(dict(stage=name, domain=domain, rate_hz=rate, shape=[pulses, m], dtype=sim.dtype,
+                             note="complex" if cplx else "real"))
+        return rows + window_rows(su, pulses, rate)
+
+    def source_rows(self, scenes: int) -> list[dict]:
+        fs, n = self.sample_rate_hz, self.n
+        return [
+            dict(stage="waveform+scene", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
+                 note="chirp, fields on the stand-in carrier; once per scene"),
+            dict(stage="square_law", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
+                 note="resp*|E_r + E_lo|^2"),
+        ]
+
+
+class IFLevel(PassbandLevel):
+    name = "if"
+    field_taps = ("za",)
+
+    def photocurrent(self, scene, want=()) -> tuple[torch.Tensor, dict]:
+        su, s = self.setup, self.setup.system
+        t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
+        dtau = scene.delay_offset_s().to(su.device)
+        m = chirp(t - dtau, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
+        env = modulation_envelope(m, s.modulation_index, s.modulation)
+        p_in = scene.power_w().to(su.device)
+        a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here
+        theta = su.if_phase_rad(scene).to(su.device)
+        cycles = s.if_offset_hz * t
+        carrier = torch.cos(2 * math.pi * (cycles - torch.floor(cycles)) + theta)
+        za = s.responsivity_a_w * (p_in * env * env + s.lo_power_w) + a0 * env * carrier
+        return za, ({"za": za} if "za" in want else {})
+
+    def source_rows(self, scenes: int) -> list[dict]:
+        fs, n = self.sample_rate_hz, self.n
+        return [dict(stage="if_photocurrent", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
+                     note="closed form at IF, no optical carrier; once per scene")]
+
+
+def window_rows(setup: Setup, pulses: int, rate_hz: float) -> list[dict]:
+    """The plan's last rows: range-window bins and coherent integration."""
+    K = len(setup.window_bins)
+    dt = setup.cfg.sim.dtype
+    return [dict(stage="range_spectrum", domain="spectrum", rate_hz=rate_hz, shape=[pulses, K], dtype=dt,
+                 note=f"bins 1..{K} of the range window only"),
+            dict(stage="integration", domain="spectrum", rate_hz=rate_hz, shape=[K], dtype=dt,
+                 note="skipped: one pulse" if pulses == 1 else f"mean of {pulses} pulses")]
