@@ -103,11 +103,12 @@ class MaskFilter(nn.Module):
         return m
 
     def bin_range(self, n: int, sample_rate_hz: float) -> tuple[int, int]:
-        """First and one-past-last rfft bin where the mask is not zero."""
-        nz = torch.nonzero(self.mask(n, sample_rate_hz)).flatten()
-        if nz.numel() == 0:
-            return 0, 0
-        return int(nz[0]), int(nz[-1]) + 1
+        """First and one-past-last rfft bin where the mask is not zero (cached)."""
+        key = ("range", n, float(sample_rate_hz))
+        if key not in self._cache:
+            nz = torch.nonzero(self.mask(n, sample_rate_hz)).flatten()
+            self._cache[key] = (int(nz[0]), int(nz[-1]) + 1) if nz.numel() else (0, 0)
+        return self._cache[key]
 
     def _apply(self, fn, *args, **kwargs):  # noqa: D401 - keep the cache on .to()/.cuda()
         self._cache = {}

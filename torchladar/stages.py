@@ -61,6 +61,11 @@ class BandFilter(nn.Module):
 
     def forward(self, sig: Signal) -> Signal:
         spec = sig.spectrum()
+        if self.filter.shape == "brickwall" and not sig.is_complex:
+            lo, hi = self.filter.bin_range(sig.n, sig.sample_rate_hz)  # the mask is 1 there, 0 elsewhere
+            out = spec.new_zeros(spec.shape)
+            out[..., lo:hi] = spec[..., lo:hi]
+            return Signal.from_spectrum(out, sig.n, sig.sample_rate_hz, False)
         mask = self.filter.mask(sig.n, sig.sample_rate_hz, onesided=not sig.is_complex,
                                 dtype=spec.dtype, device=spec.device)
         return Signal.from_spectrum(spec * mask, sig.n, sig.sample_rate_hz, sig.is_complex)
@@ -95,9 +100,21 @@ class Mixer(nn.Module):
             lo = torch.cos(2 * math.pi * torch.frac(self.freq_hz * t)).to(sig.samples().dtype)
             return Signal.from_samples(sig.samples() * lo, sig.sample_rate_hz)
         x = sig.spectrum()
-        n, half = sig.n, sig.n // 2 + 1
-        k = torch.arange(half, device=x.device)
-        y = 0.5 * (_real_spectrum_at(x, k - k0, n) + _real_spectrum_at(x, k + k0, n))
+        n, h = sig.n, sig.n // 2
+        half = h + 1
+        if not 0 < k0 <= h:
+            k = torch.arange(half, device=x.device)
+            y = 0.5 * (_real_spectrum_at(x, k - k0, n) + _real_spectrum_at(x, k + k0, n))
+            return Signal.from_spectrum(y, n, sig.sample_rate_hz, False)
+        # slices of the rfft bins (F[m] = x[m], F[-m] = conj(x[m])): no gathers
+        y = torch.empty_like(x)
+        y[..., k0:] = x[..., :half - k0]  # X(f - f0), f >= f0
+        y[..., :k0] = x[..., 1:k0 + 1].flip(-1).conj()  # X(f - f0), f < f0: negative frequencies
+        a = h - k0 + 1
+        y[..., :a] += x[..., k0:]  # X(f + f0) below Nyquist
+        if a < half:  # X(f + f0) past Nyquist, folded back
+            y[..., a:] += x[..., n - h - k0:n - a - k0 + 1].flip(-1).conj()
+        y *= 0.5
         return Signal.from_spectrum(y, n, sig.sample_rate_hz, False)
 
 

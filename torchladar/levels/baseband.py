@@ -46,8 +46,13 @@ class BasebandLevel:
         self.dft_length = self.n
         nu = torch.fft.fftfreq(self.n, d=1.0 / self.sample_rate_hz, dtype=torch.float64)
         self.response = setup.baseband_response(nu, with_bpf2=self.envelope).to(setup.device)
+        # the band in fft order: [0, hi) (f >= 0) and [lo, n) (f < 0), as slices
         nz = torch.nonzero(self.response > 0).flatten()
-        self.noise_index = nz.to(setup.device)
+        pos, neg = nz[nz < (self.n + 1) // 2], nz[nz >= (self.n + 1) // 2]
+        self.noise_slices = [slice(int(v[0]), int(v[-1]) + 1) for v in (pos, neg) if v.numel()]
+        if sum(sl.stop - sl.start for sl in self.noise_slices) != nz.numel():
+            raise ValueError("the front end's baseband response is not one contiguous band")
+        self.noise_bins = nz.numel()
         shape = dict(shape=s.filter_shape, order=s.filter_order)
         chirp_args = dict(start_hz=s.chirp_start_hz, rate_hz_s=setup.chirp_rate_hz_s, duration_s=s.pulse_length_s,
                           phase_rad=s.chirp_phase_rad)
@@ -113,13 +118,16 @@ class BasebandLevel:
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:
                 psd = psd[trials.start:trials.stop]
-            g = torch.view_as_complex(randn_per_trial(trials, (pulses, self.noise_index.numel(), 2), su.cfg.sim.seed,
+            g = torch.view_as_complex(randn_per_trial(trials, (pulses, self.noise_bins, 2), su.cfg.sim.seed,
                                                       0, su.dtype, su.device))
             # complex white noise, two-sided PSD 2S: E|N_k|^2 = n * (2S * fs)
             scale = torch.sqrt(psd * (self.n * 2 * self.sample_rate_hz) / 2).to(su.device, su.dtype)
-            noise = torch.zeros((len(trials), pulses, self.n), dtype=su.cdtype, device=su.device)
-            noise[..., self.noise_index] = g * scale * self.response[self.noise_index].to(su.dtype)
-            spec = spec + noise
+            spec = spec.expand(len(trials), pulses, -1).clone()
+            at = 0
+            for sl in self.noise_slices:
+                width = sl.stop - sl.start
+                spec[..., sl] += g[..., at:at + width] * scale * self.response[sl].to(su.dtype)
+                at += width
         taps: dict[str, torch.Tensor] = {}
         sig = Signal.from_spectrum(spec, self.n, self.sample_rate_hz, True)
         if "iq" in want:
@@ -143,7 +151,7 @@ class BasebandLevel:
         su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
         pulses = 1 if su.noise_free else sim.pulses
         scenes = su.scene.range_m.numel() if su.scene.per_trial else 1
-        k = self.noise_index.numel()
+        k = self.noise_bins
         rows = [dict(stage="complex_envelope", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
                      note="IF band in closed form, through the front end's baseband response; once per scene"),
                 dict(stage="noise", domain="spectrum", rate_hz=fs, shape=[pulses, k], dtype=sim.dtype,

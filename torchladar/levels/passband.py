@@ -41,6 +41,10 @@ class PassbandLevel:
         self.tap_names = self.field_taps + self.receiver.tap_names
         setup.tap_check(sim.taps, self.tap_names, self.name)
         self.noise_bins = self._band_bins(stop_before=None)
+        ones = Signal.from_spectrum(torch.ones(self.n // 2 + 1, dtype=torch.complex128), self.n,
+                                    self.sample_rate_hz, False)
+        k0, k1 = self.noise_bins
+        self.noise_response = self.receiver.front_end(ones).spectrum()[k0:k1].real.to(setup.device)
         self.photoreceiver_bins = self._band_bins(stop_before="bpf1")
         self.dechirp_rate_hz = self.receiver.dechirp_rate_hz or self.sample_rate_hz
         self.dft_length = round(self.n * self.dechirp_rate_hz / self.sample_rate_hz)
@@ -109,13 +113,16 @@ class PassbandLevel:
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:
                 psd = psd[trials.start:trials.stop]
-            noise = self._noise(trials, pulses, self.noise_bins, 0, psd)
+            k0, k1 = self.noise_bins
+            noise = white_noise_spectrum(psd, n, fs, self.noise_bins, trials, pulses, su.cfg.sim.seed, 0,
+                                         su.dtype, su.device)  # (trials, pulses, k1 - k0)
             if "z" in want:
                 wide = self._noise(trials, pulses, self.photoreceiver_bins, 1, psd)
-                k0, k1 = self.noise_bins
-                wide[..., k0:k1] = noise[..., k0:k1]
+                wide[..., k0:k1] = noise
                 z = z + self.receiver.front_end(Signal.from_spectrum(wide, n, fs, False), "bpf1").spectrum()
-            spec = z_filt + self.receiver.front_end(Signal.from_spectrum(noise, n, fs, False)).spectrum()
+            # the front end is linear: its response on the noise bins, added to the deterministic part
+            spec = z_filt.expand(len(trials), pulses, -1).clone()
+            spec[..., k0:k1] += noise * self.noise_response.to(su.dtype)
         if "z" in want:
             taps["z"] = Signal.from_spectrum(z, n, fs, False).samples()
         y = self.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), want, taps)

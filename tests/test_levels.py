@@ -1,0 +1,145 @@
+"""The fidelity ladder: each level against the faithful passband chain, and its shortcuts."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from torchladar.levels.auto import choose
+from torchladar.simulator import Simulator
+from test_chain import on_bin_range_m, power_for_snr_w
+
+LEVELS = ["passband", "if", "baseband", "beat"]
+QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
+
+
+def spectrum(cfg, **kw):
+    return Simulator.from_config(cfg, **kw).run().spectrum
+
+
+def rel_diff(a, b):
+    return float((a - b).abs().max() / b.abs().max())
+
+
+def test_if_level_equals_passband(short_cfg):
+    """Same noise bins, same streams: the levels differ only by the stand-in carrier's
+    double-frequency terms (2.8-4.7 GHz), which the photoreceiver removes but for the spectral
+    tails of the gated pulse reaching below 800 MHz: measured 8.6e-5 of the peak (-81 dB)."""
+    for det in ("envelope", "iq"):
+        base = [f"receiver.detector={det}", "sim.trials=3", "sim.pulses=2", "sim.dtype=float64"]
+        pb = spectrum(short_cfg(*base), input_power_w=1e-9)
+        iff = spectrum(short_cfg(*base, "sim.fidelity=if"), input_power_w=1e-9)
+        assert rel_diff(iff, pb) < 1e-3
+
+
+@pytest.mark.parametrize("level,bound", [("baseband", 1e-3), ("beat", 2e-3)])
+def test_noise_free_iq_levels_match_passband(short_cfg, level, bound):
+    """baseband: the same complex envelope, computed directly, but dechirped at 1.25 GS/s where
+    the carrier's dechirped chirp aliases its spectral tails into the window (3.7e-4 of the
+    peak, -69 dB; passband dechirps at 2 GS/s). beat: the tone alone; the carrier's and the sum
+    chirp's tails (left out) reach the window ~60 dB below the peak."""
+    r = on_bin_range_m(short_cfg(), 12.3)
+    pb = spectrum(short_cfg(*QUIET, "receiver.detector=iq"), range_m=r, input_power_w=1e-9)
+    other = spectrum(short_cfg(*QUIET, "receiver.detector=iq", f"sim.fidelity={level}"), range_m=r, input_power_w=1e-9)
+    assert rel_diff(other, pb) < bound
+
+
+@pytest.mark.parametrize("bandwidth,bound_baseband,bound_beat", [(800e6, 5e-3, 2e-2), (1.2e9, 1e-3, 1e-3)])
+def test_noise_free_envelope_levels_near_passband(short_cfg, bandwidth, bound_baseband, bound_beat):
+    """Above threshold (no noise at all) the envelope models hold: the ideal detector
+    (baseband) and the linearised AM demodulator (beat) give passband's peak. With the
+    thesis's 800 MHz photoreceiver, 62 % of the chirp has only its lower sideband, and the
+    envelope of carrier + one sideband is not linear in the sideband: the beat level's peak is
+    1.3 % high there; with both sidebands (1.2 GHz) it is within 0.03 %."""
+    bw = f"system.receiver_bandwidth_hz={bandwidth}"
+    pb = spectrum(short_cfg(*QUIET, bw), input_power_w=1e-9)
+    for level, bound in (("baseband", bound_baseband), ("beat", bound_beat)):
+        other = spectrum(short_cfg(*QUIET, bw, f"sim.fidelity={level}"), input_power_w=1e-9)
+        assert float(other.abs().max() / pb.abs().max()) == pytest.approx(1.0, rel=bound)
+        assert int(other.abs().argmax()) == int(pb.abs().argmax())
+
+
+@pytest.mark.parametrize("level", ["baseband", "beat", "budget"])
+def test_iq_levels_statistically_exact(short_cfg, level):
+    cfg = short_cfg("receiver.detector=iq", "sim.trials=128", "sim.pulses=1")
+    r = on_bin_range_m(cfg, 11.0)
+    p = power_for_snr_w(cfg, 15.0)
+    ref = Simulator.from_config(cfg, range_m=r, input_power_w=p).run().results
+    got = Simulator.from_config(short_cfg("receiver.detector=iq", "sim.trials=128", "sim.pulses=1",
+                                          f"sim.fidelity={level}"), range_m=r, input_power_w=p).run().results
+    # 128 trials at 15 dB: the SNR estimate's standard error is ~0.15 dB per run
+    assert got["output_snr_db"] == pytest.approx(ref["output_snr_db"], abs=0.5)
+    assert got["noise_power"] == pytest.approx(ref["noise_power"], rel=0.05)
+
+
+def test_beat_level_folds_pulses_into_one_draw(short_cfg):
+    cfg = short_cfg("sim.fidelity=beat", "receiver.detector=iq", "sim.trials=256", "sim.pulses=100")
+    sim = Simulator.from_config(cfg, input_power_w=1e-12)
+    assert "drawn as one" in [r for r in sim.plan() if r["stage"] == "noise"][0]["note"]
+    one = Simulator.from_config(short_cfg("sim.fidelity=beat", "receiver.detector=iq", "sim.trials=256", "sim.pulses=1"),
+                                input_power_w=1e-12).run().results
+    many = sim.run().results
+    assert many["noise_power"] == pytest.approx(one["noise_power"] / 100, rel=0.05)
+    taps = Simulator.from_config(short_cfg("sim.fidelity=beat", "sim.trials=2", "sim.pulses=3", "sim.taps=[presum_fft,mult]"),
+                                 input_power_w=1e-10).run().taps
+    assert taps["presum_fft"].shape[:2] == (2, 3) and taps["mult"].shape[:2] == (2, 3)
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_chunking_never_changes_results(short_cfg, level):
+    base = ["sim.trials=5", "sim.pulses=2", f"sim.fidelity={level}"]
+    whole_sim = Simulator.from_config(short_cfg(*base), input_power_w=1e-10)
+    whole = whole_sim.run().spectrum
+    two_trials_gb = 2 * whole_sim.level.bytes_per_trial(2) / 2**30
+    sim = Simulator.from_config(short_cfg(*base, f"sim.max_memory_gb={two_trials_gb}"), input_power_w=1e-10)
+    assert sim.chunk_trials() < 5
+    torch.testing.assert_close(sim.run().spectrum, whole, rtol=1e-5, atol=1e-6 * float(whole.abs().max()))
+
+
+@pytest.mark.parametrize("level", LEVELS + ["budget"])
+def test_every_level_same_keys_and_per_trial_scenes(short_cfg, level):
+    cfg = short_cfg(f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=2", "receiver.detector=iq")
+    ranges = torch.tensor([on_bin_range_m(cfg, b) for b in (9.0, 14.0, 20.0)], dtype=torch.float64)
+    out = Simulator.from_config(cfg, range_m=ranges, input_power_w=torch.tensor([1e-9, 1e-9, 1e-9])).run()
+    ref = Simulator.from_config(short_cfg("sim.trials=2", "sim.pulses=1"), input_power_w=1e-9).run()
+    assert set(out.results) == set(ref.results)
+    assert out.results["fidelity"] == level
+    assert torch.all((out.range_estimates_m - ranges).abs() < out.results["range_resolution_m"] / 10)
+
+
+def test_auto_picks_the_cheapest_level_within_tolerance(cfg):
+    table = {"entries": [
+        {"detector": "envelope", "fidelity": "beat", "cnr_db": -20.0, "snr_error_db": 3.0, "snr_error_sigma_db": 0.2},
+        {"detector": "envelope", "fidelity": "beat", "cnr_db": 5.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
+        {"detector": "envelope", "fidelity": "baseband", "cnr_db": -20.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
+    ]}
+    low = cfg("scene.input_power_dbm=-84")  # CNR about -20 dB
+    level, why = choose(low, 10 ** ((-84 - 30) / 10), table)
+    assert level == "baseband" and "within sim.tolerance_db" in why
+    high = cfg("scene.input_power_dbm=-59")
+    assert choose(high, 10 ** ((-59 - 30) / 10), table)[0] == "beat"
+    strict = cfg("scene.input_power_dbm=-59", "sim.tolerance_db=0.1")
+    level, why = choose(strict, 10 ** ((-59 - 30) / 10), table)
+    assert level == "passband" and "no cheaper level" in why
+    assert choose(high, 1e-9, {"entries": []})[0] == "passband"
+
+
+def test_auto_runs_and_records_its_choice(cfg):
+    out = Simulator.from_config(cfg("sim.fidelity=auto", "sim.trials=2", "sim.pulses=1")).run()
+    assert out.results["fidelity_requested"] == "auto"
+    assert out.results["fidelity"] in ("budget", "beat", "baseband", "if", "passband")
+    assert out.results["fidelity_reason"]
+
+
+def test_budget_level_draws_nothing_and_predicts_the_stretch_snr(short_cfg):
+    """On a bin centre with full overlap... the closed form reproduces budget.stretch_output_snr
+    up to the overlap loss and the sidelobe floor."""
+    cfg = short_cfg("sim.fidelity=budget", "receiver.detector=iq", "sim.pulses=1")
+    r = on_bin_range_m(cfg, 3.0)
+    overlap = 1 - 2 * (r - cfg.scene.gate_m) / 299_792_458.0 / cfg.system.pulse_length_s
+    p = power_for_snr_w(cfg, 10.0, overlap)
+    res = Simulator.from_config(cfg, range_m=r, input_power_w=p).run().results
+    assert res["output_snr_db"] == pytest.approx(10.0, abs=0.1)
+    assert 0.0 < res["detection_probability"] < 1.0
