@@ -88,7 +88,7 @@ class ReceiverConfig:
 
     name: str = MISSING
     detector: str = "envelope"  # envelope (thesis) | iq (linear I/Q)
-    estimator: str = "candan"  # candan | parabolic
+    estimator: str = "candan"  # candan | parabolic | quinn | zoom
     detection_pfa: float = 1e-4  # per-cell false-alarm probability of the simple threshold
 
 
@@ -243,7 +243,7 @@ def validate_scene(sc: Any, s: Any) -> None:
 
 def validate_receiver(r: Any) -> None:
     _choice(r, "receiver", "detector", ("envelope", "iq"))
-    _choice(r, "receiver", "estimator", ("candan", "parabolic"))
+    _choice(r, "receiver", "estimator", ("candan", "parabolic", "quinn", "zoom"))
     _check(isinstance(r.detection_pfa, (int, float)) and 0 < r.detection_pfa < 1,
            "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")
 

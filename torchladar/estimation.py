@@ -2,10 +2,24 @@
 
 ``Y``: ``(trials, K)`` complex, the bins ``k = 1..K`` of the range window at ``k/T`` Hz.
 
-* Peak search with sub-bin interpolation: ``parabolic`` (a parabola through the magnitudes of
-  the peak and its neighbours) or ``candan`` (Candan 2011, the bias-corrected form of
-  Jacobsen's complex estimator: ``delta = tan(pi/N)/(pi/N) * Re[(Y[k-1] - Y[k+1]) /
-  (2*Y[k] - Y[k-1] - Y[k+1])]``). Range from eq. 3-22, ``R = R_gate + c*f_b/(2*k)``.
+* Peak search with sub-bin interpolation (``receiver.estimator``):
+
+  - ``parabolic``: a parabola through the magnitudes of the peak and its neighbours;
+  - ``candan``: Candan (2011), the bias-corrected form of Jacobsen's complex estimator,
+    ``delta = tan(pi/N)/(pi/N) * Re[(Y[k-1] - Y[k+1]) / (2*Y[k] - Y[k-1] - Y[k+1])]``;
+  - ``quinn``: Quinn's second estimator (Quinn 1997), from ``Re(Y[k -/+ 1]/Y[k])``;
+  - ``zoom``: Candan's estimate refined on the periodogram itself: the range window holds every
+    non-zero DFT bin of the LPF2 output, so its DTFT at any frequency is exact by Dirichlet-kernel
+    interpolation; |Y(nu)|^2 is evaluated on a fine grid around the peak and a parabola through
+    the best three points gives the maximiser (the single-tone maximum-likelihood estimate).
+
+  Range from eq. 3-22, ``R = R_gate + c*f_b/(2*k)``.
+* Bounds: the Cramer-Rao bound of a tone's frequency (Rife & Boorstyn 1974),
+  ``var(f) >= 6*fs**2/((2*pi)**2 * SNR_s * N*(N**2 - 1))``, with the per-sample SNR
+  ``SNR_s = SNR_out/N`` in DESIGN.md's output SNR, is ``sigma_f = sqrt(6)/(2*pi*T*sqrt(SNR_out))``
+  for large N: in range ``sigma_R = Delta_R*sqrt(6)/(2*pi*sqrt(SNR_out))`` (:func:`crlb_range_m`).
+  The thesis's eq. 3-1 (:func:`torchladar.budget.range_accuracy_m`) is ``Delta_R/sqrt(2*SNR)``,
+  1.81x (5.2 dB) above it.
 * Output SNR as DESIGN.md defines it: ``S = mean_trials |Y[k_t]|**2`` at the bin nearest the
   true beat, ``N = mean`` over trials and window bins more than 8 bins from ``k_t``,
   ``SNR = (S - N)/N``, with a 95 % interval from the spread of ``|Y_i[k_t]|**2`` over trials.
@@ -24,6 +38,50 @@ import torch
 from torchladar.budget import range_from_beat_m
 
 GUARD_BINS = 8
+ESTIMATORS = ("candan", "parabolic", "quinn", "zoom")
+
+
+def _quinn_tau(x: torch.Tensor) -> torch.Tensor:
+    r = math.sqrt(2.0 / 3.0)
+    return 0.25 * torch.log(3 * x**2 + 6 * x + 1) - math.sqrt(6) / 24 * torch.log((x + 1 - r) / (x + 1 + r))
+
+
+def dtft_from_bins(spectrum: torch.Tensor, nu: torch.Tensor, dft_length: int) -> torch.Tensor:
+    """The DTFT at fractional window indices ``nu`` (..., M) of a signal whose only non-zero
+    DFT bins (normalised by N) are ``spectrum`` (..., K) at window indices 0..K-1.
+
+    ``Y(nu) = sum_k Y_k * D(nu - k)``, ``D(x) = exp(j*pi*x*(N-1)/N)*sin(pi*x)/(N*sin(pi*x/N))``.
+    """
+    K = spectrum.shape[-1]
+    x = nu.unsqueeze(-1) - torch.arange(K, dtype=nu.dtype, device=nu.device)  # (..., M, K)
+    n = dft_length
+    small = x.abs() < 1e-12
+    den = torch.where(small, torch.ones_like(x), n * torch.sin(math.pi * x / n))
+    d = torch.where(small, torch.ones_like(x), torch.sin(math.pi * x) / den)
+    kernel = torch.polar(d.abs(), math.pi * x * (n - 1) / n + torch.where(d < 0, math.pi, 0.0))
+    return (kernel.to(spectrum.dtype) * spectrum.unsqueeze(-2)).sum(-1)
+
+
+def _zoom(spectrum: torch.Tensor, k: torch.Tensor, delta: torch.Tensor, n: int, points: int = 33) -> torch.Tensor:
+    """Refine ``k + delta`` to the maximiser of |Y(nu)|^2 within +/- 0.25 bin (then parabolic)."""
+    dt = torch.float64
+    grid = torch.linspace(-0.25, 0.25, points, dtype=dt, device=spectrum.device)
+    centre = k.to(dt) + delta.to(dt)
+    nu = centre.unsqueeze(-1) + grid
+    p = dtft_from_bins(spectrum.to(torch.complex128), nu, n).abs() ** 2
+    i = p.argmax(-1).clamp(1, points - 2)
+    take = lambda j: p.gather(-1, j.unsqueeze(-1)).squeeze(-1)  # noqa: E731
+    pm, p0, pp = take(i - 1), take(i), take(i + 1)
+    den = pm - 2 * p0 + pp
+    step = grid[1] - grid[0]
+    frac = torch.where(den != 0, 0.5 * (pm - pp) / torch.where(den != 0, den, torch.ones_like(den)), torch.zeros_like(den))
+    return (grid[i] + frac * step + delta.to(dt)).to(delta.dtype)
+
+
+def crlb_range_m(output_snr, range_resolution_m: float):
+    """Cramer-Rao bound on the range RMS error [m] for an output SNR (ratio): Rife & Boorstyn."""
+    snr = torch.as_tensor(output_snr, dtype=torch.float64)
+    return range_resolution_m * math.sqrt(6.0) / (2 * math.pi * torch.sqrt(snr))
 
 
 def interpolate_peak(spectrum: torch.Tensor, method: str = "candan", dft_length: int | None = None
@@ -42,14 +100,21 @@ def interpolate_peak(spectrum: torch.Tensor, method: str = "candan", dft_length:
         a0, am, ap = y0.abs(), ym.abs(), yp.abs()
         den = am - 2 * a0 + ap
         delta = torch.where(den != 0, 0.5 * (am - ap) / den, torch.zeros_like(den))
-    elif method == "candan":
+    elif method in ("candan", "zoom"):
         den = 2 * y0 - ym - yp
         ratio = torch.where(den != 0, (ym - yp) / torch.where(den != 0, den, torch.ones_like(den)),
                             torch.zeros_like(den))
         n = dft_length or K
         delta = math.tan(math.pi / n) / (math.pi / n) * ratio.real
+        if method == "zoom":
+            delta = _zoom(spectrum, k, delta.clamp(-0.5, 0.5), n)
+    elif method == "quinn":
+        safe = torch.where(y0 != 0, y0, torch.ones_like(y0))
+        a1, a2 = (ym / safe).real, (yp / safe).real
+        d1, d2 = a1 / (1 - a1), -a2 / (1 - a2)
+        delta = (d1 + d2) / 2 + _quinn_tau(d1**2) - _quinn_tau(d2**2)
     else:
-        raise ValueError(f"method = {method!r} is invalid: use 'candan' or 'parabolic'")
+        raise ValueError(f"method = {method!r} is invalid: use one of {', '.join(ESTIMATORS)}")
     edge = (k == 0) | (k == K - 1)
     delta = torch.where(edge, torch.zeros_like(delta), delta.clamp(-0.5, 0.5))
     return k, delta

@@ -21,23 +21,8 @@ import math
 import torch
 
 from torchladar.budget import range_accuracy_m
+from torchladar.detection import marcum_q1
 from torchladar.estimation import GUARD_BINS, estimate_range_m
-
-
-def marcum_q1(a: torch.Tensor | float, b: torch.Tensor | float, points: int = 20001) -> torch.Tensor:
-    """First-order Marcum Q function ``Q1(a, b) = int_b^inf x*exp(-(x^2 + a^2)/2)*I0(a*x) dx``.
-
-    Trapezoidal quadrature of the Rice density (with the scaled Bessel ``i0e`` for range), to
-    ~1e-8 absolute. Broadcasts over ``a`` and ``b``.
-    """
-    a = torch.as_tensor(a, dtype=torch.float64)
-    b = torch.as_tensor(b, dtype=torch.float64)
-    a, b = torch.broadcast_tensors(a, b)
-    top = torch.maximum(a, b) + 40.0
-    u = torch.linspace(0.0, 1.0, points, dtype=torch.float64)
-    x = b.unsqueeze(-1) + (top - b).unsqueeze(-1) * u
-    pdf = x * torch.exp(-0.5 * (x - a.unsqueeze(-1)) ** 2) * torch.special.i0e(a.unsqueeze(-1) * x)
-    return torch.trapezoid(pdf, x, dim=-1).clamp(0.0, 1.0)
 
 
 def closed_form(level, true_idx: torch.Tensor) -> dict:
