@@ -7,6 +7,7 @@ defaults:
   - receiver: envelope
   - sim: default
   - budget: physical
+  - experiment: none
   - _self_
 
 hydra:

@@ -54,18 +54,23 @@ def run(cfg: DictConfig, out_dir: Path | None = None, echo=print) -> dict[str, A
          f"receiver={cfg.receiver.detector} fidelity={cfg.sim.fidelity}")
     echo(f"link budget ({cfg.budget.name} conventions):\n{budget.table()}")
     results: dict[str, Any] = {"budget": budget.results()}
-    from torchladar.simulator import Simulator
+    if cfg.experiment.name != "none":  # a thesis experiment (conf/experiment/) instead of the scene
+        from torchladar.experiments import run_experiment
 
-    sim = Simulator.from_config(cfg, budget=budget)
-    echo(sim.plan_text())
-    outcome = sim.run()
-    results["simulation"] = outcome.results
-    echo(outcome.report(budget))
-    if out_dir is not None and cfg.sim.plots:
-        from torchladar.plots import save_figures
+        results["experiment"] = run_experiment(cfg, out_dir, echo)
+    else:
+        from torchladar.simulator import Simulator
 
-        for path in save_figures(outcome, out_dir, sim):
-            echo(f"figure: {path}")
+        sim = Simulator.from_config(cfg, budget=budget)
+        echo(sim.plan_text())
+        outcome = sim.run(checkpoint_dir=None if out_dir is None else out_dir / "partial")
+        results["simulation"] = outcome.results
+        echo(outcome.report(budget))
+        if out_dir is not None and cfg.sim.plots:
+            from torchladar.plots import save_figures
+
+            for path in save_figures(outcome, out_dir, sim):
+                echo(f"figure: {path}")
     results["config"] = OmegaConf.to_container(cfg, resolve=True)
     results["complete"] = True
     if out_dir is not None:
@@ -137,12 +142,14 @@ def _hydra_main(cfg: DictConfig) -> None:
             raise  # fails this job only: the launcher runs the rest, then reports it (exit 1)
         sys.exit(2)
     except BaseException as err:  # noqa: BLE001 - recorded for torchladar.collect, then re-raised
-        _record_failure(out_dir, "".join(traceback.format_exception(err)).rstrip())
+        summary = (str(err).strip().splitlines() or [""])[0]
+        _record_failure(out_dir, f"{type(err).__name__}: {summary}\n\n"
+                        + "".join(traceback.format_exception(err)).rstrip())
         raise
 
 
 def _record_failure(out_dir: Path, message: str) -> None:
-    """Leave ``error.txt`` in the run directory for ``torchladar.collect`` (best effort)."""
+    """Leave ``error.txt`` (first line: the summary) in the run directory for ``torchladar.collect``."""
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / ERROR).write_text(message + "\n")

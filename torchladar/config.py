@@ -131,7 +131,28 @@ class BudgetConfig:
 
 
 @dataclass
+class ExperimentConfig:
+    """A thesis experiment run inside one job (``conf/experiment/<name>.yaml``; ``none``: the
+    plain scene). Each experiment reads the lists it needs; see ``torchladar/experiments``."""
+
+    name: str = "none"
+    receivers: list[str] = field(default_factory=lambda: ["envelope", "iq"])
+    input_powers_dbm: list[float] = field(default_factory=list)
+    lo_powers_w: list[float] = field(default_factory=list)
+    pulses_list: list[int] = field(default_factory=list)
+    modulation_indices: list[float] = field(default_factory=list)
+    neps_w_rthz: list[float] = field(default_factory=list)
+    snrs_db: list[float] = field(default_factory=list)
+    estimators: list[str] = field(default_factory=list)
+    search_dbm: list[float] = field(default_factory=lambda: [-110.0, -40.0])  # MDP search interval
+    pd_target: float = 0.9
+    trials_per_point: int = 64
+    thesis_units: bool = False  # reproduce the thesis's unit slips (tables 5-1 to 5-4)
+
+
+@dataclass
 class Config:
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     system: SystemConfig = MISSING
     scene: SceneConfig = MISSING
     receiver: ReceiverConfig = MISSING
@@ -149,6 +170,7 @@ def register_configs() -> None:
         ("receiver", ReceiverConfig),
         ("sim", SimConfig),
         ("budget", BudgetConfig),
+        ("experiment", ExperimentConfig),
     ]:
         cs.store(group=group, name="schema", node=node)
 
@@ -322,9 +344,35 @@ def validate_keys(cfg: Any) -> None:
                    f"unknown key (not in {schema.__name__})" + (f"; did you mean {hint[0]!r}?" if hint else ""))
 
 
+EXPERIMENT_NAMES = ("none", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
+                    "range_accuracy")
+
+
+def validate_experiment(e: Any) -> None:
+    _choice(e, "experiment", "name", EXPERIMENT_NAMES)
+    for r in e.receivers:
+        _check(r in ("envelope", "iq"), "experiment.receivers", r, "each must be envelope or iq")
+    for est in e.estimators:
+        _check(est in ("candan", "parabolic", "quinn", "zoom"), "experiment.estimators", est,
+               "each must be one of candan, parabolic, quinn, zoom")
+    _check(0 < e.pd_target < 1, "experiment.pd_target", e.pd_target, "must be in (0, 1)")
+    _check(isinstance(e.trials_per_point, int) and e.trials_per_point >= 1, "experiment.trials_per_point",
+           e.trials_per_point, "must be an integer >= 1")
+    _check(len(e.search_dbm) == 2 and e.search_dbm[0] < e.search_dbm[1], "experiment.search_dbm",
+           list(e.search_dbm), "must be [low, high] dBm with low < high")
+    for key in ("lo_powers_w", "modulation_indices", "neps_w_rthz"):
+        for v in getattr(e, key):
+            _check(v > 0, f"experiment.{key}", v, "each must be > 0")
+    for v in e.modulation_indices:
+        _check(v <= 1, "experiment.modulation_indices", v, "each must be in (0, 1]")
+    for v in e.pulses_list:
+        _check(v >= 1, "experiment.pulses_list", v, "each must be an integer >= 1")
+
+
 def validate(cfg: Any) -> None:
     """Check a composed :class:`Config` (or DictConfig of one); raise :class:`ConfigError`."""
     validate_keys(cfg)
+    validate_experiment(cfg.experiment)
     validate_system(cfg.system)
     validate_scene(cfg.scene, cfg.system)
     validate_receiver(cfg.receiver)

@@ -26,10 +26,15 @@ True
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -92,6 +97,50 @@ class Outcome:
             lines.append(f"  budget range accuracy  {budget.range_accuracy_m:.4g} m (eq. 3-1)")
         lines.append(f"  run time               {r['runtime_s']:.3f} s")
         return "\n".join(lines)
+
+
+class _Checkpoints:
+    """Finished chunks on disk, keyed by a hash of everything that determines them."""
+
+    def __init__(self, directory, simulator: "Simulator", chunk: int, chunks: int):
+        from omegaconf import OmegaConf
+
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        cfg = OmegaConf.to_container(simulator.cfg, resolve=True)
+        cfg["sim"].pop("plots", None)
+        cfg["sim"].pop("resume", None)
+        scene = (simulator.scene.range_m.tolist(), simulator.scene.input_power_w.tolist())
+        key = json.dumps([cfg, scene, chunk, simulator.fidelity], sort_keys=True, default=str)
+        self.key = hashlib.sha256(key.encode()).hexdigest()[:16]
+        self.chunks, self.loaded, self.saved = chunks, 0, 0
+        self._mark()
+
+    def _path(self, first: int) -> Path:
+        return self.dir / f"chunk_{first:09d}_{self.key}.pt"
+
+    def load(self, first: int):
+        path = self._path(first)
+        if not path.exists():
+            return None
+        data = torch.load(path, weights_only=True)
+        self.loaded += 1
+        return data["spectrum"], data["taps"]
+
+    def save(self, first: int, y: torch.Tensor, taps: dict) -> None:
+        tmp = self._path(first).with_suffix(".tmp")
+        torch.save({"spectrum": y.cpu(), "taps": {k: v.cpu() for k, v in taps.items()}}, tmp)
+        os.replace(tmp, self._path(first))
+        self.saved += 1
+        self._mark()
+
+    def _mark(self) -> None:
+        done = len(list(self.dir.glob(f"chunk_*_{self.key}.pt")))
+        (self.dir / "PARTIAL.json").write_text(json.dumps(
+            {"status": "partial", "chunks_done": done, "chunks_total": self.chunks, "key": self.key}))
+
+    def finish(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
 
 
 class Simulator:
@@ -183,8 +232,16 @@ class Simulator:
 
     # --------------------------------------------------------------------------------- the run
 
-    def run(self, progress: bool | None = None) -> Outcome:
-        """Run all trials (in memory-bounded chunks) and compute the figures of merit."""
+    def run(self, progress: bool | None = None, checkpoint_dir: Path | str | None = None) -> Outcome:
+        """Run all trials (in memory-bounded chunks) and compute the figures of merit.
+
+        ``progress``: a progress bar over chunks (default: only on a terminal, never in CI).
+        ``checkpoint_dir``: each finished chunk is saved there (``chunk_<first trial>.pt``, with
+        ``PARTIAL.json`` saying how far the run got); a rerun with the same configuration loads
+        the finished chunks instead of recomputing them, and the directory is removed when the
+        run completes. Chunks are independent (per-trial noise streams), so the resumed result
+        equals the uninterrupted one.
+        """
         sim = self.cfg.sim
         if self.device.type == "cuda":
             torch.cuda.synchronize()
@@ -193,23 +250,35 @@ class Simulator:
             return self._closed_form_outcome(start)
         chunk = self.chunk_trials()
         starts = range(0, sim.trials, chunk)
-        show = (sys.stderr.isatty() and len(starts) > 1) if progress is None else progress
+        store = _Checkpoints(checkpoint_dir, self, chunk, len(starts)) if checkpoint_dir else None
+        show = (sys.stderr.isatty() and len(starts) > 1 and not os.environ.get("CI")) if progress is None else progress
         spectra, tap_parts = [], {}
         with torch.no_grad():
             for a in tqdm(starts, desc="trials", unit="chunk", disable=not show):
-                y, taps = self.level.run_chunk(range(a, min(a + chunk, sim.trials)), self.taps)
-                spectra.append(y)
+                trials = range(a, min(a + chunk, sim.trials))
+                saved = store.load(a) if store else None
+                if saved is None:
+                    y, taps = self.level.run_chunk(trials, self.taps)
+                    if store:
+                        store.save(a, y, taps)
+                else:
+                    y, taps = saved
+                spectra.append(y.cpu())
                 for k, v in taps.items():
-                    tap_parts.setdefault(k, []).append(v)
+                    tap_parts.setdefault(k, []).append(v.cpu())
                 if self.noise_free and not self.scene.per_trial and not self.taps:
                     break  # every trial is the same
         if self.device.type == "cuda":
             torch.cuda.synchronize()
         runtime = time.perf_counter() - start
-        Y = torch.cat(spectra).cpu()
+        Y = torch.cat(spectra)
         if Y.shape[0] == 1 and sim.trials > 1:
             Y = Y.expand(sim.trials, -1)
-        return self._outcome(Y, {k: torch.cat(v).cpu() for k, v in tap_parts.items()}, runtime)
+        outcome = self._outcome(Y, {k: torch.cat(v) for k, v in tap_parts.items()}, runtime)
+        if store:
+            outcome.results["resumed_chunks"] = store.loaded
+            store.finish()
+        return outcome
 
     def _truth(self):
         su, sim, s = self.setup, self.cfg.sim, self.cfg.system

@@ -1,0 +1,33 @@
+"""The thesis's chapter-5 experiments, each a Hydra config ``conf/experiment/<name>.yaml``.
+
+``python -m torchladar experiment=<name>`` runs one (CSV, figure and numbers into the run
+directory and ``results.json["experiment"]``); ``python -m torchladar -m
+experiment=noise_tables,lo_snr,integration,mdp_modulation,mdp_nep,mdp_lo,range_accuracy``
+runs them all.
+
+=================  ==========================================================  ===============
+name               what                                                        thesis
+=================  ==========================================================  ===============
+noise_tables       thermal, shot, coherent and direct-detection powers vs P_in tables 5-1..5-4
+lo_snr             photodetector output SNR against LO power, -90 dBm return  figure 5-5
+integration        output SNR for 1, 10, 100 coherent integrations             table 5-5
+mdp_modulation     minimum detectable power against modulation index           table 5-6
+mdp_nep            minimum detectable power against NEP                        table 5-7
+mdp_lo             minimum detectable power against LO power                   table 5-8
+range_accuracy     range RMSE against output SNR per estimator, CRLB, eq. 3-1  (section 3.2)
+=================  ==========================================================  ===============
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import Any, Callable
+
+
+def run_experiment(cfg: Any, out_dir: Path | None, echo: Callable = print) -> dict:
+    """Run ``cfg.experiment.name``; it writes its CSV and figure into ``out_dir``."""
+    module = importlib.import_module(f"torchladar.experiments.{cfg.experiment.name}")
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    return module.run(cfg, out_dir, echo)

@@ -1,0 +1,88 @@
+"""Minimum detectable power: the input power at which Pd reaches ``pd_target`` at a per-cell
+false-alarm probability ``pfa`` (defaults 0.9 and 1e-4).
+
+The thesis calls a return detectable when it is "still visible"; torchladar makes that a
+number. All input powers of a grid run in ONE batched pass (a per-trial power tensor, trials
+ordered power by power); each trial's detection is the simple threshold of
+:func:`torchladar.estimation.detect` (peak within one bin of the true beat and above
+``-ln(Pfa)`` times the trial's own noise level). The Pd curve is interpolated linearly in dBm
+between the two grid powers that bracket ``pd_target``; the uncertainty is where the Wilson
+95 % band of Pd crosses the target. A coarse pass (3 dB steps) finds the bracket, a fine pass
+(0.5 dB) refines it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from torchladar.detection import wilson_interval
+from torchladar.estimation import detect
+from torchladar.units import dbm_to_watts
+
+
+@dataclass
+class MdpResult:
+    power_dbm: float | None  # None: the target Pd is not crossed on the grid
+    power_dbm_low: float | None
+    power_dbm_high: float | None
+    grid_dbm: list[float]
+    pd: list[float]
+    pd_low: list[float]
+    pd_high: list[float]
+
+    @property
+    def power_pw(self) -> float | None:
+        return None if self.power_dbm is None else float(dbm_to_watts(self.power_dbm)) * 1e12
+
+    def as_dict(self) -> dict:
+        return {"mdp_dbm": self.power_dbm, "mdp_dbm_ci95": [self.power_dbm_low, self.power_dbm_high],
+                "mdp_pw": self.power_pw, "grid_dbm": self.grid_dbm, "pd": self.pd,
+                "pd_ci95": [list(x) for x in zip(self.pd_low, self.pd_high)]}
+
+
+def detection_curve(cfg, powers_dbm: list[float], trials_per_power: int) -> tuple[list, list, list]:
+    """Pd and its Wilson interval at each power, from one batched run."""
+    from torchladar.simulator import Simulator
+
+    n = trials_per_power
+    p_w = torch.tensor([float(dbm_to_watts(p)) for p in powers_dbm], dtype=torch.float64).repeat_interleave(n)
+    run_cfg = cfg.copy()
+    run_cfg.sim.trials = len(p_w)
+    sim = Simulator.from_config(run_cfg, input_power_w=p_w)
+    out = sim.run()
+    _, _, true_idx = sim._truth()
+    hits = detect(out.spectrum, true_idx, run_cfg.receiver.detection_pfa).reshape(len(powers_dbm), n)
+    counts = hits.sum(-1).tolist()
+    pd = [c / n for c in counts]
+    ci = [wilson_interval(c, n) for c in counts]
+    return pd, [c[0] for c in ci], [c[1] for c in ci]
+
+
+def _crossing(grid, values, target) -> float | None:
+    for i in range(len(grid) - 1):
+        a, b = values[i], values[i + 1]
+        if (a - target) * (b - target) <= 0 and a != b:
+            return grid[i] + (target - a) * (grid[i + 1] - grid[i]) / (b - a)
+    return None
+
+
+def minimum_detectable_power(cfg, start_dbm: float, stop_dbm: float, trials_per_power: int = 64,
+                             pd_target: float = 0.9, coarse_db: float = 3.0, fine_db: float = 0.5) -> MdpResult:
+    """Search [start, stop] dBm for the power where Pd = ``pd_target`` (Pd rises with power)."""
+    coarse = [start_dbm + i * coarse_db for i in range(int(math.floor((stop_dbm - start_dbm) / coarse_db)) + 1)]
+    pd, _, _ = detection_curve(cfg, coarse, max(16, trials_per_power // 4))
+    rough = _crossing(coarse, pd, pd_target)
+    if rough is None:
+        lo_, hi_ = (coarse[-1], coarse[-1] + 2 * coarse_db) if pd[-1] < pd_target else (coarse[0] - 2 * coarse_db, coarse[0])
+    else:
+        lo_, hi_ = rough - 1.5 * coarse_db, rough + 1.5 * coarse_db
+    grid = [lo_ + i * fine_db for i in range(int(round((hi_ - lo_) / fine_db)) + 1)]
+    pd, pd_lo, pd_hi = detection_curve(cfg, grid, trials_per_power)
+    mono = lambda v: [max(v[: i + 1]) for i in range(len(v))]  # noqa: E731  (Pd is monotone in power)
+    est = _crossing(grid, mono(pd), pd_target)
+    upper = _crossing(grid, mono(pd_hi), pd_target)  # the optimistic curve crosses first
+    lower = _crossing(grid, mono(pd_lo), pd_target)
+    return MdpResult(est, upper, lower, grid, pd, pd_lo, pd_hi)
