@@ -302,6 +302,7 @@ class Simulator:
             "noise_psd_a2_hz": float(self.noise_psd_a2_hz.mean()),
             "runtime_s": runtime_s,
             "runtime_per_pulse_s": runtime_s / (sim.trials * sim.pulses),
+            "resumed_chunks": 0,
             "stages": self.plan(),
         }
 
