@@ -1,0 +1,287 @@
+"""Hydra multirun sweeps: job directories, torchladar.collect, launchers, failure reporting, resume.
+
+The sweeps run ``python -m torchladar -m`` as a subprocess at ``sim.fidelity=budget`` (the
+closed-form level) with the short 4 us pulse of conftest.SHORT and no figures: a job takes a
+fraction of a second once the interpreter is up.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from importlib.metadata import entry_points
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+pd = pytest.importorskip("pandas")
+pytest.importorskip("pyarrow")
+
+from torchladar import collect as tc  # noqa: E402
+from torchladar.app import CONF_DIR, complete_results, compose, run  # noqa: E402
+
+FAST = ["sim.fidelity=budget", "sim.plots=false", "system.pulse_length_s=4e-6", "system.pri_s=10e-6",
+        "scene.gate_m=599990"]
+#: the job directory names of FAST: Hydra sorts the keys; sim.plots is excluded
+DIRNAME = ("{num}_scene.gate_m=599990,sim.fidelity=budget,sim.pulses={pulses},system.lo_power_w={lo},"
+           "system.pri_s=1e-05,system.pulse_length_s=4e-06")
+QUIET = {"echo": lambda *_: None}
+
+
+def multirun(sweep_dir: Path, *overrides: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m torchladar -m FAST... overrides... hydra.sweep.dir=sweep_dir`` (cwd: its parent)."""
+    sweep_dir.parent.mkdir(parents=True, exist_ok=True)
+    return subprocess.run([sys.executable, "-m", "torchladar", "-m", *FAST, *overrides,
+                           f"hydra.sweep.dir={sweep_dir}"], capture_output=True, text=True,
+                          timeout=timeout, cwd=sweep_dir.parent)
+
+
+def job_dirs(sweep_dir: Path) -> list[Path]:
+    return sorted((p for p in sweep_dir.iterdir() if (p / ".hydra").is_dir()), key=lambda p: int(p.name.split("_")[0]))
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory) -> Path:
+    """A 2 x 2 sweep: a list sweep of the LO power and a range() sweep of the pulse count."""
+    sweep = tmp_path_factory.mktemp("grid") / "sweep"
+    out = multirun(sweep, "system.lo_power_w=5e-5,5e-3", "sim.pulses=range(1,11,9)")
+    assert out.returncode == 0, out.stderr
+    return sweep
+
+
+# --------------------------------------------------------------------------- directories
+
+
+def test_multirun_writes_one_readable_job_directory_per_point(grid):
+    jobs = job_dirs(grid)
+    assert [p.name for p in jobs] == [DIRNAME.format(num=n, pulses=p, lo=lo) for n, (lo, p) in enumerate(
+        [("5e-05", 1), ("5e-05", 10), ("0.005", 1), ("0.005", 10)])]
+    assert (grid / "multirun.yaml").is_file()
+    for job in jobs:
+        assert {"config.yaml", "hydra.yaml", "overrides.yaml"} <= {p.name for p in (job / ".hydra").iterdir()}
+        results = json.loads((job / "results.json").read_text())
+        assert results["complete"] is True and "budget" in results and "config" in results
+        assert not list(job.glob(".results.json.*.tmp"))
+
+
+# --------------------------------------------------------------------------------- collect
+
+
+def test_collect_builds_a_typed_table_with_files_and_figures(grid, tmp_path):
+    assert tc.main([str(grid), "--out", str(tmp_path)]) == 0
+    df = pd.read_parquet(tmp_path / "sweep.parquet")
+    assert list(df.job) == [0, 1, 2, 3] and set(df.status) == {"ok"}
+    assert list(df.columns[:2]) == ["job", "status"]
+    assert sorted(df["system.lo_power_w"].unique()) == [5e-5, 5e-3]
+    assert sorted(df["sim.pulses"].unique()) == [1, 10]
+    assert pd.api.types.is_float_dtype(df["system.lo_power_w"]) and pd.api.types.is_integer_dtype(df["sim.pulses"])
+    for key in ["budget.snr_final_db", "budget.snr_coherent_db", "budget.range_accuracy_m",
+                "simulation.output_snr_db", "simulation.runtime_s"]:
+        assert pd.api.types.is_float_dtype(df[key]), key
+    assert not any(c.startswith("config.") or c.endswith("stages") for c in df.columns)
+    # the table is the results: 10 pulses integrate 10 dB more than 1 (eq. 3-25)
+    wide = df.pivot(index="system.lo_power_w", columns="sim.pulses", values="budget.snr_final_db")
+    assert (wide[10] - wide[1]).tolist() == pytest.approx([10.0, 10.0])
+    csv = pd.read_csv(tmp_path / "sweep.csv")
+    assert len(csv) == 4 and csv["budget.snr_final_db"].tolist() == pytest.approx(df["budget.snr_final_db"].tolist())
+    for name in ["sweep_system.lo_power_w.png", "sweep_sim.pulses.png"]:
+        assert (tmp_path / name).stat().st_size > 10_000, name
+
+
+def test_collect_x_and_by_select_the_figure(grid, tmp_path, capsys):
+    assert tc.main([str(grid), "--out", str(tmp_path), "--x", "sim.pulses", "--by", "system.lo_power_w"]) == 0
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["sweep_sim.pulses.png"]
+    assert tc.main([str(grid), "--out", str(tmp_path), "--x", "system.nep_w_rthz"]) == tc.EXIT_USAGE
+    assert "not a column" in capsys.readouterr().err
+
+
+def test_collect_without_multirun_yaml_counts_gaps_in_job_numbers_as_missing(grid, tmp_path, capsys):
+    sweep = tmp_path / "copy"
+    shutil.copytree(grid, sweep)
+    (sweep / "multirun.yaml").unlink()
+    shutil.rmtree(job_dirs(sweep)[1])
+    df, swept, notes = tc.collect(sweep)
+    assert list(df.status) == ["ok", "missing", "ok", "ok"] and "sweep size is unknown" in notes[0]
+    assert set(swept) == {"system.lo_power_w", "sim.pulses"}
+    assert tc.main([str(sweep), "--no-plots"]) == tc.EXIT_INCOMPLETE
+    assert "missing job 1" in capsys.readouterr().out.replace("  ", " ")
+
+
+def test_an_override_key_that_is_also_a_result_keeps_both(grid, tmp_path):
+    sweep = tmp_path / "copy"
+    shutil.copytree(grid, sweep)
+    (sweep / "multirun.yaml").unlink()
+    for job in job_dirs(sweep):  # as if budget.near_field=true had been on the command line
+        ov = job / ".hydra" / "overrides.yaml"
+        ov.write_text(ov.read_text() + "- budget.near_field=true\n")
+    df, _, _ = tc.collect(sweep)
+    assert df.attrs["override_keys"][-1] == "budget.near_field"
+    assert df["budget.near_field"].tolist() == [True] * 4  # the override
+    assert df["result.budget.near_field"].tolist() == [True] * 4  # the link budget's echo of it
+    assert "budget.snr_final_db" in df.columns
+
+
+def test_collect_expands_glob_and_choice_sweeps_with_hydra(grid, tmp_path):
+    sweep = tmp_path / "copy"
+    shutil.copytree(grid, sweep)
+    mr = OmegaConf.load(sweep / "multirun.yaml")
+    mr.hydra.overrides.task = ["system=glob(thesis_*)", "receiver.detector=choice(envelope,iq)", "sim.seed=3"]
+    OmegaConf.save(mr, sweep / "multirun.yaml")
+    jobs = tc.read_sweep(sweep)
+    assert jobs.swept == ["system", "receiver.detector"]
+    assert jobs.jobs == [[f"system={s}", f"receiver.detector={d}", "sim.seed=3"]
+                         for s in ("thesis_link_budget", "thesis_simulation") for d in ("envelope", "iq")]
+    df, _, _ = tc.collect(sweep)  # the old job directories are not jobs of this sweep
+    assert list(df.status) == ["missing"] * 4 + ["stale"] * 4
+    assert list(df.system[:4]) == ["thesis_link_budget"] * 2 + ["thesis_simulation"] * 2
+
+
+def test_collect_refuses_a_directory_that_is_not_a_sweep(tmp_path, capsys):
+    assert tc.main([str(tmp_path)]) == tc.EXIT_USAGE
+    assert "no multirun.yaml" in capsys.readouterr().err
+
+
+def test_console_script_is_declared():
+    eps = {e.name: e.value for e in entry_points(group="console_scripts")}
+    assert eps.get("torchladar-collect") == "torchladar.collect:cli"
+
+
+# ----------------------------------------------------------------- failed and missing jobs
+
+
+def test_a_failing_job_fails_alone_and_is_reported_with_the_missing_ones(tmp_path):
+    sweep = tmp_path / "sweep"
+    out = multirun(sweep, "system.lo_power_w=1e-3,-1,1e-4")
+    # the configuration error fails job 1 only: the launcher goes on, then Hydra exits 1
+    assert out.returncode == 1
+    assert "system.lo_power_w = -1.0 is invalid" in out.stderr
+    jobs = job_dirs(sweep)
+    assert [(j / "results.json").exists() for j in jobs] == [True, False, True]
+    assert "system.lo_power_w = -1.0 is invalid" in (jobs[1] / "error.txt").read_text()
+    shutil.rmtree(jobs[2])  # as if its Slurm task had been lost: the job never ran
+
+    cli = subprocess.run([sys.executable, "-m", "torchladar.collect", str(sweep)], capture_output=True, text=True,
+                         timeout=300)
+    assert cli.returncode == tc.EXIT_INCOMPLETE, cli.stderr
+    assert "3 jobs: 1 ok, 1 failed, 1 missing" in cli.stdout
+    assert "failed  job 1" in cli.stdout and "missing job 2" in cli.stdout
+    df = pd.read_csv(sweep / "sweep.csv")
+    assert list(df.status) == ["ok", "failed", "missing"]
+    assert df["system.lo_power_w"].tolist() == [1e-3, -1.0, 1e-4]  # the missing job's values from the sweep
+    assert "system.lo_power_w = -1.0 is invalid" in df.error[1] and "never ran" in df.error[2]
+    assert math.isnan(df["budget.snr_final_db"][1]) and math.isnan(df["budget.snr_final_db"][2])
+    assert tc.main([str(sweep), "--allow-missing", "--no-plots"]) == 0
+
+
+def test_an_aborted_sweep_reports_the_jobs_that_never_ran(tmp_path):
+    # with hydra.sweeper.max_batch_size Hydra stops after the first batch that has a failure
+    sweep = tmp_path / "sweep"
+    out = multirun(sweep, "hydra.sweeper.max_batch_size=2", "system.lo_power_w=1e-3,-1,1e-4,1e-5,1e-6")
+    assert out.returncode == 1
+    df, _, _ = tc.collect(sweep)
+    assert list(df.status) == ["ok", "failed", "missing", "missing", "missing"]
+    assert df["system.lo_power_w"].tolist() == [1e-3, -1.0, 1e-4, 1e-5, 1e-6]
+
+
+# ---------------------------------------------------------------------------------- resume
+
+
+def test_complete_results_need_the_same_config_and_the_complete_flag(tmp_path):
+    cfg = compose(FAST)
+    run(cfg, tmp_path, **QUIET)
+    path = tmp_path / "results.json"
+    assert complete_results(cfg, tmp_path) == path
+    assert complete_results(compose(FAST + ["sim.resume=false"]), tmp_path) == path  # resume is not physics
+    assert complete_results(compose(FAST + ["sim.pulses=3"]), tmp_path) is None
+    data = json.loads(path.read_text())
+    path.write_text(json.dumps({**data, "complete": False}))
+    assert complete_results(cfg, tmp_path) is None
+    path.write_text(json.dumps(data)[:200])  # a torn write (what the atomic write prevents)
+    assert complete_results(cfg, tmp_path) is None
+    assert complete_results(cfg, tmp_path / "nowhere") is None
+
+
+@pytest.mark.slow
+def test_rerunning_a_sweep_skips_the_complete_jobs(tmp_path):
+    sweep = tmp_path / "sweep"
+    sweep_args = ["system.lo_power_w=1e-3,1e-4,1e-5"]
+    assert multirun(sweep, *sweep_args).returncode == 0
+    jobs = job_dirs(sweep)
+    (jobs[1] / "results.json").unlink()
+    before = {j.name: (j / "results.json").stat().st_mtime_ns for j in (jobs[0], jobs[2])}
+    again = multirun(sweep, *sweep_args)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout.count("skipping: complete results exist") == 2
+    assert f"results: {jobs[1] / 'results.json'}" in again.stdout
+    assert {j.name: (j / "results.json").stat().st_mtime_ns for j in (jobs[0], jobs[2])} == before
+    assert json.loads((jobs[1] / "results.json").read_text())["complete"] is True
+    assert tc.main([str(sweep), "--no-plots"]) == 0
+
+
+# ------------------------------------------------------------------------------- launchers
+
+
+@pytest.mark.slow
+def test_joblib_launcher_runs_a_glob_sweep_in_parallel(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    sweep = tmp_path / "sweep"
+    out = multirun(sweep, "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+                   "system=glob(thesis_*)", "system.lo_power_w=1e-4,1e-3")
+    assert out.returncode == 0, out.stderr
+    assert "Joblib.Parallel(n_jobs=2" in out.stderr + out.stdout
+    df, swept, _ = tc.collect(sweep)
+    assert len(df) == 4 and set(df.status) == {"ok"}
+    assert swept == ["system", "system.lo_power_w"]
+    assert sorted(set(df.system)) == ["thesis_link_budget", "thesis_simulation"]
+    # the group option really changed the system (section 5.3: 1 A/W, modulation index 0.9)
+    snr = df.pivot(index="system.lo_power_w", columns="system", values="budget.snr_coherent_db")
+    assert (snr.thesis_link_budget != snr.thesis_simulation).all()
+
+
+@pytest.mark.slow
+def test_submitit_local_launcher_runs_a_sweep(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    sweep = tmp_path / "sweep"
+    out = multirun(sweep, "hydra/launcher=local", "system.lo_power_w=1e-4,1e-3")
+    assert out.returncode == 0, out.stderr
+    assert (sweep / ".submitit").is_dir()
+    df, _, _ = tc.collect(sweep)  # .submitit/ is not a job
+    assert list(df.status) == ["ok", "ok"] and df["system.lo_power_w"].tolist() == [1e-4, 1e-3]
+
+
+@pytest.mark.parametrize("launcher, target", [
+    ("slurm", "SlurmLauncher"), ("local", "LocalLauncher"), ("joblib", "JoblibLauncher")])
+def test_launcher_configs_compose(launcher, target):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = hydra_compose(config_name="config", overrides=[f"hydra/launcher={launcher}"],
+                            return_hydra_config=True)
+    lc = cfg.hydra.launcher
+    assert lc._target_.endswith(target)
+    if launcher == "slurm":
+        assert lc.partition is None and lc.gpus_per_node == 1 and lc.timeout_min == 60
+        assert lc.mem_gb == 32 and lc.cpus_per_task == 8 and lc.array_parallelism == 64
+        assert lc.name == "torchladar"
+    if launcher != "joblib":
+        assert str(lc.submitit_folder).endswith("/.submitit/%j")
+    assert cfg.sim.device == "auto"  # each job picks CUDA when its node has a GPU
+
+
+def test_override_dirname_leaves_out_keys_that_do_not_change_results():
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = hydra_compose(config_name="config", return_hydra_config=True)
+    excluded = set(cfg.hydra.job.config.override_dirname.exclude_keys)
+    assert {"sim.plots", "sim.resume", "sim.taps", "sim.max_memory_gb"} <= excluded
+    assert not excluded & {"sim.trials", "sim.pulses", "sim.seed", "sim.fidelity", "sim.device"}
+    assert OmegaConf.to_container(cfg.hydra.sweep)["subdir"] == "${hydra.job.num}_${hydra.job.override_dirname}"
