@@ -131,6 +131,16 @@ class BudgetConfig:
 
 
 @dataclass
+class BatchGrid:
+    """Values of the parameters that ``experiment=batch_sweep`` sweeps as per-trial tensors."""
+
+    input_power_dbm: list[float] = field(default_factory=list)
+    lo_power_w: list[float] = field(default_factory=list)
+    nep_w_rthz: list[float] = field(default_factory=list)
+    modulation_index: list[float] = field(default_factory=list)
+
+
+@dataclass
 class ExperimentConfig:
     """A thesis experiment run inside one job (``conf/experiment/<name>.yaml``; ``none``: the
     plain scene). Each experiment reads the lists it needs; see ``torchladar/experiments``."""
@@ -148,6 +158,8 @@ class ExperimentConfig:
     pd_target: float = 0.9
     trials_per_point: int = 64
     thesis_units: bool = False  # reproduce the thesis's unit slips (tables 5-1 to 5-4)
+    # batch_sweep: the grid (cartesian product of the non-empty lists) swept inside ONE batch
+    batch: BatchGrid = field(default_factory=lambda: BatchGrid())
 
 
 @dataclass
@@ -344,8 +356,11 @@ def validate_keys(cfg: Any) -> None:
                    f"unknown key (not in {schema.__name__})" + (f"; did you mean {hint[0]!r}?" if hint else ""))
 
 
-EXPERIMENT_NAMES = ("none", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
+EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
                     "range_accuracy")
+
+
+BATCH_KEYS = ("input_power_dbm", "lo_power_w", "nep_w_rthz", "modulation_index")
 
 
 def validate_experiment(e: Any) -> None:
@@ -365,6 +380,12 @@ def validate_experiment(e: Any) -> None:
             _check(v > 0, f"experiment.{key}", v, "each must be > 0")
     for v in e.modulation_indices:
         _check(v <= 1, "experiment.modulation_indices", v, "each must be in (0, 1]")
+    for key in BATCH_KEYS:
+        values = e.batch[key]
+        if key != "input_power_dbm":
+            for v in values:
+                _check(v >= 0 and (key != "modulation_index" or 0 < v <= 1), f"experiment.batch.{key}", v,
+                       "must be >= 0 (a modulation index in (0, 1])")
     for v in e.pulses_list:
         _check(v >= 1, "experiment.pulses_list", v, "each must be an integer >= 1")
 

@@ -41,11 +41,11 @@ def received_field(t_s: torch.Tensor, envelope: torch.Tensor, power_w: torch.Ten
     return torch.sqrt(2.0 * power_w) * envelope * torch.cos(2 * math.pi * (cycles - torch.floor(cycles)))
 
 
-def lo_field(t_s: torch.Tensor, lo_power_w: float, carrier_hz: float, if_offset_hz: float
+def lo_field(t_s: torch.Tensor, lo_power_w, carrier_hz: float, if_offset_hz: float
              ) -> torch.Tensor:
     """``E_lo(t)`` [sqrt(W)], float64, at ``f_c - f_IF``."""
     cycles = (carrier_hz - if_offset_hz) * t_s
-    return math.sqrt(2.0 * lo_power_w) * torch.cos(2 * math.pi * (cycles - torch.floor(cycles)))
+    return (2.0 * lo_power_w) ** 0.5 * torch.cos(2 * math.pi * (cycles - torch.floor(cycles)))
 
 
 def square_law(e_r: torch.Tensor, e_lo: torch.Tensor, responsivity_a_w: float,

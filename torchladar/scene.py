@@ -7,16 +7,22 @@ computed from the range difference directly, so a 600 km target loses no precisi
 cancellation of two 4 ms delays.
 
 Per-trial scenes: ``range_m`` and ``input_power_w`` may be tensors of shape ``(trials,)``; they
-broadcast to ``(trials, 1, 1)`` against ``(trials, pulses, samples)`` signals.
+broadcast to ``(trials, 1, 1)`` against ``(trials, pulses, samples)`` signals. ``params`` holds
+per-trial values of the system parameters that can be swept inside one batch
+(:data:`SWEEPABLE`: LO power, NEP, modulation index); absent ones come from the config.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
 from torchladar.constants import SPEED_OF_LIGHT_M_S
+
+
+#: system parameters that may vary across the trials of one batch
+SWEEPABLE = ("lo_power_w", "nep_w_rthz", "modulation_index")
 
 
 @dataclass
@@ -27,8 +33,16 @@ class Scene:
     gate_m: float
     input_power_w: torch.Tensor
     phase_rad: float = 0.0
+    params: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        for k in self.params:
+            if k not in SWEEPABLE:
+                raise ValueError(f"params[{k!r}] cannot vary per trial: use one of {', '.join(SWEEPABLE)}")
+        self.params = {k: torch.as_tensor(v, dtype=torch.float64).reshape(-1) for k, v in self.params.items()}
+        for k, v in self.params.items():
+            if torch.any(v < 0) or not torch.all(torch.isfinite(v)):
+                raise ValueError(f"params[{k!r}] must be finite and >= 0, got {v.tolist()}")
         self.range_m = torch.as_tensor(self.range_m, dtype=torch.float64).reshape(-1)
         self.input_power_w = torch.as_tensor(self.input_power_w, dtype=torch.float64).reshape(-1)
         if torch.any(self.range_m <= 0):
@@ -40,8 +54,19 @@ class Scene:
 
     @property
     def per_trial(self) -> bool:
-        """True when range or power varies across trials."""
-        return self.range_m.numel() > 1 or self.input_power_w.numel() > 1
+        """True when range, power or a swept parameter varies across trials."""
+        return (self.range_m.numel() > 1 or self.input_power_w.numel() > 1
+                or any(v.numel() > 1 for v in self.params.values()))
+
+    @property
+    def rows(self) -> int:
+        """Distinct scenes held: 1, or the number of trials when anything varies per trial."""
+        return max([self.range_m.numel(), self.input_power_w.numel()] + [v.numel() for v in self.params.values()])
+
+    def value(self, name: str, default: float):
+        """A swept parameter as ``(trials or 1, 1, 1)`` float64, or ``default`` (a float)."""
+        v = self.params.get(name)
+        return default if v is None else v.reshape(-1, 1, 1)
 
     def delay_offset_s(self) -> torch.Tensor:
         """``dtau = 2*(R - R_gate)/c`` [s], shape ``(trials or 1, 1, 1)``, float64."""
@@ -53,6 +78,6 @@ class Scene:
 
     def select(self, trials: slice) -> "Scene":
         """The scene of a chunk of trials (per-trial tensors sliced, scalars kept)."""
-        r = self.range_m[trials] if self.range_m.numel() > 1 else self.range_m
-        p = self.input_power_w[trials] if self.input_power_w.numel() > 1 else self.input_power_w
-        return Scene(r, self.gate_m, p, self.phase_rad)
+        pick = lambda v: v[trials] if v.numel() > 1 else v  # noqa: E731
+        return Scene(pick(self.range_m), self.gate_m, pick(self.input_power_w), self.phase_rad,
+                     {k: pick(v) for k, v in self.params.items()})

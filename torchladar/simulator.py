@@ -165,8 +165,9 @@ class Simulator:
         self.taps = tuple(cfg.sim.taps)
 
     @classmethod
-    def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None) -> "Simulator":
-        """Build from a composed config; ``range_m``/``input_power_w`` tensors override the scene."""
+    def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None, params=None) -> "Simulator":
+        """Build from a composed config; ``range_m``/``input_power_w`` tensors override the scene,
+        ``params`` gives per-trial LO power, NEP or modulation index (:data:`torchladar.scene.SWEEPABLE`)."""
         validate(cfg)
         if input_power_w is None:
             if cfg.scene.input_power_dbm is None:
@@ -178,7 +179,7 @@ class Simulator:
             else:
                 input_power_w = float(dbm_to_watts(cfg.scene.input_power_dbm))
         scene = Scene(cfg.scene.range_m if range_m is None else range_m, cfg.scene.gate_m,
-                      input_power_w, cfg.scene.phase_rad)
+                      input_power_w, cfg.scene.phase_rad, dict(params or {}))
         return cls(cfg, scene)
 
     # conveniences that reach into the setup and the level
@@ -283,7 +284,7 @@ class Simulator:
     def _truth(self):
         su, sim, s = self.setup, self.cfg.sim, self.cfg.system
         bins = su.window_bins
-        true_range = self.scene.range_m.expand(sim.trials) if not self.scene.per_trial else self.scene.range_m
+        true_range = self.scene.range_m.expand(sim.trials) if self.scene.range_m.numel() == 1 else self.scene.range_m
         true_beat = beat_frequency_hz(true_range, su.chirp_rate_hz_s, self.scene.gate_m)
         true_idx = (torch.round(true_beat * s.pulse_length_s).long() - bins.start).clamp(0, len(bins) - 1)
         return true_range, true_beat, true_idx

@@ -56,9 +56,9 @@ def modulation_envelope(m: torch.Tensor, modulation_index: float, modulation: st
     ``intensity``: ``sqrt(1 + a*m)`` (power follows ``1 + a*m``, as an MZM's intensity does).
     Mean power over the pulse: ``<m**2> = 1/2`` for the chirp, up to O(1/(f0*T)) ripple.
     """
-    a = modulation_index
+    a = modulation_index  # a float, or a (trials, 1, 1) tensor
     if modulation == "field":
-        return (1.0 + a * m) / math.sqrt(1.0 + a * a / 2.0)
+        return (1.0 + a * m) / (1.0 + a * a / 2.0) ** 0.5
     if modulation == "intensity":
         return torch.sqrt(torch.clamp(1.0 + a * m, min=0.0))
     raise ValueError(f"modulation = {modulation!r} is invalid: use 'field' or 'intensity'")

@@ -79,7 +79,7 @@ class BasebandLevel:
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
         m = chirp(tr, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
-        env = modulation_envelope(m, s.modulation_index, s.modulation)
+        env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         theta = su.if_phase_rad(scene).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
         x = x + self._direct_detection(tr, scene) * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
@@ -88,7 +88,7 @@ class BasebandLevel:
     def _direct_detection(self, tr: torch.Tensor, scene) -> torch.Tensor:
         """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain), complex128."""
         su, s = self.setup, self.setup.system
-        a = s.modulation_index
+        a = su.modulation_index(scene)
         gate = chirp_gate(tr, s.pulse_length_s)
         phase = 2 * math.pi * chirp_phase_cycles(tr, s.chirp_start_hz, su.chirp_rate_hz_s, s.chirp_phase_rad)
         one = torch.exp(1j * phase) * gate
@@ -150,7 +150,7 @@ class BasebandLevel:
     def plan(self) -> list[dict[str, Any]]:
         su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
         pulses = 1 if su.noise_free else sim.pulses
-        scenes = su.scene.range_m.numel() if su.scene.per_trial else 1
+        scenes = su.scene.rows
         k = self.noise_bins
         rows = [dict(stage="complex_envelope", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
                      note="IF band in closed form, through the front end's baseband response; once per scene"),

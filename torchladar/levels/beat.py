@@ -92,7 +92,7 @@ class BeatLevel:
         k = su.chirp_rate_hz_s
         gate = chirp_gate(t - dtau, s.pulse_length_s)
         f_r = s.chirp_start_hz + k * (t - dtau)
-        c0, c1 = su.envelope_harmonics
+        c0, c1 = (c.reshape(-1, 1) for c in su.envelope_harmonics(scene))
         a0 = su.if_amplitude_a(scene).reshape(-1, 1)
         cycles = k * dtau * t + s.chirp_start_hz * dtau - 0.5 * k * dtau**2
         phase = 2 * math.pi * (cycles - torch.floor(cycles))
@@ -169,7 +169,7 @@ class BeatLevel:
         K = len(su.window_bins)
         pulses = 1 if su.noise_free else sim.pulses
         draws = pulses if sim.taps else 1
-        scenes = su.scene.range_m.numel() if su.scene.per_trial else 1
+        scenes = su.scene.rows
         model = "envelope, linearised above threshold" if self.envelope else "I/Q, exact"
         return [
             dict(stage="beat_tone", domain="spectrum", rate_hz=self.tone_rate_hz, shape=[scenes, K], dtype="float64",

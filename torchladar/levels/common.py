@@ -57,7 +57,7 @@ class Setup:
         """One-sided PSD S of the photodiode's current noise [A^2/Hz], ``(trials or 1, 1, 1)``."""
         s, sim = self.system, self.cfg.sim
         return photodiode_noise_psd_a2_hz(
-            s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, self.scene.power_w(), s.dark_current_a,
+            s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
             thermal=sim.thermal_noise, shot=sim.shot_noise,
             amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
             load_resistance_ohm=s.load_resistance_ohm)
@@ -75,20 +75,30 @@ class Setup:
         """``A0`` [A], ``(trials or 1, 1, 1)``, float64, including the RF amplifier's gain."""
         s = self.system
         pol = math.cos(s.polarization_angle_rad / 2)
-        return 2 * s.responsivity_a_w * pol * torch.sqrt(s.lo_power_w * scene.power_w()) * self.voltage_gain
+        return 2 * s.responsivity_a_w * pol * torch.sqrt(self.lo_power(scene) * scene.power_w()) * self.voltage_gain
+
+    def lo_power(self, scene: Scene):
+        """P_LO [W]: ``(trials, 1, 1)`` when swept in the batch, else the config's float."""
+        return scene.value("lo_power_w", self.system.lo_power_w)
+
+    def nep(self, scene: Scene):
+        return scene.value("nep_w_rthz", self.system.nep_w_rthz)
+
+    def modulation_index(self, scene: Scene):
+        return scene.value("modulation_index", self.system.modulation_index)
 
     def if_phase_rad(self, scene: Scene) -> torch.Tensor:
         """``theta = phi - 2*pi*f_c*dtau`` [rad], ``(trials or 1, 1, 1)``, float64."""
         cycles = self.cfg.sim.passband_carrier_hz * scene.delay_offset_s()
         return scene.phase_rad - 2 * math.pi * (cycles - torch.floor(cycles))
 
-    @cached_property
-    def envelope_harmonics(self) -> tuple[float, float]:
-        """``c0, c1``: the mean and first chirp harmonic of the envelope ``e(m)`` for ``m = cos``."""
-        s = self.system
+    def envelope_harmonics(self, scene: Scene) -> tuple[torch.Tensor, torch.Tensor]:
+        """``c0, c1``: the mean and first chirp harmonic of the envelope ``e(m)`` for ``m = cos``,
+        ``(trials or 1, 1, 1)`` float64."""
+        a = torch.as_tensor(self.modulation_index(scene), dtype=torch.float64).reshape(-1, 1)
         th = torch.arange(4096, dtype=torch.float64) * (2 * math.pi / 4096)
-        spec = torch.fft.rfft(modulation_envelope(torch.cos(th), s.modulation_index, s.modulation)) / 4096
-        return float(spec[0].real), float(2 * spec[1].abs())
+        spec = torch.fft.rfft(modulation_envelope(torch.cos(th), a, self.system.modulation), dim=-1) / 4096
+        return spec[:, 0].real.reshape(-1, 1, 1), (2 * spec[:, 1].abs()).reshape(-1, 1, 1)
 
     def baseband_response(self, nu_hz: torch.Tensor, with_bpf2: bool) -> torch.Tensor:
         """The front end seen by the complex envelope at offset ``nu`` from f_IF (float64).

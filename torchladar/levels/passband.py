@@ -65,12 +65,13 @@ class PassbandLevel:
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
         m = chirp(t - dtau, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
-        env = modulation_envelope(m, s.modulation_index, s.modulation)
+        env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         e_r = received_field(t, env, scene.power_w().to(su.device), sim.passband_carrier_hz, dtau,
                              scene.phase_rad)
-        e_lo = lo_field(t, s.lo_power_w, sim.passband_carrier_hz, s.if_offset_hz)
+        lo = su.lo_power(scene)
+        e_lo = lo_field(t, lo if isinstance(lo, float) else lo.to(su.device), sim.passband_carrier_hz, s.if_offset_hz)
         za = square_law(e_r, e_lo, s.responsivity_a_w, s.polarization_angle_rad)
-        taps = {k: v for k, v in (("y_ret", e_r), ("y_LO", e_lo.expand_as(e_r)), ("za", za)) if k in want}
+        taps = {k: v for k, v in (("y_ret", e_r), ("y_LO", e_lo.expand_as(za)), ("za", za)) if k in want}
         return za, taps
 
     def deterministic(self, scene, want=()) -> tuple[torch.Tensor, torch.Tensor | None, dict]:
@@ -138,7 +139,7 @@ class PassbandLevel:
     def plan(self) -> list[dict[str, Any]]:
         su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
         pulses = 1 if su.noise_free else sim.pulses
-        rows_scene = su.scene.range_m.numel() if su.scene.per_trial else 1
+        rows_scene = su.scene.rows
         k0, k1 = self.noise_bins
         rows = self.source_rows(rows_scene) + [
             dict(stage="noise", domain="spectrum", rate_hz=fs, shape=[pulses, k1 - k0], dtype=sim.dtype,
@@ -179,13 +180,13 @@ class IFLevel(PassbandLevel):
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
         m = chirp(t - dtau, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
-        env = modulation_envelope(m, s.modulation_index, s.modulation)
+        env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         p_in = scene.power_w().to(su.device)
         a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here
         theta = su.if_phase_rad(scene).to(su.device)
         cycles = s.if_offset_hz * t
         carrier = torch.cos(2 * math.pi * (cycles - torch.floor(cycles)) + theta)
-        za = s.responsivity_a_w * (p_in * env * env + s.lo_power_w) + a0 * env * carrier
+        za = s.responsivity_a_w * (p_in * env * env + su.lo_power(scene)) + a0 * env * carrier
         return za, ({"za": za} if "za" in want else {})
 
     def source_rows(self, scenes: int) -> list[dict]:
