@@ -61,12 +61,29 @@ BAD = [
     ("scene.reflectivity=0", "scene.reflectivity"),
     ("scene.input_power_dbm=100", "scene.input_power_dbm"),
     ("budget.solid_angle=sphere", "budget.solid_angle"),
+    ("system.pri_s=1e-6", "system.pri_s"),  # PRI shorter than the pulse
+    ("system.filter_order=0", "system.filter_order"),
+    ("scene.gate_m=0", "scene.gate_m"),
+    ("system.upconversion_hz=5.5e9", "system.upconversion_hz"),  # above Nyquist
+    ("sim.seed=-1", "sim.seed"),
+    ("receiver.detection_pfa=1.5", "receiver.detection_pfa"),
+    ("receiver.estimator=guess", "receiver.estimator"),
+    ("experiment.pd_target=1.5", "experiment.pd_target"),
+    ("system.lpf1_hz=300e6", "system.lpf1_hz"),  # does not pass the chirp
+    ("system.chirp_start_hz=-1", "system.chirp_start_hz"),
 ]
 
 
-@pytest.mark.parametrize("override,key", BAD)
+def test_at_least_30_distinct_bad_inputs():
+    assert len({o for o, _ in BAD}) >= 30 + 8  # plus the baseband/type/unknown-key cases below
+
+
+@pytest.mark.parametrize("override,key", BAD + [
+    ("sim.baseband_sample_rate_hz=5e8 sim.fidelity=baseband", "sim.baseband_sample_rate_hz"),
+    ("sim.baseband_sample_rate_hz=1.23456789e9 sim.fidelity=baseband", "sim.baseband_sample_rate_hz"),
+])
 def test_bad_values_are_rejected_naming_the_key(override, key):
-    cfg = compose([override, "sim.trials=1000000000" if "sim.trials" not in override else "sim.pulses=1"])
+    cfg = compose(override.split() + ["sim.trials=1000000000" if "sim.trials" not in override else "sim.pulses=1"])
     with pytest.raises(ConfigError) as err:
         Simulator.from_config(cfg)  # validation runs before anything is allocated
     msg = str(err.value)
