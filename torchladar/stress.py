@@ -20,9 +20,10 @@ Checks per scene:
   (:mod:`torchladar.levels.closed_form`) within 2 %, where the closed form applies: the beat
   tone must dominate the carrier's dechirped chirp, whose spectral tails reach the range window
   at ~``c0/(2*pi*f0*T)`` of the carrier against the tone's ``c1/2`` (the check needs
-  ``a >= 0.05`` and ``f0*T >= 2000``). Below that the passband, if and baseband levels show the
-  carrier leakage and the beat and budget levels, which leave the carrier out, do not: the
-  report counts these scenes and gives the largest leakage seen.
+  ``a >= 0.05`` and ``f0*T >= 2000``), and the direct-detection term ``resp*P_in*e**2``, which the
+  beat and budget levels also leave out, must be small: ``P_in <= 0.1*P_LO``. Outside that the
+  passband, if and baseband levels show the carrier leakage or the direct-detection term and the
+  beat and budget levels do not: the report counts these scenes and gives the largest ratio.
 """
 
 from __future__ import annotations
@@ -114,6 +115,14 @@ class ComboResult:
     failures: list = field(default_factory=list)
 
 
+def closed_form_applies(params: dict, info: dict) -> bool:
+    """Where the beat/budget tone-only model holds (see the module docstring)."""
+    f0 = 100 / 260 * params["chirp_bandwidth_hz"]
+    p_in = 10 ** ((params["input_power_dbm"] - 30) / 10)
+    return (params["modulation_index"] >= 0.05 and f0 * info["pulse_length_s"] >= 2000
+            and p_in <= 0.1 * params["lo_power_w"])
+
+
 def _feasible(level: str, pulses: int, info: dict) -> bool:
     if level in ("passband", "if"):
         return info["n_passband"] <= 400_000 and info["n_passband"] * min(pulses, 16) <= 2_000_000
@@ -170,7 +179,7 @@ def run_combo(index: int, params: dict, trials: int = 4) -> ComboResult:
         res.range_diff_bins = float(d / resolution)
         if res.range_diff_bins > 0.01:
             res.failures.append(f"float32/float64 range differ by {res.range_diff_bins:.4f} bin")
-    leakage_free = params["modulation_index"] >= 0.05 and float(over[0].split("=")[1]) * info["pulse_length_s"] >= 2000
+    leakage_free = closed_form_applies(params, info)
     if params["detector"] == "iq" and level != "budget":
         quiet = over + ["sim.dtype=float64", "sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1"]
         sim = Simulator.from_config(compose(quiet))
@@ -210,8 +219,8 @@ def report(results: list[ComboResult], command: str) -> str:
         + (f"{max(rdiffs):.2e} bin" if rdiffs else "n/a"),
         f"* worst noise-free I/Q peak power against the closed form ({len(energy)} scenes): "
         + (f"{100 * max(energy):.3f} %" if energy else "n/a"),
-        f"* carrier-leakage regime (a < 0.05 or f0*T < 2000; I/Q scenes not checked): {len(leaky)}, largest "
-        "noise-free peak against the tone-only closed form: " + (f"{max(leaky):.3g} x" if leaky else "n/a"),
+        f"* outside the tone-only model (a < 0.05, f0*T < 2000 or P_in > 0.1*P_LO; I/Q scenes not checked): {len(leaky)}, "
+        "noise-free peak against the tone-only closed form from " + (f"{min(leaky):.3g} x to {max(leaky):.3g} x" if leaky else "n/a"),
         f"* substitutions (a level too large, pulses capped, range raised): {sum(bool(r.note) for r in results)}",
         f"* total time: {sum(r.seconds for r in results):.0f} s", "",
     ]
@@ -229,9 +238,26 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--out", type=Path, default=Path("docs/stress_report.md"))
+    ap.add_argument("--from-json", type=Path, default=None,
+                    help="re-evaluate the checks of a saved run (its .json) instead of simulating again")
     args = ap.parse_args(argv)
-    results = run_grid(args.combinations, args.seed, args.trials)
+    if args.from_json:
+        import json as _json
+
+        results = []
+        for d in _json.loads(args.from_json.read_text()):
+            r = ComboResult(**d)
+            _, info = scaled_system(r.params["chirp_bandwidth_hz"], r.params["pulse_length_s"])
+            r.leakage_free = closed_form_applies(r.params, info)
+            r.failures = [f for f in r.failures if not f.startswith("noise-free peak power")]
+            if r.leakage_free and r.energy_ratio is not None and abs(r.energy_ratio - 1) > 0.02:
+                r.failures.append(f"noise-free peak power {r.energy_ratio:.4f} x the closed form")
+            results.append(r)
+    else:
+        results = run_grid(args.combinations, args.seed, args.trials)
     cmd = f"python -m torchladar.stress --combinations {args.combinations} --seed {args.seed} --trials {args.trials}"
+    if args.from_json:
+        cmd += f"`, checks re-evaluated by `python -m torchladar.stress --from-json {args.from_json}"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(report(results, cmd))
     import json
