@@ -7,6 +7,7 @@ defaults:
   - receiver: envelope
   - sim: default
   - budget: physical
+  - impairments: none
   - experiment: none
   - _self_
 

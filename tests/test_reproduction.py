@@ -2,8 +2,11 @@
 
 tests/test_link_budget.py checks the numbers against hand arithmetic; this checks that the
 document shows them: every quantity is there, each ``budget=thesis`` value is within its
-row's stated tolerance of the thesis, the rendered Markdown holds each row, ``main --out``
-writes the file, and the committed docs/reproduction.md is the one the command writes now.
+row's stated tolerance of the thesis, the rendered Markdown holds each row, ``main --out
+--experiments DIR`` writes the file with the chapter-5 sections of the experiments found in DIR
+(and copies their figures), and the committed docs/reproduction.md has the chapter-3 part the
+command writes now and a chapter-5 section for every experiment (re-running the experiments
+is too slow for the default suite; tests/test_experiments.py checks them).
 """
 
 from __future__ import annotations
@@ -88,15 +91,57 @@ def test_render_appends_later_sections(rows):
     assert doc.index("## Chapter 3: link budget") < doc.index("## Chapter 5: simulation")
 
 
+CHAPTER5_HEADINGS = ("### Tables 5-1 to 5-4", "### Figure 5-5", "### Table 5-5", "### Minimum detectable power",
+                     "### Table 5-6", "### Table 5-7", "### Table 5-8", "### Range accuracy")
+
+
 def test_main_writes_the_file(tmp_path, capsys):
-    out = tmp_path / "sub" / "reproduction.md"
-    assert rp.main(["--out", str(out)]) == out
+    from torchladar.app import compose, run
+
+    sweep = tmp_path / "sweep"
+    for name in ("noise_tables", "lo_snr"):  # the closed-form experiments: fast
+        run(compose([f"experiment={name}"]), sweep / f"0_experiment={name}", echo=lambda *a: None)
+    out = tmp_path / "docs" / "reproduction.md"
+    assert rp.main(["--out", str(out), "--experiments", str(sweep)]) == out
     text = out.read_text()
-    assert "## Chapter 3: link budget" in text
-    assert text == rp.render()
+    assert text.startswith(rp.render([rp.chapter3_markdown(rp.chapter3_rows())]))
+    assert rp.CHAPTER5_HEADING in text
+    assert "### Tables 5-1 to 5-4" in text and "### Figure 5-5" in text
+    assert "278 of the 280 printed entries" in text
+    assert "Not in the results: run `python -m torchladar experiment=integration`" in text
+    for name in ("noise_tables", "lo_snr"):
+        assert (out.parent / "figures" / f"{name}.png").is_file() and (out.parent / "figures" / f"{name}.csv").is_file()
+        assert f"](figures/{name}.png)" in text
     assert str(out) in capsys.readouterr().out
 
 
+def test_load_experiments_finds_complete_results_only(tmp_path):
+    from torchladar.app import compose, run
+
+    run(compose(["experiment=lo_snr"]), tmp_path / "a", echo=lambda *a: None)
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "results.json").write_text('{"complete": false, "experiment": {"name": "lo_snr"}}')
+    found = rp.load_experiments(tmp_path)
+    assert list(found) == ["lo_snr"] and found["lo_snr"][1] == tmp_path / "a"
+
+
 def test_committed_document_is_current():
-    assert rp.DEFAULT_OUT.read_text() == rp.render(), (
-        f"docs/reproduction.md is stale: regenerate it with `{rp.COMMAND}`")
+    doc = rp.DEFAULT_OUT.read_text()
+    assert doc.startswith(rp.render([rp.chapter3_markdown(rp.chapter3_rows())])), (
+        f"the chapter-3 part of docs/reproduction.md is stale: regenerate it with `{rp.COMMAND}`")
+    chapter5 = doc.split(rp.CHAPTER5_HEADING, 1)
+    assert len(chapter5) == 2, "docs/reproduction.md has no chapter-5 section"
+    for heading in CHAPTER5_HEADINGS:
+        assert heading in chapter5[1], heading
+    assert "Not in the results" not in chapter5[1]
+    for name in ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy"):
+        assert f"](figures/{name}.png)" in chapter5[1]
+        assert (rp.DEFAULT_OUT.parent / "figures" / f"{name}.png").is_file()
+
+
+def test_run_experiments_runs_and_then_reuses(tmp_path, capsys):
+    rp.run_experiments(tmp_path, ["lo_snr"])
+    assert (tmp_path / "lo_snr" / "results.json").is_file()
+    capsys.readouterr()
+    rp.run_experiments(tmp_path, ["lo_snr"])
+    assert "not rerun" in capsys.readouterr().out

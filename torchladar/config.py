@@ -12,6 +12,7 @@ Groups (``conf/<group>/<option>.yaml``):
 ``receiver`` the detector (``envelope`` as the thesis, ``iq`` linear) and the range read-out
 ``sim``      how to compute it: fidelity, trials, pulses, dtype, device, seed, taps
 ``budget``   link-budget conventions: ``physical`` (default) or ``thesis`` (its numbers)
+``impairments`` target models, laser phase noise, Doppler (``none``: all off; docs/physics.md)
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from typing import Any, Optional, get_type_hints
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
+
+from torchladar.constants import SPEED_OF_LIGHT_M_S
 
 
 @dataclass
@@ -80,6 +83,7 @@ class SceneConfig:
     extinction_per_m: float = 0.0
     input_power_dbm: Optional[float] = None  # null: the link budget's received power
     phase_rad: float = 0.0  # optical phase of the return relative to the LO
+    fried_parameter_m: Optional[float] = None  # turbulence coherence length r0 at the receiver; null: none
 
 
 @dataclass
@@ -90,6 +94,7 @@ class ReceiverConfig:
     detector: str = "envelope"  # envelope (thesis) | iq (linear I/Q)
     estimator: str = "candan"  # candan | parabolic | quinn | zoom
     detection_pfa: float = 1e-4  # per-cell false-alarm probability of the simple threshold
+    integration: str = "coherent"  # coherent (mean of Y, eq. 3-25) | noncoherent (mean of |Y|^2)
 
 
 @dataclass
@@ -131,6 +136,25 @@ class BudgetConfig:
 
 
 @dataclass
+class ImpairmentConfig:
+    """Impairments of the return (``torchladar.impairments``, docs/physics.md); ``none``: all off,
+    and off is bitwise the unimpaired run. Turbulence is ``scene.fried_parameter_m``."""
+
+    name: str = "none"
+    # target model (eqs. 2-2 to 2-4): a complex factor g[trial, pulse] on the return field
+    target: str = "none"  # none (deterministic) | glint | speckle | mixture (Rician)
+    rician_k: float = 1.0  # mixture: glint power over speckle power
+    speckle_correlation: float = 0.0  # AR(1) coefficient rho of the speckle across pulses (0..1)
+    # laser phase noise: a Wiener phase of full linewidth dnu (0: off; a typical fibre laser: 5 kHz)
+    laser_linewidth_hz: float = 0.0
+    phase_noise_grid: int = 4096  # points per pulse the phase is drawn on (then interpolated)
+    # Doppler (eq. 2-5), line-of-sight components: target positive receding, platform positive
+    # toward the target; f_D = -2*(v_target - v_platform)/lambda
+    target_velocity_m_s: float = 0.0
+    platform_velocity_m_s: float = 0.0
+
+
+@dataclass
 class BatchGrid:
     """Values of the parameters that ``experiment=batch_sweep`` sweeps as per-trial tensors."""
 
@@ -160,6 +184,12 @@ class ExperimentConfig:
     thesis_units: bool = False  # reproduce the thesis's unit slips (tables 5-1 to 5-4)
     # batch_sweep: the grid (cartesian product of the non-empty lists) swept inside ONE batch
     batch: BatchGrid = field(default_factory=lambda: BatchGrid())
+    # impairments: which sweep (speckle | phase_noise | doppler | turbulence) and its values
+    impairment: str = "speckle"
+    ranges_m: list[float] = field(default_factory=list)
+    linewidths_hz: list[float] = field(default_factory=list)
+    velocities_m_s: list[float] = field(default_factory=list)
+    d_over_r0: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -170,6 +200,7 @@ class Config:
     receiver: ReceiverConfig = MISSING
     sim: SimConfig = MISSING
     budget: BudgetConfig = MISSING
+    impairments: ImpairmentConfig = field(default_factory=ImpairmentConfig)
 
 
 def register_configs() -> None:
@@ -183,6 +214,7 @@ def register_configs() -> None:
         ("sim", SimConfig),
         ("budget", BudgetConfig),
         ("experiment", ExperimentConfig),
+        ("impairments", ImpairmentConfig),
     ]:
         cs.store(group=group, name="schema", node=node)
 
@@ -258,6 +290,9 @@ def validate_scene(sc: Any, s: Any) -> None:
     _positive(sc, "scene", "range_m", "gate_m")
     _fraction(sc, "scene", "reflectivity")
     _non_negative(sc, "scene", "extinction_per_m")
+    r0 = getattr(sc, "fried_parameter_m", None)
+    _check(r0 is None or (isinstance(r0, (int, float)) and math.isfinite(r0) and r0 > 0), "scene.fried_parameter_m",
+           r0, "must be null (no turbulence) or a coherence length > 0 m")
     if sc.input_power_dbm is not None:
         v = sc.input_power_dbm
         _check(isinstance(v, (int, float)) and math.isfinite(v) and v <= 60, "scene.input_power_dbm",
@@ -280,6 +315,11 @@ def validate_receiver(r: Any) -> None:
     _choice(r, "receiver", "estimator", ("candan", "parabolic", "quinn", "zoom"))
     _check(isinstance(r.detection_pfa, (int, float)) and 0 < r.detection_pfa < 1,
            "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")
+    if hasattr(r, "integration"):
+        _choice(r, "receiver", "integration", ("coherent", "noncoherent"))
+        _check(r.integration == "coherent" or r.estimator == "parabolic", "receiver.integration", r.integration,
+               f"noncoherent integration keeps only |Y|, so it needs receiver.estimator = parabolic (got "
+               f"{r.estimator!r}: candan, quinn and zoom interpolate the complex bins)")
 
 
 def validate_sim(m: Any, s: Any) -> None:
@@ -357,7 +397,8 @@ def validate_keys(cfg: Any) -> None:
 
 
 EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
-                    "range_accuracy")
+                    "range_accuracy", "impairments")
+IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 
 
 BATCH_KEYS = ("input_power_dbm", "lo_power_w", "nep_w_rthz", "modulation_index")
@@ -388,6 +429,60 @@ def validate_experiment(e: Any) -> None:
                        "must be >= 0 (a modulation index in (0, 1])")
     for v in e.pulses_list:
         _check(v >= 1, "experiment.pulses_list", v, "each must be an integer >= 1")
+    if hasattr(e, "impairment"):
+        _choice(e, "experiment", "impairment", IMPAIRMENT_SWEEPS)
+        for key in ("ranges_m", "d_over_r0", "linewidths_hz"):
+            for v in getattr(e, key):
+                _check(v >= 0 and (key != "ranges_m" or v > 0), f"experiment.{key}", v,
+                       "each must be > 0" if key == "ranges_m" else "each must be >= 0")
+
+
+def validate_impairments(i: Any, cfg: Any) -> None:
+    """The impairments group, and what each needs of the rest of the configuration."""
+    p = "impairments"
+    _choice(i, p, "target", ("none", "glint", "speckle", "mixture"))
+    _check(isinstance(i.rician_k, (int, float)) and math.isfinite(i.rician_k) and i.rician_k >= 0,
+           "impairments.rician_k", i.rician_k, "must be a finite glint/speckle power ratio K >= 0")
+    _check(isinstance(i.speckle_correlation, (int, float)) and 0 <= i.speckle_correlation <= 1,
+           "impairments.speckle_correlation", i.speckle_correlation,
+           "must be in [0, 1] (0: independent pulses, 1: frozen speckle)")
+    _non_negative(i, p, "laser_linewidth_hz")
+    _check(isinstance(i.phase_noise_grid, int) and 16 <= i.phase_noise_grid <= 2**22, "impairments.phase_noise_grid",
+           i.phase_noise_grid, "must be an integer in [16, 4194304]")
+    for n in ("target_velocity_m_s", "platform_velocity_m_s"):
+        v = getattr(i, n)
+        _check(isinstance(v, (int, float)) and math.isfinite(v) and abs(v) < SPEED_OF_LIGHT_M_S / 100, f"{p}.{n}", v,
+               "must be a finite line-of-sight velocity, |v| < c/100")
+    s, sim, rcv = cfg.system, cfg.sim, cfg.receiver
+    rate = i.target_velocity_m_s - i.platform_velocity_m_s
+    if rate != 0:
+        f_d = -2 * rate / s.wavelength_m
+        lo, hi = s.bpf1_low_hz, min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
+        _check(lo < s.if_offset_hz + f_d < hi, "impairments.target_velocity_m_s", i.target_velocity_m_s,
+               f"the range rate {rate:g} m/s shifts the IF by f_D = {f_d:.4g} Hz to {s.if_offset_hz + f_d:.4g} Hz, "
+               f"outside the photoreceiver x BPF1 band ({lo:g}, {hi:g}) Hz")
+        if rcv.detector == "iq":
+            k = s.chirp_bandwidth_hz / s.pulse_length_s
+            beat = 2 * k * (cfg.scene.range_m - cfg.scene.gate_m) / SPEED_OF_LIGHT_M_S + f_d
+            _check(0 < beat < s.lpf2_hz, "impairments.target_velocity_m_s", i.target_velocity_m_s,
+                   f"the I/Q receiver's beat moves by f_D = {f_d:.4g} Hz to {beat:.4g} Hz, outside the range "
+                   f"window (0, {s.lpf2_hz:g}] Hz (range-Doppler coupling; move scene.gate_m)")
+    fading = i.target in ("speckle", "mixture")
+    noncoherent = getattr(rcv, "integration", "coherent") == "noncoherent"
+    if sim.fidelity == "auto":
+        why = [w for w, on in (("a fading target (impairments.target)", fading),
+                               ("laser phase noise (impairments.laser_linewidth_hz)", i.laser_linewidth_hz > 0),
+                               ("non-coherent integration (receiver.integration)", noncoherent)) if on]
+        _check(not why, "sim.fidelity", sim.fidelity,
+               f"auto's calibration (torchladar/calibration.json) is measured on a deterministic target with "
+               f"coherent integration and does not cover {' or '.join(why)}; choose the level "
+               "(passband, if, baseband; beat is exact for the I/Q receiver)")
+    if sim.fidelity == "budget":
+        _check(i.laser_linewidth_hz == 0, "sim.fidelity", sim.fidelity,
+               "the closed form has no laser phase noise (impairments.laser_linewidth_hz > 0): use beat or a "
+               "sampled level")
+        _check(not noncoherent, "sim.fidelity", sim.fidelity,
+               "the closed form integrates coherently only (receiver.integration = noncoherent): use beat")
 
 
 def validate(cfg: Any) -> None:
@@ -399,3 +494,5 @@ def validate(cfg: Any) -> None:
     validate_receiver(cfg.receiver)
     validate_sim(cfg.sim, cfg.system)
     validate_budget(cfg.budget)
+    if getattr(cfg, "impairments", None) is not None:
+        validate_impairments(cfg.impairments, cfg)

@@ -4,6 +4,10 @@
 thesis's numerical example: beam (3-4) -> gain (3-3) -> spot (3-7) -> cross-section (3-6) ->
 received power (3-2) -> direct-detection SNR (3-14) -> coherent SNR (3-19) -> pulse
 compression (3-24) -> coherent integration (3-25) -> range accuracy (3-1) and resolution (3-23).
+Atmosphere: two-way extinction ``exp(-2*alpha*R)`` (``scene.extinction_per_m``) in the received
+power, and turbulence (``scene.fried_parameter_m``) as the heterodyne mixing efficiency ``eta``
+on the coherent signal power (:func:`torchladar.impairments.turbulence_efficiency`; the
+simulation's ``A0`` carries ``sqrt(eta)``, docs/physics.md).
 
 >>> from torchladar.link_budget import LinkBudget
 >>> b = LinkBudget.thesis_example()
@@ -46,6 +50,8 @@ class LinkBudget:
     snr_stretch_db: float
     """Output SNR of a linear stretch receiver (:func:`torchladar.budget.stretch_output_snr`),
     the physically derived counterpart of ``snr_final_db``."""
+    turbulence_efficiency: float = 1.0
+    """Heterodyne mixing efficiency through turbulence (1: ``scene.fried_parameter_m`` null)."""
 
     @classmethod
     def from_config(cls, system: Any, scene: Any, budget: Any, pulses: int) -> "LinkBudget":
@@ -75,6 +81,11 @@ class LinkBudget:
         shot_coh = lb.shot_noise_power_a2(i_coh, bw, q)
         sig_coh = lb.coherent_signal_power_a2(resp, p_r, s.lo_power_w, s.polarization_angle_rad,
                                               b.coherent_factor)
+        from torchladar.impairments import mixing_efficiency  # noqa: PLC0415
+
+        eta = mixing_efficiency(s, scene)
+        if eta != 1.0:  # turbulence: only the mode-matched part of the field mixes with the LO
+            sig_coh = sig_coh * eta
         snr_coh = sig_coh / (thermal + shot_coh)
         comp = lb.compression_ratio(s.chirp_bandwidth_hz, s.pulse_length_s)
         integ = lb.integration_gain(pulses)
@@ -94,7 +105,7 @@ class LinkBudget:
             integration_gain_db=f(ratio_to_db(integ)), snr_final_db=f(ratio_to_db(snr_final)),
             range_accuracy_m=f(lb.range_accuracy_m(s.chirp_bandwidth_hz, snr_final)),
             range_resolution_m=f(lb.range_resolution_m(s.chirp_bandwidth_hz)),
-            near_field=near, snr_stretch_db=f(ratio_to_db(stretch)),
+            near_field=near, snr_stretch_db=f(ratio_to_db(stretch)), turbulence_efficiency=f(eta),
         )
 
     @classmethod
@@ -139,5 +150,8 @@ class LinkBudget:
             ("range resolution (3-23)", f"{self.range_resolution_m:.4g} m", ""),
             ("stretch-receiver output SNR", f"{self.snr_stretch_db:.2f} dB", "B_rec*T, one sideband"),
         ]
+        if self.turbulence_efficiency != 1.0:
+            rows.insert(11, ("turbulence mixing efficiency", f"{ratio_to_db(self.turbulence_efficiency):.2f} dB",
+                             "[1 + (D/r0)^(5/3)]^(-6/5), on the coherent signal"))
         w = max(len(r[0]) for r in rows)
         return "\n".join(f"  {a:<{w}}  {b:>16}  {c}".rstrip() for a, b, c in rows)

@@ -2,12 +2,14 @@
 false-alarm probability ``pfa`` (defaults 0.9 and 1e-4).
 
 The thesis calls a return detectable when it is "still visible"; torchladar makes that a
-number. All input powers of a grid run in ONE batched pass (a per-trial power tensor, trials
-ordered power by power); each trial's detection is the simple threshold of
+number. The input powers of a grid share one ensemble of trials, ordered power by power (each
+power runs as a scalar scene over its slice of the trial indices, so every trial keeps the
+noise stream it would have in one batched run); each trial's detection is the simple threshold of
 :func:`torchladar.estimation.detect` (peak within one bin of the true beat and above
-``-ln(Pfa)`` times the trial's own noise level). The Pd curve is interpolated linearly in dBm
-between the two grid powers that bracket ``pd_target``; the uncertainty is where the Wilson
-95 % band of Pd crosses the target. A coarse pass (3 dB steps) finds the bracket, a fine pass
+``-ln(Pfa)`` times the trial's own noise level). The Pd curve, made monotone by a
+least-squares (isotonic) fit, is interpolated linearly in dBm between the two grid powers that
+bracket ``pd_target``; the uncertainty is where the monotone envelopes of the Wilson 95 % band
+of Pd cross the target. A coarse pass (3 dB steps) finds the bracket, a fine pass
 (0.5 dB) refines it.
 """
 
@@ -44,18 +46,34 @@ class MdpResult:
 
 
 def detection_curve(cfg, powers_dbm: list[float], trials_per_power: int) -> tuple[list, list, list]:
-    """Pd and its Wilson interval at each power, from one batched run."""
+    """Pd and its Wilson interval at each power.
+
+    The trials are those of one batched run over all powers, ordered power by power (trial
+    ``j`` of power ``i`` is trial ``i*n + j``, with that trial's noise stream), but each power
+    runs as its own scalar scene: a level computes the deterministic signal once per scene, and
+    once per *trial* when the power is a per-trial tensor, which costs 2-4x the whole run at
+    baseband. Same noise, same detections, a fraction of the time.
+    """
     from torchladar.simulator import Simulator
 
     n = trials_per_power
-    p_w = torch.tensor([float(dbm_to_watts(p)) for p in powers_dbm], dtype=torch.float64).repeat_interleave(n)
     run_cfg = cfg.copy()
-    run_cfg.sim.trials = len(p_w)
-    sim = Simulator.from_config(run_cfg, input_power_w=p_w)
-    out = sim.run()
-    _, _, true_idx = sim._truth()
-    hits = detect(out.spectrum, true_idx, run_cfg.receiver.detection_pfa).reshape(len(powers_dbm), n)
-    counts = hits.sum(-1).tolist()
+    run_cfg.sim.trials = n * len(powers_dbm)
+    pfa = run_cfg.receiver.detection_pfa
+    counts = []
+    for i, p in enumerate(powers_dbm):
+        sim = Simulator.from_config(run_cfg, input_power_w=float(dbm_to_watts(p)))
+        _, _, true_idx = sim._truth()
+        if sim.fidelity == "budget" or sim.noise_free:  # no noise streams to share: run it whole
+            hits = detect(sim.run(progress=False).spectrum[:n], true_idx[:n], pfa)
+            counts.append(int(hits.sum()))
+            continue
+        chunk, first, hits = sim.chunk_trials(), i * n, 0
+        with torch.no_grad():
+            for a in range(first, first + n, chunk):
+                y, _ = sim.run_chunk(range(a, min(a + chunk, first + n)))
+                hits += int(detect(y.cpu(), true_idx[:1], pfa).sum())
+        counts.append(hits)
     pd = [c / n for c in counts]
     ci = [wilson_interval(c, n) for c in counts]
     return pd, [c[0] for c in ci], [c[1] for c in ci]
@@ -81,8 +99,23 @@ def minimum_detectable_power(cfg, start_dbm: float, stop_dbm: float, trials_per_
         lo_, hi_ = rough - 1.5 * coarse_db, rough + 1.5 * coarse_db
     grid = [lo_ + i * fine_db for i in range(int(round((hi_ - lo_) / fine_db)) + 1)]
     pd, pd_lo, pd_hi = detection_curve(cfg, grid, trials_per_power)
-    mono = lambda v: [max(v[: i + 1]) for i in range(len(v))]  # noqa: E731  (Pd is monotone in power)
-    est = _crossing(grid, mono(pd), pd_target)
-    upper = _crossing(grid, mono(pd_hi), pd_target)  # the optimistic curve crosses first
-    lower = _crossing(grid, mono(pd_lo), pd_target)
+    # Pd is monotone in power; the estimates are not. The estimate uses the least-squares
+    # monotone fit (a running maximum of noisy estimates is biased up, so its crossing is
+    # biased to low power); the interval uses the conservative monotone envelopes of the
+    # Wilson bounds: the running maximum of the upper bound (it crosses first) and the
+    # running minimum from the right of the lower bound (it crosses last).
+    est = _crossing(grid, _isotonic(pd), pd_target)
+    upper = _crossing(grid, [max(pd_hi[: i + 1]) for i in range(len(pd_hi))], pd_target)
+    lower = _crossing(grid, [min(pd_lo[i:]) for i in range(len(pd_lo))], pd_target)
     return MdpResult(est, upper, lower, grid, pd, pd_lo, pd_hi)
+
+
+def _isotonic(values: list[float]) -> list[float]:
+    """Non-decreasing least-squares fit (pool adjacent violators, equal weights)."""
+    blocks: list[list[float]] = []  # [mean, count]
+    for v in values:
+        blocks.append([v, 1.0])
+        while len(blocks) > 1 and blocks[-2][0] > blocks[-1][0]:
+            (m2, n2), (m1, n1) = blocks.pop(), blocks.pop()
+            blocks.append([(m1 * n1 + m2 * n2) / (n1 + n2), n1 + n2])
+    return [m for m, n in blocks for _ in range(int(n))]

@@ -16,6 +16,13 @@ The photocurrent's IF band is synthesised directly as a complex envelope about f
 
 What it leaves out (measured by ``python -m torchladar.bench``): the rectifier's harmonics and
 the aliasing of them at 10 GS/s; ``|x|``'s own harmonics above 625 MHz alias at this rate.
+
+Impairments (:mod:`torchladar.impairments`): turbulence is in ``A0``; Doppler multiplies the IF
+term by ``exp(j*2*pi*f_D*t)`` (and moves ``theta``) before the front end's response. When the IF
+term varies per (trial, pulse), its DFT and the direct-detection term's are kept apart: the IF
+term is multiplied by ``c = g*exp(j*2*pi*f_D*p*PRI)``, the direct-detection term by ``|g|**2``;
+laser phase noise multiplies the IF term's complex envelope by ``exp(j*dphi(t))`` before the
+response.
 """
 
 from __future__ import annotations
@@ -26,8 +33,10 @@ from typing import Any
 import torch
 from torch import nn
 
+from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.impairments import integrate, interpolate_phase, laser_phase_difference
 from torchladar.levels.common import Setup
-from torchladar.levels.passband import window_rows
+from torchladar.levels.passband import impairment_rows, window_rows
 from torchladar.rng import randn_per_trial
 from torchladar.signal import Signal
 from torchladar.stages import BandFilter, CoherentIntegration, Dechirp, LinearDetector, MeanRemoval, RangeSpectrum
@@ -70,9 +79,11 @@ class BasebandLevel:
         self.tap_names = ("iq",) + tuple(self.stage_taps.values()) + ("presum_fft",)
         setup.tap_check(sim.taps, self.tap_names, self.name)
         self._cache: torch.Tensor | None = None
+        self._parts_cache: tuple | None = None
 
-    def envelope_spectrum(self, scene) -> torch.Tensor:
-        """DFT of the noise-free complex envelope after the front end, ``(scenes, 1, n)``."""
+    def envelope_parts(self, scene) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The noise-free complex envelope's IF term and direct-detection term (samples, complex128,
+        ``(scenes, 1, n)``, before the front end's response), and the time axis."""
         su, s = self.setup, self.setup.system
         dev = su.device
         t = torch.arange(self.n, dtype=torch.float64, device=dev) / self.sample_rate_hz
@@ -82,8 +93,43 @@ class BasebandLevel:
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         theta = su.if_phase_rad(scene).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
-        x = x + self._direct_detection(tr, scene) * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
-        return torch.fft.fft(x) * self.response
+        if su.doppler_hz != 0.0:  # the IF at f_IF + f_D
+            x = x * torch.exp(2j * math.pi * torch.frac(su.doppler_hz * t))
+        dd = self._direct_detection(tr, scene) * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
+        return x, dd, t
+
+    def envelope_spectrum(self, scene) -> torch.Tensor:
+        """DFT of the noise-free complex envelope after the front end, ``(scenes, 1, n)``."""
+        x, dd, _ = self.envelope_parts(scene)
+        return torch.fft.fft(x + dd) * self.response
+
+    def impaired_spectrum(self, scene, trials: range, pulses: int) -> torch.Tensor:
+        """The envelope's DFT with the per-(trial, pulse) impairments, ``(trials, pulses, n)``."""
+        su, imp = self.setup, self.setup.impairments
+        cd = su.cdtype
+        if su.scene.per_trial or self._parts_cache is None:
+            x, dd, t = self.envelope_parts(scene)
+            parts = ((torch.fft.fft(x) * self.response).to(cd), (torch.fft.fft(dd) * self.response).to(cd),
+                     x.to(cd) if imp.phase_noise else None, t)
+            if not su.scene.per_trial:
+                self._parts_cache = parts
+        else:
+            parts = self._parts_cache
+        x_spec, dd_spec, x, t = parts
+        c, power = imp.factors(trials, pulses, su.device)
+        if imp.phase_noise:
+            tau = 2.0 * scene.range_m / SPEED_OF_LIGHT_M_S
+            grid = laser_phase_difference(trials, pulses, imp.grid, imp.pulse_length_s, tau, imp.pri_s,
+                                          imp.linewidth_hz, imp.seed, su.device)
+            x_spec = torch.empty((len(trials), pulses, self.n), dtype=cd, device=su.device)
+            for k in range(pulses):
+                ph = interpolate_phase(grid[:, k], imp.pulse_length_s, t)
+                x_spec[:, k] = torch.fft.fft(x.reshape(-1, self.n) * torch.polar(torch.ones_like(ph), ph).to(cd)) \
+                    * self.response.to(su.dtype)
+        col = lambda v: v.to(cd).unsqueeze(-1)  # noqa: E731
+        spec = x_spec if c is None else x_spec * col(c)
+        spec = spec + (dd_spec if power is None else dd_spec * col(power))
+        return spec.expand(len(trials), pulses, -1).clone()
 
     def _direct_detection(self, tr: torch.Tensor, scene) -> torch.Tensor:
         """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain), complex128."""
@@ -102,19 +148,23 @@ class BasebandLevel:
         return s.responsivity_a_w * p * su.voltage_gain * analytic
 
     def bytes_per_trial(self, pulses: int) -> float:
-        return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size()
+        extra = 6 * self.n * 16 if self.setup.impairments.phase_noise else 0
+        return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size() + extra
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
         pulses = su.cfg.sim.pulses if pulses is None else pulses
         scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
-        if su.scene.per_trial or self._cache is None:
+        impaired = su.impairments.per_pulse(pulses)
+        if impaired:
+            spec = self.impaired_spectrum(scene, trials, pulses)
+        elif su.scene.per_trial or self._cache is None:
             spec = self.envelope_spectrum(scene).to(su.cdtype)
             if not su.scene.per_trial:
                 self._cache = spec
         else:
             spec = self._cache
-        if not su.noise_free:
+        if not su.psd_zero:
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:
                 psd = psd[trials.start:trials.stop]
@@ -122,7 +172,7 @@ class BasebandLevel:
                                                       0, su.dtype, su.device))
             # complex white noise, two-sided PSD 2S: E|N_k|^2 = n * (2S * fs)
             scale = torch.sqrt(psd * (self.n * 2 * self.sample_rate_hz) / 2).to(su.device, su.dtype)
-            spec = spec.expand(len(trials), pulses, -1).clone()
+            spec = spec if impaired else spec.expand(len(trials), pulses, -1).clone()
             at = 0
             for sl in self.noise_slices:
                 width = sl.stop - sl.start
@@ -142,6 +192,8 @@ class BasebandLevel:
         per_pulse = self.range_spectrum(sig)
         if "presum_fft" in want:
             taps["presum_fft"] = per_pulse
+        if su.impairments.noncoherent:
+            return integrate(per_pulse, "noncoherent"), taps
         return self.integration(per_pulse), taps
 
     def tap_rate_hz(self, tap: str) -> float:
@@ -154,8 +206,9 @@ class BasebandLevel:
         k = self.noise_bins
         rows = [dict(stage="complex_envelope", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
                      note="IF band in closed form, through the front end's baseband response; once per scene"),
+                *impairment_rows(su, pulses, fs, n),
                 dict(stage="noise", domain="spectrum", rate_hz=fs, shape=[pulses, k], dtype=sim.dtype,
-                     note="skipped: zero PSD" if su.noise_free else f"{2 * pulses * k} normals per trial, in band only")]
+                     note="skipped: zero PSD" if su.psd_zero else f"{2 * pulses * k} normals per trial, in band only")]
         for name in self.back:
             domain = "samples" if name in ("detector", "dechirp") else "spectrum"
             note = {"detector": "ideal envelope (2/pi)|x|/2", "dechirp": "complex" if not self.envelope else "real"}

@@ -25,6 +25,20 @@ shows by how much, and ``auto`` does not pick it there).
 
 Coherent integration of N pulses of independent noise is drawn as one pulse of noise with
 1/N of the variance (exact in distribution) unless per-pulse taps are requested.
+
+Impairments (:mod:`torchladar.impairments`): turbulence is in ``A0``. Doppler: the IF and its
+sidebands move by ``f_D``, so ``H(-f_r)`` becomes ``H(f_D - f_r)`` (envelope: ``H(f_D - f_r) +
+H(f_D + f_r)``), and the I/Q tone gets ``exp(j*2*pi*f_D*t)`` (its beat moves to ``f_b + f_D``: the
+range-Doppler coupling); the envelope's tone does not move (the rectifier discards the carrier).
+Per (trial, pulse): the I/Q tone is multiplied by ``c = g*exp(j*2*pi*f_D*p*PRI)``, the envelope's
+by ``|g|`` (the phase cancels in the envelope). The linearised envelope model needs
+``|g|*A0*c0`` far above the noise: a speckle fade takes a pulse below the envelope detector's
+threshold, where this model is wrong (``sim.fidelity=auto`` is refused for fading targets).
+Laser phase noise, I/Q: the dechirped tone (at the tone rate) times ``exp(j*dphi(t))`` per
+(trial, pulse), exact; envelope: none (``|x*exp(j*dphi)| = |x|``: the phase noise cancels in
+the envelope, up to the filters' effect on a line kHz wide). Noise is still folded into one draw
+for coherent integration (the signal is averaged over the pulses first); non-coherent
+integration draws every pulse.
 """
 
 from __future__ import annotations
@@ -34,7 +48,9 @@ from typing import Any
 
 import torch
 
+from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.filters import band_mask
+from torchladar.impairments import integrate, interpolate_phase, laser_phase_difference
 from torchladar.levels.common import Setup
 from torchladar.receiver import dechirp_rate_hz
 from torchladar.rng import randn_per_trial
@@ -67,6 +83,7 @@ class BeatLevel:
         t = torch.arange(self.n_beat, dtype=torch.float64) / self.sample_rate_hz
         self.noise_std = torch.sqrt(self._noise_profile(t) * self.sample_rate_hz).to(setup.device)  # per unit S
         self._cache: torch.Tensor | None = None
+        self._samples_cache: torch.Tensor | None = None
 
     def _h(self, nu: torch.Tensor) -> torch.Tensor:
         return self.setup.baseband_response(nu, with_bpf2=self.envelope)
@@ -85,6 +102,11 @@ class BeatLevel:
 
     def tone_bins(self, scene) -> torch.Tensor:
         """Range-window DFT bins (normalised by n) of the noise-free beat, ``(scenes, K)``."""
+        return self.tone_samples(scene, bins=True)
+
+    def tone_samples(self, scene, bins: bool = False) -> torch.Tensor:
+        """The noise-free beat at the tone rate, ``(scenes, dft_length)`` (complex for I/Q, real for
+        the envelope), or with ``bins`` its range-window bins (:meth:`tone_bins`)."""
         su, s = self.setup, self.setup.system
         n = self.dft_length
         t = torch.arange(n, dtype=torch.float64) / self.tone_rate_hz
@@ -95,25 +117,74 @@ class BeatLevel:
         c0, c1 = (c.reshape(-1, 1) for c in su.envelope_harmonics(scene))
         a0 = su.if_amplitude_a(scene).reshape(-1, 1)
         cycles = k * dtau * t + s.chirp_start_hz * dtau - 0.5 * k * dtau**2
+        f_d = su.doppler_hz
+        if f_d != 0.0 and not self.envelope:  # the I/Q beat moves by f_D
+            cycles = cycles + f_d * t
         phase = 2 * math.pi * (cycles - torch.floor(cycles))
         if self.envelope:
-            amp = a0 * c1 / (4 * math.pi) * (self._h(-f_r) + self._h(f_r)) * self._lpf1(f_r) * gate
+            if f_d != 0.0:  # the sidebands sit at f_D -/+ f_r in the front end
+                amp = a0 * c1 / (4 * math.pi) * (self._h(f_d - f_r) + self._h(f_d + f_r)) * self._lpf1(f_r) * gate
+            else:
+                amp = a0 * c1 / (4 * math.pi) * (self._h(-f_r) + self._h(f_r)) * self._lpf1(f_r) * gate
             x = amp * torch.cos(phase)
+            if not bins:
+                return x
             spec = torch.fft.rfft(x)
         else:
             theta = su.if_phase_rad(scene).reshape(-1, 1)
-            amp = a0 * c1 / 2 * self._h(-f_r) * gate
+            amp = a0 * c1 / 2 * self._h(f_d - f_r if f_d != 0.0 else -f_r) * gate
+            if not bins:
+                return amp * torch.exp(1j * (phase + theta))
             spec = torch.fft.fft(amp * torch.exp(1j * (phase + theta)))
         b = su.window_bins
         return spec[:, b.start:b.stop] / n * self.lpf2.cpu()
 
     def bytes_per_trial(self, pulses: int) -> float:
-        return 8 * pulses * self.n_beat * torch.empty((), dtype=self.setup.cdtype).element_size()
+        extra = 6 * self.dft_length * 16 if self.setup.impairments.phase_noise and not self.envelope else 0
+        return 8 * pulses * self.n_beat * torch.empty((), dtype=self.setup.cdtype).element_size() + extra
+
+    def impaired(self, imp, pulses: int) -> bool:
+        """The tone varies per (trial, pulse): a target model, or (I/Q only) laser phase noise or
+        Doppler's pulse-to-pulse phase; the envelope keeps only ``|g|``."""
+        if self.envelope:
+            return imp.target != "none"
+        return imp.per_pulse(pulses)
+
+    def impaired_tones(self, scene, tone: torch.Tensor, trials: range, pulses: int) -> torch.Tensor:
+        """The noise-free range-window bins per (trial, pulse), ``(trials, pulses, K)``."""
+        su, imp = self.setup, self.setup.impairments
+        cd = su.cdtype
+        c, _ = imp.factors(trials, pulses, su.device)
+        if self.envelope:
+            return tone.unsqueeze(-2) * c.abs().to(su.dtype).unsqueeze(-1)
+        y = tone.unsqueeze(-2)
+        if imp.phase_noise:
+            if su.scene.per_trial or self._samples_cache is None:
+                x = self.tone_samples(scene).to(su.device, cd)
+                if not su.scene.per_trial:
+                    self._samples_cache = x
+            else:
+                x = self._samples_cache
+            n = self.dft_length
+            t = torch.arange(n, dtype=torch.float64, device=su.device) / self.tone_rate_hz
+            tau = 2.0 * scene.range_m / SPEED_OF_LIGHT_M_S
+            grid = laser_phase_difference(trials, pulses, imp.grid, imp.pulse_length_s, tau, imp.pri_s,
+                                          imp.linewidth_hz, imp.seed, su.device)
+            b = su.window_bins
+            y = torch.empty((len(trials), pulses, len(b)), dtype=cd, device=su.device)
+            for k in range(pulses):
+                ph = interpolate_phase(grid[:, k], imp.pulse_length_s, t)
+                spec = torch.fft.fft(x * torch.polar(torch.ones_like(ph), ph).to(cd))
+                y[:, k] = spec[:, b.start:b.stop] / n * self.lpf2.to(su.dtype)
+        if c is not None:
+            y = y * c.to(cd).unsqueeze(-1)
+        return y.expand(len(trials), pulses, -1)
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
         pulses = su.cfg.sim.pulses if pulses is None else pulses
-        per_pulse = bool(want)
+        imp = su.impairments
+        per_pulse = bool(want) or imp.noncoherent
         scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
         if su.scene.per_trial or self._cache is None:
             tone = self.tone_bins(scene).to(su.device, su.cdtype)
@@ -122,7 +193,11 @@ class BeatLevel:
         else:
             tone = self._cache
         y = tone.unsqueeze(-2)  # (scenes, 1, K)
-        if not su.noise_free:
+        if self.impaired(imp, pulses):
+            y = self.impaired_tones(scene, tone, trials, pulses)
+            if not per_pulse:  # coherent integration of the signal; the noise is folded below
+                y = y.mean(-2, keepdim=True)
+        if not su.psd_zero:
             draws = pulses if per_pulse else 1
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:
@@ -143,6 +218,8 @@ class BeatLevel:
             taps["presum_fft"] = y.expand(len(trials), pulses, -1)
         if "mult" in want:
             taps["mult"] = self._beat_samples(y.expand(len(trials), pulses, -1))
+        if imp.noncoherent:
+            return integrate(y, "noncoherent"), taps
         return y.mean(-2) if y.shape[-2] > 1 else y[..., 0, :], taps
 
     def _beat_samples(self, window: torch.Tensor) -> torch.Tensor:
@@ -168,19 +245,28 @@ class BeatLevel:
         su, sim = self.setup, self.setup.cfg.sim
         K = len(su.window_bins)
         pulses = 1 if su.noise_free else sim.pulses
-        draws = pulses if sim.taps else 1
+        draws = pulses if sim.taps or su.impairments.noncoherent else 1
         scenes = su.scene.rows
         model = "envelope, linearised above threshold" if self.envelope else "I/Q, exact"
-        return [
+        imp = su.impairments
+        rows = []
+        if imp.describe():
+            per = self.impaired(imp, pulses)
+            rows.append(dict(stage="impairments", domain="spectrum", rate_hz=self.tone_rate_hz,
+                             shape=[pulses if per else 1, K], dtype=sim.dtype,
+                             note=imp.describe() + ("; per (trial, pulse)" if per else "; in the tone")
+                             + ("; phase noise cancels in the envelope" if self.envelope and imp.phase_noise else "")))
+        return rows + [
             dict(stage="beat_tone", domain="spectrum", rate_hz=self.tone_rate_hz, shape=[scenes, K], dtype="float64",
                  note=f"{model}; bins of the range window only; once per scene"),
             dict(stage="noise", domain="samples", rate_hz=self.sample_rate_hz, shape=[draws, self.n_beat],
-                 dtype=sim.dtype, note="skipped: zero PSD" if su.noise_free else
+                 dtype=sim.dtype, note="skipped: zero PSD" if su.psd_zero else
                  ("non-stationary PSD profile" if self.envelope else "white") +
                  ("" if draws == pulses or pulses == 1 else f"; {pulses} pulses drawn as one (variance/{pulses})")),
             dict(stage="range_spectrum", domain="spectrum", rate_hz=self.sample_rate_hz, shape=[draws, K],
                  dtype=sim.dtype, note=f"bins 1..{K}"),
             dict(stage="integration", domain="spectrum", rate_hz=self.sample_rate_hz, shape=[K], dtype=sim.dtype,
                  note="skipped: one pulse" if pulses == 1 else
-                 ("mean of pulses" if draws > 1 else "folded into the noise draw")),
+                 ("mean of |Y|^2 over pulses" if imp.noncoherent else
+                  "mean of pulses" if draws > 1 else "folded into the noise draw")),
         ]

@@ -12,6 +12,18 @@ by N for N pulses. Then, as DESIGN.md defines them,
   times the noise power with probability ``Q1(sqrt(2*s), sqrt(2*eta))`` (Marcum Q).
 
 Exact in expectation for the linear receiver; for the envelope receiver only above threshold.
+
+Impairments (:mod:`torchladar.impairments`): Doppler and turbulence are in the tone; Doppler's
+pulse-to-pulse phase multiplies the I/Q tone by ``mean_p exp(j*2*pi*f_D*p*PRI)``. A target
+model (I/Q receiver): after coherent integration the target factor is ``mean_p g_p``, a glint
+part ``sqrt(K/(K+1))*exp(j*theta)`` plus a circular Gaussian part of variance
+``rho_bar/(K+1)`` (``rho_bar = mean_pq rho**|p-q|``), so the expected signal scales by
+``G = E|mean_p g_p|**2`` (:func:`~torchladar.impairments.coherent_gain`) and the target cell is
+Rician: ``Pd = Q1(sqrt(2*|A|**2/v), sqrt(2*eta*N_bin/v))`` with ``|A|**2`` the glint part's power
+and ``v`` the noise plus the speckle part's power (speckle: Swerling I, ``Pfa**(1/(1 + SNR))``).
+The range spread is eq. 3-1 at the mean SNR: a lower bound for a fading target, whose fades
+give large errors. Not in closed form (refused by validation or here): laser phase noise,
+non-coherent integration, and a fading target with the envelope receiver.
 """
 
 from __future__ import annotations
@@ -23,6 +35,7 @@ import torch
 from torchladar.budget import range_accuracy_m
 from torchladar.detection import marcum_q1
 from torchladar.estimation import GUARD_BINS, estimate_range_m
+from torchladar.impairments import coherent_gain, pulse_doppler_phase
 
 
 def closed_form(level, true_idx: torch.Tensor) -> dict:
@@ -31,6 +44,16 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     s, cfg = su.system, su.cfg
     pulses = cfg.sim.pulses
     tone = level.tone_bins(su.scene)  # (scenes, K)
+    imp = su.impairments
+    if imp.phase_noise or imp.noncoherent or (level.envelope and imp.target in ("speckle", "mixture")):
+        from torchladar.config import ConfigError
+
+        what = imp.describe() + ("; non-coherent integration" if imp.noncoherent else "")
+        raise ConfigError(f"sim.fidelity = 'budget' is invalid with {what} and receiver.detector = "
+                          f"{cfg.receiver.detector!r}: the closed form does not model it; use a sampled level")
+    if imp.doppler_hz != 0.0 and pulses > 1 and not level.envelope:
+        tone = tone * pulse_doppler_phase(imp.doppler_hz, pulses, imp.pri_s).mean()
+    gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
     n_bin = level.expected_noise_per_bin() / pulses  # (scenes,)
     trials = cfg.sim.trials
     tone = tone.expand(trials, -1) if tone.shape[0] == 1 else tone
@@ -39,6 +62,8 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     kt = true_idx.reshape(-1, 1)
     idx = torch.arange(p.shape[-1]).unsqueeze(0)
     far = (idx - kt).abs() > GUARD_BINS
+    if gain != 1.0:
+        p = p * gain
     sig = p.gather(-1, kt).squeeze(-1) + n_bin
     noise = n_bin + (p * far).sum(-1) / far.sum(-1)
     S, N = float(sig.mean()), float(noise.mean())
@@ -51,7 +76,13 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     snr_bin = p.gather(-1, kt).squeeze(-1) / torch.where(n_bin > 0, n_bin, torch.full_like(n_bin, math.inf))
     spread = range_accuracy_m(s.chirp_bandwidth_hz, snr_bin.clamp_min(1e-300))
     eta = -math.log(cfg.receiver.detection_pfa)
-    pd = marcum_q1(torch.sqrt(2 * snr_bin), math.sqrt(2 * eta))
+    if imp.target in ("speckle", "mixture") and not level.envelope:
+        k = 0.0 if imp.target == "speckle" else imp.rician_k
+        steady = snr_bin * (k / (k + 1.0)) / gain  # the glint part's power over N_bin
+        v = 1.0 + (snr_bin - snr_bin * (k / (k + 1.0)) / gain)  # noise + the speckle part, over N_bin
+        pd = marcum_q1(torch.sqrt(2 * steady / v), torch.sqrt(2 * eta / v))
+    else:
+        pd = marcum_q1(torch.sqrt(2 * snr_bin), math.sqrt(2 * eta))
     db = 10 * math.log10(snr) if snr > 0 and math.isfinite(snr) else None
     return {
         "signal_power": S, "noise_power": N, "output_snr": snr, "output_snr_db": db,

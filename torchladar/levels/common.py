@@ -8,6 +8,13 @@ Conventions (DESIGN.md, and :mod:`torchladar.photodetector`): the IF current is
 keeps this phase so that all of them agree sample by sample). Its complex envelope about f_IF
 is ``A0*e*exp(j*theta)``; real white noise of one-sided PSD S becomes complex noise of
 two-sided PSD 2S.
+
+Impairments (:mod:`torchladar.impairments`, :attr:`Setup.impairments`): turbulence scales ``A0``
+by ``sqrt(eta)``; Doppler moves the IF to ``f_IF + f_D`` and ``theta`` to ``phi - 2*pi*(f_c +
+f_D)*dtau`` (the field's carrier is ``f_c + f_D``); the target factor ``g[trial, pulse]`` and the
+laser phase ``exp(j*dphi)`` are applied by each level to its IF term. :attr:`Setup.noise_free` is
+False when an impairment draws random numbers (the trials differ); :attr:`Setup.psd_zero` says
+whether the receiver noise is drawn.
 """
 
 from __future__ import annotations
@@ -63,8 +70,25 @@ class Setup:
             load_resistance_ohm=s.load_resistance_ohm)
 
     @property
-    def noise_free(self) -> bool:
+    def psd_zero(self) -> bool:
+        """No receiver noise to draw (every noise PSD is zero)."""
         return bool(torch.all(self.noise_psd_a2_hz == 0))
+
+    @property
+    def noise_free(self) -> bool:
+        """Every trial is the same: no receiver noise and no random impairment."""
+        return self.psd_zero and not self.impairments.random
+
+    @cached_property
+    def impairments(self):
+        """The run's :class:`~torchladar.impairments.ImpairmentModel`."""
+        from torchladar.impairments import ImpairmentModel
+
+        return ImpairmentModel.from_config(self.cfg)
+
+    @property
+    def doppler_hz(self) -> float:
+        return self.impairments.doppler_hz
 
     @property
     def voltage_gain(self) -> float:
@@ -75,7 +99,9 @@ class Setup:
         """``A0`` [A], ``(trials or 1, 1, 1)``, float64, including the RF amplifier's gain."""
         s = self.system
         pol = math.cos(s.polarization_angle_rad / 2)
-        return 2 * s.responsivity_a_w * pol * torch.sqrt(self.lo_power(scene) * scene.power_w()) * self.voltage_gain
+        a0 = 2 * s.responsivity_a_w * pol * torch.sqrt(self.lo_power(scene) * scene.power_w()) * self.voltage_gain
+        eta = self.impairments.mixing_efficiency
+        return a0 if eta == 1.0 else a0 * math.sqrt(eta)
 
     def lo_power(self, scene: Scene):
         """P_LO [W]: ``(trials, 1, 1)`` when swept in the batch, else the config's float."""
@@ -89,7 +115,10 @@ class Setup:
 
     def if_phase_rad(self, scene: Scene) -> torch.Tensor:
         """``theta = phi - 2*pi*f_c*dtau`` [rad], ``(trials or 1, 1, 1)``, float64."""
-        cycles = self.cfg.sim.passband_carrier_hz * scene.delay_offset_s()
+        carrier = self.cfg.sim.passband_carrier_hz
+        if self.doppler_hz != 0.0:
+            carrier = carrier + self.doppler_hz
+        cycles = carrier * scene.delay_offset_s()
         return scene.phase_rad - 2 * math.pi * (cycles - torch.floor(cycles))
 
     def envelope_harmonics(self, scene: Scene) -> tuple[torch.Tensor, torch.Tensor]:

@@ -10,6 +10,17 @@ Both then run the same :class:`~torchladar.receiver.Receiver`.
 The deterministic photocurrent and the linear front end (photoreceiver, amplifier, BPF1) run
 once per scene in float64; noise is drawn as the DFT bins the front end passes
 (:func:`~torchladar.photodetector.white_noise_spectrum`) and added after BPF1.
+
+Impairments (:mod:`torchladar.impairments`): Doppler puts the return on the carrier ``f_c + f_D``
+(``if``: the IF carrier at ``f_IF + f_D``) and turbulence scales the cross term by ``sqrt(eta)``,
+both in the deterministic photocurrent. When the IF term varies between trials or pulses (a
+target model, laser phase noise, Doppler's pulse-to-pulse phase) the photocurrent is split into
+its IF (cross) term and the rest (direct detection and LO); after the front end the IF term's bins
+are multiplied by ``c = g*exp(j*2*pi*f_D*p*PRI)`` per (trial, pulse) -- on positive-frequency rfft
+bins this is the rotation and scaling of the IF complex envelope -- and the rest by ``|g|**2``.
+Laser phase noise: the IF term's analytic signal (a complex ifft of its positive bins) times
+``exp(j*dphi(t))`` per (trial, pulse), back to rfft bins, then the front end. The field taps
+(``y_ret``, ``y_LO``, ``za``) show the deterministic return, without ``g`` or ``dphi``.
 """
 
 from __future__ import annotations
@@ -19,6 +30,8 @@ from typing import Any
 
 import torch
 
+from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.impairments import integrate, interpolate_phase, laser_phase_difference, real_part_rfft, rfft_to_analytic
 from torchladar.levels.common import Setup
 from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
 from torchladar.receiver import Receiver
@@ -49,6 +62,7 @@ class PassbandLevel:
         self.dechirp_rate_hz = self.receiver.dechirp_rate_hz or self.sample_rate_hz
         self.dft_length = round(self.n * self.dechirp_rate_hz / self.sample_rate_hz)
         self._cache: torch.Tensor | None = None
+        self._parts_cache: dict[str, torch.Tensor] = {}
 
     def _band_bins(self, stop_before: str | None) -> tuple[int, int]:
         """rfft bins where the front end (up to ``stop_before``) passes anything."""
@@ -59,18 +73,28 @@ class PassbandLevel:
 
     # ------------------------------------------------------------------------- deterministic part
 
-    def photocurrent(self, scene, want=()) -> tuple[torch.Tensor, dict]:
-        """The noise-free photocurrent (float64, ``(scenes, 1, n)``) and the field taps."""
+    def photocurrent(self, scene, want=(), split: bool = False) -> tuple[torch.Tensor, dict]:
+        """The noise-free photocurrent (float64, ``(scenes, 1, n)``) and the field taps;
+        ``split``: its IF (cross) term and the rest, as a pair, instead."""
         su, s, sim = self.setup, self.setup.system, self.setup.cfg.sim
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
         m = chirp(t - dtau, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
-        e_r = received_field(t, env, scene.power_w().to(su.device), sim.passband_carrier_hz, dtau,
-                             scene.phase_rad)
+        carrier = sim.passband_carrier_hz + su.doppler_hz if su.doppler_hz != 0.0 else sim.passband_carrier_hz
+        e_r = received_field(t, env, scene.power_w().to(su.device), carrier, dtau, scene.phase_rad)
         lo = su.lo_power(scene)
         e_lo = lo_field(t, lo if isinstance(lo, float) else lo.to(su.device), sim.passband_carrier_hz, s.if_offset_hz)
-        za = square_law(e_r, e_lo, s.responsivity_a_w, s.polarization_angle_rad)
+        eta = su.impairments.mixing_efficiency
+        if split or eta != 1.0:  # the cross term (times sqrt(eta): only the mode-matched field mixes)
+            pol = math.cos(s.polarization_angle_rad / 2.0) * math.sqrt(eta)
+            cross = s.responsivity_a_w * 2.0 * pol * e_r * e_lo
+            rest = s.responsivity_a_w * (e_r * e_r + e_lo * e_lo)
+            if split:
+                return (cross, rest), {}
+            za = rest + cross
+        else:
+            za = square_law(e_r, e_lo, s.responsivity_a_w, s.polarization_angle_rad)
         taps = {k: v for k, v in (("y_ret", e_r), ("y_LO", e_lo.expand_as(za)), ("za", za)) if k in want}
         return za, taps
 
@@ -84,6 +108,63 @@ class PassbandLevel:
         z = self.receiver.front_end(za_sig, "bpf1").spectrum().to(cd) if "z" in want else None
         return z_filt, z, taps
 
+    def parts(self, scene, names: tuple[str, ...]) -> dict[str, torch.Tensor]:
+        """The IF term and the rest apart (for impairments), as the simulation's complex dtype:
+        ``if_filt``/``dd_filt`` after BPF1, ``if_pr``/``dd_pr`` after the photoreceiver (the ``z``
+        tap), ``if_analytic`` the IF term's analytic signal before the front end (phase noise)."""
+        su = self.setup
+        cache = {} if su.scene.per_trial else self._parts_cache
+        missing = [k for k in names if k not in cache]
+        if missing:
+            (cross, rest), _ = self.photocurrent(scene, split=True)
+            fs, cd = self.sample_rate_hz, su.cdtype
+            cross_sig, rest_sig = Signal.from_samples(cross, fs), Signal.from_samples(rest, fs)
+            make = {"if_filt": lambda: self.receiver.front_end(cross_sig).spectrum(),
+                    "dd_filt": lambda: self.receiver.front_end(rest_sig).spectrum(),
+                    "if_pr": lambda: self.receiver.front_end(cross_sig, "bpf1").spectrum(),
+                    "dd_pr": lambda: self.receiver.front_end(rest_sig, "bpf1").spectrum(),
+                    "if_analytic": lambda: rfft_to_analytic(cross_sig.spectrum(), self.n)}
+            for k in missing:
+                cache[k] = make[k]().to(cd)
+        return {k: cache[k] for k in names}
+
+    def impaired(self, scene, trials: range, pulses: int, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The deterministic spectrum after BPF1 with the impairments that vary per (trial, pulse):
+        ``(trials, pulses, n//2 + 1)``, and the photoreceiver output (``z`` tap) likewise or None."""
+        su, imp = self.setup, self.setup.impairments
+        cd, fs, n = su.cdtype, self.sample_rate_hz, self.n
+        tap_z = "z" in want
+        names = ("if_filt", "dd_filt") + (("if_pr", "dd_pr") if tap_z else ())
+        if imp.phase_noise:
+            names = names + ("if_analytic",)
+        p = self.parts(scene, names)
+        c, power = imp.factors(trials, pulses, su.device)
+        if_filt, if_pr = p["if_filt"], p.get("if_pr")
+        if imp.phase_noise:
+            t = torch.arange(n, dtype=torch.float64, device=su.device) / fs
+            tau = 2.0 * scene.range_m / SPEED_OF_LIGHT_M_S
+            grid = laser_phase_difference(trials, pulses, imp.grid, imp.pulse_length_s, tau, imp.pri_s,
+                                          imp.linewidth_hz, imp.seed, su.device)
+            a = p["if_analytic"].reshape(-1, n)  # (scenes, n)
+            if_filt = torch.empty((len(trials), pulses, n // 2 + 1), dtype=cd, device=su.device)
+            if_pr = torch.empty_like(if_filt) if tap_z else None
+            for k in range(pulses):  # one pulse at a time: the phase at the passband rate is large
+                ph = interpolate_phase(grid[:, k], imp.pulse_length_s, t)  # (trials, n)
+                rot = torch.polar(torch.ones_like(ph), ph).to(cd)
+                raw = Signal.from_spectrum(real_part_rfft(a * rot), n, fs, False)
+                if_filt[:, k] = self.receiver.front_end(raw).spectrum()
+                if tap_z:
+                    if_pr[:, k] = self.receiver.front_end(raw, "bpf1").spectrum()
+        ones = lambda x: x.to(cd).unsqueeze(-1)  # noqa: E731
+        spec = if_filt if c is None else if_filt * ones(c)
+        spec = spec + (p["dd_filt"] if power is None else p["dd_filt"] * ones(power))
+        spec = spec.expand(len(trials), pulses, -1).clone()
+        z = None
+        if tap_z:
+            z = if_pr if c is None else if_pr * ones(c)
+            z = (z + (p["dd_pr"] if power is None else p["dd_pr"] * ones(power))).expand(len(trials), pulses, -1)
+        return spec, z
+
     def _noise(self, trials: range, pulses: int, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
         su = self.setup
         full = torch.zeros((len(trials), pulses, self.n // 2 + 1), device=su.device, dtype=su.cdtype)
@@ -94,15 +175,22 @@ class PassbandLevel:
     # --------------------------------------------------------------------------------- the run
 
     def bytes_per_trial(self, pulses: int) -> float:
-        """About 8 complex copies of a trial's pulses at the passband rate."""
-        return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size()
+        """About 8 complex copies of a trial's pulses at the passband rate (and, with laser phase
+        noise, a few float64/complex128 copies of one pulse)."""
+        extra = 6 * self.n * 16 if self.setup.impairments.phase_noise else 0
+        return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size() + extra
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
         pulses = su.cfg.sim.pulses if pulses is None else pulses
         scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
         taps: dict[str, torch.Tensor] = {}
-        if su.scene.per_trial or want:
+        impaired = su.impairments.per_pulse(pulses)
+        if impaired:
+            if set(want) & set(self.field_taps):
+                _, _, taps = self.deterministic(scene, [t for t in want if t in self.field_taps])
+            z_filt, z = self.impaired(scene, trials, pulses, want)
+        elif su.scene.per_trial or want:
             z_filt, z, taps = self.deterministic(scene, want)
         else:
             if self._cache is None:
@@ -110,7 +198,7 @@ class PassbandLevel:
             z_filt, z = self._cache, None
         fs, n = self.sample_rate_hz, self.n
         spec = z_filt
-        if not su.noise_free:
+        if not su.psd_zero:
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:
                 psd = psd[trials.start:trials.stop]
@@ -122,10 +210,14 @@ class PassbandLevel:
                 wide[..., k0:k1] = noise
                 z = z + self.receiver.front_end(Signal.from_spectrum(wide, n, fs, False), "bpf1").spectrum()
             # the front end is linear: its response on the noise bins, added to the deterministic part
-            spec = z_filt.expand(len(trials), pulses, -1).clone()
+            spec = spec if impaired else z_filt.expand(len(trials), pulses, -1).clone()
             spec[..., k0:k1] += noise * self.noise_response.to(su.dtype)
         if "z" in want:
             taps["z"] = Signal.from_spectrum(z, n, fs, False).samples()
+        if su.impairments.noncoherent:
+            self.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), set(want) | {"presum_fft"}, taps)
+            per_pulse = taps["presum_fft"] if "presum_fft" in want else taps.pop("presum_fft")
+            return integrate(per_pulse, "noncoherent"), taps
         y = self.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), want, taps)
         return y, taps
 
@@ -141,9 +233,9 @@ class PassbandLevel:
         pulses = 1 if su.noise_free else sim.pulses
         rows_scene = su.scene.rows
         k0, k1 = self.noise_bins
-        rows = self.source_rows(rows_scene) + [
+        rows = self.source_rows(rows_scene) + impairment_rows(su, pulses, fs, n // 2 + 1) + [
             dict(stage="noise", domain="spectrum", rate_hz=fs, shape=[pulses, k1 - k0], dtype=sim.dtype,
-                 note="skipped: zero PSD" if su.noise_free else
+                 note="skipped: zero PSD" if su.psd_zero else
                  f"{2 * pulses * (k1 - k0)} normals per trial, rfft bins {k0}..{k1 - 1} only"),
         ]
         for name in self.receiver.front:
@@ -175,7 +267,7 @@ class IFLevel(PassbandLevel):
     name = "if"
     field_taps = ("za",)
 
-    def photocurrent(self, scene, want=()) -> tuple[torch.Tensor, dict]:
+    def photocurrent(self, scene, want=(), split: bool = False) -> tuple[torch.Tensor, dict]:
         su, s = self.setup, self.setup.system
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
@@ -184,8 +276,11 @@ class IFLevel(PassbandLevel):
         p_in = scene.power_w().to(su.device)
         a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here
         theta = su.if_phase_rad(scene).to(su.device)
-        cycles = s.if_offset_hz * t
+        f_if = s.if_offset_hz + su.doppler_hz if su.doppler_hz != 0.0 else s.if_offset_hz
+        cycles = f_if * t
         carrier = torch.cos(2 * math.pi * (cycles - torch.floor(cycles)) + theta)
+        if split:
+            return (a0 * env * carrier, s.responsivity_a_w * (p_in * env * env + su.lo_power(scene))), {}
         za = s.responsivity_a_w * (p_in * env * env + su.lo_power(scene)) + a0 * env * carrier
         return za, ({"za": za} if "za" in want else {})
 
@@ -199,7 +294,19 @@ def window_rows(setup: Setup, pulses: int, rate_hz: float) -> list[dict]:
     """The plan's last rows: range-window bins and coherent integration."""
     K = len(setup.window_bins)
     dt = setup.cfg.sim.dtype
+    what = "mean of |Y|^2 over" if setup.impairments.noncoherent else "mean of"
     return [dict(stage="range_spectrum", domain="spectrum", rate_hz=rate_hz, shape=[pulses, K], dtype=dt,
                  note=f"bins 1..{K} of the range window only"),
             dict(stage="integration", domain="spectrum", rate_hz=rate_hz, shape=[K], dtype=dt,
-                 note="skipped: one pulse" if pulses == 1 else f"mean of {pulses} pulses")]
+                 note="skipped: one pulse" if pulses == 1 else f"{what} {pulses} pulses")]
+
+
+def impairment_rows(setup: Setup, pulses: int, rate_hz: float, bins: int) -> list[dict]:
+    """A plan row for the impairments when any is on (none otherwise)."""
+    imp = setup.impairments
+    text = imp.describe()
+    if not text:
+        return []
+    per = imp.per_pulse(pulses)
+    return [dict(stage="impairments", domain="spectrum", rate_hz=rate_hz, shape=[pulses if per else 1, bins],
+                 dtype=setup.cfg.sim.dtype, note=text + ("; per (trial, pulse)" if per else "; once per scene"))]

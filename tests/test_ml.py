@@ -1,0 +1,183 @@
+"""torchladar.data (on-the-fly datasets, workers, fixed test sets) and the worked example."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from collections import Counter
+from pathlib import Path
+
+import pytest
+import torch
+from torch.utils.data import DataLoader
+
+from torchladar.data import (
+    RangeDataset, SavedRangeDataset, as_channels, batch_seeds, beat_window_m, data_config,
+    output_snr_for_power, power_for_output_snr, write_dataset,
+)
+
+SHORT = ["system.pulse_length_s=4e-6", "system.pri_s=10e-6", "scene.gate_m=599990", "sim.plots=false"]
+BEAT = SHORT + ["sim.fidelity=beat", "receiver.detector=iq", "sim.pulses=1", "sim.device=cpu"]
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def dataset(*extra: str) -> RangeDataset:
+    return RangeDataset.from_overrides(BEAT + ["data.batch_size=4", "data.batches_per_epoch=5"] + list(extra))
+
+
+def same(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_batches_are_reproducible_and_seeded_per_epoch():
+    ds1, ds2 = dataset(), dataset()
+    assert same(ds1.batch(3, epoch=1), ds2.batch(3, epoch=1))  # two datasets, same seed: same batch
+    a = ds1.batch(3, epoch=0)
+    assert not torch.equal(a["range_m"], ds1.batch(3, epoch=1)["range_m"])  # another epoch
+    assert not torch.equal(a["x"], ds1.batch(4, epoch=0)["x"])  # another batch
+    assert not torch.equal(a["x"], dataset("data.seed=1").batch(3)["x"])  # another seed
+    _, s1 = batch_seeds(0, 0, 3)
+    _, s2 = batch_seeds(0, 1, 3)
+    assert s1 != s2 and 0 <= s1 < 2**63
+
+
+def test_batch_contents_and_targets():
+    ds = dataset("data.input_format=channels", "data.spectrum=true", "data.low=10", "data.high=20")
+    b = ds.batch(0)
+    B = 4
+    assert b["x"].shape == (B, 2, 86) and b["x"].dtype == torch.float32
+    assert b["spectrum"].shape == (B, 42) and b["spectrum"].is_complex()
+    lo, hi = beat_window_m(ds.cfg, 2.0)
+    assert torch.all((b["range_m"] >= lo) & (b["range_m"] <= hi))
+    assert torch.all((b["output_snr_db"] >= 10 - 1e-9) & (b["output_snr_db"] <= 20 + 1e-9))
+    assert torch.all(b["present"]) and b["detected"].dtype == torch.bool
+    assert torch.equal(b["index"], torch.arange(4))
+    assert torch.all((b["beat_bin"] >= 1) & (b["beat_bin"] <= 41))
+    assert float((b["estimate_m"] - b["range_m"]).abs().max()) < 0.6  # 10-20 dB: the FFT peak is right
+    # the beat 'mult' samples and the spectrum carry the same bins
+    x = torch.complex(b["x"][:, 0], b["x"][:, 1]).to(torch.complex128)
+    atol = 1e-6 * float(b["spectrum"].abs().max())
+    assert torch.allclose(torch.fft.fft(x)[:, 1:43] / 86, b["spectrum"].to(torch.complex128), atol=atol)
+
+
+def test_taps_and_levels():
+    assert dataset("data.input=presum_fft").batch(0)["x"].shape == (4, 1, 42)
+    assert dataset("data.input=spectrum", "data.input_format=magnitude").batch(0)["x"].shape == (4, 42)
+    bb = RangeDataset.from_overrides(SHORT + ["sim.fidelity=baseband", "receiver.detector=envelope", "sim.pulses=2",
+                                              "sim.device=cpu", "data.batch_size=2", "data.input=rect_z3gbp"]).batch(0)
+    assert bb["x"].shape == (2, 2, 5000) and not bb["x"].is_complex()
+    with pytest.raises(Exception, match="sim.taps"):
+        dataset("data.input=z3g_filt")
+    with pytest.raises(Exception, match="data.strength"):
+        data_config(["data.strength=loudness"])
+    with pytest.raises(Exception):
+        data_config(["data.batch_sise=3"])  # typed: a misspelt key is an error
+
+
+def test_power_strength_and_absent_targets():
+    b = dataset("data.strength=input_power_dbm", "data.low=-100", "data.high=-90", "data.present_probability=0.5",
+                "data.batch_size=64").batch(0)
+    p_dbm = 10 * torch.log10(b["input_power_w"][b["present"]] / 1e-3)
+    assert torch.all((p_dbm >= -100 - 1e-9) & (p_dbm <= -90 + 1e-9))
+    assert 10 < int(b["present"].sum()) < 54
+    assert torch.all(b["input_power_w"][~b["present"]] == 0)
+    assert torch.all(torch.isinf(b["output_snr_db"][~b["present"]]))
+
+
+def test_snr_mapping_inverts_the_stretch_formula(short_cfg):
+    cfg = short_cfg("receiver.detector=iq", "sim.pulses=4")
+    snr = torch.tensor([0.3, 1.0, 100.0, 1e4], dtype=torch.float64)
+    p = power_for_output_snr(cfg, snr)
+    assert torch.allclose(output_snr_for_power(cfg, p), snr, rtol=1e-12)
+    from test_chain import power_for_snr_w  # the chain tests' own mapping (thermal + LO shot noise)
+
+    assert float(power_for_output_snr(cfg, 100.0)) == pytest.approx(power_for_snr_w(cfg, 20.0) / 4, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_snr_label_matches_the_measured_output_snr(short_cfg):
+    """A bin-centred target at the 20 dB label measures 19.8 dB at the beat level (the tone starts
+    at the delay offset: 1.6 % of a 4 us pulse is missing, -0.14 dB, and H(-f_r) ripples)."""
+    from test_chain import on_bin_range_m
+
+    from torchladar.simulator import Simulator
+
+    cfg = short_cfg("sim.fidelity=beat", "receiver.detector=iq", "sim.pulses=1", "sim.trials=2000", "sim.device=cpu")
+    p = float(power_for_output_snr(cfg, 100.0))
+    out = Simulator.from_config(cfg, range_m=on_bin_range_m(cfg, 17.0), input_power_w=p).run()
+    assert out.results["output_snr_db"] == pytest.approx(20.0, abs=0.4)
+
+
+def collect(loader) -> list[dict]:
+    return [b for b in loader]
+
+
+def test_dataloader_workers_give_the_same_batches_in_the_same_order():
+    ds = dataset()  # 5 batches: not a multiple of the worker count
+    ref = collect(DataLoader(ds, batch_size=None, num_workers=0))
+    two = collect(DataLoader(ds, batch_size=None, num_workers=2))
+    assert len(ref) == len(two) == 5
+    assert all(same(a, b) for a, b in zip(ref, two))
+    idx = torch.cat([b["index"] for b in two]).tolist()
+    assert sorted(idx) == list(range(20)) and len(set(idx)) == 20  # none duplicated, none missing
+    xs = Counter(tuple(x.flatten().tolist()) for b in two for x in b["x"])
+    assert max(xs.values()) == 1  # no duplicated samples either
+    ds.set_epoch(1)
+    other = collect(DataLoader(ds, batch_size=None, num_workers=2))
+    assert not torch.equal(other[0]["x"], ref[0]["x"])
+    assert same(other[2], ds.batch(2, epoch=1))
+
+
+def test_writer_reader_round_trip(tmp_path):
+    ds = dataset("data.spectrum=true")
+    path = write_dataset(tmp_path / "test.pt", ds, batches=3)
+    saved = SavedRangeDataset(path)
+    assert len(saved) == 12
+    ref = [ds.batch(b) for b in range(3)]
+    for k in ref[0]:
+        assert torch.equal(saved.tensors[k], torch.cat([r[k] for r in ref]))
+    item = saved[5]
+    assert torch.equal(item["x"], ref[1]["x"][1]) and float(item["range_m"]) == float(ref[1]["range_m"][1])
+    assert saved.config.sim.fidelity == "beat" and saved.config.system.pulse_length_s == 4e-6
+    assert saved.data == ds.data and saved.meta["batches"] == 3
+    # the saved config rebuilds the dataset
+    again = RangeDataset(saved.config, saved.data)
+    assert torch.equal(again.batch(2)["x"], ref[2]["x"])
+    loader = DataLoader(saved, batch_size=5, shuffle=False)
+    assert next(iter(loader))["x"].shape == (5,) + tuple(ref[0]["x"].shape[1:])
+
+
+def test_as_channels():
+    z = torch.randn(3, 2, 8, dtype=torch.complex64)
+    c = as_channels(z)
+    assert c.shape == (3, 4, 8) and torch.equal(c[:, 2], z.imag[:, 0])
+    assert as_channels(torch.randn(3, 8)).shape == (3, 1, 8)
+
+
+def load_example():
+    path = ROOT / "examples" / "train_range_estimator.py"
+    spec = importlib.util.spec_from_file_location("train_range_estimator", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_example_runs_tiny_and_its_loss_goes_down(tmp_path):
+    ex = load_example()
+    summary = ex.main(["--tiny", "--threads", "1", "--out", str(tmp_path)])
+    losses = summary["losses"]
+    assert len(losses) == 40
+    assert sum(losses[-10:]) / 10 < 0.8 * sum(losses[:5]) / 5
+    for f in ("rmse_vs_snr.csv", "rmse_vs_snr.png", "summary.json", "model.pt", "test_set.pt"):
+        assert (tmp_path / f).exists()
+    rows = summary["rows"]
+    assert rows and all(math.isfinite(r["rmse_cnn_m"]) and r["crlb_m"] > 0 for r in rows)
+    assert summary["rows"][-1]["rmse_zoom_m"] < 0.1  # the classical read-out at ~30 dB

@@ -1,0 +1,552 @@
+"""Datasets for learning range estimators: batches simulated on the fly, and fixed test sets.
+
+:class:`RangeDataset` is an :class:`~torch.utils.data.IterableDataset` that yields whole
+batches, simulated on the configured device (``sim.device``) at any fidelity level, with the
+input taken at any tap and the targets beside it::
+
+    from torchladar.data import RangeDataset
+    ds = RangeDataset.from_overrides(["sim.fidelity=beat", "receiver.detector=iq", "sim.pulses=1",
+                                      "data.batch_size=256", "data.low=-5", "data.high=30"])
+    loader = torch.utils.data.DataLoader(ds, batch_size=None, num_workers=2)   # batches already
+    for epoch in range(3):
+        ds.set_epoch(epoch)
+        for batch in loader: ...   # batch["x"], batch["range_m"], batch["output_snr_db"], ...
+
+Overrides without the ``data.`` prefix compose the simulator's Hydra config
+(:func:`torchladar.app.compose`); ``data.*`` keys set :class:`DataConfig` (typed: a misspelt
+key or a wrong type is an error).
+
+What a sample is. Each trial of a batch is its own scene: the range is uniform over the gate's
+beat window (``data.range_margin_bins`` bins inside each end of ``(0, f_LPF2]``), and the
+strength is uniform either in output SNR [dB] (``data.strength=output_snr_db``, mapped to input
+power by inverting :func:`torchladar.budget.stretch_output_snr`: the linear receiver's output
+SNR with the target on a bin centre after ``sim.pulses`` pulses) or in input power [dBm]
+(``data.strength=input_power_dbm``). With ``data.present_probability < 1`` some trials hold no
+target (input power 0). The batch is a dict:
+
+==================  ==========================================================================
+``x``               the input: a tap (``data.input``: ``mult``, ``presum_fft``, ``iq``, ... as the
+                    level offers) ``(B, pulses, n)``, or ``spectrum``, the integrated range
+                    spectrum ``(B, K)``; ``data.input_format=channels`` turns complex data into
+                    real/imag channels ``(B, 2*pulses, n)``, ``magnitude`` into ``|x|``
+``range_m``         true range [m] (float64)
+``beat_bin``        true beat frequency in window bins (0 = the first window bin, 1/T Hz each)
+``input_power_w``   input power [W]; ``output_snr_db``: the stretch-formula output SNR [dB]
+                    (``-inf`` without a target)
+``present``         a target is present; ``detected``: the classical threshold detector's decision
+                    (:func:`torchladar.estimation.detect`, ``receiver.detection_pfa``)
+``estimate_m``      the classical FFT-peak estimate (``receiver.estimator``), when ``data.estimate``
+``spectrum``        the integrated range spectrum ``(B, K)``, when ``data.spectrum``
+``index``           the sample's global index in the epoch (``batch * batch_size + row``)
+==================  ==========================================================================
+
+Reproducibility. Batch ``b`` of epoch ``e`` is a pure function of ``(data.seed, e, b)``: its
+scene draws come from ``numpy.random.SeedSequence(data.seed, spawn_key=(e, b))`` and its noise
+from ``sim.seed`` set to a 63-bit value derived from the same sequence (the simulator seeds
+each trial from ``(sim.seed, trial)``, :mod:`torchladar.rng`). A DataLoader worker ``w`` of
+``W`` produces the batches ``b = w, w + W, w + 2W, ...``; the loader takes one batch from each
+worker in turn, so the stream is batch 0, 1, 2, ... whatever ``num_workers`` is: the same batches
+in the same order as ``num_workers=0``, none duplicated, none missing. The worker id is
+deliberately *not* part of the seed: that would make the data depend on the worker count.
+Call :meth:`RangeDataset.set_epoch` before each epoch (as with ``DistributedSampler``).
+CUDA and CPU generators differ: a dataset is reproducible per device type.
+
+A fixed test set: :func:`write_dataset` saves batches to a ``.pt`` file with the composed
+config (a dict and its YAML); :class:`SavedRangeDataset` reads it back as a map-style dataset.
+
+``python -m torchladar.data`` measures the generation throughput per fidelity level (docs/ml.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import platform
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from torch.utils.data import Dataset, IterableDataset, get_worker_info
+
+from torchladar.budget import beat_frequency_hz, stretch_output_snr
+from torchladar.config import validate
+from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.estimation import detect, estimate_range_m
+from torchladar.photodetector import photodiode_noise_psd_a2_hz
+from torchladar.units import dbm_to_watts
+
+STRENGTHS = ("output_snr_db", "input_power_dbm")
+INPUT_FORMATS = ("complex", "channels", "magnitude")
+
+
+@dataclass
+class DataConfig:
+    """How a :class:`RangeDataset` draws its samples (``data.*`` overrides)."""
+
+    batch_size: int = 64
+    batches_per_epoch: int = 100
+    seed: int = 0
+    input: str = "mult"  # a tap of the level, or "spectrum" (the integrated range spectrum)
+    input_format: str = "complex"  # complex | channels (real/imag) | magnitude
+    strength: str = "output_snr_db"  # output_snr_db | input_power_dbm: what is uniform in [low, high]
+    low: float = -5.0
+    high: float = 30.0
+    range_margin_bins: float = 2.0  # keep the beat this many bins inside each end of (0, f_LPF2]
+    present_probability: float = 1.0
+    estimate: bool = True  # add the classical FFT-peak estimate (receiver.estimator)
+    spectrum: bool = False  # add the integrated range spectrum as "spectrum" (B, K) beside x
+    max_chunk_trials: int = 256  # trials per level call (memory)
+
+    def check(self) -> None:
+        def bad(key, value, allowed):
+            raise ValueError(f"data.{key} = {value!r} is invalid: {allowed}")
+
+        if self.batch_size < 1:
+            bad("batch_size", self.batch_size, "must be >= 1")
+        if self.batches_per_epoch < 1:
+            bad("batches_per_epoch", self.batches_per_epoch, "must be >= 1")
+        if self.seed < 0:
+            bad("seed", self.seed, "must be >= 0")
+        if self.strength not in STRENGTHS:
+            bad("strength", self.strength, f"use one of {', '.join(STRENGTHS)}")
+        if self.input_format not in INPUT_FORMATS:
+            bad("input_format", self.input_format, f"use one of {', '.join(INPUT_FORMATS)}")
+        if not self.low <= self.high:
+            bad("low", self.low, f"must be <= data.high = {self.high}")
+        if not 0.0 <= self.present_probability <= 1.0:
+            bad("present_probability", self.present_probability, "must be in [0, 1]")
+        if self.range_margin_bins < 0:
+            bad("range_margin_bins", self.range_margin_bins, "must be >= 0")
+        if self.max_chunk_trials < 1:
+            bad("max_chunk_trials", self.max_chunk_trials, "must be >= 1")
+
+
+def data_config(overrides: Sequence[str] = (), **values) -> DataConfig:
+    """A :class:`DataConfig` from ``key=value`` overrides (with or without ``data.``) and keywords,
+    type-checked by OmegaConf's structured config."""
+    schema = OmegaConf.structured(DataConfig)
+    dotlist = [o[len("data."):] if o.startswith("data.") else o for o in overrides]
+    merged = OmegaConf.merge(schema, OmegaConf.from_dotlist(dotlist), values)
+    dc = DataConfig(**OmegaConf.to_container(merged))
+    dc.check()
+    return dc
+
+
+# ----------------------------------------------------------------------------- scene mapping
+
+
+def _stretch_terms(cfg: Any) -> tuple[float, float, float]:
+    """``kappa, S0, S1`` with ``SNR_out(P) = kappa*P/(S0 + S1*P)`` (stretch formula, exact in P)."""
+    s, sim = cfg.system, cfg.sim
+    gain = 10 ** (s.rf_amplifier_gain_db / 10) if s.rf_amplifier else 1.0
+    pol = math.cos(s.polarization_angle_rad / 2)
+    if_power_per_w = 2 * s.responsivity_a_w**2 * pol**2 * s.lo_power_w * gain  # A0**2/2 per W of P_in
+    nf = s.rf_amplifier_noise_figure_db if s.rf_amplifier else None
+
+    def psd(p):
+        return float(photodiode_noise_psd_a2_hz(
+            s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, torch.tensor(p, dtype=torch.float64), s.dark_current_a,
+            thermal=sim.thermal_noise, shot=sim.shot_noise, amplifier_noise_figure_db=nf,
+            load_resistance_ohm=s.load_resistance_ohm))
+
+    s0, s1 = psd(0.0), psd(1.0) - psd(0.0)
+    kappa = float(stretch_output_snr(if_power_per_w / s.receiver_bandwidth_hz, s.receiver_bandwidth_hz,
+                                     s.pulse_length_s, s.modulation_index, sim.pulses, s.modulation))
+    return kappa, s0, s1
+
+
+def output_snr_for_power(cfg: Any, power_w) -> torch.Tensor:
+    """The stretch-formula output SNR (ratio) of input powers ``power_w`` [W] (float64 tensor)."""
+    kappa, s0, s1 = _stretch_terms(cfg)
+    p = torch.as_tensor(power_w, dtype=torch.float64)
+    den = s0 + s1 * p
+    return torch.where(den > 0, kappa * p / torch.where(den > 0, den, torch.ones_like(den)),
+                       torch.full_like(p, math.inf))
+
+
+def power_for_output_snr(cfg: Any, snr) -> torch.Tensor:
+    """The input power [W] whose stretch-formula output SNR is ``snr`` (ratio): the inverse of
+    :func:`output_snr_for_power` (``P = snr*S0/(kappa - snr*S1)``; S1 is the shot noise of P_in)."""
+    kappa, s0, s1 = _stretch_terms(cfg)
+    snr = torch.as_tensor(snr, dtype=torch.float64)
+    if s0 == 0:
+        raise ValueError("an output SNR cannot be set without receiver noise (sim.thermal_noise and "
+                         "sim.shot_noise are both off): use data.strength=input_power_dbm")
+    den = kappa - snr * s1
+    if torch.any(den <= 0):
+        raise ValueError(f"output SNR up to {float(snr.max()):.3g} is beyond the shot-noise limit "
+                         f"{kappa / s1:.3g} of this system")
+    return snr * s0 / den
+
+
+def beat_window_m(cfg: Any, margin_bins: float = 2.0) -> tuple[float, float]:
+    """The ranges whose beat lies ``margin_bins`` bins inside each end of ``(0, f_LPF2]``."""
+    s = cfg.system
+    k = s.chirp_bandwidth_hz / s.pulse_length_s
+    lo, hi = margin_bins / s.pulse_length_s, s.lpf2_hz - margin_bins / s.pulse_length_s
+    if not lo < hi:
+        raise ValueError(f"data.range_margin_bins = {margin_bins} leaves no beat window")
+    to_m = lambda f: cfg.scene.gate_m + SPEED_OF_LIGHT_M_S * f / (2 * k)  # noqa: E731
+    return to_m(lo), to_m(hi)
+
+
+def batch_seeds(seed: int, epoch: int, batch: int) -> tuple[np.random.Generator, int]:
+    """The scene generator and the simulator's ``sim.seed`` of one batch (a pure function)."""
+    scene_ss, noise_ss = np.random.SeedSequence(int(seed), spawn_key=(int(epoch), int(batch))).spawn(2)
+    sim_seed = int(noise_ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))  # 63 bits, >= 0
+    return np.random.default_rng(scene_ss), sim_seed
+
+
+def as_channels(x: torch.Tensor) -> torch.Tensor:
+    """Complex ``(B, P, n)`` -> real ``(B, 2P, n)`` (real parts, then imaginary); real unchanged;
+    a ``(B, n)`` input gets a channel axis first."""
+    if x.dim() == 2:
+        x = x.unsqueeze(1)
+    return torch.cat([x.real, x.imag], dim=1) if x.is_complex() else x
+
+
+# ------------------------------------------------------------------------------- the dataset
+
+
+class RangeDataset(IterableDataset):
+    """Simulated batches on the fly; see the module docstring for what a batch holds."""
+
+    def __init__(self, cfg: Any, data: DataConfig | None = None):
+        super().__init__()
+        validate(cfg)
+        self.cfg = copy.deepcopy(cfg)
+        self.data = data or DataConfig()
+        self.data.check()
+        if self.cfg.sim.fidelity in ("budget", "auto"):
+            raise ValueError(f"sim.fidelity = {self.cfg.sim.fidelity!r} is invalid for a dataset: use "
+                             "passband, if, baseband or beat (a dataset needs a fixed level with signals)")
+        self.cfg.sim.trials = self.data.batch_size
+        self.cfg.sim.taps = []
+        self.range_window_m = beat_window_m(self.cfg, self.data.range_margin_bins)
+        self.epoch = 0
+        from torchladar.simulator import Simulator  # noqa: PLC0415 - a light import cycle guard
+
+        probe = Simulator.from_config(self.cfg, input_power_w=1e-12)  # checks the tap against the level
+        self.window_first_bin = probe.setup.window_bins.start
+        self.window_bins = len(probe.setup.window_bins)
+        if self.data.input != "spectrum":
+            probe.setup.tap_check((self.data.input,), probe.level.tap_names, probe.fidelity)
+        self.input_rate_hz = (1.0 / self.cfg.system.pulse_length_s if self.data.input == "spectrum"
+                              else probe.level.tap_rate_hz(self.data.input))
+        self.device = probe.device
+        self.dft_length = probe.level.dft_length  # of the range spectrum (the estimators' N)
+
+    @classmethod
+    def from_overrides(cls, overrides: Sequence[str] = ()) -> "RangeDataset":
+        """``data.*`` overrides set :class:`DataConfig`; the others compose the simulator's config."""
+        from torchladar.app import compose  # noqa: PLC0415
+
+        data = [o for o in overrides if o.startswith("data.")]
+        return cls(compose([o for o in overrides if not o.startswith("data.")]), data_config(data))
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self.data.batches_per_epoch
+
+    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
+        info = get_worker_info()
+        worker, workers = (info.id, info.num_workers) if info is not None else (0, 1)
+        for b in range(worker, self.data.batches_per_epoch, workers):
+            yield self.batch(b, self.epoch)
+
+    # ------------------------------------------------------------------------------ one batch
+
+    def draw_scene(self, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """Ranges, powers and presence of one batch (float64 CPU tensors)."""
+        d, B = self.data, self.data.batch_size
+        lo, hi = self.range_window_m
+        # the draw order is fixed (ranges, strengths, presence), so a batch does not depend on options
+        u_range, u_strength, u_present = rng.random(B), rng.random(B), rng.random(B)
+        range_m = torch.from_numpy(lo + (hi - lo) * u_range)
+        value = torch.from_numpy(d.low + (d.high - d.low) * u_strength)
+        present = torch.from_numpy(u_present < d.present_probability)
+        if d.strength == "output_snr_db":
+            power = power_for_output_snr(self.cfg, 10 ** (value / 10))
+        else:
+            power = dbm_to_watts(value).to(torch.float64)
+        power = torch.where(present, power, torch.zeros_like(power))
+        snr = output_snr_for_power(self.cfg, power)
+        snr_db = torch.where(snr > 0, 10 * torch.log10(torch.where(snr > 0, snr, torch.ones_like(snr))),
+                             torch.full_like(snr, -math.inf))
+        return {"range_m": range_m, "input_power_w": power, "output_snr_db": snr_db, "present": present}
+
+    def batch(self, index: int, epoch: int = 0) -> dict[str, torch.Tensor]:
+        """Batch ``index`` of ``epoch`` (a pure function of ``(data.seed, epoch, index)``)."""
+        from torchladar.simulator import Simulator  # noqa: PLC0415
+
+        d, B = self.data, self.data.batch_size
+        rng, sim_seed = batch_seeds(d.seed, epoch, index)
+        truth = self.draw_scene(rng)
+        cfg = self.cfg
+        cfg.sim.seed = sim_seed  # the private copy: every batch sets its own
+        sim = Simulator.from_config(cfg, range_m=truth["range_m"], input_power_w=truth["input_power_w"])
+        want = () if d.input == "spectrum" else (d.input,)
+        spectra, parts = [], []
+        with torch.no_grad():
+            for a in range(0, B, d.max_chunk_trials):
+                y, taps = sim.level.run_chunk(range(a, min(a + d.max_chunk_trials, B)), want)
+                spectra.append(y)
+                if want:
+                    parts.append(taps[d.input])
+        Y = torch.cat(spectra)
+        x = Y if d.input == "spectrum" else torch.cat(parts)
+        if d.input_format == "channels":
+            x = as_channels(x)
+        elif d.input_format == "magnitude":
+            x = x.abs()
+        s = cfg.system
+        k = s.chirp_bandwidth_hz / s.pulse_length_s
+        beat_bin = beat_frequency_hz(truth["range_m"], k, cfg.scene.gate_m) * s.pulse_length_s - self.window_first_bin
+        dev = self.device
+        out = {"x": x, "range_m": truth["range_m"].to(dev), "beat_bin": beat_bin.to(dev),
+               "input_power_w": truth["input_power_w"].to(dev), "output_snr_db": truth["output_snr_db"].to(dev),
+               "present": truth["present"].to(dev)}
+        true_idx = torch.round(beat_bin).long().clamp(0, self.window_bins - 1).to(Y.device)
+        out["detected"] = detect(Y, true_idx, cfg.receiver.detection_pfa).to(dev)
+        if d.estimate:
+            out["estimate_m"] = estimate_range_m(Y, self.window_first_bin, 1 / s.pulse_length_s, k, cfg.scene.gate_m,
+                                                 cfg.receiver.estimator, sim.level.dft_length).to(dev)
+        if d.spectrum:
+            out["spectrum"] = Y
+        out["index"] = torch.arange(index * B, (index + 1) * B, device=dev)
+        return out
+
+
+# --------------------------------------------------------------------------- fixed test sets
+
+FORMAT_VERSION = 1
+
+
+def write_dataset(path: str | Path, dataset: RangeDataset, batches: int | None = None, epoch: int = 0) -> Path:
+    """Simulate ``batches`` (default ``data.batches_per_epoch``) batches of ``epoch`` and save them
+    to ``path`` (``torch.save``: the tensors on the CPU, the composed config as a dict and as YAML,
+    the :class:`DataConfig`)."""
+    path = Path(path)
+    n = dataset.data.batches_per_epoch if batches is None else int(batches)
+    parts: dict[str, list[torch.Tensor]] = {}
+    for b in range(n):
+        for k, v in dataset.batch(b, epoch).items():
+            parts.setdefault(k, []).append(v.cpu())
+    cfg = copy.deepcopy(dataset.cfg)
+    cfg.sim.seed = 0  # per batch in the data; the base seed is data.seed
+    payload = {
+        "format": FORMAT_VERSION,
+        "tensors": {k: torch.cat(v) for k, v in parts.items()},
+        "config": OmegaConf.to_container(cfg, resolve=True),
+        "config_yaml": OmegaConf.to_yaml(cfg),
+        "data": asdict(dataset.data),
+        "epoch": int(epoch),
+        "batches": n,
+        "input_rate_hz": float(dataset.input_rate_hz),
+        "torch": str(torch.__version__),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+    return path
+
+
+class SavedRangeDataset(Dataset):
+    """A test set written by :func:`write_dataset`, as a map-style dataset of single samples.
+
+    ``ds[i]`` is a dict of the sample's tensors (``x``, ``range_m``, ...); ``ds.tensors`` holds
+    the whole columns, ``ds.config`` the simulator's config (a DictConfig), ``ds.data`` the
+    :class:`DataConfig`.
+    """
+
+    def __init__(self, path: str | Path, map_location: str | torch.device = "cpu"):
+        payload = torch.load(Path(path), map_location=map_location, weights_only=True)
+        if payload.get("format") != FORMAT_VERSION:
+            raise ValueError(f"{path}: unknown dataset format {payload.get('format')!r}")
+        self.tensors: dict[str, torch.Tensor] = payload["tensors"]
+        self.config = OmegaConf.create(payload["config"])
+        saved = payload["data"]
+        self.data = DataConfig(**{f.name: saved[f.name] for f in fields(DataConfig) if f.name in saved})
+        self.meta = {k: payload[k] for k in ("epoch", "batches", "input_rate_hz", "torch")}
+        self._n = len(self.tensors["range_m"])
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        return {k: v[i] for k, v in self.tensors.items()}
+
+
+# ----------------------------------------------------------------------------- throughput
+
+SHORT_PULSE = ["system.pulse_length_s=4e-6", "system.pri_s=10e-6", "scene.gate_m=599990"]
+
+
+def throughput(overrides: Sequence[str], batches: int = 3, warmup: int = 1) -> dict[str, Any]:
+    """Samples per second of :meth:`RangeDataset.batch` (after ``warmup`` batches), in-process."""
+    ds = RangeDataset.from_overrides(list(overrides))
+    for b in range(warmup):
+        ds.batch(b)
+    sync = torch.cuda.synchronize if ds.device.type == "cuda" else (lambda: None)
+    sync()
+    t0 = time.perf_counter()
+    for b in range(warmup, warmup + batches):
+        out = ds.batch(b)
+    sync()
+    dt = time.perf_counter() - t0
+    return {"samples_per_s": batches * ds.data.batch_size / dt, "batch_size": ds.data.batch_size,
+            "input_shape": list(out["x"].shape[1:]), "device": str(ds.device), "seconds": dt}
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def _interleaved(a, b, reps: int = 15) -> tuple[float, float, float]:
+    """Best times of ``a`` and ``b`` timed alternately (after two warm-up calls each), and the
+    median of the per-round ratios ``t_a/t_b``: robust to a machine whose load changes."""
+    for _ in range(2):
+        a()
+        b()
+    ta, tb = [], []
+    for _ in range(reps):
+        for f, ts in ((a, ta), (b, tb)):
+            t = time.perf_counter()
+            f()
+            ts.append(time.perf_counter() - t)
+    ratios = sorted(x / y for x, y in zip(ta, tb))
+    return min(ta), min(tb), ratios[len(ratios) // 2]
+
+
+def compile_check(reps: int = 15) -> list[dict[str, Any]]:
+    """Eager against ``torch.compile`` (default inductor backend) on the CPU, for the parts of
+    the simulator a training loop calls: the beat level's per-trial tone (the dataset's hot spot),
+    the passband receiver's stage chain after BPF1 (both detectors, forward and backward) and a
+    whole ``run_chunk`` of the baseband level. Returns one row per case."""
+    from torchladar.app import compose  # noqa: PLC0415
+    from torchladar.signal import Signal  # noqa: PLC0415
+    from torchladar.simulator import Simulator  # noqa: PLC0415
+
+    rows = []
+
+    def case(name, fn, args, grad_of=None):
+        torch._dynamo.reset()
+        eager = lambda: fn(*args)  # noqa: E731
+        ref = eager()
+        t0 = time.perf_counter()
+        compiled = torch.compile(fn)
+        row = {"case": name}
+        try:
+            out = compiled(*args)
+            row["compile_s"] = time.perf_counter() - t0
+            a, b = (ref[0], out[0]) if isinstance(ref, tuple) else (ref, out)
+            row["max_rel_diff"] = float((a - b).abs().max() / a.abs().max())
+            row["eager_s"], row["compiled_s"], row["speedup"] = _interleaved(eager, lambda: compiled(*args), reps)
+            ex = torch._dynamo.explain(fn)(*args)
+            row["graphs"], row["graph_breaks"] = ex.graph_count, ex.graph_break_count
+            row["break_reasons"] = sorted({str(r.reason).split("\n")[0][:90] for r in ex.break_reasons})
+            if grad_of is not None:
+                x = grad_of.detach().clone().requires_grad_(True)
+                g_e = torch.autograd.grad(fn(x).abs().pow(2).sum(), x)[0]
+                g_c = torch.autograd.grad(compiled(x).abs().pow(2).sum(), x)[0]
+                row["grad_max_rel_diff"] = float((g_e - g_c).abs().max() / g_e.abs().max())
+        except Exception as e:  # noqa: BLE001 - report, do not hide
+            row["error"] = f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"
+        rows.append(row)
+        return row
+
+    B = 64
+    cfg = compose(SHORT_PULSE + ["sim.fidelity=beat", "receiver.detector=iq", f"sim.trials={B}", "sim.pulses=1",
+                                 "sim.device=cpu"])
+    r = torch.linspace(599995.0, 600010.0, B, dtype=torch.float64)
+    sim = Simulator.from_config(cfg, range_m=r, input_power_w=torch.full((B,), 1e-11, dtype=torch.float64))
+    case(f"beat tone_bins, {B} per-trial scenes (4 us)", sim.level.tone_bins, (sim.scene,))
+    case(f"beat run_chunk, {B} per-trial scenes + noise, tap mult",
+         lambda: sim.level.run_chunk(range(0, B), ("mult",)), ())
+    for det in ("envelope", "iq"):
+        cfg = compose(SHORT_PULSE + ["sim.fidelity=passband", f"receiver.detector={det}", "sim.trials=8",
+                                     "sim.pulses=1", "sim.device=cpu"])
+        lvl = Simulator.from_config(cfg).level
+        n, fs = lvl.n, lvl.sample_rate_hz
+        g = torch.Generator().manual_seed(0)
+        z = torch.randn(8, 1, n // 2 + 1, 2, generator=g)
+        z = torch.view_as_complex(z)
+
+        def chain(spec, lvl=lvl, n=n, fs=fs):
+            return lvl.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), (), {})
+
+        case(f"passband {det} receiver after BPF1 (stage modules), 8 x {n} samples", chain, (z,), grad_of=z)
+    cfg = compose(SHORT_PULSE + ["sim.fidelity=baseband", "receiver.detector=iq", "sim.trials=16", "sim.pulses=1",
+                                 "sim.device=cpu"])
+    lvl = Simulator.from_config(cfg, input_power_w=1e-11).level
+    case("baseband run_chunk (iq), 16 trials with noise, tap mult", lambda: lvl.run_chunk(range(0, 16), ("mult",)), ())
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m torchladar.data [throughput|compile]``: generation throughput per fidelity level,
+    or eager against torch.compile; markdown tables for docs/ml.md."""
+    p = argparse.ArgumentParser(description=main.__doc__)
+    p.add_argument("what", nargs="?", default="throughput", choices=("throughput", "compile"))
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--batches", type=int, default=3)
+    p.add_argument("--device", default="cpu")
+    args = p.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    print(f"machine: {_cpu_name()}, {torch.get_num_threads()} torch thread(s) of {torch.multiprocessing.cpu_count()} "
+          f"CPUs; torch {torch.__version__}; device {args.device}; load average {_load()}")
+    if args.what == "compile":
+        print("| case | eager (best) | compiled (best) | speed-up (median of alternating rounds) | first call "
+              "(compile) | graphs / breaks | max rel. diff |")
+        print("| --- | ---: | ---: | ---: | ---: | --- | ---: |")
+        for r in compile_check():
+            if "error" in r:
+                print(f"| {r['case']} | fails: {r['error']} | | | | | |", flush=True)
+                continue
+            grad = f"; grad {r['grad_max_rel_diff']:.1e}" if "grad_max_rel_diff" in r else ""
+            print(f"| {r['case']} | {r['eager_s'] * 1e3:.1f} ms | {r['compiled_s'] * 1e3:.1f} ms | "
+                  f"{r['speedup']:.2f}x | {r['compile_s']:.1f} s | {r['graphs']} / "
+                  f"{r['graph_breaks']} | {r['max_rel_diff']:.1e}{grad} |", flush=True)
+            if r["break_reasons"]:
+                print(f"|   breaks: {'; '.join(r['break_reasons'])} | | | | | | |", flush=True)
+        return
+    common = ["receiver.detector=iq", "sim.pulses=1", f"sim.device={args.device}", "data.input=mult",
+              "data.input_format=channels"]
+    cases = [
+        ("beat", "4 us", SHORT_PULSE + ["sim.fidelity=beat", "data.batch_size=256"]),
+        ("beat", "40 us (thesis)", ["sim.fidelity=beat", "data.batch_size=64"]),
+        ("baseband", "4 us", SHORT_PULSE + ["sim.fidelity=baseband", "data.batch_size=64"]),
+        ("baseband", "40 us (thesis)", ["sim.fidelity=baseband", "data.batch_size=16"]),
+        ("passband", "4 us", SHORT_PULSE + ["sim.fidelity=passband", "data.batch_size=16"]),
+        ("passband", "40 us (thesis)", ["sim.fidelity=passband", "data.batch_size=4"]),
+    ]
+    print("| level | pulse | batch | input (per sample) | samples/s |")
+    print("| --- | --- | ---: | --- | ---: |")
+    for level, pulse, ov in cases:
+        r = throughput(common + ov, batches=args.batches)
+        print(f"| {level} | {pulse} | {r['batch_size']} | {r['input_shape']} | {r['samples_per_s']:.0f} |", flush=True)
+
+
+def _load() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "?"
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""Helpers shared by the chapter-5 experiments: derived configs, CSV and figure output, dB.
+
+Not an experiment (the registry imports ``torchladar.experiments.<name>`` by name; names
+starting with ``_`` are helpers).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from omegaconf import OmegaConf
+
+THESIS_CHARGE_C = 1.6e-19  # the thesis's rounded electron charge (section 3.3, section 5.3)
+
+
+def derived(cfg: Any, changes: dict[str, Any] | None = None, **kw: Any) -> Any:
+    """A copy of ``cfg`` with dotted keys changed, e.g. ``{"system.lo_power_w": 5e-3}``."""
+    out = cfg.copy()
+    for key, value in {**(changes or {}), **{k.replace("__", "."): v for k, v in kw.items()}}.items():
+        OmegaConf.update(out, key, value, merge=False)
+    return out
+
+
+def db(x: float | None) -> float | None:
+    """``10*log10(x)``; ``None`` for ``None``, zero, negative or non-finite ``x``."""
+    if x is None or not math.isfinite(x) or x <= 0:
+        return None
+    return 10.0 * math.log10(x)
+
+
+def dbm(power_w: float | None) -> float | None:
+    v = db(power_w)
+    return None if v is None else v + 30.0
+
+
+def w_from_dbm(p_dbm: float) -> float:
+    return 10.0 ** ((p_dbm - 30.0) / 10.0)
+
+
+def finite(x: Any) -> Any:
+    """JSON-safe: non-finite floats become ``None`` (results.json is written with allow_nan=False)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [finite(v) for v in x]
+    return x
+
+
+def write_csv(out_dir: Path | None, name: str, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str | None:
+    """Write ``<out_dir>/<name>.csv``; returns its file name (``None`` without an out_dir)."""
+    if out_dir is None:
+        return None
+    path = Path(out_dir) / f"{name}.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for r in rows:
+            w.writerow(["" if v is None else (f"{v:.6g}" if isinstance(v, float) else v) for v in r])
+    return path.name
+
+
+def figure_wanted(cfg: Any, out_dir: Path | None) -> bool:
+    return out_dir is not None and bool(cfg.sim.plots)
+
+
+def pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, out_dir: Path, name: str) -> str:
+    path = Path(out_dir) / f"{name}.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    pyplot().close(fig)
+    return path.name
+
+
+class Timer:
+    def __init__(self):
+        self.start = time.perf_counter()
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self.start
+
+
+def machine() -> dict[str, Any]:
+    """Where a run ran (DESIGN.md: absolute times only with their machine)."""
+    import os
+    import platform
+
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+            "torch": torch.__version__, "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None}

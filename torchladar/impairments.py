@@ -1,0 +1,410 @@
+"""Physical impairments of the return: target models, laser phase noise, Doppler, turbulence.
+
+Pure functions (tensors in, tensors out) and :class:`ImpairmentModel`, the few numbers and
+per-trial factors a fidelity level asks for. ``docs/physics.md`` has the models, their
+references, their validation and their effect on the thesis's design.
+
+Where each enters (every level; :mod:`torchladar.levels`):
+
+* **target model** (thesis eqs. 2-2 to 2-4): a complex factor ``g[trial, pulse]`` on the return
+  *field*. Everything up to the detector is linear in the return field except the
+  direct-detection term ``resp*|E_r|**2`` (about ``sqrt(P_in/P_lo)/2 ~ 1e-5`` of the IF term),
+  so ``g`` multiplies the deterministic IF term and ``|g|**2`` the direct-detection term
+  (the levels keep the two apart when an impairment is on). ``glint``: ``|g| = 1`` with a
+  uniform random phase per trial (the unknown absolute range on the scale of lambda; constant
+  over the pulses of a static target); ``speckle``: circular complex Gaussian, ``E|g|**2 = 1``
+  (Rayleigh amplitude), AR(1) across pulses with coefficient ``rho``
+  (``g_p = rho*g_{p-1} + sqrt(1 - rho**2)*w_p``: 0 independent pulses, 1 frozen speckle);
+  ``mixture``: Rician, ``g = sqrt(K/(K+1))*glint + sqrt(1/(K+1))*speckle``.
+* **laser phase noise**: the laser's phase is a Wiener process with
+  ``E[(phi(t+s) - phi(t))**2] = 2*pi*dnu*|s|`` (a Lorentzian line of full width ``dnu``). The
+  LO is the laser itself (shifted by the AOM), so the IF carries ``dphi(t) = phi(t - tau) -
+  phi(t)``, ``tau = 2R/c``. :func:`laser_phase_difference` samples it exactly (in distribution)
+  on a grid of the pulse, jointly over the pulses of a trial (pulse ``p`` at ``p*PRI``); the
+  levels interpolate it linearly to their sample times and multiply the IF term's analytic
+  signal (complex envelope, dechirped tone) by ``exp(j*dphi)``.
+* **Doppler** (eq. 2-5): ``f_D = -2*Rdot/lambda``, ``Rdot`` the range rate (positive receding),
+  so an approaching target raises the return's frequency (the thesis's convention). The LO sits
+  below the carrier (:mod:`torchladar.photodetector`), so the IF rises by ``f_D``: the IF
+  complex envelope gets ``exp(j*2*pi*f_D*t)`` within a pulse and ``exp(j*2*pi*f_D*p*PRI)`` from
+  pulse to pulse. Left out (negligible): the chirp envelope's compression ``2*Rdot/c`` (a beat
+  shift of ``f_stop*2*Rdot/c`` = 24 Hz at 10 m/s, 1e-3 of a bin) and the range walk
+  ``Rdot*N*PRI`` over the integration (1 mm per pulse at 10 m/s).
+* **turbulence** (thesis 2.2.2, receiver coherence loss): the heterodyne mixing efficiency of a
+  receiver of diameter ``D`` in a field of coherence length ``r0`` (Fried 1967),
+  ``eta = [1 + (D/r0)**(5/3)]**(-6/5)`` (:func:`turbulence_efficiency`), on the IF power: the
+  link budget's coherent SNR and the simulation's ``A0`` (as ``sqrt(eta)``). The direct-detection
+  power and the shot noise are unchanged (the power arrives; it just does not mix).
+
+Random numbers: per trial from :func:`torchladar.rng.randn_per_trial`, one stream per
+impairment (the noise uses stream 0, the ``z`` tap stream 1), so results do not depend on the
+chunking. An impairment switched off draws nothing and leaves the result bitwise unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+import torch
+
+from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.rng import randn_per_trial
+
+#: random streams of :func:`torchladar.rng.randn_per_trial` (0: receiver noise, 1: the z tap's noise)
+STREAM_SPECKLE = 2
+STREAM_GLINT_PHASE = 3
+STREAM_PHASE_NOISE = 4
+
+TARGET_MODELS = ("none", "glint", "speckle", "mixture")
+INTEGRATIONS = ("coherent", "noncoherent")
+
+
+# ------------------------------------------------------------------------------ turbulence
+
+
+def turbulence_efficiency(d_over_r0) -> torch.Tensor:
+    """Heterodyne mixing efficiency through turbulence, ``[1 + (D/r0)**(5/3)]**(-6/5)``.
+
+    The closed-form approximation of Fried's (1967) numerically integrated result for a
+    circular aperture of diameter D in a field of coherence length r0 (thesis 2.2.2, "receiver
+    coherence loss"): 1 for ``D << r0``, ``(r0/D)**2`` for ``D >> r0`` (the aperture acts as
+    one of diameter ~r0). ``d_over_r0 = 0`` is no turbulence.
+
+    >>> round(float(turbulence_efficiency(1.0)), 4)
+    0.4353
+    """
+    x = torch.as_tensor(d_over_r0, dtype=torch.float64)
+    return (1.0 + x ** (5.0 / 3.0)) ** (-6.0 / 5.0)
+
+
+# ------------------------------------------------------------------------------------ Doppler
+
+
+def range_rate_m_s(target_velocity_m_s: float, platform_velocity_m_s: float) -> float:
+    """``Rdot`` [m/s]: the target's line-of-sight velocity (positive away from the transceiver)
+    minus the platform's (positive toward the target)."""
+    return float(target_velocity_m_s) - float(platform_velocity_m_s)
+
+
+def doppler_shift_hz(range_rate: float, wavelength_m: float) -> float:
+    """Eq. 2-5: ``f_D = -2*Rdot/lambda`` [Hz]; positive for an approaching target."""
+    return -2.0 * float(range_rate) / float(wavelength_m)
+
+
+def pulse_doppler_phase(doppler_hz: float, pulses: int, pri_s: float, device=None) -> torch.Tensor:
+    """``exp(j*2*pi*f_D*p*PRI)`` for ``p = 0..pulses-1``, complex128 ``(pulses,)``."""
+    cycles = doppler_hz * pri_s * torch.arange(pulses, dtype=torch.float64, device=device)
+    return torch.polar(torch.ones_like(cycles), 2 * math.pi * (cycles - torch.floor(cycles)))
+
+
+# ------------------------------------------------------------------------------ target models
+
+
+def complex_normal(trials: Iterable[int], shape: tuple[int, ...], seed: int, stream: int,
+                   device=None) -> torch.Tensor:
+    """Circular complex Gaussian ``CN(0, 1)`` draws, ``(len(trials), *shape)`` complex128."""
+    g = randn_per_trial(trials, tuple(shape) + (2,), seed, stream, torch.float64, device or "cpu")
+    return torch.view_as_complex(g) / math.sqrt(2.0)
+
+
+def ar1(w: torch.Tensor, rho: float) -> torch.Tensor:
+    """AR(1) along the last dim: ``g_0 = w_0``, ``g_p = rho*g_{p-1} + sqrt(1 - rho**2)*w_p``.
+
+    For unit-power ``w`` every ``g_p`` has unit power and ``E[g_p*conj(g_q)] = rho**|p - q|``.
+    """
+    if rho == 0.0:
+        return w
+    out = torch.empty_like(w)
+    out[..., 0] = w[..., 0]
+    c = math.sqrt(max(0.0, 1.0 - rho * rho))
+    for p in range(1, w.shape[-1]):
+        out[..., p] = rho * out[..., p - 1] + c * w[..., p]
+    return out
+
+
+def target_factor(model: str, trials: Iterable[int], pulses: int, seed: int, rician_k: float = 1.0,
+                  rho: float = 0.0, device=None) -> torch.Tensor | None:
+    """The target's complex field factor ``g`` ``(len(trials), pulses)`` complex128, unit mean
+    power; ``None`` for ``model="none"`` (the deterministic return of the unimpaired scene)."""
+    trials = list(trials)
+    if model == "none":
+        return None
+    if model not in TARGET_MODELS:
+        raise ValueError(f"model = {model!r} is invalid: use one of {', '.join(TARGET_MODELS)}")
+    glint = speckle = None
+    if model in ("glint", "mixture"):
+        z = complex_normal(trials, (1,), seed, STREAM_GLINT_PHASE, device)
+        glint = (z / z.abs()).expand(len(trials), pulses)  # uniform phase, |g| = 1, fixed over pulses
+    if model in ("speckle", "mixture"):
+        speckle = ar1(complex_normal(trials, (pulses,), seed, STREAM_SPECKLE, device), rho)
+    if model == "glint":
+        return glint.clone()
+    if model == "speckle":
+        return speckle
+    k = float(rician_k)
+    return math.sqrt(k / (k + 1.0)) * glint + math.sqrt(1.0 / (k + 1.0)) * speckle
+
+
+def coherent_gain(model: str, pulses: int, rician_k: float = 1.0, rho: float = 0.0) -> float:
+    """``E|mean_p g_p|**2``: the expected signal power after coherent integration, relative to a
+    deterministic return (1 for glint; ``(1/P**2)*sum_pq rho**|p-q|`` for speckle)."""
+    if model in ("none", "glint"):
+        return 1.0
+    p = torch.arange(pulses, dtype=torch.float64)
+    corr = float((rho ** (p.unsqueeze(0) - p.unsqueeze(1)).abs()).mean()) if rho > 0 else 1.0 / pulses
+    if model == "speckle":
+        return corr
+    k = float(rician_k)
+    return k / (k + 1.0) + corr / (k + 1.0)
+
+
+# ---------------------------------------------------------------------------- laser phase noise
+
+
+def phase_grid_times(duration_s: float, grid: int) -> torch.Tensor:
+    """The grid ``t_i = i*T/grid``, ``i = 0..grid`` [s] on which the phase noise is drawn."""
+    return torch.arange(grid + 1, dtype=torch.float64) * (duration_s / grid)
+
+
+def laser_phase_difference(trials: Iterable[int], pulses: int, grid: int, duration_s: float, delay_s,
+                           pri_s: float, linewidth_hz: float, seed: int, device=None) -> torch.Tensor:
+    """The IF's laser phase ``dphi_p(t_i) = phi(p*PRI + t_i - tau) - phi(p*PRI + t_i)`` [rad].
+
+    ``phi`` is a Wiener process, ``E[(phi(t+s) - phi(t))**2] = 2*pi*linewidth*|s|``. It is
+    sampled exactly (in distribution) at the union of the LO times ``p*PRI + t_i`` and the
+    transmit times ``p*PRI + t_i - tau`` of every pulse of a trial (sorted; each step an
+    independent normal of variance ``2*pi*linewidth*step``), so the correlation between pulses
+    (``tau > PRI``) and the partial cancellation at short delays (``Var dphi = 2*pi*linewidth*tau``
+    for ``tau < T``) are both exact. ``delay_s``: float or ``(trials,)``. Returns
+    ``(len(trials), pulses, grid + 1)`` float64. Draws ``2*pulses*(grid + 1)`` normals per trial
+    from stream :data:`STREAM_PHASE_NOISE`.
+    """
+    trials = list(trials)
+    dev = device or "cpu"
+    t = phase_grid_times(duration_s, grid).to(dev)
+    lo_times = (torch.arange(pulses, dtype=torch.float64, device=dev) * pri_s).unsqueeze(-1) + t  # (P, G+1)
+    tau = torch.as_tensor(delay_s, dtype=torch.float64, device=dev).reshape(-1, 1, 1)  # (rows, 1, 1)
+    tx_times = lo_times - tau  # (rows, P, G+1)
+    m = lo_times.numel()
+    times = torch.cat([lo_times.expand_as(tx_times).reshape(tau.shape[0], m), tx_times.reshape(-1, m)], -1)
+    order = torch.sort(times, dim=-1)
+    steps = torch.diff(order.values, dim=-1, prepend=order.values[..., :1])  # first step 0: phi(start) = 0
+    draws = randn_per_trial(trials, (2 * m,), seed, STREAM_PHASE_NOISE, torch.float64, dev)
+    walk = torch.cumsum(draws * torch.sqrt(2 * math.pi * linewidth_hz * steps), dim=-1)
+    phi = torch.empty_like(walk).scatter_(-1, order.indices.expand_as(walk), walk)
+    return (phi[..., m:] - phi[..., :m]).reshape(len(trials), pulses, grid + 1)
+
+
+def interpolate_phase(phase_grid: torch.Tensor, duration_s: float, t_s: torch.Tensor) -> torch.Tensor:
+    """Linear interpolation of ``(..., grid + 1)`` samples on :func:`phase_grid_times` at ``t_s``
+    ``(n,)`` [s] (clamped to the pulse), float64 ``(..., n)``."""
+    grid = phase_grid.shape[-1] - 1
+    pos = (t_s.to(torch.float64) * (grid / duration_s)).clamp(0.0, float(grid))
+    i0 = torch.floor(pos).long().clamp(max=grid - 1)
+    w = (pos - i0).to(phase_grid.device)
+    i0 = i0.to(phase_grid.device)
+    return phase_grid[..., i0] * (1.0 - w) + phase_grid[..., i0 + 1] * w
+
+
+def lorentzian_psd(f_hz, fwhm_hz: float) -> torch.Tensor:
+    """Unit-area Lorentzian of full width ``fwhm`` [1/Hz]: the line of ``exp(j*dphi)`` for
+    ``tau >> 1/(pi*linewidth)`` is this with ``fwhm = 2*linewidth``."""
+    f = torch.as_tensor(f_hz, dtype=torch.float64)
+    g = fwhm_hz / 2.0
+    return (g / math.pi) / (f * f + g * g)
+
+
+# ------------------------------------------------------------- the analytic signal of rfft bins
+
+
+def rfft_to_analytic(bins: torch.Tensor, n: int) -> torch.Tensor:
+    """The analytic signal (complex samples ``(..., n)``) of the real signal with rfft ``bins``:
+    its real part is the signal, its spectrum the positive frequencies doubled."""
+    full = bins.new_zeros(bins.shape[:-1] + (n,))
+    half = (n + 1) // 2
+    full[..., 0] = bins[..., 0]
+    full[..., 1:half] = 2 * bins[..., 1:half]
+    if n % 2 == 0:
+        full[..., n // 2] = bins[..., n // 2]
+    return torch.fft.ifft(full)
+
+
+def real_part_rfft(x: torch.Tensor) -> torch.Tensor:
+    """rfft bins of ``Re(x)`` for complex samples ``x`` ``(..., n)``: ``(X[k] + conj(X[-k]))/2``."""
+    n = x.shape[-1]
+    spec = torch.fft.fft(x)
+    k = torch.arange(n // 2 + 1, device=x.device)
+    return 0.5 * (spec[..., k] + spec[..., (n - k) % n].conj())
+
+
+# ------------------------------------------------------------------------------- integration
+
+
+def integrate(per_pulse: torch.Tensor, mode: str = "coherent") -> torch.Tensor:
+    """Pulse integration of range spectra ``(..., pulses, K)``.
+
+    ``coherent`` (eq. 3-25): the mean of the complex spectra. ``noncoherent``: the root of the
+    mean of ``|Y_p|**2``, returned as a real-valued complex spectrum, so ``|Y|**2`` is the mean
+    pulse power (the phase between pulses is discarded: the remedy for a phase that wanders from
+    pulse to pulse; a magnitude estimator must read it out).
+    """
+    if mode == "coherent":
+        return per_pulse[..., 0, :] if per_pulse.shape[-2] == 1 else per_pulse.mean(dim=-2)
+    power = (per_pulse.abs() ** 2).mean(dim=-2)
+    return torch.sqrt(power).to(per_pulse.dtype)
+
+
+def noncoherent_threshold_factor(pfa: float, pulses: int) -> float:
+    """The threshold over the mean noise power for a per-cell ``Pfa`` after non-coherent
+    integration of ``pulses`` pulses: the mean of N exponential powers is Gamma(N, 1/N), so
+    ``Q(N, N*eta) = Pfa`` (regularised upper incomplete gamma); ``-ln(Pfa)`` for N = 1."""
+    if pulses == 1:
+        return -math.log(pfa)
+    n = torch.tensor(float(pulses), dtype=torch.float64)
+    lo, hi = 0.0, -math.log(pfa) + 1.0
+    for _ in range(200):  # bisection: Q(N, N*eta) decreases with eta
+        mid = 0.5 * (lo + hi)
+        if float(torch.special.gammaincc(n, n * mid)) > pfa:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def detect_noncoherent(spectrum: torch.Tensor, true_bin, pfa: float, pulses: int) -> torch.Tensor:
+    """:func:`torchladar.estimation.detect` with the threshold of non-coherent integration
+    (:func:`noncoherent_threshold_factor`) instead of ``-ln(Pfa)``, which is far too high there."""
+    from torchladar.estimation import detect  # noqa: PLC0415
+
+    eta = noncoherent_threshold_factor(pfa, pulses)
+    return detect(spectrum, true_bin, math.exp(-eta))
+
+
+# --------------------------------------------------------------------------- validation helpers
+
+
+def image_snr_from_powers(peak_power: torch.Tensor, noise_power: float) -> float:
+    """Eq. 2-8 from per-trial peak-bin powers ``|r|**2``: ``[<|r|**2> - N]**2/var(|r|**2)``."""
+    p = peak_power.to(torch.float64).reshape(-1)
+    return float((p.mean() - noise_power) ** 2 / p.var(unbiased=True))
+
+
+def image_snr_exact(cnr, model: str) -> torch.Tensor:
+    """Eq. 2-8 for a circular complex Gaussian noise bin of SNR ``cnr``: glint ``c**2/(2c + 1)``,
+    speckle ``c**2/(c + 1)**2`` (eq. 2-9 is the same to leading order in its conventions)."""
+    c = torch.as_tensor(cnr, dtype=torch.float64)
+    if model == "glint":
+        return c * c / (2 * c + 1)
+    if model == "speckle":
+        return c * c / (c + 1) ** 2
+    raise ValueError(f"model = {model!r}: use glint or speckle")
+
+
+def pd_speckle(snr, pfa: float) -> torch.Tensor:
+    """Swerling I (0-pulse-to-pulse fluctuation, Rayleigh amplitude), one cell at the known-noise
+    threshold ``-ln(Pfa)``: ``Pd = exp(ln(Pfa)/(1 + SNR))``, SNR the mean."""
+    snr = torch.as_tensor(snr, dtype=torch.float64)
+    return torch.exp(math.log(pfa) / (1 + snr))
+
+
+def pd_glint(snr, pfa: float) -> torch.Tensor:
+    """Swerling 0 (non-fluctuating): Marcum's ``Q1(sqrt(2*SNR), sqrt(-2*ln Pfa))``."""
+    from torchladar.detection import detection_probability_known_tone
+
+    return detection_probability_known_tone(snr, pfa)
+
+
+# ------------------------------------------------------------------------------ the run's model
+
+
+@dataclass
+class ImpairmentModel:
+    """What the levels need of ``cfg.impairments`` (and ``scene.fried_parameter_m``)."""
+
+    target: str = "none"
+    rician_k: float = 1.0
+    rho: float = 0.0
+    linewidth_hz: float = 0.0
+    grid: int = 4096
+    doppler_hz: float = 0.0
+    pri_s: float = 100e-6
+    pulse_length_s: float = 40e-6
+    mixing_efficiency: float = 1.0
+    integration: str = "coherent"
+    seed: int = 0
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> "ImpairmentModel":
+        s = cfg.system
+        imp = getattr(cfg, "impairments", None)
+        eta = mixing_efficiency(s, cfg.scene)
+        integration = getattr(cfg.receiver, "integration", "coherent")
+        if imp is None:
+            return cls(pri_s=s.pri_s, pulse_length_s=s.pulse_length_s, mixing_efficiency=eta,
+                       integration=integration, seed=cfg.sim.seed)
+        rate = range_rate_m_s(imp.target_velocity_m_s, imp.platform_velocity_m_s)
+        return cls(target=imp.target, rician_k=float(imp.rician_k), rho=float(imp.speckle_correlation),
+                   linewidth_hz=float(imp.laser_linewidth_hz), grid=int(imp.phase_noise_grid),
+                   doppler_hz=doppler_shift_hz(rate, s.wavelength_m) if rate != 0.0 else 0.0,
+                   pri_s=s.pri_s, pulse_length_s=s.pulse_length_s, mixing_efficiency=eta,
+                   integration=integration, seed=cfg.sim.seed)
+
+    @property
+    def phase_noise(self) -> bool:
+        return self.linewidth_hz > 0
+
+    @property
+    def random(self) -> bool:
+        """Draws random numbers (trials differ even without receiver noise)."""
+        return self.target != "none" or self.phase_noise
+
+    @property
+    def noncoherent(self) -> bool:
+        return self.integration == "noncoherent"
+
+    def per_pulse(self, pulses: int) -> bool:
+        """The IF term differs between the trials or pulses of a scene."""
+        return self.random or (self.doppler_hz != 0.0 and pulses > 1)
+
+    def factors(self, trials: range, pulses: int, device=None) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """``(c, |g|**2)``: the IF term's factor ``c = g*exp(j*2*pi*f_D*p*PRI)`` ``(trials, pulses)``
+        complex128 and the direct-detection term's ``|g|**2`` float64; ``None`` where all ones."""
+        g = target_factor(self.target, trials, pulses, self.seed, self.rician_k, self.rho, device)
+        power = None if g is None else g.abs() ** 2
+        if self.doppler_hz != 0.0 and pulses > 1:
+            d = pulse_doppler_phase(self.doppler_hz, pulses, self.pri_s, device)
+            g = d.expand(len(trials), pulses) if g is None else g * d
+        return g, power
+
+    def phase(self, trials: range, pulses: int, range_m, t_s: torch.Tensor, device=None) -> torch.Tensor:
+        """``dphi`` at the level's sample times ``t_s`` ``(n,)``: ``(trials, pulses, n)`` float64.
+        ``range_m``: the scene's absolute range(s) (per trial or one)."""
+        tau = 2.0 * torch.as_tensor(range_m, dtype=torch.float64).reshape(-1) / SPEED_OF_LIGHT_M_S
+        grid = laser_phase_difference(trials, pulses, self.grid, self.pulse_length_s, tau, self.pri_s,
+                                      self.linewidth_hz, self.seed, device)
+        return interpolate_phase(grid, self.pulse_length_s, t_s.to(grid.device))
+
+    def describe(self) -> str:
+        parts = []
+        if self.target != "none":
+            extra = {"mixture": f", K = {self.rician_k:g}"}.get(self.target, "")
+            if self.target in ("speckle", "mixture"):
+                extra += f", rho = {self.rho:g}"
+            parts.append(f"target {self.target}{extra}")
+        if self.phase_noise:
+            parts.append(f"laser linewidth {self.linewidth_hz:g} Hz")
+        if self.doppler_hz:
+            parts.append(f"Doppler {self.doppler_hz:+.4g} Hz")
+        if self.mixing_efficiency != 1.0:
+            parts.append(f"turbulence mixing efficiency {self.mixing_efficiency:.4g}")
+        return "; ".join(parts)  # (non-coherent integration is the plan's integration row)
+
+
+def mixing_efficiency(system: Any, scene: Any) -> float:
+    """The turbulence mixing efficiency of ``scene.fried_parameter_m`` (1.0 when null)."""
+    r0 = getattr(scene, "fried_parameter_m", None)
+    if r0 is None:
+        return 1.0
+    return float(turbulence_efficiency(system.aperture_diameter_m / r0))
