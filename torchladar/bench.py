@@ -1305,7 +1305,8 @@ def md_targets(res: dict) -> str:
 def md_memory(mem: dict) -> str:
     L = [HEADINGS["memory"], "",
          f"Produced by `{mem['command']}` on {mem['machine']} (torch {mem['torch']}). The passband level (envelope, "
-         f"float32, {mem['power_dbm']:g} dBm) runs in a subprocess with `sim.max_memory_gb={mem['max_memory_gb']:g}`; "
+         f"float32, {mem['power_dbm']:g} dBm, {mem['run'].get('threads', '?')} torch thread(s)) runs in a subprocess "
+         f"with `sim.max_memory_gb={mem['max_memory_gb']:g}`; "
          "the peak resident set size is `VmHWM` from /proc/self/status at its end. Reference: the same subprocess on "
          f"{mem['reference']['trials']} trial x {mem['reference']['pulses']} pulses.", "",
          "| run | trials x pulses | pulses in all | chunk (trials) | wall time | time per pulse | peak RSS (VmHWM) |",
@@ -1531,23 +1532,28 @@ def vmhwm_mb() -> float:
     return float("nan")
 
 
-def memory_child(trials: int, pulses: int, max_gb: float, power: float) -> None:
+def memory_child(trials: int, pulses: int, max_gb: float, power: float, threads: int | None) -> None:
+    if threads:
+        torch.set_num_threads(threads)
     cfg = compose(overrides("envelope", "passband", power, trials, pulses, 0, extra=[f"sim.max_memory_gb={max_gb:g}"]))
     t0 = time.perf_counter()
     sim = Simulator.from_config(cfg)
     out = sim.run(progress=False)
     wall = time.perf_counter() - t0
     print(json.dumps({"trials": trials, "pulses": pulses, "wall_s": wall, "chunk_trials": sim.chunk_trials(),
+                      "threads": torch.get_num_threads(),
                       "vmhwm_mb": vmhwm_mb(), "output_snr_db": out.results["output_snr_db"]}))
 
 
 def memory_main(args, command: str, log) -> int:
     ppt = args.pulses_per_trial
     trials = max(1, args.pulses // ppt)
+    threads = int(args.threads) if args.threads else free_cores()[1]
 
     def child(t, p):
         cmd = [sys.executable, "-m", "torchladar.bench", "--memory-child", str(t), str(p),
-               "--max-memory-gb", str(args.max_memory_gb), "--power-dbm", str(args.power_dbm)]
+               "--max-memory-gb", str(args.max_memory_gb), "--power-dbm", str(args.power_dbm),
+               "--threads", str(threads)]
         r = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if r.returncode != 0:
             raise RuntimeError(f"memory child failed ({r.returncode}): {r.stderr[-2000:]}")
@@ -1605,7 +1611,7 @@ def main(argv=None) -> int:
         print(msg, flush=True)
 
     if args.memory_child:
-        memory_child(*args.memory_child, args.max_memory_gb, args.power_dbm)
+        memory_child(*args.memory_child, args.max_memory_gb, args.power_dbm, int(args.threads) if args.threads else None)
         return 0
     if args.memory:
         return memory_main(args, command, log)

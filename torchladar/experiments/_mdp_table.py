@@ -207,7 +207,7 @@ def run_table(cfg: Any, out_dir: Path | None, echo: Callable, *, name: str, thes
 
 def _figure(rows, receivers, name, thesis, x_label, x_scale, out_dir, cfg) -> str:
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(8, 5.2))
+    fig, ax = plt.subplots(figsize=(8.5, 6.2))
     x = [r["display_value"] for r in rows]
     colours = {"envelope": "tab:orange", "iq": "tab:blue"}
 
@@ -238,5 +238,5 @@ def _figure(rows, receivers, name, thesis, x_label, x_scale, out_dir, cfg) -> st
     ax.set_ylabel("minimum detectable optical input power [pW]")
     ax.set_title(f"{thesis}: minimum detectable power", fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
     return save_figure(fig, out_dir, name)
