@@ -1,7 +1,9 @@
 """Benchmark the fidelity ladder: run time against error, scaling, floors, the targets, memory.
 
     python -m torchladar.bench [--quick] [--out docs/benchmarks.md] [--calibration torchladar/calibration.json]
-    python -m torchladar.bench --memory --pulses 100000
+                               [--threads 1,2] [--no-baseline]
+    python -m torchladar.bench --memory --pulses 100000 [--out docs/benchmarks.md]
+    python -m torchladar.bench --render benchmarks/results/bench.json [--out docs/benchmarks.md]
 
 One process measures, on a fixed grid of scenes, every level of the ladder (``passband``,
 ``if``, ``baseband``, ``beat``, ``budget``; DESIGN.md "Fidelity ladder") against ``passband``:
@@ -70,11 +72,24 @@ level there.
 it writes ``benchmarks/results/bench_quick.{json,csv}`` and touches the docs and the
 calibration only where ``--out``/``--calibration`` are given.
 
+``--threads``: the torch thread counts timed (default 1 and torch's default; the first one is
+used for the tables, the calibration's ``relative_cost`` and the scaling curves). On a shared
+2-core machine a second thread stalls at every parallel region while another process holds a
+core, so the 1-thread numbers are the robust ones (and the baseline's thread count). The
+accuracy phases run with one core left to the other processes. ``conf/`` is copied at the
+start, so edits to the working tree during a run do not change what it composes; partial
+results go to ``bench.partial.json`` after each phase.
+
 ``--memory --pulses N``: runs the passband level (envelope, float32) on N pulses
 (``N/--pulses-per-trial`` trials x ``--pulses-per-trial`` pulses, default 10) with
 ``sim.max_memory_gb=--max-memory-gb`` (2) in a subprocess, and reports its peak resident
 memory (``VmHWM`` from /proc/self/status at the end) next to that of the same subprocess on
-one trial; writes ``benchmarks/results/memory.json`` and the section "## Memory" of ``--out``.
+one trial, and (``--compare-malloc``, default on) of the same run with glibc's mmap threshold
+pinned (``MALLOC_MMAP_THRESHOLD_=65536``), which separates heap fragmentation from the working
+set; writes ``benchmarks/results/memory.json`` and the section "## Memory" of ``--out``.
+
+``--render bench.json``: re-renders the sections and figures from saved numbers (no
+measurements; the verdicts are recomputed with this code, and the sections say so).
 """
 
 from __future__ import annotations
@@ -88,6 +103,7 @@ import math
 import os
 import platform
 import statistics
+import shlex
 import shutil
 import subprocess
 import sys
@@ -1010,8 +1026,29 @@ def targets(res: dict, plan: Plan) -> list[dict]:
                 worst.append((s["over_floor_median"], f"{s['detector']}/{s['pulses']}/{s['level']}",
                               s.get("over_floor_streams_median")))
         worst.sort(reverse=True)
+        lim = []
+        b = tim.get(tkey(th, "envelope", P_ref, "beat"))
+        bf = tim.get(tkey(th, "envelope", P_ref, "beat", kind="floor"))
+        bs = tim.get(tkey(th, "envelope", P_ref, "beat", kind="floor_streams"))
+        if b and bf and bs and b.get("run_only_median_s"):
+            lim.append(f"beat: the once-per-run work (building the simulator, the deterministic tone computed at the "
+                       f"dechirp rate, 80 000 float64 samples, and the figures of merit): without building, the run "
+                       f"is {b['run_only_median_s'] / bf['median_s']:.1f}x the floor instead of "
+                       f"{b['median_s'] / bf['median_s']:.1f}x; and the per-trial generators "
+                       f"(`randn_per_trial` seeds one generator per trial: {bs['median_s'] / bf['median_s']:.1f}x the "
+                       "bare RNG floor)")
+        q = tim.get(tkey(th, "iq", P_ref, "passband"))
+        if q and "over_floor_median" in q:
+            lim.append(f"passband iq ({q['over_floor_median']:.1f}x): its plan has no 400 000-point FFT, but per pulse "
+                       "it still clones, fills and slices 200 001-bin spectra at 10 GS/s (memory traffic, not FFTs)")
+        e = tim.get(tkey(th, "envelope", P_ref, "passband"))
+        bb = tim.get(tkey(th, "envelope", P_ref, "baseband"))
+        if e and bb and "over_floor_median" in e:
+            lim.append(f"passband/if envelope ({e['over_floor_median']:.1f}x) and baseband "
+                       f"({bb['over_floor_median']:.1f}x): elementwise passes over the full-rate arrays (spectrum "
+                       "copies, mixer, band masks, rectifier, dechirp) cost as much as the FFTs")
         out.append({"target": f"each level within 2x of its floor (float32, {th_txt(th)})",
-                    "reached": all(w[0] <= 2 for w in worst),
+                    "reached": all(w[0] <= 2 for w in worst), "limit": "; ".join(lim),
                     "value": "; ".join(f"{k}: {r:.1f}x" + (f" ({rs:.1f}x over the per-trial-stream floor)" if rs else "")
                                        for r, k, rs in worst),
                     "measured": {k: r for r, k, _ in worst}})
@@ -1074,8 +1111,18 @@ def targets(res: dict, plan: Plan) -> list[dict]:
     lin = res["scaling"]["linearity"]
     keys = [k for k in lin if not k.startswith("length")]
     verdicts = [lin[k].get("linear") for k in keys]
+    bad_lin = [k for k in keys if lin[k].get("linear") is False]
+    pp = {p["x"]: p for p in res["scaling"]["curves"].get("pulses/passband", [])}
+    lim_lin = ""
+    if "pulses/passband" in bad_lin and pp:
+        big, mid = max(pp), 64 if 64 in pp else None
+        if mid:
+            lim_lin = (f"pulses/passband: one trial's pulses are never split (chunks are whole trials), so 1 x {big} "
+                       f"pulses runs as one {big}-pulse batch beyond `sim.max_memory_gb` and costs "
+                       f"{pp[big]['per_pulse_min_s'] / pp[mid]['per_pulse_min_s']:.2f}x per pulse what 1 x {mid} does "
+                       "(memory-bound); the trials curve, chunked, stays linear")
     out.append({"target": "time linear in trials x pulses from 16 pulses up",
-                "reached": None if None in verdicts else all(verdicts),
+                "reached": None if None in verdicts else all(verdicts), "limit": lim_lin,
                 "value": "; ".join(f"{k}: max residual {lin[k]['min_s']['max_rel_residual'] * 100:.0f} % (min), "
                                    f"{lin[k]['median_s']['max_rel_residual'] * 100:.0f} % (median)"
                                    for k in keys if "min_s" in lin[k])
@@ -1093,9 +1140,13 @@ def g(x, f="{:.2f}", none="-"):
 def ms(x):
     if x is None:
         return "-"
-    if x >= 1e-3:
+    if abs(x) >= 1e-3:
         return f"{x * 1e3:.2f} ms"
     return f"{x * 1e6:.1f} us"
+
+
+def rendered(res: dict) -> str:
+    return f" (text re-rendered from its saved numbers with `{res['rendered_with']}`)" if res.get("rendered_with") else ""
 
 
 def machine_line(m: dict) -> str:
@@ -1107,7 +1158,7 @@ def machine_line(m: dict) -> str:
 def md_ladder(res: dict, plan: Plan) -> str:
     tim, pts, m = res["timing"], res["grid"], res["machine"]
     L = [HEADINGS["ladder"], "",
-         f"Produced by `{res['command']}` ({res['runtime_s'] / 60:.1f} min; load average at start "
+         f"Produced by `{res['command']}`{rendered(res)} ({res['runtime_s'] / 60:.1f} min; load average at start "
          f"{' '.join(res['loadavg_start'])}, at end {' '.join(res['loadavg_end'])}). Machine: {machine_line(m)}. "
          "Timings are ratios measured in one run; absolute times hold for this machine only.", "",
          "Scenes: `conf/config.yaml` defaults (600 km, gate 100 m short) with `scene.input_power_dbm` as listed; "
@@ -1209,7 +1260,7 @@ def md_ladder(res: dict, plan: Plan) -> str:
 def md_scaling(res: dict, plan: Plan) -> str:
     sc = res["scaling"]
     L = [HEADINGS["scaling"], "",
-         f"Produced by `{res['command']}` (machine as above; envelope receiver, float32, {plan.timing_power_dbm:g} "
+         f"Produced by `{res['command']}`{rendered(res)} (machine as above; envelope receiver, float32, {plan.timing_power_dbm:g} "
          f"dBm, {plan.scaling_repeats} interleaved repeats, min and median). Trials curve: pulses = 1; pulses "
          "curve: trials = 1; pulse-length curve: `system.pulse_length_s` "
          + ", ".join(f"{v:g}" for v in plan.scaling_lengths_us)
@@ -1242,7 +1293,7 @@ def md_scaling(res: dict, plan: Plan) -> str:
 def md_floors(res: dict, plan: Plan) -> str:
     tim = res["timing"]
     L = [HEADINGS["floors"], "",
-         f"Produced by `{res['command']}` (machine as above; the same interleaved rounds as the run-time table). "
+         f"Produced by `{res['command']}`{rendered(res)} (machine as above; the same interleaved rounds as the run-time table). "
          "A level's floor is the random-number generation and the FFTs its plan cannot avoid, timed as bare torch "
          "calls of the same shapes and dtypes on the same ensemble: passband/if envelope: randn of the noise bins "
          "(2 x 25 600 normals per pulse) + irfft/rfft at 400 000 + irfft/rfft at 80 000 (the decimated dechirp); "
@@ -1277,7 +1328,7 @@ def md_floors(res: dict, plan: Plan) -> str:
 
 def md_targets(res: dict) -> str:
     L = [HEADINGS["targets"], "",
-         f"Produced by `{res['command']}` (machine as above; all ratios from that one run).", "",
+         f"Produced by `{res['command']}`{rendered(res)} (machine as above; all ratios from that one run).", "",
          "| target | reached | measured | what limits it |", "| --- | --- | --- | --- |"]
     for t in res["targets"]:
         r = {True: "**yes**", False: "**no**", None: "not resolved" if "not resolved" in t.get("limit", "") else "n/a"}[
@@ -1304,19 +1355,32 @@ def md_targets(res: dict) -> str:
 
 def md_memory(mem: dict) -> str:
     L = [HEADINGS["memory"], "",
-         f"Produced by `{mem['command']}` on {mem['machine']} (torch {mem['torch']}). The passband level (envelope, "
+         f"Produced by `{mem['command']}` on {mem['machine']}. The passband level (envelope, "
          f"float32, {mem['power_dbm']:g} dBm, {mem['run'].get('threads', '?')} torch thread(s)) runs in a subprocess "
          f"with `sim.max_memory_gb={mem['max_memory_gb']:g}`; "
          "the peak resident set size is `VmHWM` from /proc/self/status at its end. Reference: the same subprocess on "
          f"{mem['reference']['trials']} trial x {mem['reference']['pulses']} pulses.", "",
          "| run | trials x pulses | pulses in all | chunk (trials) | wall time | time per pulse | peak RSS (VmHWM) |",
          "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
-    for name in ("reference", "run"):
-        r = mem[name]
+    for name in ("reference", "run", "run_fixed_mmap_threshold"):
+        r = mem.get(name)
+        if r is None:
+            continue
         L.append(f"| {name} | {r['trials']} x {r['pulses']} | {r['trials'] * r['pulses']} | {r['chunk_trials']} "
                  f"| {r['wall_s']:.1f} s | {ms(r['wall_s'] / (r['trials'] * r['pulses']))} | {r['vmhwm_mb']:.0f} MB |")
     L += ["", f"Peak RSS above the reference: {mem['run']['vmhwm_mb'] - mem['reference']['vmhwm_mb']:.0f} MB "
-          f"against the {mem['max_memory_gb']:g} GB budget. {mem.get('note', '')}", ""]
+          f"against the {mem['max_memory_gb']:g} GB budget."]
+    fx = mem.get("run_fixed_mmap_threshold")
+    if fx:
+        L[-1] += (f" *run_fixed_mmap_threshold* is the same run with `MALLOC_MMAP_THRESHOLD_=65536` in the "
+                  f"environment (glibc's dynamic mmap threshold pinned): {fx['vmhwm_mb'] - mem['reference']['vmhwm_mb']:.0f} "
+                  "MB above the reference. The difference is heap fragmentation that grows with the number of "
+                  "chunks: once glibc raises its mmap threshold (up to 32 MB) after the first large frees, a chunk's "
+                  "temporaries come from the brk heap, and the small per-chunk results kept alive between chunks "
+                  "(the list of spectra in `Simulator.run`) pin it, so it is never trimmed.")
+    if mem.get("note"):
+        L[-1] += " " + mem["note"]
+    L.append("")
     return "\n".join(L)
 
 
@@ -1550,11 +1614,12 @@ def memory_main(args, command: str, log) -> int:
     trials = max(1, args.pulses // ppt)
     threads = int(args.threads) if args.threads else free_cores()[1]
 
-    def child(t, p):
+    def child(t, p, env=None):
         cmd = [sys.executable, "-m", "torchladar.bench", "--memory-child", str(t), str(p),
                "--max-memory-gb", str(args.max_memory_gb), "--power-dbm", str(args.power_dbm),
                "--threads", str(threads)]
-        r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        r = subprocess.run(cmd, capture_output=True, text=True, check=False,
+                           env=None if env is None else {**os.environ, **env})
         if r.returncode != 0:
             raise RuntimeError(f"memory child failed ({r.returncode}): {r.stderr[-2000:]}")
         return json.loads(r.stdout.strip().splitlines()[-1])
@@ -1566,8 +1631,17 @@ def memory_main(args, command: str, log) -> int:
     mem = {"command": command, "machine": machine_line(machine()), "torch": torch.__version__,
            "power_dbm": args.power_dbm, "max_memory_gb": args.max_memory_gb, "reference": ref, "run": run,
            "date": _dt.datetime.now().astimezone().isoformat(timespec="seconds")}
+    if args.compare_malloc:
+        # the same run with glibc's dynamic mmap threshold pinned: large temporaries then always
+        # come from (and go back to) mmap, so heap fragmentation cannot pile up across chunks
+        log("memory: the same run with MALLOC_MMAP_THRESHOLD_=65536")
+        mem["run_fixed_mmap_threshold"] = child(trials, ppt, {"MALLOC_MMAP_THRESHOLD_": "65536"})
+    notes = []
     if trials * ppt < 100_000:
-        mem["note"] = f"This run has {trials * ppt} pulses, not the 10^5 of the full check."
+        notes.append(f"This run has {trials * ppt} pulses, not the 10^5 of the full check.")
+    if args.note:
+        notes.append(args.note)
+    mem["note"] = " ".join(notes)
     log(json.dumps(mem, indent=1))
     out_json = args.json.parent / "memory.json" if args.json else ROOT / "benchmarks" / "results" / "memory.json"
     out_json.parent.mkdir(parents=True, exist_ok=True)
@@ -1600,12 +1674,15 @@ def main(argv=None) -> int:
     ap.add_argument("--pulses-per-trial", type=int, default=10, help="--memory: pulses per trial")
     ap.add_argument("--max-memory-gb", type=float, default=2.0, help="--memory: sim.max_memory_gb")
     ap.add_argument("--power-dbm", type=float, default=-72.0, help="--memory: input power")
+    ap.add_argument("--compare-malloc", action=argparse.BooleanOptionalAction, default=True,
+                    help="--memory: also run with glibc's mmap threshold pinned (MALLOC_MMAP_THRESHOLD_=65536)")
+    ap.add_argument("--note", default="", help="--memory: a sentence appended to the Memory section")
     ap.add_argument("--memory-child", type=int, nargs=2, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--render", type=Path, default=None,
                     help="re-render --out's sections and the figures from a saved bench.json (no measurements)")
     args = ap.parse_args(argv)
     raw = list(argv if argv is not None else sys.argv[1:])
-    command = "python -m torchladar.bench" + "".join(f" {a}" for a in raw)
+    command = "python -m torchladar.bench" + "".join(f" {shlex.quote(a)}" for a in raw)
 
     def log(msg):
         print(msg, flush=True)
@@ -1621,6 +1698,9 @@ def main(argv=None) -> int:
                            if isinstance(val, dict) else val) for k, val in res["plan"].items()})
         for k in ("trials", "timing_trials"):
             setattr(plan, k, {lv: {int(p): t for p, t in d.items()} for lv, d in getattr(plan, k).items()})
+        res["targets"] = targets(res, plan)  # recomputed: the verdicts follow this code
+        res["rendered_with"] = command
+        args.render.write_text(json.dumps(jsonable(res), indent=1, allow_nan=False))
         out = args.out or ROOT / "docs" / "benchmarks.md"
         figs = out.parent / "figures"
         fig_pareto(res, plan, figs / "pareto.png")

@@ -73,7 +73,9 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
                            cfg.receiver.estimator, level.dft_length)
     truth = su.scene.range_m.expand(trials) if su.scene.range_m.numel() == 1 else su.scene.range_m
     bias = est - truth
-    snr_bin = p.gather(-1, kt).squeeze(-1) / torch.where(n_bin > 0, n_bin, torch.full_like(n_bin, math.inf))
+    sig_bin = p.gather(-1, kt).squeeze(-1)
+    snr_bin = torch.where(n_bin > 0, sig_bin / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)),
+                          torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
     spread = range_accuracy_m(s.chirp_bandwidth_hz, snr_bin.clamp_min(1e-300))
     eta = -math.log(cfg.receiver.detection_pfa)
     if imp.target in ("speckle", "mixture") and not level.envelope:
@@ -82,7 +84,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         v = 1.0 + (snr_bin - snr_bin * (k / (k + 1.0)) / gain)  # noise + the speckle part, over N_bin
         pd = marcum_q1(torch.sqrt(2 * steady / v), torch.sqrt(2 * eta / v))
     else:
-        pd = marcum_q1(torch.sqrt(2 * snr_bin), math.sqrt(2 * eta))
+        pd = marcum_q1(torch.sqrt(2 * snr_bin.clamp_max(1e12)), math.sqrt(2 * eta))  # noise-free: Pd -> 1
     db = 10 * math.log10(snr) if snr > 0 and math.isfinite(snr) else None
     return {
         "signal_power": S, "noise_power": N, "output_snr": snr, "output_snr_db": db,
