@@ -84,7 +84,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         v = 1.0 + (snr_bin - snr_bin * (k / (k + 1.0)) / gain)  # noise + the speckle part, over N_bin
         pd = marcum_q1(torch.sqrt(2 * steady / v), torch.sqrt(2 * eta / v))
     else:
-        pd = marcum_q1(torch.sqrt(2 * snr_bin.clamp_max(1e12)), math.sqrt(2 * eta))  # noise-free: Pd -> 1
+        pd = marcum_q1(torch.sqrt(2 * snr_bin.clamp_max(1e6)), math.sqrt(2 * eta))  # noise-free: Pd -> 1
     db = 10 * math.log10(snr) if snr > 0 and math.isfinite(snr) else None
     return {
         "signal_power": S, "noise_power": N, "output_snr": snr, "output_snr_db": db,
