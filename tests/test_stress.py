@@ -21,7 +21,12 @@ def test_scaled_system_is_a_valid_configuration_across_bandwidths():
 
     for bandwidth, length in [(1e6, 1e-3), (260e6, 40e-6), (2e9, 1e-6)]:
         over, info = scaled_system(bandwidth, length)
-        validate(compose(over + ["sim.fidelity=beat", "scene.range_m=1e5", f"scene.gate_m={1e5 - 3e8 * info['lpf2_hz'] / 4 / info['chirp_rate_hz_s']}"]))
+        cfg = compose(over + ["sim.fidelity=beat", "scene.range_m=1e5",
+                              f"scene.gate_m={1e5 - 3e8 * info['lpf2_hz'] / 4 / info['chirp_rate_hz_s']}"])
+        validate(cfg)  # raises ConfigError if the scaled chain is inconsistent
+        assert cfg.system.chirp_bandwidth_hz == bandwidth
+        assert cfg.system.lpf2_hz * cfg.system.pulse_length_s >= 16  # a range window of >= 16 bins
+        assert cfg.system.lpf2_hz < cfg.system.chirp_start_hz < cfg.system.lpf1_hz
 
 
 @pytest.mark.parametrize("index", range(6))
