@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from torchladar.machine import cpu_model
+
 LO = [5e-5, 5e-4, 5e-3]
 NEP = [2.4e-12, 2.4e-11]
 
@@ -57,16 +59,6 @@ def measure(trials: int, fidelity: str) -> dict:
             "multirun_sim_s": sum(v[2] for v in jobs.values()), "batched_sim_s": b["runtime_s"], "points": points}
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
-
-
 def section(r: dict, command: str) -> str:
     import os
 
@@ -78,7 +70,7 @@ def section(r: dict, command: str) -> str:
                      f"{f(p['batched_snr_db'])} {ci(p['batched_ci95'])} |" for p in r["points"])
     return f"""## Sweeps inside one job
 
-Command: `{command}` (machine: {_cpu()}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads).
+Command: `{command}` (machine: {cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads).
 Grid: LO power x NEP, 6 points, {r['trials_per_point']} trials each, 1 pulse, -80 dBm, envelope receiver,
 `sim.fidelity={r['fidelity']}`.
 

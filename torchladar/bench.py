@@ -207,14 +207,9 @@ def quick_plan() -> Plan:
 
 
 def machine() -> dict:
-    model = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from torchladar.machine import cpu_model
+
+    model = cpu_model()
     try:
         import scipy
 

@@ -62,7 +62,6 @@ from __future__ import annotations
 import argparse
 import copy
 import math
-import platform
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -70,6 +69,8 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 import torch
+
+from torchladar.machine import cpu_model
 from omegaconf import OmegaConf
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
@@ -406,16 +407,6 @@ def throughput(overrides: Sequence[str], batches: int = 3, warmup: int = 1) -> d
             "input_shape": list(out["x"].shape[1:]), "device": str(ds.device), "seconds": dt}
 
 
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def _interleaved(a, b, reps: int = 15) -> tuple[float, float, float]:
     """Best times of ``a`` and ``b`` timed alternately (after two warm-up calls each), and the
     median of the per-round ratios ``t_a/t_b``: robust to a machine whose load changes."""
@@ -507,7 +498,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
-    print(f"machine: {_cpu_name()}, {torch.get_num_threads()} torch thread(s) of {torch.multiprocessing.cpu_count()} "
+    print(f"machine: {cpu_model()}, {torch.get_num_threads()} torch thread(s) of {torch.multiprocessing.cpu_count()} "
           f"CPUs; torch {torch.__version__}; device {args.device}; load average {_load()}")
     if args.what == "compile":
         print("| case | eager (best) | compiled (best) | speed-up (median of alternating rounds) | first call "
