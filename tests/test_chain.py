@@ -65,7 +65,7 @@ def test_zero_psd_draws_no_random_numbers(short_cfg, monkeypatch, fidelity):
         raise AssertionError("random numbers drawn for a zero-PSD noise source")
 
     for module in ("passband", "baseband", "beat"):
-        name = "white_noise_spectrum" if module == "passband" else "randn_per_trial"
+        name = "white_noise_spectrum" if module == "passband" else "randn_per_pulse"
         monkeypatch.setattr(f"torchladar.levels.{module}.{name}", boom)
     cfg = short_cfg("sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=3", f"sim.fidelity={fidelity}")
     out = Simulator.from_config(cfg, input_power_w=1e-12).run()

@@ -12,7 +12,7 @@ from torchladar.simulator import Simulator
 
 
 def test_interrupted_run_resumes_to_the_same_result(short_cfg, tmp_path):
-    cfg = short_cfg("sim.trials=6", "sim.pulses=2", "sim.max_memory_gb=0.0025", "receiver.detector=iq")
+    cfg = short_cfg("sim.trials=6", "sim.pulses=2", "sim.max_memory_gb=0.006", "receiver.detector=iq")
     reference = Simulator.from_config(cfg, input_power_w=1e-10).run()
 
     sim = Simulator.from_config(cfg, input_power_w=1e-10)

@@ -84,9 +84,11 @@ results go to ``bench.partial.json`` after each phase.
 (``N/--pulses-per-trial`` trials x ``--pulses-per-trial`` pulses, default 10) with
 ``sim.max_memory_gb=--max-memory-gb`` (2) in a subprocess, and reports its peak resident
 memory (``VmHWM`` from /proc/self/status at the end) next to that of the same subprocess on
-one trial, and (``--compare-malloc``, default on) of the same run with glibc's mmap threshold
-pinned (``MALLOC_MMAP_THRESHOLD_=65536``), which separates heap fragmentation from the working
-set; writes ``benchmarks/results/memory.json`` and the section "## Memory" of ``--out``.
+one trial; then one trial of ``--single-trial-pulses`` (2048) pulses, more than the budget
+holds, so that its pulses run in chunks; with ``--compare-malloc`` also the main run with
+glibc's mmap threshold pinned (``MALLOC_MMAP_THRESHOLD_=65536``), which separates heap
+fragmentation from the working set; writes ``benchmarks/results/memory.json`` and the section
+"## Memory" of ``--out``.
 
 ``--render bench.json``: re-renders the sections and figures from saved numbers (no
 measurements; the verdicts are recomputed with this code, and the sections say so).
@@ -1355,24 +1357,34 @@ def md_memory(mem: dict) -> str:
          f"with `sim.max_memory_gb={mem['max_memory_gb']:g}`; "
          "the peak resident set size is `VmHWM` from /proc/self/status at its end. Reference: the same subprocess on "
          f"{mem['reference']['trials']} trial x {mem['reference']['pulses']} pulses.", "",
-         "| run | trials x pulses | pulses in all | chunk (trials) | wall time | time per pulse | peak RSS (VmHWM) |",
+         "| run | trials x pulses | pulses in all | chunk (trials x pulses) | wall time | time per pulse | peak RSS (VmHWM) |",
          "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
-    for name in ("reference", "run", "run_fixed_mmap_threshold"):
+    for name in ("reference", "run", "single_trial", "run_fixed_mmap_threshold"):
         r = mem.get(name)
         if r is None:
             continue
-        L.append(f"| {name} | {r['trials']} x {r['pulses']} | {r['trials'] * r['pulses']} | {r['chunk_trials']} "
+        L.append(f"| {name} | {r['trials']} x {r['pulses']} | {r['trials'] * r['pulses']} | "
+                 f"{r['chunk_trials']} x {r.get('chunk_pulses', r['pulses'])} "
                  f"| {r['wall_s']:.1f} s | {ms(r['wall_s'] / (r['trials'] * r['pulses']))} | {r['vmhwm_mb']:.0f} MB |")
+    budget_mb = mem["max_memory_gb"] * 1024
     L += ["", f"Peak RSS above the reference: {mem['run']['vmhwm_mb'] - mem['reference']['vmhwm_mb']:.0f} MB "
-          f"against the {mem['max_memory_gb']:g} GB budget."]
+          f"against the {mem['max_memory_gb']:g} GB budget ({budget_mb:.0f} MB); total peak RSS "
+          f"{mem['run']['vmhwm_mb']:.0f} MB ({'within' if mem['run']['vmhwm_mb'] <= budget_mb else 'ABOVE'} the budget)."]
+    one = mem.get("single_trial")
+    if one:
+        L[-1] += (f" The single trial of {one['pulses']} pulses (one such trial alone needs more than the budget) "
+                  f"ran in chunks of {one.get('chunk_pulses', '?')} pulses and peaked at {one['vmhwm_mb']:.0f} MB "
+                  f"({'within' if one['vmhwm_mb'] <= budget_mb else 'ABOVE'} the budget).")
     fx = mem.get("run_fixed_mmap_threshold")
     if fx:
         L[-1] += (f" *run_fixed_mmap_threshold* is the same run with `MALLOC_MMAP_THRESHOLD_=65536` in the "
                   f"environment (glibc's dynamic mmap threshold pinned): {fx['vmhwm_mb'] - mem['reference']['vmhwm_mb']:.0f} "
-                  "MB above the reference. The difference is heap fragmentation that grows with the number of "
-                  "chunks: once glibc raises its mmap threshold (up to 32 MB) after the first large frees, a chunk's "
-                  "temporaries come from the brk heap, and the small per-chunk results kept alive between chunks "
-                  "(the list of spectra in `Simulator.run`) pin it, so it is never trimmed.")
+                  "MB above the reference.")
+    L[-1] += (" `Simulator.run` writes each chunk's spectra into one preallocated output and gives the freed heap "
+              "back to the OS after each chunk (`torchladar/memory.py`); before that, the list of small per-chunk "
+              "results pinned glibc's heap above each chunk's freed temporaries and the resident set grew by about "
+              "20 MB per 8-trial chunk (19 GB after 12 minutes of the 10^5-pulse run; "
+              "`tests/test_memory.py::test_resident_memory_stays_flat_over_many_chunks` fails on that code).")
     if mem.get("note"):
         L[-1] += " " + mem["note"]
     L.append("")
@@ -1599,7 +1611,8 @@ def memory_child(trials: int, pulses: int, max_gb: float, power: float, threads:
     sim = Simulator.from_config(cfg)
     out = sim.run(progress=False)
     wall = time.perf_counter() - t0
-    print(json.dumps({"trials": trials, "pulses": pulses, "wall_s": wall, "chunk_trials": sim.chunk_trials(),
+    print(json.dumps({"trials": trials, "pulses": pulses, "wall_s": wall, "chunk_trials": sim.chunking()[0],
+                      "chunk_pulses": sim.chunking()[1],
                       "threads": torch.get_num_threads(),
                       "vmhwm_mb": vmhwm_mb(), "output_snr_db": out.results["output_snr_db"]}))
 
@@ -1626,6 +1639,9 @@ def memory_main(args, command: str, log) -> int:
     mem = {"command": command, "machine": machine_line(machine()), "torch": torch.__version__,
            "power_dbm": args.power_dbm, "max_memory_gb": args.max_memory_gb, "reference": ref, "run": run,
            "date": _dt.datetime.now().astimezone().isoformat(timespec="seconds")}
+    if args.single_trial_pulses:
+        log(f"memory: one trial of {args.single_trial_pulses} pulses (pulse chunks)")
+        mem["single_trial"] = child(1, args.single_trial_pulses)
     if args.compare_malloc:
         # the same run with glibc's dynamic mmap threshold pinned: large temporaries then always
         # come from (and go back to) mmap, so heap fragmentation cannot pile up across chunks
@@ -1668,8 +1684,10 @@ def main(argv=None) -> int:
     ap.add_argument("--pulses", type=int, default=100_000, help="--memory: pulses in all (trials x pulses)")
     ap.add_argument("--pulses-per-trial", type=int, default=10, help="--memory: pulses per trial")
     ap.add_argument("--max-memory-gb", type=float, default=2.0, help="--memory: sim.max_memory_gb")
+    ap.add_argument("--single-trial-pulses", type=int, default=2048,
+                    help="--memory: pulses of the one-trial run whose pulses are split (0: skip it)")
     ap.add_argument("--power-dbm", type=float, default=-72.0, help="--memory: input power")
-    ap.add_argument("--compare-malloc", action=argparse.BooleanOptionalAction, default=True,
+    ap.add_argument("--compare-malloc", action=argparse.BooleanOptionalAction, default=False,
                     help="--memory: also run with glibc's mmap threshold pinned (MALLOC_MMAP_THRESHOLD_=65536)")
     ap.add_argument("--note", default="", help="--memory: a sentence appended to the Memory section")
     ap.add_argument("--memory-child", type=int, nargs=2, default=None, help=argparse.SUPPRESS)

@@ -45,6 +45,7 @@ class SystemConfig:
     pulse_length_s: float = 40e-6
     pri_s: float = 100e-6
     chirp_phase_rad: float = 0.0
+    chirp_direction: str = "up"  # up | down (from the stop frequency) | up_down (alternate pulses: up, down, ...)
     modulation_index: float = 1.0
     modulation: str = "field"  # field | intensity
     # local oscillator and photodiode (eqs. 3-12, 3-13, 3-16)
@@ -265,6 +266,7 @@ def validate_system(s: Any) -> None:
     _non_negative(s, p, "nep_w_rthz", "dark_current_a", "rf_amplifier_noise_figure_db")
     _fraction(s, p, "system_efficiency", "modulation_index")
     _choice(s, p, "modulation", ("field", "intensity"))
+    _choice(s, p, "chirp_direction", ("up", "down", "up_down"))
     _choice(s, p, "filter_shape", ("brickwall", "butterworth"))
     _check(isinstance(s.filter_order, int) and 1 <= s.filter_order <= 64, "system.filter_order",
            s.filter_order, "must be an integer in [1, 64]")

@@ -50,12 +50,13 @@ from typing import Any, Iterable
 import torch
 
 from torchladar.constants import SPEED_OF_LIGHT_M_S
-from torchladar.rng import randn_per_trial
+from torchladar.rng import pulse_span, randn_per_trial
 
 #: random streams of :func:`torchladar.rng.randn_per_trial` (0: receiver noise, 1: the z tap's noise)
 STREAM_SPECKLE = 2
 STREAM_GLINT_PHASE = 3
 STREAM_PHASE_NOISE = 4
+STREAM_FOLDED_DOWN = 5  # the beat level's one noise draw for up_down's down chirps
 
 TARGET_MODELS = ("none", "glint", "speckle", "mixture")
 INTEGRATIONS = ("coherent", "noncoherent")
@@ -93,9 +94,10 @@ def doppler_shift_hz(range_rate: float, wavelength_m: float) -> float:
     return -2.0 * float(range_rate) / float(wavelength_m)
 
 
-def pulse_doppler_phase(doppler_hz: float, pulses: int, pri_s: float, device=None) -> torch.Tensor:
-    """``exp(j*2*pi*f_D*p*PRI)`` for ``p = 0..pulses-1``, complex128 ``(pulses,)``."""
-    cycles = doppler_hz * pri_s * torch.arange(pulses, dtype=torch.float64, device=device)
+def pulse_doppler_phase(doppler_hz: float, pulses: int | range, pri_s: float, device=None) -> torch.Tensor:
+    """``exp(j*2*pi*f_D*p*PRI)`` for ``p = 0..pulses-1`` (or ``p`` in a range), complex128."""
+    span = range(pulses) if isinstance(pulses, int) else pulses
+    cycles = doppler_hz * pri_s * torch.arange(span.start, span.stop, span.step, dtype=torch.float64, device=device)
     return torch.polar(torch.ones_like(cycles), 2 * math.pi * (cycles - torch.floor(cycles)))
 
 
@@ -368,23 +370,37 @@ class ImpairmentModel:
         """The IF term differs between the trials or pulses of a scene."""
         return self.random or (self.doppler_hz != 0.0 and pulses > 1)
 
-    def factors(self, trials: range, pulses: int, device=None) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    def factors(self, trials: range, pulses: int | range, device=None, total_pulses: int | None = None
+                ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         """``(c, |g|**2)``: the IF term's factor ``c = g*exp(j*2*pi*f_D*p*PRI)`` ``(trials, pulses)``
-        complex128 and the direct-detection term's ``|g|**2`` float64; ``None`` where all ones."""
-        g = target_factor(self.target, trials, pulses, self.seed, self.rician_k, self.rho, device)
+        complex128 and the direct-detection term's ``|g|**2`` float64; ``None`` where all ones.
+        ``pulses``: a count, or a chunk of a run's ``total_pulses`` (the speckle's AR(1) process
+        is drawn over all of them and sliced, so a chunk sees the run's numbers)."""
+        span, total = pulse_span(pulses, total_pulses)
+        g = target_factor(self.target, trials, total, self.seed, self.rician_k, self.rho, device)
+        if g is not None and len(span) != total:
+            g = g[:, span.start:span.stop:span.step]
         power = None if g is None else g.abs() ** 2
-        if self.doppler_hz != 0.0 and pulses > 1:
-            d = pulse_doppler_phase(self.doppler_hz, pulses, self.pri_s, device)
-            g = d.expand(len(trials), pulses) if g is None else g * d
+        if self.doppler_hz != 0.0 and total > 1:
+            d = pulse_doppler_phase(self.doppler_hz, span, self.pri_s, device)
+            g = d.expand(len(trials), len(span)) if g is None else g * d
         return g, power
 
-    def phase(self, trials: range, pulses: int, range_m, t_s: torch.Tensor, device=None) -> torch.Tensor:
-        """``dphi`` at the level's sample times ``t_s`` ``(n,)``: ``(trials, pulses, n)`` float64.
+    def phase_grid(self, trials: range, pulses: int | range, range_m, device=None,
+                   total_pulses: int | None = None) -> torch.Tensor:
+        """:func:`laser_phase_difference` of the scene's delay(s) for a chunk of pulses,
+        ``(trials, pulses, grid + 1)`` float64 (drawn over the run's pulses and sliced).
         ``range_m``: the scene's absolute range(s) (per trial or one)."""
+        span, total = pulse_span(pulses, total_pulses)
         tau = 2.0 * torch.as_tensor(range_m, dtype=torch.float64).reshape(-1) / SPEED_OF_LIGHT_M_S
-        grid = laser_phase_difference(trials, pulses, self.grid, self.pulse_length_s, tau, self.pri_s,
+        grid = laser_phase_difference(trials, total, self.grid, self.pulse_length_s, tau, self.pri_s,
                                       self.linewidth_hz, self.seed, device)
-        return interpolate_phase(grid, self.pulse_length_s, t_s.to(grid.device))
+        return grid if len(span) == total else grid[:, span.start:span.stop:span.step]
+
+    def phase_bytes_per_trial(self, total_pulses: int) -> float:
+        """Working set of :meth:`phase_grid` per trial [bytes]: times, sort order, steps, draws,
+        walk and phase of ``2*P*(grid + 1)`` points (float64/int64), for every chunk of a trial."""
+        return 6 * 8 * 2 * total_pulses * (self.grid + 1) if self.phase_noise else 0.0
 
     def describe(self) -> str:
         parts = []

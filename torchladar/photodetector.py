@@ -30,7 +30,7 @@ import torch
 
 from torchladar.budget import noise_psd_a2_hz
 from torchladar.constants import BOLTZMANN_J_K, ELECTRON_CHARGE_C, ROOM_TEMPERATURE_K
-from torchladar.rng import randn_per_trial
+from torchladar.rng import pulse_span, randn_per_pulse
 from torchladar.units import db_to_ratio
 
 
@@ -78,16 +78,18 @@ def photodiode_noise_psd_a2_hz(
 
 
 def white_noise_spectrum(psd_a2_hz: torch.Tensor, n: int, sample_rate_hz: float, bins: tuple[int, int],
-                         trials: range, pulses: int, seed: int, stream: int = 0,
-                         dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu"
-                         ) -> torch.Tensor:
+                         trials: range, pulses: int | range, seed: int, stream: int = 0,
+                         dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu",
+                         total_pulses: int | None = None) -> torch.Tensor:
     """The rfft bins ``[k0, k1)`` of white noise with one-sided PSD ``psd_a2_hz``.
 
-    Returns ``(len(trials), pulses, k1 - k0)`` complex. ``psd_a2_hz``: scalar or ``(trials, 1, 1)``.
+    Returns ``(len(trials), len(pulses), k1 - k0)`` complex. ``psd_a2_hz``: scalar or ``(trials, 1, 1)``.
+    ``pulses``: a count or the range of a run's ``total_pulses`` (:func:`~torchladar.rng.randn_per_pulse`).
     The DC and Nyquist bins, if inside, are real with the full variance ``n*S*fs/2``.
     """
     k0, k1 = bins
-    g = randn_per_trial(trials, (pulses, k1 - k0, 2), seed, stream, dtype=dtype, device=device)
+    span, total = pulse_span(pulses, total_pulses)
+    g = randn_per_pulse(trials, span, total, (k1 - k0, 2), seed, stream, dtype=dtype, device=device)
     spec = torch.view_as_complex(g)
     var = torch.as_tensor(psd_a2_hz, dtype=torch.float64) * (n * sample_rate_hz / 2.0)
     scale = torch.sqrt(var / 2.0).to(device=device, dtype=dtype)

@@ -73,7 +73,7 @@ class Receiver(nn.Module):
                  if_offset_hz: float, chirp_start_hz: float, chirp_rate_hz_s: float,
                  pulse_length_s: float, chirp_phase_rad: float = 0.0, filter_shape: str = "brickwall",
                  filter_order: int = 8, rf_amplifier_gain_db: float | None = None,
-                 dechirp_rate_hz: float | None = None):
+                 dechirp_rate_hz: float | None = None, mirror: bool = False):
         super().__init__()
         if detector not in ("envelope", "iq"):
             raise ValueError(f"detector = {detector!r} is invalid: use 'envelope' or 'iq'")
@@ -102,7 +102,7 @@ class Receiver(nn.Module):
         else:
             back = {
                 "iq_demodulator": IQDemodulator(if_offset_hz, dechirp_rate_hz or 0.0),
-                "dechirp": Dechirp(**chirp, analytic=True),
+                "dechirp": Dechirp(**chirp, analytic=True, mirror=mirror),
             }
             self.stage_taps = {"bpf1": "z_filt", "iq_demodulator": "iq", "dechirp": "mult"}
         back["lpf2"] = BandFilter(0.0, lpf2_hz, **shape)
@@ -112,26 +112,28 @@ class Receiver(nn.Module):
 
     @classmethod
     def from_config(cls, system: Any, receiver: Any, input_rate_hz: float, n: int,
-                    decimate: bool = True) -> "Receiver":
+                    decimate: bool = True, sweep: tuple[float, float] | None = None) -> "Receiver":
+        """``sweep``: the chirp's ``(start_hz, signed rate_hz_s)`` (default: the up chirp of
+        ``system``); a down chirp (negative rate) mirrors the I/Q dechirp (:class:`Dechirp`)."""
         s = system
+        start, rate = sweep or (s.chirp_start_hz, s.chirp_bandwidth_hz / s.pulse_length_s)
         stop = s.chirp_start_hz + s.chirp_bandwidth_hz
         if receiver.detector == "envelope":
             content = s.lpf1_hz
         else:
             hi = min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
             content = max(abs(s.bpf1_low_hz - s.if_offset_hz), abs(hi - s.if_offset_hz))
-        rate = dechirp_rate_hz(input_rate_hz, n, content, stop) if decimate else None
-        if receiver.detector == "iq" and rate is None:
-            rate = input_rate_hz
+        dechirp_rate = dechirp_rate_hz(input_rate_hz, n, content, stop) if decimate else None
+        if receiver.detector == "iq" and dechirp_rate is None:
+            dechirp_rate = input_rate_hz
         return cls(
             detector=receiver.detector, receiver_bandwidth_hz=s.receiver_bandwidth_hz,
             bpf1_hz=(s.bpf1_low_hz, s.bpf1_high_hz), upconversion_hz=s.upconversion_hz,
             bpf2_hz=(s.bpf2_low_hz, s.bpf2_high_hz), lpf1_hz=s.lpf1_hz, lpf2_hz=s.lpf2_hz,
-            if_offset_hz=s.if_offset_hz, chirp_start_hz=s.chirp_start_hz,
-            chirp_rate_hz_s=s.chirp_bandwidth_hz / s.pulse_length_s, pulse_length_s=s.pulse_length_s,
+            if_offset_hz=s.if_offset_hz, chirp_start_hz=start, chirp_rate_hz_s=rate, pulse_length_s=s.pulse_length_s,
             chirp_phase_rad=s.chirp_phase_rad, filter_shape=s.filter_shape, filter_order=s.filter_order,
             rf_amplifier_gain_db=s.rf_amplifier_gain_db if s.rf_amplifier else None,
-            dechirp_rate_hz=rate,
+            dechirp_rate_hz=dechirp_rate, mirror=rate < 0,
         )
 
     @property

@@ -6,7 +6,14 @@ streams (NumPy's recommended spawning scheme), one per trial and per noise ``str
 Splitting the trials into chunks, or running trial 7 on its own, draws the same numbers.
 The normals are always drawn in float32 and cast, so a float64 run sees the same noise as a
 float32 run and the two can be compared sample by sample (float32 normals are exact to 2^-24,
-far below any statistic a run reports). CUDA and CPU generators produce different sequences
+far below any statistic a run reports).
+
+Per-pulse draws (:func:`randn_per_pulse`) come in blocks of :data:`PULSE_BLOCK` pulses, block
+``b`` from its own stream ``SeedSequence(seed, spawn_key=(i, stream, b))`` (block 0 keeps the
+key ``(i, stream)``), so a trial's pulses can also be computed in pulse chunks -- when one
+trial's pulses do not fit in ``sim.max_memory_gb`` -- and draw the same numbers. A block
+always draws its full size (the last: what is left of the run's pulses), whatever slice of it
+a chunk asks for. CUDA and CPU generators produce different sequences
 for the same seed: results agree across devices statistically, not sample by sample.
 
 >>> a = randn_per_trial(range(4), (2, 3), seed=1)
@@ -24,9 +31,14 @@ import numpy as np
 import torch
 
 
-def trial_seed(seed: int, trial: int, stream: int = 0) -> int:
-    """A 63-bit seed for one trial's stream, from NumPy's SeedSequence."""
-    state = np.random.SeedSequence(int(seed), spawn_key=(int(trial), int(stream))).generate_state(
+#: pulses per random block of :func:`randn_per_pulse`
+PULSE_BLOCK = 64
+
+
+def trial_seed(seed: int, trial: int, stream: int = 0, block: int = 0) -> int:
+    """A 63-bit seed for one trial's stream (and pulse block), from NumPy's SeedSequence."""
+    key = (int(trial), int(stream)) + ((int(block),) if block else ())
+    state = np.random.SeedSequence(int(seed), spawn_key=key).generate_state(
         2, dtype=np.uint32)
     return int(state[0]) << 31 ^ int(state[1])
 
@@ -42,3 +54,44 @@ def randn_per_trial(trials: Iterable[int], shape: tuple[int, ...], seed: int, st
         gen.manual_seed(trial_seed(seed, trial, stream))
         torch.randn(shape, generator=gen, dtype=torch.float32, device=device, out=out[row])
     return out.to(dtype)
+
+
+def randn_per_pulse(trials: Iterable[int], pulses: range, total_pulses: int, shape: tuple[int, ...],
+                    seed: int, stream: int = 0, dtype: torch.dtype = torch.float32,
+                    device: torch.device | str = "cpu") -> torch.Tensor:
+    """Standard normal draws ``(len(trials), len(pulses), *shape)`` for the pulses ``pulses`` (a
+    range, possibly strided: the up-chirp pulses ``range(0, P, 2)``) of a run of
+    ``total_pulses`` pulses per trial; the same numbers however the pulses are split.
+
+    Equal to ``randn_per_trial(trials, (total_pulses, *shape), ...)`` when ``total_pulses <=
+    PULSE_BLOCK`` and ``pulses`` is all of them.
+    """
+    trials, shape = list(trials), tuple(shape)
+    if not (pulses.step > 0 and 0 <= pulses.start and (not len(pulses) or pulses[-1] < total_pulses)):
+        raise ValueError(f"pulses = {pulses} must be an increasing range inside 0..{total_pulses - 1}")
+    if pulses == range(total_pulses) and total_pulses <= PULSE_BLOCK:
+        return randn_per_trial(trials, (total_pulses,) + shape, seed, stream, dtype, device)
+    out = torch.empty((len(trials), len(pulses)) + shape, dtype=torch.float32, device=device)
+    gen = torch.Generator(device=device)
+    index = torch.arange(pulses.start, pulses.stop, pulses.step)
+    for b in range(pulses[0] // PULSE_BLOCK, pulses[-1] // PULSE_BLOCK + 1) if len(pulses) else ():
+        lo, hi = b * PULSE_BLOCK, min((b + 1) * PULSE_BLOCK, total_pulses)
+        rows = torch.nonzero((index >= lo) & (index < hi)).flatten()
+        if not rows.numel():
+            continue
+        block = torch.empty((hi - lo,) + shape, dtype=torch.float32, device=device)
+        for row, trial in enumerate(trials):
+            gen.manual_seed(trial_seed(seed, trial, stream, b))
+            torch.randn(block.shape, generator=gen, dtype=torch.float32, device=device, out=block)
+            out[row, rows.to(device)] = block[(index[rows] - lo).to(device)]
+    return out.to(dtype)
+
+
+def pulse_span(pulses: int | range, total_pulses: int | None = None) -> tuple[range, int]:
+    """A chunk's pulses as a ``range`` and the run's pulses per trial: an int ``n`` is the first
+    ``n`` pulses (of ``total_pulses``, default ``n``)."""
+    span = range(pulses) if isinstance(pulses, int) else pulses
+    total = span.stop if total_pulses is None else int(total_pulses)
+    if len(span) and span[-1] >= total:
+        raise ValueError(f"pulses {span} exceed the run's {total} pulses per trial")
+    return span, total

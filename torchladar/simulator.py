@@ -44,10 +44,12 @@ from torchladar.budget import beat_frequency_hz
 from torchladar.config import ConfigError, validate
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m, output_snr
+from torchladar.impairments import detect_noncoherent
 from torchladar.levels import LEVELS, BeatLevel, Setup
 from torchladar.levels.auto import choose
 from torchladar.levels.closed_form import closed_form
-from torchladar.levels.common import chunk_size
+from torchladar.levels.common import chunk_shape
+from torchladar.memory import release_freed_memory
 from torchladar.scene import Scene
 from torchladar.units import dbm_to_watts, watts_to_dbm
 
@@ -75,6 +77,7 @@ class Outcome:
     true_range_m: torch.Tensor  # (trials,) or (1,)
     taps: dict[str, torch.Tensor] = field(default_factory=dict)
     tap_rates_hz: dict[str, float] = field(default_factory=dict)
+    spectrum_down: torch.Tensor | None = None  # up_down: the down chirps' integrated spectrum
 
     def report(self, budget=None) -> str:
         r = self.results
@@ -111,7 +114,7 @@ class _Checkpoints:
         cfg["sim"].pop("plots", None)
         cfg["sim"].pop("resume", None)
         scene = (simulator.scene.range_m.tolist(), simulator.scene.input_power_w.tolist())
-        key = json.dumps([cfg, scene, chunk, simulator.fidelity], sort_keys=True, default=str)
+        key = json.dumps([cfg, scene, chunk, simulator.fidelity, "directions stacked"], sort_keys=True, default=str)
         self.key = hashlib.sha256(key.encode()).hexdigest()[:16]
         self.chunks, self.loaded, self.saved = chunks, 0, 0
         self._mark()
@@ -153,8 +156,18 @@ class Simulator:
         self.dtype = DTYPES[cfg.sim.dtype]
         self.setup = Setup(cfg, scene, self.device, self.dtype)
         self.fidelity, self.fidelity_reason = cfg.sim.fidelity, "as configured"
+        self.up_down = cfg.system.chirp_direction == "up_down"
         if self.fidelity == "auto":
             self.fidelity, self.fidelity_reason = choose(cfg, float(scene.input_power_w.mean()))
+            if self.up_down and self.fidelity == "budget":
+                self.fidelity, self.fidelity_reason = "beat", self.fidelity_reason + (
+                    "; beat instead of budget: the closed form has no up/down chirp pair")
+        if self.up_down and self.fidelity == "budget":
+            raise ConfigError("system.chirp_direction = 'up_down' needs a simulated level: sim.fidelity = 'budget' "
+                              "is one chirp direction in closed form (use 'up' or 'down' there)")
+        if self.up_down and cfg.sim.pulses < 2:
+            raise ConfigError(f"system.chirp_direction = 'up_down' alternates up and down chirps: sim.pulses = "
+                              f"{cfg.sim.pulses} must be at least 2")
         if self.fidelity == "budget":
             if cfg.sim.taps:
                 raise ConfigError(f"sim.taps = {list(cfg.sim.taps)} is invalid for sim.fidelity = 'budget': "
@@ -163,6 +176,12 @@ class Simulator:
         else:
             self.level = LEVELS[self.fidelity](self.setup)
         self.taps = tuple(cfg.sim.taps)
+        # (level, its pulses): one chirp direction, or up_down's up chirps on the even pulses
+        # and down chirps on the odd ones, each integrated on its own (:meth:`_outcome`)
+        self.directions = [(self.level, self.setup.direction_pulses)]
+        if self.up_down:
+            down = LEVELS[self.fidelity](Setup(cfg, scene, self.device, self.dtype, direction="down"))
+            self.directions.append((down, down.setup.direction_pulses))
 
     @classmethod
     def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None, params=None) -> "Simulator":
@@ -188,13 +207,43 @@ class Simulator:
     noise_free = property(lambda self: self.setup.noise_free)
     receiver = property(lambda self: getattr(self.level, "receiver", None))
 
-    def run_chunk(self, trials: range, want=(), pulses: int | None = None):
+    def run_chunk(self, trials: range, want=(), pulses: int | range | None = None, on_pulses=None,
+                  direction: int = 0):
         """Integrated range spectra ``(len(trials), K)`` (``(1, K)`` when noise-free) and taps.
 
-        ``pulses`` (default ``sim.pulses``): the first pulses of a trial are the same whatever
-        the count, so ``pulses=1`` is a cheap snapshot of pulse 0.
+        ``pulses``: a range of each trial's pulses, or the first ``n`` (the run's random streams
+        do not depend on it, so ``pulses=1`` is a cheap snapshot of pulse 0); by default all of
+        the direction's pulses (``direction`` 1: up_down's down chirps, the odd pulses), in pulse
+        chunks when one trial's pulses exceed ``sim.max_memory_gb`` (:meth:`chunking`),
+        integrated as if at once. ``on_pulses(n)`` is called as each chunk of ``n`` pulses per
+        trial finishes (progress).
         """
-        return self.level.run_chunk(trials, want, pulses)
+        done = on_pulses or (lambda n: None)
+        level, subset = self.directions[direction]
+        if pulses is not None:
+            out = level.run_chunk(trials, want, pulses)
+            done(pulses if isinstance(pulses, int) else len(pulses))
+            return out
+        step = self.chunking()[1]
+        if self.noise_free or len(subset) <= step:
+            out = level.run_chunk(trials, want, subset)
+            done(len(subset))
+            return out
+        acc, parts = None, {}
+        noncoherent = self.setup.impairments.noncoherent  # its chunks are sqrt(mean |Y|^2): combine powers
+        for i in range(0, len(subset), step):  # the integration is a mean over pulses: weight each chunk
+            span = subset[i:i + step]
+            y, taps = level.run_chunk(trials, want, span)
+            w = (y.abs().double() ** 2 if noncoherent else y.to(torch.complex128)) * len(span)
+            acc = w if acc is None else acc + w
+            for k, v in taps.items():
+                parts.setdefault(k, []).append(v.cpu())
+            del y, taps
+            release_freed_memory()
+            done(len(span))
+        taps = {k: torch.cat(v, dim=1) for k, v in parts.items()}  # taps are (trials, pulses, ...)
+        mean = acc / len(subset)
+        return (mean.sqrt() if noncoherent else mean).to(self.setup.cdtype), taps
 
     def tap_rate_hz(self, tap: str) -> float:
         """Sample rate of a tap (for ``presum_fft``: its bin spacing 1/T)."""
@@ -210,9 +259,17 @@ class Simulator:
 
     # ------------------------------------------------------------------------------ the plan
 
+    def chunking(self) -> tuple[int, int]:
+        """``(trials, pulses)`` per chunk within ``sim.max_memory_gb`` (:func:`~torchladar.levels.common.chunk_shape`)."""
+        sim = self.cfg.sim
+        if self.fidelity == "budget":
+            return sim.trials, sim.pulses
+        pulses = 1 if self.noise_free else sim.pulses
+        return chunk_shape(sim.trials, pulses, self.level.bytes_per_trial, sim.max_memory_gb,
+                           getattr(self.level, "splittable_pulses", True), f"sim.fidelity = {self.fidelity!r}")
+
     def chunk_trials(self) -> int:
-        pulses = 1 if self.noise_free else self.cfg.sim.pulses
-        return chunk_size(self.cfg.sim.trials, self.level.bytes_per_trial(pulses), self.cfg.sim.max_memory_gb)
+        return self.chunking()[0]
 
     def plan(self) -> list[dict[str, Any]]:
         """The stages that will run: name, domain, rate, shape per trial, dtype, notes."""
@@ -222,10 +279,11 @@ class Simulator:
         return self.level.plan()
 
     def plan_text(self) -> str:
-        chunk = self.chunk_trials()
+        chunk, pulse_chunk = self.chunking()
         chunks = math.ceil(self.cfg.sim.trials / chunk)
+        split = "" if pulse_chunk >= self.cfg.sim.pulses else f", each trial's pulses in chunks of <= {pulse_chunk}"
         lines = [f"plan: fidelity {self.fidelity} ({self.fidelity_reason}); {self.cfg.sim.trials} trials in "
-                 f"{chunks} chunk(s) of <= {chunk}; device {self.device}"]
+                 f"{chunks} chunk(s) of <= {chunk}{split}; device {self.device}"]
         for r in self.plan():
             rate = f"{r['rate_hz'] / 1e9:8.4f} GS/s" if r["rate_hz"] else " " * 13
             lines.append(f"  {r['stage']:<16} {r['domain']:<8} {rate}  {str(r['shape']):<18} {r['dtype']:<8} {r['note']}")
@@ -252,40 +310,58 @@ class Simulator:
         chunk = self.chunk_trials()
         starts = range(0, sim.trials, chunk)
         store = _Checkpoints(checkpoint_dir, self, chunk, len(starts)) if checkpoint_dir else None
-        show = (sys.stderr.isatty() and len(starts) > 1 and not os.environ.get("CI")) if progress is None else progress
-        spectra, tap_parts = [], {}
-        with torch.no_grad():
-            for a in tqdm(starts, desc="trials", unit="chunk", disable=not show):
+        pulse_chunks = math.ceil(sim.pulses / self.chunking()[1])
+        show = (sys.stderr.isatty() and len(starts) * pulse_chunks > 1 and not os.environ.get("CI")
+                ) if progress is None else progress
+        Y, tap_parts = None, {}
+        bar = tqdm(total=sim.trials * sim.pulses, desc="pulses", unit="pulse", unit_scale=True, disable=not show)
+        with torch.no_grad(), bar:
+            for a in starts:
                 trials = range(a, min(a + chunk, sim.trials))
                 saved = store.load(a) if store else None
                 if saved is None:
-                    y, taps = self.level.run_chunk(trials, self.taps)
+                    ys, taps = [], {}
+                    for d in range(len(self.directions)):  # up_down: the down chirps' taps are "<tap>_down"
+                        y, t = self.run_chunk(trials, self.taps, on_pulses=lambda p: bar.update(len(trials) * p),
+                                              direction=d)
+                        ys.append(y)
+                        taps.update({k if d == 0 else f"{k}_down": v for k, v in t.items()})
+                    y = torch.stack(ys)  # (directions, trials or 1, K)
                     if store:
                         store.save(a, y, taps)
                 else:
                     y, taps = saved
-                spectra.append(y.cpu())
+                    bar.update(len(trials) * sim.pulses)
+                if Y is None:  # the output, allocated once: (directions, trials, K), or (.., 1, K) when noise-free
+                    rows = sim.trials if y.shape[1] == len(trials) else 1
+                    Y = torch.empty((y.shape[0], rows, y.shape[-1]), dtype=y.dtype)
+                if Y.shape[1] > 1 or a == 0:  # a noise-free spectrum is the same in every chunk
+                    Y[:, a:a + y.shape[1]] = y.cpu()
                 for k, v in taps.items():
                     tap_parts.setdefault(k, []).append(v.cpu())
+                del y, taps
+                release_freed_memory()  # a chunk's temporaries back to the OS (torchladar.memory)
                 if self.noise_free and not self.scene.per_trial and not self.taps:
                     break  # every trial is the same
         if self.device.type == "cuda":
             torch.cuda.synchronize()
         runtime = time.perf_counter() - start
-        Y = torch.cat(spectra)
-        if Y.shape[0] == 1 and sim.trials > 1:
-            Y = Y.expand(sim.trials, -1)
+        if Y.shape[1] == 1 and sim.trials > 1:
+            Y = Y.expand(-1, sim.trials, -1)
         outcome = self._outcome(Y, {k: torch.cat(v) for k, v in tap_parts.items()}, runtime)
         if store:
             outcome.results["resumed_chunks"] = store.loaded
             store.finish()
         return outcome
 
-    def _truth(self):
-        su, sim, s = self.setup, self.cfg.sim, self.cfg.system
+    def _truth(self, setup: Setup | None = None):
+        """True range, beat frequency (Doppler included where it moves the beat: the I/Q
+        receiver's ``+-f_D``, :attr:`~torchladar.levels.common.Setup.beat_doppler_hz`) and the
+        window index of the beat, per trial, for one chirp direction's level setup."""
+        su, sim, s = setup or self.setup, self.cfg.sim, self.cfg.system
         bins = su.window_bins
         true_range = self.scene.range_m.expand(sim.trials) if self.scene.range_m.numel() == 1 else self.scene.range_m
-        true_beat = beat_frequency_hz(true_range, su.chirp_rate_hz_s, self.scene.gate_m)
+        true_beat = beat_frequency_hz(true_range, su.chirp_rate_hz_s, self.scene.gate_m) + su.beat_doppler_hz
         true_idx = (torch.round(true_beat * s.pulse_length_s).long() - bins.start).clamp(0, len(bins) - 1)
         return true_range, true_beat, true_idx
 
@@ -294,7 +370,8 @@ class Simulator:
         p_in = float(self.scene.input_power_w.mean())
         return {
             "fidelity": self.fidelity, "fidelity_requested": sim.fidelity, "fidelity_reason": self.fidelity_reason,
-            "detector": cfg.receiver.detector, "trials": sim.trials, "pulses": sim.pulses, "dtype": sim.dtype,
+            "detector": cfg.receiver.detector, "chirp_direction": s.chirp_direction,
+            "trials": sim.trials, "pulses": sim.pulses, "dtype": sim.dtype,
             "device": str(self.device), "seed": sim.seed,
             "input_power_w": p_in, "input_power_dbm": float(watts_to_dbm(p_in)),
             "beat_frequency_hz": float(true_beat.mean()),
@@ -312,25 +389,68 @@ class Simulator:
         beat_axis = torch.arange(su.window_bins.start, su.window_bins.stop, dtype=torch.float64) / su.system.pulse_length_s
         return beat_axis, self.scene.gate_m + SPEED_OF_LIGHT_M_S * beat_axis / (2 * su.chirp_rate_hz_s)
 
-    def _outcome(self, Y: torch.Tensor, taps: dict, runtime_s: float) -> Outcome:
+    def _read_out(self, Y: torch.Tensor, setup: Setup, pulses: int) -> tuple[dict[str, Any], torch.Tensor]:
+        """Output SNR and detection of one direction's integrated spectra, and its range estimates."""
         cfg, s = self.cfg, self.cfg.system
-        su = self.setup
-        true_range, true_beat, true_idx = self._truth()
-        est = estimate_range_m(Y, su.window_bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, self.scene.gate_m,
-                               cfg.receiver.estimator, self.level.dft_length)
+        _, _, true_idx = self._truth(setup)
+        est = estimate_range_m(Y, setup.window_bins.start, 1 / s.pulse_length_s, setup.chirp_rate_hz_s,
+                               self.scene.gate_m, cfg.receiver.estimator, self.level.dft_length)
+        if setup.impairments.noncoherent:  # the threshold of the mean of `pulses` exponential powers
+            detected = detect_noncoherent(Y, true_idx, cfg.receiver.detection_pfa, pulses)
+        else:
+            detected = detect(Y, true_idx, cfg.receiver.detection_pfa)
+        out = output_snr(Y, true_idx)
+        out["detection_probability"] = float(detected.double().mean())
+        return out, est
+
+    def _outcome(self, Y: torch.Tensor, taps: dict, runtime_s: float) -> Outcome:
+        """The figures of merit from the integrated spectra ``Y`` ``(directions, trials, K)``.
+
+        ``up_down``: the up chirps' beat is ``f_R + f_D``, the down chirps' (mirrored)
+        ``f_R - f_D`` for the I/Q receiver, so the mean of the two range estimates is free of the
+        range-Doppler coupling and half their difference, times ``2|k|/c``, estimates ``f_D``.
+        The ``range_*`` keys come from that mean; ``output_snr*`` and ``detection_probability``
+        from the up chirps (the down chirps' under ``*_down``).
+        """
+        cfg = self.cfg
+        true_range, true_beat, _ = self._truth()
+        reads = [self._read_out(Y[d], level.setup, len(pulses)) for d, (level, pulses) in enumerate(self.directions)]
+        est = reads[0][1] if len(reads) == 1 else 0.5 * (reads[0][1] + reads[1][1])
         err = est - true_range
-        detected = detect(Y, true_idx, cfg.receiver.detection_pfa)
         results = self._common_results(runtime_s, true_beat)
-        results.update(output_snr(Y, true_idx))
+        results.update(reads[0][0])
         results.update({
             "range_rmse_m": float(torch.sqrt(torch.mean(err**2))),
             "range_bias_m": float(err.mean()),
             "range_std_m": float(err.std()) if cfg.sim.trials > 1 else 0.0,
-            "detection_probability": float(detected.double().mean()),
         })
+        if self.up_down:
+            results.update(self._up_down_results(reads, true_range))
         beat_axis, range_axis = self._axes()
-        rates = {t: self.level.tap_rate_hz(t) for t in taps}
-        return Outcome(results, Y, beat_axis, range_axis, est, true_range, taps, rates)
+        rates = {t: self.level.tap_rate_hz(t.removesuffix("_down")) for t in taps}
+        return Outcome(results, Y[0], beat_axis, range_axis, est, true_range, taps, rates,
+                       Y[1] if self.up_down else None)
+
+    def _up_down_results(self, reads, true_range) -> dict[str, Any]:
+        """The down chirps' SNR and detection, each direction's (Doppler-coupled) range error, and
+        the Doppler estimate ``f_D = |k|*(R_up - R_down)/c`` (I/Q only: the envelope detector
+        discards the IF carrier, so its beat carries no Doppler and the key is ``None``)."""
+        (up, est_up), (down, est_down) = reads
+        k = self.setup.chirp_rate_hz_s
+        res = {f"{key}_down": down[key] for key in ("output_snr", "output_snr_db", "output_snr_db_ci95",
+                                                     "detection_probability")}
+        res["range_bias_up_m"] = float((est_up - true_range).mean())
+        res["range_bias_down_m"] = float((est_down - true_range).mean())
+        f_true = self.setup.doppler_hz
+        res["doppler_true_hz"] = f_true
+        if self.cfg.receiver.detector == "iq":
+            f_est = k * (est_up - est_down) / SPEED_OF_LIGHT_M_S
+            res["doppler_estimate_hz"] = float(f_est.mean())
+            res["doppler_rmse_hz"] = float(torch.sqrt(torch.mean((f_est - f_true) ** 2)))
+            res["range_rate_estimate_m_s"] = float(-f_est.mean() * self.cfg.system.wavelength_m / 2)
+        else:
+            res["doppler_estimate_hz"] = res["doppler_rmse_hz"] = res["range_rate_estimate_m_s"] = None
+        return res
 
     def _closed_form_outcome(self, start: float) -> Outcome:
         true_range, true_beat, true_idx = self._truth()

@@ -186,16 +186,19 @@ class IQDemodulator(nn.Module):
 class Dechirp(nn.Module):
     """Multiply by the reference chirp ``m(t)`` (real) or ``exp(+j*2*pi*phase(t))`` (complex).
 
+    ``mirror`` (a down chirp, ``rate_hz_s < 0``): the complex product is conjugated, moving the
+    beat from ``-|k|*dtau`` to ``+|k|*dtau`` so the range window is the same for both directions.
+
     The reference starts at the window start, i.e. it is the transmitted chirp delayed to the
     range gate. It is built in float64 (:mod:`torchladar.waveform`) and cached per
     (n, fs, dtype, device).
     """
 
     def __init__(self, start_hz: float, rate_hz_s: float, duration_s: float, phase_rad: float = 0.0,
-                 analytic: bool = False):
+                 analytic: bool = False, mirror: bool = False):
         super().__init__()
         self.start_hz, self.rate_hz_s, self.duration_s = start_hz, rate_hz_s, duration_s
-        self.phase_rad, self.analytic = phase_rad, analytic
+        self.phase_rad, self.analytic, self.mirror = phase_rad, analytic, mirror
         self._cache: dict[tuple, torch.Tensor] = {}
 
     def reference(self, n: int, sample_rate_hz: float, dtype: torch.dtype, device) -> torch.Tensor:
@@ -216,7 +219,8 @@ class Dechirp(nn.Module):
         if self.analytic and not x.is_complex():
             raise ValueError("the analytic (I/Q) dechirp expects a complex envelope")
         ref = self.reference(sig.n, sig.sample_rate_hz, x.dtype, x.device)
-        return Signal.from_samples(x * ref, sig.sample_rate_hz)
+        y = x * ref
+        return Signal.from_samples(y.conj() if self.mirror and y.is_complex() else y, sig.sample_rate_hz)
 
 
 class RangeSpectrum(nn.Module):

@@ -33,11 +33,10 @@ from typing import Any
 import torch
 from torch import nn
 
-from torchladar.constants import SPEED_OF_LIGHT_M_S
-from torchladar.impairments import integrate, interpolate_phase, laser_phase_difference
+from torchladar.impairments import integrate, interpolate_phase
 from torchladar.levels.common import Setup
 from torchladar.levels.passband import impairment_rows, window_rows
-from torchladar.rng import randn_per_trial
+from torchladar.rng import randn_per_pulse
 from torchladar.signal import Signal
 from torchladar.stages import BandFilter, CoherentIntegration, Dechirp, LinearDetector, MeanRemoval, RangeSpectrum
 from torchladar.waveform import chirp, chirp_gate, chirp_phase_cycles, modulation_envelope
@@ -63,14 +62,14 @@ class BasebandLevel:
             raise ValueError("the front end's baseband response is not one contiguous band")
         self.noise_bins = nz.numel()
         shape = dict(shape=s.filter_shape, order=s.filter_order)
-        chirp_args = dict(start_hz=s.chirp_start_hz, rate_hz_s=setup.chirp_rate_hz_s, duration_s=s.pulse_length_s,
-                          phase_rad=s.chirp_phase_rad)
+        start, rate = setup.sweep
+        chirp_args = dict(start_hz=start, rate_hz_s=rate, duration_s=s.pulse_length_s, phase_rad=s.chirp_phase_rad)
         if self.envelope:
             stages = {"detector": LinearDetector(), "lpf1": BandFilter(0.0, s.lpf1_hz, **shape),
                       "mean_removal": MeanRemoval(), "dechirp": Dechirp(**chirp_args, analytic=False)}
             self.stage_taps = {"detector": "rect_z3gbp", "lpf1": "rect_z3gfilt", "dechirp": "mult"}
         else:
-            stages = {"dechirp": Dechirp(**chirp_args, analytic=True)}
+            stages = {"dechirp": Dechirp(**chirp_args, analytic=True, mirror=setup.mirror)}
             self.stage_taps = {"dechirp": "mult"}
         stages["lpf2"] = BandFilter(0.0, s.lpf2_hz, **shape)
         self.back = nn.ModuleDict(stages)
@@ -89,7 +88,7 @@ class BasebandLevel:
         t = torch.arange(self.n, dtype=torch.float64, device=dev) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
-        m = chirp(tr, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
+        m = chirp(tr, *su.sweep, s.pulse_length_s, s.chirp_phase_rad)
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         theta = su.if_phase_rad(scene).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
@@ -103,8 +102,9 @@ class BasebandLevel:
         x, dd, _ = self.envelope_parts(scene)
         return torch.fft.fft(x + dd) * self.response
 
-    def impaired_spectrum(self, scene, trials: range, pulses: int) -> torch.Tensor:
-        """The envelope's DFT with the per-(trial, pulse) impairments, ``(trials, pulses, n)``."""
+    def impaired_spectrum(self, scene, trials: range, span: range) -> torch.Tensor:
+        """The envelope's DFT with the per-(trial, pulse) impairments for the pulses ``span`` of the
+        run, ``(trials, len(span), n)``."""
         su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
         if su.scene.per_trial or self._parts_cache is None:
@@ -116,11 +116,10 @@ class BasebandLevel:
         else:
             parts = self._parts_cache
         x_spec, dd_spec, x, t = parts
-        c, power = imp.factors(trials, pulses, su.device)
+        pulses, total = len(span), su.cfg.sim.pulses
+        c, power = imp.factors(trials, span, su.device, total)
         if imp.phase_noise:
-            tau = 2.0 * scene.range_m / SPEED_OF_LIGHT_M_S
-            grid = laser_phase_difference(trials, pulses, imp.grid, imp.pulse_length_s, tau, imp.pri_s,
-                                          imp.linewidth_hz, imp.seed, su.device)
+            grid = imp.phase_grid(trials, span, scene.range_m, su.device, total)
             x_spec = torch.empty((len(trials), pulses, self.n), dtype=cd, device=su.device)
             for k in range(pulses):
                 ph = interpolate_phase(grid[:, k], imp.pulse_length_s, t)
@@ -136,7 +135,7 @@ class BasebandLevel:
         su, s = self.setup, self.setup.system
         a = su.modulation_index(scene)
         gate = chirp_gate(tr, s.pulse_length_s)
-        phase = 2 * math.pi * chirp_phase_cycles(tr, s.chirp_start_hz, su.chirp_rate_hz_s, s.chirp_phase_rad)
+        phase = 2 * math.pi * chirp_phase_cycles(tr, *su.sweep, s.chirp_phase_rad)
         one = torch.exp(1j * phase) * gate
         if s.modulation == "field":  # (1 + a*m)^2/(1 + a^2/2), analytic: DC + 2a e^{j psi} + a^2/2 e^{j 2 psi}
             two = torch.exp(2j * phase) * gate
@@ -148,16 +147,18 @@ class BasebandLevel:
         return s.responsivity_a_w * p * su.voltage_gain * analytic
 
     def bytes_per_trial(self, pulses: int) -> float:
-        extra = 6 * self.n * 16 if self.setup.impairments.phase_noise else 0
+        imp = self.setup.impairments
+        extra = 6 * self.n * 16 + imp.phase_bytes_per_trial(self.setup.cfg.sim.pulses) if imp.phase_noise else 0
         return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size() + extra
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
-        pulses = su.cfg.sim.pulses if pulses is None else pulses
+        span, total = su.pulses_of(pulses)
+        pulses = len(span)
         scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
-        impaired = su.impairments.per_pulse(pulses)
+        impaired = su.impairments.per_pulse(total)
         if impaired:
-            spec = self.impaired_spectrum(scene, trials, pulses)
+            spec = self.impaired_spectrum(scene, trials, span)
         elif su.scene.per_trial or self._cache is None:
             spec = self.envelope_spectrum(scene).to(su.cdtype)
             if not su.scene.per_trial:
@@ -168,7 +169,7 @@ class BasebandLevel:
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:
                 psd = psd[trials.start:trials.stop]
-            g = torch.view_as_complex(randn_per_trial(trials, (pulses, self.noise_bins, 2), su.cfg.sim.seed,
+            g = torch.view_as_complex(randn_per_pulse(trials, span, total, (self.noise_bins, 2), su.cfg.sim.seed,
                                                       0, su.dtype, su.device))
             # complex white noise, two-sided PSD 2S: E|N_k|^2 = n * (2S * fs)
             scale = torch.sqrt(psd * (self.n * 2 * self.sample_rate_hz) / 2).to(su.device, su.dtype)

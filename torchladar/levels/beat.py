@@ -48,12 +48,11 @@ from typing import Any
 
 import torch
 
-from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.filters import band_mask
-from torchladar.impairments import integrate, interpolate_phase, laser_phase_difference
+from torchladar.impairments import STREAM_FOLDED_DOWN, integrate, interpolate_phase
 from torchladar.levels.common import Setup
 from torchladar.receiver import dechirp_rate_hz
-from torchladar.rng import randn_per_trial
+from torchladar.rng import randn_per_pulse
 from torchladar.waveform import chirp_gate
 
 
@@ -95,7 +94,8 @@ class BeatLevel:
     def _noise_profile(self, t: torch.Tensor) -> torch.Tensor:
         """Two-sided PSD of the dechirped noise near 0 Hz, per unit S, at times t (float64)."""
         s = self.setup.system
-        f_i = s.chirp_start_hz + self.setup.chirp_rate_hz_s * t
+        start, rate = self.setup.sweep
+        f_i = start + rate * t
         if self.envelope:
             return (self._h(f_i) ** 2 + self._h(-f_i) ** 2) * self._lpf1(f_i) ** 2 / (4 * math.pi**2)
         return 2 * self._h(-f_i) ** 2
@@ -111,12 +111,12 @@ class BeatLevel:
         n = self.dft_length
         t = torch.arange(n, dtype=torch.float64) / self.tone_rate_hz
         dtau = scene.delay_offset_s().reshape(-1, 1)
-        k = su.chirp_rate_hz_s
+        start, k = su.sweep  # k signed: a down chirp's beat is at -|k|*dtau (mirrored below for I/Q)
         gate = chirp_gate(t - dtau, s.pulse_length_s)
-        f_r = s.chirp_start_hz + k * (t - dtau)
+        f_r = start + k * (t - dtau)
         c0, c1 = (c.reshape(-1, 1) for c in su.envelope_harmonics(scene))
         a0 = su.if_amplitude_a(scene).reshape(-1, 1)
-        cycles = k * dtau * t + s.chirp_start_hz * dtau - 0.5 * k * dtau**2
+        cycles = k * dtau * t + start * dtau - 0.5 * k * dtau**2
         f_d = su.doppler_hz
         if f_d != 0.0 and not self.envelope:  # the I/Q beat moves by f_D
             cycles = cycles + f_d * t
@@ -133,15 +133,32 @@ class BeatLevel:
         else:
             theta = su.if_phase_rad(scene).reshape(-1, 1)
             amp = a0 * c1 / 2 * self._h(f_d - f_r if f_d != 0.0 else -f_r) * gate
+            x = amp * torch.exp(1j * (phase + theta))
+            if su.mirror:  # the down chirp's dechirped I/Q signal, conjugated (stages.Dechirp)
+                x = x.conj()
             if not bins:
-                return amp * torch.exp(1j * (phase + theta))
-            spec = torch.fft.fft(amp * torch.exp(1j * (phase + theta)))
+                return x
+            spec = torch.fft.fft(x)
         b = su.window_bins
         return spec[:, b.start:b.stop] / n * self.lpf2.cpu()
 
+    @property
+    def per_pulse_noise(self) -> bool:
+        """Noise drawn per pulse (taps, non-coherent integration); otherwise the mean of the pulses'
+        noise is drawn at once (variance / pulses), and a trial's pulses cannot be split."""
+        return bool(self.setup.cfg.sim.taps) or self.setup.impairments.noncoherent
+
+    splittable_pulses = per_pulse_noise
+
     def bytes_per_trial(self, pulses: int) -> float:
-        extra = 6 * self.dft_length * 16 if self.setup.impairments.phase_noise and not self.envelope else 0
-        return 8 * pulses * self.n_beat * torch.empty((), dtype=self.setup.cdtype).element_size() + extra
+        """A few complex copies of the drawn pulses at the beat rate, the per-pulse tones of an
+        impaired scene, and per scene the tone at its dechirp rate (complex128)."""
+        su = self.setup
+        item = torch.empty((), dtype=su.cdtype).element_size()
+        draws = pulses if self.per_pulse_noise else 1
+        tones = 4 * pulses * len(su.window_bins) * 16 if self.impaired(su.impairments, pulses) else 0
+        tone = 4 * self.dft_length * 16 if su.scene.per_trial or su.impairments.phase_noise else 0
+        return 8 * draws * self.n_beat * item + tones + tone + su.impairments.phase_bytes_per_trial(su.cfg.sim.pulses)
 
     def impaired(self, imp, pulses: int) -> bool:
         """The tone varies per (trial, pulse): a target model, or (I/Q only) laser phase noise or
@@ -150,11 +167,12 @@ class BeatLevel:
             return imp.target != "none"
         return imp.per_pulse(pulses)
 
-    def impaired_tones(self, scene, tone: torch.Tensor, trials: range, pulses: int) -> torch.Tensor:
-        """The noise-free range-window bins per (trial, pulse), ``(trials, pulses, K)``."""
+    def impaired_tones(self, scene, tone: torch.Tensor, trials: range, span: range) -> torch.Tensor:
+        """The noise-free range-window bins for the pulses ``span`` of the run, ``(trials, len(span), K)``."""
         su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
-        c, _ = imp.factors(trials, pulses, su.device)
+        pulses, total = len(span), su.cfg.sim.pulses
+        c, _ = imp.factors(trials, span, su.device, total)
         if self.envelope:
             return tone.unsqueeze(-2) * c.abs().to(su.dtype).unsqueeze(-1)
         y = tone.unsqueeze(-2)
@@ -167,9 +185,7 @@ class BeatLevel:
                 x = self._samples_cache
             n = self.dft_length
             t = torch.arange(n, dtype=torch.float64, device=su.device) / self.tone_rate_hz
-            tau = 2.0 * scene.range_m / SPEED_OF_LIGHT_M_S
-            grid = laser_phase_difference(trials, pulses, imp.grid, imp.pulse_length_s, tau, imp.pri_s,
-                                          imp.linewidth_hz, imp.seed, su.device)
+            grid = imp.phase_grid(trials, span, scene.range_m, su.device, total)
             b = su.window_bins
             y = torch.empty((len(trials), pulses, len(b)), dtype=cd, device=su.device)
             for k in range(pulses):
@@ -182,9 +198,14 @@ class BeatLevel:
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
-        pulses = su.cfg.sim.pulses if pulses is None else pulses
+        span, total = su.pulses_of(pulses)
+        pulses = len(span)
         imp = su.impairments
         per_pulse = bool(want) or imp.noncoherent
+        mine = su.direction_pulses
+        if not per_pulse and span != mine and not su.psd_zero:
+            raise ValueError(f"the beat level draws the mean noise of its pulses {mine} at once: "
+                             f"it cannot compute pulses {span} on their own")
         scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
         if su.scene.per_trial or self._cache is None:
             tone = self.tone_bins(scene).to(su.device, su.cdtype)
@@ -193,8 +214,8 @@ class BeatLevel:
         else:
             tone = self._cache
         y = tone.unsqueeze(-2)  # (scenes, 1, K)
-        if self.impaired(imp, pulses):
-            y = self.impaired_tones(scene, tone, trials, pulses)
+        if self.impaired(imp, total):
+            y = self.impaired_tones(scene, tone, trials, span)
             if not per_pulse:  # coherent integration of the signal; the noise is folded below
                 y = y.mean(-2, keepdim=True)
         if not su.psd_zero:
@@ -205,8 +226,12 @@ class BeatLevel:
             scale = torch.sqrt(psd).reshape(-1, 1, 1).to(su.device, su.dtype) * self.noise_std.to(su.dtype)
             if not per_pulse:
                 scale = scale / math.sqrt(pulses)  # the mean of N independent pulses
-            shape = (draws, self.n_beat) if self.envelope else (draws, self.n_beat, 2)
-            g = randn_per_trial(trials, shape, su.cfg.sim.seed, 0, su.dtype, su.device)
+            shape = (self.n_beat,) if self.envelope else (self.n_beat, 2)
+            if per_pulse:
+                g = randn_per_pulse(trials, span, total, shape, su.cfg.sim.seed, 0, su.dtype, su.device)
+            else:  # one draw for the mean of the pulses; up_down's down chirps from their own stream
+                stream = STREAM_FOLDED_DOWN if su.mirror and su.system.chirp_direction == "up_down" else 0
+                g = randn_per_pulse(trials, range(1), 1, shape, su.cfg.sim.seed, stream, su.dtype, su.device)
             if self.envelope:
                 noise = torch.fft.rfft(g * scale)
             else:

@@ -28,6 +28,7 @@ import torch
 
 from torchladar.filters import band_mask
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
+from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.waveform import modulation_envelope
 
@@ -40,6 +41,7 @@ class Setup:
     scene: Scene
     device: torch.device
     dtype: torch.dtype
+    direction: str | None = None  # "up" or "down": this level's chirp (default: system.chirp_direction)
 
     @property
     def system(self):
@@ -52,6 +54,43 @@ class Setup:
     @property
     def chirp_rate_hz_s(self) -> float:
         return self.system.chirp_bandwidth_hz / self.system.pulse_length_s
+
+    @property
+    def sweep_direction(self) -> str:
+        """The chirp this level transmits: ``up`` or ``down`` (``up_down`` runs one level of each)."""
+        d = self.direction or self.system.chirp_direction
+        return "up" if d == "up_down" else d
+
+    @property
+    def sweep(self) -> tuple[float, float]:
+        """``(start_hz, rate_hz_s)`` of the transmitted chirp, the rate signed: up from
+        ``chirp_start_hz`` at ``+B/T``, or down from the stop frequency at ``-B/T`` (same band)."""
+        s = self.system
+        if self.sweep_direction == "down":
+            return s.chirp_start_hz + s.chirp_bandwidth_hz, -self.chirp_rate_hz_s
+        return s.chirp_start_hz, self.chirp_rate_hz_s
+
+    @property
+    def direction_pulses(self) -> range:
+        """The pulses this level transmits: all, or up_down's even (up) or odd (down) pulses."""
+        total = int(self.cfg.sim.pulses)
+        if self.system.chirp_direction != "up_down":
+            return range(total)
+        return range(1, total, 2) if self.sweep_direction == "down" else range(0, total, 2)
+
+    @property
+    def mirror(self) -> bool:
+        """A down chirp's I/Q beat is at ``-|k|*dtau``: the levels conjugate the dechirped I/Q
+        signal so that every range window is ``(0, f_LPF2]`` (the envelope's real beat needs none)."""
+        return self.sweep_direction == "down"
+
+    @property
+    def beat_doppler_hz(self) -> float:
+        """How far Doppler moves this level's beat: ``+f_D`` (up) or ``-f_D`` (down, mirrored) for
+        the I/Q receiver; 0 for the envelope receiver, whose detector discards the IF carrier."""
+        if self.cfg.receiver.detector != "iq" or self.doppler_hz == 0.0:
+            return 0.0
+        return -self.doppler_hz if self.mirror else self.doppler_hz
 
     @property
     def window_bins(self) -> range:
@@ -85,6 +124,12 @@ class Setup:
         from torchladar.impairments import ImpairmentModel
 
         return ImpairmentModel.from_config(self.cfg)
+
+    def pulses_of(self, pulses: int | range | None) -> tuple[range, int]:
+        """A chunk's pulses as a range (``None``: all of the run's; an int ``n``: the first ``n``)
+        and the run's pulses per trial, which fixes the random streams (:mod:`torchladar.rng`)."""
+        total = int(self.cfg.sim.pulses)
+        return pulse_span(total if pulses is None else pulses, total)
 
     @property
     def doppler_hz(self) -> float:
@@ -157,3 +202,31 @@ class Setup:
 def chunk_size(trials: int, bytes_per_trial: float, max_memory_gb: float) -> int:
     """Trials per chunk so that a chunk's working set stays within ``max_memory_gb``."""
     return max(1, min(trials, int(max_memory_gb * 2**30 // max(bytes_per_trial, 1))))
+
+
+def chunk_shape(trials: int, pulses: int, bytes_per_trial, max_memory_gb: float,
+                splittable_pulses: bool = True, what: str = "this level") -> tuple[int, int]:
+    """``(trials, pulses)`` per chunk within ``max_memory_gb``.
+
+    ``bytes_per_trial(p)``: the working set of one trial of ``p`` pulses (affine in ``p``).
+    Whole trials when one fits; otherwise one trial at a time, its pulses in chunks (a multiple
+    of :data:`~torchladar.rng.PULSE_BLOCK` when at least that many fit, so no random block is
+    drawn twice). A budget too small for one pulse is a :class:`~torchladar.config.ConfigError`.
+    """
+    from torchladar.config import ConfigError
+    from torchladar.rng import PULSE_BLOCK
+
+    budget = max_memory_gb * 2**30
+    if bytes_per_trial(pulses) <= budget:
+        return chunk_size(trials, bytes_per_trial(pulses), max_memory_gb), pulses
+    one = bytes_per_trial(1)
+    per_pulse = max(bytes_per_trial(2) - one, 1.0)
+    fit = int((budget - (one - per_pulse)) // per_pulse)
+    need = f"one trial of {pulses} pulses needs {bytes_per_trial(pulses) / 2**30:.3g} GB"
+    if fit < 1:
+        raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small for one pulse at {what}: "
+                          f"one pulse needs {one / 2**30:.3g} GB")
+    if not splittable_pulses:
+        raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small: {need} at {what}, whose "
+                          "pulses cannot be computed apart; raise sim.max_memory_gb or use fewer pulses")
+    return 1, fit - fit % PULSE_BLOCK if fit >= PULSE_BLOCK else fit

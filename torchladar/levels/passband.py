@@ -30,8 +30,7 @@ from typing import Any
 
 import torch
 
-from torchladar.constants import SPEED_OF_LIGHT_M_S
-from torchladar.impairments import integrate, interpolate_phase, laser_phase_difference, real_part_rfft, rfft_to_analytic
+from torchladar.impairments import integrate, interpolate_phase, real_part_rfft, rfft_to_analytic
 from torchladar.levels.common import Setup
 from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
 from torchladar.receiver import Receiver
@@ -50,7 +49,7 @@ class PassbandLevel:
         self.sample_rate_hz = float(sim.passband_sample_rate_hz)
         self.n = round(s.pulse_length_s * self.sample_rate_hz)
         self.receiver = Receiver.from_config(s, cfg.receiver, self.sample_rate_hz, self.n,
-                                             decimate=sim.decimate_dechirp).to(setup.device)
+                                             decimate=sim.decimate_dechirp, sweep=setup.sweep).to(setup.device)
         self.tap_names = self.field_taps + self.receiver.tap_names
         setup.tap_check(sim.taps, self.tap_names, self.name)
         self.noise_bins = self._band_bins(stop_before=None)
@@ -79,7 +78,7 @@ class PassbandLevel:
         su, s, sim = self.setup, self.setup.system, self.setup.cfg.sim
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
-        m = chirp(t - dtau, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
+        m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad)
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         carrier = sim.passband_carrier_hz + su.doppler_hz if su.doppler_hz != 0.0 else sim.passband_carrier_hz
         e_r = received_field(t, env, scene.power_w().to(su.device), carrier, dtau, scene.phase_rad)
@@ -128,9 +127,10 @@ class PassbandLevel:
                 cache[k] = make[k]().to(cd)
         return {k: cache[k] for k in names}
 
-    def impaired(self, scene, trials: range, pulses: int, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """The deterministic spectrum after BPF1 with the impairments that vary per (trial, pulse):
-        ``(trials, pulses, n//2 + 1)``, and the photoreceiver output (``z`` tap) likewise or None."""
+    def impaired(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The deterministic spectrum after BPF1 with the impairments that vary per (trial, pulse),
+        for the pulses ``span`` of the run: ``(trials, len(span), n//2 + 1)``, and the photoreceiver
+        output (``z`` tap) likewise or None."""
         su, imp = self.setup, self.setup.impairments
         cd, fs, n = su.cdtype, self.sample_rate_hz, self.n
         tap_z = "z" in want
@@ -138,13 +138,12 @@ class PassbandLevel:
         if imp.phase_noise:
             names = names + ("if_analytic",)
         p = self.parts(scene, names)
-        c, power = imp.factors(trials, pulses, su.device)
+        pulses, total = len(span), su.cfg.sim.pulses
+        c, power = imp.factors(trials, span, su.device, total)
         if_filt, if_pr = p["if_filt"], p.get("if_pr")
         if imp.phase_noise:
             t = torch.arange(n, dtype=torch.float64, device=su.device) / fs
-            tau = 2.0 * scene.range_m / SPEED_OF_LIGHT_M_S
-            grid = laser_phase_difference(trials, pulses, imp.grid, imp.pulse_length_s, tau, imp.pri_s,
-                                          imp.linewidth_hz, imp.seed, su.device)
+            grid = imp.phase_grid(trials, span, scene.range_m, su.device, total)
             a = p["if_analytic"].reshape(-1, n)  # (scenes, n)
             if_filt = torch.empty((len(trials), pulses, n // 2 + 1), dtype=cd, device=su.device)
             if_pr = torch.empty_like(if_filt) if tap_z else None
@@ -165,31 +164,31 @@ class PassbandLevel:
             z = (z + (p["dd_pr"] if power is None else p["dd_pr"] * ones(power))).expand(len(trials), pulses, -1)
         return spec, z
 
-    def _noise(self, trials: range, pulses: int, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
+    def _noise(self, trials: range, span: range, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
         su = self.setup
-        full = torch.zeros((len(trials), pulses, self.n // 2 + 1), device=su.device, dtype=su.cdtype)
-        full[..., bins[0]:bins[1]] = white_noise_spectrum(
-            psd, self.n, self.sample_rate_hz, bins, trials, pulses, su.cfg.sim.seed, stream, su.dtype, su.device)
-        return full
+        return white_noise_spectrum(psd, self.n, self.sample_rate_hz, bins, trials, span, su.cfg.sim.seed, stream,
+                                    su.dtype, su.device, su.cfg.sim.pulses)
 
     # --------------------------------------------------------------------------------- the run
 
     def bytes_per_trial(self, pulses: int) -> float:
         """About 8 complex copies of a trial's pulses at the passband rate (and, with laser phase
         noise, a few float64/complex128 copies of one pulse)."""
-        extra = 6 * self.n * 16 if self.setup.impairments.phase_noise else 0
+        imp = self.setup.impairments
+        extra = 6 * self.n * 16 + imp.phase_bytes_per_trial(self.setup.cfg.sim.pulses) if imp.phase_noise else 0
         return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size() + extra
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
-        pulses = su.cfg.sim.pulses if pulses is None else pulses
+        span, total = su.pulses_of(pulses)
+        pulses = len(span)
         scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
         taps: dict[str, torch.Tensor] = {}
-        impaired = su.impairments.per_pulse(pulses)
+        impaired = su.impairments.per_pulse(total)
         if impaired:
             if set(want) & set(self.field_taps):
                 _, _, taps = self.deterministic(scene, [t for t in want if t in self.field_taps])
-            z_filt, z = self.impaired(scene, trials, pulses, want)
+            z_filt, z = self.impaired(scene, trials, span, want)
         elif su.scene.per_trial or want:
             z_filt, z, taps = self.deterministic(scene, want)
         else:
@@ -203,10 +202,11 @@ class PassbandLevel:
             if su.scene.per_trial and psd.numel() > 1:
                 psd = psd[trials.start:trials.stop]
             k0, k1 = self.noise_bins
-            noise = white_noise_spectrum(psd, n, fs, self.noise_bins, trials, pulses, su.cfg.sim.seed, 0,
-                                         su.dtype, su.device)  # (trials, pulses, k1 - k0)
+            noise = self._noise(trials, span, self.noise_bins, 0, psd)  # (trials, pulses, k1 - k0)
             if "z" in want:
-                wide = self._noise(trials, pulses, self.photoreceiver_bins, 1, psd)
+                wide = torch.zeros((len(trials), pulses, n // 2 + 1), device=su.device, dtype=su.cdtype)
+                p0, p1 = self.photoreceiver_bins
+                wide[..., p0:p1] = self._noise(trials, span, self.photoreceiver_bins, 1, psd)
                 wide[..., k0:k1] = noise
                 z = z + self.receiver.front_end(Signal.from_spectrum(wide, n, fs, False), "bpf1").spectrum()
             # the front end is linear: its response on the noise bins, added to the deterministic part
@@ -271,7 +271,7 @@ class IFLevel(PassbandLevel):
         su, s = self.setup, self.setup.system
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
-        m = chirp(t - dtau, s.chirp_start_hz, su.chirp_rate_hz_s, s.pulse_length_s, s.chirp_phase_rad)
+        m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad)
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         p_in = scene.power_w().to(su.device)
         a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here
