@@ -401,3 +401,14 @@ def test_impairment_experiments_run_small(tmp_path, name, extra):
     res = run_experiment(compose([f"experiment=impairment_{name}", *extra]), tmp_path, echo=lambda *_: None)
     assert (tmp_path / f"physics_{name}.csv").exists() and (tmp_path / f"physics_{name}.png").exists()
     assert res["impairment"] == name and res["points"]
+
+
+def test_auto_sees_the_turbulence_loss_in_the_scene_cnr(cfg):
+    """auto picks a level for the CNR that mixes: eq. 3-19's CNR times the mixing efficiency."""
+    from torchladar.levels.auto import scene_cnr_db
+
+    clear = scene_cnr_db(cfg(), 1e-12)
+    turbulent = cfg("scene.fried_parameter_m=0.1")
+    eta = imp.mixing_efficiency(turbulent.system, turbulent.scene)
+    assert eta < 0.1
+    assert scene_cnr_db(turbulent, 1e-12) == pytest.approx(clear + 10 * math.log10(eta), abs=1e-9)

@@ -298,10 +298,14 @@ def run_doppler(cfg: Any, out_dir: Path | None, echo) -> dict:
             # N pulses against one pulse of the same velocity: the in-pulse shift (scalloping) cancels
             loss = (float(oN.spectrum.abs().max()) / float(o1.spectrum.abs().max())) ** 2
             expect = abs(complex(imp.pulse_doppler_phase(f_d, cfg.sim.pulses, s.pri_s).mean())) ** 2 if det == "iq" else 1.0
+            # the up/down pair (one up and one down chirp): its mean range and its Doppler estimate
+            pair = _sim(cfg, {**ch, "sim.pulses": 2, "system.chirp_direction": "up_down"}).results
             rows.append({"velocity_m_s": v, "doppler_hz": f_d, "receiver": det,
                          "range_offset_m": float(o1.range_estimates_m[0]) - still[det][0],
                          "range_offset_theory_m": C * f_d / (2 * k) if det == "iq" else 0.0,
-                         "integration_gain": loss, "integration_gain_theory": expect})
+                         "integration_gain": loss, "integration_gain_theory": expect,
+                         "up_down_range_offset_m": pair["range_bias_m"] - (still[det][0] - float(cfg.scene.range_m)),
+                         "up_down_doppler_estimate_hz": pair["doppler_estimate_hz"]})
     # the same offsets from the sampled baseband level, one velocity (a cross-check of the beat model)
     v_chk = 0.05
     f_chk = imp.doppler_shift_hz(v_chk, s.wavelength_m)
@@ -316,7 +320,9 @@ def run_doppler(cfg: Any, out_dir: Path | None, echo) -> dict:
     for r in rows:
         echo(f"  v = {r['velocity_m_s']:+.1e} m/s, f_D = {r['doppler_hz']:+.4g} Hz, {r['receiver']:<8} range offset "
              f"{r['range_offset_m']:+.4g} m (theory {r['range_offset_theory_m']:+.4g}), coherent gain "
-             f"{r['integration_gain']:.3f} ({r['integration_gain_theory']:.3f})")
+             f"{r['integration_gain']:.3f} ({r['integration_gain_theory']:.3f}); up/down pair: range offset "
+             f"{r['up_down_range_offset_m']:+.2g} m"
+             + (f", f_D estimate {r['up_down_doppler_estimate_hz']:+.4g} Hz" if r["receiver"] == "iq" else ""))
     figure = None
     if figure_wanted(cfg, out_dir):
         plt = pyplot()
@@ -324,6 +330,8 @@ def run_doppler(cfg: Any, out_dir: Path | None, echo) -> dict:
         for det, mk in (("iq", "o"), ("envelope", "s")):
             sel = [r for r in rows if r["receiver"] == det]
             ax[0].plot([r["velocity_m_s"] * 1e3 for r in sel], [r["range_offset_m"] for r in sel], mk, label=f"{det}: simulated")
+            ax[0].plot([r["velocity_m_s"] * 1e3 for r in sel], [r["up_down_range_offset_m"] for r in sel], mk,
+                       mfc="none", ms=10, label=f"{det}: up/down pair, mean")
             ax[1].plot([r["velocity_m_s"] * 1e3 for r in sel], [r["integration_gain"] for r in sel], mk,
                        label=f"{det}: simulated")
         vv = torch.linspace(min(vs), max(vs), 400, dtype=torch.float64)

@@ -30,9 +30,13 @@ def load_calibration() -> dict | None:
 
 
 def scene_cnr_db(cfg: Any, input_power_w: float) -> float:
+    """The photodiode CNR in B_rec (eq. 3-19) times the turbulence mixing efficiency
+    (:func:`torchladar.impairments.mixing_efficiency`: only the mode-matched power mixes)."""
+    from torchladar.impairments import mixing_efficiency
+
     s = cfg.system
     snr = lb.coherent_snr(s.responsivity_a_w, input_power_w, s.lo_power_w, s.nep_w_rthz, s.receiver_bandwidth_hz,
-                          s.dark_current_a, s.polarization_angle_rad)
+                          s.dark_current_a, s.polarization_angle_rad) * mixing_efficiency(s, cfg.scene)
     return 10 * math.log10(float(snr)) if float(snr) > 0 else -math.inf
 
 
