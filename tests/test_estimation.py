@@ -48,11 +48,13 @@ def test_dtft_interpolation_reproduces_the_bins():
     torch.testing.assert_close(dtft_from_bins(y, nu, N), y, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("method,ratio_max", [("zoom", 1.10), ("candan", 2.0)])
+@pytest.mark.parametrize("method,ratio_max", [("zoom", 1.10), ("candan", 2.0), ("quinn", 1.3)])
 def test_rmse_against_the_crlb_at_high_snr(method, ratio_max):
     """Complex tone in complex white noise at 20 dB output SNR, offsets uniform over a bin.
     zoom (the periodogram maximiser) is within 10 % of the Rife-Boorstyn bound (the issue's
-    target for the best estimator); Candan's three-bin estimator is 1.3-1.7x above it."""
+    target for the best estimator); Candan's three-bin estimator is 1.3-1.7x above it; Quinn's
+    second estimator ~1.2x in RMSE (its variance 1.6x the bound at a bin centre, 1.1x near half
+    a bin; with the sign of its tau correction reversed it was 2.6x)."""
     gen = torch.Generator().manual_seed(5)
     trials, snr = 4000, 100.0
     f = 200.0 + torch.rand(trials, generator=gen, dtype=torch.float64) - 0.5

@@ -99,3 +99,14 @@ def test_resident_memory_stays_flat_over_many_chunks(cfg):
     sim.run(progress=False)
     assert len(seen) == 12
     assert max(seen[6:]) - max(seen[1:4]) < 60.0, seen
+
+
+def test_vectorised_trial_seeds_equal_numpy_seed_sequence():
+    import numpy as np
+
+    from torchladar.rng import trial_seed, trial_seeds
+
+    keys = np.random.default_rng(3).integers(0, 2**32, 30).tolist() + list(range(10))
+    for seed in (0, 5, 2**31 + 1, 2**45 + 7, 2**70 + 3):
+        for stream, block in ((0, 0), (1, 0), (4, 3), (2, 2**33)):
+            assert trial_seeds(seed, keys, stream, block) == [trial_seed(seed, t, stream, block) for t in keys]

@@ -90,6 +90,34 @@ def test_iq_demodulator_recovers_the_complex_envelope():
     torch.testing.assert_close(e, expected, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("n, band, f0_bins, out", [
+    (4000, (600, 1000), 900, (0, 2001)),       # the shift folds the band through DC and past Nyquist
+    (4001, (1, 2001), 700, (100, 1900)),       # odd n, a band up to Nyquist
+    (400000, (25600, 38400), 56000, (60000, 100000)),  # the thesis's BPF1 -> up-converter -> BPF2 bins
+])
+def test_band_shortcuts_equal_the_stages_they_replace(n, band, f0_bins, out):
+    """Receiver.back_end_band's shortcuts: the up-converter computed on BPF1's band only, the I/Q
+    demodulator from the band, and LPF1 + resampler as one step, each equal to the full stages."""
+    from torchladar.stages import BandFilter, Resampler
+
+    g = torch.Generator().manual_seed(1)
+    ks, ke = band
+    x = torch.zeros(2, n // 2 + 1, dtype=torch.complex128)
+    x[:, ks:ke] = torch.randn(2, ke - ks, 2, generator=g, dtype=torch.float64).view(torch.complex128).squeeze(-1)
+    if n % 2 == 0 and ke == n // 2 + 1:
+        x[:, -1] = x[:, -1].real + 0j
+    fs = float(n)
+    sig = Signal.from_spectrum(x, n, fs, False)
+    mixer = Mixer(float(f0_bins))
+    full = mixer(sig).spectrum()[:, out[0]:out[1]]
+    assert torch.equal(mixer.band(x[:, ks:ke], ks, n, fs, *out), full)
+    assert Mixer(f0_bins + 0.5).band(x[:, ks:ke], ks, n, fs, *out) is None  # not a whole bin
+    iq = IQDemodulator(float((ks + ke) // 2), float(ke - ks))  # whole-bin IF at the band centre, half the band
+    torch.testing.assert_close(iq.band(x[:, ks:ke], ks, n, fs).spectrum(), iq(sig).spectrum(), rtol=0, atol=1e-12)
+    lpf, rs = BandFilter(0.0, fs / 20), Resampler(float(n // 8))  # n // 8 samples at the new rate
+    torch.testing.assert_close(lpf.then_resample(sig, float(n // 8)).spectrum(), rs(lpf(sig)).spectrum(), rtol=0, atol=0)
+
+
 def test_mean_removal_equals_subtracting_the_mean():
     x = torch.randn(3, 2, 101, dtype=torch.float64) + 5.0
     y = MeanRemoval()(Signal.from_samples(x, 1.0)).samples()

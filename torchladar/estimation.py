@@ -112,7 +112,7 @@ def interpolate_peak(spectrum: torch.Tensor, method: str = "candan", dft_length:
         safe = torch.where(y0 != 0, y0, torch.ones_like(y0))
         a1, a2 = (ym / safe).real, (yp / safe).real
         d1, d2 = a1 / (1 - a1), -a2 / (1 - a2)
-        delta = (d1 + d2) / 2 + _quinn_tau(d1**2) - _quinn_tau(d2**2)
+        delta = (d1 + d2) / 2 + _quinn_tau(d2**2) - _quinn_tau(d1**2)  # d2 from Y[k+1] (Quinn 1997)
     else:
         raise ValueError(f"method = {method!r} is invalid: use one of {', '.join(ESTIMATORS)}")
     edge = (k == 0) | (k == K - 1)

@@ -159,10 +159,62 @@ class Receiver(nn.Module):
         ``want``: tap names to store (as samples, except ``presum_fft``) into ``taps``.
         """
         want = set(want)
-        sig = z_filt
         if "z_filt" in want:
-            taps["z_filt"] = sig.samples()
-        for name, stage in self.back.items():
+            taps["z_filt"] = z_filt.samples()
+        return self._finish(z_filt, list(self.back), want, taps)
+
+    def back_end_band(self, band: torch.Tensor, band_start: int, n: int, sample_rate_hz: float,
+                      want: Iterable[str] = (), taps: dict | None = None) -> torch.Tensor:
+        """:meth:`back_end` for a BPF1 output given as its rfft bins ``band`` on ``[band_start,
+        band_start + width)`` (zero elsewhere: the band the front end passes).
+
+        The first back-end stage reads only that band: the envelope chain's up-converter
+        computes just the bins its brick-wall BPF2 keeps (:meth:`Mixer.band`), the I/Q
+        demodulator just its output bins (:meth:`IQDemodulator.band`), so no full-rate spectrum is
+        built, cloned or filled before the detector. The same numbers as :meth:`back_end` on the
+        zero-padded spectrum (which it falls back to when a tap before the detector is wanted, a
+        filter is not a brick wall, or a frequency is not a whole bin).
+        """
+        want = set(want)
+        names = list(self.back)
+        sig = None
+        if self.detector == "envelope" and not want & {"z_filt", "z3gig", "z3g_filt"}:
+            bpf2 = self.back["bpf2"].filter
+            if bpf2.shape == "brickwall":
+                lo, hi = bpf2.bin_range(n, sample_rate_hz)
+                y = self.back["upconverter"].band(band, band_start, n, sample_rate_hz, lo, hi)
+                if y is not None:
+                    out = band.new_zeros(band.shape[:-1] + (n // 2 + 1,))
+                    out[..., lo:hi] = y
+                    sig, first = Signal.from_spectrum(out, n, sample_rate_hz, False), names.index("detector")
+        elif self.detector == "iq" and not want & {"z_filt"}:
+            sig, first = self.back["iq_demodulator"].band(band, band_start, n, sample_rate_hz), 0
+            if sig is not None:
+                if "iq" in want:
+                    taps["iq"] = sig.samples()
+                first = 1
+        if sig is None:  # the general route: the zero-padded spectrum through every stage
+            full = band.new_zeros(band.shape[:-1] + (n // 2 + 1,))
+            full[..., band_start:band_start + band.shape[-1]] = band
+            return self.back_end(Signal.from_spectrum(full, n, sample_rate_hz, False), want, taps)
+        return self._finish(sig, names[first:], want, taps)
+
+    def _finish(self, sig: Signal, stages: list[str], want: set, taps: dict) -> torch.Tensor:
+        """The back-end stages ``stages`` (in order), their taps, the range spectrum, integration.
+        An untapped brick-wall LPF1 and the resampler after it run as one step
+        (:meth:`BandFilter.then_resample`)."""
+        skip = None
+        for i, name in enumerate(stages):
+            if name == skip:
+                continue
+            stage = self.back[name]
+            fused = None
+            if (name == "lpf1" and i + 1 < len(stages) and stages[i + 1] == "resample"
+                    and isinstance(self.back["resample"], Resampler) and self.stage_taps.get(name) not in want):
+                fused = stage.then_resample(sig, self.back["resample"].sample_rate_hz)
+            if fused is not None:
+                sig, skip = fused, "resample"
+                continue
             sig = stage(sig)
             tap = self.stage_taps.get(name)
             if tap in want:

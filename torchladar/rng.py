@@ -43,6 +43,63 @@ def trial_seed(seed: int, trial: int, stream: int = 0, block: int = 0) -> int:
     return int(state[0]) << 31 ^ int(state[1])
 
 
+# NumPy's SeedSequence (numpy/random/bit_generator.pyx: O'Neill's seed_seq_fe with a pool of four
+# 32-bit words), vectorised over trials: the same 63-bit seeds as :func:`trial_seed`, ~100x faster
+# (tests/test_memory.py compares the two on random keys).
+_INIT_A, _MULT_A, _INIT_B, _MULT_B = 0x43B0D7E5, 0x931E8875, 0x8B51F9DD, 0x58F38DED
+_MIX_L, _MIX_R, _POOL = 0xCA01F9DD, 0x4973F715, 4
+
+
+def _words(value: int) -> list[int]:
+    """An int as little-endian 32-bit words (0 -> [0]), as SeedSequence coerces it."""
+    value, out = int(value), []
+    while True:
+        out.append(value & 0xFFFFFFFF)
+        value >>= 32
+        if not value:
+            return out
+
+
+def trial_seeds(seed: int, trials: Iterable[int], stream: int = 0, block: int = 0) -> list[int]:
+    """:func:`trial_seed` for many trials at once (trials below 2**32)."""
+    trials = np.asarray(list(trials), dtype=np.int64)
+    if trials.size and (trials.min() < 0 or trials.max() >= 2**32):
+        return [trial_seed(seed, int(t), stream, block) for t in trials]
+    rows = trials.shape[0]
+    run = _words(seed)
+    run += [0] * (_POOL - len(run))  # the spawn key follows a zero-padded pool
+    entropy = [np.full(rows, w, dtype=np.uint32) for w in run] + [trials.astype(np.uint32)]
+    entropy += [np.full(rows, w, dtype=np.uint32) for w in _words(stream) + (_words(block) if block else [])]
+    const = [_INIT_A]
+
+    def hashmix(v):
+        v = v ^ np.uint32(const[0])
+        const[0] = (const[0] * _MULT_A) & 0xFFFFFFFF
+        v = v * np.uint32(const[0])
+        return v ^ (v >> np.uint32(16))
+
+    def mix(x, y):
+        r = np.uint32(_MIX_L) * x - np.uint32(_MIX_R) * y
+        return r ^ (r >> np.uint32(16))
+
+    with np.errstate(over="ignore"):
+        pool = [hashmix(entropy[i]) for i in range(_POOL)]
+        for src in range(_POOL):
+            for dst in range(_POOL):
+                if src != dst:
+                    pool[dst] = mix(pool[dst], hashmix(pool[src]))
+        for src in range(_POOL, len(entropy)):
+            for dst in range(_POOL):
+                pool[dst] = mix(pool[dst], hashmix(entropy[src]))
+        h, state = _INIT_B, []
+        for word in pool[:2]:  # generate_state(2)
+            v = word ^ np.uint32(h)
+            h = (h * _MULT_B) & 0xFFFFFFFF
+            v = v * np.uint32(h)
+            state.append(v ^ (v >> np.uint32(16)))
+    return ((state[0].astype(np.int64) << 31) ^ state[1].astype(np.int64)).tolist()
+
+
 def randn_per_trial(trials: Iterable[int], shape: tuple[int, ...], seed: int, stream: int = 0,
                     dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu"
                     ) -> torch.Tensor:
@@ -50,8 +107,8 @@ def randn_per_trial(trials: Iterable[int], shape: tuple[int, ...], seed: int, st
     trials = list(trials)
     out = torch.empty((len(trials),) + tuple(shape), dtype=torch.float32, device=device)
     gen = torch.Generator(device=device)
-    for row, trial in enumerate(trials):
-        gen.manual_seed(trial_seed(seed, trial, stream))
+    for row, s in enumerate(trial_seeds(seed, trials, stream)):
+        gen.manual_seed(s)
         torch.randn(shape, generator=gen, dtype=torch.float32, device=device, out=out[row])
     return out.to(dtype)
 
@@ -80,8 +137,8 @@ def randn_per_pulse(trials: Iterable[int], pulses: range, total_pulses: int, sha
         if not rows.numel():
             continue
         block = torch.empty((hi - lo,) + shape, dtype=torch.float32, device=device)
-        for row, trial in enumerate(trials):
-            gen.manual_seed(trial_seed(seed, trial, stream, b))
+        for row, s in enumerate(trial_seeds(seed, trials, stream, b)):
+            gen.manual_seed(s)
             torch.randn(block.shape, generator=gen, dtype=torch.float32, device=device, out=block)
             out[row, rows.to(device)] = block[(index[rows] - lo).to(device)]
     return out.to(dtype)

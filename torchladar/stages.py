@@ -48,6 +48,36 @@ def _real_spectrum_at(x: torch.Tensor, m: torch.Tensor, n: int) -> torch.Tensor:
     return torch.where(upper, vals.conj(), vals)
 
 
+def _add_real_spectrum(y: torch.Tensor, x: torch.Tensor, band_start: int, first: int, n: int) -> None:
+    """``y[..., j] += F[first + j]``, F the full DFT of a real signal whose rfft bins are ``x`` on
+    ``[band_start, band_start + x.shape[-1])`` and zero elsewhere (``|first + j| < n``).
+
+    Three contiguous pieces at most: ``F[p] = x[p]`` for ``0 <= p <= n/2``, ``conj(x[-p])`` for
+    ``p < 0`` and ``conj(x[n - p])`` above Nyquist, each intersected with the band: slices (the
+    folded ones reversed), no gathers.
+    """
+    m, half, stop = y.shape[-1], n // 2, band_start + x.shape[-1]
+
+    def piece(p0: int, p1: int, index_of, folded: bool) -> None:
+        # output positions j with p = first + j in [p0, p1): rfft index r = index_of(p)
+        j0, j1 = max(p0 - first, 0), min(p1 - first, m)
+        if j1 <= j0:
+            return
+        r_a, r_b = index_of(first + j0), index_of(first + j1 - 1)
+        lo_r, hi_r = max(min(r_a, r_b), band_start), min(max(r_a, r_b), stop - 1)
+        if hi_r < lo_r:
+            return
+        seg = x[..., lo_r - band_start:hi_r - band_start + 1]
+        if folded:  # r decreases as j grows
+            y[..., j0 + (r_a - hi_r):j0 + (r_a - lo_r) + 1] += seg.flip(-1).conj()
+        else:
+            y[..., j0 + (lo_r - r_a):j0 + (hi_r - r_a) + 1] += seg
+
+    piece(-n + 1, 0, lambda p: -p, True)
+    piece(0, half + 1, lambda p: p, False)
+    piece(half + 1, n, lambda p: n - p, True)
+
+
 def _time_axis(sig: Signal, device) -> torch.Tensor:
     return torch.arange(sig.n, dtype=torch.float64, device=device) / sig.sample_rate_hz
 
@@ -69,6 +99,24 @@ class BandFilter(nn.Module):
         mask = self.filter.mask(sig.n, sig.sample_rate_hz, onesided=not sig.is_complex,
                                 dtype=spec.dtype, device=spec.device)
         return Signal.from_spectrum(spec * mask, sig.n, sig.sample_rate_hz, sig.is_complex)
+
+
+    def then_resample(self, sig: Signal, sample_rate_hz: float) -> Signal | None:
+        """This filter followed by :class:`Resampler` to a lower rate, for a real signal and a
+        brick wall: only the kept bins are copied (no full-rate output is built). The same
+        numbers as the two stages; None where that shortcut does not apply."""
+        if self.filter.shape != "brickwall" or sig.is_complex or sample_rate_hz >= sig.sample_rate_hz:
+            return None
+        n_new = round(sig.n * sample_rate_hz / sig.sample_rate_hz)
+        if abs(n_new - sig.n * sample_rate_hz / sig.sample_rate_hz) > 1e-9 * sig.n:
+            return None
+        spec = sig.spectrum()
+        lo, hi = self.filter.bin_range(sig.n, sig.sample_rate_hz)
+        hi = min(hi, n_new // 2 + 1)
+        out = spec.new_zeros(spec.shape[:-1] + (n_new // 2 + 1,))
+        if hi > lo:
+            out[..., lo:hi] = spec[..., lo:hi] * (n_new / sig.n)
+        return Signal.from_spectrum(out, n_new, sample_rate_hz, False)
 
 
 class Gain(nn.Module):
@@ -116,6 +164,23 @@ class Mixer(nn.Module):
             y[..., a:] += x[..., n - h - k0:n - a - k0 + 1].flip(-1).conj()
         y *= 0.5
         return Signal.from_spectrum(y, n, sig.sample_rate_hz, False)
+
+
+    def band(self, x: torch.Tensor, band_start: int, n: int, sample_rate_hz: float, out_lo: int,
+             out_hi: int) -> torch.Tensor | None:
+        """Bins ``[out_lo, out_hi)`` of the output rfft for a real signal whose rfft bins are ``x``
+        on ``[band_start, band_start + x.shape[-1])`` and zero elsewhere (BPF1's output):
+        ``Y[m] = (F[m - k0] + F[m + k0])/2`` gathered from the band alone -- :meth:`forward`
+        followed by a brick-wall filter on ``[out_lo, out_hi)``. None unless ``freq_hz`` is a
+        whole number of bins."""
+        k0 = self.freq_hz * n / sample_rate_hz
+        if abs(k0 - round(k0)) > 1e-9:
+            return None
+        k0 = round(k0)
+        y = x.new_zeros(x.shape[:-1] + (out_hi - out_lo,))
+        for shift in (-k0, k0):
+            _add_real_spectrum(y, x, band_start, out_lo + shift, n)
+        return 0.5 * y
 
 
 class LinearDetector(nn.Module):
@@ -181,6 +246,23 @@ class IQDemodulator(nn.Module):
         idx = torch.arange(lo_k, hi_k, device=x.device) - k_if
         out[..., idx % n_out] = 2.0 * x[..., lo_k:hi_k]
         return Signal.from_spectrum(out * (n_out / sig.n), n_out, self.sample_rate_hz, True)
+
+    def band(self, x: torch.Tensor, band_start: int, n: int, input_rate_hz: float) -> Signal | None:
+        """:meth:`forward` for a real signal whose rfft bins are ``x`` on ``[band_start,
+        band_start + x.shape[-1])`` and zero elsewhere; None unless the IF is a whole bin."""
+        k_if = self.if_hz * n / input_rate_hz
+        if abs(k_if - round(k_if)) > 1e-9:
+            return None
+        k_if = round(k_if)
+        n_out = round(n * self.sample_rate_hz / input_rate_hz)
+        half = n_out // 2
+        lo_k = max(1, k_if - half + 1, band_start)
+        hi_k = min(n // 2 + 1, k_if + half, band_start + x.shape[-1])
+        out = x.new_zeros(x.shape[:-1] + (n_out,))
+        if hi_k > lo_k:
+            idx = torch.arange(lo_k, hi_k, device=x.device) - k_if
+            out[..., idx % n_out] = (2.0 * n_out / n) * x[..., lo_k - band_start:hi_k - band_start]
+        return Signal.from_spectrum(out, n_out, self.sample_rate_hz, True)
 
 
 class Dechirp(nn.Module):

@@ -196,12 +196,12 @@ class PassbandLevel:
                 self._cache = self.deterministic(scene)[0]
             z_filt, z = self._cache, None
         fs, n = self.sample_rate_hz, self.n
-        spec = z_filt
+        k0, k1 = self.noise_bins
+        band = z_filt[..., k0:k1]  # the front end passes nothing outside [k0, k1): the rest is zero
         if not su.psd_zero:
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:
                 psd = psd[trials.start:trials.stop]
-            k0, k1 = self.noise_bins
             noise = self._noise(trials, span, self.noise_bins, 0, psd)  # (trials, pulses, k1 - k0)
             if "z" in want:
                 wide = torch.zeros((len(trials), pulses, n // 2 + 1), device=su.device, dtype=su.cdtype)
@@ -210,16 +210,14 @@ class PassbandLevel:
                 wide[..., k0:k1] = noise
                 z = z + self.receiver.front_end(Signal.from_spectrum(wide, n, fs, False), "bpf1").spectrum()
             # the front end is linear: its response on the noise bins, added to the deterministic part
-            spec = spec if impaired else z_filt.expand(len(trials), pulses, -1).clone()
-            spec[..., k0:k1] += noise * self.noise_response.to(su.dtype)
+            band = band + noise * self.noise_response.to(su.dtype)
         if "z" in want:
             taps["z"] = Signal.from_spectrum(z, n, fs, False).samples()
         if su.impairments.noncoherent:
-            self.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), set(want) | {"presum_fft"}, taps)
+            self.receiver.back_end_band(band, k0, n, fs, set(want) | {"presum_fft"}, taps)
             per_pulse = taps["presum_fft"] if "presum_fft" in want else taps.pop("presum_fft")
             return integrate(per_pulse, "noncoherent"), taps
-        y = self.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), want, taps)
-        return y, taps
+        return self.receiver.back_end_band(band, k0, n, fs, want, taps), taps
 
     def tap_rate_hz(self, tap: str) -> float:
         if tap in ("mult", "iq"):
