@@ -78,8 +78,6 @@ def test_butterworth_mask_gradcheck_wrt_edges():
     assert gradcheck(lambda hi: apply_mask(x.detach(), band_mask(full, 0.0, hi, "butterworth", 4)), (hi,))
 
 
-@pytest.mark.xfail(reason="torchladar/filters.py band_mask: (low/f)**(2N) overflows at the DC bin and the "
-                          "torch.where after it turns the inf*0 gradient w.r.t. low_hz into NaN", strict=False)
 def test_butterworth_low_edge_gradient_finite_on_a_grid_with_dc():
     f = frequency_grid_hz(N, FS, onesided=True)  # holds f = 0, as every FFT grid does
     lo = torch.tensor(6.0, dtype=F64, requires_grad=True)
@@ -87,11 +85,11 @@ def test_butterworth_low_edge_gradient_finite_on_a_grid_with_dc():
     assert torch.isfinite(g)
 
 
-@pytest.mark.xfail(reason="torchladar/filters.py band_mask computes the high-pass factor's 1/f under "
-                          "torch.no_grad, so d|H|/df misses that factor's slope", strict=False)
 def test_butterworth_bandpass_gradcheck_wrt_frequency():
-    f = torch.linspace(2.0, 30.0, 9, dtype=F64, requires_grad=True)
-    assert gradcheck(lambda f: band_mask(f, 6.0, 18.0, "butterworth", 4), (f,), raise_exception=False)
+    f = torch.linspace(0.0, 30.0, 9, dtype=F64, requires_grad=True)  # through DC and the low edge
+    assert gradcheck(lambda f: band_mask(f, 6.0, 18.0, "butterworth", 4), (f,))
+    lo = torch.tensor(6.0, dtype=F64, requires_grad=True)
+    assert gradcheck(lambda lo: band_mask(f.detach(), lo, 18.0, "butterworth", 4), (lo,))
 
 
 def test_lowpass_gradcheck_wrt_frequency():
@@ -312,19 +310,15 @@ def test_receiver_filter_edges_are_refused_and_located(short_cfg):
     assert any(b.split(":")[0].endswith("filters.py") for b in breaks), breaks
 
 
-def test_bandpass_low_edge_gradient_is_nan_on_the_fft_grid(short_cfg):
-    """Baseband: BPF1's lower edge on the FFT grid (f = 0 inside) gives a NaN gradient (filters.py)."""
+def test_bandpass_low_edge_gradient_is_finite_on_the_fft_grid(short_cfg):
+    """Baseband: BPF1's lower edge on the FFT grid (f = 0 inside) has a finite gradient (it was NaN
+    when band_mask's high-pass factor overflowed at DC); gradchecked in the parameter cases above."""
     cfg = short_cfg("sim.fidelity=baseband", "receiver.detector=iq", "sim.dtype=float64",
                     "system.filter_shape=butterworth")
     x = torch.tensor(float(cfg.system.bpf1_low_hz), dtype=F64, requires_grad=True)
-    with pytest.raises(ValueError, match="not differentiable"):
-        D.build_level(cfg, 600e3, 1e-11, params={"bpf1_low_hz": x})
-
-    def grad():
-        y, _ = D.build_level(cfg, 600e3, 1e-11, params={"bpf1_low_hz": x}).run_chunk(range(0, 1))
-        return torch.autograd.grad((y.abs() ** 2).sum(), x)[0]
-
-    assert torch.isnan(with_allowed("baseband", "bpf1_low_hz", grad))
+    y, _ = D.build_level(cfg, 600e3, 1e-11, params={"bpf1_low_hz": x}).run_chunk(range(0, 1))
+    (g,) = torch.autograd.grad((y.abs() ** 2).sum(), x)
+    assert torch.isfinite(g) and g != 0
 
 
 def test_simulator_level_gives_gradients(short_cfg):

@@ -65,15 +65,12 @@ _FILTER_EDGES = ("receiver_bandwidth_hz", "bpf1_low_hz", "bpf1_high_hz", "bpf2_l
 _EVERY_LEVEL = ("lo_power_w", "nep_w_rthz", "modulation_index", "responsivity_a_w")
 DIFFERENTIABLE_PARAMS: dict[str, tuple[str, ...]] = {
     "beat": _EVERY_LEVEL + _FILTER_EDGES,
-    "baseband": _EVERY_LEVEL + ("receiver_bandwidth_hz", "bpf1_high_hz", "bpf2_low_hz", "bpf2_high_hz"),
+    "baseband": _EVERY_LEVEL + ("receiver_bandwidth_hz", "bpf1_low_hz", "bpf1_high_hz", "bpf2_low_hz", "bpf2_high_hz"),
     "if": _EVERY_LEVEL,
     "passband": _EVERY_LEVEL,
 }
 #: Why the others are refused: where their gradient is lost or broken.
 BLOCKED_PARAMS: dict[str, str] = {
-    "bpf1_low_hz (baseband)": "torchladar/filters.py band_mask: (low/f)**(2N) overflows at the f = 0 bin "
-                              "and torch.where turns its inf*0 gradient w.r.t. low_hz into NaN (every FFT grid "
-                              "holds f = 0; the beat level evaluates the front end off that grid and is fine)",
     "lpf1_hz, lpf2_hz (baseband); every edge (if, passband)":
         "torchladar/filters.py MaskFilter.__init__ stores float(low_hz), float(high_hz) and caches the "
         "mask: the BandFilter stages of the receiver chain have no tensor edges",

@@ -54,12 +54,20 @@ def band_mask(
             raise ValueError(f"order = {order} is invalid: must be >= 1")
         h = 1.0 / torch.sqrt(1.0 + (freq_hz / high_hz) ** (2 * order))
         if low_hz > 0.0:
-            with torch.no_grad():
-                safe = freq_hz.clamp_min(torch.finfo(torch.float64).tiny)
-            h = h / torch.sqrt(1.0 + (low_hz / safe) ** (2 * order))
-            h = torch.where(freq_hz > 0, h, torch.zeros_like(h))
+            h = h * _butterworth_highpass(freq_hz / low_hz, order)
         return h
     raise ValueError(f"shape = {shape!r} is invalid: use one of {', '.join(FILTER_SHAPES)}")
+
+
+def _butterworth_highpass(x: torch.Tensor, order: int) -> torch.Tensor:
+    """``[1 + x**(-2N)]**-1/2`` at ``x = f/f_low >= 0``, written so that neither the value nor the
+    gradient (w.r.t. f or f_low) overflows: ``x**N/sqrt(1 + x**(2N))`` below the edge (0 at DC),
+    ``1/sqrt(1 + x**(-2N))`` above it; each branch sees only its own side of x (``torch.where``
+    would turn the other branch's inf into a NaN gradient)."""
+    below = x < 1.0
+    one = torch.ones_like(x)
+    lo, hi = torch.where(below, x, one), torch.where(below, one, x)
+    return torch.where(below, lo**order / torch.sqrt(1.0 + lo ** (2 * order)), 1.0 / torch.sqrt(1.0 + hi ** (-2 * order)))
 
 
 def apply_mask(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
