@@ -56,6 +56,7 @@ from numpy_baseline import run_baseline  # noqa: E402
 from torchladar.app import compose  # noqa: E402
 from torchladar.budget import beat_frequency_hz  # noqa: E402
 from torchladar.estimation import output_snr  # noqa: E402
+from torchladar.machine import cpu_snapshot, other_load  # noqa: E402
 from torchladar.simulator import Simulator  # noqa: E402
 
 HEADING = "## Passband chain against a NumPy/SciPy float64 baseline"
@@ -237,27 +238,6 @@ def check_noisy(base: list[str], powers: list[float], trials: int, seed: int) ->
 
 
 # --------------------------------------------------------------------------------- timing
-
-
-def cpu_snapshot() -> tuple[float, float, float]:
-    """(machine-wide busy CPU seconds incl. steal, this process's CPU seconds, wall time)."""
-    busy = None  # not Linux: no contention measurement
-    try:
-        f = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-        # user nice system idle iowait irq softirq steal ...
-        busy = (f[0] + f[1] + f[2] + f[5] + f[6] + (f[7] if len(f) > 7 else 0)) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        pass
-    t = os.times()
-    return busy, t.user + t.system, time.perf_counter()
-
-
-def other_load(before, after) -> float:
-    """Cores' worth of CPU used by other processes (and the hypervisor's steal) between snapshots."""
-    wall = after[2] - before[2]
-    if before[0] is None or after[0] is None:
-        return 0.0
-    return max(0.0, ((after[0] - before[0]) - (after[1] - before[1])) / wall) if wall > 0 else 0.0
 
 
 def wait_quiet(busy_limit: float, max_wait_s: float, window_s: float = 0.3) -> float:

@@ -122,6 +122,7 @@ from torchladar import app as _app
 from torchladar.budget import beat_frequency_hz
 from torchladar.estimation import GUARD_BINS, detect
 from torchladar.levels.auto import choose, scene_cnr_db
+from torchladar.machine import cpu_snapshot, other_load
 from torchladar.rng import randn_per_trial
 from torchladar.simulator import Simulator
 from torchladar.units import dbm_to_watts
@@ -249,26 +250,6 @@ def loadavg() -> list[str]:
         return Path("/proc/loadavg").read_text().split()[:3]
     except OSError:
         return []
-
-
-def cpu_snapshot() -> tuple[float | None, float, float]:
-    """(machine-wide busy CPU seconds incl. steal, this process's CPU seconds, wall time)."""
-    busy = None
-    try:
-        f = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-        busy = (f[0] + f[1] + f[2] + f[5] + f[6] + (f[7] if len(f) > 7 else 0)) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        pass
-    t = os.times()
-    return busy, t.user + t.system, time.perf_counter()
-
-
-def other_load(before, after) -> float:
-    """Cores' worth of CPU used by other processes (and steal) between two snapshots."""
-    wall = after[2] - before[2]
-    if before[0] is None or after[0] is None or wall <= 0:
-        return 0.0
-    return max(0.0, ((after[0] - before[0]) - (after[1] - before[1])) / wall)
 
 
 class Sampler:

@@ -61,6 +61,34 @@ def dechirp_rate_hz(sample_rate_hz: float, n: int, content_hz: float, chirp_stop
     return sample_rate_hz / best
 
 
+def run_stages(back: nn.ModuleDict, stages: Iterable[str], stage_taps: dict[str, str], range_spectrum: RangeSpectrum,
+               sig: Signal, want: set, taps: dict) -> torch.Tensor:
+    """Run the named ``stages`` of ``back`` on ``sig``, storing the wanted taps (samples; the
+    ``presum_fft`` tap is the per-pulse range spectrum), and return the per-pulse range spectra.
+    An untapped brick-wall LPF1 and the resampler after it run as one step
+    (:meth:`BandFilter.then_resample`)."""
+    stages = list(stages)
+    skip = None
+    for i, name in enumerate(stages):
+        if name == skip:
+            continue
+        stage = back[name]
+        nxt = back[stages[i + 1]] if i + 1 < len(stages) else None
+        if name == "lpf1" and isinstance(nxt, Resampler) and stage_taps.get(name) not in want:
+            fused = stage.then_resample(sig, nxt.sample_rate_hz)
+            if fused is not None:
+                sig, skip = fused, stages[i + 1]
+                continue
+        sig = stage(sig)
+        tap = stage_taps.get(name)
+        if tap in want:
+            taps[tap] = sig.samples()
+    per_pulse = range_spectrum(sig)
+    if "presum_fft" in want:
+        taps["presum_fft"] = per_pulse
+    return per_pulse
+
+
 class Receiver(nn.Module):
     """The receive chain as named stage modules in the thesis's order.
 
@@ -200,29 +228,8 @@ class Receiver(nn.Module):
         return self._finish(sig, names[first:], want, taps)
 
     def _finish(self, sig: Signal, stages: list[str], want: set, taps: dict) -> torch.Tensor:
-        """The back-end stages ``stages`` (in order), their taps, the range spectrum, integration.
-        An untapped brick-wall LPF1 and the resampler after it run as one step
-        (:meth:`BandFilter.then_resample`)."""
-        skip = None
-        for i, name in enumerate(stages):
-            if name == skip:
-                continue
-            stage = self.back[name]
-            fused = None
-            if (name == "lpf1" and i + 1 < len(stages) and stages[i + 1] == "resample"
-                    and isinstance(self.back["resample"], Resampler) and self.stage_taps.get(name) not in want):
-                fused = stage.then_resample(sig, self.back["resample"].sample_rate_hz)
-            if fused is not None:
-                sig, skip = fused, "resample"
-                continue
-            sig = stage(sig)
-            tap = self.stage_taps.get(name)
-            if tap in want:
-                taps[tap] = sig.samples()
-        per_pulse = self.range_spectrum(sig)
-        if "presum_fft" in want:
-            taps["presum_fft"] = per_pulse
-        return self.integration(per_pulse)
+        """The back-end stages ``stages`` (in order), the range spectrum and the integration."""
+        return self.integration(run_stages(self.back, stages, self.stage_taps, self.range_spectrum, sig, want, taps))
 
     def range_bins(self, n: int, sample_rate_hz: float) -> range:
         """The DFT bins of the range window at the dechirp's rate (given the input n and rate)."""

@@ -34,8 +34,9 @@ import torch
 from torch import nn
 
 from torchladar.impairments import integrate, interpolate_phase
-from torchladar.levels.common import Setup
+from torchladar.levels.common import Setup, sampled_bytes_per_trial
 from torchladar.levels.passband import impairment_rows, window_rows
+from torchladar.receiver import run_stages
 from torchladar.rng import randn_per_pulse
 from torchladar.signal import Signal
 from torchladar.stages import BandFilter, CoherentIntegration, Dechirp, LinearDetector, MeanRemoval, RangeSpectrum
@@ -147,15 +148,13 @@ class BasebandLevel:
         return s.responsivity_a_w * p * su.voltage_gain * analytic
 
     def bytes_per_trial(self, pulses: int) -> float:
-        imp = self.setup.impairments
-        extra = 6 * self.n * 16 + imp.phase_bytes_per_trial(self.setup.cfg.sim.pulses) if imp.phase_noise else 0
-        return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size() + extra
+        return sampled_bytes_per_trial(self.setup, self.n, pulses)
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
         span, total = su.pulses_of(pulses)
         pulses = len(span)
-        scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
+        scene = su.scene_of(trials)
         impaired = su.impairments.per_pulse(total)
         if impaired:
             spec = self.impaired_spectrum(scene, trials, span)
@@ -185,14 +184,7 @@ class BasebandLevel:
             taps["iq"] = sig.samples()
         if self.envelope:  # the up-conversion halves the amplitude; the rectifier's mean is 2/pi
             sig = Signal.from_samples(sig.samples() * (1 / math.pi), self.sample_rate_hz)
-        for name, stage in self.back.items():
-            sig = stage(sig)
-            tap = self.stage_taps.get(name)
-            if tap in want:
-                taps[tap] = sig.samples()
-        per_pulse = self.range_spectrum(sig)
-        if "presum_fft" in want:
-            taps["presum_fft"] = per_pulse
+        per_pulse = run_stages(self.back, self.back, self.stage_taps, self.range_spectrum, sig, set(want), taps)
         if su.impairments.noncoherent:
             return integrate(per_pulse, "noncoherent"), taps
         return self.integration(per_pulse), taps

@@ -206,7 +206,7 @@ class BeatLevel:
         if not per_pulse and span != mine and not su.psd_zero:
             raise ValueError(f"the beat level draws the mean noise of its pulses {mine} at once: "
                              f"it cannot compute pulses {span} on their own")
-        scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
+        scene = su.scene_of(trials)
         if su.scene.per_trial or self._cache is None:
             tone = self.tone_bins(scene).to(su.device, su.cdtype)
             if not su.scene.per_trial:

@@ -125,6 +125,10 @@ class Setup:
 
         return ImpairmentModel.from_config(self.cfg)
 
+    def scene_of(self, trials: range) -> Scene:
+        """The scene of a chunk of trials: its rows of a per-trial scene, or the one scene."""
+        return self.scene.select(slice(trials.start, trials.stop)) if self.scene.per_trial else self.scene
+
     def pulses_of(self, pulses: int | range | None) -> tuple[range, int]:
         """A chunk's pulses as a range (``None``: all of the run's; an int ``n``: the first ``n``)
         and the run's pulses per trial, which fixes the random streams (:mod:`torchladar.rng`)."""
@@ -197,6 +201,15 @@ class Setup:
             raise ConfigError(f"sim.taps = {bad} is invalid for sim.fidelity = {level!r} with "
                               f"receiver.detector = {self.cfg.receiver.detector!r}: its taps are "
                               + ", ".join(available))
+
+
+def sampled_bytes_per_trial(setup: Setup, n: int, pulses: int) -> float:
+    """Working set of a sampled level (passband, if, baseband) per trial [bytes]: about 8 complex
+    copies of its ``pulses`` pulses of ``n`` samples and, with laser phase noise, a few
+    complex128 copies of one pulse plus the phase process (:meth:`ImpairmentModel.phase_bytes_per_trial`)."""
+    imp = setup.impairments
+    extra = 6 * n * 16 + imp.phase_bytes_per_trial(setup.cfg.sim.pulses) if imp.phase_noise else 0
+    return 8 * pulses * n * torch.empty((), dtype=setup.cdtype).element_size() + extra
 
 
 def chunk_size(trials: int, bytes_per_trial: float, max_memory_gb: float) -> int:

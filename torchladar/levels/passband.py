@@ -31,7 +31,7 @@ from typing import Any
 import torch
 
 from torchladar.impairments import integrate, interpolate_phase, real_part_rfft, rfft_to_analytic
-from torchladar.levels.common import Setup
+from torchladar.levels.common import Setup, sampled_bytes_per_trial
 from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
 from torchladar.receiver import Receiver
 from torchladar.signal import Signal
@@ -172,17 +172,13 @@ class PassbandLevel:
     # --------------------------------------------------------------------------------- the run
 
     def bytes_per_trial(self, pulses: int) -> float:
-        """About 8 complex copies of a trial's pulses at the passband rate (and, with laser phase
-        noise, a few float64/complex128 copies of one pulse)."""
-        imp = self.setup.impairments
-        extra = 6 * self.n * 16 + imp.phase_bytes_per_trial(self.setup.cfg.sim.pulses) if imp.phase_noise else 0
-        return 8 * pulses * self.n * torch.empty((), dtype=self.setup.cdtype).element_size() + extra
+        return sampled_bytes_per_trial(self.setup, self.n, pulses)
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
         span, total = su.pulses_of(pulses)
         pulses = len(span)
-        scene = su.scene.select(slice(trials.start, trials.stop)) if su.scene.per_trial else su.scene
+        scene = su.scene_of(trials)
         taps: dict[str, torch.Tensor] = {}
         impaired = su.impairments.per_pulse(total)
         if impaired:
