@@ -56,10 +56,12 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
     n_bin = level.expected_noise_per_bin() / pulses  # (scenes,)
     trials = cfg.sim.trials
-    tone = tone.expand(trials, -1) if tone.shape[0] == 1 else tone
-    n_bin = n_bin.expand(trials) if n_bin.numel() == 1 else n_bin
+    # one row per distinct scene: a fixed scene is computed once (its trials are all the same)
+    rows = max(tone.shape[0], n_bin.numel())
+    tone = tone.expand(rows, -1) if tone.shape[0] == 1 else tone
+    n_bin = n_bin.expand(rows) if n_bin.numel() == 1 else n_bin
     p = tone.abs() ** 2
-    kt = true_idx.reshape(-1, 1)
+    kt = true_idx.reshape(-1, 1)[:rows] if rows == 1 else true_idx.reshape(-1, 1)
     idx = torch.arange(p.shape[-1]).unsqueeze(0)
     far = (idx - kt).abs() > GUARD_BINS
     if gain != 1.0:
@@ -71,7 +73,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     bins = su.window_bins
     est = estimate_range_m(tone, bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, su.scene.gate_m,
                            cfg.receiver.estimator, level.dft_length)
-    truth = su.scene.range_m.expand(trials) if su.scene.range_m.numel() == 1 else su.scene.range_m
+    truth = su.scene.range_m.expand(rows) if su.scene.range_m.numel() == 1 else su.scene.range_m
     bias = est - truth
     sig_bin = p.gather(-1, kt).squeeze(-1)
     snr_bin = torch.where(n_bin > 0, sig_bin / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)),
@@ -92,5 +94,5 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         "range_rmse_m": float(torch.sqrt(torch.mean(bias**2 + spread**2))),
         "range_bias_m": float(bias.mean()), "range_std_m": float(spread.mean()),
         "detection_probability": float(pd.mean()),
-        "range_estimates_m": est,
+        "range_estimates_m": est.expand(trials) if rows == 1 else est,
     }
