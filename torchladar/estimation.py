@@ -90,8 +90,7 @@ def interpolate_peak(spectrum: torch.Tensor, method: str = "candan", dft_length:
 
     ``spectrum``: ``(..., K)`` complex. Returns ``(k, delta)``; the peak is at ``k + delta``.
     """
-    power = spectrum.abs() ** 2
-    k = power.argmax(dim=-1)
+    k = spectrum.abs().argmax(dim=-1)  # the peak of |Y| (that of |Y|^2)
     K = spectrum.shape[-1]
     km, kp = (k - 1).clamp(0, K - 1), (k + 1).clamp(0, K - 1)
     take = lambda idx: spectrum.gather(-1, idx.unsqueeze(-1)).squeeze(-1)  # noqa: E731
@@ -129,19 +128,27 @@ def estimate_range_m(spectrum: torch.Tensor, first_bin: int, bin_hz: float, chir
     return range_from_beat_m(beat_hz, chirp_rate_hz_s, gate_m)
 
 
+def power_spectrum(spectrum: torch.Tensor) -> torch.Tensor:
+    """``|Y|**2`` in float64 (``re**2 + im**2``: no square root)."""
+    if spectrum.is_complex():
+        y = spectrum.to(torch.complex128)
+        return y.real.square() + y.imag.square()
+    return spectrum.to(torch.float64).square()
+
+
 def output_snr(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str, float | None]:
     """DESIGN.md's output SNR of ``spectrum`` ``(trials, K)`` at window index ``true_bin``.
 
     Returns the signal and noise levels, the linear SNR, its dB value (``None`` when S <= N:
     no measurable signal) and a 95 % interval in dB (``None`` ends where the bound is <= 0).
     """
-    power = (spectrum.abs() ** 2).to(torch.float64)
+    power = power_spectrum(spectrum)
     trials, K = power.shape
     kt = torch.as_tensor(true_bin, device=power.device).reshape(-1).expand(trials)
     s_i = power.gather(-1, kt.unsqueeze(-1)).squeeze(-1)
     idx = torch.arange(K, device=power.device)
     far = (idx.unsqueeze(0) - kt.unsqueeze(-1)).abs() > GUARD_BINS
-    n = float(power[far].mean())
+    n = float((power * far).sum() / far.sum())
     s = float(s_i.mean())
     se = float(s_i.std(unbiased=True)) / math.sqrt(trials) if trials > 1 else float("nan")
     snr = (s - n) / n if n > 0 else float("inf")
@@ -153,7 +160,7 @@ def output_snr(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str
 
 def detect(spectrum: torch.Tensor, true_bin: torch.Tensor | int, pfa: float) -> torch.Tensor:
     """Per-trial detection (bool) at the threshold ``-ln(pfa)`` times the trial's noise level."""
-    power = (spectrum.abs() ** 2).to(torch.float64)
+    power = power_spectrum(spectrum)
     trials, K = power.shape
     peak = power.argmax(dim=-1)
     idx = torch.arange(K, device=power.device)
