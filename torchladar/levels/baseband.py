@@ -66,7 +66,8 @@ class BasebandLevel:
         start, rate = setup.sweep
         chirp_args = dict(start_hz=start, rate_hz_s=rate, duration_s=s.pulse_length_s, phase_rad=s.chirp_phase_rad)
         if self.envelope:
-            stages = {"detector": LinearDetector(), "lpf1": BandFilter(0.0, s.lpf1_hz, **shape),
+            # the up-conversion halves the amplitude and the rectifier's mean is 2/pi: |x|/pi
+            stages = {"detector": LinearDetector(scale=1 / math.pi), "lpf1": BandFilter(0.0, s.lpf1_hz, **shape),
                       "mean_removal": MeanRemoval(), "dechirp": Dechirp(**chirp_args, analytic=False)}
             self.stage_taps = {"detector": "rect_z3gbp", "lpf1": "rect_z3gfilt", "dechirp": "mult"}
         else:
@@ -176,14 +177,12 @@ class BasebandLevel:
             at = 0
             for sl in self.noise_slices:
                 width = sl.stop - sl.start
-                spec[..., sl] += g[..., at:at + width] * scale * self.response[sl].to(su.dtype)
+                spec[..., sl] += g[..., at:at + width] * (scale * self.response[sl].to(su.dtype))  # one full-size product
                 at += width
         taps: dict[str, torch.Tensor] = {}
         sig = Signal.from_spectrum(spec, self.n, self.sample_rate_hz, True)
         if "iq" in want:
             taps["iq"] = sig.samples()
-        if self.envelope:  # the up-conversion halves the amplitude; the rectifier's mean is 2/pi
-            sig = Signal.from_samples(sig.samples() * (1 / math.pi), self.sample_rate_hz)
         per_pulse = run_stages(self.back, self.back, self.stage_taps, self.range_spectrum, sig, set(want), taps)
         if su.impairments.noncoherent:
             return integrate(per_pulse, "noncoherent"), taps
