@@ -1188,7 +1188,7 @@ def md_ladder(res: dict, plan: Plan) -> str:
                          + f" | {g(s.get('throughput_samples_s'), '{:.2e}')} | {s['passband_equiv_samples_s']:.2e} |")
     L += ["", "(+: fewer than 3 uncontended samples; all samples used.) The beat level draws N pulses of noise "
           "as one draw of 1/N the variance (no per-pulse taps), so its time per pulse falls with N; the budget "
-          "level computes its closed form per trial, so its time grows with trials, not pulses.", "",
+          "level computes its closed form once per distinct scene (a fixed scene: once), so its time per pulse falls with trials x pulses.", "",
           "### Error against passband", "",
           "| receiver | input | CNR | regime | pulses | passband SNR | level | level SNR | SNR error [dB] "
           "| RMSE ratio | Pd difference |",
