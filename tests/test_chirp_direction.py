@@ -78,6 +78,7 @@ def test_envelope_up_down_reports_no_doppler(short_cfg):
     r = run(cfg, input_power_w=1e-9).results
     assert r["doppler_estimate_hz"] is None and r["doppler_true_hz"] != 0.0
     assert abs(r["range_bias_m"]) < BIN_M / 10
+    assert r["stages"][0]["stage"] == "chirp_directions" and r["stages"][0]["shape"] == [1, 1]
 
 
 def test_up_down_bad_inputs(short_cfg):

@@ -276,7 +276,14 @@ class Simulator:
         if self.fidelity == "budget":
             return [dict(stage="closed_form", domain="-", rate_hz=0.0, shape=[len(self.setup.window_bins)],
                          dtype="float64", note="beat-level expectations; no random numbers")]
-        return self.level.plan()
+        rows = self.level.plan()
+        if self.up_down:
+            (_, up), (_, down) = self.directions
+            rows.insert(0, dict(stage="chirp_directions", domain="-", rate_hz=0.0, shape=[len(up), len(down)],
+                                dtype="-", note=f"up chirps on pulses 0, 2, .. ({len(up)}), down chirps on 1, 3, .. "
+                                                f"({len(down)}): the stages below run once per direction, each "
+                                                "integrated on its own"))
+        return rows
 
     def plan_text(self) -> str:
         chunk, pulse_chunk = self.chunking()

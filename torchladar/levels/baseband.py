@@ -193,7 +193,7 @@ class BasebandLevel:
 
     def plan(self) -> list[dict[str, Any]]:
         su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
-        pulses = 1 if su.noise_free else sim.pulses
+        pulses = 1 if su.noise_free else len(su.direction_pulses)
         scenes = su.scene.rows
         k = self.noise_bins
         rows = [dict(stage="complex_envelope", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",

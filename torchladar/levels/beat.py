@@ -269,7 +269,7 @@ class BeatLevel:
     def plan(self) -> list[dict[str, Any]]:
         su, sim = self.setup, self.setup.cfg.sim
         K = len(su.window_bins)
-        pulses = 1 if su.noise_free else sim.pulses
+        pulses = 1 if su.noise_free else len(su.direction_pulses)
         draws = pulses if sim.taps or su.impairments.noncoherent else 1
         scenes = su.scene.rows
         model = "envelope, linearised above threshold" if self.envelope else "I/Q, exact"

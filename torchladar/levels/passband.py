@@ -224,7 +224,7 @@ class PassbandLevel:
 
     def plan(self) -> list[dict[str, Any]]:
         su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
-        pulses = 1 if su.noise_free else sim.pulses
+        pulses = 1 if su.noise_free else len(su.direction_pulses)
         rows_scene = su.scene.rows
         k0, k1 = self.noise_bins
         rows = self.source_rows(rows_scene) + impairment_rows(su, pulses, fs, n // 2 + 1) + [
