@@ -108,9 +108,10 @@ def test_band_shortcuts_equal_the_stages_they_replace(n, band, f0_bins, out):
         x[:, -1] = x[:, -1].real + 0j
     fs = float(n)
     sig = Signal.from_spectrum(x, n, fs, False)
+    t = torch.arange(n, dtype=torch.float64) / fs
     mixer = Mixer(float(f0_bins))
-    full = mixer(sig).spectrum()[:, out[0]:out[1]]
-    assert torch.equal(mixer.band(x[:, ks:ke], ks, n, fs, *out), full)
+    product = torch.fft.rfft(sig.samples() * torch.cos(2 * math.pi * f0_bins * t))[:, out[0]:out[1]]
+    torch.testing.assert_close(mixer.band(x[:, ks:ke], ks, n, fs, *out), product, rtol=0, atol=1e-9)
     assert Mixer(f0_bins + 0.5).band(x[:, ks:ke], ks, n, fs, *out) is None  # not a whole bin
     iq = IQDemodulator(float((ks + ke) // 2), float(ke - ks))  # whole-bin IF at the band centre, half the band
     torch.testing.assert_close(iq.band(x[:, ks:ke], ks, n, fs).spectrum(), iq(sig).spectrum(), rtol=0, atol=1e-12)

@@ -40,21 +40,13 @@ def _whole_bins(freq_hz: float, sig: Signal) -> int | None:
     return round(k) if abs(k - round(k)) < 1e-9 else None
 
 
-def _real_spectrum_at(x: torch.Tensor, m: torch.Tensor, n: int) -> torch.Tensor:
-    """Bins ``m`` (any integers) of the full DFT of a real signal, from its rfft bins ``x``."""
-    m = m % n
-    upper = m > n // 2
-    vals = x[..., torch.where(upper, n - m, m)]
-    return torch.where(upper, vals.conj(), vals)
-
-
 def _add_real_spectrum(y: torch.Tensor, x: torch.Tensor, band_start: int, first: int, n: int) -> None:
     """``y[..., j] += F[first + j]``, F the full DFT of a real signal whose rfft bins are ``x`` on
-    ``[band_start, band_start + x.shape[-1])`` and zero elsewhere (``|first + j| < n``).
+    ``[band_start, band_start + x.shape[-1])`` and zero elsewhere (``-n < first + j < 3n/2``).
 
-    Three contiguous pieces at most: ``F[p] = x[p]`` for ``0 <= p <= n/2``, ``conj(x[-p])`` for
-    ``p < 0`` and ``conj(x[n - p])`` above Nyquist, each intersected with the band: slices (the
-    folded ones reversed), no gathers.
+    Four contiguous pieces at most: ``F[p] = x[p]`` for ``0 <= p <= n/2``, ``conj(x[-p])`` for
+    ``p < 0``, ``conj(x[n - p])`` above Nyquist and ``x[p - n]`` past n, each intersected with the
+    band: slices (the folded ones reversed), no gathers.
     """
     m, half, stop = y.shape[-1], n // 2, band_start + x.shape[-1]
 
@@ -76,6 +68,7 @@ def _add_real_spectrum(y: torch.Tensor, x: torch.Tensor, band_start: int, first:
     piece(-n + 1, 0, lambda p: -p, True)
     piece(0, half + 1, lambda p: p, False)
     piece(half + 1, n, lambda p: n - p, True)
+    piece(n, n + half + 1, lambda p: p - n, False)
 
 
 def _time_axis(sig: Signal, device) -> torch.Tensor:
@@ -142,29 +135,13 @@ class Mixer(nn.Module):
     def forward(self, sig: Signal) -> Signal:
         if sig.is_complex:
             raise ValueError("Mixer expects a real signal")
-        k0 = _whole_bins(self.freq_hz, sig)
-        if k0 is None:
+        if _whole_bins(self.freq_hz, sig) is None:
             t = _time_axis(sig, sig.samples().device)
             lo = torch.cos(2 * math.pi * torch.frac(self.freq_hz * t)).to(sig.samples().dtype)
             return Signal.from_samples(sig.samples() * lo, sig.sample_rate_hz)
-        x = sig.spectrum()
-        n, h = sig.n, sig.n // 2
-        half = h + 1
-        if not 0 < k0 <= h:
-            k = torch.arange(half, device=x.device)
-            y = 0.5 * (_real_spectrum_at(x, k - k0, n) + _real_spectrum_at(x, k + k0, n))
-            return Signal.from_spectrum(y, n, sig.sample_rate_hz, False)
-        # slices of the rfft bins (F[m] = x[m], F[-m] = conj(x[m])): no gathers
-        y = torch.empty_like(x)
-        y[..., k0:] = x[..., :half - k0]  # X(f - f0), f >= f0
-        y[..., :k0] = x[..., 1:k0 + 1].flip(-1).conj()  # X(f - f0), f < f0: negative frequencies
-        a = h - k0 + 1
-        y[..., :a] += x[..., k0:]  # X(f + f0) below Nyquist
-        if a < half:  # X(f + f0) past Nyquist, folded back
-            y[..., a:] += x[..., n - h - k0:n - a - k0 + 1].flip(-1).conj()
-        y *= 0.5
-        return Signal.from_spectrum(y, n, sig.sample_rate_hz, False)
-
+        # whole bins: the spectral shift of the full band (exact; Mixer.band)
+        return Signal.from_spectrum(self.band(sig.spectrum(), 0, sig.n, sig.sample_rate_hz, 0, sig.n // 2 + 1),
+                                    sig.n, sig.sample_rate_hz, False)
 
     def band(self, x: torch.Tensor, band_start: int, n: int, sample_rate_hz: float, out_lo: int,
              out_hi: int) -> torch.Tensor | None:
@@ -176,7 +153,8 @@ class Mixer(nn.Module):
         k0 = self.freq_hz * n / sample_rate_hz
         if abs(k0 - round(k0)) > 1e-9:
             return None
-        k0 = round(k0)
+        k0 = round(k0) % n
+        k0 = min(k0, n - k0)  # cos(2*pi*k0*t/n) = cos(2*pi*(n - k0)*t/n): a shift of at most n/2
         y = x.new_zeros(x.shape[:-1] + (out_hi - out_lo,))
         for shift in (-k0, k0):
             _add_real_spectrum(y, x, band_start, out_lo + shift, n)
@@ -241,8 +219,7 @@ class IQDemodulator(nn.Module):
     def forward(self, sig: Signal) -> Signal:
         if sig.is_complex:
             raise ValueError("IQDemodulator expects a real signal")
-        k_if = _whole_bins(self.if_hz, sig)
-        if k_if is None:
+        if _whole_bins(self.if_hz, sig) is None:
             x = sig.samples()
             t = _time_axis(sig, x.device)
             spec = torch.fft.fft(x)
@@ -251,15 +228,7 @@ class IQDemodulator(nn.Module):
             xa = torch.fft.ifft(spec)
             e = xa * torch.polar(torch.ones_like(t), -2 * math.pi * torch.frac(self.if_hz * t)).to(xa.dtype)
             return Signal.from_samples(e, sig.sample_rate_hz).resample(self.sample_rate_hz)
-        x = sig.spectrum()
-        n_out = round(sig.n * self.sample_rate_hz / sig.sample_rate_hz)
-        half = n_out // 2
-        lo_k, hi_k = max(1, k_if - half + 1), min(x.shape[-1], k_if + half)
-        out = x.new_zeros(x.shape[:-1] + (n_out,))
-        # rfft bin k -> baseband bin k - k_if (negative ones wrap to the top of the array)
-        idx = torch.arange(lo_k, hi_k, device=x.device) - k_if
-        out[..., idx % n_out] = 2.0 * x[..., lo_k:hi_k]
-        return Signal.from_spectrum(out * (n_out / sig.n), n_out, self.sample_rate_hz, True)
+        return self.band(sig.spectrum(), 0, sig.n, sig.sample_rate_hz)  # whole bins: a slice of the spectrum
 
     def band(self, x: torch.Tensor, band_start: int, n: int, input_rate_hz: float) -> Signal | None:
         """:meth:`forward` for a real signal whose rfft bins are ``x`` on ``[band_start,
