@@ -44,7 +44,7 @@ chunking. An impairment switched off draws nothing and leaves the result bitwise
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Iterable
 
 import torch
@@ -336,6 +336,9 @@ class ImpairmentModel:
     mixing_efficiency: float = 1.0
     integration: str = "coherent"
     seed: int = 0
+    # the last trial chunk's draws over all its pulses, so that its pulse chunks slice them
+    # instead of drawing them again (one entry per kind: a trial chunk at a time)
+    _last: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def from_config(cls, cfg: Any) -> "ImpairmentModel":
@@ -377,7 +380,8 @@ class ImpairmentModel:
         ``pulses``: a count, or a chunk of a run's ``total_pulses`` (the speckle's AR(1) process
         is drawn over all of them and sliced, so a chunk sees the run's numbers)."""
         span, total = pulse_span(pulses, total_pulses)
-        g = target_factor(self.target, trials, total, self.seed, self.rician_k, self.rho, device)
+        g = self._whole_trial("target", trials, total, device,
+                              lambda: target_factor(self.target, trials, total, self.seed, self.rician_k, self.rho, device))
         if g is not None and len(span) != total:
             g = g[:, span.start:span.stop:span.step]
         power = None if g is None else g.abs() ** 2
@@ -393,9 +397,19 @@ class ImpairmentModel:
         ``range_m``: the scene's absolute range(s) (per trial or one)."""
         span, total = pulse_span(pulses, total_pulses)
         tau = 2.0 * torch.as_tensor(range_m, dtype=torch.float64).reshape(-1) / SPEED_OF_LIGHT_M_S
-        grid = laser_phase_difference(trials, total, self.grid, self.pulse_length_s, tau, self.pri_s,
-                                      self.linewidth_hz, self.seed, device)
+        grid = self._whole_trial(("phase", tuple(tau.tolist())), trials, total, device,
+                                 lambda: laser_phase_difference(trials, total, self.grid, self.pulse_length_s, tau,
+                                                                self.pri_s, self.linewidth_hz, self.seed, device))
         return grid if len(span) == total else grid[:, span.start:span.stop:span.step]
+
+    def _whole_trial(self, kind, trials: range, total: int, device, draw):
+        """``draw()`` (a trial chunk's draws over all ``total`` pulses), reused while the pulse
+        chunks of the same trial chunk ask for it."""
+        key = (trials.start, trials.stop, total, str(device))
+        hit = self._last.get(kind)
+        if hit is None or hit[0] != key:
+            hit = self._last[kind] = (key, draw())
+        return hit[1]
 
     def phase_bytes_per_trial(self, total_pulses: int) -> float:
         """Working set of :meth:`phase_grid` per trial [bytes]: times, sort order, steps, draws,

@@ -176,6 +176,7 @@ class Simulator:
         else:
             self.level = LEVELS[self.fidelity](self.setup)
         self.taps = tuple(cfg.sim.taps)
+        self._chunking: tuple[int, int] | None = None
         # (level, its pulses): one chirp direction, or up_down's up chirps on the even pulses
         # and down chirps on the odd ones, each integrated on its own (:meth:`_outcome`)
         self.directions = [(self.level, self.setup.direction_pulses)]
@@ -260,13 +261,18 @@ class Simulator:
     # ------------------------------------------------------------------------------ the plan
 
     def chunking(self) -> tuple[int, int]:
-        """``(trials, pulses)`` per chunk within ``sim.max_memory_gb`` (:func:`~torchladar.levels.common.chunk_shape`)."""
-        sim = self.cfg.sim
-        if self.fidelity == "budget":
-            return sim.trials, sim.pulses
-        pulses = 1 if self.noise_free else sim.pulses
-        return chunk_shape(sim.trials, pulses, self.level.bytes_per_trial, sim.max_memory_gb,
-                           getattr(self.level, "splittable_pulses", True), f"sim.fidelity = {self.fidelity!r}")
+        """``(trials, pulses)`` per chunk within ``sim.max_memory_gb`` (:func:`~torchladar.levels.common.chunk_shape`),
+        for the largest direction's pulses (up_down: about half each); computed once."""
+        if self._chunking is None:
+            sim = self.cfg.sim
+            if self.fidelity == "budget":
+                self._chunking = (sim.trials, sim.pulses)
+            else:
+                pulses = 1 if self.noise_free else max(len(p) for _, p in self.directions)
+                self._chunking = chunk_shape(sim.trials, pulses, self.level.bytes_per_trial, sim.max_memory_gb,
+                                             getattr(self.level, "splittable_pulses", True),
+                                             f"sim.fidelity = {self.fidelity!r}")
+        return self._chunking
 
     def chunk_trials(self) -> int:
         return self.chunking()[0]
@@ -288,7 +294,8 @@ class Simulator:
     def plan_text(self) -> str:
         chunk, pulse_chunk = self.chunking()
         chunks = math.ceil(self.cfg.sim.trials / chunk)
-        split = "" if pulse_chunk >= self.cfg.sim.pulses else f", each trial's pulses in chunks of <= {pulse_chunk}"
+        split = ("" if pulse_chunk >= max(len(p) for _, p in self.directions)
+                 else f", each trial's pulses in chunks of <= {pulse_chunk}")
         lines = [f"plan: fidelity {self.fidelity} ({self.fidelity_reason}); {self.cfg.sim.trials} trials in "
                  f"{chunks} chunk(s) of <= {chunk}{split}; device {self.device}"]
         for r in self.plan():
@@ -317,7 +324,7 @@ class Simulator:
         chunk = self.chunk_trials()
         starts = range(0, sim.trials, chunk)
         store = _Checkpoints(checkpoint_dir, self, chunk, len(starts)) if checkpoint_dir else None
-        pulse_chunks = math.ceil(sim.pulses / self.chunking()[1])
+        pulse_chunks = math.ceil(max(len(p) for _, p in self.directions) / self.chunking()[1])
         show = (sys.stderr.isatty() and len(starts) * pulse_chunks > 1 and not os.environ.get("CI")
                 ) if progress is None else progress
         Y, tap_parts = None, {}
