@@ -28,6 +28,15 @@ def cfg():
     return make
 
 
+@pytest.fixture
+def one_thread():
+    """torch on one intra-op thread for the test (gradcheck and timing-free determinism)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def pytest_collection_modifyitems(config, items):
     if torch.cuda.is_available():
         return

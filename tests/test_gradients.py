@@ -26,12 +26,7 @@ F64, C128 = torch.float64, torch.complex128
 N, FS = 64, 64.0  # 1 Hz bins
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # conftest.py
 
 
 def rand(*shape, complex_=False, seed=0):

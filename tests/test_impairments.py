@@ -316,18 +316,6 @@ def test_switched_off_is_bitwise_the_unimpaired_run_and_draws_nothing(short_cfg,
     assert off.results["output_snr"] == ref.results["output_snr"]
 
 
-@pytest.mark.parametrize("level", ["baseband", "beat", "if"])
-def test_chunking_never_changes_impaired_results(short_cfg, level):
-    base = ["sim.trials=5", "sim.pulses=2", f"sim.fidelity={level}", "receiver.detector=iq",
-            "impairments.target=speckle", "impairments.laser_linewidth_hz=1e5"]
-    whole_sim = Simulator.from_config(short_cfg(*base), input_power_w=1e-10)
-    whole = whole_sim.run().spectrum
-    two = 2 * whole_sim.level.bytes_per_trial(2) / 2**30
-    sim = Simulator.from_config(short_cfg(*base, f"sim.max_memory_gb={two}"), input_power_w=1e-10)
-    assert sim.chunk_trials() < 5
-    torch.testing.assert_close(sim.run().spectrum, whole, rtol=1e-5, atol=1e-6 * float(whole.abs().max()))
-
-
 def test_noise_free_random_impairment_runs_every_trial(short_cfg):
     out = run(short_cfg(*QUIET, "sim.trials=4", "sim.pulses=1", "sim.fidelity=beat", "receiver.detector=iq",
                         "impairments.target=speckle"), input_power_w=1e-10)

@@ -87,9 +87,14 @@ def test_beat_level_folds_pulses_into_one_draw(short_cfg):
     assert taps["presum_fft"].shape[:2] == (2, 3) and taps["mult"].shape[:2] == (2, 3)
 
 
-@pytest.mark.parametrize("level", LEVELS)
-def test_chunking_never_changes_results(short_cfg, level):
-    base = ["sim.trials=5", "sim.pulses=2", f"sim.fidelity={level}"]
+IMPAIRED = ("receiver.detector=iq", "impairments.target=speckle", "impairments.laser_linewidth_hz=1e5")
+
+
+@pytest.mark.parametrize("level, impaired", [(lv, ()) for lv in LEVELS]
+                         + [(lv, IMPAIRED) for lv in ("baseband", "beat", "if")])
+def test_chunking_never_changes_results(short_cfg, level, impaired):
+    """Trial chunks give the unchunked result, with and without the per-pulse impairments."""
+    base = ["sim.trials=5", "sim.pulses=2", f"sim.fidelity={level}", *impaired]
     whole_sim = Simulator.from_config(short_cfg(*base), input_power_w=1e-10)
     whole = whole_sim.run().spectrum
     two_trials_gb = 2 * whole_sim.level.bytes_per_trial(2) / 2**30

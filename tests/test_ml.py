@@ -21,12 +21,7 @@ BEAT = SHORT + ["sim.fidelity=beat", "receiver.detector=iq", "sim.pulses=1", "si
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # conftest.py
 
 
 def dataset(*extra: str) -> RangeDataset:
