@@ -101,7 +101,7 @@ class Receiver(nn.Module):
                  if_offset_hz: float, chirp_start_hz: float, chirp_rate_hz_s: float,
                  pulse_length_s: float, chirp_phase_rad: float = 0.0, filter_shape: str = "brickwall",
                  filter_order: int = 8, rf_amplifier_gain_db: float | None = None,
-                 dechirp_rate_hz: float | None = None, mirror: bool = False):
+                 dechirp_rate_hz: float | None = None):
         super().__init__()
         if detector not in ("envelope", "iq"):
             raise ValueError(f"detector = {detector!r} is invalid: use 'envelope' or 'iq'")
@@ -130,7 +130,7 @@ class Receiver(nn.Module):
         else:
             back = {
                 "iq_demodulator": IQDemodulator(if_offset_hz, dechirp_rate_hz or 0.0),
-                "dechirp": Dechirp(**chirp, analytic=True, mirror=mirror),
+                "dechirp": Dechirp(**chirp, analytic=True),
             }
             self.stage_taps = {"bpf1": "z_filt", "iq_demodulator": "iq", "dechirp": "mult"}
         back["lpf2"] = BandFilter(0.0, lpf2_hz, **shape)
@@ -161,7 +161,7 @@ class Receiver(nn.Module):
             if_offset_hz=s.if_offset_hz, chirp_start_hz=start, chirp_rate_hz_s=rate, pulse_length_s=s.pulse_length_s,
             chirp_phase_rad=s.chirp_phase_rad, filter_shape=s.filter_shape, filter_order=s.filter_order,
             rf_amplifier_gain_db=s.rf_amplifier_gain_db if s.rf_amplifier else None,
-            dechirp_rate_hz=dechirp_rate, mirror=rate < 0,
+            dechirp_rate_hz=dechirp_rate,
         )
 
     @property

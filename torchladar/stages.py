@@ -251,7 +251,7 @@ class IQDemodulator(nn.Module):
 class Dechirp(nn.Module):
     """Multiply by the reference chirp ``m(t)`` (real) or ``exp(+j*2*pi*phase(t))`` (complex).
 
-    ``mirror`` (a down chirp, ``rate_hz_s < 0``): the complex product is conjugated, moving the
+    A down chirp (``rate_hz_s < 0``), complex: the product is conjugated, moving the
     beat from ``-|k|*dtau`` to ``+|k|*dtau`` so the range window is the same for both directions.
 
     The reference starts at the window start, i.e. it is the transmitted chirp delayed to the
@@ -260,10 +260,11 @@ class Dechirp(nn.Module):
     """
 
     def __init__(self, start_hz: float, rate_hz_s: float, duration_s: float, phase_rad: float = 0.0,
-                 analytic: bool = False, mirror: bool = False):
+                 analytic: bool = False):
         super().__init__()
         self.start_hz, self.rate_hz_s, self.duration_s = start_hz, rate_hz_s, duration_s
-        self.phase_rad, self.analytic, self.mirror = phase_rad, analytic, mirror
+        self.phase_rad, self.analytic = phase_rad, analytic
+        self.mirror = analytic and rate_hz_s < 0  # a down chirp's complex product is conjugated
         self._cache: dict[tuple, torch.Tensor] = {}
 
     def reference(self, n: int, sample_rate_hz: float, dtype: torch.dtype, device) -> torch.Tensor:
@@ -285,7 +286,7 @@ class Dechirp(nn.Module):
             raise ValueError("the analytic (I/Q) dechirp expects a complex envelope")
         ref = self.reference(sig.n, sig.sample_rate_hz, x.dtype, x.device)
         y = x * ref
-        return Signal.from_samples(y.conj() if self.mirror and y.is_complex() else y, sig.sample_rate_hz)
+        return Signal.from_samples(y.conj() if self.mirror else y, sig.sample_rate_hz)
 
 
 class RangeSpectrum(nn.Module):

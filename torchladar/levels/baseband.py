@@ -71,7 +71,7 @@ class BasebandLevel:
                       "mean_removal": MeanRemoval(), "dechirp": Dechirp(**chirp_args, analytic=False)}
             self.stage_taps = {"detector": "rect_z3gbp", "lpf1": "rect_z3gfilt", "dechirp": "mult"}
         else:
-            stages = {"dechirp": Dechirp(**chirp_args, analytic=True, mirror=setup.mirror)}
+            stages = {"dechirp": Dechirp(**chirp_args, analytic=True)}
             self.stage_taps = {"dechirp": "mult"}
         stages["lpf2"] = BandFilter(0.0, s.lpf2_hz, **shape)
         self.back = nn.ModuleDict(stages)

@@ -129,8 +129,8 @@ class PassbandLevel:
 
     def impaired(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The deterministic spectrum after BPF1 with the impairments that vary per (trial, pulse),
-        for the pulses ``span`` of the run: ``(trials, len(span), n//2 + 1)``, and the photoreceiver
-        output (``z`` tap) likewise or None."""
+        for the pulses ``span`` of the run: its band (rfft bins ``noise_bins``), ``(trials,
+        len(span), k1 - k0)``, and the photoreceiver output (``z`` tap, all bins) or None."""
         su, imp = self.setup, self.setup.impairments
         cd, fs, n = su.cdtype, self.sample_rate_hz, self.n
         tap_z = "z" in want
@@ -155,9 +155,10 @@ class PassbandLevel:
                 if tap_z:
                     if_pr[:, k] = self.receiver.front_end(raw, "bpf1").spectrum()
         ones = lambda x: x.to(cd).unsqueeze(-1)  # noqa: E731
-        spec = if_filt if c is None else if_filt * ones(c)
-        spec = spec + (p["dd_filt"] if power is None else p["dd_filt"] * ones(power))
-        spec = spec.expand(len(trials), pulses, -1).clone()
+        k0, k1 = self.noise_bins  # only the band the front end passes (zero elsewhere)
+        band, dd = if_filt[..., k0:k1], p["dd_filt"][..., k0:k1]
+        spec = band if c is None else band * ones(c)
+        spec = (spec + (dd if power is None else dd * ones(power))).expand(len(trials), pulses, -1)
         z = None
         if tap_z:
             z = if_pr if c is None else if_pr * ones(c)
@@ -193,7 +194,8 @@ class PassbandLevel:
             z_filt, z = self._cache, None
         fs, n = self.sample_rate_hz, self.n
         k0, k1 = self.noise_bins
-        band = z_filt[..., k0:k1]  # the front end passes nothing outside [k0, k1): the rest is zero
+        # the front end passes nothing outside [k0, k1): the rest is zero (impaired() returns the band)
+        band = z_filt if impaired else z_filt[..., k0:k1]
         if not su.psd_zero:
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:
