@@ -64,9 +64,9 @@ def test_zero_psd_draws_no_random_numbers(short_cfg, monkeypatch, fidelity):
     def boom(*args, **kwargs):
         raise AssertionError("random numbers drawn for a zero-PSD noise source")
 
-    for module in ("passband", "baseband", "beat"):
-        name = "white_noise_spectrum" if module == "passband" else "randn_per_pulse"
-        monkeypatch.setattr(f"torchladar.levels.{module}.{name}", boom)
+    for name in ("passband.white_noise_spectrum", "baseband.randn_per_pulse", "beat.randn_per_pulse",
+                 "beat.randn_per_trial"):  # every draw of receiver noise in the levels
+        monkeypatch.setattr(f"torchladar.levels.{name}", boom)
     cfg = short_cfg("sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=3", f"sim.fidelity={fidelity}")
     out = Simulator.from_config(cfg, input_power_w=1e-12).run()
     assert out.results["detection_probability"] == 1.0

@@ -52,7 +52,7 @@ from torchladar.filters import band_mask
 from torchladar.impairments import STREAM_FOLDED_DOWN, integrate, interpolate_phase
 from torchladar.levels.common import Setup
 from torchladar.receiver import dechirp_rate_hz
-from torchladar.rng import randn_per_pulse
+from torchladar.rng import randn_per_pulse, randn_per_trial
 from torchladar.waveform import chirp_gate
 
 
@@ -231,7 +231,7 @@ class BeatLevel:
                 g = randn_per_pulse(trials, span, total, shape, su.cfg.sim.seed, 0, su.dtype, su.device)
             else:  # one draw for the mean of the pulses; up_down's down chirps from their own stream
                 stream = STREAM_FOLDED_DOWN if su.mirror and su.system.chirp_direction == "up_down" else 0
-                g = randn_per_pulse(trials, range(1), 1, shape, su.cfg.sim.seed, stream, su.dtype, su.device)
+                g = randn_per_trial(trials, (1,) + shape, su.cfg.sim.seed, stream, su.dtype, su.device)
             if self.envelope:
                 noise = torch.fft.rfft(g * scale)
             else:
