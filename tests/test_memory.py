@@ -81,7 +81,7 @@ def test_beat_level_folded_noise_is_never_split(short_cfg):
 @pytest.mark.slow
 def test_resident_memory_stays_flat_over_many_chunks(cfg):
     """Twelve 8-trial passband chunks: resident memory must not climb from chunk to chunk (it
-    grew by ~20 MB per chunk when the chunks' spectra were kept in a list of small tensors and
+    grew chunk after chunk when the chunks' spectra were kept in a list of small tensors and
     the heap was never trimmed; docs/benchmarks.md, "Memory")."""
     if not resident_memory_mb():
         pytest.skip("needs /proc")

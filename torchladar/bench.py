@@ -1363,8 +1363,8 @@ def md_memory(mem: dict) -> str:
                   "MB above the reference.")
     L[-1] += (" `Simulator.run` writes each chunk's spectra into one preallocated output and gives the freed heap "
               "back to the OS after each chunk (`torchladar/memory.py`); before that, the list of small per-chunk "
-              "results pinned glibc's heap above each chunk's freed temporaries and the resident set grew by about "
-              "20 MB per 8-trial chunk (19 GB after 12 minutes of the 10^5-pulse run; "
+              "results pinned glibc's heap above each chunk's freed temporaries and the resident set grew chunk "
+              "after chunk (19 GB after 12 minutes of the 10^5-pulse run; "
               "`tests/test_memory.py::test_resident_memory_stays_flat_over_many_chunks` fails on that code).")
     if mem.get("note"):
         L[-1] += " " + mem["note"]

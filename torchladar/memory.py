@@ -4,9 +4,10 @@ A chunked run allocates and frees the same few hundred megabytes of temporaries 
 torch's CPU allocator takes them from glibc's ``malloc``; glibc serves blocks below its
 (dynamic, up to 32 MiB) mmap threshold from the heap, and the small tensors that outlive a
 chunk (its range spectra, tap copies) pin the heap above the freed space, so the resident
-set grows chunk after chunk although nothing is leaked. Measured with
-``python -m torchladar.bench --memory`` (docs/benchmarks.md, "Memory"): 20 MB more resident
-memory per 8-trial passband chunk without a trim, flat with one. ``malloc_trim(0)`` after
+set grows chunk after chunk although nothing is leaked (19 GB after 12 minutes of the 10^5-pulse
+``python -m torchladar.bench --memory`` run before this; 906 MB peak now, docs/benchmarks.md,
+"Memory"; ``tests/test_memory.py::test_resident_memory_stays_flat_over_many_chunks`` fails on the
+old code). ``malloc_trim(0)`` after
 each chunk returns the free pages; on other C libraries (macOS, Windows, musl) this is a
 no-op and their allocators are left to themselves.
 """

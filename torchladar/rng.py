@@ -44,7 +44,8 @@ def trial_seed(seed: int, trial: int, stream: int = 0, block: int = 0) -> int:
 
 
 # NumPy's SeedSequence (numpy/random/bit_generator.pyx: O'Neill's seed_seq_fe with a pool of four
-# 32-bit words), vectorised over trials: the same 63-bit seeds as :func:`trial_seed`, ~100x faster
+# 32-bit words), vectorised over trials: the same 63-bit seeds as :func:`trial_seed`, ~90x faster
+# (benchmarks/bench_micro.py)
 # (tests/test_memory.py compares the two on random keys).
 _INIT_A, _MULT_A, _INIT_B, _MULT_B = 0x43B0D7E5, 0x931E8875, 0x8B51F9DD, 0x58F38DED
 _MIX_L, _MIX_R, _POOL = 0xCA01F9DD, 0x4973F715, 4

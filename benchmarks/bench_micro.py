@@ -1,0 +1,61 @@
+"""Two micro-benchmarks behind precision/speed choices in docs/numerics.md.
+
+    python benchmarks/bench_micro.py
+
+1. per-trial seeds: NumPy's SeedSequence one trial at a time (``rng.trial_seed``) against the
+   vectorised hash (``rng.trial_seeds``), 10 000 trials;
+2. the envelope of a complex envelope: ``abs`` (hypot) against ``sqrt(re**2 + im**2)``, a
+   (160, 50 000) complex64 tensor (160 baseband pulses) on one thread.
+
+Medians of 5 runs, one process, so the ratios compare like with like; writes
+``benchmarks/results/micro.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from torchladar.machine import cpu_model  # noqa: E402
+from torchladar.rng import trial_seed, trial_seeds  # noqa: E402
+
+
+def median_s(fn, repeats: int = 5) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> int:
+    torch.set_num_threads(1)
+    trials = range(10_000)
+    assert trial_seeds(7, trials) == [trial_seed(7, t) for t in trials]
+    loop = median_s(lambda: [trial_seed(7, t) for t in trials]) / len(trials)
+    vec = median_s(lambda: trial_seeds(7, trials)) / len(trials)
+    x = torch.randn(160, 50_000, dtype=torch.complex64, generator=torch.Generator().manual_seed(0))
+    hypot = median_s(lambda: x.abs())
+    roots = median_s(lambda: (x.real.square() + x.imag.square()).sqrt_())
+    out = {"machine": f"{cpu_model()}, torch {torch.__version__}, 1 thread",
+           "seed_per_trial_us": {"SeedSequence loop": loop * 1e6, "vectorised": vec * 1e6, "ratio": loop / vec},
+           "complex_envelope_ms": {"abs": hypot * 1e3, "sqrt(re^2+im^2)": roots * 1e3, "ratio": hypot / roots}}
+    print(json.dumps(out, indent=1))
+    path = ROOT / "benchmarks" / "results" / "micro.json"
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
