@@ -75,7 +75,7 @@ from omegaconf import OmegaConf
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
 from torchladar.budget import beat_frequency_hz, stretch_output_snr
-from torchladar.config import validate
+from torchladar.validation import validate
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m
 from torchladar.photodetector import photodiode_noise_psd_a2_hz

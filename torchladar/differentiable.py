@@ -48,7 +48,7 @@ import torch
 from omegaconf import OmegaConf
 
 from torchladar.budget import range_from_beat_m
-from torchladar.config import validate
+from torchladar.validation import validate
 from torchladar.estimation import dtft_from_bins
 from torchladar.levels import LEVELS
 from torchladar.levels.common import Setup

@@ -61,3 +61,14 @@ def choose(cfg: Any, input_power_w: float, calibration: dict | None = None) -> t
                            f"{near['snr_error_sigma_db']:.2f} dB at CNR {near['cnr_db']:.0f} dB (scene: {cnr:.1f} dB), "
                            f"within sim.tolerance_db = {tol:g} dB; cheaper levels were not")
     return "passband", f"no cheaper level is calibrated within sim.tolerance_db = {tol:g} dB at CNR {cnr:.1f} dB"
+
+
+def resolve_fidelity(cfg: Any, input_power_w: float) -> tuple[str, str]:
+    """The level a run uses and why: ``sim.fidelity`` as configured, or ``auto``'s choice
+    (:func:`choose`; an up/down chirp pair needs a simulated level, so budget becomes beat)."""
+    if cfg.sim.fidelity != "auto":
+        return cfg.sim.fidelity, "as configured"
+    fidelity, reason = choose(cfg, input_power_w)
+    if cfg.system.chirp_direction == "up_down" and fidelity == "budget":
+        return "beat", reason + "; beat instead of budget: the closed form has no up/down chirp pair"
+    return fidelity, reason

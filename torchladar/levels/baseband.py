@@ -34,6 +34,7 @@ import torch
 from torch import nn
 
 from torchladar.impairments import integrate, interpolate_phase
+from torchladar.levels.base import Level
 from torchladar.levels.common import Setup, sampled_bytes_per_trial
 from torchladar.levels.passband import impairment_rows, window_rows
 from torchladar.receiver import run_stages
@@ -43,18 +44,19 @@ from torchladar.stages import BandFilter, CoherentIntegration, Dechirp, LinearDe
 from torchladar.waveform import chirp, chirp_gate, chirp_phase_cycles, modulation_envelope
 
 
-class BasebandLevel:
+class BasebandLevel(Level):
     name = "baseband"
 
     def __init__(self, setup: Setup):
-        self.setup = setup
+        super().__init__(setup)
         s, sim, rcv = setup.system, setup.cfg.sim, setup.cfg.receiver
         self.envelope = rcv.detector == "envelope"
         self.sample_rate_hz = float(sim.baseband_sample_rate_hz)
         self.n = round(s.pulse_length_s * self.sample_rate_hz)
         self.dft_length = self.n
         nu = torch.fft.fftfreq(self.n, d=1.0 / self.sample_rate_hz, dtype=torch.float64)
-        self.response = setup.baseband_response(nu, with_bpf2=self.envelope).to(setup.device)
+        self.register_buffer("response", setup.baseband_response(nu, with_bpf2=self.envelope).to(setup.device),
+                             persistent=False)
         # the band in fft order: [0, hi) (f >= 0) and [lo, n) (f < 0), as slices
         nz = torch.nonzero(self.response > 0).flatten()
         pos, neg = nz[nz < (self.n + 1) // 2], nz[nz >= (self.n + 1) // 2]
@@ -77,10 +79,13 @@ class BasebandLevel:
         self.back = nn.ModuleDict(stages)
         self.range_spectrum = RangeSpectrum(s.lpf2_hz)
         self.integration = CoherentIntegration()
-        self.tap_names = ("iq",) + tuple(self.stage_taps.values()) + ("presum_fft",)
-        setup.tap_check(sim.taps, self.tap_names, self.name)
-        self._cache: torch.Tensor | None = None
-        self._parts_cache: tuple | None = None
+        self.tap_names = self.available_taps(rcv.detector)
+
+    @classmethod
+    def available_taps(cls, detector: str) -> tuple[str, ...]:
+        """The complex envelope, then the stages after the detector (envelope) or the dechirp (I/Q)."""
+        stages = ("rect_z3gbp", "rect_z3gfilt", "mult") if detector == "envelope" else ("mult",)
+        return ("iq",) + stages + ("presum_fft",)
 
     def envelope_parts(self, scene) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The noise-free complex envelope's IF term and direct-detection term (samples, complex128,
@@ -109,15 +114,12 @@ class BasebandLevel:
         run, ``(trials, len(span), n)``."""
         su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
-        if su.scene.per_trial or self._parts_cache is None:
+        def parts():
             x, dd, t = self.envelope_parts(scene)
-            parts = ((torch.fft.fft(x) * self.response).to(cd), (torch.fft.fft(dd) * self.response).to(cd),
-                     x.to(cd) if imp.phase_noise else None, t)
-            if not su.scene.per_trial:
-                self._parts_cache = parts
-        else:
-            parts = self._parts_cache
-        x_spec, dd_spec, x, t = parts
+            return ((torch.fft.fft(x) * self.response).to(cd), (torch.fft.fft(dd) * self.response).to(cd),
+                    x.to(cd) if imp.phase_noise else None, t)
+
+        x_spec, dd_spec, x, t = self.cached("parts_cache", parts)
         pulses, total = len(span), su.cfg.sim.pulses
         c, power = imp.factors(trials, span, su.device, total)
         if imp.phase_noise:
@@ -159,12 +161,8 @@ class BasebandLevel:
         impaired = su.impairments.per_pulse(total)
         if impaired:
             spec = self.impaired_spectrum(scene, trials, span)
-        elif su.scene.per_trial or self._cache is None:
-            spec = self.envelope_spectrum(scene).to(su.cdtype)
-            if not su.scene.per_trial:
-                self._cache = spec
         else:
-            spec = self._cache
+            spec = self.cached("spectrum_cache", lambda: self.envelope_spectrum(scene).to(su.cdtype))
         if not su.psd_zero:
             psd = su.noise_psd_a2_hz
             if su.scene.per_trial and psd.numel() > 1:

@@ -50,21 +50,21 @@ import torch
 
 from torchladar.filters import band_mask
 from torchladar.impairments import STREAM_FOLDED_DOWN, integrate, interpolate_phase
+from torchladar.levels.base import Level
 from torchladar.levels.common import Setup
 from torchladar.receiver import dechirp_rate_hz
 from torchladar.rng import randn_per_pulse, randn_per_trial
 from torchladar.waveform import chirp_gate
 
 
-class BeatLevel:
+class BeatLevel(Level):
     name = "beat"
     tap_names = ("mult", "presum_fft")
 
     def __init__(self, setup: Setup):
-        self.setup = setup
+        super().__init__(setup)
         s, sim = setup.system, setup.cfg.sim
         self.envelope = setup.cfg.receiver.detector == "envelope"
-        setup.tap_check(sim.taps, self.tap_names, self.name)
         K = len(setup.window_bins)
         self.n_beat = 2 * K + 2
         self.sample_rate_hz = self.n_beat / s.pulse_length_s
@@ -78,11 +78,14 @@ class BeatLevel:
         self.dft_length = round(s.pulse_length_s * self.tone_rate_hz)
         shape = dict(shape=s.filter_shape, order=s.filter_order)
         f_bins = torch.tensor(list(setup.window_bins), dtype=torch.float64) / s.pulse_length_s
-        self.lpf2 = band_mask(f_bins, 0.0, s.lpf2_hz, **shape).to(setup.device)
+        self.register_buffer("lpf2", band_mask(f_bins, 0.0, s.lpf2_hz, **shape).to(setup.device), persistent=False)
         t = torch.arange(self.n_beat, dtype=torch.float64) / self.sample_rate_hz
-        self.noise_std = torch.sqrt(self._noise_profile(t) * self.sample_rate_hz).to(setup.device)  # per unit S
-        self._cache: torch.Tensor | None = None
-        self._samples_cache: torch.Tensor | None = None
+        self.register_buffer("noise_std", torch.sqrt(self._noise_profile(t) * self.sample_rate_hz).to(setup.device),
+                             persistent=False)  # per unit S
+
+    @classmethod
+    def available_taps(cls, detector: str) -> tuple[str, ...]:
+        return cls.tap_names
 
     def _h(self, nu: torch.Tensor) -> torch.Tensor:
         return self.setup.baseband_response(nu, with_bpf2=self.envelope)
@@ -148,7 +151,9 @@ class BeatLevel:
         noise is drawn at once (variance / pulses), and a trial's pulses cannot be split."""
         return bool(self.setup.cfg.sim.taps) or self.setup.impairments.noncoherent
 
-    splittable_pulses = per_pulse_noise
+    @property
+    def splittable_pulses(self) -> bool:
+        return self.per_pulse_noise
 
     def bytes_per_trial(self, pulses: int) -> float:
         """A few complex copies of the drawn pulses at the beat rate, the per-pulse tones of an
@@ -177,12 +182,7 @@ class BeatLevel:
             return tone.unsqueeze(-2) * c.abs().to(su.dtype).unsqueeze(-1)
         y = tone.unsqueeze(-2)
         if imp.phase_noise:
-            if su.scene.per_trial or self._samples_cache is None:
-                x = self.tone_samples(scene).to(su.device, cd)
-                if not su.scene.per_trial:
-                    self._samples_cache = x
-            else:
-                x = self._samples_cache
+            x = self.cached("samples_cache", lambda: self.tone_samples(scene).to(su.device, cd))
             n = self.dft_length
             t = torch.arange(n, dtype=torch.float64, device=su.device) / self.tone_rate_hz
             grid = imp.phase_grid(trials, span, scene.range_m, su.device, total)
@@ -207,12 +207,7 @@ class BeatLevel:
             raise ValueError(f"the beat level draws the mean noise of its pulses {mine} at once: "
                              f"it cannot compute pulses {span} on their own")
         scene = su.scene_of(trials)
-        if su.scene.per_trial or self._cache is None:
-            tone = self.tone_bins(scene).to(su.device, su.cdtype)
-            if not su.scene.per_trial:
-                self._cache = tone
-        else:
-            tone = self._cache
+        tone = self.cached("tone_cache", lambda: self.tone_bins(scene).to(su.device, su.cdtype))
         y = tone.unsqueeze(-2)  # (scenes, 1, K)
         if self.impaired(imp, total):
             y = self.impaired_tones(scene, tone, trials, span)

@@ -44,13 +44,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     s, cfg = su.system, su.cfg
     pulses = cfg.sim.pulses
     tone = level.tone_bins(su.scene)  # (scenes, K)
-    imp = su.impairments
-    if imp.phase_noise or imp.noncoherent or (level.envelope and imp.target in ("speckle", "mixture")):
-        from torchladar.config import ConfigError
-
-        what = imp.describe() + ("; non-coherent integration" if imp.noncoherent else "")
-        raise ConfigError(f"sim.fidelity = 'budget' is invalid with {what} and receiver.detector = "
-                          f"{cfg.receiver.detector!r}: the closed form does not model it; use a sampled level")
+    imp = su.impairments  # what the closed form cannot model was refused (validation.validate_run)
     if imp.doppler_hz != 0.0 and pulses > 1 and not level.envelope:
         tone = tone * pulse_doppler_phase(imp.doppler_hz, pulses, imp.pri_s).mean()
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0

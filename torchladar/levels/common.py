@@ -193,15 +193,6 @@ class Setup:
             h = h * band_mask((f + s.upconversion_hz).abs(), s.bpf2_low_hz, s.bpf2_high_hz, **shape)
         return torch.where(f > 0, h, torch.zeros_like(h))
 
-    def tap_check(self, taps, available: tuple[str, ...], level: str) -> None:
-        bad = [t for t in taps if t not in available]
-        if bad:
-            from torchladar.config import ConfigError
-
-            raise ConfigError(f"sim.taps = {bad} is invalid for sim.fidelity = {level!r} with "
-                              f"receiver.detector = {self.cfg.receiver.detector!r}: its taps are "
-                              + ", ".join(available))
-
 
 def sampled_bytes_per_trial(setup: Setup, n: int, pulses: int) -> float:
     """Working set of a sampled level (passband, if, baseband) per trial [bytes]: about 8 complex
@@ -224,10 +215,11 @@ def chunk_shape(trials: int, pulses: int, bytes_per_trial, max_memory_gb: float,
     ``bytes_per_trial(p)``: the working set of one trial of ``p`` pulses (affine in ``p``).
     Whole trials when one fits; otherwise one trial at a time, its pulses in chunks (a multiple
     of :data:`~torchladar.rng.PULSE_BLOCK` when at least that many fit, so no random block is
-    drawn twice). A budget too small for one pulse is a :class:`~torchladar.config.ConfigError`.
+    drawn twice). A budget too small for one pulse is a :class:`~torchladar.config.ConfigError`
+    (:func:`~torchladar.validation.check_memory`).
     """
-    from torchladar.config import ConfigError
     from torchladar.rng import PULSE_BLOCK
+    from torchladar.validation import check_memory
 
     budget = max_memory_gb * 2**30
     if bytes_per_trial(pulses) <= budget:
@@ -236,10 +228,5 @@ def chunk_shape(trials: int, pulses: int, bytes_per_trial, max_memory_gb: float,
     per_pulse = max(bytes_per_trial(2) - one, 1.0)
     fit = int((budget - (one - per_pulse)) // per_pulse)
     need = f"one trial of {pulses} pulses needs {bytes_per_trial(pulses) / 2**30:.3g} GB"
-    if fit < 1:
-        raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small for one pulse at {what}: "
-                          f"one pulse needs {one / 2**30:.3g} GB")
-    if not splittable_pulses:
-        raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small: {need} at {what}, whose "
-                          "pulses cannot be computed apart; raise sim.max_memory_gb or use fewer pulses")
+    check_memory(max_memory_gb, one, fit, splittable_pulses, need, what)
     return 1, fit - fit % PULSE_BLOCK if fit >= PULSE_BLOCK else fit

@@ -31,37 +31,42 @@ from typing import Any
 import torch
 
 from torchladar.impairments import integrate, interpolate_phase, real_part_rfft, rfft_to_analytic
+from torchladar.levels.base import Level
 from torchladar.levels.common import Setup, sampled_bytes_per_trial
 from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
-from torchladar.receiver import Receiver
+from torchladar.receiver import ENVELOPE_TAPS, IQ_TAPS, Receiver
 from torchladar.signal import Signal
 from torchladar.waveform import chirp, modulation_envelope
 
 
-class PassbandLevel:
+class PassbandLevel(Level):
     name = "passband"
     field_taps = ("y_ret", "y_LO", "za")
 
     def __init__(self, setup: Setup):
-        self.setup = setup
+        super().__init__(setup)
         cfg = setup.cfg
         s, sim = cfg.system, cfg.sim
         self.sample_rate_hz = float(sim.passband_sample_rate_hz)
         self.n = round(s.pulse_length_s * self.sample_rate_hz)
         self.receiver = Receiver.from_config(s, cfg.receiver, self.sample_rate_hz, self.n,
                                              decimate=sim.decimate_dechirp, sweep=setup.sweep).to(setup.device)
-        self.tap_names = self.field_taps + self.receiver.tap_names
-        setup.tap_check(sim.taps, self.tap_names, self.name)
+        self.tap_names = self.available_taps(cfg.receiver.detector)
         self.noise_bins = self._band_bins(stop_before=None)
         ones = Signal.from_spectrum(torch.ones(self.n // 2 + 1, dtype=torch.complex128), self.n,
                                     self.sample_rate_hz, False)
         k0, k1 = self.noise_bins
-        self.noise_response = self.receiver.front_end(ones).spectrum()[k0:k1].real.to(setup.device)
+        self.register_buffer("noise_response", self.receiver.front_end(ones).spectrum()[k0:k1].real.to(setup.device),
+                             persistent=False)
         self.photoreceiver_bins = self._band_bins(stop_before="bpf1")
         self.dechirp_rate_hz = self.receiver.dechirp_rate_hz or self.sample_rate_hz
         self.dft_length = round(self.n * self.dechirp_rate_hz / self.sample_rate_hz)
-        self._cache: torch.Tensor | None = None
-        self._parts_cache: dict[str, torch.Tensor] = {}
+        self._parts: dict[str, torch.Tensor] = {}  # the IF term and the rest apart, per name (parts())
+
+    @classmethod
+    def available_taps(cls, detector: str) -> tuple[str, ...]:
+        """The fields or photocurrent, then every stage of the receiver chain."""
+        return cls.field_taps + (ENVELOPE_TAPS if detector == "envelope" else IQ_TAPS)
 
     def _band_bins(self, stop_before: str | None) -> tuple[int, int]:
         """rfft bins where the front end (up to ``stop_before``) passes anything."""
@@ -112,7 +117,7 @@ class PassbandLevel:
         ``if_filt``/``dd_filt`` after BPF1, ``if_pr``/``dd_pr`` after the photoreceiver (the ``z``
         tap), ``if_analytic`` the IF term's analytic signal before the front end (phase noise)."""
         su = self.setup
-        cache = {} if su.scene.per_trial else self._parts_cache
+        cache = {} if su.scene.per_trial or torch.is_grad_enabled() else self._parts
         missing = [k for k in names if k not in cache]
         if missing:
             (cross, rest), _ = self.photocurrent(scene, split=True)
@@ -189,9 +194,7 @@ class PassbandLevel:
         elif su.scene.per_trial or want:
             z_filt, z, taps = self.deterministic(scene, want)
         else:
-            if self._cache is None:
-                self._cache = self.deterministic(scene)[0]
-            z_filt, z = self._cache, None
+            z_filt, z = self.cached("z_filt_cache", lambda: self.deterministic(scene)[0]), None
         fs, n = self.sample_rate_hz, self.n
         k0, k1 = self.noise_bins
         # the front end passes nothing outside [k0, k1): the rest is zero (impaired() returns the band)

@@ -1,0 +1,94 @@
+"""The one interface every fidelity level implements, and what the simulator calls on it.
+
+A level is an :class:`~torch.nn.Module` built from a :class:`~torchladar.levels.common.Setup`
+(the validated configuration and scene, with the quantities derived from them). Its masks,
+responses and reference chirps are non-persistent buffers, so ``level.to(device)`` moves them and
+``state_dict()`` holds no derived state. The simulator (:mod:`torchladar.simulator`) knows a level
+only through this class:
+
+=====================  ===========================================================================
+member                 what the simulator uses it for
+=====================  ===========================================================================
+``name``               the ``sim.fidelity`` value (``results.json``: ``simulation.fidelity``)
+``tap_names``          the intermediate signals ``sim.taps`` may ask for
+``dft_length``         the length of the DFT the range window was cut from (the estimators' N)
+``receiver``           the :class:`~torchladar.receiver.Receiver` it runs (``None``: no sampled chain)
+``splittable_pulses``  whether a trial's pulses may run in chunks (memory budget)
+``bytes_per_trial``    the working set of one trial of ``p`` pulses [bytes] (chunk sizes)
+``run_chunk``          integrated range-window spectra ``(trials, K)`` and the requested taps
+``tap_rate_hz``        the sample rate of a tap (figures)
+``plan``               the stages that will run (printed, saved as ``simulation.stages``)
+=====================  ===========================================================================
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+import torch
+from torch import nn
+
+from torchladar.levels.common import Setup
+
+
+class Level(nn.Module, ABC):
+    """A way to compute the configured scene's integrated range spectra (one chirp direction)."""
+
+    name: ClassVar[str]
+    tap_names: tuple[str, ...] = ()
+    dft_length: int
+    receiver: nn.Module | None
+
+    def __init__(self, setup: Setup):
+        super().__init__()
+        self.setup = setup
+        self.receiver = None  # a sampled level's chain replaces it (a submodule)
+
+    @classmethod
+    @abstractmethod
+    def available_taps(cls, detector: str) -> tuple[str, ...]:
+        """The taps this level has for ``receiver.detector`` (``detector``); ``sim.taps`` is
+        checked against them before the level is built (:func:`~torchladar.validation.validate_run`)."""
+
+    @property
+    def splittable_pulses(self) -> bool:
+        """A trial's pulses can be computed in chunks (per-pulse random streams)."""
+        return True
+
+    @abstractmethod
+    def bytes_per_trial(self, pulses: int) -> float:
+        """Working set of one trial of ``pulses`` pulses [bytes] (affine in ``pulses``)."""
+
+    @abstractmethod
+    def run_chunk(self, trials: range, want=(), pulses: int | range | None = None
+                  ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Integrated range-window spectra ``(len(trials), K)`` (``(1, K)`` when noise-free) and taps.
+
+        ``pulses``: a range of the run's pulses, the first ``n``, or ``None`` for all of this
+        level's pulses; the random streams depend only on the trial and pulse indices.
+        """
+
+    @abstractmethod
+    def tap_rate_hz(self, tap: str) -> float:
+        """Sample rate of a tap [Hz] (for ``presum_fft``: its bin spacing 1/T)."""
+
+    @abstractmethod
+    def plan(self) -> list[dict[str, Any]]:
+        """The stages that run: ``stage``, ``domain``, ``rate_hz``, ``shape``, ``dtype``, ``note``."""
+
+    def cached(self, name: str, make):
+        """``make()`` for a scene that is the same in every trial chunk, computed once and kept (a
+        tensor as a non-persistent buffer). Recomputed on every call for a per-trial scene, and
+        while autograd records (``Simulator.run`` does not; a differentiable caller gets a fresh
+        graph each call, so nothing needs resetting between backward passes)."""
+        if self.setup.scene.per_trial or torch.is_grad_enabled():
+            return make()
+        value = getattr(self, name, None)
+        if value is None:
+            value = make()
+            if isinstance(value, torch.Tensor):
+                self.register_buffer(name, value, persistent=False)
+            else:
+                setattr(self, name, value)
+        return value

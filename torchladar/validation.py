@@ -1,0 +1,372 @@
+"""Every check a configuration meets before anything runs, in one place.
+
+:func:`validate` checks values and cross-checks of a composed configuration (bands against the
+sample rate, the target against the gate's beat window, the impairments against the fidelity,
+...); :func:`validate_run` what the chosen fidelity level needs of it (``auto`` is resolved first);
+:func:`check_memory` whether a trial fits ``sim.max_memory_gb``. Each raises
+:class:`~torchladar.config.ConfigError` naming the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+from dataclasses import fields
+from typing import Any, get_type_hints
+
+from omegaconf import DictConfig, OmegaConf
+
+from torchladar.config import Config, ConfigError
+from torchladar.constants import SPEED_OF_LIGHT_M_S
+
+__all__ = ["ConfigError", "validate", "validate_run", "check_memory"]
+
+
+def _check(ok: bool, key: str, value: Any, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"{key} = {value!r} is invalid: {allowed}")
+
+
+def _positive(cfg: Any, prefix: str, *names: str) -> None:
+    for n in names:
+        v = getattr(cfg, n)
+        _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{prefix}.{n}", v,
+               "must be a finite number > 0")
+
+
+def _non_negative(cfg: Any, prefix: str, *names: str) -> None:
+    for n in names:
+        v = getattr(cfg, n)
+        _check(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0, f"{prefix}.{n}", v,
+               "must be a finite number >= 0")
+
+
+def _fraction(cfg: Any, prefix: str, *names: str) -> None:
+    for n in names:
+        v = getattr(cfg, n)
+        _check(isinstance(v, (int, float)) and 0 < v <= 1, f"{prefix}.{n}", v, "must be in (0, 1]")
+
+
+def _choice(cfg: Any, prefix: str, name: str, options: tuple[str, ...]) -> None:
+    v = getattr(cfg, name)
+    _check(v in options, f"{prefix}.{name}", v, f"must be one of {', '.join(options)}")
+
+
+def validate_system(s: Any) -> None:
+    p = "system"
+    _positive(s, p, "wavelength_m", "transmit_power_w", "aperture_diameter_m", "chirp_start_hz",
+              "chirp_bandwidth_hz", "pulse_length_s", "pri_s", "lo_power_w", "if_offset_hz",
+              "responsivity_a_w", "receiver_bandwidth_hz", "load_resistance_ohm", "bpf1_low_hz",
+              "bpf1_high_hz", "upconversion_hz", "bpf2_low_hz", "bpf2_high_hz", "lpf1_hz", "lpf2_hz")
+    _non_negative(s, p, "nep_w_rthz", "dark_current_a", "rf_amplifier_noise_figure_db")
+    _fraction(s, p, "system_efficiency", "modulation_index")
+    _choice(s, p, "modulation", ("field", "intensity"))
+    _choice(s, p, "chirp_direction", ("up", "down", "up_down"))
+    _choice(s, p, "filter_shape", ("brickwall", "butterworth"))
+    _check(isinstance(s.filter_order, int) and 1 <= s.filter_order <= 64, "system.filter_order",
+           s.filter_order, "must be an integer in [1, 64]")
+    _check(s.pri_s >= s.pulse_length_s, "system.pri_s", s.pri_s,
+           f"must be >= system.pulse_length_s = {s.pulse_length_s}")
+    _check(s.bpf1_low_hz < s.bpf1_high_hz, "system.bpf1_low_hz", s.bpf1_low_hz,
+           f"must be below system.bpf1_high_hz = {s.bpf1_high_hz}")
+    _check(s.bpf2_low_hz < s.bpf2_high_hz, "system.bpf2_low_hz", s.bpf2_low_hz,
+           f"must be below system.bpf2_high_hz = {s.bpf2_high_hz}")
+    _check(s.bpf1_low_hz < s.if_offset_hz < s.bpf1_high_hz, "system.if_offset_hz", s.if_offset_hz,
+           f"must lie inside BPF1 ({s.bpf1_low_hz:g}, {s.bpf1_high_hz:g}) Hz")
+    chirp_stop = s.chirp_start_hz + s.chirp_bandwidth_hz
+    _check(s.lpf1_hz >= chirp_stop, "system.lpf1_hz", s.lpf1_hz,
+           f"must pass the chirp: >= chirp stop frequency {chirp_stop:g} Hz")
+    _check(s.lpf2_hz < s.chirp_start_hz, "system.lpf2_hz", s.lpf2_hz,
+           f"must be below system.chirp_start_hz = {s.chirp_start_hz:g} (it must reject the sum "
+           "terms of the dechirp)")
+    _check(s.lpf2_hz * s.pulse_length_s >= 16, "system.lpf2_hz", s.lpf2_hz,
+           f"the range window must hold at least 16 bins of 1/T = {1 / s.pulse_length_s:g} Hz")
+
+
+def validate_scene(sc: Any, s: Any) -> None:
+    _positive(sc, "scene", "range_m", "gate_m")
+    _fraction(sc, "scene", "reflectivity")
+    _non_negative(sc, "scene", "extinction_per_m")
+    r0 = getattr(sc, "fried_parameter_m", None)
+    _check(r0 is None or (isinstance(r0, (int, float)) and math.isfinite(r0) and r0 > 0), "scene.fried_parameter_m",
+           r0, "must be null (no turbulence) or a coherence length > 0 m")
+    if sc.input_power_dbm is not None:
+        v = sc.input_power_dbm
+        _check(isinstance(v, (int, float)) and math.isfinite(v) and v <= 60, "scene.input_power_dbm",
+               v, "must be a finite power in dBm (<= 60 dBm), or null for the link budget's value")
+    if s is not None:
+        from torchladar.constants import SPEED_OF_LIGHT_M_S as c
+
+        k = s.chirp_bandwidth_hz / s.pulse_length_s
+        beat = 2 * k * (sc.range_m - sc.gate_m) / c
+        lo, hi = 2.0 / s.pulse_length_s, s.lpf2_hz - 2.0 / s.pulse_length_s
+        window = (sc.gate_m + c * lo / (2 * k), sc.gate_m + c * hi / (2 * k))
+        _check(lo <= beat <= hi, "scene.range_m", sc.range_m,
+               f"must lie inside the gate's beat window: with scene.gate_m = {sc.gate_m:g} the beat "
+               f"frequency {beat:g} Hz must be in [{lo:g}, {hi:g}] Hz, i.e. range in "
+               f"[{window[0]:.6g}, {window[1]:.6g}] m")
+
+
+def validate_receiver(r: Any) -> None:
+    _choice(r, "receiver", "detector", ("envelope", "iq"))
+    _choice(r, "receiver", "estimator", ("candan", "parabolic", "quinn", "zoom"))
+    _check(isinstance(r.detection_pfa, (int, float)) and 0 < r.detection_pfa < 1,
+           "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")
+    if hasattr(r, "integration"):
+        _choice(r, "receiver", "integration", ("coherent", "noncoherent"))
+        _check(r.integration == "coherent" or r.estimator == "parabolic", "receiver.integration", r.integration,
+               f"noncoherent integration keeps only |Y|, so it needs receiver.estimator = parabolic (got "
+               f"{r.estimator!r}: candan, quinn and zoom interpolate the complex bins)")
+
+
+def validate_sim(m: Any, s: Any) -> None:
+    _choice(m, "sim", "fidelity", ("passband", "if", "baseband", "beat", "budget", "auto"))
+    _positive(m, "sim", "tolerance_db", "baseband_sample_rate_hz")
+    _choice(m, "sim", "dtype", ("float32", "float64"))
+    _choice(m, "sim", "device", ("cpu", "cuda", "auto"))
+    for n in ("trials", "pulses"):
+        v = getattr(m, n)
+        _check(isinstance(v, int) and v >= 1, f"sim.{n}", v, "must be an integer >= 1")
+    _positive(m, "sim", "max_memory_gb", "passband_carrier_hz", "passband_sample_rate_hz")
+    _check(isinstance(m.seed, int) and m.seed >= 0, "sim.seed", m.seed, "must be an integer >= 0")
+    from torchladar.receiver import TAP_NAMES  # noqa: PLC0415
+
+    for t in m.taps:
+        _check(t in TAP_NAMES, "sim.taps", t, f"each tap must be one of {', '.join(TAP_NAMES)}")
+    if s is not None and m.fidelity in ("baseband", "auto"):
+        fs = m.baseband_sample_rate_hz
+        n = s.pulse_length_s * fs
+        _check(abs(n - round(n)) < 1e-6 * n, "sim.baseband_sample_rate_hz", fs,
+               f"must give a whole number of samples per pulse (T*fs = {n:g})")
+        need = s.lpf1_hz + s.chirp_start_hz + s.chirp_bandwidth_hz + s.lpf2_hz
+        _check(fs > need, "sim.baseband_sample_rate_hz", fs,
+               f"must exceed LPF1 + chirp stop + LPF2 = {need:g} Hz so the dechirp does not alias "
+               "into the range window")
+        band = min(s.bpf1_high_hz, s.receiver_bandwidth_hz) - s.bpf1_low_hz
+        _check(fs >= band, "sim.baseband_sample_rate_hz", fs,
+               f"must hold the IF band ({band:g} Hz wide) as a complex envelope")
+    if s is not None and m.fidelity in ("passband", "if", "auto"):
+        fs, fc = m.passband_sample_rate_hz, m.passband_carrier_hz
+        nyq = fs / 2
+        _check(fc > s.if_offset_hz + s.receiver_bandwidth_hz, "sim.passband_carrier_hz", fc,
+               f"must exceed system.if_offset_hz + system.receiver_bandwidth_hz = "
+               f"{s.if_offset_hz + s.receiver_bandwidth_hz:g} Hz so the LO stays at a positive frequency "
+               "and the optical-frequency terms fall outside the photoreceiver band")
+        _check(2 * fc + s.chirp_start_hz + s.chirp_bandwidth_hz < fs - s.receiver_bandwidth_hz,
+               "sim.passband_sample_rate_hz", fs,
+               f"too low for the stand-in carrier {fc:g} Hz: the double-frequency terms (up to "
+               f"{2 * fc + s.chirp_start_hz + s.chirp_bandwidth_hz:g} Hz) would alias into the "
+               f"photoreceiver band; need > {2 * fc + s.chirp_start_hz + s.chirp_bandwidth_hz + s.receiver_bandwidth_hz:g} Hz")
+        for key in ("bpf1_high_hz", "bpf2_high_hz", "receiver_bandwidth_hz", "upconversion_hz"):
+            v = getattr(s, key)
+            _check(v < nyq, f"system.{key}", v,
+                   f"must be below the Nyquist frequency sim.passband_sample_rate_hz/2 = {nyq:g} Hz")
+        n = round(s.pulse_length_s * fs)
+        one_pulse_gb = 24 * n / 2**30  # a few float64/complex64 copies of one pulse
+        _check(m.max_memory_gb >= one_pulse_gb, "sim.max_memory_gb", m.max_memory_gb,
+               f"too small for one pulse of {n} samples: need at least {one_pulse_gb:.3f} GB")
+
+
+def validate_budget(b: Any) -> None:
+    _positive(b, "budget", "aperture_constant", "coherent_factor")
+    _choice(b, "budget", "solid_angle", ("cone", "theta_squared"))
+    for n in ("incoherent_shot_current_a", "coherent_shot_current_a", "electron_charge_c"):
+        v = getattr(b, n)
+        _check(v is None or (isinstance(v, (int, float)) and v > 0), f"budget.{n}", v,
+               "must be null or a number > 0")
+
+
+def validate_keys(cfg: Any) -> None:
+    """Reject keys the schemas do not define.
+
+    Hydra's ``+key=value`` override force-adds a key even to a typed node, so a misspelt
+    ``+system.lo_pwer_w=1`` composes without error and would otherwise be silently ignored.
+    """
+    nodes = [("", cfg, Config)] + [(k, getattr(cfg, k), t) for k, t in get_type_hints(Config).items()]
+    for prefix, node, schema in nodes:
+        if not hasattr(node, "keys"):  # a dataclass instance cannot hold extra keys
+            continue
+        known = [f.name for f in fields(schema)]
+        for key in (k for k in node.keys() if k not in known):
+            hint = difflib.get_close_matches(key, known, n=1)
+            _check(False, f"{prefix}.{key}" if prefix else key, node[key],
+                   f"unknown key (not in {schema.__name__})" + (f"; did you mean {hint[0]!r}?" if hint else ""))
+
+
+EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
+                    "range_accuracy", "impairments")
+IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
+
+
+BATCH_KEYS = ("input_power_dbm", "lo_power_w", "nep_w_rthz", "modulation_index")
+
+
+def validate_experiment(e: Any) -> None:
+    _choice(e, "experiment", "name", EXPERIMENT_NAMES)
+    for r in e.receivers:
+        _check(r in ("envelope", "iq"), "experiment.receivers", r, "each must be envelope or iq")
+    for est in e.estimators:
+        _check(est in ("candan", "parabolic", "quinn", "zoom"), "experiment.estimators", est,
+               "each must be one of candan, parabolic, quinn, zoom")
+    _check(0 < e.pd_target < 1, "experiment.pd_target", e.pd_target, "must be in (0, 1)")
+    _check(isinstance(e.trials_per_point, int) and e.trials_per_point >= 1, "experiment.trials_per_point",
+           e.trials_per_point, "must be an integer >= 1")
+    _check(len(e.search_dbm) == 2 and e.search_dbm[0] < e.search_dbm[1], "experiment.search_dbm",
+           list(e.search_dbm), "must be [low, high] dBm with low < high")
+    for key in ("lo_powers_w", "modulation_indices", "neps_w_rthz"):
+        for v in getattr(e, key):
+            _check(v > 0, f"experiment.{key}", v, "each must be > 0")
+    for v in e.modulation_indices:
+        _check(v <= 1, "experiment.modulation_indices", v, "each must be in (0, 1]")
+    for key in BATCH_KEYS:
+        values = e.batch[key]
+        if key != "input_power_dbm":
+            for v in values:
+                _check(v >= 0 and (key != "modulation_index" or 0 < v <= 1), f"experiment.batch.{key}", v,
+                       "must be >= 0 (a modulation index in (0, 1])")
+    for v in e.pulses_list:
+        _check(v >= 1, "experiment.pulses_list", v, "each must be an integer >= 1")
+    if hasattr(e, "impairment"):
+        _choice(e, "experiment", "impairment", IMPAIRMENT_SWEEPS)
+        for key in ("ranges_m", "d_over_r0", "linewidths_hz"):
+            for v in getattr(e, key):
+                _check(v >= 0 and (key != "ranges_m" or v > 0), f"experiment.{key}", v,
+                       "each must be > 0" if key == "ranges_m" else "each must be >= 0")
+
+
+def validate_impairments(i: Any, cfg: Any) -> None:
+    """The impairments group, and what each needs of the rest of the configuration."""
+    p = "impairments"
+    _choice(i, p, "target", ("none", "glint", "speckle", "mixture"))
+    _check(isinstance(i.rician_k, (int, float)) and math.isfinite(i.rician_k) and i.rician_k >= 0,
+           "impairments.rician_k", i.rician_k, "must be a finite glint/speckle power ratio K >= 0")
+    _check(isinstance(i.speckle_correlation, (int, float)) and 0 <= i.speckle_correlation <= 1,
+           "impairments.speckle_correlation", i.speckle_correlation,
+           "must be in [0, 1] (0: independent pulses, 1: frozen speckle)")
+    _non_negative(i, p, "laser_linewidth_hz")
+    _check(isinstance(i.phase_noise_grid, int) and 16 <= i.phase_noise_grid <= 2**22, "impairments.phase_noise_grid",
+           i.phase_noise_grid, "must be an integer in [16, 4194304]")
+    for n in ("target_velocity_m_s", "platform_velocity_m_s"):
+        v = getattr(i, n)
+        _check(isinstance(v, (int, float)) and math.isfinite(v) and abs(v) < SPEED_OF_LIGHT_M_S / 100, f"{p}.{n}", v,
+               "must be a finite line-of-sight velocity, |v| < c/100")
+    s, sim, rcv = cfg.system, cfg.sim, cfg.receiver
+    rate = i.target_velocity_m_s - i.platform_velocity_m_s
+    if rate != 0:
+        f_d = -2 * rate / s.wavelength_m
+        lo, hi = s.bpf1_low_hz, min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
+        _check(lo < s.if_offset_hz + f_d < hi, "impairments.target_velocity_m_s", i.target_velocity_m_s,
+               f"the range rate {rate:g} m/s shifts the IF by f_D = {f_d:.4g} Hz to {s.if_offset_hz + f_d:.4g} Hz, "
+               f"outside the photoreceiver x BPF1 band ({lo:g}, {hi:g}) Hz")
+        if rcv.detector == "iq":
+            k = s.chirp_bandwidth_hz / s.pulse_length_s
+            beat = 2 * k * (cfg.scene.range_m - cfg.scene.gate_m) / SPEED_OF_LIGHT_M_S + f_d
+            _check(0 < beat < s.lpf2_hz, "impairments.target_velocity_m_s", i.target_velocity_m_s,
+                   f"the I/Q receiver's beat moves by f_D = {f_d:.4g} Hz to {beat:.4g} Hz, outside the range "
+                   f"window (0, {s.lpf2_hz:g}] Hz (range-Doppler coupling; move scene.gate_m)")
+    fading = i.target in ("speckle", "mixture")
+    noncoherent = getattr(rcv, "integration", "coherent") == "noncoherent"
+    if sim.fidelity == "auto":
+        why = [w for w, on in (("a fading target (impairments.target)", fading),
+                               ("laser phase noise (impairments.laser_linewidth_hz)", i.laser_linewidth_hz > 0),
+                               ("non-coherent integration (receiver.integration)", noncoherent)) if on]
+        _check(not why, "sim.fidelity", sim.fidelity,
+               f"auto's calibration (torchladar/calibration.json) is measured on a deterministic target with "
+               f"coherent integration and does not cover {' or '.join(why)}; choose the level "
+               "(passband, if, baseband; beat is exact for the I/Q receiver)")
+    if sim.fidelity == "budget":
+        _check(i.laser_linewidth_hz == 0, "sim.fidelity", sim.fidelity,
+               "the closed form has no laser phase noise (impairments.laser_linewidth_hz > 0): use beat or a "
+               "sampled level")
+        _check(not noncoherent, "sim.fidelity", sim.fidelity,
+               "the closed form integrates coherently only (receiver.integration = noncoherent): use beat")
+
+
+def validate(cfg: Any) -> None:
+    """Check a composed :class:`~torchladar.config.Config` (or a DictConfig or namespace of one);
+    raise :class:`ConfigError`. A DictConfig already found valid is not checked again (a run
+    validates once, however many of its parts ask)."""
+    key = _fingerprint(cfg)
+    if key is not None and key in _VALID:
+        return
+    _validate(cfg)
+    if key is not None:
+        _VALID[key] = None
+        while len(_VALID) > 64:
+            _VALID.pop(next(iter(_VALID)))
+
+
+def _fingerprint(cfg: Any) -> str | None:
+    """The resolved content of a DictConfig, as text (None for other config objects)."""
+    if not isinstance(cfg, DictConfig):
+        return None
+    try:
+        return json.dumps(OmegaConf.to_container(cfg, resolve=True), sort_keys=True, default=repr)
+    except Exception:  # noqa: BLE001 - an unresolvable config is validated (and fails) in full
+        return None
+
+
+_VALID: dict[str, None] = {}  # fingerprints of configs found valid, oldest first
+
+
+def _validate(cfg: Any) -> None:
+    validate_keys(cfg)
+    validate_experiment(cfg.experiment)
+    validate_system(cfg.system)
+    validate_scene(cfg.scene, cfg.system)
+    validate_receiver(cfg.receiver)
+    validate_sim(cfg.sim, cfg.system)
+    validate_budget(cfg.budget)
+    if getattr(cfg, "impairments", None) is not None:
+        validate_impairments(cfg.impairments, cfg)
+
+
+def validate_run(cfg: Any, fidelity: str) -> None:
+    """What the level that runs (``fidelity``, with ``auto`` resolved) needs of the configuration:
+    the up/down chirp pair, the taps it has, and what the closed form models."""
+    s, sim, rcv = cfg.system, cfg.sim, cfg.receiver
+    up_down = s.chirp_direction == "up_down"
+    if up_down and fidelity == "budget":
+        raise ConfigError("system.chirp_direction = 'up_down' needs a simulated level: sim.fidelity = 'budget' "
+                          "is one chirp direction in closed form (use 'up' or 'down' there)")
+    if up_down and sim.pulses < 2:
+        raise ConfigError(f"system.chirp_direction = 'up_down' alternates up and down chirps: sim.pulses = "
+                          f"{sim.pulses} must be at least 2")
+    if fidelity == "budget":
+        if sim.taps:
+            raise ConfigError(f"sim.taps = {list(sim.taps)} is invalid for sim.fidelity = 'budget': "
+                              "the closed form has no signals to tap")
+        _closed_form_models(cfg)
+        return
+    from torchladar.levels import LEVELS  # noqa: PLC0415 - the levels import this module's ConfigError
+
+    available = LEVELS[fidelity].available_taps(rcv.detector)
+    bad = [t for t in sim.taps if t not in available]
+    if bad:
+        raise ConfigError(f"sim.taps = {bad} is invalid for sim.fidelity = {fidelity!r} with "
+                          f"receiver.detector = {rcv.detector!r}: its taps are " + ", ".join(available))
+
+
+def _closed_form_models(cfg: Any) -> None:
+    """The closed form has no laser phase noise, no non-coherent integration, and no fading target
+    for the envelope receiver."""
+    from torchladar.impairments import ImpairmentModel  # noqa: PLC0415
+
+    imp = ImpairmentModel.from_config(cfg)
+    envelope = cfg.receiver.detector == "envelope"
+    if imp.phase_noise or imp.noncoherent or (envelope and imp.target in ("speckle", "mixture")):
+        what = imp.describe() + ("; non-coherent integration" if imp.noncoherent else "")
+        raise ConfigError(f"sim.fidelity = 'budget' is invalid with {what} and receiver.detector = "
+                          f"{cfg.receiver.detector!r}: the closed form does not model it; use a sampled level")
+
+
+def check_memory(max_memory_gb: float, one_pulse_bytes: float, fit_pulses: int, splittable: bool, need: str,
+                 what: str) -> None:
+    """A budget too small for one pulse, or for one trial whose pulses cannot be split, is an error."""
+    if fit_pulses < 1:
+        raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small for one pulse at {what}: "
+                          f"one pulse needs {one_pulse_bytes / 2**30:.3g} GB")
+    if not splittable:
+        raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small: {need} at {what}, whose "
+                          "pulses cannot be computed apart; raise sim.max_memory_gb or use fewer pulses")
