@@ -214,7 +214,7 @@ def test_monte_carlo_pd_matches_marcum_q():
     p_w = _analytic_mdp_w(cfg, 0.5, pfa)  # a power where Pd ~ 0.5: the most sensitive test
     sim = Simulator.from_config(cfg, input_power_w=p_w)
     y = sim.run(progress=False).spectrum
-    _, _, kt = sim._truth()
+    _, _, kt = sim.truth()
     noise = float(sim.level.expected_noise_per_bin()[0])
     hits = int(((y.abs() ** 2).gather(-1, kt[:1].expand(len(y)).unsqueeze(-1)).squeeze(-1)
                 > -math.log(pfa) * noise).sum())
@@ -259,7 +259,7 @@ def test_detection_curve_equals_the_batched_run():
     batched = cfg.copy()
     batched.sim.trials = len(p_w)
     sim = Simulator.from_config(batched, input_power_w=p_w)
-    _, _, kt = sim._truth()
+    _, _, kt = sim.truth()
     hits = detect(sim.run(progress=False).spectrum, kt, cfg.receiver.detection_pfa).reshape(len(powers), n)
     assert pd == [c / n for c in hits.sum(-1).tolist()]
 

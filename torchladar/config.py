@@ -17,15 +17,12 @@ Groups (``conf/<group>/<option>.yaml``):
 
 from __future__ import annotations
 
-import difflib
-import math
-from dataclasses import dataclass, field, fields
-from typing import Any, Optional, get_type_hints
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from torchladar.constants import SPEED_OF_LIGHT_M_S
 
 
 @dataclass
@@ -88,12 +85,25 @@ class SceneConfig:
 
 
 @dataclass
+class ChainConfig:
+    """The receiver chain, built by ``hydra.utils.instantiate`` (:func:`torchladar.receiver.build_receiver`):
+    a partial ``_target_`` that the fidelity level completes with the input rate and length.
+    ``stages`` replaces default stages by name with the user's own modules (``_target_`` nodes)."""
+
+    _target_: str = "torchladar.receiver.Receiver.build"
+    _partial_: bool = True
+    stages: Dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
 class ReceiverConfig:
     """What follows the RF chain: the detector and the range read-out."""
 
     name: str = MISSING
     detector: str = "envelope"  # envelope (thesis) | iq (linear I/Q)
-    estimator: str = "candan"  # candan | parabolic | quinn | zoom
+    chain: ChainConfig = field(default_factory=ChainConfig)
+    # a name of torchladar.estimation.ESTIMATORS, or a {_target_: ...} node of the user's own
+    estimator: Any = "candan"
     detection_pfa: float = 1e-4  # per-cell false-alarm probability of the simple threshold
     integration: str = "coherent"  # coherent (mean of Y, eq. 3-25) | noncoherent (mean of |Y|^2)
 

@@ -75,7 +75,7 @@ from omegaconf import OmegaConf
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
 from torchladar.budget import beat_frequency_hz, stretch_output_snr
-from torchladar.validation import validate
+from torchladar.validation import check_taps, validate
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
@@ -236,7 +236,7 @@ class RangeDataset(IterableDataset):
         self.window_first_bin = probe.setup.window_bins.start
         self.window_bins = len(probe.setup.window_bins)
         if self.data.input != "spectrum":
-            probe.setup.tap_check((self.data.input,), probe.level.tap_names, probe.fidelity)
+            check_taps((self.data.input,), probe.fidelity, self.cfg.receiver.detector)
         self.input_rate_hz = (1.0 / self.cfg.system.pulse_length_s if self.data.input == "spectrum"
                               else probe.level.tap_rate_hz(self.data.input))
         self.device = probe.device

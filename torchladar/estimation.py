@@ -32,13 +32,13 @@
 from __future__ import annotations
 
 import math
+from typing import Any, Callable
 
 import torch
 
 from torchladar.budget import range_from_beat_m
 
 GUARD_BINS = 8
-ESTIMATORS = ("candan", "parabolic", "quinn", "zoom")
 
 
 def _quinn_tau(x: torch.Tensor) -> torch.Tensor:
@@ -84,43 +84,91 @@ def crlb_range_m(output_snr, range_resolution_m: float):
     return range_resolution_m * math.sqrt(6.0) / (2 * math.pi * torch.sqrt(snr))
 
 
-def interpolate_peak(spectrum: torch.Tensor, method: str = "candan", dft_length: int | None = None
-                     ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Peak index (within the given bins) and sub-bin offset ``delta`` in (-0.5, 0.5].
-
-    ``spectrum``: ``(..., K)`` complex. Returns ``(k, delta)``; the peak is at ``k + delta``.
-    """
-    k = spectrum.abs().argmax(dim=-1)  # the peak of |Y| (that of |Y|^2)
+def _neighbours(spectrum: torch.Tensor):
+    """The peak of ``|Y|`` (that of ``|Y|**2``) and the complex bins at and beside it."""
+    k = spectrum.abs().argmax(dim=-1)
     K = spectrum.shape[-1]
     km, kp = (k - 1).clamp(0, K - 1), (k + 1).clamp(0, K - 1)
     take = lambda idx: spectrum.gather(-1, idx.unsqueeze(-1)).squeeze(-1)  # noqa: E731
-    y0, ym, yp = take(k), take(km), take(kp)
-    if method == "parabolic":
-        a0, am, ap = y0.abs(), ym.abs(), yp.abs()
-        den = am - 2 * a0 + ap
-        delta = torch.where(den != 0, 0.5 * (am - ap) / den, torch.zeros_like(den))
-    elif method in ("candan", "zoom"):
-        den = 2 * y0 - ym - yp
-        ratio = torch.where(den != 0, (ym - yp) / torch.where(den != 0, den, torch.ones_like(den)),
-                            torch.zeros_like(den))
-        n = dft_length or K
-        delta = math.tan(math.pi / n) / (math.pi / n) * ratio.real
-        if method == "zoom":
-            delta = _zoom(spectrum, k, delta.clamp(-0.5, 0.5), n)
-    elif method == "quinn":
-        safe = torch.where(y0 != 0, y0, torch.ones_like(y0))
-        a1, a2 = (ym / safe).real, (yp / safe).real
-        d1, d2 = a1 / (1 - a1), -a2 / (1 - a2)
-        delta = (d1 + d2) / 2 + _quinn_tau(d2**2) - _quinn_tau(d1**2)  # d2 from Y[k+1] (Quinn 1997)
-    else:
-        raise ValueError(f"method = {method!r} is invalid: use one of {', '.join(ESTIMATORS)}")
+    return k, take(k), take(km), take(kp)
+
+
+def _parabolic(spectrum: torch.Tensor, dft_length: int | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """A parabola through the magnitudes of the peak and its neighbours (biased)."""
+    k, y0, ym, yp = _neighbours(spectrum)
+    a0, am, ap = y0.abs(), ym.abs(), yp.abs()
+    den = am - 2 * a0 + ap
+    return k, torch.where(den != 0, 0.5 * (am - ap) / den, torch.zeros_like(den))
+
+
+def _candan_delta(spectrum: torch.Tensor, dft_length: int | None, k, y0, ym, yp) -> torch.Tensor:
+    den = 2 * y0 - ym - yp
+    ratio = torch.where(den != 0, (ym - yp) / torch.where(den != 0, den, torch.ones_like(den)), torch.zeros_like(den))
+    n = dft_length or spectrum.shape[-1]
+    return math.tan(math.pi / n) / (math.pi / n) * ratio.real
+
+
+def _candan(spectrum: torch.Tensor, dft_length: int | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Candan (2011): Jacobsen's complex estimator with its bias correction."""
+    k, y0, ym, yp = _neighbours(spectrum)
+    return k, _candan_delta(spectrum, dft_length, k, y0, ym, yp)
+
+
+def _zoom_peak(spectrum: torch.Tensor, dft_length: int | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Candan's estimate refined on the periodogram (:func:`_zoom`)."""
+    k, y0, ym, yp = _neighbours(spectrum)
+    delta = _candan_delta(spectrum, dft_length, k, y0, ym, yp)
+    return k, _zoom(spectrum, k, delta.clamp(-0.5, 0.5), dft_length or spectrum.shape[-1])
+
+
+def _quinn(spectrum: torch.Tensor, dft_length: int | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Quinn's second estimator (Quinn 1997), from ``Re(Y[k -/+ 1]/Y[k])``."""
+    k, y0, ym, yp = _neighbours(spectrum)
+    safe = torch.where(y0 != 0, y0, torch.ones_like(y0))
+    a1, a2 = (ym / safe).real, (yp / safe).real
+    d1, d2 = a1 / (1 - a1), -a2 / (1 - a2)
+    return k, (d1 + d2) / 2 + _quinn_tau(d2**2) - _quinn_tau(d1**2)  # d2 from Y[k+1] (Quinn 1997)
+
+
+#: The range estimators by name (``receiver.estimator``): each maps the range-window spectrum
+#: ``(..., K)`` and the DFT length N to the peak bin ``k`` and its sub-bin offset ``delta``. A
+#: user's own estimator has the same signature (``receiver.estimator={_target_: ...}``).
+ESTIMATORS: dict[str, Callable[[torch.Tensor, int | None], tuple[torch.Tensor, torch.Tensor]]] = {
+    "candan": _candan, "parabolic": _parabolic, "quinn": _quinn, "zoom": _zoom_peak,
+}
+
+
+def resolve_estimator(method: Any) -> Callable[[torch.Tensor, int | None], tuple[torch.Tensor, torch.Tensor]]:
+    """``receiver.estimator`` as a callable: a name of :data:`ESTIMATORS`, a ``{_target_: ...}``
+    config node (instantiated by Hydra: an object called as ``estimator(spectrum, dft_length)``),
+    or a callable."""
+    if isinstance(method, str):
+        if method not in ESTIMATORS:
+            raise ValueError(f"method = {method!r} is invalid: use one of {', '.join(ESTIMATORS)}")
+        return ESTIMATORS[method]
+    if callable(method):
+        return method
+    from hydra.utils import instantiate
+
+    return instantiate(method)
+
+
+def interpolate_peak(spectrum: torch.Tensor, method: Any = "candan", dft_length: int | None = None
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Peak index (within the given bins) and sub-bin offset ``delta`` in [-0.5, 0.5].
+
+    ``spectrum``: ``(..., K)`` complex; ``method``: see :func:`resolve_estimator`. Returns
+    ``(k, delta)``; the peak is at ``k + delta`` (0 at the window's edge bins).
+    """
+    k, delta = resolve_estimator(method)(spectrum, dft_length)
+    K = spectrum.shape[-1]
     edge = (k == 0) | (k == K - 1)
     delta = torch.where(edge, torch.zeros_like(delta), delta.clamp(-0.5, 0.5))
     return k, delta
 
 
 def estimate_range_m(spectrum: torch.Tensor, first_bin: int, bin_hz: float, chirp_rate_hz_s: float,
-                     gate_m: float, method: str = "candan", dft_length: int | None = None
+                     gate_m: float, method: Any = "candan", dft_length: int | None = None
                      ) -> torch.Tensor:
     """Range estimate per trial [m] (float64) from the range-window spectrum."""
     k, delta = interpolate_peak(spectrum, method, dft_length)

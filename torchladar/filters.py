@@ -11,8 +11,9 @@ Shapes:
                     (the magnitude of an order-N analogue Butterworth band-pass; ``low = 0`` is
                     a low-pass), applied without its phase
 
-Masks are built in float64 and cast once to the signal's real dtype, and cached per
-(n, fs, band, shape, order, sidedness, dtype, device) in the :class:`MaskFilter` module.
+Masks are built in float64 and cast once to the signal's real dtype; :class:`MaskFilter` keeps
+the mask it last used as a non-persistent buffer (``.to(device)`` moves it, ``state_dict()``
+leaves it out), rebuilt only when the bins, rate, sidedness or dtype change.
 
 Shape:
     x: ``(..., n)`` real or complex; the output has the shape and dtype of ``x``.
@@ -92,7 +93,9 @@ class MaskFilter(nn.Module):
         super().__init__()
         band_mask(torch.tensor([1.0], dtype=torch.float64), low_hz, high_hz, shape, order)  # validates
         self.low_hz, self.high_hz, self.shape, self.order = float(low_hz), float(high_hz), shape, order
-        self._cache: dict[tuple, torch.Tensor] = {}
+        self.register_buffer("mask_bins", None, persistent=False)  # the mask last used (mask())
+        self._mask_key: tuple | None = None
+        self._bin_ranges: dict[tuple, tuple[int, int]] = {}
 
     def extra_repr(self) -> str:
         return f"low_hz={self.low_hz:g}, high_hz={self.high_hz:g}, shape={self.shape}, order={self.order}"
@@ -102,25 +105,23 @@ class MaskFilter(nn.Module):
         """The mask on the n-point DFT bins at ``sample_rate_hz``, cast to ``dtype`` (real)."""
         if dtype.is_complex:
             dtype = torch.empty((), dtype=dtype).real.dtype
-        key = (n, float(sample_rate_hz), onesided, dtype, torch.device(device))
-        m = self._cache.get(key)
-        if m is None:
-            f = frequency_grid_hz(n, sample_rate_hz, onesided)
-            m = band_mask(f, self.low_hz, self.high_hz, self.shape, self.order).to(dtype=dtype, device=device)
-            self._cache[key] = m
-        return m
+        key, device = (n, float(sample_rate_hz), onesided, dtype), torch.device(device)
+        if self._mask_key != key or self.mask_bins is None or self.mask_bins.device != device:
+            self.mask_bins = self._build(n, sample_rate_hz, onesided).to(dtype=dtype, device=device)
+            self._mask_key = key
+        return self.mask_bins
+
+    def _build(self, n: int, sample_rate_hz: float, onesided: bool) -> torch.Tensor:
+        return band_mask(frequency_grid_hz(n, sample_rate_hz, onesided), self.low_hz, self.high_hz, self.shape,
+                         self.order)
 
     def bin_range(self, n: int, sample_rate_hz: float) -> tuple[int, int]:
         """First and one-past-last rfft bin where the mask is not zero (cached)."""
-        key = ("range", n, float(sample_rate_hz))
-        if key not in self._cache:
-            nz = torch.nonzero(self.mask(n, sample_rate_hz)).flatten()
-            self._cache[key] = (int(nz[0]), int(nz[-1]) + 1) if nz.numel() else (0, 0)
-        return self._cache[key]
-
-    def _apply(self, fn, *args, **kwargs):  # noqa: D401 - keep the cache on .to()/.cuda()
-        self._cache = {}
-        return super()._apply(fn, *args, **kwargs)
+        key = (n, float(sample_rate_hz))
+        if key not in self._bin_ranges:
+            nz = torch.nonzero(self._build(n, sample_rate_hz, True)).flatten()
+            self._bin_ranges[key] = (int(nz[0]), int(nz[-1]) + 1) if nz.numel() else (0, 0)
+        return self._bin_ranges[key]
 
     def forward(self, x: torch.Tensor, sample_rate_hz: float) -> torch.Tensor:
         mask = self.mask(x.shape[-1], sample_rate_hz, onesided=not x.is_complex(), dtype=x.dtype,

@@ -244,20 +244,6 @@ def real_part_rfft(x: torch.Tensor) -> torch.Tensor:
 # ------------------------------------------------------------------------------- integration
 
 
-def integrate(per_pulse: torch.Tensor, mode: str = "coherent") -> torch.Tensor:
-    """Pulse integration of range spectra ``(..., pulses, K)``.
-
-    ``coherent`` (eq. 3-25): the mean of the complex spectra. ``noncoherent``: the root of the
-    mean of ``|Y_p|**2``, returned as a real-valued complex spectrum, so ``|Y|**2`` is the mean
-    pulse power (the phase between pulses is discarded: the remedy for a phase that wanders from
-    pulse to pulse; a magnitude estimator must read it out).
-    """
-    if mode == "coherent":
-        return per_pulse[..., 0, :] if per_pulse.shape[-2] == 1 else per_pulse.mean(dim=-2)
-    power = (per_pulse.abs() ** 2).mean(dim=-2)
-    return torch.sqrt(power).to(per_pulse.dtype)
-
-
 def noncoherent_threshold_factor(pfa: float, pulses: int) -> float:
     """The threshold over the mean noise power for a per-cell ``Pfa`` after non-coherent
     integration of ``pulses`` pulses: the mean of N exponential powers is Gamma(N, 1/N), so

@@ -27,16 +27,17 @@ peak; ``tests/test_chain.py``).
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 import torch
 from torch import nn
 
 from torchladar.signal import Signal
 from torchladar.stages import (
-    BandFilter, CoherentIntegration, Dechirp, Gain, IQDemodulator, LinearDetector, MeanRemoval,
-    Mixer, RangeSpectrum, Resampler,
+    BandFilter, Dechirp, Gain, IQDemodulator, LinearDetector, MeanRemoval, Mixer, PulseIntegration,
+    RangeSpectrum, Resampler,
 )
+from torchladar.waveform import chirp_rate_hz_s, chirp_stop_hz
 
 #: taps of the scene/photodetector (``y_ret``, ``y_LO``, ``za``) and of the receiver
 TAP_NAMES = ("y_ret", "y_LO", "za", "z", "z_filt", "z3gig", "z3g_filt", "rect_z3gbp",
@@ -61,6 +62,42 @@ def dechirp_rate_hz(sample_rate_hz: float, n: int, content_hz: float, chirp_stop
     return sample_rate_hz / best
 
 
+def dechirp_content_hz(system: Any, detector: str) -> float:
+    """The highest frequency of the signal entering the dechirp [Hz]: LPF1's edge after the
+    envelope detector; the IF band's widest offset from f_IF after the I/Q demodulator."""
+    s = system
+    if detector == "envelope":
+        return s.lpf1_hz
+    hi = min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
+    return max(abs(s.bpf1_low_hz - s.if_offset_hz), abs(hi - s.if_offset_hz))
+
+
+def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = True,
+                   sweep: tuple[float, float] | None = None, domain: str = "if") -> "Receiver":
+    """The receiver chain of a run, built by Hydra from ``receiver.chain``.
+
+    ``receiver.chain`` is a partial ``_target_`` (by default :meth:`Receiver.build`) whose
+    ``stages`` may replace any default stage by a module of the user's own, e.g.
+    ``+receiver.chain.stages.detector._target_=mypkg.SquareLawDetector``; the fidelity level adds
+    what only it knows (the input rate, the samples per pulse, the chirp direction).
+    """
+    from hydra.utils import instantiate
+
+    from torchladar.config import ConfigError
+
+    rcv = cfg.receiver
+    chain = getattr(rcv, "chain", None)
+    try:
+        make = instantiate(chain) if chain is not None else Receiver.build
+        return make(system=cfg.system, detector=rcv.detector, input_rate_hz=input_rate_hz, n=n, decimate=decimate,
+                    sweep=sweep, domain=domain, integration=getattr(rcv, "integration", "coherent"))
+    except (ValueError, TypeError, ImportError, AttributeError) as err:
+        if isinstance(err, ConfigError):
+            raise
+        raise ConfigError(f"receiver.chain cannot be built for the {domain!r} chain: {type(err).__name__}: "
+                          f"{str(err).strip().splitlines()[0] if str(err).strip() else ''}") from err
+
+
 def run_stages(back: nn.ModuleDict, stages: Iterable[str], stage_taps: dict[str, str], range_spectrum: RangeSpectrum,
                sig: Signal, want: set, taps: dict) -> torch.Tensor:
     """Run the named ``stages`` of ``back`` on ``sig``, storing the wanted taps (samples; the
@@ -74,7 +111,8 @@ def run_stages(back: nn.ModuleDict, stages: Iterable[str], stage_taps: dict[str,
             continue
         stage = back[name]
         nxt = back[stages[i + 1]] if i + 1 < len(stages) else None
-        if name == "lpf1" and isinstance(nxt, Resampler) and stage_taps.get(name) not in want:
+        if name == "lpf1" and isinstance(stage, BandFilter) and isinstance(nxt, Resampler) \
+                and stage_taps.get(name) not in want:
             fused = stage.then_resample(sig, nxt.sample_rate_hz)
             if fused is not None:
                 sig, skip = fused, stages[i + 1]
@@ -89,11 +127,31 @@ def run_stages(back: nn.ModuleDict, stages: Iterable[str], stage_taps: dict[str,
     return per_pulse
 
 
+#: the tap each stage's output is stored under (the thesis's signal names where it has them)
+STAGE_TAPS = {"bpf1": "z_filt", "upconverter": "z3gig", "bpf2": "z3g_filt", "detector": "rect_z3gbp",
+              "lpf1": "rect_z3gfilt", "iq_demodulator": "iq", "dechirp": "mult"}
+DOMAINS = ("if", "baseband")
+
+
 class Receiver(nn.Module):
     """The receive chain as named stage modules in the thesis's order.
 
     Parameters mirror ``conf/system`` and ``conf/receiver``; frequencies in Hz, times in s.
     ``dechirp_rate_hz=None`` keeps the input rate to the end (the literal chain).
+
+    ``domain``: what the chain is fed. ``"if"``: the real photocurrent at the passband rate
+    (the whole chain above). ``"baseband"``: the complex envelope, about f_IF, of the front end's
+    output (for the envelope receiver, of BPF2's output about ``f_IF + f_up``): no front-end
+    stages, the up-converter and BPF2 are folded into that envelope, the detector is the ideal
+    envelope detector ``(2/pi)*|x/2| = |x|/pi`` (the full-wave rectifier's mean after LPF1), and
+    the I/Q receiver starts at the dechirp.
+
+    ``integration``: ``coherent`` (eq. 3-25, the mean of the pulses' complex spectra) or
+    ``noncoherent`` (the root of the mean of ``|Y_p|**2``).
+
+    ``stages``: modules that replace the default stage of the same name (each maps a
+    :class:`~torchladar.signal.Signal` to a Signal), e.g. ``{"detector": MySquareLaw()}``;
+    the exact shortcuts that assume the default stage are then skipped for it.
     """
 
     def __init__(self, *, detector: str, receiver_bandwidth_hz: float, bpf1_hz: tuple[float, float],
@@ -101,68 +159,89 @@ class Receiver(nn.Module):
                  if_offset_hz: float, chirp_start_hz: float, chirp_rate_hz_s: float,
                  pulse_length_s: float, chirp_phase_rad: float = 0.0, filter_shape: str = "brickwall",
                  filter_order: int = 8, rf_amplifier_gain_db: float | None = None,
-                 dechirp_rate_hz: float | None = None):
+                 dechirp_rate_hz: float | None = None, domain: str = "if", integration: str = "coherent",
+                 stages: Mapping[str, nn.Module] | None = None):
         super().__init__()
         if detector not in ("envelope", "iq"):
             raise ValueError(f"detector = {detector!r} is invalid: use 'envelope' or 'iq'")
-        self.detector = detector
+        if domain not in DOMAINS:
+            raise ValueError(f"domain = {domain!r} is invalid: use one of {', '.join(DOMAINS)}")
+        self.detector, self.domain = detector, domain
         self.dechirp_rate_hz = dechirp_rate_hz
         shape = dict(shape=filter_shape, order=filter_order)
-        front: dict[str, nn.Module] = {"photoreceiver": BandFilter(0.0, receiver_bandwidth_hz, **shape)}
-        if rf_amplifier_gain_db is not None:
-            front["rf_amplifier"] = Gain(rf_amplifier_gain_db)
-        front["bpf1"] = BandFilter(*bpf1_hz, **shape)
-        self.front = nn.ModuleDict(front)
+        front: dict[str, nn.Module] = {}
+        if domain == "if":
+            front["photoreceiver"] = BandFilter(0.0, receiver_bandwidth_hz, **shape)
+            if rf_amplifier_gain_db is not None:
+                front["rf_amplifier"] = Gain(rf_amplifier_gain_db)
+            front["bpf1"] = BandFilter(*bpf1_hz, **shape)
         chirp = dict(start_hz=chirp_start_hz, rate_hz_s=chirp_rate_hz_s, duration_s=pulse_length_s,
                      phase_rad=chirp_phase_rad)
+        back: dict[str, nn.Module] = {}
         if detector == "envelope":
-            back = {
-                "upconverter": Mixer(upconversion_hz),
-                "bpf2": BandFilter(*bpf2_hz, **shape),
-                "detector": LinearDetector(),
-                "lpf1": BandFilter(0.0, lpf1_hz, **shape),
-                "resample": Resampler(dechirp_rate_hz) if dechirp_rate_hz else nn.Identity(),
-                "mean_removal": MeanRemoval(),
-                "dechirp": Dechirp(**chirp, analytic=False),
-            }
-            self.stage_taps = {"bpf1": "z_filt", "upconverter": "z3gig", "bpf2": "z3g_filt",
-                               "detector": "rect_z3gbp", "lpf1": "rect_z3gfilt", "dechirp": "mult"}
+            if domain == "if":
+                back["upconverter"] = Mixer(upconversion_hz)
+                back["bpf2"] = BandFilter(*bpf2_hz, **shape)
+            # baseband: the up-conversion halves the amplitude and the rectifier's mean is 2/pi
+            back["detector"] = LinearDetector() if domain == "if" else LinearDetector(scale=1 / math.pi)
+            back["lpf1"] = BandFilter(0.0, lpf1_hz, **shape)
+            if domain == "if":
+                back["resample"] = Resampler(dechirp_rate_hz) if dechirp_rate_hz else nn.Identity()
+            back["mean_removal"] = MeanRemoval()
+            back["dechirp"] = Dechirp(**chirp, analytic=False)
         else:
-            back = {
-                "iq_demodulator": IQDemodulator(if_offset_hz, dechirp_rate_hz or 0.0),
-                "dechirp": Dechirp(**chirp, analytic=True),
-            }
-            self.stage_taps = {"bpf1": "z_filt", "iq_demodulator": "iq", "dechirp": "mult"}
+            if domain == "if":
+                back["iq_demodulator"] = IQDemodulator(if_offset_hz, dechirp_rate_hz or 0.0)
+            back["dechirp"] = Dechirp(**chirp, analytic=True)
         back["lpf2"] = BandFilter(0.0, lpf2_hz, **shape)
+        for name, stage in (stages or {}).items():
+            where = front if name in front else back if name in back else None
+            if where is None:
+                raise ValueError(f"stages: {name!r} is not a stage of this chain: its stages are "
+                                 + ", ".join([*front, *back]))
+            where[name] = stage
+        self.custom_stages = tuple(stages or ())
+        self.front = nn.ModuleDict(front)
         self.back = nn.ModuleDict(back)
+        self.stage_taps = {k: v for k, v in STAGE_TAPS.items() if k in front or k in back}
         self.range_spectrum = RangeSpectrum(lpf2_hz)
-        self.integration = CoherentIntegration()
+        self.integration = PulseIntegration(integration)
 
     @classmethod
-    def from_config(cls, system: Any, receiver: Any, input_rate_hz: float, n: int,
-                    decimate: bool = True, sweep: tuple[float, float] | None = None) -> "Receiver":
-        """``sweep``: the chirp's ``(start_hz, signed rate_hz_s)`` (default: the up chirp of
-        ``system``); a down chirp (negative rate) mirrors the I/Q dechirp (:class:`Dechirp`)."""
+    def build(cls, *, system: Any, detector: str, input_rate_hz: float, n: int, decimate: bool = True,
+              sweep: tuple[float, float] | None = None, domain: str = "if", integration: str = "coherent",
+              stages: Mapping[str, nn.Module] | None = None) -> "Receiver":
+        """The chain for ``system`` (``conf/system``) fed ``n`` samples at ``input_rate_hz``.
+
+        ``sweep``: the chirp's ``(start_hz, signed rate_hz_s)`` (default: the up chirp of
+        ``system``); a down chirp (negative rate) mirrors the I/Q dechirp (:class:`Dechirp`).
+        ``decimate``: dechirp at the lowest alias-free rate (:func:`dechirp_rate_hz`; exact).
+        This is the ``_target_`` of ``receiver.chain`` (:func:`build_receiver`).
+        """
         s = system
-        start, rate = sweep or (s.chirp_start_hz, s.chirp_bandwidth_hz / s.pulse_length_s)
-        stop = s.chirp_start_hz + s.chirp_bandwidth_hz
-        if receiver.detector == "envelope":
-            content = s.lpf1_hz
-        else:
-            hi = min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
-            content = max(abs(s.bpf1_low_hz - s.if_offset_hz), abs(hi - s.if_offset_hz))
-        dechirp_rate = dechirp_rate_hz(input_rate_hz, n, content, stop) if decimate else None
-        if receiver.detector == "iq" and dechirp_rate is None:
-            dechirp_rate = input_rate_hz
+        start, rate = sweep or (s.chirp_start_hz, chirp_rate_hz_s(s))
+        dechirp_rate = None
+        if domain == "if":
+            dechirp_rate = dechirp_rate_hz(input_rate_hz, n, dechirp_content_hz(s, detector), chirp_stop_hz(s)) \
+                if decimate else None
+            if detector == "iq" and dechirp_rate is None:
+                dechirp_rate = input_rate_hz
         return cls(
-            detector=receiver.detector, receiver_bandwidth_hz=s.receiver_bandwidth_hz,
+            detector=detector, receiver_bandwidth_hz=s.receiver_bandwidth_hz,
             bpf1_hz=(s.bpf1_low_hz, s.bpf1_high_hz), upconversion_hz=s.upconversion_hz,
             bpf2_hz=(s.bpf2_low_hz, s.bpf2_high_hz), lpf1_hz=s.lpf1_hz, lpf2_hz=s.lpf2_hz,
             if_offset_hz=s.if_offset_hz, chirp_start_hz=start, chirp_rate_hz_s=rate, pulse_length_s=s.pulse_length_s,
             chirp_phase_rad=s.chirp_phase_rad, filter_shape=s.filter_shape, filter_order=s.filter_order,
             rf_amplifier_gain_db=s.rf_amplifier_gain_db if s.rf_amplifier else None,
-            dechirp_rate_hz=dechirp_rate,
+            dechirp_rate_hz=dechirp_rate, domain=domain, integration=integration, stages=stages,
         )
+
+    @classmethod
+    def from_config(cls, system: Any, receiver: Any, input_rate_hz: float, n: int,
+                    decimate: bool = True, sweep: tuple[float, float] | None = None) -> "Receiver":
+        """The default chain for the ``system`` and ``receiver`` config groups (no custom stages)."""
+        return cls.build(system=system, detector=receiver.detector, input_rate_hz=input_rate_hz, n=n,
+                         decimate=decimate, sweep=sweep, integration=getattr(receiver, "integration", "coherent"))
 
     @property
     def tap_names(self) -> tuple[str, ...]:
@@ -206,7 +285,9 @@ class Receiver(nn.Module):
         want = set(want)
         names = list(self.back)
         sig = None
-        if self.detector == "envelope" and not want & {"z_filt", "z3gig", "z3g_filt"}:
+        default = lambda name, kind: isinstance(self.back[name], kind)  # noqa: E731 - not a custom stage
+        if self.detector == "envelope" and not want & {"z_filt", "z3gig", "z3g_filt"} and default("bpf2", BandFilter) \
+                and default("upconverter", Mixer):
             bpf2 = self.back["bpf2"].filter
             if bpf2.shape == "brickwall":
                 lo, hi = bpf2.bin_range(n, sample_rate_hz)
@@ -215,7 +296,7 @@ class Receiver(nn.Module):
                     out = band.new_zeros(band.shape[:-1] + (n // 2 + 1,))
                     out[..., lo:hi] = y
                     sig, first = Signal.from_spectrum(out, n, sample_rate_hz, False), names.index("detector")
-        elif self.detector == "iq" and not want & {"z_filt"}:
+        elif self.detector == "iq" and not want & {"z_filt"} and default("iq_demodulator", IQDemodulator):
             sig, first = self.back["iq_demodulator"].band(band, band_start, n, sample_rate_hz), 0
             if sig is not None:
                 if "iq" in want:
@@ -230,6 +311,31 @@ class Receiver(nn.Module):
     def _finish(self, sig: Signal, stages: list[str], want: set, taps: dict) -> torch.Tensor:
         """The back-end stages ``stages`` (in order), the range spectrum and the integration."""
         return self.integration(run_stages(self.back, stages, self.stage_taps, self.range_spectrum, sig, want, taps))
+
+    def stage_rows(self, pulses: int, n: int, sample_rate_hz: float, dtype: str) -> tuple[list[dict], float]:
+        """Plan rows (:meth:`Level.plan <torchladar.levels.base.Level.plan>`) of the back-end
+        stages for ``n`` input samples at ``sample_rate_hz``, and the rate they end at."""
+        rate, m, cplx = sample_rate_hz, n, False
+        out_rate = self.dechirp_rate_hz or sample_rate_hz
+        rows = []
+        for name, stage in self.back.items():
+            if name in ("resample", "iq_demodulator"):
+                rate, m = out_rate, round(n * out_rate / sample_rate_hz)
+                cplx = cplx or name == "iq_demodulator"
+            if isinstance(stage, nn.Identity):
+                continue
+            domain = "samples" if name in ("detector", "dechirp") else "spectrum"
+            rows.append(dict(stage=name, domain=domain, rate_hz=rate, shape=[pulses, m], dtype=dtype,
+                             note=self._note(name, stage, cplx)))
+        return rows, rate
+
+    def _note(self, name: str, stage: nn.Module, cplx: bool) -> str:
+        if name in self.custom_stages:
+            return f"custom stage {type(stage).__module__}.{type(stage).__qualname__}"
+        if self.domain == "if":
+            return "complex" if cplx else "real"
+        return {"detector": "ideal envelope (2/pi)|x|/2",
+                "dechirp": "real" if self.detector == "envelope" else "complex"}.get(name, "")
 
     def range_bins(self, n: int, sample_rate_hz: float) -> range:
         """The DFT bins of the range window at the dechirp's rate (given the input n and rate)."""

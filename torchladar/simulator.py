@@ -140,6 +140,11 @@ class Simulator:
         mean = acc / len(subset)
         return (mean.sqrt() if noncoherent else mean).to(self.setup.cdtype), taps
 
+    def truth(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """True range [m], beat frequency [Hz] and range-window index of the beat, per trial
+        (:func:`~torchladar.readout.truth`)."""
+        return truth(self.setup, self.cfg.sim.trials)
+
     def tap_rate_hz(self, tap: str) -> float:
         """Sample rate of a tap (for ``presum_fft``: its bin spacing 1/T)."""
         return self.level.tap_rate_hz(tap)

@@ -16,7 +16,7 @@ stage                   what it computes                                domain
 :class:`IQDemodulator`  complex envelope ``x_a(t)*exp(-j*2*pi*f_IF*t)``     spectrum*
 :class:`Dechirp`        multiply by the reference chirp ``m(t - tau_g)``    samples
 :class:`RangeSpectrum`  the DFT bins of the range window, normalised by n   spectrum
-:class:`CoherentIntegration` mean over pulses (eq. 3-25)                    spectrum
+:class:`PulseIntegration` mean over pulses (eq. 3-25), or of their power    spectrum
 ======================  ==============================================  ===========
 
 (*) exact bin shifts when the frequency is a whole number of bins ``fs/n``, otherwise the
@@ -255,8 +255,7 @@ class Dechirp(nn.Module):
     beat from ``-|k|*dtau`` to ``+|k|*dtau`` so the range window is the same for both directions.
 
     The reference starts at the window start, i.e. it is the transmitted chirp delayed to the
-    range gate. It is built in float64 (:mod:`torchladar.waveform`) and cached per
-    (n, fs, dtype, device).
+    range gate. It is built in float64 (:mod:`torchladar.waveform`) and kept as a buffer.
     """
 
     def __init__(self, start_hz: float, rate_hz_s: float, duration_s: float, phase_rad: float = 0.0,
@@ -265,20 +264,23 @@ class Dechirp(nn.Module):
         self.start_hz, self.rate_hz_s, self.duration_s = start_hz, rate_hz_s, duration_s
         self.phase_rad, self.analytic = phase_rad, analytic
         self.mirror = analytic and rate_hz_s < 0  # a down chirp's complex product is conjugated
-        self._cache: dict[tuple, torch.Tensor] = {}
+        self.register_buffer("ref", None, persistent=False)
+        self._ref_key: tuple | None = None
 
     def reference(self, n: int, sample_rate_hz: float, dtype: torch.dtype, device) -> torch.Tensor:
-        key = (n, sample_rate_hz, dtype, torch.device(device))
-        ref = self._cache.get(key)
-        if ref is None:
+        """The reference on ``n`` samples at ``sample_rate_hz``, a non-persistent buffer (built
+        once for the (n, rate, dtype) it is used at; ``.to()`` moves it)."""
+        key = (n, float(sample_rate_hz), dtype)
+        device = torch.device(device)
+        if self._ref_key != key or self.ref is None or self.ref.device != device:
             t = torch.arange(n, dtype=torch.float64, device=device) / sample_rate_hz
             if self.analytic:
-                ref = analytic_chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad,
-                                     dtype=dtype)
+                self.ref = analytic_chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad,
+                                          dtype=dtype)
             else:
-                ref = chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad, dtype=dtype)
-            self._cache[key] = ref
-        return ref
+                self.ref = chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad, dtype=dtype)
+            self._ref_key = key
+        return self.ref
 
     def forward(self, sig: Signal) -> Signal:
         x = sig.samples()
@@ -309,10 +311,32 @@ class RangeSpectrum(nn.Module):
         return sig.spectrum()[..., b.start:b.stop] / sig.n
 
 
-class CoherentIntegration(nn.Module):
-    """Coherent integration, eq. 3-25: the mean of the N pulses' complex spectra (dim -2)."""
+def integrate(per_pulse: torch.Tensor, mode: str = "coherent") -> torch.Tensor:
+    """Pulse integration of range spectra ``(..., pulses, K)``.
+
+    ``coherent`` (eq. 3-25): the mean of the complex spectra. ``noncoherent``: the root of the
+    mean of ``|Y_p|**2``, returned as a real-valued complex spectrum, so ``|Y|**2`` is the mean
+    pulse power (the phase between pulses is discarded: the remedy for a phase that wanders from
+    pulse to pulse; a magnitude estimator must read it out).
+    """
+    if mode == "coherent":
+        return per_pulse[..., 0, :] if per_pulse.shape[-2] == 1 else per_pulse.mean(dim=-2)
+    power = (per_pulse.abs() ** 2).mean(dim=-2)
+    return torch.sqrt(power).to(per_pulse.dtype)
+
+
+class PulseIntegration(nn.Module):
+    """Integration over the pulses (dim -2): :func:`integrate` in ``mode`` (coherent, eq. 3-25,
+    or noncoherent)."""
+
+    def __init__(self, mode: str = "coherent"):
+        super().__init__()
+        if mode not in ("coherent", "noncoherent"):
+            raise ValueError(f"mode = {mode!r} is invalid: use 'coherent' or 'noncoherent'")
+        self.mode = mode
 
     def forward(self, spec: torch.Tensor) -> torch.Tensor:
-        if spec.shape[-2] == 1:
-            return spec[..., 0, :]  # one pulse: nothing to integrate
-        return spec.mean(dim=-2)
+        return integrate(spec, self.mode)
+
+
+CoherentIntegration = PulseIntegration  # the default mode

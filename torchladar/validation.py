@@ -19,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchladar.config import Config, ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.estimation import ESTIMATORS, resolve_estimator
 
 __all__ = ["ConfigError", "validate", "validate_run", "check_memory"]
 
@@ -110,7 +111,7 @@ def validate_scene(sc: Any, s: Any) -> None:
 
 def validate_receiver(r: Any) -> None:
     _choice(r, "receiver", "detector", ("envelope", "iq"))
-    _choice(r, "receiver", "estimator", ("candan", "parabolic", "quinn", "zoom"))
+    _check_estimator(r.estimator)
     _check(isinstance(r.detection_pfa, (int, float)) and 0 < r.detection_pfa < 1,
            "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")
     if hasattr(r, "integration"):
@@ -118,6 +119,24 @@ def validate_receiver(r: Any) -> None:
         _check(r.integration == "coherent" or r.estimator == "parabolic", "receiver.integration", r.integration,
                f"noncoherent integration keeps only |Y|, so it needs receiver.estimator = parabolic (got "
                f"{r.estimator!r}: candan, quinn and zoom interpolate the complex bins)")
+
+
+def _check_estimator(est: Any) -> None:
+    """A name of :data:`~torchladar.estimation.ESTIMATORS`, or a ``{_target_: ...}`` node that
+    Hydra instantiates to a callable."""
+    if isinstance(est, str):
+        _check(est in ESTIMATORS, "receiver.estimator", est, f"must be one of {', '.join(ESTIMATORS)}, "
+               "or a {_target_: ...} node of your own estimator")
+        return
+    target = est.get("_target_") if hasattr(est, "get") else None
+    _check(isinstance(target, str), "receiver.estimator", est,
+           f"must be one of {', '.join(ESTIMATORS)}, or a node with a _target_ (your estimator's class)")
+    try:
+        made = resolve_estimator(est)
+    except Exception as err:  # noqa: BLE001 - reported with the key
+        raise ConfigError(f"receiver.estimator = {target!r} cannot be built: {type(err).__name__}: {err}") from err
+    _check(callable(made), "receiver.estimator", target,
+           "must build a callable estimator(spectrum, dft_length) -> (peak bin, sub-bin offset)")
 
 
 def validate_sim(m: Any, s: Any) -> None:
@@ -207,8 +226,7 @@ def validate_experiment(e: Any) -> None:
     for r in e.receivers:
         _check(r in ("envelope", "iq"), "experiment.receivers", r, "each must be envelope or iq")
     for est in e.estimators:
-        _check(est in ("candan", "parabolic", "quinn", "zoom"), "experiment.estimators", est,
-               "each must be one of candan, parabolic, quinn, zoom")
+        _check(est in ESTIMATORS, "experiment.estimators", est, f"each must be one of {', '.join(ESTIMATORS)}")
     _check(0 < e.pd_target < 1, "experiment.pd_target", e.pd_target, "must be in (0, 1)")
     _check(isinstance(e.trials_per_point, int) and e.trials_per_point >= 1, "experiment.trials_per_point",
            e.trials_per_point, "must be an integer >= 1")
@@ -333,19 +351,35 @@ def validate_run(cfg: Any, fidelity: str) -> None:
     if up_down and sim.pulses < 2:
         raise ConfigError(f"system.chirp_direction = 'up_down' alternates up and down chirps: sim.pulses = "
                           f"{sim.pulses} must be at least 2")
+    stages = custom_stages(cfg)
+    if stages and fidelity in ("beat", "budget"):
+        raise ConfigError(f"receiver.chain.stages = {stages} is invalid for sim.fidelity = {fidelity!r}: it "
+                          "synthesises the dechirped beat directly, without the stages; use passband, if or baseband")
     if fidelity == "budget":
         if sim.taps:
             raise ConfigError(f"sim.taps = {list(sim.taps)} is invalid for sim.fidelity = 'budget': "
                               "the closed form has no signals to tap")
         _closed_form_models(cfg)
         return
+    check_taps(sim.taps, fidelity, rcv.detector)
+
+
+def check_taps(taps, fidelity: str, detector: str) -> None:
+    """Every tap in ``taps`` is one the level ``fidelity`` has for ``detector``."""
     from torchladar.levels import LEVELS  # noqa: PLC0415 - the levels import this module's ConfigError
 
-    available = LEVELS[fidelity].available_taps(rcv.detector)
-    bad = [t for t in sim.taps if t not in available]
+    available = LEVELS[fidelity].available_taps(detector)
+    bad = [t for t in taps if t not in available]
     if bad:
         raise ConfigError(f"sim.taps = {bad} is invalid for sim.fidelity = {fidelity!r} with "
-                          f"receiver.detector = {rcv.detector!r}: its taps are " + ", ".join(available))
+                          f"receiver.detector = {detector!r}: its taps are " + ", ".join(available))
+
+
+def custom_stages(cfg: Any) -> list[str]:
+    """The names of the receiver stages the configuration replaces (``receiver.chain.stages``)."""
+    chain = getattr(cfg.receiver, "chain", None)
+    stages = chain.get("stages") if hasattr(chain, "get") else getattr(chain, "stages", None)
+    return sorted(stages or {})
 
 
 def _closed_form_models(cfg: Any) -> None:

@@ -22,6 +22,16 @@ import math
 import torch
 
 
+def chirp_rate_hz_s(system) -> float:
+    """The chirp rate ``k = B/T`` [Hz/s] of a ``system`` config (eq. 4-1), unsigned."""
+    return system.chirp_bandwidth_hz / system.pulse_length_s
+
+
+def chirp_stop_hz(system) -> float:
+    """The highest modulation frequency ``f0 + B`` [Hz] of a ``system`` config."""
+    return system.chirp_start_hz + system.chirp_bandwidth_hz
+
+
 def chirp_phase_cycles(t_s: torch.Tensor, start_hz: float, rate_hz_s: float, phase_rad: float = 0.0
                        ) -> torch.Tensor:
     """Wrapped chirp phase ``frac(f0*t + k*t**2/2 + phi_c/(2*pi))`` in cycles, float64."""

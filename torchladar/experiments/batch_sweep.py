@@ -52,7 +52,7 @@ def run(cfg, out_dir: Path | None, echo=print) -> dict:
     sim = Simulator.from_config(run_cfg, input_power_w=power, params=params)
     echo(sim.plan_text())
     out = sim.run()
-    _, _, true_idx = sim._truth()
+    _, _, true_idx = sim.truth()
     rows = []
     for i, p in enumerate(points):
         sl = slice(i * n, (i + 1) * n)

@@ -56,7 +56,7 @@ def one_run(cfg: Any, detector: str, pulses: int, power_dbm: float, trials: int)
     sim = Simulator.from_config(c)
     out = sim.run(progress=False)
     r = out.results
-    _, _, true_idx = sim._truth()
+    _, _, true_idx = sim.truth()
     ratio, peak = peak_to_mean(out.spectrum)
     return {
         "detector": detector, "pulses": pulses, "input_power_dbm": power_dbm, "trials": trials,

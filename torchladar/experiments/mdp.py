@@ -63,7 +63,7 @@ def detection_curve(cfg, powers_dbm: list[float], trials_per_power: int) -> tupl
     counts = []
     for i, p in enumerate(powers_dbm):
         sim = Simulator.from_config(run_cfg, input_power_w=float(dbm_to_watts(p)))
-        _, _, true_idx = sim._truth()
+        _, _, true_idx = sim.truth()
         if sim.fidelity == "budget" or sim.noise_free:  # no noise streams to share: run it whole
             hits = detect(sim.run(progress=False).spectrum[:n], true_idx[:n], pfa)
             counts.append(int(hits.sum()))

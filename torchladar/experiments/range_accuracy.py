@@ -89,7 +89,7 @@ def run_receiver(cfg: Any, detector: str, estimators: list[str], trials: int, ec
     out = sim.run(progress=False)
     Y = out.spectrum
     su = sim.setup
-    _, _, true_idx = sim._truth()
+    _, _, true_idx = sim.truth()
     dtau = 2 * (centre - c.scene.gate_m) / SPEED_OF_LIGHT_M_S
     overlap = 1 - dtau / s.pulse_length_s
     power = (Y.abs() ** 2).to(torch.float64)

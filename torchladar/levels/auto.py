@@ -68,6 +68,11 @@ def resolve_fidelity(cfg: Any, input_power_w: float) -> tuple[str, str]:
     (:func:`choose`; an up/down chirp pair needs a simulated level, so budget becomes beat)."""
     if cfg.sim.fidelity != "auto":
         return cfg.sim.fidelity, "as configured"
+    from torchladar.validation import custom_stages
+
+    if custom_stages(cfg):
+        return "passband", (f"custom receiver stages {custom_stages(cfg)}: no cheaper level is calibrated "
+                            "for them (passband is the reference)")
     fidelity, reason = choose(cfg, input_power_w)
     if cfg.system.chirp_direction == "up_down" and fidelity == "budget":
         return "beat", reason + "; beat instead of budget: the closed form has no up/down chirp pair"

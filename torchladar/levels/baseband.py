@@ -31,16 +31,14 @@ import math
 from typing import Any
 
 import torch
-from torch import nn
 
-from torchladar.impairments import integrate, interpolate_phase
+from torchladar.impairments import interpolate_phase
 from torchladar.levels.base import Level
 from torchladar.levels.common import Setup, sampled_bytes_per_trial
 from torchladar.levels.passband import impairment_rows, window_rows
-from torchladar.receiver import run_stages
+from torchladar.receiver import build_receiver
 from torchladar.rng import randn_per_pulse
 from torchladar.signal import Signal
-from torchladar.stages import BandFilter, CoherentIntegration, Dechirp, LinearDetector, MeanRemoval, RangeSpectrum
 from torchladar.waveform import chirp, chirp_gate, chirp_phase_cycles, modulation_envelope
 
 
@@ -64,21 +62,9 @@ class BasebandLevel(Level):
         if sum(sl.stop - sl.start for sl in self.noise_slices) != nz.numel():
             raise ValueError("the front end's baseband response is not one contiguous band")
         self.noise_bins = nz.numel()
-        shape = dict(shape=s.filter_shape, order=s.filter_order)
-        start, rate = setup.sweep
-        chirp_args = dict(start_hz=start, rate_hz_s=rate, duration_s=s.pulse_length_s, phase_rad=s.chirp_phase_rad)
-        if self.envelope:
-            # the up-conversion halves the amplitude and the rectifier's mean is 2/pi: |x|/pi
-            stages = {"detector": LinearDetector(scale=1 / math.pi), "lpf1": BandFilter(0.0, s.lpf1_hz, **shape),
-                      "mean_removal": MeanRemoval(), "dechirp": Dechirp(**chirp_args, analytic=False)}
-            self.stage_taps = {"detector": "rect_z3gbp", "lpf1": "rect_z3gfilt", "dechirp": "mult"}
-        else:
-            stages = {"dechirp": Dechirp(**chirp_args, analytic=True)}
-            self.stage_taps = {"dechirp": "mult"}
-        stages["lpf2"] = BandFilter(0.0, s.lpf2_hz, **shape)
-        self.back = nn.ModuleDict(stages)
-        self.range_spectrum = RangeSpectrum(s.lpf2_hz)
-        self.integration = CoherentIntegration()
+        # the chain after the front end, fed the complex envelope (Receiver, domain "baseband")
+        self.receiver = build_receiver(setup.cfg, input_rate_hz=self.sample_rate_hz, n=self.n, sweep=setup.sweep,
+                                       domain="baseband").to(setup.device)
         self.tap_names = self.available_taps(rcv.detector)
 
     @classmethod
@@ -181,10 +167,7 @@ class BasebandLevel(Level):
         sig = Signal.from_spectrum(spec, self.n, self.sample_rate_hz, True)
         if "iq" in want:
             taps["iq"] = sig.samples()
-        per_pulse = run_stages(self.back, self.back, self.stage_taps, self.range_spectrum, sig, set(want), taps)
-        if su.impairments.noncoherent:
-            return integrate(per_pulse, "noncoherent"), taps
-        return self.integration(per_pulse), taps
+        return self.receiver.back_end(sig, want, taps), taps
 
     def tap_rate_hz(self, tap: str) -> float:
         return 1.0 / self.setup.system.pulse_length_s if tap == "presum_fft" else self.sample_rate_hz
@@ -199,9 +182,5 @@ class BasebandLevel(Level):
                 *impairment_rows(su, pulses, fs, n),
                 dict(stage="noise", domain="spectrum", rate_hz=fs, shape=[pulses, k], dtype=sim.dtype,
                      note="skipped: zero PSD" if su.psd_zero else f"{2 * pulses * k} normals per trial, in band only")]
-        for name in self.back:
-            domain = "samples" if name in ("detector", "dechirp") else "spectrum"
-            note = {"detector": "ideal envelope (2/pi)|x|/2", "dechirp": "complex" if not self.envelope else "real"}
-            rows.append(dict(stage=name, domain=domain, rate_hz=fs, shape=[pulses, n], dtype=sim.dtype,
-                             note=note.get(name, "")))
-        return rows + window_rows(su, pulses, fs)
+        back, rate = self.receiver.stage_rows(pulses, n, fs, sim.dtype)
+        return rows + back + window_rows(su, pulses, rate)

@@ -49,12 +49,13 @@ from typing import Any
 import torch
 
 from torchladar.filters import band_mask
-from torchladar.impairments import STREAM_FOLDED_DOWN, integrate, interpolate_phase
+from torchladar.impairments import STREAM_FOLDED_DOWN, interpolate_phase
 from torchladar.levels.base import Level
 from torchladar.levels.common import Setup
-from torchladar.receiver import dechirp_rate_hz
+from torchladar.receiver import dechirp_content_hz, dechirp_rate_hz
 from torchladar.rng import randn_per_pulse, randn_per_trial
-from torchladar.waveform import chirp_gate
+from torchladar.stages import integrate
+from torchladar.waveform import chirp_gate, chirp_stop_hz
 
 
 class BeatLevel(Level):
@@ -71,10 +72,8 @@ class BeatLevel(Level):
         # the deterministic tone at the rate the passband chain dechirps at
         fs_pb = float(sim.passband_sample_rate_hz)
         n_pb = round(s.pulse_length_s * fs_pb)
-        stop = s.chirp_start_hz + s.chirp_bandwidth_hz
-        content = s.lpf1_hz if self.envelope else max(abs(s.bpf1_low_hz - s.if_offset_hz),
-                                                      abs(min(s.bpf1_high_hz, s.receiver_bandwidth_hz) - s.if_offset_hz))
-        self.tone_rate_hz = dechirp_rate_hz(fs_pb, n_pb, content, stop)
+        self.tone_rate_hz = dechirp_rate_hz(fs_pb, n_pb, dechirp_content_hz(s, setup.cfg.receiver.detector),
+                                            chirp_stop_hz(s))
         self.dft_length = round(s.pulse_length_s * self.tone_rate_hz)
         shape = dict(shape=s.filter_shape, order=s.filter_order)
         f_bins = torch.tensor(list(setup.window_bins), dtype=torch.float64) / s.pulse_length_s

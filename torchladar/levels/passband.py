@@ -30,11 +30,11 @@ from typing import Any
 
 import torch
 
-from torchladar.impairments import integrate, interpolate_phase, real_part_rfft, rfft_to_analytic
+from torchladar.impairments import interpolate_phase, real_part_rfft, rfft_to_analytic
 from torchladar.levels.base import Level
 from torchladar.levels.common import Setup, sampled_bytes_per_trial
 from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
-from torchladar.receiver import ENVELOPE_TAPS, IQ_TAPS, Receiver
+from torchladar.receiver import ENVELOPE_TAPS, IQ_TAPS, build_receiver
 from torchladar.signal import Signal
 from torchladar.waveform import chirp, modulation_envelope
 
@@ -49,8 +49,8 @@ class PassbandLevel(Level):
         s, sim = cfg.system, cfg.sim
         self.sample_rate_hz = float(sim.passband_sample_rate_hz)
         self.n = round(s.pulse_length_s * self.sample_rate_hz)
-        self.receiver = Receiver.from_config(s, cfg.receiver, self.sample_rate_hz, self.n,
-                                             decimate=sim.decimate_dechirp, sweep=setup.sweep).to(setup.device)
+        self.receiver = build_receiver(cfg, input_rate_hz=self.sample_rate_hz, n=self.n, decimate=sim.decimate_dechirp,
+                                       sweep=setup.sweep).to(setup.device)
         self.tap_names = self.available_taps(cfg.receiver.detector)
         self.noise_bins = self._band_bins(stop_before=None)
         ones = Signal.from_spectrum(torch.ones(self.n // 2 + 1, dtype=torch.complex128), self.n,
@@ -214,10 +214,6 @@ class PassbandLevel(Level):
             band = band + noise * self.noise_response.to(su.dtype)
         if "z" in want:
             taps["z"] = Signal.from_spectrum(z, n, fs, False).samples()
-        if su.impairments.noncoherent:
-            self.receiver.back_end_band(band, k0, n, fs, set(want) | {"presum_fft"}, taps)
-            per_pulse = taps["presum_fft"] if "presum_fft" in want else taps.pop("presum_fft")
-            return integrate(per_pulse, "noncoherent"), taps
         return self.receiver.back_end_band(band, k0, n, fs, want, taps), taps
 
     def tap_rate_hz(self, tap: str) -> float:
@@ -240,17 +236,8 @@ class PassbandLevel(Level):
         for name in self.receiver.front:
             rows.append(dict(stage=name, domain="spectrum", rate_hz=fs, shape=[rows_scene, 1, n // 2 + 1],
                              dtype="float64", note="deterministic part once; noise added after"))
-        rate, m, cplx = fs, n, False
-        for name, stage in self.receiver.back.items():
-            if name in ("resample", "iq_demodulator"):
-                rate, m = self.dechirp_rate_hz, self.dft_length
-                cplx = cplx or name == "iq_demodulator"
-            if isinstance(stage, torch.nn.Identity):
-                continue
-            domain = "samples" if name in ("detector", "dechirp") else "spectrum"
-            rows.append(dict(stage=name, domain=domain, rate_hz=rate, shape=[pulses, m], dtype=sim.dtype,
-                             note="complex" if cplx else "real"))
-        return rows + window_rows(su, pulses, rate)
+        back, rate = self.receiver.stage_rows(pulses, n, fs, sim.dtype)
+        return rows + back + window_rows(su, pulses, rate)
 
     def source_rows(self, scenes: int) -> list[dict]:
         fs, n = self.sample_rate_hz, self.n
