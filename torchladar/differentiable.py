@@ -95,8 +95,8 @@ def build_level(cfg: Any, range_m, input_power_w, *, params: Mapping[str, torch.
     :data:`DIFFERENTIABLE_PARAMS` for the level. ``cfg`` is validated as composed; the level sees
     a namespace copy of it with the other ``params`` substituted (``fidelity``/``seed`` override
     ``sim.fidelity``/``sim.seed``). Call ``level.run_chunk(range(0, trials), want)`` with grad
-    enabled; a level caches its deterministic part for a single scene, so build a new level (or
-    reset ``level._cache = None``) for each backward pass.
+    enabled: with autograd recording a level recomputes its deterministic part on every call
+    (:meth:`~torchladar.levels.base.Level.cached`), so one level serves any number of backward passes.
     """
     validate(cfg)
     params = dict(params or {})

@@ -81,6 +81,7 @@ def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = T
     ``+receiver.chain.stages.detector._target_=mypkg.SquareLawDetector``; the fidelity level adds
     what only it knows (the input rate, the samples per pulse, the chirp direction).
     """
+    from hydra.errors import HydraException
     from hydra.utils import instantiate
 
     from torchladar.config import ConfigError
@@ -91,7 +92,7 @@ def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = T
         make = instantiate(chain) if chain is not None else Receiver.build
         return make(system=cfg.system, detector=rcv.detector, input_rate_hz=input_rate_hz, n=n, decimate=decimate,
                     sweep=sweep, domain=domain, integration=getattr(rcv, "integration", "coherent"))
-    except (ValueError, TypeError, ImportError, AttributeError) as err:
+    except (ValueError, TypeError, ImportError, AttributeError, HydraException) as err:
         if isinstance(err, ConfigError):
             raise
         raise ConfigError(f"receiver.chain cannot be built for the {domain!r} chain: {type(err).__name__}: "
