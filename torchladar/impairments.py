@@ -49,6 +49,7 @@ from typing import Any, Iterable
 
 import torch
 
+from torchladar.config import ImpairmentConfig
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.rng import pulse_span, randn_per_trial
 
@@ -309,13 +310,12 @@ def pd_glint(snr, pfa: float) -> torch.Tensor:
 
 @dataclass
 class ImpairmentModel:
-    """What the levels need of ``cfg.impairments`` (and ``scene.fried_parameter_m``)."""
+    """The run's impairments: the ``impairments`` group as configured (``config``, an
+    :class:`~torchladar.config.ImpairmentConfig`; all off when the config has none) and what
+    follows from it and the system: the Doppler shift, the pulse timing, the turbulence mixing
+    efficiency (``scene.fried_parameter_m``), the pulse integration and the seed."""
 
-    target: str = "none"
-    rician_k: float = 1.0
-    rho: float = 0.0
-    linewidth_hz: float = 0.0
-    grid: int = 4096
+    config: Any = field(default_factory=ImpairmentConfig)
     doppler_hz: float = 0.0
     pri_s: float = 100e-6
     pulse_length_s: float = 40e-6
@@ -326,21 +326,33 @@ class ImpairmentModel:
     # instead of drawing them again (one entry per kind: a trial chunk at a time)
     _last: dict = field(default_factory=dict, repr=False, compare=False)
 
+    # the configured values the levels read, under the names of the equations
+    target = property(lambda self: self.config.target)
+    rician_k = property(lambda self: float(self.config.rician_k))
+    rho = property(lambda self: float(self.config.speckle_correlation))
+    linewidth_hz = property(lambda self: float(self.config.laser_linewidth_hz))
+    grid = property(lambda self: int(self.config.phase_noise_grid))
+
     @classmethod
     def from_config(cls, cfg: Any) -> "ImpairmentModel":
         s = cfg.system
         imp = getattr(cfg, "impairments", None)
-        eta = mixing_efficiency(s, cfg.scene)
-        integration = getattr(cfg.receiver, "integration", "coherent")
+        common = dict(pri_s=s.pri_s, pulse_length_s=s.pulse_length_s, mixing_efficiency=mixing_efficiency(s, cfg.scene),
+                      integration=getattr(cfg.receiver, "integration", "coherent"), seed=cfg.sim.seed)
         if imp is None:
-            return cls(pri_s=s.pri_s, pulse_length_s=s.pulse_length_s, mixing_efficiency=eta,
-                       integration=integration, seed=cfg.sim.seed)
+            return cls(**common)
         rate = range_rate_m_s(imp.target_velocity_m_s, imp.platform_velocity_m_s)
-        return cls(target=imp.target, rician_k=float(imp.rician_k), rho=float(imp.speckle_correlation),
-                   linewidth_hz=float(imp.laser_linewidth_hz), grid=int(imp.phase_noise_grid),
-                   doppler_hz=doppler_shift_hz(rate, s.wavelength_m) if rate != 0.0 else 0.0,
-                   pri_s=s.pri_s, pulse_length_s=s.pulse_length_s, mixing_efficiency=eta,
-                   integration=integration, seed=cfg.sim.seed)
+        return cls(config=imp, doppler_hz=doppler_shift_hz(rate, s.wavelength_m) if rate != 0.0 else 0.0, **common)
+
+    def phase_rotations(self, trials: range, span: range, range_m, t: torch.Tensor, dtype: torch.dtype,
+                        total_pulses: int):
+        """``exp(j*dphi(t))`` of the laser phase noise for each pulse of ``span``, one pulse at a
+        time (the phase at a sampled level's rate is large): yields ``(k, rotation (trials, len(t)))``
+        with ``k`` the pulse's index in ``span`` (:meth:`phase_grid`, :func:`interpolate_phase`)."""
+        grid = self.phase_grid(trials, span, range_m, t.device, total_pulses)
+        for k in range(len(span)):
+            ph = interpolate_phase(grid[:, k], self.pulse_length_s, t)
+            yield k, torch.polar(torch.ones_like(ph), ph).to(dtype)
 
     @property
     def phase_noise(self) -> bool:

@@ -29,7 +29,7 @@ from typing import Any, ClassVar
 import torch
 from torch import nn
 
-from torchladar.levels.common import Setup
+from torchladar.levels.common import Setup, sampled_bytes_per_trial
 
 
 class Level(nn.Module, ABC):
@@ -92,3 +92,14 @@ class Level(nn.Module, ABC):
             else:
                 setattr(self, name, value)
         return value
+
+
+class SampledLevel(Level):
+    """A level that samples the signal through the receiver chain (passband, if, baseband):
+    ``n`` samples per pulse at ``sample_rate_hz``."""
+
+    n: int
+    sample_rate_hz: float
+
+    def bytes_per_trial(self, pulses: int) -> float:
+        return sampled_bytes_per_trial(self.setup, self.n, pulses)

@@ -32,9 +32,8 @@ from typing import Any
 
 import torch
 
-from torchladar.impairments import interpolate_phase
-from torchladar.levels.base import Level
-from torchladar.levels.common import Setup, sampled_bytes_per_trial
+from torchladar.levels.base import SampledLevel
+from torchladar.levels.common import Setup
 from torchladar.levels.passband import impairment_rows, window_rows
 from torchladar.receiver import build_receiver
 from torchladar.rng import randn_per_pulse
@@ -42,7 +41,7 @@ from torchladar.signal import Signal
 from torchladar.waveform import chirp, chirp_gate, chirp_phase_cycles, modulation_envelope
 
 
-class BasebandLevel(Level):
+class BasebandLevel(SampledLevel):
     name = "baseband"
 
     def __init__(self, setup: Setup):
@@ -109,12 +108,9 @@ class BasebandLevel(Level):
         pulses, total = len(span), su.cfg.sim.pulses
         c, power = imp.factors(trials, span, su.device, total)
         if imp.phase_noise:
-            grid = imp.phase_grid(trials, span, scene.range_m, su.device, total)
             x_spec = torch.empty((len(trials), pulses, self.n), dtype=cd, device=su.device)
-            for k in range(pulses):
-                ph = interpolate_phase(grid[:, k], imp.pulse_length_s, t)
-                x_spec[:, k] = torch.fft.fft(x.reshape(-1, self.n) * torch.polar(torch.ones_like(ph), ph).to(cd)) \
-                    * self.response.to(su.dtype)
+            for k, rot in imp.phase_rotations(trials, span, scene.range_m, t, cd, total):
+                x_spec[:, k] = torch.fft.fft(x.reshape(-1, self.n) * rot) * self.response.to(su.dtype)
         col = lambda v: v.to(cd).unsqueeze(-1)  # noqa: E731
         spec = x_spec if c is None else x_spec * col(c)
         spec = spec + (dd_spec if power is None else dd_spec * col(power))
@@ -136,23 +132,17 @@ class BasebandLevel(Level):
         p = scene.power_w().to(tr.device)
         return s.responsivity_a_w * p * su.voltage_gain * analytic
 
-    def bytes_per_trial(self, pulses: int) -> float:
-        return sampled_bytes_per_trial(self.setup, self.n, pulses)
-
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
-        span, total = su.pulses_of(pulses)
+        span, total, scene = su.chunk(trials, pulses)
         pulses = len(span)
-        scene = su.scene_of(trials)
         impaired = su.impairments.per_pulse(total)
         if impaired:
             spec = self.impaired_spectrum(scene, trials, span)
         else:
             spec = self.cached("spectrum_cache", lambda: self.envelope_spectrum(scene).to(su.cdtype))
         if not su.psd_zero:
-            psd = su.noise_psd_a2_hz
-            if su.scene.per_trial and psd.numel() > 1:
-                psd = psd[trials.start:trials.stop]
+            psd = su.noise_psd_of(trials)
             g = torch.view_as_complex(randn_per_pulse(trials, span, total, (self.noise_bins, 2), su.cfg.sim.seed,
                                                       0, su.dtype, su.device))
             # complex white noise, two-sided PSD 2S: E|N_k|^2 = n * (2S * fs)

@@ -49,7 +49,7 @@ from typing import Any
 import torch
 
 from torchladar.filters import band_mask
-from torchladar.impairments import STREAM_FOLDED_DOWN, interpolate_phase
+from torchladar.impairments import STREAM_FOLDED_DOWN
 from torchladar.levels.base import Level
 from torchladar.levels.common import Setup
 from torchladar.receiver import dechirp_content_hz, dechirp_rate_hz
@@ -184,12 +184,10 @@ class BeatLevel(Level):
             x = self.cached("samples_cache", lambda: self.tone_samples(scene).to(su.device, cd))
             n = self.dft_length
             t = torch.arange(n, dtype=torch.float64, device=su.device) / self.tone_rate_hz
-            grid = imp.phase_grid(trials, span, scene.range_m, su.device, total)
             b = su.window_bins
             y = torch.empty((len(trials), pulses, len(b)), dtype=cd, device=su.device)
-            for k in range(pulses):
-                ph = interpolate_phase(grid[:, k], imp.pulse_length_s, t)
-                spec = torch.fft.fft(x * torch.polar(torch.ones_like(ph), ph).to(cd))
+            for k, rot in imp.phase_rotations(trials, span, scene.range_m, t, cd, total):
+                spec = torch.fft.fft(x * rot)
                 y[:, k] = spec[:, b.start:b.stop] / n * self.lpf2.to(su.dtype)
         if c is not None:
             y = y * c.to(cd).unsqueeze(-1)
@@ -197,7 +195,7 @@ class BeatLevel(Level):
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
-        span, total = su.pulses_of(pulses)
+        span, total, scene = su.chunk(trials, pulses)
         pulses = len(span)
         imp = su.impairments
         per_pulse = bool(want) or imp.noncoherent
@@ -205,7 +203,6 @@ class BeatLevel(Level):
         if not per_pulse and span != mine and not su.psd_zero:
             raise ValueError(f"the beat level draws the mean noise of its pulses {mine} at once: "
                              f"it cannot compute pulses {span} on their own")
-        scene = su.scene_of(trials)
         tone = self.cached("tone_cache", lambda: self.tone_bins(scene).to(su.device, su.cdtype))
         y = tone.unsqueeze(-2)  # (scenes, 1, K)
         if self.impaired(imp, total):
@@ -214,9 +211,7 @@ class BeatLevel(Level):
                 y = y.mean(-2, keepdim=True)
         if not su.psd_zero:
             draws = pulses if per_pulse else 1
-            psd = su.noise_psd_a2_hz
-            if su.scene.per_trial and psd.numel() > 1:
-                psd = psd[trials.start:trials.stop]
+            psd = su.noise_psd_of(trials)
             scale = torch.sqrt(psd).reshape(-1, 1, 1).to(su.device, su.dtype) * self.noise_std.to(su.dtype)
             if not per_pulse:
                 scale = scale / math.sqrt(pulses)  # the mean of N independent pulses

@@ -129,6 +129,16 @@ class Setup:
         """The scene of a chunk of trials: its rows of a per-trial scene, or the one scene."""
         return self.scene.select(slice(trials.start, trials.stop)) if self.scene.per_trial else self.scene
 
+    def chunk(self, trials: range, pulses: int | range | None) -> tuple[range, int, Scene]:
+        """A chunk's pulses (:meth:`pulses_of`), the run's pulses per trial, and its scene (:meth:`scene_of`)."""
+        span, total = self.pulses_of(pulses)
+        return span, total, self.scene_of(trials)
+
+    def noise_psd_of(self, trials: range) -> torch.Tensor:
+        """:attr:`noise_psd_a2_hz` of a chunk of trials: its rows when it varies per trial."""
+        psd = self.noise_psd_a2_hz
+        return psd[trials.start:trials.stop] if self.scene.per_trial and psd.numel() > 1 else psd
+
     def pulses_of(self, pulses: int | range | None) -> tuple[range, int]:
         """A chunk's pulses as a range (``None``: all of the run's; an int ``n``: the first ``n``)
         and the run's pulses per trial, which fixes the random streams (:mod:`torchladar.rng`)."""

@@ -30,16 +30,16 @@ from typing import Any
 
 import torch
 
-from torchladar.impairments import interpolate_phase, real_part_rfft, rfft_to_analytic
-from torchladar.levels.base import Level
-from torchladar.levels.common import Setup, sampled_bytes_per_trial
+from torchladar.impairments import real_part_rfft, rfft_to_analytic
+from torchladar.levels.base import SampledLevel
+from torchladar.levels.common import Setup
 from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
 from torchladar.receiver import ENVELOPE_TAPS, IQ_TAPS, build_receiver
 from torchladar.signal import Signal
 from torchladar.waveform import chirp, modulation_envelope
 
 
-class PassbandLevel(Level):
+class PassbandLevel(SampledLevel):
     name = "passband"
     field_taps = ("y_ret", "y_LO", "za")
 
@@ -148,13 +148,10 @@ class PassbandLevel(Level):
         if_filt, if_pr = p["if_filt"], p.get("if_pr")
         if imp.phase_noise:
             t = torch.arange(n, dtype=torch.float64, device=su.device) / fs
-            grid = imp.phase_grid(trials, span, scene.range_m, su.device, total)
             a = p["if_analytic"].reshape(-1, n)  # (scenes, n)
             if_filt = torch.empty((len(trials), pulses, n // 2 + 1), dtype=cd, device=su.device)
             if_pr = torch.empty_like(if_filt) if tap_z else None
-            for k in range(pulses):  # one pulse at a time: the phase at the passband rate is large
-                ph = interpolate_phase(grid[:, k], imp.pulse_length_s, t)  # (trials, n)
-                rot = torch.polar(torch.ones_like(ph), ph).to(cd)
+            for k, rot in imp.phase_rotations(trials, span, scene.range_m, t, cd, total):
                 raw = Signal.from_spectrum(real_part_rfft(a * rot), n, fs, False)
                 if_filt[:, k] = self.receiver.front_end(raw).spectrum()
                 if tap_z:
@@ -177,14 +174,10 @@ class PassbandLevel(Level):
 
     # --------------------------------------------------------------------------------- the run
 
-    def bytes_per_trial(self, pulses: int) -> float:
-        return sampled_bytes_per_trial(self.setup, self.n, pulses)
-
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
-        span, total = su.pulses_of(pulses)
+        span, total, scene = su.chunk(trials, pulses)
         pulses = len(span)
-        scene = su.scene_of(trials)
         taps: dict[str, torch.Tensor] = {}
         impaired = su.impairments.per_pulse(total)
         if impaired:
@@ -200,9 +193,7 @@ class PassbandLevel(Level):
         # the front end passes nothing outside [k0, k1): the rest is zero (impaired() returns the band)
         band = z_filt if impaired else z_filt[..., k0:k1]
         if not su.psd_zero:
-            psd = su.noise_psd_a2_hz
-            if su.scene.per_trial and psd.numel() > 1:
-                psd = psd[trials.start:trials.stop]
+            psd = su.noise_psd_of(trials)
             noise = self._noise(trials, span, self.noise_bins, 0, psd)  # (trials, pulses, k1 - k0)
             if "z" in want:
                 wide = torch.zeros((len(trials), pulses, n // 2 + 1), device=su.device, dtype=su.cdtype)
