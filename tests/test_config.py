@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from importlib import resources
 from pathlib import Path
 
 import pytest
@@ -15,13 +16,61 @@ from torchladar.app import CONF_DIR, compose, run
 from torchladar.config import ConfigError, validate
 from torchladar.simulator import Simulator
 
+#: the config module as package resources: what an installed (non-editable) torchladar reads
+CONF = resources.files("torchladar.conf")
+#: the config groups of torchladar's own schema (``hydra/`` holds Hydra's launcher options)
+GROUPS = ["system", "scene", "receiver", "sim", "budget", "impairments", "experiment"]
 
-@pytest.mark.parametrize("group", ["system", "scene", "receiver", "sim", "budget"])
-def test_every_option_composes_and_validates(group):
-    for option in sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml")):
+
+def _options(group: str) -> list[str]:
+    return sorted(f.name.removesuffix(".yaml") for f in CONF.joinpath(group).iterdir()
+                  if f.is_file() and f.name.endswith(".yaml"))
+
+
+def test_config_module_is_package_data():
+    assert CONF.joinpath("__init__.py").is_file() and CONF.joinpath("config.yaml").is_file()
+    groups = sorted(f.name for f in CONF.iterdir() if f.is_dir() and f.name != "__pycache__")
+    assert groups == sorted(GROUPS + ["hydra"])
+    assert _options("hydra/launcher") == ["local", "slurm"]
+    assert CONF_DIR == Path(str(CONF)) and CONF_DIR.parent.name == "torchladar"
+
+
+def test_compose_searches_the_package():
+    """compose() (and the app, ``pkg://torchladar.conf``) read the package, not a directory beside it."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+
+    from torchladar.app import CONF_MODULE
+
+    with initialize_config_module(config_module=CONF_MODULE, version_base="1.3"):
+        cfg = hydra_compose(config_name="config", return_hydra_config=True)
+    sources = [dict(s) for s in cfg.hydra.runtime.config_sources]
+    assert {"path": "torchladar.conf", "schema": "pkg", "provider": "main"} in sources
+    assert not [s for s in sources if s["schema"] == "file"]
+
+
+@pytest.mark.parametrize("group", GROUPS)
+def test_every_option_composes(group):
+    options = _options(group)
+    assert options, f"no options in torchladar/conf/{group}/"
+    for option in options:
         cfg = compose([f"{group}={option}"])
         validate(cfg)
-        assert cfg[group].name == option
+        if group == "experiment":  # the impairment_<x> options are one experiment, "impairments"
+            assert cfg.experiment.name == option or (
+                cfg.experiment.name == "impairments" and option == f"impairment_{cfg.experiment.impairment}")
+        else:
+            assert cfg[group].name == option
+
+
+def test_a_users_config_directory_adds_options(tmp_path):
+    (tmp_path / "system").mkdir()
+    (tmp_path / "system" / "my_system.yaml").write_text(
+        "defaults:\n  - thesis_link_budget\nname: my_system\nlo_power_w: 2.0e-3\n")
+    cfg = compose([f"hydra.searchpath=[file://{tmp_path}]", "system=my_system"])
+    validate(cfg)
+    assert (cfg.system.name, cfg.system.lo_power_w) == ("my_system", 2e-3)
+    assert cfg.system.responsivity_a_w == compose().system.responsivity_a_w  # the rest: the package's
 
 
 def test_thesis_parameter_sets():

@@ -1,6 +1,7 @@
 """The Hydra application: ``python -m torchladar`` (or the ``torchladar`` console script).
 
-Composes ``conf/config.yaml`` with the command-line overrides, validates it, prints the link
+Composes ``config.yaml`` of the package's config module ``torchladar/conf/`` (Hydra search path
+``pkg://torchladar.conf``) with the command-line overrides, validates it, prints the link
 budget, runs the simulation at the configured fidelity and writes ``results.json`` (and
 figures) into the run directory, ``runs/<date>/<time>/`` (``runs/multirun/...`` for ``-m``).
 
@@ -21,29 +22,20 @@ import os
 import sys
 import traceback
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+from torchladar.compose import CONF_DIR, CONF_MODULE, compose  # noqa: F401 - re-exported: torchladar.app.compose
 from torchladar.config import ConfigError, register_configs, validate
 from torchladar.link_budget import LinkBudget
 
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 log = logging.getLogger("torchladar")
 
 register_configs()
-
-
-def compose(overrides: Sequence[str] = ()) -> DictConfig:
-    """Compose the configuration in-process (for tests, notebooks and scripts)."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return hydra_compose(config_name="config", overrides=list(overrides))
 
 
 def run(cfg: DictConfig, out_dir: Path | None = None, echo=print) -> dict[str, Any]:
@@ -54,7 +46,7 @@ def run(cfg: DictConfig, out_dir: Path | None = None, echo=print) -> dict[str, A
          f"receiver={cfg.receiver.detector} fidelity={cfg.sim.fidelity}")
     echo(f"link budget ({cfg.budget.name} conventions):\n{budget.table()}")
     results: dict[str, Any] = {"budget": budget.results()}
-    if cfg.experiment.name != "none":  # a thesis experiment (conf/experiment/) instead of the scene
+    if cfg.experiment.name != "none":  # a thesis experiment (torchladar/conf/experiment/), not the scene
         from torchladar.experiments import run_experiment
 
         results["experiment"] = run_experiment(cfg, out_dir, echo)
@@ -120,7 +112,7 @@ def complete_results(cfg: DictConfig, out_dir: Path) -> Path | None:
     return path if same else None
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+@hydra.main(config_path=f"pkg://{CONF_MODULE}", config_name="config", version_base="1.3")
 def _hydra_main(cfg: DictConfig) -> None:
     hydra_cfg = HydraConfig.get()
     out_dir = Path(hydra_cfg.runtime.output_dir)

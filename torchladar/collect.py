@@ -114,13 +114,14 @@ def _typed(override: Any) -> Any:
 
 
 def _primary_config_dir(mr: Any) -> Path | None:
-    """The sweep's config directory as recorded in multirun.yaml, else this checkout's ``conf/``."""
+    """The sweep's config directory as recorded in multirun.yaml, else the package's ``torchladar/conf/``."""
     from omegaconf import OmegaConf
 
     for src in OmegaConf.select(mr, "hydra.runtime.config_sources", default=None) or []:
         if src.get("provider") == "main" and src.get("schema") == "file" and Path(src.get("path")).is_dir():
             return Path(src.get("path"))
-    here = Path(__file__).resolve().parent.parent / "conf"  # a sweep copied from another machine
+    # pkg://torchladar.conf (the app's own search path), or a sweep copied from another machine
+    here = Path(__file__).resolve().parent / "conf"
     return here if (here / "config.yaml").is_file() else None
 
 

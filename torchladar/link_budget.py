@@ -110,8 +110,8 @@ class LinkBudget:
 
     @classmethod
     def thesis_example(cls, convention: str = "physical", pulses: int = 10) -> "LinkBudget":
-        """The chapter-3 example from ``conf/`` (``convention``: ``physical`` or ``thesis``)."""
-        from torchladar.app import compose
+        """The chapter-3 example from ``torchladar/conf/`` (``convention``: ``physical`` or ``thesis``)."""
+        from torchladar.compose import compose  # noqa: PLC0415 - Hydra's compose API, not the app
 
         cfg = compose(["system=thesis_link_budget", "scene=thesis_600km", f"budget={convention}",
                        f"sim.pulses={pulses}"])
