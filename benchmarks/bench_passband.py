@@ -2,7 +2,7 @@
 
     python benchmarks/bench_passband.py [--trials 4 --pulses 4 --repeats 7 --out docs/benchmarks.md]
 
-Both compute the same thesis scene (``conf/config.yaml`` defaults, envelope receiver, input
+Both compute the same thesis scene (``torchladar/conf/config.yaml`` defaults, envelope receiver, input
 power ``--power-dbm``) on the same ``trials x pulses`` ensemble, in one process, interleaved,
 after one warm-up each. Variants:
 
@@ -333,7 +333,7 @@ def markdown(res: dict, command: str) -> str:
     lines = [HEADING, "",
              f"Produced by `{command}` "
              f"({tm['trials']} trials x {tm['pulses']} pulses per run, {tm['rounds']} interleaved rounds of all "
-             f"variants after one warm-up each; scene: `conf/config.yaml` defaults, envelope receiver, "
+             f"variants after one warm-up each; scene: `torchladar/conf/config.yaml` defaults, envelope receiver, "
              f"`{' '.join(res['scene_overrides'])}`; load average at start {' '.join(res['loadavg_start'])}).",
              "",
              f"Machine: {m['cpu_model']}, {m['logical_cpus']} logical CPUs ({m['cpus_available']} available), "

@@ -1,4 +1,4 @@
-"""The chapter-5 experiments (torchladar.experiments, conf/experiment/).
+"""The chapter-5 experiments (torchladar.experiments, torchladar/conf/experiment/).
 
 * every experiment config composes, and runs at a tiny size (CSV, JSON-safe results);
 * the noise tables reproduce the thesis's printed columns with ``experiment.thesis_units=true``

@@ -1,4 +1,4 @@
-"""The thesis's chapter-5 experiments, each a Hydra config ``conf/experiment/<name>.yaml``.
+"""The thesis's chapter-5 experiments, each a Hydra config ``torchladar/conf/experiment/<name>.yaml``.
 
 ``python -m torchladar experiment=<name>`` runs one (CSV, figure and numbers into the run
 directory and ``results.json["experiment"]``); ``python -m torchladar -m

@@ -619,7 +619,7 @@ def chapter5_markdown(results: dict[str, dict], figures: dict[str, str | None], 
     lines = [
         "## Chapter 5: simulation experiments",
         "",
-        "Each table and figure of thesis chapter 5 is an experiment (`conf/experiment/<name>.yaml`, "
+        "Each table and figure of thesis chapter 5 is an experiment (`torchladar/conf/experiment/<name>.yaml`, "
         "`torchladar/experiments/<name>.py`) that writes a CSV, a figure and its numbers into `results.json`; this "
         "chapter is rendered from those results. " + provenance,
         "",
