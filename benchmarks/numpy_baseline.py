@@ -1,6 +1,6 @@
 """A plain NumPy/SciPy float64 implementation of torchladar's passband chain (the benchmark's baseline).
 
-This is the thesis's receiver simulation (section 5.3, DESIGN.md "Thesis receiver chain")
+This is the thesis's receiver simulation (section 5.3; docs/conventions.md, "The receiver chain")
 written the straightforward way, the way the thesis's Matlab did it: everything at the
 passband rate (10 GS/s, no decimation), one pulse at a time in a loop, noise drawn in the
 time domain, and every filter its own ``rfft -> brick-wall mask -> irfft``. It shares no

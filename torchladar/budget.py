@@ -374,7 +374,8 @@ def stretch_output_snr(
 
     The photodiode SNR is the IF power over the noise ``S*B_rec``. One chirp sideband,
     dechirped and transformed over the pulse length T, puts its energy ``P_sb*T`` into one
-    bin, where the noise is the one-sided PSD S (DESIGN.md's output SNR, ``|Y_s|**2/E|Y_n|**2``):
+    bin, where the noise is the one-sided PSD S (the output SNR of docs/conventions.md,
+    ``|Y_s|**2/E|Y_n|**2``):
 
     ``SNR_out = SNR_pd * B_rec * T * sideband_fraction * N``.
 

@@ -121,7 +121,7 @@ class LinkBudget:
                    "integration_gain_db", "snr_final_db", "range_accuracy_m", "range_resolution_m")
 
     def results(self) -> dict[str, float]:
-        """The ``budget`` keys of results.json (DESIGN.md), plus every other quantity."""
+        """The ``budget`` keys of results.json (docs/conventions.md), headline figures first."""
         d = asdict(self)
         head = {k: d.pop(k) for k in self.RESULT_KEYS}
         return {**head, **d}

@@ -8,7 +8,7 @@ stand-in optical carrier ``f_c`` (2 GHz), in units where the mean of ``E**2`` is
 ``i(t) = resp * [E_r**2 + E_lo**2 + 2*cos(gamma/2)*E_r*E_lo]``
 
 with ``e`` the modulation envelope of unit mean power (:func:`torchladar.waveform.modulation_envelope`).
-After the photoreceiver's low-pass this is DESIGN.md's
+After the photoreceiver's low-pass this is eq. 3-16's heterodyne current (docs/conventions.md)
 ``resp*[P_r(t) + P_lo + 2*cos(gamma/2)*sqrt(P_r(t)*P_lo)*cos(2*pi*f_IF*t + dphi)]``.
 
 Noise: white Gaussian current with one-sided PSD ``S = (resp*NEP)**2 + 2*q*(resp*(P_lo + P_in)

@@ -96,7 +96,7 @@ class Timer:
 
 
 def machine() -> dict[str, Any]:
-    """Where a run ran (DESIGN.md: absolute times only with their machine)."""
+    """Where a run ran (an absolute time is quoted only with its machine)."""
     import os
     import platform
 

@@ -166,7 +166,7 @@ def run_table(cfg: Any, out_dir: Path | None, echo: Callable, *, name: str, thes
                  f"[{lo[0]:.3f}, {hi[0]:.3f}]")
 
     compat_model = {
-        "receiver": "iq", "shot_noise": False, "criterion": "mean output SNR (DESIGN.md) = visible_snr_db",
+        "receiver": "iq", "shot_noise": False, "criterion": "mean output SNR (docs/conventions.md) = visible_snr_db",
         "visible_snr_db": VISIBLE_SNR_DB, "table55_snr_db": TABLE55_SNR_DB,
         "thesis_default_mdp_pw": list(THESIS_DEFAULT_MDP_PW), "thesis_default_mdp_geomean_pw": THESIS_DEFAULT_MDP_W * 1e12,
         "visible_pfa_at_pd_0.5": visible_pfa(), "reference_offset_db": REFERENCE_OFFSET_DB,

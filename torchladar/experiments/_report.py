@@ -233,7 +233,7 @@ def section_integration(d: dict, figure: str | None) -> str:
         "### Table 5-5: coherent integration",
         "",
         f"{command_line(d)}: {d['trials_per_point']} trials per point, `sim.fidelity={d['fidelity']}`, "
-        f"`system=thesis_simulation`, input {p0:g} dBm (CSV `{d['csv']}`). Output SNR as DESIGN.md defines it "
+        f"`system=thesis_simulation`, input {p0:g} dBm (CSV `{d['csv']}`). Output SNR as docs/conventions.md defines it "
         "(95 % interval); *peak/mean*: per trial, the largest bin of the range window over the trial's mean noise "
         "level (median and 95 % range over trials); *at target*: the fraction of trials whose largest bin is the "
         "target's.",

@@ -7,7 +7,7 @@ The cartesian product of the non-empty lists of ``experiment.batch`` (``input_po
 of one :class:`~torchladar.simulator.Simulator` run (``sim.trials`` is ignored): the chain, the
 filters and the FFT plans are built once, and every chunk holds many points. Each point's
 figures of merit are computed from its own trials exactly as a separate run's would be
-(DESIGN.md's output SNR, range RMSE and bias, detection probability). Its noise comes from
+(the output SNR of docs/conventions.md, range RMSE and bias, detection probability). Its noise comes from
 different trial indices than a separate job's, so the two agree statistically, not bitwise.
 Writes ``batch_sweep.csv`` and ``batch_sweep.png`` (output SNR against the first key, one line
 per value of the second).

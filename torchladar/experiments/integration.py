@@ -4,7 +4,7 @@ both receivers.
 
 For each input power (``experiment.input_powers_dbm``; the first is the thesis's), receiver
 (``experiment.receivers``) and pulse count (``experiment.pulses_list``), one run of
-``experiment.trials_per_point`` trials at ``sim.fidelity`` gives DESIGN.md's output SNR
+``experiment.trials_per_point`` trials at ``sim.fidelity`` gives the output SNR (docs/conventions.md)
 (with its 95 % interval), the signal and noise levels, and per trial the *peak-to-mean ratio*
 ``max_k |Y_k|**2`` over the trial's mean noise level (the bins more than 8 bins from the peak),
 the statistic the thesis's "SNR out" column behaves like (see ``docs/reproduction.md``). A

@@ -15,7 +15,7 @@ spectra (:func:`torchladar.estimation.estimate_range_m`), so they see the same n
 
 The SNR axis is the output SNR of a bin-centred target, ``E/N``: the tone's energy in the
 range window (``sum_k |Y_k|**2``, Parseval) over the mean noise per bin, which is what the
-bound depends on (DESIGN.md's output SNR at the nearest bin is that times the scalloping loss
+bound depends on (the output SNR of docs/conventions.md at the nearest bin is that times the scalloping loss
 of each trial's offset). iq: E from the noise-free spectrum (exact); envelope: measured, the
 mean energy within 8 bins of the true bin minus the noise there (it includes the rectifier's
 small-signal suppression). CRLB: :func:`torchladar.estimation.crlb_range_m` divided by the
