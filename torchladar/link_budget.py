@@ -110,8 +110,8 @@ class LinkBudget:
 
     @classmethod
     def thesis_example(cls, convention: str = "physical", pulses: int = 10) -> "LinkBudget":
-        """The chapter-3 example from ``conf/`` (``convention``: ``physical`` or ``thesis``)."""
-        from torchladar.app import compose
+        """The chapter-3 example from ``torchladar/conf/`` (``convention``: ``physical`` or ``thesis``)."""
+        from torchladar.compose import compose  # noqa: PLC0415 - Hydra's compose API, not the app
 
         cfg = compose(["system=thesis_link_budget", "scene=thesis_600km", f"budget={convention}",
                        f"sim.pulses={pulses}"])
@@ -121,7 +121,7 @@ class LinkBudget:
                    "integration_gain_db", "snr_final_db", "range_accuracy_m", "range_resolution_m")
 
     def results(self) -> dict[str, float]:
-        """The ``budget`` keys of results.json (DESIGN.md), plus every other quantity."""
+        """The ``budget`` keys of results.json (docs/conventions.md), headline figures first."""
         d = asdict(self)
         head = {k: d.pop(k) for k in self.RESULT_KEYS}
         return {**head, **d}

@@ -233,7 +233,7 @@ def section_integration(d: dict, figure: str | None) -> str:
         "### Table 5-5: coherent integration",
         "",
         f"{command_line(d)}: {d['trials_per_point']} trials per point, `sim.fidelity={d['fidelity']}`, "
-        f"`system=thesis_simulation`, input {p0:g} dBm (CSV `{d['csv']}`). Output SNR as DESIGN.md defines it "
+        f"`system=thesis_simulation`, input {p0:g} dBm (CSV `{d['csv']}`). Output SNR as docs/conventions.md defines it "
         "(95 % interval); *peak/mean*: per trial, the largest bin of the range window over the trial's mean noise "
         "level (median and 95 % range over trials); *at target*: the fraction of trials whose largest bin is the "
         "target's.",
@@ -619,7 +619,7 @@ def chapter5_markdown(results: dict[str, dict], figures: dict[str, str | None], 
     lines = [
         "## Chapter 5: simulation experiments",
         "",
-        "Each table and figure of thesis chapter 5 is an experiment (`conf/experiment/<name>.yaml`, "
+        "Each table and figure of thesis chapter 5 is an experiment (`torchladar/conf/experiment/<name>.yaml`, "
         "`torchladar/experiments/<name>.py`) that writes a CSV, a figure and its numbers into `results.json`; this "
         "chapter is rendered from those results. " + provenance,
         "",
