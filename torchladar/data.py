@@ -69,8 +69,6 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 import torch
-
-from torchladar.machine import cpu_model
 from omegaconf import OmegaConf
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
@@ -78,6 +76,7 @@ from torchladar.budget import beat_frequency_hz, stretch_output_snr
 from torchladar.config import validate
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m
+from torchladar.host import cpu_name
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
 from torchladar.units import dbm_to_watts
 
@@ -498,7 +497,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
-    print(f"machine: {cpu_model()}, {torch.get_num_threads()} torch thread(s) of {torch.multiprocessing.cpu_count()} "
+    print(f"machine: {cpu_name()}, {torch.get_num_threads()} torch thread(s) of {torch.multiprocessing.cpu_count()} "
           f"CPUs; torch {torch.__version__}; device {args.device}; load average {_load()}")
     if args.what == "compile":
         print("| case | eager (best) | compiled (best) | speed-up (median of alternating rounds) | first call "

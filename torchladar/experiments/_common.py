@@ -96,17 +96,12 @@ class Timer:
 
 
 def machine() -> dict[str, Any]:
-    """Where a run ran (DESIGN.md: absolute times only with their machine)."""
+    """Where a run ran, for results.json (absolute times only with their machine)."""
     import os
-    import platform
 
     import torch
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+    from torchladar.host import cpu_name
+
+    return {"cpu": cpu_name(), "logical_cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
             "torch": torch.__version__, "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None}
