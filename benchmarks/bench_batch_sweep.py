@@ -1,6 +1,6 @@
 """A parameter grid as separate Hydra multirun jobs against the same grid inside one job.
 
-``python benchmarks/bench_batch_sweep.py [--trials 32] [--fidelity baseband] [--out docs/benchmarks.md]``
+``python -m benchmarks.bench_batch_sweep [--trials 32] [--fidelity baseband] [--out docs/benchmarks.md]``
 
 Grid: LO power {5e-5, 5e-4, 5e-3} W x NEP {2.4e-12, 2.4e-11} W/sqrt(Hz) at -80 dBm, 1 pulse,
 envelope receiver. (a) ``python -m torchladar -m system.lo_power_w=... system.nep_w_rthz=...``:
@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from torchladar.machine import cpu_model
+from benchmarks.machine import cpu_model
 
 LO = [5e-5, 5e-4, 5e-3]
 NEP = [2.4e-12, 2.4e-11]
@@ -104,7 +104,7 @@ def replace_section(doc: Path, text: str) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_batch_sweep", description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=32)
     ap.add_argument("--fidelity", default="baseband")
     ap.add_argument("--out", type=Path, default=Path("docs/benchmarks.md"))
@@ -112,7 +112,7 @@ def main() -> None:
     r = measure(a.trials, a.fidelity)
     Path("benchmarks/results").mkdir(parents=True, exist_ok=True)
     Path("benchmarks/results/batch_sweep.json").write_text(json.dumps(r, indent=1))
-    replace_section(a.out, section(r, f"python benchmarks/bench_batch_sweep.py --trials {a.trials} --fidelity {a.fidelity}"))
+    replace_section(a.out, section(r, f"python -m benchmarks.bench_batch_sweep --trials {a.trials} --fidelity {a.fidelity}"))
     print(json.dumps(r, indent=1))
 
 

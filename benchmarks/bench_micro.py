@@ -1,6 +1,6 @@
 """Two micro-benchmarks behind precision/speed choices in docs/numerics.md.
 
-    python benchmarks/bench_micro.py
+    python -m benchmarks.bench_micro
 
 1. per-trial seeds: NumPy's SeedSequence one trial at a time (``rng.trial_seed``) against the
    vectorised hash (``rng.trial_seeds``), 10 000 trials;
@@ -15,17 +15,16 @@ from __future__ import annotations
 
 import json
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from torchladar.rng import trial_seed, trial_seeds
 
-from torchladar.machine import cpu_model  # noqa: E402
-from torchladar.rng import trial_seed, trial_seeds  # noqa: E402
+from benchmarks.machine import cpu_model
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def median_s(fn, repeats: int = 5) -> float:

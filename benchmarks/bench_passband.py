@@ -1,6 +1,6 @@
 """Time torchladar's passband chain per pulse against a plain NumPy/SciPy float64 baseline.
 
-    python benchmarks/bench_passband.py [--trials 4 --pulses 4 --repeats 7 --out docs/benchmarks.md]
+    python -m benchmarks.bench_passband [--trials 4 --pulses 4 --repeats 7 --out docs/benchmarks.md]
 
 Both compute the same thesis scene (``conf/config.yaml`` defaults, envelope receiver, input
 power ``--power-dbm``) on the same ``trials x pulses`` ensemble, in one process, interleaved,
@@ -48,16 +48,15 @@ import numpy as np
 import scipy
 import torch
 
+from torchladar.app import compose
+from torchladar.budget import beat_frequency_hz
+from torchladar.estimation import output_snr
+from torchladar.simulator import Simulator
+
+from benchmarks.machine import cpu_snapshot, other_load
+from benchmarks.numpy_baseline import run_baseline
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from numpy_baseline import run_baseline  # noqa: E402
-
-from torchladar.app import compose  # noqa: E402
-from torchladar.budget import beat_frequency_hz  # noqa: E402
-from torchladar.estimation import output_snr  # noqa: E402
-from torchladar.machine import cpu_snapshot, other_load  # noqa: E402
-from torchladar.simulator import Simulator  # noqa: E402
 
 HEADING = "## Passband chain against a NumPy/SciPy float64 baseline"
 TARGET = 10.0
@@ -464,7 +463,7 @@ def verdict(nf: dict, nz: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_passband", description=__doc__.split("\n\n")[0])
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--pulses", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=7)
@@ -480,7 +479,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmarks.md")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "passband.json")
     args = ap.parse_args(argv)
-    command = "python benchmarks/bench_passband.py" + "".join(
+    command = "python -m benchmarks.bench_passband" + "".join(
         f" {a}" for a in (argv if argv is not None else sys.argv[1:]))
 
     t_start = time.perf_counter()

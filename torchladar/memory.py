@@ -5,7 +5,7 @@ torch's CPU allocator takes them from glibc's ``malloc``; glibc serves blocks be
 (dynamic, up to 32 MiB) mmap threshold from the heap, and the small tensors that outlive a
 chunk (its range spectra, tap copies) pin the heap above the freed space, so the resident
 set grows chunk after chunk although nothing is leaked (19 GB after 12 minutes of the 10^5-pulse
-``python -m torchladar.bench --memory`` run before this; 906 MB peak now, docs/benchmarks.md,
+``python -m benchmarks.fidelity --memory`` run before this; 906 MB peak now, docs/benchmarks.md,
 "Memory"; ``tests/test_memory.py::test_resident_memory_stays_flat_over_many_chunks`` fails on the
 old code). ``malloc_trim(0)`` after
 each chunk returns the free pages; on other C libraries (macOS, Windows, musl) this is a

@@ -1,16 +1,17 @@
 """``auto``: pick the cheapest level whose measured error for this kind of scene is in tolerance.
 
-The calibration table ``torchladar/calibration.json`` is written by ``python -m torchladar.bench``
-and shipped with the package: for each receiver, level and photodiode CNR of its scene grid, the
-output-SNR error against ``passband`` and its Monte Carlo uncertainty. For a scene, ``auto``
-finds the calibrated CNR nearest to the scene's (the link budget's coherent SNR in B_rec, eq.
-3-19) and takes, cheapest first, the first level whose error bound ``|error| + 2*sigma`` is at
-most ``sim.tolerance_db``; ``passband`` is the reference and always qualifies.
+The calibration table ``torchladar/calibration.csv`` is written by the repository's benchmark
+``python -m benchmarks.fidelity`` and shipped with the package: for each receiver, level and
+photodiode CNR of its scene grid, the output-SNR error against ``passband`` and its Monte Carlo
+uncertainty. For a scene, ``auto`` finds the calibrated CNR nearest to the scene's (the link
+budget's coherent SNR in B_rec, eq. 3-19) and takes, cheapest first, the first level whose error
+bound ``|error| + 2*sigma`` is at most ``sim.tolerance_db``; ``passband`` is the reference and
+always qualifies.
 """
 
 from __future__ import annotations
 
-import json
+import csv
 import math
 from importlib import resources
 from typing import Any
@@ -18,7 +19,27 @@ from typing import Any
 from torchladar import budget as lb
 from torchladar.levels import COST_ORDER
 
-CALIBRATION_FILE = "calibration.json"
+CALIBRATION_FILE = "calibration.csv"
+TEXT_COLUMNS = ("detector", "fidelity")
+
+
+def parse_calibration(text: str) -> dict:
+    """A calibration table's text: ``# key: value`` header lines (the command, date and commit that
+    wrote it; lines without a key are comments), then CSV with a header row (``detector``,
+    ``fidelity``, ``cnr_db``, ``snr_error_db``, ``snr_error_sigma_db``), one row per entry in the
+    order written. Returns ``{"generated_by": {key: value}, "entries": [row, ...]}``, the numbers
+    as floats."""
+    header: dict[str, str] = {}
+    rows: list[str] = []
+    for line in text.splitlines():
+        if line.startswith("#"):
+            key, sep, value = line[1:].partition(":")
+            if sep and key.strip() and " " not in key.strip():
+                header[key.strip()] = value.strip()
+        elif line.strip():
+            rows.append(line)
+    entries = [{k: v if k in TEXT_COLUMNS else float(v) for k, v in row.items()} for row in csv.DictReader(rows)]
+    return {"generated_by": header, "entries": entries}
 
 
 def load_calibration() -> dict | None:
@@ -26,7 +47,7 @@ def load_calibration() -> dict | None:
         text = resources.files("torchladar").joinpath(CALIBRATION_FILE).read_text()
     except (FileNotFoundError, OSError):
         return None
-    return json.loads(text)
+    return parse_calibration(text)
 
 
 def scene_cnr_db(cfg: Any, input_power_w: float) -> float:
