@@ -1,4 +1,4 @@
-"""The generator of docs/reproduction.md (torchladar.reproduction).
+"""The generator of docs/reproduction.md (tools/reproduction.py, ``python -m tools.reproduction``).
 
 tests/test_link_budget.py checks the numbers against hand arithmetic; this checks that the
 document shows them: every quantity is there, each ``budget=thesis`` value is within its
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import pytest
 
-from torchladar import reproduction as rp
+from tools import reproduction as rp
 from torchladar.link_budget import LinkBudget
 
 # The numbers the thesis prints in sections 3.3-3.6, by a word of the row name.

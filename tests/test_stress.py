@@ -1,10 +1,10 @@
-"""The numerical stress grid (torchladar/stress.py): a fast subset here, the full grid marked slow."""
+"""The numerical stress grid (tools/stress.py): a fast subset here, the full grid marked slow."""
 
 from __future__ import annotations
 
 import pytest
 
-from torchladar.stress import latin_hypercube, run_combo, scaled_system
+from tools.stress import latin_hypercube, run_combo, scaled_system
 
 
 def test_latin_hypercube_covers_every_range_once_per_stratum():
@@ -40,8 +40,8 @@ def test_fast_subset_of_the_grid(index):
 @pytest.mark.slow
 @pytest.mark.stress
 def test_full_grid_has_no_failures():
-    """~30 min on 2 cores: not in CI; `python -m torchladar.stress` writes the same as a report."""
-    from torchladar.stress import run_grid
+    """~30 min on 2 cores: not in CI; `python -m tools.stress` writes the same as a report."""
+    from tools.stress import run_grid
 
     results = run_grid(500, seed=0, trials=4, progress=False)
     assert len(results) == 500

@@ -22,7 +22,10 @@ Time-domain simulation (thesis chapters 4 and 5)
 Running it
     :mod:`torchladar.config`       typed Hydra configs and their validation
     :mod:`torchladar.app`          ``python -m torchladar`` / ``torchladar``
-    :mod:`torchladar.reproduction` writes docs/reproduction.md
+
+Not in the package (run from the repository root): ``benchmarks/`` (``python -m benchmarks.fidelity``
+writes docs/benchmarks.md and the calibration table ``auto`` reads) and ``tools/`` (``python -m
+tools.reproduction`` writes docs/reproduction.md).
 """
 
 __version__ = "0.1.0"

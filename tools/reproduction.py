@@ -1,6 +1,6 @@
 """Writes ``docs/reproduction.md``: the thesis's numbers next to torchladar's, with the reasons.
 
-Run ``python -m torchladar.reproduction [--out docs/reproduction.md] [--experiments DIR]``.
+Run ``python -m tools.reproduction [--out docs/reproduction.md] [--experiments DIR]``.
 
 * Chapter 3 (the link budget) is evaluated twice from ``conf/``: with ``budget=thesis``, the
   conventions that reproduce the thesis's printed numbers, and with the physically consistent
@@ -13,7 +13,7 @@ Run ``python -m torchladar.reproduction [--out docs/reproduction.md] [--experime
   :data:`SWEEP_COMMAND`). Their figures and CSVs are copied to ``docs/figures/<name>.{png,csv}``.
 
 Every number and every quantitative statement in a reason is computed (here, or from the
-experiments' results by :mod:`torchladar.experiments._report`), so regenerating the document
+experiments' results by :mod:`tools.chapter5`), so regenerating the document
 re-checks them.
 
 The document is a list of sections (Markdown strings, each starting with a ``## `` heading);
@@ -39,7 +39,7 @@ from torchladar.units import ratio_to_db
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "docs" / "reproduction.md"
 DEFAULT_RUN_DIR = ROOT / "runs" / "reproduction"
-COMMAND = "python -m torchladar.reproduction"
+COMMAND = "python -m tools.reproduction"
 CHAPTER5_HEADING = "## Chapter 5: simulation experiments"
 
 # The chapter-3 example's received power as the thesis prints it (section 3.3).
@@ -290,9 +290,9 @@ def render(sections: Sequence[str] | None = None) -> str:
 
 
 def _experiments():
-    from torchladar.experiments import _report
+    from tools import chapter5
 
-    return _report
+    return chapter5
 
 
 SWEEP_COMMAND = ("python -m torchladar -m experiment=noise_tables,lo_snr,integration,mdp_modulation,mdp_nep,mdp_lo,"
