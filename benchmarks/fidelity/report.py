@@ -39,7 +39,13 @@ def rendered(res: dict) -> str:
 
 
 def md_ladder(res: dict, plan: Plan) -> str:
-    tim, pts, m = res["timing"], res["grid"], res["machine"]
+    return "\n".join(ladder_intro(res, plan) + ladder_runtime(res, plan) + ladder_errors(res, plan)
+                     + ladder_precision(res, plan))
+
+
+def ladder_intro(res: dict, plan: Plan) -> list[str]:
+    """The heading, where and how the run was made, and the run-time table's legend."""
+    m = res["machine"]
     L = [HEADINGS["ladder"], "",
          f"Produced by `{res['command']}`{rendered(res)} ({res['runtime_s'] / 60:.1f} min; load average at start "
          f"{' '.join(res['loadavg_start'])}, at end {' '.join(res['loadavg_end'])}). Machine: {machine_line(m)}. "
@@ -65,6 +71,13 @@ def md_ladder(res: dict, plan: Plan) -> str:
          "sample of one pulse of one trial of the signal the level simulates: passband/if 400 000 real samples "
          "at 10 GS/s per 40 us pulse, baseband 50 000 complex at 1.25 GS/s, beat 858 at 21.45 MS/s; all pulses "
          "counted, also where beat folds them into one draw) and passband-equivalent (400 000 per pulse).", ""]
+    return L
+
+
+def ladder_runtime(res: dict, plan: Plan) -> list[str]:
+    """Run time per pulse per level, thread count and dtype, against passband and the NumPy baseline."""
+    tim = res["timing"]
+    L = []
     base = tim.get("baseline")
     if base:
         L += [f"NumPy/SciPy float64 baseline: {ms(base['median_s'])} per pulse (median; min {ms(base['min_s'])}).", ""]
@@ -93,12 +106,17 @@ def md_ladder(res: dict, plan: Plan) -> str:
                          + f" | {g(s.get('throughput_samples_s'), '{:.2e}')} | {s['passband_equiv_samples_s']:.2e} |")
     L += ["", "(+: fewer than 3 uncontended samples; all samples used.) The beat level draws N pulses of noise "
           "as one draw of 1/N the variance (no per-pulse taps), so its time per pulse falls with N; the budget "
-          "level computes its closed form once per distinct scene (a fixed scene: once), so its time per pulse falls with trials x pulses.", "",
-          "### Error against passband", "",
-          "| receiver | input | CNR | regime | pulses | passband SNR | level | level SNR | SNR error [dB] "
-          "| RMSE ratio | Pd difference |",
-          "| --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |"]
-    for pt in pts:
+          "level computes its closed form once per distinct scene (a fixed scene: once), so its time per pulse falls with trials x pulses.", ""]
+    return L
+
+
+def ladder_errors(res: dict, plan: Plan) -> list[str]:
+    """Each level's output-SNR, range-RMSE and Pd error against passband at every grid point."""
+    L = ["### Error against passband", "",
+         "| receiver | input | CNR | regime | pulses | passband SNR | level | level SNR | SNR error [dB] "
+         "| RMSE ratio | Pd difference |",
+         "| --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |"]
+    for pt in res["grid"]:
         pb = pt["levels"]["passband"]
         pbtxt = "no signal" if pb["output_snr_db"] is None else f"{pb['output_snr_db']:.2f} +- {pb['output_snr_db_sigma']:.2f}"
         for level in LEVELS[1:]:
@@ -114,6 +132,12 @@ def md_ladder(res: dict, plan: Plan) -> str:
         f"{lv} {tr[lv][plan.pulses[0]]}" + (f"/{tr[lv][plan.pulses[-1]]}" if len(plan.pulses) > 1 else "")
         for lv in LEVELS) + "; range RMSE and Pd at the thresholds of `receiver.detection_pfa`. Passband's range "
         "RMSE below threshold is dominated by outliers anywhere in the window.", ""]
+    return L
+
+
+def ladder_precision(res: dict, plan: Plan) -> list[str]:
+    """The MC-uncertainty check, float32 against float64, the figure and where the raw numbers are."""
+    L = []
     sc = res.get("sigma_check") or []
     if sc:
         L += ["MC uncertainty check (the delta-method sigma of one run against the standard deviation of the SNR "
@@ -137,7 +161,7 @@ def md_ladder(res: dict, plan: Plan) -> str:
           "one sigma; the dashed lines mark passband's time.", "",
           f"Raw numbers: `{res['json_path']}`, `{res['csv_path']}`; the calibration table: "
           f"`{res.get('calibration_path') or '(not written)'}`.", ""]
-    return "\n".join(L)
+    return L
 
 
 def md_scaling(res: dict, plan: Plan) -> str:
