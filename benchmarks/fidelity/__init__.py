@@ -18,7 +18,7 @@ JSON), :mod:`~benchmarks.fidelity.figures`, :mod:`~benchmarks.fidelity.memory` (
 :mod:`benchmarks.machine`.
 
 One process measures, on a fixed grid of scenes, every level of the ladder (``passband``,
-``if``, ``baseband``, ``beat``, ``budget``; DESIGN.md "Fidelity ladder") against ``passband``:
+``if``, ``baseband``, ``beat``, ``budget``; :mod:`torchladar.levels`) against ``passband``:
 
 * **grid**: both receivers (``envelope``, ``iq``) x input powers (default -95, -84, -72, -59,
   -50 dBm: a photodiode CNR (:func:`torchladar.levels.auto.scene_cnr_db`) of about -31, -20,
@@ -26,8 +26,9 @@ One process measures, on a fixed grid of scenes, every level of the ladder (``pa
   threshold) x 1 and 10 pulses; everything else is ``conf/config.yaml``'s default scene.
 * **error against passband** on the same scene, each with its Monte Carlo (MC) standard
   uncertainty ``sigma``: output-SNR difference [dB] (the delta method on the per-trial signal
-  power ``|Y_i[k_t]|**2`` and noise level, DESIGN.md's estimator), range-RMSE ratio (delta
-  method on the per-trial squared errors) and detection-probability difference (binomial).
+  power ``|Y_i[k_t]|**2`` and noise level, the estimator of
+  :func:`torchladar.estimation.output_snr`), range-RMSE ratio (delta method on the per-trial
+  squared errors) and detection-probability difference (binomial).
   ``passband`` and ``if`` draw the same noise for a seed (the same in-band DFT bins), so their
   comparison is paired (per-trial covariances); ``baseband`` and ``beat`` run on other seeds,
   so they are independent of the passband run and their variances add; ``budget`` has no MC
