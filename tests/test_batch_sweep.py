@@ -41,7 +41,8 @@ def test_batched_sweep_agrees_with_separate_jobs_statistically(short_cfg):
 def test_bad_batch_values_are_rejected(short_cfg):
     from hydra.errors import ConfigCompositionException
 
-    from torchladar.config import ConfigError, validate
+    from torchladar.config import ConfigError
+    from torchladar.validation import validate
 
     with pytest.raises(ConfigError, match="experiment.batch.modulation_index"):
         validate(short_cfg("experiment=batch_sweep", "experiment.batch.modulation_index=[0.5,2.0]"))

@@ -13,7 +13,8 @@ from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ValidationError
 
 from torchladar.app import CONF_DIR, compose, run
-from torchladar.config import ConfigError, validate
+from torchladar.config import ConfigError
+from torchladar.validation import validate
 from torchladar.simulator import Simulator
 
 #: the config module as package resources: what an installed (non-editable) torchladar reads

@@ -22,7 +22,7 @@ import torch
 
 from torchladar import budget as lb
 from torchladar.app import compose, run
-from torchladar.config import validate
+from torchladar.validation import validate
 from torchladar.constants import ELECTRON_CHARGE_C, SPEED_OF_LIGHT_M_S
 from torchladar.detection import detection_probability_known_tone, marcum_q1, wilson_interval
 from torchladar.estimation import detect

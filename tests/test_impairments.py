@@ -358,7 +358,7 @@ def test_bad_impairment_values_are_rejected_naming_the_key(override, key):
 
 @pytest.mark.parametrize("name", ["speckle", "phase_noise", "doppler", "turbulence"])
 def test_impairment_experiments_compose_and_validate(name):
-    from torchladar.config import validate
+    from torchladar.validation import validate
 
     cfg = compose([f"experiment=impairment_{name}", "impairments=none"])
     validate(cfg)

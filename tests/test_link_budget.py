@@ -19,7 +19,8 @@ from omegaconf.errors import OmegaConfBaseException
 
 from torchladar import budget as lb
 from torchladar.app import compose
-from torchladar.config import ConfigError, validate
+from torchladar.config import ConfigError
+from torchladar.validation import validate
 from torchladar.link_budget import LinkBudget
 
 EXACT = 1e-12

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from torchladar.config import ConfigError
-from torchladar.levels.common import chunk_shape
+from torchladar.chunking import chunk_shape
 from torchladar.memory import resident_memory_mb
 from torchladar.rng import PULSE_BLOCK, randn_per_pulse, randn_per_trial
 from torchladar.simulator import Simulator

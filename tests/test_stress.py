@@ -17,7 +17,7 @@ def test_latin_hypercube_covers_every_range_once_per_stratum():
 
 def test_scaled_system_is_a_valid_configuration_across_bandwidths():
     from torchladar.app import compose
-    from torchladar.config import validate
+    from torchladar.validation import validate
 
     for bandwidth, length in [(1e6, 1e-3), (260e6, 40e-6), (2e9, 1e-6)]:
         over, info = scaled_system(bandwidth, length)

@@ -30,7 +30,8 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchladar.compose import CONF_DIR, CONF_MODULE, compose  # noqa: F401 - re-exported: torchladar.app.compose
-from torchladar.config import ConfigError, register_configs, validate
+from torchladar.config import ConfigError, register_configs
+from torchladar.validation import validate
 from torchladar.link_budget import LinkBudget
 
 log = logging.getLogger("torchladar")

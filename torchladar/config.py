@@ -1,11 +1,11 @@
-"""Typed configuration: the dataclasses behind ``conf/`` and the checks every run starts with.
+"""Typed configuration: the dataclasses behind ``torchladar/conf/`` (checked by :mod:`torchladar.validation`).
 
 The dataclasses are registered in Hydra's ConfigStore, so a misspelt key or a wrong type in a
 YAML file or an override is an error before anything runs. :func:`validate` then checks
 values and cross-checks (bands against the sample rate, the target against the gate's beat
 window, ...) and raises :class:`ConfigError` naming the key, the value and what is allowed.
 
-Groups (``conf/<group>/<option>.yaml``):
+Groups (``torchladar/conf/<group>/<option>.yaml``):
 
 ``system``   the transceiver hardware: laser, chirp, LO, photodiode, RF filters
 ``scene``    the target: range, range gate, reflectivity, received power
@@ -177,7 +177,7 @@ class BatchGrid:
 
 @dataclass
 class ExperimentConfig:
-    """A thesis experiment run inside one job (``conf/experiment/<name>.yaml``; ``none``: the
+    """A thesis experiment run inside one job (``torchladar/conf/experiment/<name>.yaml``; ``none``: the
     plain scene). Each experiment reads the lists it needs; see ``torchladar/experiments``."""
 
     name: str = "none"
@@ -215,7 +215,7 @@ class Config:
 
 
 def register_configs() -> None:
-    """Register the schemas; ``conf/config.yaml`` and each group option extend them."""
+    """Register the schemas; ``torchladar/conf/config.yaml`` and each group option extend them."""
     cs = ConfigStore.instance()
     cs.store(name="torchladar_schema", node=Config)
     for group, node in [
@@ -233,11 +233,3 @@ def register_configs() -> None:
 class ConfigError(ValueError):
     """A configuration value is out of range or inconsistent; the message names the key."""
 
-
-def __getattr__(name: str):
-    """``torchladar.config.validate`` (and the other checks) live in :mod:`torchladar.validation`."""
-    if name.startswith("validate"):
-        from torchladar import validation
-
-        return getattr(validation, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

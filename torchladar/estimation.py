@@ -16,11 +16,11 @@
   Range from eq. 3-22, ``R = R_gate + c*f_b/(2*k)``.
 * Bounds: the Cramer-Rao bound of a tone's frequency (Rife & Boorstyn 1974),
   ``var(f) >= 6*fs**2/((2*pi)**2 * SNR_s * N*(N**2 - 1))``, with the per-sample SNR
-  ``SNR_s = SNR_out/N`` in DESIGN.md's output SNR, is ``sigma_f = sqrt(6)/(2*pi*T*sqrt(SNR_out))``
+  ``SNR_s = SNR_out/N`` in the output SNR of ``docs/conventions.md``, is ``sigma_f = sqrt(6)/(2*pi*T*sqrt(SNR_out))``
   for large N: in range ``sigma_R = Delta_R*sqrt(6)/(2*pi*sqrt(SNR_out))`` (:func:`crlb_range_m`).
   The thesis's eq. 3-1 (:func:`torchladar.budget.range_accuracy_m`) is ``Delta_R/sqrt(2*SNR)``,
   1.81x (5.2 dB) above it.
-* Output SNR as DESIGN.md defines it: ``S = mean_trials |Y[k_t]|**2`` at the bin nearest the
+* Output SNR as ``docs/conventions.md`` defines it: ``S = mean_trials |Y[k_t]|**2`` at the bin nearest the
   true beat, ``N = mean`` over trials and window bins more than 8 bins from ``k_t``,
   ``SNR = (S - N)/N``, with a 95 % interval from the spread of ``|Y_i[k_t]|**2`` over trials.
 * Detection at a simple threshold: a trial detects the target when its strongest bin lies
@@ -37,6 +37,7 @@ from typing import Any, Callable
 import torch
 
 from torchladar.budget import range_from_beat_m
+from torchladar.units import finite_db
 
 GUARD_BINS = 8
 
@@ -185,7 +186,7 @@ def power_spectrum(spectrum: torch.Tensor) -> torch.Tensor:
 
 
 def output_snr(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str, float | None]:
-    """DESIGN.md's output SNR of ``spectrum`` ``(trials, K)`` at window index ``true_bin``.
+    """The output SNR (``docs/conventions.md``) of ``spectrum`` ``(trials, K)`` at window index ``true_bin``.
 
     Returns the signal and noise levels, the linear SNR, its dB value (``None`` when S <= N:
     no measurable signal) and a 95 % interval in dB (``None`` ends where the bound is <= 0).
@@ -200,10 +201,9 @@ def output_snr(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str
     s = float(s_i.mean())
     se = float(s_i.std(unbiased=True)) / math.sqrt(trials) if trials > 1 else float("nan")
     snr = (s - n) / n if n > 0 else float("inf")
-    db = lambda x: 10 * math.log10(x) if x > 0 and math.isfinite(x) else None  # noqa: E731
     lo, hi = (s - 1.96 * se - n) / n, (s + 1.96 * se - n) / n
-    return {"signal_power": s, "noise_power": n, "output_snr": snr, "output_snr_db": db(snr),
-            "output_snr_db_ci95": [db(lo), db(hi)] if math.isfinite(se) else [None, None]}
+    return {"signal_power": s, "noise_power": n, "output_snr": snr, "output_snr_db": finite_db(snr),
+            "output_snr_db_ci95": [finite_db(lo), finite_db(hi)] if math.isfinite(se) else [None, None]}
 
 
 def detect(spectrum: torch.Tensor, true_bin: torch.Tensor | int, pfa: float) -> torch.Tensor:

@@ -137,7 +137,7 @@ DOMAINS = ("if", "baseband")
 class Receiver(nn.Module):
     """The receive chain as named stage modules in the thesis's order.
 
-    Parameters mirror ``conf/system`` and ``conf/receiver``; frequencies in Hz, times in s.
+    Parameters mirror ``torchladar/conf/system`` and ``torchladar/conf/receiver``; frequencies in Hz, times in s.
     ``dechirp_rate_hz=None`` keeps the input rate to the end (the literal chain).
 
     ``domain``: what the chain is fed. ``"if"``: the real photocurrent at the passband rate
@@ -212,7 +212,7 @@ class Receiver(nn.Module):
     def build(cls, *, system: Any, detector: str, input_rate_hz: float, n: int, decimate: bool = True,
               sweep: tuple[float, float] | None = None, domain: str = "if", integration: str = "coherent",
               stages: Mapping[str, nn.Module] | None = None) -> "Receiver":
-        """The chain for ``system`` (``conf/system``) fed ``n`` samples at ``input_rate_hz``.
+        """The chain for ``system`` (``torchladar/conf/system``) fed ``n`` samples at ``input_rate_hz``.
 
         ``sweep``: the chirp's ``(start_hz, signed rate_hz_s)`` (default: the up chirp of
         ``system``); a down chirp (negative rate) mirrors the I/Q dechirp (:class:`Dechirp`).

@@ -37,7 +37,7 @@ from torchladar.device import DTYPES, resolve_device
 from torchladar.directions import make_directions, plan_row
 from torchladar.levels import LEVELS, BeatLevel, Setup
 from torchladar.levels.auto import resolve_fidelity
-from torchladar.levels.common import chunk_shape
+from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
 from torchladar.readout import Outcome, closed_form_outcome, run_facts, simulated_outcome, truth
 from torchladar.report import plan_text

@@ -32,6 +32,7 @@ from torch import nn
 
 from torchladar.filters import MaskFilter
 from torchladar.signal import Signal
+from torchladar.units import db_to_amplitude
 from torchladar.waveform import analytic_chirp, chirp
 
 
@@ -117,7 +118,7 @@ class Gain(nn.Module):
 
     def __init__(self, gain_db: float):
         super().__init__()
-        self.gain = math.sqrt(10.0 ** (gain_db / 10.0))
+        self.gain = db_to_amplitude(gain_db)
 
     def forward(self, sig: Signal) -> Signal:
         if sig._spectrum is not None:

@@ -290,7 +290,7 @@ def validate_impairments(i: Any, cfg: Any) -> None:
                                ("laser phase noise (impairments.laser_linewidth_hz)", i.laser_linewidth_hz > 0),
                                ("non-coherent integration (receiver.integration)", noncoherent)) if on]
         _check(not why, "sim.fidelity", sim.fidelity,
-               f"auto's calibration (torchladar/calibration.json) is measured on a deterministic target with "
+               f"auto's calibration (torchladar/calibration.csv) is measured on a deterministic target with "
                f"coherent integration and does not cover {' or '.join(why)}; choose the level "
                "(passband, if, baseband; beat is exact for the I/Q receiver)")
     if sim.fidelity == "budget":

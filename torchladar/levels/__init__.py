@@ -1,4 +1,4 @@
-"""The fidelity ladder: one scene, several ways to compute it (DESIGN.md, "Fidelity ladder").
+"""The fidelity ladder: one scene, several ways to compute it (``docs/conventions.md``, "The fidelity ladder").
 
 =============  ==============================================================  ==========
 level          what it computes                                                module

@@ -18,6 +18,7 @@ from typing import Any
 
 from torchladar import budget as lb
 from torchladar.levels import COST_ORDER
+from torchladar.units import ratio_to_db
 
 CALIBRATION_FILE = "calibration.csv"
 TEXT_COLUMNS = ("detector", "fidelity")
@@ -58,7 +59,7 @@ def scene_cnr_db(cfg: Any, input_power_w: float) -> float:
     s = cfg.system
     snr = lb.coherent_snr(s.responsivity_a_w, input_power_w, s.lo_power_w, s.nep_w_rthz, s.receiver_bandwidth_hz,
                           s.dark_current_a, s.polarization_angle_rad) * mixing_efficiency(s, cfg.scene)
-    return 10 * math.log10(float(snr)) if float(snr) > 0 else -math.inf
+    return float(ratio_to_db(float(snr))) if float(snr) > 0 else -math.inf
 
 
 def choose(cfg: Any, input_power_w: float, calibration: dict | None = None) -> tuple[str, str]:

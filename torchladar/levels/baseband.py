@@ -14,7 +14,7 @@ The photocurrent's IF band is synthesised directly as a complex envelope about f
 * I/Q receiver: the complex envelope is exactly what the passband chain's I/Q demodulator
   produces, so the level is exact for it (statistically: the noise is drawn differently).
 
-What it leaves out (measured by ``python -m torchladar.bench``): the rectifier's harmonics and
+What it leaves out (measured by ``python -m benchmarks.fidelity``): the rectifier's harmonics and
 the aliasing of them at 10 GS/s; ``|x|``'s own harmonics above 625 MHz alias at this rate.
 
 Impairments (:mod:`torchladar.impairments`): turbulence is in ``A0``; Doppler multiplies the IF

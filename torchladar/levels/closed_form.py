@@ -2,7 +2,7 @@
 
 The deterministic range-window spectrum is the beat level's (:meth:`BeatLevel.tone_bins`); the
 noise in each bin has the expectation ``E|N_k|**2`` of the beat level's noise model, divided
-by N for N pulses. Then, as DESIGN.md defines them,
+by N for N pulses. Then, as ``docs/conventions.md`` defines them,
 
 * output SNR: ``S = |Y_k_t|**2 + N_bin``, ``N = N_bin + mean over the far bins of |Y_k|**2``
   (the deterministic sidelobes count as noise there too), ``SNR = (S - N)/N``;
@@ -36,6 +36,7 @@ from torchladar.budget import range_accuracy_m
 from torchladar.detection import marcum_q1
 from torchladar.estimation import GUARD_BINS, estimate_range_m
 from torchladar.impairments import coherent_gain, pulse_doppler_phase
+from torchladar.units import finite_db
 
 
 def closed_form(level, true_idx: torch.Tensor) -> dict:
@@ -81,7 +82,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         pd = marcum_q1(torch.sqrt(2 * steady / v), torch.sqrt(2 * eta / v))
     else:
         pd = marcum_q1(torch.sqrt(2 * snr_bin.clamp_max(1e6)), math.sqrt(2 * eta))  # noise-free: Pd -> 1
-    db = 10 * math.log10(snr) if snr > 0 and math.isfinite(snr) else None
+    db = finite_db(snr)
     return {
         "signal_power": S, "noise_power": N, "output_snr": snr, "output_snr_db": db,
         "output_snr_db_ci95": [db, db],

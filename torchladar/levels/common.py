@@ -1,7 +1,7 @@
 """What every fidelity level shares: the scene's delays and phases, the IF amplitude, the
 envelope's chirp harmonics, the front end's equivalent baseband response, and the noise PSD.
 
-Conventions (DESIGN.md, and :mod:`torchladar.photodetector`): the IF current is
+Conventions (``docs/conventions.md``, and :mod:`torchladar.photodetector`): the IF current is
 ``A0*e(t - dtau)*cos(2*pi*f_IF*t + theta)`` with ``A0 = 2*resp*cos(gamma/2)*sqrt(P_lo*P_in)``
 (times the RF amplifier's voltage gain), ``e`` the modulation envelope of unit mean power and
 ``theta = phi - 2*pi*f_c*dtau`` (``f_c`` the passband level's stand-in carrier: every level
@@ -30,6 +30,7 @@ from torchladar.filters import band_mask
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
+from torchladar.units import db_to_amplitude
 from torchladar.waveform import modulation_envelope
 
 
@@ -152,7 +153,7 @@ class Setup:
     @property
     def voltage_gain(self) -> float:
         s = self.system
-        return math.sqrt(10 ** (s.rf_amplifier_gain_db / 10)) if s.rf_amplifier else 1.0
+        return db_to_amplitude(s.rf_amplifier_gain_db) if s.rf_amplifier else 1.0
 
     def if_amplitude_a(self, scene: Scene) -> torch.Tensor:
         """``A0`` [A], ``(trials or 1, 1, 1)``, float64, including the RF amplifier's gain."""
@@ -211,32 +212,3 @@ def sampled_bytes_per_trial(setup: Setup, n: int, pulses: int) -> float:
     imp = setup.impairments
     extra = 6 * n * 16 + imp.phase_bytes_per_trial(setup.cfg.sim.pulses) if imp.phase_noise else 0
     return 8 * pulses * n * torch.empty((), dtype=setup.cdtype).element_size() + extra
-
-
-def chunk_size(trials: int, bytes_per_trial: float, max_memory_gb: float) -> int:
-    """Trials per chunk so that a chunk's working set stays within ``max_memory_gb``."""
-    return max(1, min(trials, int(max_memory_gb * 2**30 // max(bytes_per_trial, 1))))
-
-
-def chunk_shape(trials: int, pulses: int, bytes_per_trial, max_memory_gb: float,
-                splittable_pulses: bool = True, what: str = "this level") -> tuple[int, int]:
-    """``(trials, pulses)`` per chunk within ``max_memory_gb``.
-
-    ``bytes_per_trial(p)``: the working set of one trial of ``p`` pulses (affine in ``p``).
-    Whole trials when one fits; otherwise one trial at a time, its pulses in chunks (a multiple
-    of :data:`~torchladar.rng.PULSE_BLOCK` when at least that many fit, so no random block is
-    drawn twice). A budget too small for one pulse is a :class:`~torchladar.config.ConfigError`
-    (:func:`~torchladar.validation.check_memory`).
-    """
-    from torchladar.rng import PULSE_BLOCK
-    from torchladar.validation import check_memory
-
-    budget = max_memory_gb * 2**30
-    if bytes_per_trial(pulses) <= budget:
-        return chunk_size(trials, bytes_per_trial(pulses), max_memory_gb), pulses
-    one = bytes_per_trial(1)
-    per_pulse = max(bytes_per_trial(2) - one, 1.0)
-    fit = int((budget - (one - per_pulse)) // per_pulse)
-    need = f"one trial of {pulses} pulses needs {bytes_per_trial(pulses) / 2**30:.3g} GB"
-    check_memory(max_memory_gb, one, fit, splittable_pulses, need, what)
-    return 1, fit - fit % PULSE_BLOCK if fit >= PULSE_BLOCK else fit

@@ -2,7 +2,7 @@
 
 ``passband`` (thesis section 5.3): real fields on the 2 GHz stand-in carrier and the square
 law of their sum (:mod:`torchladar.photodetector`). ``if``: no optical carrier; the
-photocurrent is written in closed form at IF (DESIGN.md),
+photocurrent is written in closed form at IF (``docs/conventions.md``),
 ``resp*[P_in*e(t - dtau)**2 + P_lo] + A0*e(t - dtau)*cos(2*pi*f_IF*t + theta)``:
 the square law without its double-frequency terms, which the photoreceiver removes anyway.
 Both then run the same :class:`~torchladar.receiver.Receiver`.
