@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchladar.config import Config, ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
+from torchladar.waveform import chirp_rate_hz_s
 
 __all__ = ["ConfigError", "validate", "validate_run", "check_memory"]
 
@@ -99,7 +100,7 @@ def validate_scene(sc: Any, s: Any) -> None:
     if s is not None:
         from torchladar.constants import SPEED_OF_LIGHT_M_S as c
 
-        k = s.chirp_bandwidth_hz / s.pulse_length_s
+        k = chirp_rate_hz_s(s)
         beat = 2 * k * (sc.range_m - sc.gate_m) / c
         lo, hi = 2.0 / s.pulse_length_s, s.lpf2_hz - 2.0 / s.pulse_length_s
         window = (sc.gate_m + c * lo / (2 * k), sc.gate_m + c * hi / (2 * k))
@@ -278,7 +279,7 @@ def validate_impairments(i: Any, cfg: Any) -> None:
                f"the range rate {rate:g} m/s shifts the IF by f_D = {f_d:.4g} Hz to {s.if_offset_hz + f_d:.4g} Hz, "
                f"outside the photoreceiver x BPF1 band ({lo:g}, {hi:g}) Hz")
         if rcv.detector == "iq":
-            k = s.chirp_bandwidth_hz / s.pulse_length_s
+            k = chirp_rate_hz_s(s)
             beat = 2 * k * (cfg.scene.range_m - cfg.scene.gate_m) / SPEED_OF_LIGHT_M_S + f_d
             _check(0 < beat < s.lpf2_hz, "impairments.target_velocity_m_s", i.target_velocity_m_s,
                    f"the I/Q receiver's beat moves by f_D = {f_d:.4g} Hz to {beat:.4g} Hz, outside the range "

@@ -46,7 +46,7 @@ class BasebandLevel(SampledLevel):
 
     def __init__(self, setup: Setup):
         super().__init__(setup)
-        s, sim, rcv = setup.system, setup.cfg.sim, setup.cfg.receiver
+        s, sim, rcv = setup.system, setup.sim, setup.cfg.receiver
         self.envelope = rcv.detector == "envelope"
         self.sample_rate_hz = float(sim.baseband_sample_rate_hz)
         self.n = round(s.pulse_length_s * self.sample_rate_hz)
@@ -105,7 +105,7 @@ class BasebandLevel(SampledLevel):
                     x.to(cd) if imp.phase_noise else None, t)
 
         x_spec, dd_spec, x, t = self.cached("parts_cache", parts)
-        pulses, total = len(span), su.cfg.sim.pulses
+        pulses, total = len(span), su.sim.pulses
         c, power = imp.factors(trials, span, su.device, total)
         if imp.phase_noise:
             x_spec = torch.empty((len(trials), pulses, self.n), dtype=cd, device=su.device)
@@ -143,7 +143,7 @@ class BasebandLevel(SampledLevel):
             spec = self.cached("spectrum_cache", lambda: self.envelope_spectrum(scene).to(su.cdtype))
         if not su.psd_zero:
             psd = su.noise_psd_of(trials)
-            g = torch.view_as_complex(randn_per_pulse(trials, span, total, (self.noise_bins, 2), su.cfg.sim.seed,
+            g = torch.view_as_complex(randn_per_pulse(trials, span, total, (self.noise_bins, 2), su.sim.seed,
                                                       0, su.dtype, su.device))
             # complex white noise, two-sided PSD 2S: E|N_k|^2 = n * (2S * fs)
             scale = torch.sqrt(psd * (self.n * 2 * self.sample_rate_hz) / 2).to(su.device, su.dtype)
@@ -163,7 +163,7 @@ class BasebandLevel(SampledLevel):
         return 1.0 / self.setup.system.pulse_length_s if tap == "presum_fft" else self.sample_rate_hz
 
     def plan(self) -> list[dict[str, Any]]:
-        su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
+        su, sim, n, fs = self.setup, self.setup.sim, self.n, self.sample_rate_hz
         pulses = 1 if su.noise_free else len(su.direction_pulses)
         scenes = su.scene.rows
         k = self.noise_bins

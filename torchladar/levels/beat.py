@@ -64,15 +64,15 @@ class BeatLevel(Level):
 
     def __init__(self, setup: Setup):
         super().__init__(setup)
-        s, sim = setup.system, setup.cfg.sim
-        self.envelope = setup.cfg.receiver.detector == "envelope"
+        s, sim = setup.system, setup.sim
+        self.envelope = setup.detector == "envelope"
         K = len(setup.window_bins)
         self.n_beat = 2 * K + 2
         self.sample_rate_hz = self.n_beat / s.pulse_length_s
         # the deterministic tone at the rate the passband chain dechirps at
         fs_pb = float(sim.passband_sample_rate_hz)
         n_pb = round(s.pulse_length_s * fs_pb)
-        self.tone_rate_hz = dechirp_rate_hz(fs_pb, n_pb, dechirp_content_hz(s, setup.cfg.receiver.detector),
+        self.tone_rate_hz = dechirp_rate_hz(fs_pb, n_pb, dechirp_content_hz(s, setup.detector),
                                             chirp_stop_hz(s))
         self.dft_length = round(s.pulse_length_s * self.tone_rate_hz)
         shape = dict(shape=s.filter_shape, order=s.filter_order)
@@ -148,7 +148,7 @@ class BeatLevel(Level):
     def per_pulse_noise(self) -> bool:
         """Noise drawn per pulse (taps, non-coherent integration); otherwise the mean of the pulses'
         noise is drawn at once (variance / pulses), and a trial's pulses cannot be split."""
-        return bool(self.setup.cfg.sim.taps) or self.setup.impairments.noncoherent
+        return bool(self.setup.sim.taps) or self.setup.impairments.noncoherent
 
     @property
     def splittable_pulses(self) -> bool:
@@ -162,7 +162,7 @@ class BeatLevel(Level):
         draws = pulses if self.per_pulse_noise else 1
         tones = 4 * pulses * len(su.window_bins) * 16 if self.impaired(su.impairments, pulses) else 0
         tone = 4 * self.dft_length * 16 if su.scene.per_trial or su.impairments.phase_noise else 0
-        return 8 * draws * self.n_beat * item + tones + tone + su.impairments.phase_bytes_per_trial(su.cfg.sim.pulses)
+        return 8 * draws * self.n_beat * item + tones + tone + su.impairments.phase_bytes_per_trial(su.sim.pulses)
 
     def impaired(self, imp, pulses: int) -> bool:
         """The tone varies per (trial, pulse): a target model, or (I/Q only) laser phase noise or
@@ -175,7 +175,7 @@ class BeatLevel(Level):
         """The noise-free range-window bins for the pulses ``span`` of the run, ``(trials, len(span), K)``."""
         su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
-        pulses, total = len(span), su.cfg.sim.pulses
+        pulses, total = len(span), su.sim.pulses
         c, _ = imp.factors(trials, span, su.device, total)
         if self.envelope:
             return tone.unsqueeze(-2) * c.abs().to(su.dtype).unsqueeze(-1)
@@ -217,10 +217,10 @@ class BeatLevel(Level):
                 scale = scale / math.sqrt(pulses)  # the mean of N independent pulses
             shape = (self.n_beat,) if self.envelope else (self.n_beat, 2)
             if per_pulse:
-                g = randn_per_pulse(trials, span, total, shape, su.cfg.sim.seed, 0, su.dtype, su.device)
+                g = randn_per_pulse(trials, span, total, shape, su.sim.seed, 0, su.dtype, su.device)
             else:  # one draw for the mean of the pulses; up_down's down chirps from their own stream
                 stream = STREAM_FOLDED_DOWN if su.mirror and su.system.chirp_direction == "up_down" else 0
-                g = randn_per_trial(trials, (1,) + shape, su.cfg.sim.seed, stream, su.dtype, su.device)
+                g = randn_per_trial(trials, (1,) + shape, su.sim.seed, stream, su.dtype, su.device)
             if self.envelope:
                 noise = torch.fft.rfft(g * scale)
             else:
@@ -256,7 +256,7 @@ class BeatLevel(Level):
         return self.setup.noise_psd_a2_hz.reshape(-1).cpu() * profile / self.setup.system.pulse_length_s
 
     def plan(self) -> list[dict[str, Any]]:
-        su, sim = self.setup, self.setup.cfg.sim
+        su, sim = self.setup, self.setup.sim
         K = len(su.window_bins)
         pulses = 1 if su.noise_free else len(su.direction_pulses)
         draws = pulses if sim.taps or su.impairments.noncoherent else 1

@@ -31,7 +31,7 @@ from torchladar.photodetector import photodiode_noise_psd_a2_hz
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude
-from torchladar.waveform import modulation_envelope
+from torchladar.waveform import chirp_rate_hz_s, modulation_envelope
 
 
 @dataclass
@@ -46,7 +46,18 @@ class Setup:
 
     @property
     def system(self):
+        """The ``system`` group: the transceiver hardware."""
         return self.cfg.system
+
+    @property
+    def sim(self):
+        """The ``sim`` group: how the scene is computed."""
+        return self.cfg.sim
+
+    @property
+    def detector(self) -> str:
+        """``receiver.detector``: ``envelope`` or ``iq``."""
+        return self.cfg.receiver.detector
 
     @property
     def cdtype(self) -> torch.dtype:
@@ -54,7 +65,7 @@ class Setup:
 
     @property
     def chirp_rate_hz_s(self) -> float:
-        return self.system.chirp_bandwidth_hz / self.system.pulse_length_s
+        return chirp_rate_hz_s(self.system)
 
     @property
     def sweep_direction(self) -> str:
@@ -74,7 +85,7 @@ class Setup:
     @property
     def direction_pulses(self) -> range:
         """The pulses this level transmits: all, or up_down's even (up) or odd (down) pulses."""
-        total = int(self.cfg.sim.pulses)
+        total = int(self.sim.pulses)
         if self.system.chirp_direction != "up_down":
             return range(total)
         return range(1, total, 2) if self.sweep_direction == "down" else range(0, total, 2)
@@ -89,7 +100,7 @@ class Setup:
     def beat_doppler_hz(self) -> float:
         """How far Doppler moves this level's beat: ``+f_D`` (up) or ``-f_D`` (down, mirrored) for
         the I/Q receiver; 0 for the envelope receiver, whose detector discards the IF carrier."""
-        if self.cfg.receiver.detector != "iq" or self.doppler_hz == 0.0:
+        if self.detector != "iq" or self.doppler_hz == 0.0:
             return 0.0
         return -self.doppler_hz if self.mirror else self.doppler_hz
 
@@ -143,7 +154,7 @@ class Setup:
     def pulses_of(self, pulses: int | range | None) -> tuple[range, int]:
         """A chunk's pulses as a range (``None``: all of the run's; an int ``n``: the first ``n``)
         and the run's pulses per trial, which fixes the random streams (:mod:`torchladar.rng`)."""
-        total = int(self.cfg.sim.pulses)
+        total = int(self.sim.pulses)
         return pulse_span(total if pulses is None else pulses, total)
 
     @property
@@ -175,7 +186,7 @@ class Setup:
 
     def if_phase_rad(self, scene: Scene) -> torch.Tensor:
         """``theta = phi - 2*pi*f_c*dtau`` [rad], ``(trials or 1, 1, 1)``, float64."""
-        carrier = self.cfg.sim.passband_carrier_hz
+        carrier = self.sim.passband_carrier_hz
         if self.doppler_hz != 0.0:
             carrier = carrier + self.doppler_hz
         cycles = carrier * scene.delay_offset_s()
@@ -210,5 +221,5 @@ def sampled_bytes_per_trial(setup: Setup, n: int, pulses: int) -> float:
     copies of its ``pulses`` pulses of ``n`` samples and, with laser phase noise, a few
     complex128 copies of one pulse plus the phase process (:meth:`ImpairmentModel.phase_bytes_per_trial`)."""
     imp = setup.impairments
-    extra = 6 * n * 16 + imp.phase_bytes_per_trial(setup.cfg.sim.pulses) if imp.phase_noise else 0
+    extra = 6 * n * 16 + imp.phase_bytes_per_trial(setup.sim.pulses) if imp.phase_noise else 0
     return 8 * pulses * n * torch.empty((), dtype=setup.cdtype).element_size() + extra

@@ -80,7 +80,7 @@ class PassbandLevel(SampledLevel):
     def photocurrent(self, scene, want=(), split: bool = False) -> tuple[torch.Tensor, dict]:
         """The noise-free photocurrent (float64, ``(scenes, 1, n)``) and the field taps;
         ``split``: its IF (cross) term and the rest, as a pair, instead."""
-        su, s, sim = self.setup, self.setup.system, self.setup.cfg.sim
+        su, s, sim = self.setup, self.setup.system, self.setup.sim
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
         m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad)
@@ -143,7 +143,7 @@ class PassbandLevel(SampledLevel):
         if imp.phase_noise:
             names = names + ("if_analytic",)
         p = self.parts(scene, names)
-        pulses, total = len(span), su.cfg.sim.pulses
+        pulses, total = len(span), su.sim.pulses
         c, power = imp.factors(trials, span, su.device, total)
         if_filt, if_pr = p["if_filt"], p.get("if_pr")
         if imp.phase_noise:
@@ -169,8 +169,8 @@ class PassbandLevel(SampledLevel):
 
     def _noise(self, trials: range, span: range, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
         su = self.setup
-        return white_noise_spectrum(psd, self.n, self.sample_rate_hz, bins, trials, span, su.cfg.sim.seed, stream,
-                                    su.dtype, su.device, su.cfg.sim.pulses)
+        return white_noise_spectrum(psd, self.n, self.sample_rate_hz, bins, trials, span, su.sim.seed, stream,
+                                    su.dtype, su.device, su.sim.pulses)
 
     # --------------------------------------------------------------------------------- the run
 
@@ -215,7 +215,7 @@ class PassbandLevel(SampledLevel):
         return self.sample_rate_hz
 
     def plan(self) -> list[dict[str, Any]]:
-        su, sim, n, fs = self.setup, self.setup.cfg.sim, self.n, self.sample_rate_hz
+        su, sim, n, fs = self.setup, self.setup.sim, self.n, self.sample_rate_hz
         pulses = 1 if su.noise_free else len(su.direction_pulses)
         rows_scene = su.scene.rows
         k0, k1 = self.noise_bins
@@ -270,7 +270,7 @@ class IFLevel(PassbandLevel):
 def window_rows(setup: Setup, pulses: int, rate_hz: float) -> list[dict]:
     """The plan's last rows: range-window bins and coherent integration."""
     K = len(setup.window_bins)
-    dt = setup.cfg.sim.dtype
+    dt = setup.sim.dtype
     what = "mean of |Y|^2 over" if setup.impairments.noncoherent else "mean of"
     return [dict(stage="range_spectrum", domain="spectrum", rate_hz=rate_hz, shape=[pulses, K], dtype=dt,
                  note=f"bins 1..{K} of the range window only"),
@@ -286,4 +286,4 @@ def impairment_rows(setup: Setup, pulses: int, rate_hz: float, bins: int) -> lis
         return []
     per = imp.per_pulse(pulses)
     return [dict(stage="impairments", domain="spectrum", rate_hz=rate_hz, shape=[pulses if per else 1, bins],
-                 dtype=setup.cfg.sim.dtype, note=text + ("; per (trial, pulse)" if per else "; once per scene"))]
+                 dtype=setup.sim.dtype, note=text + ("; per (trial, pulse)" if per else "; once per scene"))]
