@@ -148,3 +148,16 @@ def test_budget_level_draws_nothing_and_predicts_the_stretch_snr(short_cfg):
     res = Simulator.from_config(cfg, range_m=r, input_power_w=p).run().results
     assert res["output_snr_db"] == pytest.approx(10.0, abs=0.1)
     assert 0.0 < res["detection_probability"] < 1.0
+
+
+@pytest.mark.parametrize("level", ["if", "baseband", "beat", "budget"])
+def test_every_level_scales_the_noise_by_the_rf_amplifiers_gain(short_cfg, level):
+    """With ``system.rf_amplifier`` the noise is amplified with the signal: the I/Q receiver's output
+    SNR at every level agrees with passband (they were ~26 dB apart when only the signal carried
+    the gain). 96 trials of one pulse: the passband interval is about +-0.3 dB."""
+    base = ["receiver.detector=iq", "system.rf_amplifier=true", "scene.input_power_dbm=-85", "sim.trials=96",
+            "sim.pulses=1"]
+    pb = Simulator.from_config(short_cfg(*base)).run().results
+    other = Simulator.from_config(short_cfg(*base, f"sim.fidelity={level}")).run().results
+    lo, hi = pb["output_snr_db_ci95"]
+    assert lo - 0.3 < other["output_snr_db"] < hi + 0.3, (other["output_snr_db"], pb["output_snr_db_ci95"])

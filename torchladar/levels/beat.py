@@ -253,7 +253,7 @@ class BeatLevel(Level):
     def expected_noise_per_bin(self) -> torch.Tensor:
         """``E|N_k|^2`` of one pulse in the range window (the mean of the PSD profile over T)."""
         profile = (self.noise_std.cpu() ** 2).mean() / self.sample_rate_hz  # mean two-sided PSD per unit S
-        return self.setup.noise_psd_a2_hz.reshape(-1).cpu() * profile / self.setup.system.pulse_length_s
+        return self.setup.amplified_noise_psd_a2_hz.reshape(-1).cpu() * profile / self.setup.system.pulse_length_s
 
     def plan(self) -> list[dict[str, Any]]:
         su, sim = self.setup, self.setup.sim

@@ -146,9 +146,17 @@ class Setup:
         span, total = self.pulses_of(pulses)
         return span, total, self.scene_of(trials)
 
-    def noise_psd_of(self, trials: range) -> torch.Tensor:
-        """:attr:`noise_psd_a2_hz` of a chunk of trials: its rows when it varies per trial."""
-        psd = self.noise_psd_a2_hz
+    @property
+    def amplified_noise_psd_a2_hz(self) -> torch.Tensor:
+        """The noise PSD after the RF amplifier (``G*S``, G its power gain; ``S`` without one), as a
+        level that puts the amplifier's gain into its signal (``if_amplitude_a``) must add it."""
+        return self.noise_psd_a2_hz * self.voltage_gain**2 if self.system.rf_amplifier else self.noise_psd_a2_hz
+
+    def noise_psd_of(self, trials: range, after_amplifier: bool = True) -> torch.Tensor:
+        """The noise PSD of a chunk of trials (its rows when it varies per trial): after the RF
+        amplifier (:attr:`amplified_noise_psd_a2_hz`), or at the photodiode for a level whose
+        front end applies the amplifier's gain to the noise itself (passband, if)."""
+        psd = self.amplified_noise_psd_a2_hz if after_amplifier else self.noise_psd_a2_hz
         return psd[trials.start:trials.stop] if self.scene.per_trial and psd.numel() > 1 else psd
 
     def pulses_of(self, pulses: int | range | None) -> tuple[range, int]:

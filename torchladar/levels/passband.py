@@ -193,7 +193,7 @@ class PassbandLevel(SampledLevel):
         # the front end passes nothing outside [k0, k1): the rest is zero (impaired() returns the band)
         band = z_filt if impaired else z_filt[..., k0:k1]
         if not su.psd_zero:
-            psd = su.noise_psd_of(trials)
+            psd = su.noise_psd_of(trials, after_amplifier=False)  # the front end amplifies it
             noise = self._noise(trials, span, self.noise_bins, 0, psd)  # (trials, pulses, k1 - k0)
             if "z" in want:
                 wide = torch.zeros((len(trials), pulses, n // 2 + 1), device=su.device, dtype=su.cdtype)
