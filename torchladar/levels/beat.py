@@ -211,8 +211,7 @@ class BeatLevel(Level):
                 y = y.mean(-2, keepdim=True)
         if not su.psd_zero:
             draws = pulses if per_pulse else 1
-            psd = su.noise_psd_of(trials)
-            scale = torch.sqrt(psd).reshape(-1, 1, 1).to(su.device, su.dtype) * self.noise_std.to(su.dtype)
+            scale = self.noise_scale(trials, scene)
             if not per_pulse:
                 scale = scale / math.sqrt(pulses)  # the mean of N independent pulses
             shape = (self.n_beat,) if self.envelope else (self.n_beat, 2)
@@ -235,6 +234,13 @@ class BeatLevel(Level):
         if imp.noncoherent:
             return integrate(y, "noncoherent"), taps
         return y.mean(-2) if y.shape[-2] > 1 else y[..., 0, :], taps
+
+    def noise_scale(self, trials: range, scene) -> torch.Tensor:
+        """The standard deviation of the dechirped noise at the beat rate, per sample over the pulse,
+        ``(trials or 1, 1, n_beat)`` in the simulation's dtype: ``sqrt(S)`` times the profile of the
+        model (:meth:`_noise_profile`)."""
+        su = self.setup
+        return torch.sqrt(su.noise_psd_of(trials)).reshape(-1, 1, 1).to(su.device, su.dtype) * self.noise_std.to(su.dtype)
 
     def _beat_samples(self, window: torch.Tensor) -> torch.Tensor:
         """The band-limited dechirped signal at the beat rate from its range-window bins."""
