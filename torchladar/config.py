@@ -113,7 +113,8 @@ class SimConfig:
     """How the scene is computed."""
 
     name: str = MISSING
-    fidelity: str = "passband"  # passband | if | baseband | beat | budget | auto
+    fidelity: str = "passband"  # passband | if | baseband | beat | rician | budget | auto
+    pilot_pulses: int = 16  # rician: pulses of the baseband chain that measure the noise profile
     tolerance_db: float = 0.5  # auto: the largest output-SNR error allowed against passband
     baseband_sample_rate_hz: float = 1.25e9  # complex-envelope rate of the baseband level
     trials: int = 8

@@ -58,6 +58,7 @@ STREAM_SPECKLE = 2
 STREAM_GLINT_PHASE = 3
 STREAM_PHASE_NOISE = 4
 STREAM_FOLDED_DOWN = 5  # the beat level's one noise draw for up_down's down chirps
+STREAM_PILOT = 6  # the rician level's pilot of the baseband chain
 
 TARGET_MODELS = ("none", "glint", "speckle", "mixture")
 INTEGRATIONS = ("coherent", "noncoherent")

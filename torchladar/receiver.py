@@ -309,6 +309,13 @@ class Receiver(nn.Module):
             return self.back_end(Signal.from_spectrum(full, n, sample_rate_hz, False), want, taps)
         return self._finish(sig, names[first:], want, taps)
 
+    def spectra_after(self, stage: str, sig: Signal) -> torch.Tensor:
+        """The per-pulse range spectra ``(..., pulses, K)`` of ``sig`` fed to the stages after
+        ``stage`` (no integration): for a signal known at a stage's output, e.g. the rectifier's
+        expected output (:class:`~torchladar.levels.rician.RicianLevel`)."""
+        names = list(self.back)
+        return run_stages(self.back, names[names.index(stage) + 1:], self.stage_taps, self.range_spectrum, sig, set(), {})
+
     def _finish(self, sig: Signal, stages: list[str], want: set, taps: dict) -> torch.Tensor:
         """The back-end stages ``stages`` (in order), the range spectrum and the integration."""
         return self.integration(run_stages(self.back, stages, self.stage_taps, self.range_spectrum, sig, want, taps))

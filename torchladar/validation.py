@@ -141,7 +141,9 @@ def _check_estimator(est: Any) -> None:
 
 
 def validate_sim(m: Any, s: Any) -> None:
-    _choice(m, "sim", "fidelity", ("passband", "if", "baseband", "beat", "budget", "auto"))
+    _choice(m, "sim", "fidelity", ("passband", "if", "baseband", "beat", "rician", "budget", "auto"))
+    pilot = getattr(m, "pilot_pulses", 16)
+    _check(isinstance(pilot, int) and 2 <= pilot <= 4096, "sim.pilot_pulses", pilot, "must be an integer in [2, 4096]")
     _positive(m, "sim", "tolerance_db", "baseband_sample_rate_hz")
     _choice(m, "sim", "dtype", ("float32", "float64"))
     _choice(m, "sim", "device", ("cpu", "cuda", "auto"))
@@ -154,7 +156,7 @@ def validate_sim(m: Any, s: Any) -> None:
 
     for t in m.taps:
         _check(t in TAP_NAMES, "sim.taps", t, f"each tap must be one of {', '.join(TAP_NAMES)}")
-    if s is not None and m.fidelity in ("baseband", "auto"):
+    if s is not None and m.fidelity in ("baseband", "rician", "auto"):
         fs = m.baseband_sample_rate_hz
         n = s.pulse_length_s * fs
         _check(abs(n - round(n)) < 1e-6 * n, "sim.baseband_sample_rate_hz", fs,
@@ -356,6 +358,8 @@ def validate_run(cfg: Any, fidelity: str) -> None:
     if stages and fidelity in ("beat", "budget"):
         raise ConfigError(f"receiver.chain.stages = {stages} is invalid for sim.fidelity = {fidelity!r}: it "
                           "synthesises the dechirped beat directly, without the stages; use passband, if or baseband")
+    if fidelity == "rician":
+        _rician_domain(cfg)
     if fidelity == "budget":
         if sim.taps:
             raise ConfigError(f"sim.taps = {list(sim.taps)} is invalid for sim.fidelity = 'budget': "
@@ -374,6 +378,28 @@ def check_taps(taps, fidelity: str, detector: str) -> None:
     if bad:
         raise ConfigError(f"sim.taps = {bad} is invalid for sim.fidelity = {fidelity!r} with "
                           f"receiver.detector = {detector!r}: its taps are " + ", ".join(available))
+
+
+def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
+    """What the rician level does not model in this configuration (empty: it runs)."""
+    from torchladar.impairments import ImpairmentModel  # noqa: PLC0415
+
+    imp = ImpairmentModel.from_config(cfg)
+    why = [w for w, on in (
+        ("receiver.detector = 'iq' (the I/Q receiver is linear: beat is exact for it)", cfg.receiver.detector != "envelope"),
+        ("a target model (impairments.target)", imp.target != "none"),
+        ("laser phase noise (impairments.laser_linewidth_hz)", imp.phase_noise),
+        ("Doppler (impairments.*_velocity_m_s)", imp.doppler_hz != 0.0),
+        ("non-coherent integration (receiver.integration)", imp.noncoherent),
+        ("custom receiver stages (receiver.chain.stages)", bool(custom_stages(cfg))),
+        ("a per-trial scene (the noise profile is measured per scene)", per_trial_scene)) if on]
+    return why
+
+
+def _rician_domain(cfg: Any) -> None:
+    why = rician_refusals(cfg)
+    if why:
+        raise ConfigError("sim.fidelity = 'rician' is invalid with " + "; ".join(why) + ": use baseband, if or passband")
 
 
 def custom_stages(cfg: Any) -> list[str]:

@@ -7,6 +7,7 @@ level          what it computes                                                m
 ``if``         the photocurrent in closed form at IF, the RF chain at 10 GS/s   passband
 ``baseband``   the IF band's complex envelope at 1.25 GS/s                      baseband
 ``beat``       the dechirped beat signal at ~2x LPF2, in the range window only  beat
+``rician``     envelope receiver: exact mean, Gaussian noise of pilot profile   rician
 ``budget``     closed form: the beat level's expectations, no random numbers    closed_form
 ``auto``       the cheapest level whose calibrated error is within tolerance    auto
 =============  ==============================================================  ==========
@@ -16,9 +17,11 @@ from torchladar.levels.baseband import BasebandLevel
 from torchladar.levels.beat import BeatLevel
 from torchladar.levels.common import Setup
 from torchladar.levels.passband import IFLevel, PassbandLevel
+from torchladar.levels.rician import RicianLevel
 
-LEVELS = {"passband": PassbandLevel, "if": IFLevel, "baseband": BasebandLevel, "beat": BeatLevel}
+LEVELS = {"passband": PassbandLevel, "if": IFLevel, "baseband": BasebandLevel, "beat": BeatLevel,
+          "rician": RicianLevel}
 #: cheapest first
-COST_ORDER = ("budget", "beat", "baseband", "if", "passband")
+COST_ORDER = ("budget", "beat", "rician", "baseband", "if", "passband")
 
-__all__ = ["LEVELS", "COST_ORDER", "Setup", "PassbandLevel", "IFLevel", "BasebandLevel", "BeatLevel"]
+__all__ = ["LEVELS", "COST_ORDER", "Setup", "PassbandLevel", "IFLevel", "BasebandLevel", "BeatLevel", "RicianLevel"]

@@ -77,6 +77,10 @@ class Level(nn.Module, ABC):
     def plan(self) -> list[dict[str, Any]]:
         """The stages that run: ``stage``, ``domain``, ``rate_hz``, ``shape``, ``dtype``, ``note``."""
 
+    def validity(self) -> dict[str, Any]:
+        """What the level's model is and how exact it is for this scene (``simulation.validity``)."""
+        return {}
+
     def cached(self, name: str, make):
         """``make()`` for a scene that is the same in every trial chunk, computed once and kept (a
         tensor as a non-persistent buffer). Recomputed on every call for a per-trial scene, and

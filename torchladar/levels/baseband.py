@@ -61,6 +61,7 @@ class BasebandLevel(SampledLevel):
         if sum(sl.stop - sl.start for sl in self.noise_slices) != nz.numel():
             raise ValueError("the front end's baseband response is not one contiguous band")
         self.noise_bins = nz.numel()
+        self.noise_stream = 0  # the random stream of the receiver noise (the rician level's pilot uses its own)
         # the chain after the front end, fed the complex envelope (Receiver, domain "baseband")
         self.receiver = build_receiver(setup.cfg, input_rate_hz=self.sample_rate_hz, n=self.n, sweep=setup.sweep,
                                        domain="baseband").to(setup.device)
@@ -88,6 +89,13 @@ class BasebandLevel(SampledLevel):
             x = x * torch.exp(2j * math.pi * torch.frac(su.doppler_hz * t))
         dd = self._direct_detection(tr, scene) * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
         return x, dd, t
+
+    def noise_variance_a2(self) -> torch.Tensor:
+        """``E|n(t)|**2`` of the complex noise envelope after the front end [A^2], per sample,
+        ``(trials or 1, 1, 1)`` float64: ``(2*S*fs/n)*sum_k |H_k|**2`` (the DFT bins drawn in
+        :meth:`run_chunk` have ``E|N_k|**2 = n*2*S*fs*|H_k|**2``)."""
+        psd = self.setup.amplified_noise_psd_a2_hz.reshape(-1, 1, 1)
+        return psd * (2 * self.sample_rate_hz / self.n) * float((self.response.double() ** 2).sum())
 
     def envelope_spectrum(self, scene) -> torch.Tensor:
         """DFT of the noise-free complex envelope after the front end, ``(scenes, 1, n)``."""
@@ -144,7 +152,7 @@ class BasebandLevel(SampledLevel):
         if not su.psd_zero:
             psd = su.noise_psd_of(trials)
             g = torch.view_as_complex(randn_per_pulse(trials, span, total, (self.noise_bins, 2), su.sim.seed,
-                                                      0, su.dtype, su.device))
+                                                      self.noise_stream, su.dtype, su.device))
             # complex white noise, two-sided PSD 2S: E|N_k|^2 = n * (2S * fs)
             scale = torch.sqrt(psd * (self.n * 2 * self.sample_rate_hz) / 2).to(su.device, su.dtype)
             spec = spec if impaired else spec.expand(len(trials), pulses, -1).clone()

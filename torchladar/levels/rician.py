@@ -1,0 +1,140 @@
+"""``rician``: the envelope receiver in the beat domain, right below, near and above its threshold.
+
+The envelope receiver's rectifier is nonlinear, but everything after it (LPF1, mean removal, the
+dechirp, LPF2 and the DFT) is linear. So the range-window spectrum ``Y`` of one pulse is its
+expectation plus zero-mean noise, and this level draws exactly that, in the beat domain:
+
+* **Mean, exact.** With ``x(t) = s(t) + n(t)`` the complex envelope that the baseband level
+  synthesises (``s`` deterministic, ``n`` circular complex Gaussian of variance ``sigma**2`` per
+  sample, :meth:`BasebandLevel.noise_variance_a2`), the ideal envelope detector's output
+  ``|x|/pi`` has the Rician mean (Rice 1944; the mean of a Rician variable)::
+
+      E|x| = sigma*sqrt(pi)/2 * L_1/2(-u),   u = |s|**2/sigma**2,
+      L_1/2(-u) = exp(-u/2)*[(1 + u)*I0(u/2) + u*I1(u/2)]   (evaluated with i0e, i1e)
+
+  computed once per scene in float64 and run through the same receiver stages as the baseband
+  level (:meth:`Receiver.spectra_after`): ``E[Y]`` without a random number. Far below threshold
+  it is ``sigma*sqrt(pi)/2*(1 + u/2 + ...)``: the square-law (suppression) regime; far above,
+  ``|s|``: the linear demodulator of the ``beat`` level.
+* **Noise, Gaussian, its profile measured.** The noise of a window bin sums thousands of weakly
+  correlated rectifier samples, so it is Gaussian to high accuracy (checked against the baseband
+  chain at Pfa 1e-4 and 1e-6 by ``python -m benchmarks.rician``). Its second-order statistics hold
+  the noise x noise and the signal x noise products of the rectifier, whose closed forms
+  (Middleton; Davenport & Root) are bivariate Rician integrals; instead they are measured: a
+  pilot of ``sim.pilot_pulses`` pulses of the exact baseband chain, from a random stream of its
+  own (:data:`~torchladar.impairments.STREAM_PILOT`), gives the dechirped noise at the beat rate,
+  ``d_p(t)`` (the window bins minus ``E[Y]``), whose variance profile ``q(t) = mean_p d_p(t)**2``,
+  smoothed over ``2*PROFILE_HALF_WIDTH + 1`` beat samples, is the non-stationary profile the
+  ensemble is drawn with (as the ``beat`` level draws its own). The pilot's own Monte Carlo error
+  of the noise level is reported (``simulation.validity.pilot_noise_error_db``); it is
+  ``4.34*sqrt(2/(P*n_beat))`` dB or less for P pilot pulses (0.06 dB for the default 16).
+
+What it takes from the baseband level, it keeps: the ideal envelope detector (the rectifier's
+harmonics and their aliasing are left out; ``docs/benchmarks.md`` measures baseband against
+passband). Coherent integration of N pulses is drawn as one pulse of noise with 1/N of the
+variance (exact for Gaussian noise). Refused by name (:func:`~torchladar.validation.validate_run`):
+the I/Q receiver (``beat`` is exact for it), a per-trial scene (the pilot is per scene), target
+models, laser phase noise, Doppler, non-coherent integration and custom receiver stages.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+
+from torchladar.impairments import STREAM_PILOT
+from torchladar.levels.baseband import BasebandLevel
+from torchladar.levels.beat import BeatLevel
+from torchladar.levels.common import Setup
+from torchladar.signal import Signal
+
+#: half-width of the moving average over the pilot's variance profile [beat samples]
+PROFILE_HALF_WIDTH = 8
+
+
+def rician_mean(s_abs: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+    """``E|s + n|`` for ``n`` circular complex Gaussian with ``E|n|**2 = sigma**2`` (float64).
+
+    >>> import torch
+    >>> s = torch.tensor([0.0, 1.0, 100.0], dtype=torch.float64)
+    >>> m = rician_mean(s, torch.tensor(1.0, dtype=torch.float64))
+    >>> [round(float(v), 6) for v in m]  # sqrt(pi)/2 (Rayleigh), ..., -> |s| + sigma**2/(4|s|)
+    [0.886227, 1.30856, 100.0025]
+    """
+    sigma = torch.as_tensor(sigma, dtype=torch.float64)
+    if bool(torch.all(sigma == 0)):
+        return s_abs
+    u = (s_abs / sigma) ** 2
+    half = u / 2
+    lag = (1 + u) * torch.special.i0e(half) + u * torch.special.i1e(half)
+    return sigma * math.sqrt(math.pi) / 2 * lag
+
+
+class RicianLevel(BeatLevel):
+    """The envelope receiver's range window: exact mean, Gaussian noise of measured profile."""
+
+    name = "rician"
+
+    def __init__(self, setup: Setup):
+        super().__init__(setup)
+        self.baseband = BasebandLevel(setup)  # the exact chain: its receiver and its pilot
+        self.baseband.noise_stream = STREAM_PILOT
+        self.pilot_pulses = int(setup.sim.pilot_pulses)
+        self.pilot_error_db: float | None = None
+
+    def tone_bins(self, scene) -> torch.Tensor:
+        """``E[Y]``: the range-window bins (normalised by n) of the detector's expected output,
+        ``(scenes, K)`` complex128."""
+        bb, su = self.baseband, self.setup
+        x = torch.fft.ifft(bb.envelope_spectrum(scene))  # s(t), (scenes, 1, n) complex128
+        sigma = torch.sqrt(bb.noise_variance_a2()) if not su.psd_zero else torch.zeros(())
+        mean = rician_mean(x.abs(), sigma.to(x.device)) / math.pi  # the detector is |x|/pi
+        sig = Signal.from_samples(mean, bb.sample_rate_hz)
+        return bb.receiver.spectra_after("detector", sig)[..., 0, :].to(torch.complex128)
+
+    def noise_scale(self, trials: range, scene) -> torch.Tensor:
+        su = self.setup
+        std = self.cached("pilot_std_cache", lambda: self.pilot_profile(scene).sqrt().to(su.device))
+        return std.to(su.dtype).reshape(1, 1, -1)
+
+    def pilot_profile(self, scene) -> torch.Tensor:
+        """The per-sample variance of the dechirped noise at the beat rate, ``(n_beat,)`` float64
+        [A^2], from the pilot (see the module docstring); sets :attr:`pilot_error_db`."""
+        su, bb, P = self.setup, self.baseband, self.pilot_pulses
+        with torch.no_grad():
+            _, taps = bb.run_chunk(range(0, P), ("presum_fft",), pulses=1)
+        noise = taps["presum_fft"][:, 0, :].to(torch.complex128).cpu() - self.tone_bins(scene).cpu()
+        # undo LPF2 (the draws get it again, BeatLevel.run_chunk), then to the beat-rate samples
+        d = self._beat_samples(noise / self.lpf2.cpu().double().clamp_min(1e-12))  # (P, n_beat)
+        per_pulse = d.square()
+        level = per_pulse.mean(-1)  # each pilot pulse's noise level
+        self.pilot_error_db = float(10 * math.log10(1 + float(level.std() / level.mean()) / math.sqrt(P))) \
+            if P > 1 else None
+        q = per_pulse.mean(0)
+        w = PROFILE_HALF_WIDTH
+        kernel = torch.ones(1, 1, 2 * w + 1, dtype=torch.float64)
+        pad = lambda v: torch.nn.functional.conv1d(v.reshape(1, 1, -1), kernel, padding=w).reshape(-1)  # noqa: E731
+        return pad(q) / pad(torch.ones_like(q))  # the moving average, renormalised at the pulse's edges
+
+    def expected_noise_per_bin(self) -> torch.Tensor:
+        """``E|N_k|**2`` of one pulse in the range window (the pilot's mean level over n_beat)."""
+        std = self.noise_scale(range(0, 1), self.setup.scene).double().reshape(-1)
+        return (std.square().mean() / self.n_beat).reshape(1).cpu()
+
+    def plan(self) -> list[dict[str, Any]]:
+        rows = super().plan()
+        su, bb = self.setup, self.baseband
+        for row in rows:
+            if row["stage"] == "beat_tone":
+                row.update(rate_hz=bb.sample_rate_hz, note="exact mean: the Rician mean E|x|/pi of the baseband "
+                           "envelope through LPF1, dechirp, LPF2; bins of the range window only; once per scene")
+            if row["stage"] == "noise" and not su.psd_zero:
+                row["note"] = (f"Gaussian, the profile measured by a pilot of {self.pilot_pulses} baseband pulses "
+                               "(own stream) once per scene; " + row["note"].split("; ", 1)[-1])
+        return rows
+
+    def validity(self) -> dict[str, Any]:
+        return {"model": "rician: exact mean; Gaussian noise with a pilot-measured profile",
+                "pilot_pulses": self.pilot_pulses, "pilot_noise_error_db": self.pilot_error_db}
