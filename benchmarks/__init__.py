@@ -7,6 +7,8 @@
                                            (benchmarks/numpy_baseline.py)
     python -m benchmarks.bench_batch_sweep a parameter grid as Hydra jobs against one batch
     python -m benchmarks.bench_micro       the micro-benchmarks quoted in docs/numerics.md
+    python -m benchmarks.data_throughput   dataset generation throughput per fidelity level, and eager
+                                           against torch.compile (docs/ml.md)
 
 :mod:`benchmarks.machine` names the machine and measures the load other processes put on it.
 They import the library (``torchladar``); the library never imports them. Raw numbers go to

@@ -54,15 +54,14 @@ CUDA and CPU generators differ: a dataset is reproducible per device type.
 A fixed test set: :func:`write_dataset` saves batches to a ``.pt`` file with the composed
 config (a dict and its YAML); :class:`SavedRangeDataset` reads it back as a map-style dataset.
 
-``python -m torchladar.data`` measures the generation throughput per fidelity level (docs/ml.md).
+``python -m benchmarks.data_throughput`` (from the repository root) measures the generation
+throughput per fidelity level and eager against ``torch.compile`` (docs/ml.md).
 """
 
 from __future__ import annotations
 
-import argparse
 import copy
 import math
-import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Iterator, Sequence
@@ -76,9 +75,8 @@ from torchladar.budget import beat_frequency_hz, stretch_output_snr
 from torchladar.validation import check_taps, validate
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m
-from torchladar.host import cpu_name
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
-from torchladar.units import dbm_to_watts
+from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db
 
 STRENGTHS = ("output_snr_db", "input_power_dbm")
 INPUT_FORMATS = ("complex", "channels", "magnitude")
@@ -143,7 +141,7 @@ def data_config(overrides: Sequence[str] = (), **values) -> DataConfig:
 def _stretch_terms(cfg: Any) -> tuple[float, float, float]:
     """``kappa, S0, S1`` with ``SNR_out(P) = kappa*P/(S0 + S1*P)`` (stretch formula, exact in P)."""
     s, sim = cfg.system, cfg.sim
-    gain = 10 ** (s.rf_amplifier_gain_db / 10) if s.rf_amplifier else 1.0
+    gain = db_to_ratio(s.rf_amplifier_gain_db) if s.rf_amplifier else 1.0
     pol = math.cos(s.polarization_angle_rad / 2)
     if_power_per_w = 2 * s.responsivity_a_w**2 * pol**2 * s.lo_power_w * gain  # A0**2/2 per W of P_in
     nf = s.rf_amplifier_noise_figure_db if s.rf_amplifier else None
@@ -273,12 +271,12 @@ class RangeDataset(IterableDataset):
         value = torch.from_numpy(d.low + (d.high - d.low) * u_strength)
         present = torch.from_numpy(u_present < d.present_probability)
         if d.strength == "output_snr_db":
-            power = power_for_output_snr(self.cfg, 10 ** (value / 10))
+            power = power_for_output_snr(self.cfg, db_to_ratio(value))
         else:
             power = dbm_to_watts(value).to(torch.float64)
         power = torch.where(present, power, torch.zeros_like(power))
         snr = output_snr_for_power(self.cfg, power)
-        snr_db = torch.where(snr > 0, 10 * torch.log10(torch.where(snr > 0, snr, torch.ones_like(snr))),
+        snr_db = torch.where(snr > 0, ratio_to_db(torch.where(snr > 0, snr, torch.ones_like(snr))),
                              torch.full_like(snr, -math.inf))
         return {"range_m": range_m, "input_power_w": power, "output_snr_db": snr_db, "present": present}
 
@@ -383,160 +381,3 @@ class SavedRangeDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         return {k: v[i] for k, v in self.tensors.items()}
-
-
-# ----------------------------------------------------------------------------- throughput
-
-SHORT_PULSE = ["system.pulse_length_s=4e-6", "system.pri_s=10e-6", "scene.gate_m=599990"]
-
-
-def throughput(overrides: Sequence[str], batches: int = 3, warmup: int = 1) -> dict[str, Any]:
-    """Samples per second of :meth:`RangeDataset.batch` (after ``warmup`` batches), in-process."""
-    ds = RangeDataset.from_overrides(list(overrides))
-    for b in range(warmup):
-        ds.batch(b)
-    sync = torch.cuda.synchronize if ds.device.type == "cuda" else (lambda: None)
-    sync()
-    t0 = time.perf_counter()
-    for b in range(warmup, warmup + batches):
-        out = ds.batch(b)
-    sync()
-    dt = time.perf_counter() - t0
-    return {"samples_per_s": batches * ds.data.batch_size / dt, "batch_size": ds.data.batch_size,
-            "input_shape": list(out["x"].shape[1:]), "device": str(ds.device), "seconds": dt}
-
-
-def _interleaved(a, b, reps: int = 15) -> tuple[float, float, float]:
-    """Best times of ``a`` and ``b`` timed alternately (after two warm-up calls each), and the
-    median of the per-round ratios ``t_a/t_b``: robust to a machine whose load changes."""
-    for _ in range(2):
-        a()
-        b()
-    ta, tb = [], []
-    for _ in range(reps):
-        for f, ts in ((a, ta), (b, tb)):
-            t = time.perf_counter()
-            f()
-            ts.append(time.perf_counter() - t)
-    ratios = sorted(x / y for x, y in zip(ta, tb))
-    return min(ta), min(tb), ratios[len(ratios) // 2]
-
-
-def compile_check(reps: int = 15) -> list[dict[str, Any]]:
-    """Eager against ``torch.compile`` (default inductor backend) on the CPU, for the parts of
-    the simulator a training loop calls: the beat level's per-trial tone (the dataset's hot spot),
-    the passband receiver's stage chain after BPF1 (both detectors, forward and backward) and a
-    whole ``run_chunk`` of the baseband level. Returns one row per case."""
-    from torchladar.app import compose  # noqa: PLC0415
-    from torchladar.signal import Signal  # noqa: PLC0415
-    from torchladar.simulator import Simulator  # noqa: PLC0415
-
-    rows = []
-
-    def case(name, fn, args, grad_of=None):
-        torch._dynamo.reset()
-        eager = lambda: fn(*args)  # noqa: E731
-        ref = eager()
-        t0 = time.perf_counter()
-        compiled = torch.compile(fn)
-        row = {"case": name}
-        try:
-            out = compiled(*args)
-            row["compile_s"] = time.perf_counter() - t0
-            a, b = (ref[0], out[0]) if isinstance(ref, tuple) else (ref, out)
-            row["max_rel_diff"] = float((a - b).abs().max() / a.abs().max())
-            row["eager_s"], row["compiled_s"], row["speedup"] = _interleaved(eager, lambda: compiled(*args), reps)
-            ex = torch._dynamo.explain(fn)(*args)
-            row["graphs"], row["graph_breaks"] = ex.graph_count, ex.graph_break_count
-            row["break_reasons"] = sorted({str(r.reason).split("\n")[0][:90] for r in ex.break_reasons})
-            if grad_of is not None:
-                x = grad_of.detach().clone().requires_grad_(True)
-                g_e = torch.autograd.grad(fn(x).abs().pow(2).sum(), x)[0]
-                g_c = torch.autograd.grad(compiled(x).abs().pow(2).sum(), x)[0]
-                row["grad_max_rel_diff"] = float((g_e - g_c).abs().max() / g_e.abs().max())
-        except Exception as e:  # noqa: BLE001 - report, do not hide
-            row["error"] = f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"
-        rows.append(row)
-        return row
-
-    B = 64
-    cfg = compose(SHORT_PULSE + ["sim.fidelity=beat", "receiver.detector=iq", f"sim.trials={B}", "sim.pulses=1",
-                                 "sim.device=cpu"])
-    r = torch.linspace(599995.0, 600010.0, B, dtype=torch.float64)
-    sim = Simulator.from_config(cfg, range_m=r, input_power_w=torch.full((B,), 1e-11, dtype=torch.float64))
-    case(f"beat tone_bins, {B} per-trial scenes (4 us)", sim.level.tone_bins, (sim.scene,))
-    case(f"beat run_chunk, {B} per-trial scenes + noise, tap mult",
-         lambda: sim.level.run_chunk(range(0, B), ("mult",)), ())
-    for det in ("envelope", "iq"):
-        cfg = compose(SHORT_PULSE + ["sim.fidelity=passband", f"receiver.detector={det}", "sim.trials=8",
-                                     "sim.pulses=1", "sim.device=cpu"])
-        lvl = Simulator.from_config(cfg).level
-        n, fs = lvl.n, lvl.sample_rate_hz
-        g = torch.Generator().manual_seed(0)
-        z = torch.randn(8, 1, n // 2 + 1, 2, generator=g)
-        z = torch.view_as_complex(z)
-
-        def chain(spec, lvl=lvl, n=n, fs=fs):
-            return lvl.receiver.back_end(Signal.from_spectrum(spec, n, fs, False), (), {})
-
-        case(f"passband {det} receiver after BPF1 (stage modules), 8 x {n} samples", chain, (z,), grad_of=z)
-    cfg = compose(SHORT_PULSE + ["sim.fidelity=baseband", "receiver.detector=iq", "sim.trials=16", "sim.pulses=1",
-                                 "sim.device=cpu"])
-    lvl = Simulator.from_config(cfg, input_power_w=1e-11).level
-    case("baseband run_chunk (iq), 16 trials with noise, tap mult", lambda: lvl.run_chunk(range(0, 16), ("mult",)), ())
-    return rows
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m torchladar.data [throughput|compile]``: generation throughput per fidelity level,
-    or eager against torch.compile; markdown tables for docs/ml.md."""
-    p = argparse.ArgumentParser(description=main.__doc__)
-    p.add_argument("what", nargs="?", default="throughput", choices=("throughput", "compile"))
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    p.add_argument("--batches", type=int, default=3)
-    p.add_argument("--device", default="cpu")
-    args = p.parse_args(argv)
-    torch.set_num_threads(args.threads)
-    print(f"machine: {cpu_name()}, {torch.get_num_threads()} torch thread(s) of {torch.multiprocessing.cpu_count()} "
-          f"CPUs; torch {torch.__version__}; device {args.device}; load average {_load()}")
-    if args.what == "compile":
-        print("| case | eager (best) | compiled (best) | speed-up (median of alternating rounds) | first call "
-              "(compile) | graphs / breaks | max rel. diff |")
-        print("| --- | ---: | ---: | ---: | ---: | --- | ---: |")
-        for r in compile_check():
-            if "error" in r:
-                print(f"| {r['case']} | fails: {r['error']} | | | | | |", flush=True)
-                continue
-            grad = f"; grad {r['grad_max_rel_diff']:.1e}" if "grad_max_rel_diff" in r else ""
-            print(f"| {r['case']} | {r['eager_s'] * 1e3:.1f} ms | {r['compiled_s'] * 1e3:.1f} ms | "
-                  f"{r['speedup']:.2f}x | {r['compile_s']:.1f} s | {r['graphs']} / "
-                  f"{r['graph_breaks']} | {r['max_rel_diff']:.1e}{grad} |", flush=True)
-            if r["break_reasons"]:
-                print(f"|   breaks: {'; '.join(r['break_reasons'])} | | | | | | |", flush=True)
-        return
-    common = ["receiver.detector=iq", "sim.pulses=1", f"sim.device={args.device}", "data.input=mult",
-              "data.input_format=channels"]
-    cases = [
-        ("beat", "4 us", SHORT_PULSE + ["sim.fidelity=beat", "data.batch_size=256"]),
-        ("beat", "40 us (thesis)", ["sim.fidelity=beat", "data.batch_size=64"]),
-        ("baseband", "4 us", SHORT_PULSE + ["sim.fidelity=baseband", "data.batch_size=64"]),
-        ("baseband", "40 us (thesis)", ["sim.fidelity=baseband", "data.batch_size=16"]),
-        ("passband", "4 us", SHORT_PULSE + ["sim.fidelity=passband", "data.batch_size=16"]),
-        ("passband", "40 us (thesis)", ["sim.fidelity=passband", "data.batch_size=4"]),
-    ]
-    print("| level | pulse | batch | input (per sample) | samples/s |")
-    print("| --- | --- | ---: | --- | ---: |")
-    for level, pulse, ov in cases:
-        r = throughput(common + ov, batches=args.batches)
-        print(f"| {level} | {pulse} | {r['batch_size']} | {r['input_shape']} | {r['samples_per_s']:.0f} |", flush=True)
-
-
-def _load() -> str:
-    try:
-        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
-    except OSError:
-        return "?"
-
-
-if __name__ == "__main__":
-    main()

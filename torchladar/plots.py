@@ -12,6 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 
+from torchladar.units import ratio_to_db  # noqa: E402
+
 TITLES = {
     "y_ret": "received field y_ret (fig. 5-10)", "y_LO": "LO field y_LO (fig. 5-11)",
     "za": "square-law output za (fig. 5-13)", "z": "photodiode output with noise z (fig. 5-15)",
@@ -23,7 +25,7 @@ TITLES = {
 
 
 def _db(x: torch.Tensor) -> torch.Tensor:
-    return 20 * torch.log10(x.abs().clamp_min(1e-300))
+    return 2 * ratio_to_db(x.abs().clamp_min(1e-300))  # an amplitude: 20*log10 (the factor 2 is exact)
 
 
 def plot_taps(snapshot: dict[str, torch.Tensor], rates_hz: dict[str, float], path: Path) -> Path:
@@ -63,7 +65,7 @@ def plot_range_spectrum(outcome, path: Path) -> Path:
     power = (outcome.spectrum.abs() ** 2).mean(0)
     r = outcome.range_axis_m - outcome.range_axis_m.new_tensor(0.0)
     fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(r / 1e3, 10 * torch.log10(power.clamp_min(1e-300)), lw=0.8, label="mean |Y|^2 over trials")
+    ax.plot(r / 1e3, ratio_to_db(power.clamp_min(1e-300)), lw=0.8, label="mean |Y|^2 over trials")
     ax.axvline(float(outcome.true_range_m[0]) / 1e3, color="r", ls="--", lw=1, label="true range")
     res = outcome.results
     snr = res["output_snr_db"]

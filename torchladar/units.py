@@ -55,6 +55,18 @@ def db_to_ratio(db: Value) -> Value:
     return _pow10(db / 10.0)
 
 
+def db_to_amplitude(db: Value) -> Value:
+    """Power gain in dB -> amplitude (voltage or current) gain: ``sqrt(10**(db/10))``."""
+    ratio = db_to_ratio(db)
+    return ratio.sqrt() if isinstance(ratio, torch.Tensor) else np.sqrt(ratio) if isinstance(ratio, np.ndarray) \
+        else math.sqrt(ratio)
+
+
+def finite_db(ratio: float) -> float | None:
+    """``ratio_to_db`` of a positive, finite ratio; None otherwise (no measurable value)."""
+    return ratio_to_db(ratio) if ratio > 0 and math.isfinite(ratio) else None
+
+
 def watts_to_dbw(power_w: Value) -> Value:
     """Power [W] -> [dBW]."""
     return ratio_to_db(power_w)

@@ -14,6 +14,8 @@ from typing import Any, Iterable, Sequence
 
 from omegaconf import OmegaConf
 
+from torchladar.units import finite_db
+
 THESIS_CHARGE_C = 1.6e-19  # the thesis's rounded electron charge (section 3.3, section 5.3)
 
 
@@ -27,18 +29,12 @@ def derived(cfg: Any, changes: dict[str, Any] | None = None, **kw: Any) -> Any:
 
 def db(x: float | None) -> float | None:
     """``10*log10(x)``; ``None`` for ``None``, zero, negative or non-finite ``x``."""
-    if x is None or not math.isfinite(x) or x <= 0:
-        return None
-    return 10.0 * math.log10(x)
+    return None if x is None else finite_db(float(x))
 
 
 def dbm(power_w: float | None) -> float | None:
     v = db(power_w)
     return None if v is None else v + 30.0
-
-
-def w_from_dbm(p_dbm: float) -> float:
-    return 10.0 ** ((p_dbm - 30.0) / 10.0)
 
 
 def finite(x: Any) -> Any:

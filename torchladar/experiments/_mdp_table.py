@@ -34,10 +34,11 @@ import torch
 from torchladar.constants import ELECTRON_CHARGE_C, SPEED_OF_LIGHT_M_S
 from torchladar.detection import detection_probability_known_tone
 from torchladar.experiments._common import (Timer, db, dbm, derived, figure_wanted, finite, machine, pyplot,
-                                             save_figure, w_from_dbm, write_csv)
+                                             save_figure, write_csv)
 from torchladar.experiments.mdp import detection_curve, minimum_detectable_power
 from torchladar.levels.auto import scene_cnr_db
 from torchladar.simulator import Simulator
+from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db
 
 #: table 5-5: signal - noise at -93.01 dBm, one integration (the thesis's simulator)
 TABLE55_INPUT_DBM = -93.01
@@ -46,14 +47,14 @@ TABLE55_SNR_DB = -118.2 - (-120.35)
 THESIS_DEFAULT_MDP_PW = (0.4, 0.38, 0.36)
 THESIS_DEFAULT_MDP_W = math.prod(THESIS_DEFAULT_MDP_PW) ** (1 / 3) * 1e-12
 #: the thesis's "still visible" output SNR, from its own numbers (linear scaling)
-VISIBLE_SNR_DB = TABLE55_SNR_DB + 10 * math.log10(THESIS_DEFAULT_MDP_W / w_from_dbm(TABLE55_INPUT_DBM))
+VISIBLE_SNR_DB = TABLE55_SNR_DB + ratio_to_db(THESIS_DEFAULT_MDP_W / dbm_to_watts(TABLE55_INPUT_DBM))
 REFERENCE_OFFSET_DB = 20.0  # the compat SNR is measured this far above the reference power
 
 
 def visible_pfa(snr_db: float = VISIBLE_SNR_DB, pd: float = 0.5) -> float:
     """The per-cell Pfa at which a known tone of ``snr_db`` is detected with probability ``pd``."""
     lo, hi = -30.0, -1e-6  # log10(Pfa)
-    snr = 10 ** (snr_db / 10)
+    snr = db_to_ratio(snr_db)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         if float(detection_probability_known_tone(snr, 10**mid)) < pd:
@@ -84,7 +85,7 @@ def linear_snr(cfg: Any, power_dbm: float, trials: int) -> dict[str, Any]:
     r = Simulator.from_config(c).run(progress=False).results
     lo_db, hi_db = r["output_snr_db_ci95"]
     return {"power_dbm": power_dbm, "snr": r["output_snr"], "snr_db": r["output_snr_db"],
-            "snr_ci95": [None if lo_db is None else 10 ** (lo_db / 10), None if hi_db is None else 10 ** (hi_db / 10)],
+            "snr_ci95": [None if lo_db is None else db_to_ratio(lo_db), None if hi_db is None else db_to_ratio(hi_db)],
             "fidelity": r["fidelity"]}
 
 
@@ -101,7 +102,7 @@ def run_table(cfg: Any, out_dir: Path | None, echo: Callable, *, name: str, thes
     tpp, target = int(e.trials_per_point), float(e.pd_target)
     receivers = list(e.receivers)
     pfa = float(cfg.receiver.detection_pfa)
-    vis_lin = 10 ** (VISIBLE_SNR_DB / 10)
+    vis_lin = db_to_ratio(VISIBLE_SNR_DB)
     rows = []
     for v in values:
         t_pw = next((p for k, p in thesis_pw.items() if _close(k, v)), None)
@@ -116,7 +117,7 @@ def run_table(cfg: Any, out_dir: Path | None, echo: Callable, *, name: str, thes
             c = derived(cv, {"receiver.detector": det})
             res = minimum_detectable_power(c, start, stop, tpp, target)
             d = res.as_dict()
-            d["mdp_pw_ci95"] = [None if x is None else w_from_dbm(x) * 1e12 for x in d["mdp_dbm_ci95"]]
+            d["mdp_pw_ci95"] = [None if x is None else dbm_to_watts(x) * 1e12 for x in d["mdp_dbm_ci95"]]
             if t_pw is not None:
                 pd, lo, hi = detection_curve(c, [dbm(t_pw * 1e-12)], tpp)
                 d["pd_at_thesis"] = [pd[0], lo[0], hi[0]]
@@ -126,24 +127,24 @@ def run_table(cfg: Any, out_dir: Path | None, echo: Callable, *, name: str, thes
                  + (f"; thesis {t_pw:g} pW" if t_pw is not None else ""))
         iq = derived(cv, {"receiver.detector": "iq"})
         a = analytic_mdp_dbm(iq, start, stop, target)
-        row["analytic_iq"] = {"mdp_dbm": a, "mdp_pw": None if a is None else w_from_dbm(a) * 1e12}
+        row["analytic_iq"] = {"mdp_dbm": a, "mdp_pw": None if a is None else dbm_to_watts(a) * 1e12}
         # the reference power for the linear SNR measurements: the thesis's MDP, else iq's
         ref_dbm = dbm(t_pw * 1e-12) if t_pw is not None else (
             row.get("iq", {}).get("mdp_dbm") or a or 0.5 * (start + stop))
         hi_dbm = ref_dbm + REFERENCE_OFFSET_DB
         compat_m = linear_snr(derived(iq, {"sim.shot_noise": False}), hi_dbm, tpp)
         phys_m = linear_snr(iq, hi_dbm, tpp)
-        scale = w_from_dbm(ref_dbm) / w_from_dbm(hi_dbm)
+        scale = dbm_to_watts(ref_dbm) / dbm_to_watts(hi_dbm)
         snr_ref = compat_m["snr"] * scale
-        compat_w = w_from_dbm(ref_dbm) * vis_lin / snr_ref if snr_ref > 0 else None
-        ci = [None if x is None else w_from_dbm(ref_dbm) * vis_lin / (x * scale) * 1e12
+        compat_w = dbm_to_watts(ref_dbm) * vis_lin / snr_ref if snr_ref > 0 else None
+        ci = [None if x is None else dbm_to_watts(ref_dbm) * vis_lin / (x * scale) * 1e12
               for x in reversed(compat_m["snr_ci95"])]
         row["compat"] = {"mdp_pw": None if compat_w is None else compat_w * 1e12, "mdp_pw_ci95": ci,
                          "snr_at_reference_db": db(snr_ref), "reference_dbm": ref_dbm, "measured": compat_m}
         # physical iq output SNR at its own MDP (linear: scaled from the measurement above)
         if row.get("iq", {}).get("mdp_dbm") is not None:
-            mdp_w = w_from_dbm(row["iq"]["mdp_dbm"])
-            row["iq"]["snr_at_mdp_db"] = db(phys_m["snr"] * mdp_w / w_from_dbm(hi_dbm))
+            mdp_w = dbm_to_watts(row["iq"]["mdp_dbm"])
+            row["iq"]["snr_at_mdp_db"] = db(phys_m["snr"] * mdp_w / dbm_to_watts(hi_dbm))
         row["physical_iq_snr"] = phys_m
         if row["compat"]["mdp_pw"] is not None:
             echo(f"{name}: {key} = {v:g}: compat (iq, thermal only, 'visible' = {VISIBLE_SNR_DB:.2f} dB) "
@@ -171,9 +172,10 @@ def run_table(cfg: Any, out_dir: Path | None, echo: Callable, *, name: str, thes
         "thesis_default_mdp_pw": list(THESIS_DEFAULT_MDP_PW), "thesis_default_mdp_geomean_pw": THESIS_DEFAULT_MDP_W * 1e12,
         "visible_pfa_at_pd_0.5": visible_pfa(), "reference_offset_db": REFERENCE_OFFSET_DB,
         # eq. 4-8's noise factor n(t)*B1/BR, as a power ratio
-        "b1_over_br_db": 20 * math.log10((cfg.system.bpf1_high_hz - cfg.system.bpf1_low_hz)
+        # amplitude ratios: 20*log10 = 2*ratio_to_db (bitwise: the factor 2 is exact)
+        "b1_over_br_db": 2 * ratio_to_db((cfg.system.bpf1_high_hz - cfg.system.bpf1_low_hz)
                                          / cfg.system.receiver_bandwidth_hz),
-        "max_scalloping_db": -20 * math.log10(2 / math.pi),
+        "max_scalloping_db": -2 * ratio_to_db(2 / math.pi),
         # where the target's beat falls, in range-window bins (the default scene: 0.45 bin off a centre)
         "target_beat_bins": 2 * cfg.system.chirp_bandwidth_hz * (cfg.scene.range_m - cfg.scene.gate_m)
         / SPEED_OF_LIGHT_M_S,

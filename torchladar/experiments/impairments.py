@@ -31,6 +31,7 @@ from torchladar import budget as lb
 from torchladar import impairments as imp
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.experiments._common import Timer, derived, figure_wanted, finite, pyplot, save_figure, write_csv
+from torchladar.units import db_to_ratio, ratio_to_db
 
 REQUIREMENT_M = 0.10  # the glaciological community's range accuracy (thesis section 3.2)
 
@@ -104,12 +105,12 @@ def run_speckle(cfg: Any, out_dir: Path | None, echo) -> dict:
     for target in ("glint", "speckle"):
         for c_db in cnrs:
             out = _sim(cfg, {**iq1, "impairments.target": target}, range_m=r_bin,
-                       input_power_w=10 ** (c_db / 10) / per_watt)
+                       input_power_w=db_to_ratio(c_db) / per_watt)
             p = out.spectrum.abs() ** 2
             far = (torch.arange(p.shape[-1]) - kt).abs() > 8
             noise = float(p[:, far].mean())
             snr_img = imp.image_snr_from_powers(p[:, kt], noise)
-            c = 10 ** (c_db / 10)
+            c = db_to_ratio(c_db)
             theory = imp.pd_glint(c, pfa) if target == "glint" else imp.pd_speckle(c, pfa)
             row = {"target": target, "cnr_db": c_db, "image_snr": snr_img,
                    "image_snr_exact": float(imp.image_snr_exact(c, target)),
@@ -144,14 +145,14 @@ def run_speckle(cfg: Any, out_dir: Path | None, echo) -> dict:
         plt = pyplot()
         fig, ax = plt.subplots(2, 2, figsize=(11, 8))
         fine = torch.linspace(min(cnrs), max(cnrs), 200, dtype=torch.float64)
-        lin = 10 ** (fine / 10)
+        lin = db_to_ratio(fine)
         for target, col in (("glint", "C0"), ("speckle", "C3")):
             pts = curves[target]
-            ax[0, 0].plot([p["cnr_db"] for p in pts], [10 * math.log10(max(p["image_snr"], 1e-6)) for p in pts], "o",
+            ax[0, 0].plot([p["cnr_db"] for p in pts], [ratio_to_db(max(p["image_snr"], 1e-6)) for p in pts], "o",
                           color=col, label=f"{target}: simulated (eq. 2-8)")
-            ax[0, 0].plot(fine, 10 * torch.log10(imp.image_snr_exact(lin, target)), "-", color=col, alpha=0.7,
+            ax[0, 0].plot(fine, ratio_to_db(imp.image_snr_exact(lin, target)), "-", color=col, alpha=0.7,
                           label=f"{target}: complex Gaussian noise, exact")
-            ax[0, 0].plot(fine, 10 * torch.log10(lb.image_snr(lin, math.inf if target == "glint" else 1.0)), "--",
+            ax[0, 0].plot(fine, ratio_to_db(lb.image_snr(lin, math.inf if target == "glint" else 1.0)), "--",
                           color=col, alpha=0.7, label=f"{target}: eq. 2-9")
             ax[0, 1].plot([p["cnr_db"] for p in pts], [p["pd"] for p in pts], "o", color=col, label=f"{target}: simulated")
             theory = imp.pd_glint(lin, pfa) if target == "glint" else imp.pd_speckle(lin, pfa)
@@ -253,9 +254,9 @@ def run_phase_noise(cfg: Any, out_dir: Path | None, echo) -> dict:
         peak = float(spectra[0.0][0].mean((0, 1)).max())
         for w, col in ((0.0, "C0"), (dnu, "C3")):
             per, integ, axis = spectra[w]
-            ax[1, 0].plot(axis / 1e6, 10 * torch.log10(per.mean((0, 1)) / peak + 1e-12), color=col, lw=1.2,
+            ax[1, 0].plot(axis / 1e6, ratio_to_db(per.mean((0, 1)) / peak + 1e-12), color=col, lw=1.2,
                           label=f"mean |Y_p|^2 (one pulse), {w:g} Hz")
-            ax[1, 0].plot(axis / 1e6, 10 * torch.log10(integ.mean(0) / peak + 1e-12), color=col, lw=1, ls="--",
+            ax[1, 0].plot(axis / 1e6, ratio_to_db(integ.mean(0) / peak + 1e-12), color=col, lw=1, ls="--",
                           label=f"mean |mean_p Y_p|^2 ({cfg.sim.pulses} pulses), {w:g} Hz")
         ax[1, 0].set(xlim=(4.0, 4.7), ylim=(-40, 2), xlabel="beat frequency [MHz]", ylabel="power [dB]",
                      title="I/Q range spectrum at 600 km, noise-free, 4 trials")
@@ -372,7 +373,7 @@ def run_turbulence(cfg: Any, out_dir: Path | None, echo) -> dict:
                              "sim.trials": n})
         cf = _sim(cfg, {"scene.fried_parameter_m": r0, "receiver.detector": "iq", "sim.fidelity": "budget"})
         rows.append({"d_over_r0": x, "r0_m": r0, "efficiency": float(imp.turbulence_efficiency(x)),
-                     "efficiency_db": 10 * math.log10(float(imp.turbulence_efficiency(x))),
+                     "efficiency_db": ratio_to_db(float(imp.turbulence_efficiency(x))),
                      "snr_coherent_db": budget.snr_coherent_db, "snr_stretch_db": budget.snr_stretch_db,
                      "budget_output_snr_db": cf.results["output_snr_db"], **summary})
         r = rows[-1]
@@ -386,8 +387,8 @@ def run_turbulence(cfg: Any, out_dir: Path | None, echo) -> dict:
         fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
         xx = torch.logspace(-1.5, 1.5, 200, dtype=torch.float64)
         pos = [r for r in rows if r["d_over_r0"] > 0]
-        ax[0].semilogx(xx, 10 * torch.log10(imp.turbulence_efficiency(xx)), "k-", label="[1 + (D/r0)^(5/3)]^(-6/5)")
-        ax[0].semilogx(xx, 10 * torch.log10(xx ** -2.0), "k:", lw=0.8, label="(r0/D)^2")
+        ax[0].semilogx(xx, ratio_to_db(imp.turbulence_efficiency(xx)), "k-", label="[1 + (D/r0)^(5/3)]^(-6/5)")
+        ax[0].semilogx(xx, ratio_to_db(xx ** -2.0), "k:", lw=0.8, label="(r0/D)^2")
         ax[0].semilogx([r["d_over_r0"] for r in pos],
                        [(r["budget_output_snr_db"] or math.nan) - (rows[0]["budget_output_snr_db"] or math.nan) for r in pos],
                        "o", label="closed-form output SNR change (sim.fidelity=budget)")

@@ -26,6 +26,7 @@ from torchladar.experiments._common import (Timer, db, derived, figure_wanted, f
                                              save_figure, write_csv)
 from torchladar.levels.auto import scene_cnr_db
 from torchladar.simulator import Simulator
+from torchladar.units import dbm_to_watts, ratio_to_db
 
 NAME = "integration"
 THESIS_INPUT_DBM = -93.01
@@ -46,8 +47,8 @@ def peak_to_mean(spectrum: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 
 def _quantiles_db(x: torch.Tensor) -> dict[str, float]:
     q = torch.quantile(x, torch.tensor([0.025, 0.5, 0.975], dtype=torch.float64))
-    return {"p2.5_db": 10 * math.log10(float(q[0])), "median_db": 10 * math.log10(float(q[1])),
-            "p97.5_db": 10 * math.log10(float(q[2]))}
+    return {"p2.5_db": ratio_to_db(float(q[0])), "median_db": ratio_to_db(float(q[1])),
+            "p97.5_db": ratio_to_db(float(q[2]))}
 
 
 def one_run(cfg: Any, detector: str, pulses: int, power_dbm: float, trials: int) -> dict[str, Any]:
@@ -69,7 +70,7 @@ def one_run(cfg: Any, detector: str, pulses: int, power_dbm: float, trials: int)
         "peak_to_mean": _quantiles_db(ratio),
         "peak_at_target": float(((peak - true_idx).abs() <= 1).double().mean()),
         "window_bins": int(out.spectrum.shape[-1]),
-        "if_cnr_db": scene_cnr_db(c, 10 ** ((power_dbm - 30) / 10)),  # eq. 3-19 in B_rec (physical)
+        "if_cnr_db": scene_cnr_db(c, dbm_to_watts(power_dbm)),  # eq. 3-19 in B_rec (physical)
         "runtime_s": r["runtime_s"],
     }
 

@@ -18,7 +18,6 @@ axis (its 1000x slip), where the curve is flat long before 0 dBm. Both are plott
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ from torchladar import budget as lb
 from torchladar.constants import ELECTRON_CHARGE_C
 from torchladar.experiments._common import (THESIS_CHARGE_C, Timer, figure_wanted, machine, pyplot, save_figure,
                                              write_csv)
+from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db, watts_to_dbm
 
 NAME = "lo_snr"
 DEFAULT_LO_W = [1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1]
@@ -40,38 +40,38 @@ def snr_db(s: Any, lo_w: float, pr_w: float, convention: str) -> float:
                             electron_charge_c=ELECTRON_CHARGE_C)
     else:
         v = lb.coherent_snr(resp, pr_w, lo_w * 1e3, nep, b, 0.0, 0.0, 1.0, electron_charge_c=THESIS_CHARGE_C)
-    return 10 * math.log10(float(v))
+    return ratio_to_db(float(v))
 
 
 def limit_db(s: Any, pr_w: float, convention: str) -> float:
     """The shot-noise limit (P_lo -> infinity): ``c*resp*P_r/(2*q*B)``."""
     c, q = (2.0, ELECTRON_CHARGE_C) if convention == "physical" else (1.0, THESIS_CHARGE_C)
-    return 10 * math.log10(c * s.responsivity_a_w * pr_w / (2 * q * s.receiver_bandwidth_hz))
+    return ratio_to_db(c * s.responsivity_a_w * pr_w / (2 * q * s.receiver_bandwidth_hz))
 
 
 def knee_dbm(s: Any, convention: str) -> float:
     """LO power (on each convention's axis, dBm) where shot noise equals thermal noise."""
     q = ELECTRON_CHARGE_C if convention == "physical" else THESIS_CHARGE_C
     p = s.responsivity_a_w * s.nep_w_rthz**2 / (2 * q)
-    return 10 * math.log10(p) + 30 - (0.0 if convention == "physical" else 30.0)
+    return watts_to_dbm(p) - (0.0 if convention == "physical" else 30.0)
 
 
 def within_db_of_limit_dbm(s: Any, convention: str, tol_db: float) -> float:
     """LO power (dBm, on the axis) above which the SNR is within ``tol_db`` of its limit:
     ``SNR/limit = 1/(1 + P_knee/P_lo)`` (dark current and P_r neglected)."""
-    return knee_dbm(s, convention) - 10 * math.log10(10 ** (tol_db / 10) - 1)
+    return knee_dbm(s, convention) - ratio_to_db(db_to_ratio(tol_db) - 1)
 
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
     e, s = cfg.experiment, cfg.system
     pr_dbm = float(e.input_powers_dbm[0]) if e.input_powers_dbm else DEFAULT_INPUT_DBM
-    pr_w = 10 ** ((pr_dbm - 30) / 10)
+    pr_w = dbm_to_watts(pr_dbm)
     los = [float(v) for v in (e.lo_powers_w or DEFAULT_LO_W)]
     convention = "thesis" if e.thesis_units else "physical"
     convs = ("physical", "thesis")
     table = {c: [snr_db(s, lo, pr_w, c) for lo in los] for c in convs}
-    lo_dbm = [10 * math.log10(lo) + 30 for lo in los]
+    lo_dbm = [watts_to_dbm(lo) for lo in los]
     summary = {}
     for c in convs:
         at0 = snr_db(s, 1e-3, pr_w, c)
@@ -101,7 +101,7 @@ def _figure(s, pr_w, pr_dbm, summary, convention, out_dir) -> str:
     fig, ax = plt.subplots(figsize=(8, 5))
     style = {"physical": dict(color="tab:blue"), "thesis": dict(color="tab:red")}
     for c in ("physical", "thesis"):
-        y = [snr_db(s, 10 ** ((p - 30) / 10), pr_w, c) for p in grid]
+        y = [snr_db(s, dbm_to_watts(p), pr_w, c) for p in grid]
         lw = 2.0 if c == convention else 1.2
         label = ("physical: 2*resp^2*P_lo*P_r, P_lo in W" if c == "physical"
                  else "thesis convention: eq. 3-19, LO value in mW used as W")

@@ -25,7 +25,6 @@ thesis (:data:`THESIS_TYPOS`).
 
 from __future__ import annotations
 
-import math
 from decimal import ROUND_DOWN, ROUND_HALF_UP, Decimal
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ from torchladar import budget as lb
 from torchladar.constants import ELECTRON_CHARGE_C
 from torchladar.experiments._common import (THESIS_CHARGE_C, Timer, figure_wanted, machine, pyplot, save_figure,
                                              write_csv)
+from torchladar.units import dbm_to_watts, watts_to_dbm, watts_to_dbw
 
 NAME = "noise_tables"
 COLUMNS = ("p_n_th", "p_n_sh", "p_n_total", "p_coh", "p_incoh")
@@ -139,10 +139,6 @@ def printed_match(value: float, printed: str) -> bool:
     return False
 
 
-def _db(x: float) -> float:
-    return 10.0 * math.log10(x)
-
-
 def physical_row(s: Any, lo_w: float, pin_w: float) -> dict[str, float]:
     """The five quantities in dBm (A^2 into 1 ohm, re 1 mW), physical conventions."""
     resp, b = s.responsivity_a_w, s.receiver_bandwidth_hz
@@ -150,7 +146,7 @@ def physical_row(s: Any, lo_w: float, pin_w: float) -> dict[str, float]:
     sh = float(lb.shot_noise_power_a2(resp * (lo_w + pin_w) + s.dark_current_a, b, ELECTRON_CHARGE_C))
     coh = float(lb.coherent_signal_power_a2(resp, pin_w, lo_w, s.polarization_angle_rad, 2.0))
     inc = float(lb.direct_signal_power_a2(resp, pin_w))
-    return {k: _db(v) + 30.0 for k, v in zip(COLUMNS, (th, sh, th + sh, coh, inc))}
+    return {k: watts_to_dbm(v) for k, v in zip(COLUMNS, (th, sh, th + sh, coh, inc))}
 
 
 def thesis_row(s: Any, lo_w: float, pin_w: float) -> dict[str, float]:
@@ -161,14 +157,14 @@ def thesis_row(s: Any, lo_w: float, pin_w: float) -> dict[str, float]:
     sh = float(lb.shot_noise_power_a2(resp * (lo_as_w + pin_w), b, THESIS_CHARGE_C))
     coh = float(lb.coherent_signal_power_a2(resp, pin_w, lo_as_w, 0.0, 1.0))
     inc = float(lb.direct_signal_power_a2(resp, pin_w))
-    return {k: _db(v) for k, v in zip(COLUMNS, (th, sh, th + sh, coh, inc))}
+    return {k: watts_to_dbw(v) for k, v in zip(COLUMNS, (th, sh, th + sh, coh, inc))}
 
 
 def compute(s: Any, lo_powers_w: list[float], input_powers_dbm: list[float]) -> dict[str, Any]:
     tables: dict[str, list] = {"physical": [], "thesis": []}
     for lo in lo_powers_w:
         for conv, fn in (("physical", physical_row), ("thesis", thesis_row)):
-            rows = [fn(s, lo, 10 ** ((p - 30) / 10)) for p in input_powers_dbm]
+            rows = [fn(s, lo, dbm_to_watts(p)) for p in input_powers_dbm]
             tables[conv].append({k: [r[k] for r in rows] for k in COLUMNS})
     return tables
 
@@ -178,7 +174,7 @@ def compare_with_thesis(tables: dict, lo_powers_w: list[float], input_powers_dbm
     printed = thesis_printed()
     entries, matched, mismatches, diffs = 0, 0, [], {k: [] for k in COLUMNS}
     for i, lo in enumerate(lo_powers_w):
-        lo_dbm = round(10 * math.log10(lo) + 30, 6)
+        lo_dbm = round(watts_to_dbm(lo), 6)
         if lo_dbm not in printed:
             continue
         rows = {float(r[0]): r[1:] for r in printed[lo_dbm]}
@@ -204,24 +200,24 @@ def findings(s: Any, lo_powers_w: list[float]) -> dict[str, Any]:
     resp, nep = s.responsivity_a_w, s.nep_w_rthz
     # thermal = shot: (resp*NEP)^2 = 2*q*resp*P_lo  ->  P_lo = resp*NEP^2/(2q)
     knee_w = resp * nep**2 / (2 * ELECTRON_CHARGE_C)
-    out = {"thermal_equals_shot_lo_w": knee_w, "thermal_equals_shot_lo_dbm": _db(knee_w) + 30,
+    out = {"thermal_equals_shot_lo_w": knee_w, "thermal_equals_shot_lo_dbm": watts_to_dbm(knee_w),
            # thesis: 2*q*(1000*P_lo) = resp*NEP^2: the LO label at which its shot noise reaches the thermal
-           "thermal_equals_shot_lo_label_dbm_thesis": _db(resp * nep**2 / (2 * THESIS_CHARGE_C) / 1e3) + 30,
+           "thermal_equals_shot_lo_label_dbm_thesis": watts_to_dbm(resp * nep**2 / (2 * THESIS_CHARGE_C) / 1e3),
            "per_lo": []}
     for lo in lo_powers_w:
         ph = physical_row(s, lo, 1e-15)  # P_in -> 0 (1 fW) for the noise floors
         th = thesis_row(s, lo, 1e-15)
         out["per_lo"].append({
-            "lo_dbm": _db(lo) + 30,
+            "lo_dbm": watts_to_dbm(lo),
             # shot minus thermal at P_in -> 0 (positive: shot-noise limited)
             "shot_minus_thermal_db_physical": ph["p_n_sh"] - ph["p_n_th"],
             "shot_minus_thermal_db_thesis": th["p_n_sh"] - th["p_n_th"],
             # P_coh = P_incoh: physical P_in = 2*P_lo, thesis P_in = 1000*P_lo
-            "coh_equals_incoh_input_dbm_physical": _db(2 * lo) + 30,
-            "coh_equals_incoh_input_dbm_thesis": _db(1e3 * lo) + 30,
+            "coh_equals_incoh_input_dbm_physical": watts_to_dbm(2 * lo),
+            "coh_equals_incoh_input_dbm_thesis": watts_to_dbm(1e3 * lo),
             # shot noise 3 dB above its P_in -> 0 value: P_in = P_lo (physical), 1000*P_lo (thesis)
-            "shot_doubles_at_input_dbm_physical": _db(lo) + 30,
-            "shot_doubles_at_input_dbm_thesis": _db(1e3 * lo) + 30,
+            "shot_doubles_at_input_dbm_physical": watts_to_dbm(lo),
+            "shot_doubles_at_input_dbm_thesis": watts_to_dbm(1e3 * lo),
         })
     return out
 
@@ -238,7 +234,7 @@ def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     echo(f"noise_tables: {len(los)} LO powers x {len(inputs)} input powers; primary convention {convention}; "
          f"thesis convention reproduces {comparison['matched']}/{comparison['entries']} printed entries")
 
-    lo_dbm = [_db(lo) + 30 for lo in los]
+    lo_dbm = [watts_to_dbm(lo) for lo in los]
     printed = thesis_printed()
     header = ["lo_power_dbm", "input_power_dbm"] + [f"{c}_{conv}" for conv in ("physical", "thesis") for c in COLUMNS] \
         + [f"{c}_printed" for c in COLUMNS]

@@ -39,6 +39,7 @@ from torchladar.experiments._common import (Timer, db, derived, figure_wanted, f
                                              save_figure, write_csv)
 from torchladar.rng import trial_seed
 from torchladar.simulator import Simulator
+from torchladar.units import db_to_ratio, dbm_to_watts, watts_to_dbm
 
 NAME = "range_accuracy"
 DEFAULT_SNRS_DB = [-5.0 + 2.5 * i for i in range(17)]
@@ -76,9 +77,9 @@ def run_receiver(cfg: Any, detector: str, estimators: list[str], trials: int, ec
     energy_ref, noise_ref = _energy_and_noise(c, centre, p_ref, max(16, trials // 4))
     if detector == "iq":
         snrs = [float(v) for v in (e.snrs_db or DEFAULT_SNRS_DB)]
-        powers_w = [p_ref * 10 ** (v / 10) * noise_ref / energy_ref for v in snrs]
+        powers_w = [p_ref * db_to_ratio(v) * noise_ref / energy_ref for v in snrs]
     else:
-        powers_w = [10 ** ((p - 30) / 10) for p in (e.input_powers_dbm or DEFAULT_ENVELOPE_DBM)]
+        powers_w = [dbm_to_watts(p) for p in (e.input_powers_dbm or DEFAULT_ENVELOPE_DBM)]
     n_pts = len(powers_w)
     gen = torch.Generator().manual_seed(trial_seed(int(c.sim.seed), 0, OUTLIER_STREAM))
     offsets = torch.rand(n_pts * trials, generator=gen, dtype=torch.float64) - 0.5
@@ -122,7 +123,7 @@ def run_receiver(cfg: Any, detector: str, estimators: list[str], trials: int, ec
                       "bias_m": float(err.mean()), "median_abs_m": float(err.abs().median()),
                       "outlier_fraction": float((err.abs() > resolution).double().mean()),
                       "rmse_over_crlb": math.sqrt(mse) / bound if bound else None}
-        points.append({"input_power_dbm": 10 * math.log10(powers_w[i]) + 30, "snr_db": db(snr),
+        points.append({"input_power_dbm": watts_to_dbm(powers_w[i]), "snr_db": db(snr),
                        "snr_measured_db": db(measured), "snr_exact_db": db(exact) if exact else None,
                        "crlb_m": bound, "eq31_m": eq31, "estimators": per})
     # threshold and the ratio above it
