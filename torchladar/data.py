@@ -141,9 +141,9 @@ def data_config(overrides: Sequence[str] = (), **values) -> DataConfig:
 def _stretch_terms(cfg: Any) -> tuple[float, float, float]:
     """``kappa, S0, S1`` with ``SNR_out(P) = kappa*P/(S0 + S1*P)`` (stretch formula, exact in P)."""
     s, sim = cfg.system, cfg.sim
-    gain = db_to_ratio(s.rf_amplifier_gain_db) if s.rf_amplifier else 1.0
     pol = math.cos(s.polarization_angle_rad / 2)
-    if_power_per_w = 2 * s.responsivity_a_w**2 * pol**2 * s.lo_power_w * gain  # A0**2/2 per W of P_in
+    # A0**2/2 per W of P_in; an RF amplifier's gain multiplies the noise as well, so it cancels
+    if_power_per_w = 2 * s.responsivity_a_w**2 * pol**2 * s.lo_power_w
     nf = s.rf_amplifier_noise_figure_db if s.rf_amplifier else None
 
     def psd(p):

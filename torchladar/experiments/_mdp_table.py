@@ -29,7 +29,6 @@ import math
 from pathlib import Path
 from typing import Any, Callable
 
-import torch
 
 from torchladar.constants import ELECTRON_CHARGE_C, SPEED_OF_LIGHT_M_S
 from torchladar.detection import detection_probability_known_tone

@@ -95,7 +95,6 @@ class BeatLevel(Level):
 
     def _noise_profile(self, t: torch.Tensor) -> torch.Tensor:
         """Two-sided PSD of the dechirped noise near 0 Hz, per unit S, at times t (float64)."""
-        s = self.setup.system
         start, rate = self.setup.sweep
         f_i = start + rate * t
         if self.envelope:
@@ -210,7 +209,6 @@ class BeatLevel(Level):
             if not per_pulse:  # coherent integration of the signal; the noise is folded below
                 y = y.mean(-2, keepdim=True)
         if not su.psd_zero:
-            draws = pulses if per_pulse else 1
             scale = self.noise_scale(trials, scene)
             if not per_pulse:
                 scale = scale / math.sqrt(pulses)  # the mean of N independent pulses

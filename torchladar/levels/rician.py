@@ -102,7 +102,7 @@ class RicianLevel(BeatLevel):
     def pilot_profile(self, scene) -> torch.Tensor:
         """The per-sample variance of the dechirped noise at the beat rate, ``(n_beat,)`` float64
         [A^2], from the pilot (see the module docstring); sets :attr:`pilot_error_db`."""
-        su, bb, P = self.setup, self.baseband, self.pilot_pulses
+        bb, P = self.baseband, self.pilot_pulses
         with torch.no_grad():
             _, taps = bb.run_chunk(range(0, P), ("presum_fft",), pulses=1)
         noise = taps["presum_fft"][:, 0, :].to(torch.complex128).cpu() - self.tone_bins(scene).cpu()
