@@ -59,7 +59,7 @@ class Simulator:
         self.device = resolve_device(cfg.sim.device)
         self.dtype = DTYPES[cfg.sim.dtype]
         self.setup = Setup(cfg, scene, self.device, self.dtype)
-        self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, float(scene.input_power_w.mean()))
+        self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, scene.input_power_w, scene.per_trial)
         validate_run(cfg, self.fidelity)
         # budget: the beat level's model in closed form
         self.level = (BeatLevel if self.fidelity == "budget" else LEVELS[self.fidelity])(self.setup)

@@ -72,3 +72,17 @@ def modulation_envelope(m: torch.Tensor, modulation_index: float, modulation: st
     if modulation == "intensity":
         return torch.sqrt(torch.clamp(1.0 + a * m, min=0.0))
     raise ValueError(f"modulation = {modulation!r} is invalid: use 'field' or 'intensity'")
+
+
+def envelope_harmonics(modulation_index, modulation: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """``c0, c1``: the mean and the first harmonic's amplitude of the field envelope
+    ``e(m)`` (:func:`modulation_envelope`, unit mean power) for ``m = cos``, float64, one per index.
+
+    >>> c0, c1 = envelope_harmonics(1.0, "field")  # (1 + cos)/sqrt(1.5)
+    >>> round(float(c0[0]), 6), round(float(c1[0]), 6)
+    (0.816497, 0.816497)
+    """
+    a = torch.as_tensor(modulation_index, dtype=torch.float64).reshape(-1, 1)
+    th = torch.arange(4096, dtype=torch.float64) * (2 * math.pi / 4096)
+    spec = torch.fft.rfft(modulation_envelope(torch.cos(th), a, modulation), dim=-1) / 4096
+    return spec[:, 0].real, 2 * spec[:, 1].abs()

@@ -12,9 +12,13 @@ always qualifies.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 from importlib import resources
 from typing import Any
+
+import torch
+from omegaconf import OmegaConf
 
 from torchladar import budget as lb
 from torchladar.levels import COST_ORDER
@@ -62,30 +66,153 @@ def scene_cnr_db(cfg: Any, input_power_w: float) -> float:
     return float(ratio_to_db(float(snr))) if float(snr) > 0 else -math.inf
 
 
-def choose(cfg: Any, input_power_w: float, calibration: dict | None = None) -> tuple[str, str]:
-    """The level ``auto`` runs and why (one sentence)."""
-    calibration = load_calibration() if calibration is None else calibration
-    tol = cfg.sim.tolerance_db
-    if not calibration:
-        return "passband", "no calibration table shipped; passband is the reference"
-    cnr = scene_cnr_db(cfg, input_power_w)
-    det = cfg.receiver.detector
-    for level in COST_ORDER:
-        if level == "passband":
-            break
-        rows = [r for r in calibration["entries"] if r["detector"] == det and r["fidelity"] == level]
-        if not rows:
+#: the options of the configuration that the calibration grid varies or that cannot change an
+#: output SNR; any other key that differs from the default configuration (the grid's) leaves a
+#: calibrated-only level uncovered
+FREE_KEYS = {"system": {"name"},
+             "sim": {"name", "fidelity", "tolerance_db", "trials", "pulses", "seed", "dtype", "device", "max_memory_gb",
+                     "taps", "plots", "resume", "pilot_pulses"},
+             "receiver": {"name", "detector", "estimator", "detection_pfa"},
+             "scene": {"name", "input_power_dbm", "range_m", "gate_m", "phase_rad", "reflectivity", "extinction_per_m"},
+             "impairments": {"name"}, "budget": None, "experiment": None}
+#: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver
+EXACT = {"iq": ("budget", "beat"), "envelope": ("rician",)}
+#: the spectral tails the beat-domain levels leave out sit at least this far below the peak [dB]
+TAILS_BELOW_PEAK_DB = 60.0
+
+
+@functools.lru_cache(maxsize=1)
+def _calibrated_config() -> dict:
+    from torchladar.compose import compose
+
+    return OmegaConf.to_container(compose(), resolve=True)
+
+
+def uncovered_options(cfg: Any) -> list[str]:
+    """The keys where ``cfg`` leaves the calibration grid's configuration (not a swept or a free key)."""
+    ref = _calibrated_config()
+    mine = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else \
+        {g: dict(vars(cfg)[g].__dict__) if hasattr(vars(cfg)[g], "__dict__") else {} for g in vars(cfg)}
+    out = []
+    for group, free in FREE_KEYS.items():
+        if free is None:
             continue
-        near = min(rows, key=lambda r: abs(r["cnr_db"] - cnr))
-        bound = abs(near["snr_error_db"]) + 2 * near["snr_error_sigma_db"]
-        if math.isfinite(bound) and bound <= tol:
-            return level, (f"{level}: calibrated output-SNR error {near['snr_error_db']:+.2f} +/- "
-                           f"{near['snr_error_sigma_db']:.2f} dB at CNR {near['cnr_db']:.0f} dB (scene: {cnr:.1f} dB), "
-                           f"within sim.tolerance_db = {tol:g} dB; cheaper levels were not")
-    return "passband", f"no cheaper level is calibrated within sim.tolerance_db = {tol:g} dB at CNR {cnr:.1f} dB"
+        for key, value in (mine.get(group) or {}).items():
+            if key not in free and ref.get(group, {}).get(key) != value:
+                out.append(f"{group}.{key}")
+    return out
 
 
-def resolve_fidelity(cfg: Any, input_power_w: float) -> tuple[str, str]:
+def bracketed_bound(rows: list[dict], cnr: float) -> tuple[float, str] | None:
+    """The calibrated error bound ``|error| + 2*sigma`` at ``cnr``: the larger of the two
+    calibrated CNRs that bracket it (of each, its worst row), never a point outside the grid.
+    None outside the calibrated CNR range."""
+    if not rows:
+        return None
+    points = sorted({r["cnr_db"] for r in rows})
+    if not points[0] - 1e-6 <= cnr <= points[-1] + 1e-6:
+        return None
+    lo = max(p for p in points if p <= cnr + 1e-6)
+    hi = min(p for p in points if p >= cnr - 1e-6)
+    worst = lambda c: max(abs(r["snr_error_db"]) + 2 * r["snr_error_sigma_db"] for r in rows if r["cnr_db"] == c)  # noqa: E731
+    bound = max(worst(lo), worst(hi))
+    return bound, f"calibrated at CNR {lo:.1f} and {hi:.1f} dB"
+
+
+def expected_output_snr_db(cfg: Any, input_power_w: float) -> float:
+    """An upper bound of the scene's range peak over its noise floor [dB]: the linear receiver's
+    bin SNR with a flat front end, ``|A0*c1/2|**2 / (2*S/T) * N = (resp*pol)**2*P_LO*P_in*c1**2*T*N/(2*S)``
+    (``c1`` the envelope's first harmonic, S the one-sided noise PSD; the envelope detector's
+    output SNR is at most this)."""
+    from torchladar.impairments import mixing_efficiency
+    from torchladar.photodetector import photodiode_noise_psd_a2_hz
+    from torchladar.waveform import envelope_harmonics
+
+    s, sim = cfg.system, cfg.sim
+    psd = float(photodiode_noise_psd_a2_hz(
+        s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, torch.tensor(input_power_w, dtype=torch.float64),
+        s.dark_current_a, thermal=sim.thermal_noise, shot=sim.shot_noise,
+        amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
+        load_resistance_ohm=s.load_resistance_ohm))
+    if psd <= 0:
+        return math.inf
+    c1 = float(envelope_harmonics(s.modulation_index, s.modulation)[1][0])
+    pol = math.cos(s.polarization_angle_rad / 2)
+    signal = (s.responsivity_a_w * pol) ** 2 * s.lo_power_w * input_power_w * c1**2 * mixing_efficiency(s, cfg.scene)
+    return float(ratio_to_db(signal * s.pulse_length_s * sim.pulses / (2 * psd)))
+
+
+def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -> str | None:
+    """Why ``level`` is not exact by construction for this configuration (None: it is).
+
+    beat and budget for the I/Q receiver, rician for the envelope receiver model the chain's
+    signal exactly in the range window, except for the spectral tails of the passband chain's
+    carrier and sum terms (>= 60 dB below the peak) and, for beat and budget, the direct-detection
+    term ``resp*P_in(t)``, whose amplitude is ``sqrt(P_in/P_LO)/2`` of the heterodyne term's: each
+    must stay 10 dB below the noise floor. The options each level refuses are refused here too.
+    """
+    from torchladar.config import ConfigError
+    from torchladar.validation import rician_refusals, validate_run
+
+    if level == "rician":
+        why = rician_refusals(cfg, per_trial)
+        if why:
+            return "; ".join(why)
+    try:
+        validate_run(cfg, level)
+    except ConfigError as err:
+        return str(err)
+    for p in powers_w:
+        snr = expected_output_snr_db(cfg, p)
+        if snr > TAILS_BELOW_PEAK_DB - 10:
+            return f"a strong return (output SNR about {snr:.0f} dB): the tails it leaves out would show"
+        if level != "rician":
+            dd_db = float(ratio_to_db(p / cfg.system.lo_power_w / 4))  # direct detection / heterodyne, in power
+            if snr + dd_db > -10:
+                return (f"the direct-detection term (P_in/P_LO = {p / cfg.system.lo_power_w:.2g}) would reach "
+                        "the noise floor, and the level leaves it out")
+    if level == "budget" and cfg.impairments.target != "none" if hasattr(cfg, "impairments") else False:
+        return "a fluctuating target: the closed form's range error is a bound, not the estimate"
+    return None
+
+
+def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False) -> tuple[str, str]:
+    """The level ``auto`` runs and why (one sentence): the cheapest level that is exact by
+    construction in this scene's domain (:func:`exact_domain`) or whose calibrated error,
+    bracketed in CNR (:func:`bracketed_bound`), is within ``sim.tolerance_db`` for every power
+    of the scene; a level's own calibration rows veto it too. ``passband`` is the reference."""
+    calibration = load_calibration() if calibration is None else calibration
+    tol, det = cfg.sim.tolerance_db, cfg.receiver.detector
+    powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).reshape(-1)})
+    cnrs = [scene_cnr_db(cfg, p) for p in powers]
+    uncovered = uncovered_options(cfg)
+    notes = []
+    for level in COST_ORDER[:-1]:
+        rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == level]
+        bounds = [bracketed_bound(rows, c) for c in cnrs]
+        measured = all(b is not None for b in bounds) and bool(bounds)
+        worst = max((b[0] for b in bounds), default=math.inf) if measured else math.inf
+        if level in EXACT[det]:
+            why = exact_domain(level, cfg, powers, per_trial)
+            if why is None and (not measured or worst <= tol):
+                return level, (f"{level}: exact by construction for the {det} receiver in this scene's domain"
+                               + (f" (and {bounds[0][1]}: error bound {worst:.2f} dB)" if measured else ""))
+            notes.append(f"{level}: {why or f'calibrated error bound {worst:.2f} dB > {tol:g} dB'}")
+            continue
+        if uncovered:
+            notes.append(f"{level}: not calibrated for {', '.join(uncovered[:3])}")
+            continue
+        if not measured:
+            notes.append(f"{level}: scene CNR {min(cnrs):.1f}..{max(cnrs):.1f} dB outside its calibrated range")
+            continue
+        if math.isfinite(worst) and worst <= tol:
+            return level, (f"{level}: calibrated output-SNR error bound {worst:.2f} dB ({bounds[0][1]}; scene CNR "
+                           f"{cnrs[0]:.1f} dB) within sim.tolerance_db = {tol:g} dB; cheaper levels were not")
+        notes.append(f"{level}: calibrated error bound {worst:.2f} dB > {tol:g} dB")
+    return "passband", "no cheaper level qualifies (" + "; ".join(notes) + ")"
+
+
+def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False) -> tuple[str, str]:
     """The level a run uses and why: ``sim.fidelity`` as configured, or ``auto``'s choice
     (:func:`choose`; an up/down chirp pair needs a simulated level, so budget becomes beat)."""
     if cfg.sim.fidelity != "auto":
@@ -95,7 +222,7 @@ def resolve_fidelity(cfg: Any, input_power_w: float) -> tuple[str, str]:
     if custom_stages(cfg):
         return "passband", (f"custom receiver stages {custom_stages(cfg)}: no cheaper level is calibrated "
                             "for them (passband is the reference)")
-    fidelity, reason = choose(cfg, input_power_w)
+    fidelity, reason = choose(cfg, input_power_w, per_trial=per_trial)
     if cfg.system.chirp_direction == "up_down" and fidelity == "budget":
         return "beat", reason + "; beat instead of budget: the closed form has no up/down chirp pair"
     return fidelity, reason

@@ -32,7 +32,7 @@ import math
 
 import torch
 
-from torchladar.budget import range_accuracy_m
+from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import marcum_q1
 from torchladar.estimation import GUARD_BINS, estimate_range_m
 from torchladar.impairments import coherent_gain, pulse_doppler_phase
@@ -73,7 +73,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     sig_bin = p.gather(-1, kt).squeeze(-1)
     snr_bin = torch.where(n_bin > 0, sig_bin / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)),
                           torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
-    spread = range_accuracy_m(s.chirp_bandwidth_hz, snr_bin.clamp_min(1e-300))
+    rmse, spread = range_error_m(tone, n_bin, snr_bin, bias, kt, level)
     eta = -math.log(cfg.receiver.detection_pfa)
     if imp.target in ("speckle", "mixture") and not level.envelope:
         k = 0.0 if imp.target == "speckle" else imp.rician_k
@@ -81,13 +81,87 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         v = 1.0 + (snr_bin - snr_bin * (k / (k + 1.0)) / gain)  # noise + the speckle part, over N_bin
         pd = marcum_q1(torch.sqrt(2 * steady / v), torch.sqrt(2 * eta / v))
     else:
-        pd = marcum_q1(torch.sqrt(2 * snr_bin.clamp_max(1e6)), math.sqrt(2 * eta))  # noise-free: Pd -> 1
+        pd = detection_within_one_bin(p, n_bin, kt, eta)
     db = finite_db(snr)
     return {
         "signal_power": S, "noise_power": N, "output_snr": snr, "output_snr_db": db,
         "output_snr_db_ci95": [db, db],
-        "range_rmse_m": float(torch.sqrt(torch.mean(bias**2 + spread**2))),
-        "range_bias_m": float(bias.mean()), "range_std_m": float(spread.mean()),
+        "range_rmse_m": None if rmse is None else float(torch.sqrt(torch.mean(rmse**2))),
+        "range_bias_m": float(bias.mean()), "range_std_m": None if spread is None else float(spread.mean()),
         "detection_probability": float(pd.mean()),
         "range_estimates_m": est.expand(trials) if rows == 1 else est,
     }
+
+
+def detection_within_one_bin(p: torch.Tensor, n_bin: torch.Tensor, kt: torch.Tensor, eta: float) -> torch.Tensor:
+    """Pd of the simulated detector's rule (:func:`~torchladar.estimation.detect`): a bin within one
+    of the true beat's exceeds ``eta`` times the noise level. The three cells' noise is
+    independent (white noise, rectangular window), so ``Pd = 1 - prod_j (1 - Q1(sqrt(2*s_j), sqrt(2*eta)))``
+    with ``s_j`` each cell's tone power over ``N_bin`` (the rule's other condition, that no far
+    noise bin is stronger, is left out: it matters only near ``Pd ~ K*Pfa``)."""
+    K = p.shape[-1]
+    miss = torch.ones(p.shape[0], dtype=torch.float64)
+    safe = torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin))
+    for j in (-1, 0, 1):
+        cell = (kt + j).clamp(0, K - 1)
+        snr = torch.where(n_bin > 0, p.gather(-1, cell).squeeze(-1) / safe, torch.full_like(n_bin, 1e6))
+        miss = miss * (1 - marcum_q1(torch.sqrt(2 * snr.clamp_max(1e6)), math.sqrt(2 * eta)))
+    return 1 - miss
+
+
+def outlier_probability(snr_bin: torch.Tensor, cells: int, points: int = 20001) -> torch.Tensor:
+    """The probability that the strongest of ``cells`` noise-only cells (exponential powers of unit
+    mean) exceeds the target's cell (a tone of power ``snr_bin`` plus the same noise): the
+    threshold effect of a peak search over the range window. ``1 - int f(x)*(1 - exp(-x))**cells dx``
+    with ``f(x) = exp(-(x + s))*I0(2*sqrt(s*x))`` the target cell's density (Simpson quadrature)."""
+    s = torch.as_tensor(snr_bin, dtype=torch.float64).clamp(0, 1e6).reshape(-1, 1)
+    top = s + 60 + 12 * s.sqrt()
+    x = torch.linspace(0.0, 1.0, points, dtype=torch.float64) * top
+    arg = 2 * torch.sqrt(s * x)
+    pdf = torch.exp(-(x + s) + arg) * torch.special.i0e(arg)
+    cdf_max = torch.exp(cells * torch.log1p(-torch.exp(-x).clamp_max(1 - 1e-300)))
+    w = torch.ones(points, dtype=torch.float64)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    correct = (pdf * cdf_max * w).sum(-1) * (top.reshape(-1) / (points - 1)) / 3
+    return (1 - correct).clamp(0.0, 1.0).reshape(torch.as_tensor(snr_bin).shape)
+
+
+def linearised_std_m(tone: torch.Tensor, n_bin: torch.Tensor, level) -> torch.Tensor | None:
+    """The configured estimator's range spread [m] above threshold, by error propagation: the
+    estimate's gradient with respect to the noise-free window bins ``g`` (autograd through
+    :func:`~torchladar.estimation.estimate_range_m`) and circular noise of ``E|N_k|**2 = N_bin``
+    give ``var = sum_k |g_k|**2 * N_bin/2``. None for an estimator autograd cannot follow."""
+    su = level.setup
+    s = su.system
+    y = tone.detach().to(torch.complex128).clone().requires_grad_(True)
+    try:
+        with torch.enable_grad():
+            est = estimate_range_m(y, su.window_bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, su.scene.gate_m,
+                                   su.cfg.receiver.estimator, level.dft_length)
+            (grad,) = torch.autograd.grad(est.sum(), y, allow_unused=True)
+    except RuntimeError:
+        return None
+    if grad is None:
+        return None
+    return torch.sqrt((grad.abs() ** 2).sum(-1) * n_bin / 2)
+
+
+def range_error_m(tone, n_bin, snr_bin, bias, kt, level) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """RMS range error [m] and the spread above threshold, per scene row, of the configured
+    estimator: with probability ``1 - p_o`` the peak is found (error ``bias`` plus the linearised
+    spread, :func:`linearised_std_m`), with ``p_o`` (:func:`outlier_probability`, over the window's
+    bins more than one from the peak) a noise bin wins and the error is that bin's range offset,
+    uniform over them. ``(None, None)`` when the estimator's spread cannot be propagated."""
+    spread = linearised_std_m(tone, n_bin, level)
+    if spread is None:
+        return None, None
+    su = level.setup
+    K = tone.shape[-1]
+    r_axis = su.scene.gate_m + SPEED_OF_LIGHT_M_S * (torch.arange(K, dtype=torch.float64) + su.window_bins.start) \
+        / su.system.pulse_length_s / (2 * su.chirp_rate_hz_s)
+    truth = su.scene.range_m.reshape(-1, 1).to(torch.float64)
+    far = ((torch.arange(K).unsqueeze(0) - kt).abs() > 1).to(torch.float64)
+    outlier_ms = ((r_axis - truth) ** 2 * far).sum(-1) / far.sum(-1)
+    p_o = outlier_probability(snr_bin, K - 3)
+    rmse = torch.sqrt((1 - p_o) * (bias**2 + spread**2) + p_o * outlier_ms)
+    return rmse, spread

@@ -31,7 +31,7 @@ from torchladar.photodetector import photodiode_noise_psd_a2_hz
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude
-from torchladar.waveform import chirp_rate_hz_s, modulation_envelope
+from torchladar.waveform import chirp_rate_hz_s, envelope_harmonics
 
 
 @dataclass
@@ -203,10 +203,8 @@ class Setup:
     def envelope_harmonics(self, scene: Scene) -> tuple[torch.Tensor, torch.Tensor]:
         """``c0, c1``: the mean and first chirp harmonic of the envelope ``e(m)`` for ``m = cos``,
         ``(trials or 1, 1, 1)`` float64."""
-        a = torch.as_tensor(self.modulation_index(scene), dtype=torch.float64).reshape(-1, 1)
-        th = torch.arange(4096, dtype=torch.float64) * (2 * math.pi / 4096)
-        spec = torch.fft.rfft(modulation_envelope(torch.cos(th), a, self.system.modulation), dim=-1) / 4096
-        return spec[:, 0].real.reshape(-1, 1, 1), (2 * spec[:, 1].abs()).reshape(-1, 1, 1)
+        c0, c1 = envelope_harmonics(self.modulation_index(scene), self.system.modulation)
+        return c0.reshape(-1, 1, 1), c1.reshape(-1, 1, 1)
 
     def baseband_response(self, nu_hz: torch.Tensor, with_bpf2: bool) -> torch.Tensor:
         """The front end seen by the complex envelope at offset ``nu`` from f_IF (float64).
