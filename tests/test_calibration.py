@@ -32,22 +32,15 @@ def test_the_table_is_the_benchmark_runs_table_bit_for_bit(table):
     assert {"command", "date", "commit", "grid", "tolerance"} <= set(table["generated_by"])
 
 
-@pytest.mark.parametrize("detector, power_dbm, tolerance_db, level", [
-    ("envelope", -84, 0.5, "passband"),   # below the envelope detector's threshold: nothing cheaper qualifies
-    ("envelope", -72, 0.5, "baseband"),
-    ("envelope", -72, 0.1, "if"),
-    ("envelope", -59, 0.5, "budget"),
-    ("envelope", -50, 0.1, "baseband"),
-    ("iq", -95, 0.5, "if"),
-    ("iq", -95, 2.0, "budget"),
-    ("iq", -72, 0.5, "budget"),
+@pytest.mark.parametrize("detector, power_dbm, tolerance_db", [
+    ("envelope", -84, 0.5), ("envelope", -72, 0.1), ("envelope", -59, 0.5), ("iq", -95, 0.5), ("iq", -72, 2.0),
 ])
-def test_auto_chooses_what_it_chose_before_the_table_was_made_compact(table, detector, power_dbm, tolerance_db,
-                                                                       level):
+def test_auto_chooses_the_same_with_the_compact_and_the_full_table(table, detector, power_dbm, tolerance_db):
+    full = json.loads((ROOT / "benchmarks" / "results" / "bench.json").read_text())["calibration"]
     cfg = compose([f"receiver.detector={detector}", f"scene.input_power_dbm={power_dbm}",
                    f"sim.tolerance_db={tolerance_db}"])
-    assert choose(cfg, float(dbm_to_watts(power_dbm)))[0] == level
-    assert choose(cfg, float(dbm_to_watts(power_dbm)), table)[0] == level
+    p = float(dbm_to_watts(power_dbm))
+    assert choose(cfg, p) == choose(cfg, p, table) == choose(cfg, p, full)
 
 
 def test_the_writer_and_the_reader_round_trip():

@@ -114,27 +114,50 @@ def test_every_level_same_keys_and_per_trial_scenes(short_cfg, level):
     assert torch.all((out.range_estimates_m - ranges).abs() < out.results["range_resolution_m"] / 10)
 
 
-def test_auto_picks_the_cheapest_level_within_tolerance(cfg):
+def test_auto_picks_the_cheapest_level_within_tolerance_never_extrapolating(cfg):
     table = {"entries": [
         {"detector": "envelope", "fidelity": "beat", "cnr_db": -20.0, "snr_error_db": 3.0, "snr_error_sigma_db": 0.2},
         {"detector": "envelope", "fidelity": "beat", "cnr_db": 5.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
-        {"detector": "envelope", "fidelity": "baseband", "cnr_db": -20.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
+        {"detector": "envelope", "fidelity": "baseband", "cnr_db": -25.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
+        {"detector": "envelope", "fidelity": "baseband", "cnr_db": -15.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
     ]}
-    low = cfg("scene.input_power_dbm=-84")  # CNR about -20 dB
-    level, why = choose(low, 10 ** ((-84 - 30) / 10), table)
-    assert level == "baseband" and "within sim.tolerance_db" in why
+    p_low, p_high = 10 ** ((-84 - 30) / 10), 10 ** ((-59 - 30) / 10)  # CNR about -20 and +4.8 dB
+    low = cfg("scene.input_power_dbm=-84")
+    level, why = choose(low, p_low, table)
+    assert level == "rician" and "exact by construction" in why  # the envelope receiver's exact fast level
+    # where rician does not apply (a per-trial scene), the calibrated levels are bracketed in CNR
+    level, why = choose(low, p_low, table, per_trial=True)
+    assert level == "baseband" and "calibrated at CNR -25.0 and -15.0 dB" in why
     high = cfg("scene.input_power_dbm=-59")
-    assert choose(high, 10 ** ((-59 - 30) / 10), table)[0] == "beat"
-    strict = cfg("scene.input_power_dbm=-59", "sim.tolerance_db=0.1")
-    level, why = choose(strict, 10 ** ((-59 - 30) / 10), table)
-    assert level == "passband" and "no cheaper level" in why
-    assert choose(high, 1e-9, {"entries": []})[0] == "passband"
+    # nearest-neighbour would take beat (0.3 dB at CNR 5); between -20 and 5 dB its bound is 3.4 dB
+    level, why = choose(high, p_high, table, per_trial=True)
+    assert level == "passband" and "beat: calibrated error bound 3.40 dB" in why
+    assert "baseband: scene CNR" in why and "outside its calibrated range" in why  # no extrapolation
+    moved = cfg("scene.input_power_dbm=-84", "system.lo_power_w=5e-3")  # not the calibration's system
+    level, why = choose(moved, p_low, table, per_trial=True)
+    assert level == "passband" and "not calibrated for system.lo_power_w" in why
+    assert choose(high, 1e-9, {"entries": []}, per_trial=True)[0] == "passband"
+
+
+@pytest.mark.parametrize("overrides, level", [
+    (["receiver.detector=iq", "scene.input_power_dbm=-72"], "budget"),   # exact by construction for I/Q
+    (["receiver.detector=iq", "scene.input_power_dbm=20"], "passband"),  # a strong return: the tails would show
+    (["receiver.detector=iq", "scene.input_power_dbm=-15", "system.lo_power_w=6e-5"], "passband"),
+    (["receiver.detector=iq", "system.rf_amplifier=true", "scene.input_power_dbm=-70"], "budget"),
+    (["scene.input_power_dbm=-72"], "rician"),
+    (["system=thesis_simulation", "scene.range_m=100", "scene.gate_m=0.001", "scene.input_power_dbm=-63"], "rician"),
+])
+def test_auto_on_the_scenes_where_nearest_neighbour_was_wrong(cfg, overrides, level):
+    """The scenes of the issue that found auto breaking its own tolerance (nearest-neighbour
+    lookups, extrapolation to a 67 dB CNR, the RF amplifier): auto now runs an exact level or passband."""
+    sim = Simulator.from_config(cfg(*overrides, "sim.fidelity=auto", "sim.trials=2", "sim.pulses=1"))
+    assert sim.fidelity == level, sim.fidelity_reason
 
 
 def test_auto_runs_and_records_its_choice(cfg):
     out = Simulator.from_config(cfg("sim.fidelity=auto", "sim.trials=2", "sim.pulses=1")).run()
     assert out.results["fidelity_requested"] == "auto"
-    assert out.results["fidelity"] in ("budget", "beat", "baseband", "if", "passband")
+    assert out.results["fidelity"] in ("budget", "beat", "rician", "baseband", "if", "passband")
     assert out.results["fidelity_reason"]
 
 

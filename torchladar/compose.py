@@ -30,9 +30,22 @@ register_configs()
 
 
 def compose(overrides: Sequence[str] = ()) -> DictConfig:
-    """Compose ``config.yaml`` with ``overrides`` (Hydra override syntax) and return it."""
+    """Compose ``config.yaml`` with ``overrides`` (Hydra override syntax) and return it.
+
+    Works inside a running Hydra application too (its global state is set aside and restored),
+    so the library may compose a reference configuration while a job runs."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
 
-    with initialize_config_module(config_module=CONF_MODULE, version_base="1.3"):
-        return hydra_compose(config_name="config", overrides=list(overrides))
+    running = GlobalHydra.instance()
+    saved = running.hydra if running.is_initialized() else None
+    if saved is not None:
+        running.clear()
+    try:
+        with initialize_config_module(config_module=CONF_MODULE, version_base="1.3"):
+            return hydra_compose(config_name="config", overrides=list(overrides))
+    finally:
+        if saved is not None:
+            GlobalHydra.instance().clear()
+            GlobalHydra.instance().initialize(saved)

@@ -22,7 +22,7 @@ from typing import Any
 
 from torchladar import budget as lb
 from torchladar.constants import ELECTRON_CHARGE_C
-from torchladar.units import db_to_ratio, ratio_to_db, watts_to_dbm
+from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db, watts_to_dbm
 
 
 @dataclass(frozen=True)
@@ -52,10 +52,17 @@ class LinkBudget:
     the physically derived counterpart of ``snr_final_db``."""
     turbulence_efficiency: float = 1.0
     """Heterodyne mixing efficiency through turbulence (1: ``scene.fried_parameter_m`` null)."""
+    link_received_power_w: float | None = None
+    """The link equation's P_r (eq. 3-2), whatever power the SNR chain is evaluated at."""
+    power_source: str = "link equation"
+    """Where ``received_power_w`` (the power of the SNR chain) comes from: ``link equation``, or
+    ``scene.input_power_dbm`` when a scene sets the power."""
 
     @classmethod
     def from_config(cls, system: Any, scene: Any, budget: Any, pulses: int) -> "LinkBudget":
-        """Evaluate the budget for the ``system``, ``scene`` and ``budget`` config groups."""
+        """Evaluate the budget for the ``system``, ``scene`` and ``budget`` config groups; a scene
+        that sets ``scene.input_power_dbm`` has its SNR chain evaluated at that power (the link
+        equation's P_r stays under ``link_received_power_w``)."""
         s, b = system, budget
         q = ELECTRON_CHARGE_C if b.electron_charge_c is None else b.electron_charge_c
         theta_sq = lb.beamwidth_sq_rad2(s.aperture_diameter_m, scene.range_m, s.wavelength_m,
@@ -66,6 +73,10 @@ class LinkBudget:
         p_r = lb.received_power_w(
             s.transmit_power_w, gain, sigma, scene.range_m, lb.aperture_area_m2(s.aperture_diameter_m),
             db_to_ratio(s.optical_amplifier_gain_db), s.system_efficiency, scene.extinction_per_m)
+        link_p_r = p_r
+        given = getattr(scene, "input_power_dbm", None)
+        if given is not None:
+            p_r = dbm_to_watts(given)
         resp, bw = s.responsivity_a_w, s.receiver_bandwidth_hz
         thermal = lb.thermal_noise_power_a2(resp, s.nep_w_rthz, bw)
 
@@ -106,6 +117,7 @@ class LinkBudget:
             range_accuracy_m=f(lb.range_accuracy_m(s.chirp_bandwidth_hz, snr_final)),
             range_resolution_m=f(lb.range_resolution_m(s.chirp_bandwidth_hz)),
             near_field=near, snr_stretch_db=f(ratio_to_db(stretch)), turbulence_efficiency=f(eta),
+            link_received_power_w=f(link_p_r), power_source="link equation" if given is None else "scene.input_power_dbm",
         )
 
     @classmethod
@@ -134,8 +146,8 @@ class LinkBudget:
             ("transmitter gain G_t (3-3)", f"{self.transmitter_gain:.4g}", ""),
             ("illuminated area A_ill (3-7)", f"{self.illuminated_area_m2:.4g} m^2", ""),
             ("cross-section sigma (3-6)", f"{self.cross_section_m2:.4g} m^2", ""),
-            ("received power P_r (3-2)", f"{self.received_power_w:.4g} W",
-             f"{watts_to_dbm(self.received_power_w):.2f} dBm"),
+            ("received power P_r (3-2)", f"{self.link_received_power_w or self.received_power_w:.4g} W",
+             f"{watts_to_dbm(self.link_received_power_w or self.received_power_w):.2f} dBm"),
             ("direct: signal power (3-10)", f"{self.incoherent_signal_power_a2:.4g} A^2", ""),
             ("thermal noise (3-12)", f"{self.thermal_noise_power_a2:.4g} A^2", ""),
             ("direct: shot noise (3-13)", f"{self.incoherent_shot_noise_power_a2:.4g} A^2", ""),
@@ -150,6 +162,9 @@ class LinkBudget:
             ("range resolution (3-23)", f"{self.range_resolution_m:.4g} m", ""),
             ("stretch-receiver output SNR", f"{self.snr_stretch_db:.2f} dB", "B_rec*T, one sideband"),
         ]
+        if self.power_source != "link equation":
+            rows.insert(5, ("power of the SNR chain below", f"{self.received_power_w:.4g} W",
+                            f"{watts_to_dbm(self.received_power_w):.2f} dBm ({self.power_source})"))
         if self.turbulence_efficiency != 1.0:
             rows.insert(11, ("turbulence mixing efficiency", f"{ratio_to_db(self.turbulence_efficiency):.2f} dB",
                              "[1 + (D/r0)^(5/3)]^(-6/5), on the coherent signal"))

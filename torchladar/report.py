@@ -42,4 +42,7 @@ def report_text(r: dict[str, Any], budget=None) -> str:
     if budget is not None:
         lines.append(f"  budget range accuracy  {budget.range_accuracy_m:.4g} m (eq. 3-1)")
     lines.append(f"  run time               {r['runtime_s']:.3f} s")
+    warning = (r.get("validity") or {}).get("warning")
+    if warning:
+        lines.append(f"  validity               WARNING: {warning}")
     return "\n".join(lines)

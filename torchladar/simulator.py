@@ -23,6 +23,7 @@ True
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import time
@@ -36,7 +37,7 @@ from torchladar.checkpoints import Checkpoints
 from torchladar.device import DTYPES, resolve_device
 from torchladar.directions import make_directions, plan_row
 from torchladar.levels import LEVELS, BeatLevel, Setup
-from torchladar.levels.auto import resolve_fidelity
+from torchladar.levels.auto import resolve_fidelity, validity
 from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
 from torchladar.readout import Outcome, closed_form_outcome, run_facts, simulated_outcome, truth
@@ -46,6 +47,8 @@ from torchladar.units import dbm_to_watts
 from torchladar.validation import validate, validate_run
 
 __all__ = ["Simulator", "Outcome"]
+
+log = logging.getLogger("torchladar")
 
 
 class Simulator:
@@ -61,6 +64,9 @@ class Simulator:
         self.setup = Setup(cfg, scene, self.device, self.dtype)
         self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, scene.input_power_w, scene.per_trial)
         validate_run(cfg, self.fidelity)
+        self.validity = validity(cfg, self.fidelity, scene.input_power_w, scene.per_trial)
+        if "warning" in self.validity:
+            log.warning(self.validity["warning"])
         # budget: the beat level's model in closed form
         self.level = (BeatLevel if self.fidelity == "budget" else LEVELS[self.fidelity])(self.setup)
         self.taps = tuple(cfg.sim.taps)
@@ -266,8 +272,10 @@ class Simulator:
 
     def _facts(self, runtime_s: float) -> dict[str, Any]:
         _, true_beat, _ = truth(self.setup, self.cfg.sim.trials)
-        return run_facts(self.setup, self.fidelity, self.fidelity_reason, self.device, runtime_s, true_beat,
-                         self.plan())
+        facts = run_facts(self.setup, self.fidelity, self.fidelity_reason, self.device, runtime_s, true_beat,
+                          self.plan())
+        facts["validity"] = {**self.validity, **self.level.validity()}
+        return facts
 
     def _timed(self, outcome: Outcome, start: float) -> Outcome:
         runtime = time.perf_counter() - start

@@ -103,10 +103,10 @@ def uncovered_options(cfg: Any) -> list[str]:
     return out
 
 
-def bracketed_bound(rows: list[dict], cnr: float) -> tuple[float, str] | None:
+def bracketed_bound(rows: list[dict], cnr: float) -> tuple[float, str, float] | None:
     """The calibrated error bound ``|error| + 2*sigma`` at ``cnr``: the larger of the two
-    calibrated CNRs that bracket it (of each, its worst row), never a point outside the grid.
-    None outside the calibrated CNR range."""
+    calibrated CNRs that bracket it (of each, its worst row), never a point outside the grid;
+    with the text saying which, and the largest ``|error|`` there. None outside the calibrated range."""
     if not rows:
         return None
     points = sorted({r["cnr_db"] for r in rows})
@@ -114,9 +114,10 @@ def bracketed_bound(rows: list[dict], cnr: float) -> tuple[float, str] | None:
         return None
     lo = max(p for p in points if p <= cnr + 1e-6)
     hi = min(p for p in points if p >= cnr - 1e-6)
-    worst = lambda c: max(abs(r["snr_error_db"]) + 2 * r["snr_error_sigma_db"] for r in rows if r["cnr_db"] == c)  # noqa: E731
-    bound = max(worst(lo), worst(hi))
-    return bound, f"calibrated at CNR {lo:.1f} and {hi:.1f} dB"
+    near = [r for r in rows if r["cnr_db"] in (lo, hi)]
+    bound = max(abs(r["snr_error_db"]) + 2 * r["snr_error_sigma_db"] for r in near)
+    error = max(abs(r["snr_error_db"]) for r in near)
+    return bound, f"calibrated at CNR {lo:.1f} and {hi:.1f} dB", error
 
 
 def expected_output_snr_db(cfg: Any, input_power_w: float) -> float:
@@ -226,3 +227,35 @@ def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False) -> tuple[
     if cfg.system.chirp_direction == "up_down" and fidelity == "budget":
         return "beat", reason + "; beat instead of budget: the closed form has no up/down chirp pair"
     return fidelity, reason
+
+
+def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
+             calibration: dict | None = None) -> dict[str, Any]:
+    """How exact the level that runs is for this scene (``simulation.validity``): ``exact`` (by
+    construction in its domain, or the reference), ``model``, and for an approximate level its
+    calibrated output-SNR error here (``expected_snr_error_db``, bracketed in CNR) and a ``warning``
+    when that exceeds ``sim.tolerance_db`` or is unknown (outside the calibration)."""
+    det, tol = cfg.receiver.detector, cfg.sim.tolerance_db
+    powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).reshape(-1)})
+    if fidelity in ("passband", "if", "baseband"):
+        return {"exact": True, "model": "sampled chain" + (" (the reference)" if fidelity == "passband" else "")}
+    if fidelity in EXACT[det] and exact_domain(fidelity, cfg, powers, per_trial) is None:
+        return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain"}
+    calibration = load_calibration() if calibration is None else calibration
+    rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == fidelity]
+    bounds = [bracketed_bound(rows, scene_cnr_db(cfg, p)) for p in powers]
+    model = {"beat": "the envelope detector linearised above its threshold" if det == "envelope" else "the beat tone",
+             "budget": "the beat level's model in closed form", "rician": "rician"}.get(fidelity, fidelity)
+    if uncovered_options(cfg) or not all(bounds):
+        what = (f"options {', '.join(uncovered_options(cfg)[:3])} are not calibrated" if uncovered_options(cfg)
+                else "the scene's CNR is outside the calibrated range")
+        return {"exact": False, "model": model, "expected_snr_error_db": None,
+                "warning": f"sim.fidelity = {fidelity!r} ({model}) may be wrong here and its error is unknown: {what}; "
+                           "compare with sim.fidelity=passband (or auto)"}
+    worst, error = max(b[0] for b in bounds), max(b[2] for b in bounds)
+    out = {"exact": False, "model": model, "expected_snr_error_db": error, "snr_error_bound_db": worst}
+    if worst > tol:
+        out["warning"] = (f"sim.fidelity = {fidelity!r} ({model}) is outside its validity here: its output SNR was "
+                          f"measured {error:.1f} dB off passband's ({bounds[0][1]}; error bound {worst:.1f} dB, "
+                          f"sim.tolerance_db = {tol:g} dB)")
+    return out
