@@ -239,8 +239,13 @@ def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).reshape(-1)})
     if fidelity in ("passband", "if", "baseband"):
         return {"exact": True, "model": "sampled chain" + (" (the reference)" if fidelity == "passband" else "")}
-    if fidelity in EXACT[det] and exact_domain(fidelity, cfg, powers, per_trial) is None:
-        return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain"}
+    if fidelity in EXACT[det]:
+        why = exact_domain(fidelity, cfg, powers, per_trial)
+        if why is None:
+            return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain"}
+        return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
+                "warning": f"sim.fidelity = {fidelity!r} runs outside the domain where it is exact: {why}; "
+                           "compare with sim.fidelity=passband (or auto)"}
     calibration = load_calibration() if calibration is None else calibration
     rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == fidelity]
     bounds = [bracketed_bound(rows, scene_cnr_db(cfg, p)) for p in powers]

@@ -16,12 +16,16 @@ expectation plus zero-mean noise, and this level draws exactly that, in the beat
   level (:meth:`Receiver.spectra_after`): ``E[Y]`` without a random number. Far below threshold
   it is ``sigma*sqrt(pi)/2*(1 + u/2 + ...)``: the square-law (suppression) regime; far above,
   ``|s|``: the linear demodulator of the ``beat`` level.
-* **Noise, Gaussian, its profile measured.** The noise of a window bin sums thousands of weakly
-  correlated rectifier samples, so it is Gaussian to high accuracy (checked against the baseband
-  chain at Pfa 1e-4 and 1e-6 by ``python -m benchmarks.rician``). Its second-order statistics hold
-  the noise x noise and the signal x noise products of the rectifier, whose closed forms
-  (Middleton; Davenport & Root) are bivariate Rician integrals; instead they are measured: a
-  pilot of ``sim.pilot_pulses`` pulses of the exact baseband chain, from a random stream of its
+* **Noise, Gaussian, its profile in closed form or measured.** The noise of a window bin sums
+  thousands of weakly correlated rectifier samples, so it is Gaussian to high accuracy (checked
+  against the baseband chain at Pfa 1e-4 and 1e-6 by ``python -m benchmarks.rician``). Its
+  second-order statistics hold the rectifier's noise x noise and signal x noise products. Far
+  below threshold (photodiode CNR <= :data:`NOISE_ONLY_BELOW_CNR_DB`, the thesis's own scene) the
+  first alone matter, and their profile is a closed form (:meth:`RicianLevel.noise_only_profile`:
+  the Rayleigh envelope's autocovariance, a hypergeometric function of the correlation
+  coefficient, Middleton; Davenport & Root); the signal x noise products, bivariate Rician
+  integrals, would add ``1.3 % * 10**((CNR + 20.2)/10)`` (0.33 % at the switch). Above it they
+  are measured: a pilot of ``sim.pilot_pulses`` pulses of the exact baseband chain, from a random stream of its
   own (:data:`~torchladar.impairments.STREAM_PILOT`), gives the dechirped noise at the beat rate,
   ``d_p(t)`` (the window bins minus ``E[Y]``), whose variance profile ``q(t) = mean_p d_p(t)**2``,
   smoothed over ``2*PROFILE_HALF_WIDTH + 1`` beat samples, is the non-stationary profile the
@@ -39,6 +43,7 @@ models, laser phase noise, Doppler, non-coherent integration and custom receiver
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -52,6 +57,10 @@ from torchladar.signal import Signal
 
 #: half-width of the moving average over the pilot's variance profile [beat samples]
 PROFILE_HALF_WIDTH = 8
+#: at or below this photodiode CNR [dB] the noise profile is the noise-only closed form: the
+#: signal x noise products add ``1.3 % * 10**((CNR + 20.2)/10)`` to the noise (measured against
+#: the pilot by ``python -m benchmarks.rician``), 0.33 % (0.014 dB) here
+NOISE_ONLY_BELOW_CNR_DB = -27.0
 
 
 def rician_mean(s_abs: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
@@ -72,6 +81,30 @@ def rician_mean(s_abs: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
     return sigma * math.sqrt(math.pi) / 2 * lag
 
 
+def rayleigh_correlation(z: torch.Tensor) -> torch.Tensor:
+    """``2F1(-1/2, -1/2; 1; z)``: ``E[|n1|*|n2|] = (pi/4)*sigma**2*2F1(..., |rho|**2)`` for two
+    circular complex Gaussians of variance ``sigma**2`` and correlation coefficient ``rho``
+    (Middleton; Davenport & Root, ch. 9), by complete elliptic integrals of modulus ``k = sqrt(z)``:
+    ``(2/pi)*[2*E(k) - (1 - k**2)*K(k)]``, both from the arithmetic-geometric mean (float64).
+
+    >>> import torch
+    >>> v = rayleigh_correlation(torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64))
+    >>> [round(float(x), 6) for x in v]  # 1, ..., 4/pi
+    [1.0, 1.132495, 1.27324]
+    """
+    z = torch.as_tensor(z, dtype=torch.float64).clamp(0.0, 1.0)
+    a, b, c = torch.ones_like(z), torch.sqrt(1 - z), torch.sqrt(z)
+    total, power = 0.5 * c**2, 0.5
+    for _ in range(40):
+        a, b, c = (a + b) / 2, torch.sqrt(a * b), (a - b) / 2
+        power *= 2
+        total = total + power * c**2
+    k_int = math.pi / (2 * a)
+    e_int = k_int * (1 - total)
+    value = (2 / math.pi) * (2 * e_int - (1 - z) * k_int)
+    return torch.where(z >= 1, torch.full_like(z, 4 / math.pi), value)
+
+
 class RicianLevel(BeatLevel):
     """The envelope receiver's range window: exact mean, Gaussian noise of measured profile."""
 
@@ -79,10 +112,18 @@ class RicianLevel(BeatLevel):
 
     def __init__(self, setup: Setup):
         super().__init__(setup)
-        self.baseband = BasebandLevel(setup)  # the exact chain: its receiver and its pilot
+        # the exact chain (its receiver, its mean and its pilot) for single pulses: the pilot draws
+        # one pulse per pilot trial from its own stream, whatever the run's pulses
+        pilot_cfg = copy.deepcopy(setup.cfg)
+        pilot_cfg.sim.pulses, pilot_cfg.sim.taps = 1, []
+        self.baseband = BasebandLevel(Setup(pilot_cfg, setup.scene, setup.device, setup.dtype, setup.direction))
         self.baseband.noise_stream = STREAM_PILOT
         self.pilot_pulses = int(setup.sim.pilot_pulses)
         self.pilot_error_db: float | None = None
+        from torchladar.levels.auto import scene_cnr_db
+
+        self.cnr_db = scene_cnr_db(setup.cfg, float(setup.scene.input_power_w.reshape(-1)[0]))
+        self.noise_only = self.cnr_db <= NOISE_ONLY_BELOW_CNR_DB
 
     def tone_bins(self, scene) -> torch.Tensor:
         """``E[Y]``: the range-window bins (normalised by n) of the detector's expected output,
@@ -96,7 +137,8 @@ class RicianLevel(BeatLevel):
 
     def noise_scale(self, trials: range, scene) -> torch.Tensor:
         su = self.setup
-        std = self.cached("pilot_std_cache", lambda: self.pilot_profile(scene).sqrt().to(su.device))
+        profile = self.noise_only_profile if self.noise_only else lambda: self.pilot_profile(scene)
+        std = self.cached("noise_std_cache", lambda: profile().sqrt().to(su.device))
         return std.to(su.dtype).reshape(1, 1, -1)
 
     def pilot_profile(self, scene) -> torch.Tensor:
@@ -118,6 +160,30 @@ class RicianLevel(BeatLevel):
         pad = lambda v: torch.nn.functional.conv1d(v.reshape(1, 1, -1), kernel, padding=w).reshape(-1)  # noqa: E731
         return pad(q) / pad(torch.ones_like(q))  # the moving average, renormalised at the pulse's edges
 
+    def noise_only_profile(self) -> torch.Tensor:
+        """The per-sample variance profile at the beat rate, ``(n_beat,)`` float64 [A^2], of the
+        dechirped rectifier noise without a signal, in closed form: the rectified noise's
+        autocovariance ``C[m] = (sigma**2/pi**2)*(pi/4)*[2F1(-1/2, -1/2; 1; |rho[m]|**2) - 1]``
+        (:func:`rayleigh_correlation`, ``rho`` the envelope's correlation from the front end's
+        ``|H|**2``), its spectrum ``S`` at the baseband rate, and the dechirp's local map
+        ``q(t) = S(f_i(t))/2 * |H_LPF1(f_i(t))|**2`` (the real reference chirp at ``f_i = f0 + k*t``;
+        S is even), scaled from the n baseband samples to the n_beat beat-rate samples."""
+        bb, su = self.baseband, self.setup
+        h2 = bb.response.double().cpu() ** 2
+        acf = torch.fft.ifft(h2)
+        rho2 = (acf.abs() / acf[0].real) ** 2
+        sigma2 = float(bb.noise_variance_a2().reshape(-1)[0])
+        cov = sigma2 / math.pi**2 * (math.pi / 4) * (rayleigh_correlation(rho2) - 1)
+        spectrum = torch.fft.fft(cov).real  # per-sample PSD on the n bins of the baseband rate
+        t = torch.arange(self.n_beat, dtype=torch.float64) / self.sample_rate_hz
+        start, rate = su.sweep
+        f_i = (start + rate * t).abs()
+        pos = f_i * bb.n / bb.sample_rate_hz  # fractional bin of f_i (positive frequencies)
+        lo = pos.floor().long().clamp(0, bb.n - 2)
+        w = pos - lo
+        s_at = spectrum[lo] * (1 - w) + spectrum[lo + 1] * w
+        return 0.5 * s_at * self._lpf1(f_i) ** 2 * self.n_beat / bb.n
+
     def expected_noise_per_bin(self) -> torch.Tensor:
         """``E|N_k|**2`` of one pulse in the range window (the pilot's mean level over n_beat)."""
         std = self.noise_scale(range(0, 1), self.setup.scene).double().reshape(-1)
@@ -131,10 +197,15 @@ class RicianLevel(BeatLevel):
                 row.update(rate_hz=bb.sample_rate_hz, note="exact mean: the Rician mean E|x|/pi of the baseband "
                            "envelope through LPF1, dechirp, LPF2; bins of the range window only; once per scene")
             if row["stage"] == "noise" and not su.psd_zero:
-                row["note"] = (f"Gaussian, the profile measured by a pilot of {self.pilot_pulses} baseband pulses "
-                               "(own stream) once per scene; " + row["note"].split("; ", 1)[-1])
+                how = (f"the noise-only closed form (CNR {self.cnr_db:.1f} dB)" if self.noise_only else
+                       f"measured by a pilot of {self.pilot_pulses} baseband pulses (own stream)")
+                row["note"] = f"Gaussian, its profile {how}, once per scene; " + row["note"].split("; ", 1)[-1]
         return rows
 
     def validity(self) -> dict[str, Any]:
-        return {"model": "rician: exact mean; Gaussian noise with a pilot-measured profile",
+        if self.noise_only:
+            excess = 0.013 * 10 ** ((self.cnr_db + 20.2) / 10)
+            return {"model": "rician: exact mean; Gaussian noise, the noise-only closed-form profile",
+                    "noise_profile": "closed form", "signal_x_noise_excess_db": 10 * math.log10(1 + excess)}
+        return {"model": "rician: exact mean; Gaussian noise with a pilot-measured profile", "noise_profile": "pilot",
                 "pilot_pulses": self.pilot_pulses, "pilot_noise_error_db": self.pilot_error_db}

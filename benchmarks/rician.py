@@ -1,0 +1,224 @@
+"""The rician level against the exact chains: accuracy on scenes it was not tuned on, Gaussianity, speed.
+
+    python -m benchmarks.rician [--quick] [--out docs/rician.md] [--json benchmarks/results/rician.json]
+
+* **accuracy**: on the default thesis scene (600 km, link-budget power), the fidelity benchmark's
+  grid (envelope receiver, -95 .. -50 dBm, 1 and 10 pulses) and off-grid scenes (the section-5.3
+  system at 100 m, other LO powers, NEP, modulation index, a Butterworth chain, an up/down pair),
+  ``rician`` against ``passband`` (the reference): output SNR within max(0.3 dB, 2 sigma),
+  detection probability within 2 sigma, range RMSE within 10 % (or 2 sigma) where it is
+  measurable. Linear SNR where either run has no measurable signal (S <= N).
+* **Gaussianity**: the false-alarm rate of far-from-target bins at the design Pfa 1e-4 and 1e-6
+  (threshold ``-ln(Pfa)`` times the trial's noise level), rician against baseband (passband is too
+  slow for 1e6 bins), near and below threshold.
+* **speed**: time per pulse at one torch thread for ensembles of 256, 1024 and 4096 pulses against
+  the NumPy/SciPy float64 chain (``benchmarks/numpy_baseline.py``) in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import torch
+
+from benchmarks.machine import machine, machine_line
+from benchmarks.numpy_baseline import run_baseline
+from torchladar.compose import compose
+from torchladar.estimation import GUARD_BINS, power_spectrum
+from torchladar.simulator import Simulator
+
+NEAR = ["system=thesis_simulation", "scene.range_m=100", "scene.gate_m=0.001"]
+SCENES = (
+    [("default scene (600 km, link-budget power)", [], 10)]
+    + [(f"grid {p} dBm, {n} pulse(s)", [f"scene.input_power_dbm={p}"], n) for p in (-95, -84, -72, -59, -50) for n in (1, 10)]
+    + [(f"100 m, {p} dBm", NEAR + [f"scene.input_power_dbm={p}"], 1) for p in (-80, -70, -63)]
+    + [("100 m, P_LO 5 mW, -69 dBm", NEAR + ["system.lo_power_w=5e-3", "scene.input_power_dbm=-69"], 1),
+       ("100 m, NEP 2.4e-12, -70 dBm", NEAR + ["system.nep_w_rthz=2.4e-12", "scene.input_power_dbm=-70"], 1),
+       ("100 m, a = 0.5, -66 dBm", NEAR + ["system.modulation_index=0.5", "scene.input_power_dbm=-66"], 1),
+       ("100 m, Butterworth, -72 dBm", NEAR + ["system.filter_shape=butterworth", "scene.input_power_dbm=-72"], 1),
+       ("100 m, up/down pair, -72 dBm", NEAR + ["system.chirp_direction=up_down", "scene.input_power_dbm=-72"], 4)]
+)
+
+
+def run(overrides: list[str], fidelity: str, trials: int, pulses: int, seed: int = 0):
+    cfg = compose(overrides + [f"sim.fidelity={fidelity}", f"sim.trials={trials}", f"sim.pulses={pulses}",
+                               f"sim.seed={seed}", "sim.plots=false", "sim.device=cpu"])
+    return Simulator.from_config(cfg).run(progress=False)
+
+
+def statistics(out) -> dict:
+    """Output SNR (linear and dB) with standard errors, Pd and RMSE with theirs."""
+    r = out.results
+    power = power_spectrum(out.spectrum)
+    trials = power.shape[0]
+    _, _, kt = out_truth(out)
+    s_i = power.gather(-1, kt.reshape(-1, 1)).squeeze(-1)
+    n = r["noise_power"]
+    lo, hi = r["output_snr_db_ci95"]
+    e2 = (out.range_estimates_m - out.true_range_m).double() ** 2
+    rmse = float(e2.mean().sqrt())
+    pd = r["detection_probability"]
+    return {"snr": r["output_snr"], "snr_db": r["output_snr_db"],
+            "snr_se_db": (hi - lo) / (2 * 1.96) if lo is not None and hi is not None else None,
+            "snr_se_linear": float(s_i.std() / math.sqrt(trials) / n), "signal": r["signal_power"], "noise": n,
+            "pd": pd, "pd_se": math.sqrt(max(pd * (1 - pd), 1 / trials) / trials), "rmse_m": rmse,
+            "rmse_se_m": float(e2.std() / (2 * max(rmse, 1e-300) * math.sqrt(trials))), "trials": trials}
+
+
+def compare(ref: dict, fast: dict) -> dict:
+    """The rician level's errors against the reference and whether each meets its target."""
+    out = {}
+    if ref["snr_db"] is not None and fast["snr_db"] is not None and ref["snr_se_db"] and fast["snr_se_db"]:
+        sigma = math.hypot(ref["snr_se_db"], fast["snr_se_db"])
+        d = fast["snr_db"] - ref["snr_db"]
+        out.update(snr_error_db=d, snr_sigma_db=sigma, snr_ok=abs(d) <= max(0.3, 2 * sigma))
+    else:  # no measurable signal in one of them: the linear SNR, with its spread over trials
+        sigma = math.hypot(ref["snr_se_linear"], fast["snr_se_linear"])
+        d = fast["snr"] - ref["snr"]
+        out.update(snr_error_linear=d, snr_sigma_linear=sigma, snr_ok=abs(d) <= 2 * sigma)
+    pd_sigma = math.hypot(ref["pd_se"], fast["pd_se"])
+    out.update(pd_error=fast["pd"] - ref["pd"], pd_sigma=pd_sigma, pd_ok=abs(fast["pd"] - ref["pd"]) <= 2 * pd_sigma)
+    ratio = fast["rmse_m"] / ref["rmse_m"]
+    rmse_sigma = math.hypot(ref["rmse_se_m"] / ref["rmse_m"], fast["rmse_se_m"] / fast["rmse_m"])
+    out.update(rmse_ratio=ratio, rmse_ratio_sigma=rmse_sigma, rmse_ok=abs(ratio - 1) <= max(0.10, 2 * rmse_sigma))
+    return out
+
+
+def accuracy(quick: bool) -> list[dict]:
+    rows = []
+    scenes = SCENES[:4] if quick else SCENES
+    for name, overrides, pulses in scenes:
+        ref_trials = (48 if pulses > 1 else 160) // (4 if quick else 1)
+        t0 = time.perf_counter()
+        ref = statistics(run(overrides, "passband", ref_trials, pulses, seed=1))
+        t_ref = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        out = run(overrides, "rician", 2048 // (4 if quick else 1), pulses, seed=2)
+        t_fast = time.perf_counter() - t0
+        fast = statistics(out)
+        row = {"scene": name, "overrides": overrides, "pulses": pulses, "passband": ref, "rician": fast,
+               "pilot_noise_error_db": out.results["validity"].get("pilot_noise_error_db"),
+               "seconds": {"passband": t_ref, "rician": t_fast}, **compare(ref, fast)}
+        rows.append(row)
+        print(f"{name:<40} SNR {fmt(ref['snr_db'])} vs {fmt(fast['snr_db'])}  Pd {ref['pd']:.3f} vs {fast['pd']:.3f}  "
+              f"RMSE x{row['rmse_ratio']:.3f}  ok: {row['snr_ok']} {row['pd_ok']} {row['rmse_ok']}", flush=True)
+    return rows
+
+
+def fmt(v) -> str:
+    return "  n/m " if v is None else f"{v:6.2f}"
+
+
+def false_alarm_rate(out, pfa: float) -> tuple[float, int]:
+    """The fraction of bins more than GUARD_BINS from the true beat that exceed ``-ln(pfa)`` times
+    their trial's noise level (the mean of those bins), and how many bins were counted."""
+    power = power_spectrum(out.spectrum)
+    _, _, kt = out_truth(out)
+    idx = torch.arange(power.shape[-1])
+    far = (idx.unsqueeze(0) - kt.reshape(-1, 1)).abs() > GUARD_BINS
+    level = (power * far).sum(-1, keepdim=True) / far.sum(-1, keepdim=True)
+    hits = ((power > -math.log(pfa) * level) & far).sum()
+    return float(hits / far.sum()), int(far.sum())
+
+
+def out_truth(out):
+    """The window index of the true beat, per trial (as the read-out takes it)."""
+    kt = (out.beat_axis_hz - out.results["beat_frequency_hz"]).abs().argmin().expand(out.spectrum.shape[0])
+    return None, None, kt
+
+
+def gaussianity(quick: bool) -> list[dict]:
+    rows = []
+    trials = 600 if quick else 4096
+    for name, overrides in (("default scene, 1 pulse (far below threshold)", []),
+                            ("100 m, -72 dBm, 1 pulse (near threshold)", NEAR + ["scene.input_power_dbm=-72"])):
+        for level in ("baseband", "rician"):
+            out = run(overrides, level, trials, 1, seed=3)
+            row = {"scene": name, "level": level, "trials": trials}
+            for pfa in (1e-4, 1e-6):
+                rate, bins = false_alarm_rate(out, pfa)
+                row[f"pfa_{pfa:g}"] = rate
+                row["bins"] = bins
+            rows.append(row)
+            print(f"{name:<45} {level:<9} Pfa(1e-4) {row['pfa_0.0001']:.2e}  Pfa(1e-6) {row['pfa_1e-06']:.2e} "
+                  f"({row['bins']} bins)", flush=True)
+    return rows
+
+
+def speed(quick: bool) -> list[dict]:
+    torch.set_num_threads(1)
+    cfg = compose(["sim.plots=false", "sim.device=cpu"])
+    _, seconds = run_baseline(cfg, trials=1, pulses=2, seed=0)
+    numpy_per_pulse = seconds / 2
+    rows = []
+    for trials, pulses in ((1, 256), (4, 256), (16, 256)) if not quick else ((1, 256),):
+        best = math.inf
+        for rep in range(3):
+            start = time.perf_counter()
+            run([], "rician", trials, pulses, seed=rep)
+            best = min(best, time.perf_counter() - start)
+        per = best / (trials * pulses)
+        rows.append({"trials": trials, "pulses": pulses, "ensemble_pulses": trials * pulses, "seconds": best,
+                     "per_pulse_s": per, "numpy_per_pulse_s": numpy_per_pulse, "speedup": numpy_per_pulse / per})
+        print(f"rician {trials} x {pulses} pulses: {per * 1e6:.1f} us/pulse, NumPy {numpy_per_pulse * 1e3:.1f} ms/pulse: "
+              f"{numpy_per_pulse / per:.0f}x", flush=True)
+    return rows
+
+
+def markdown(result: dict) -> str:
+    lines = ["# The rician level: the envelope receiver, fast and exact", "",
+             f"Produced by `python -m benchmarks.rician` on {machine_line(result['machine'])} "
+             f"({result['date']}). The level's model is in the docstring of `torchladar/levels/rician.py`.", "",
+             "## Accuracy against passband", "",
+             "rician draws 2048 trials, passband 160 (1 pulse) or 48 (4 or 10 pulses), other seeds. Targets: "
+             "output SNR within max(0.3 dB, 2 sigma) (linear SNR within 2 sigma where one run has no measurable "
+             "signal), Pd within 2 sigma, range RMSE within max(10 %, 2 sigma). sigma: the two runs' Monte Carlo "
+             "standard errors combined.", "",
+             "| scene | pulses | passband SNR [dB] | rician SNR [dB] | error | Pd passband / rician | RMSE ratio | pilot error [dB] | targets met |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+    for r in result["accuracy"]:
+        ref, fast = r["passband"], r["rician"]
+        err = (f"{r['snr_error_db']:+.2f} +- {r['snr_sigma_db']:.2f} dB" if "snr_error_db" in r
+               else f"{r['snr_error_linear']:+.3f} +- {r['snr_sigma_linear']:.3f} (linear)")
+        ok = "yes" if r["snr_ok"] and r["pd_ok"] and r["rmse_ok"] else \
+            "no: " + ", ".join(k for k in ("snr", "pd", "rmse") if not r[f"{k}_ok"])
+        lines.append(f"| {r['scene']} | {r['pulses']} | {fmt(ref['snr_db'])} | {fmt(fast['snr_db'])} | {err} | "
+                     f"{ref['pd']:.3f} / {fast['pd']:.3f} | {r['rmse_ratio']:.3f} +- {r['rmse_ratio_sigma']:.3f} | "
+                     f"{r['pilot_noise_error_db'] or 0:.3f} | {ok} |")
+    met = sum(r["snr_ok"] and r["pd_ok"] and r["rmse_ok"] for r in result["accuracy"])
+    lines += ["", f"All three targets met in {met} of {len(result['accuracy'])} scenes.", "",
+              "## Gaussianity: false alarms at the design Pfa", "",
+              "Bins more than 8 from the target exceeding `-ln(Pfa)` times their trial's noise level, one pulse.", "",
+              "| scene | level | trials | bins | rate at Pfa 1e-4 | rate at Pfa 1e-6 |", "| --- | --- | ---: | ---: | ---: | ---: |"]
+    for r in result["gaussianity"]:
+        lines.append(f"| {r['scene']} | {r['level']} | {r['trials']} | {r['bins']} | {r['pfa_0.0001']:.2e} | "
+                     f"{r['pfa_1e-06']:.2e} |")
+    lines += ["", "## Speed (one torch thread)", "",
+              "The whole run (the pilot included) over trials x pulses, best of 3, against the NumPy/SciPy float64 "
+              "chain's time per pulse measured in the same process.", "",
+              "| trials x pulses | per pulse | NumPy per pulse | speed-up |", "| --- | ---: | ---: | ---: |"]
+    for r in result["speed"]:
+        lines.append(f"| {r['trials']} x {r['pulses']} | {r['per_pulse_s'] * 1e6:.1f} us | "
+                     f"{r['numpy_per_pulse_s'] * 1e3:.1f} ms | {r['speedup']:.0f}x |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a few scenes and fewer trials (a smoke run)")
+    ap.add_argument("--out", default="docs/rician.md")
+    ap.add_argument("--json", default="benchmarks/results/rician.json")
+    a = ap.parse_args(argv)
+    result = {"machine": machine(), "date": time.strftime("%Y-%m-%d"), "accuracy": accuracy(a.quick),
+              "gaussianity": gaussianity(a.quick), "speed": speed(a.quick)}
+    Path(a.json).write_text(json.dumps(result, indent=1, default=str))
+    Path(a.out).write_text(markdown(result))
+    print(f"wrote {a.out} and {a.json}")
+
+
+if __name__ == "__main__":
+    main()
