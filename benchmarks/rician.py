@@ -44,10 +44,13 @@ SCENES = (
 )
 
 
+def configure(overrides: list[str], fidelity: str, trials: int, pulses: int, seed: int = 0):
+    return compose(overrides + [f"sim.fidelity={fidelity}", f"sim.trials={trials}", f"sim.pulses={pulses}",
+                                f"sim.seed={seed}", "sim.plots=false", "sim.device=cpu"])
+
+
 def run(overrides: list[str], fidelity: str, trials: int, pulses: int, seed: int = 0):
-    cfg = compose(overrides + [f"sim.fidelity={fidelity}", f"sim.trials={trials}", f"sim.pulses={pulses}",
-                               f"sim.seed={seed}", "sim.plots=false", "sim.device=cpu"])
-    return Simulator.from_config(cfg).run(progress=False)
+    return Simulator.from_config(configure(overrides, fidelity, trials, pulses, seed)).run(progress=False)
 
 
 def statistics(out) -> dict:
@@ -155,18 +158,28 @@ def speed(quick: bool) -> list[dict]:
     _, seconds = run_baseline(cfg, trials=1, pulses=2, seed=0)
     numpy_per_pulse = seconds / 2
     rows = []
-    for trials, pulses in ((1, 256), (4, 256), (16, 256)) if not quick else ((1, 256),):
+    run([], "rician", 1, 1)  # warm-up: imports, the reference configuration auto compares with
+    cases = [(scene, overrides, trials, pulses) for scene, overrides in SPEED_SCENES
+             for trials, pulses in ((1, 256), (4, 256), (16, 256))]
+    for scene, overrides, trials, pulses in cases[:1] if quick else cases:
         best = math.inf
         for rep in range(3):
+            cfg = configure(overrides, "rician", trials, pulses, seed=rep)  # composing the config is not timed
             start = time.perf_counter()
-            run([], "rician", trials, pulses, seed=rep)
+            Simulator.from_config(cfg).run(progress=False)
             best = min(best, time.perf_counter() - start)
         per = best / (trials * pulses)
-        rows.append({"trials": trials, "pulses": pulses, "ensemble_pulses": trials * pulses, "seconds": best,
-                     "per_pulse_s": per, "numpy_per_pulse_s": numpy_per_pulse, "speedup": numpy_per_pulse / per})
-        print(f"rician {trials} x {pulses} pulses: {per * 1e6:.1f} us/pulse, NumPy {numpy_per_pulse * 1e3:.1f} ms/pulse: "
-              f"{numpy_per_pulse / per:.0f}x", flush=True)
+        rows.append({"scene": scene, "trials": trials, "pulses": pulses, "ensemble_pulses": trials * pulses,
+                     "seconds": best, "per_pulse_s": per, "numpy_per_pulse_s": numpy_per_pulse,
+                     "speedup": numpy_per_pulse / per})
+        print(f"rician, {scene}, {trials} x {pulses} pulses: {per * 1e6:.1f} us/pulse, NumPy "
+              f"{numpy_per_pulse * 1e3:.1f} ms/pulse: {numpy_per_pulse / per:.0f}x", flush=True)
     return rows
+
+
+#: the speed scenes: the noise profile in closed form (the thesis's scene) and from the pilot
+SPEED_SCENES = (("default scene (closed-form noise profile)", []),
+                ("-72 dBm (pilot of 16 pulses)", ["scene.input_power_dbm=-72"]))
 
 
 def markdown(result: dict) -> str:
@@ -198,11 +211,12 @@ def markdown(result: dict) -> str:
         lines.append(f"| {r['scene']} | {r['level']} | {r['trials']} | {r['bins']} | {r['pfa_0.0001']:.2e} | "
                      f"{r['pfa_1e-06']:.2e} |")
     lines += ["", "## Speed (one torch thread)", "",
-              "The whole run (the pilot included) over trials x pulses, best of 3, against the NumPy/SciPy float64 "
-              "chain's time per pulse measured in the same process.", "",
-              "| trials x pulses | per pulse | NumPy per pulse | speed-up |", "| --- | ---: | ---: | ---: |"]
+              "The whole run (building the simulator and the level, the pilot included; composing the config "
+              "not) over trials x pulses, best of 3, against the NumPy/SciPy float64 chain's time per pulse measured "
+              "in the same process (its first 2 pulses, the deterministic part included).", "",
+              "| scene | trials x pulses | per pulse | NumPy per pulse | speed-up |", "| --- | --- | ---: | ---: | ---: |"]
     for r in result["speed"]:
-        lines.append(f"| {r['trials']} x {r['pulses']} | {r['per_pulse_s'] * 1e6:.1f} us | "
+        lines.append(f"| {r['scene']} | {r['trials']} x {r['pulses']} | {r['per_pulse_s'] * 1e6:.1f} us | "
                      f"{r['numpy_per_pulse_s'] * 1e3:.1f} ms | {r['speedup']:.0f}x |")
     return "\n".join(lines) + "\n"
 

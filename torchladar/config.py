@@ -114,7 +114,9 @@ class SimConfig:
 
     name: str = MISSING
     fidelity: str = "passband"  # passband | if | baseband | beat | rician | budget | auto
-    pilot_pulses: int = 16  # rician: pulses of the baseband chain that measure the noise profile
+    # rician: pulses of the baseband chain that measure the noise profile (null: enough for a
+    # 0.05 dB Monte Carlo error of the noise level, 18 for the thesis's 40 us pulse)
+    pilot_pulses: Optional[int] = None
     tolerance_db: float = 0.5  # auto: the largest output-SNR error allowed against passband
     baseband_sample_rate_hz: float = 1.25e9  # complex-envelope rate of the baseband level
     trials: int = 8

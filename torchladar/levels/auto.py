@@ -77,8 +77,11 @@ FREE_KEYS = {"system": {"name"},
              "impairments": {"name"}, "budget": None, "experiment": None}
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver
 EXACT = {"iq": ("budget", "beat"), "envelope": ("rician",)}
-#: the spectral tails the beat-domain levels leave out sit at least this far below the peak [dB]
-TAILS_BELOW_PEAK_DB = 60.0
+#: the spectral tails the beat-domain levels leave out sit at least this far below the peak [dB]:
+#: beat and budget (I/Q) leave out the carrier's and the sum chirp's tails (-60 to -90 dB); rician
+#: agrees with passband up to the strongest scene its benchmark runs (-50 dBm, 10 pulses: an
+#: expected 71 dB, ``python -m benchmarks.rician``), where both show the chain's own -40 dB floor
+TAILS_BELOW_PEAK_DB = {"beat": 60.0, "budget": 60.0, "rician": 81.0}
 
 
 @functools.lru_cache(maxsize=1)
@@ -165,7 +168,7 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -
         return str(err)
     for p in powers_w:
         snr = expected_output_snr_db(cfg, p)
-        if snr > TAILS_BELOW_PEAK_DB - 10:
+        if snr > TAILS_BELOW_PEAK_DB[level] - 10:
             return f"a strong return (output SNR about {snr:.0f} dB): the tails it leaves out would show"
         if level != "rician":
             dd_db = float(ratio_to_db(p / cfg.system.lo_power_w / 4))  # direct detection / heterodyne, in power

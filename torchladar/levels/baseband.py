@@ -62,6 +62,7 @@ class BasebandLevel(SampledLevel):
             raise ValueError("the front end's baseband response is not one contiguous band")
         self.noise_bins = nz.numel()
         self.noise_stream = 0  # the random stream of the receiver noise (the rician level's pilot uses its own)
+        self.single_pulse_trials = False  # the rician pilot: each trial's pulses drawn as a run of their own
         # the chain after the front end, fed the complex envelope (Receiver, domain "baseband")
         self.receiver = build_receiver(setup.cfg, input_rate_hz=self.sample_rate_hz, n=self.n, sweep=setup.sweep,
                                        domain="baseband").to(setup.device)
@@ -143,6 +144,8 @@ class BasebandLevel(SampledLevel):
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
         span, total, scene = su.chunk(trials, pulses)
+        if self.single_pulse_trials:
+            span, total = range(len(span)), len(span)
         pulses = len(span)
         impaired = su.impairments.per_pulse(total)
         if impaired:

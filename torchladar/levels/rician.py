@@ -28,10 +28,11 @@ expectation plus zero-mean noise, and this level draws exactly that, in the beat
   are measured: a pilot of ``sim.pilot_pulses`` pulses of the exact baseband chain, from a random stream of its
   own (:data:`~torchladar.impairments.STREAM_PILOT`), gives the dechirped noise at the beat rate,
   ``d_p(t)`` (the window bins minus ``E[Y]``), whose variance profile ``q(t) = mean_p d_p(t)**2``,
-  smoothed over ``2*PROFILE_HALF_WIDTH + 1`` beat samples, is the non-stationary profile the
-  ensemble is drawn with (as the ``beat`` level draws its own). The pilot's own Monte Carlo error
-  of the noise level is reported (``simulation.validity.pilot_noise_error_db``); it is
-  ``4.34*sqrt(2/(P*n_beat))`` dB or less for P pilot pulses (0.06 dB for the default 16).
+  smoothed over 2 % of the pulse, is the non-stationary profile the ensemble is drawn with (as the
+  ``beat`` level draws its own). The pilot's own Monte Carlo error of the noise level is reported
+  (``simulation.validity.pilot_noise_error_db``); it is about ``4.34*sqrt(2/(P*n_beat))`` dB for
+  P pilot pulses, and ``sim.pilot_pulses=null`` (the default) takes enough for
+  :data:`PILOT_ERROR_DB` (18 pulses of the thesis's 40 us chirp).
 
 What it takes from the baseband level, it keeps: the ideal envelope detector (the rectifier's
 harmonics and their aliasing are left out; ``docs/benchmarks.md`` measures baseband against
@@ -43,7 +44,6 @@ models, laser phase noise, Doppler, non-coherent integration and custom receiver
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
@@ -55,8 +55,8 @@ from torchladar.levels.beat import BeatLevel
 from torchladar.levels.common import Setup
 from torchladar.signal import Signal
 
-#: half-width of the moving average over the pilot's variance profile [beat samples]
-PROFILE_HALF_WIDTH = 8
+#: the pilot's Monte Carlo error of the noise level when ``sim.pilot_pulses`` is null [dB]
+PILOT_ERROR_DB = 0.05
 #: at or below this photodiode CNR [dB] the noise profile is the noise-only closed form: the
 #: signal x noise products add ``1.3 % * 10**((CNR + 20.2)/10)`` to the noise (measured against
 #: the pilot by ``python -m benchmarks.rician``), 0.33 % (0.014 dB) here
@@ -93,16 +93,20 @@ def rayleigh_correlation(z: torch.Tensor) -> torch.Tensor:
     [1.0, 1.132495, 1.27324]
     """
     z = torch.as_tensor(z, dtype=torch.float64).clamp(0.0, 1.0)
-    a, b, c = torch.ones_like(z), torch.sqrt(1 - z), torch.sqrt(z)
-    total, power = 0.5 * c**2, 0.5
-    for _ in range(40):
-        a, b, c = (a + b) / 2, torch.sqrt(a * b), (a - b) / 2
-        power *= 2
-        total = total + power * c**2
-    k_int = math.pi / (2 * a)
-    e_int = k_int * (1 - total)
-    value = (2 / math.pi) * (2 * e_int - (1 - z) * k_int)
-    return torch.where(z >= 1, torch.full_like(z, 4 / math.pi), value)
+    out = 1 + z / 4 + z**2 / 64 + z**3 / 256  # the series, exact to 25*z**4/16384 (< 2e-19 for z < 1e-4)
+    big = z >= 1e-4
+    if bool(big.any()):
+        zb = z[big]
+        a, b, c = torch.ones_like(zb), torch.sqrt(1 - zb), torch.sqrt(zb)
+        total, power = 0.5 * c**2, 0.5
+        for _ in range(24):  # quadratic convergence; 24 steps reach 1 - z = 1e-300
+            a, b, c = (a + b) / 2, torch.sqrt(a * b), (a - b) / 2
+            power *= 2
+            total = total + power * c**2
+        k_int = math.pi / (2 * a)
+        value = (2 / math.pi) * (2 * k_int * (1 - total) - (1 - zb) * k_int)
+        out[big] = torch.where(zb >= 1, torch.full_like(zb, 4 / math.pi), value)
+    return out
 
 
 class RicianLevel(BeatLevel):
@@ -111,14 +115,20 @@ class RicianLevel(BeatLevel):
     name = "rician"
 
     def __init__(self, setup: Setup):
+        if setup.scene.per_trial:
+            from torchladar.config import ConfigError
+
+            raise ConfigError("sim.fidelity = 'rician' is invalid for a per-trial scene (a batch sweep, per-trial "
+                              "ranges or powers): its noise profile is one per scene; use baseband")
         super().__init__(setup)
         # the exact chain (its receiver, its mean and its pilot) for single pulses: the pilot draws
         # one pulse per pilot trial from its own stream, whatever the run's pulses
-        pilot_cfg = copy.deepcopy(setup.cfg)
-        pilot_cfg.sim.pulses, pilot_cfg.sim.taps = 1, []
-        self.baseband = BasebandLevel(Setup(pilot_cfg, setup.scene, setup.device, setup.dtype, setup.direction))
+        self.baseband = BasebandLevel(setup)
         self.baseband.noise_stream = STREAM_PILOT
-        self.pilot_pulses = int(setup.sim.pilot_pulses)
+        self.baseband.single_pulse_trials = True
+        # P pulses of n_beat samples estimate the mean noise level to sqrt(2/(P*n_beat)) (chi-square)
+        auto = math.ceil(2 / (self.n_beat * (PILOT_ERROR_DB / (10 / math.log(10))) ** 2))
+        self.pilot_pulses = int(setup.sim.pilot_pulses or max(auto, 4))
         self.pilot_error_db: float | None = None
         from torchladar.levels.auto import scene_cnr_db
 
@@ -155,7 +165,7 @@ class RicianLevel(BeatLevel):
         self.pilot_error_db = float(10 * math.log10(1 + float(level.std() / level.mean()) / math.sqrt(P))) \
             if P > 1 else None
         q = per_pulse.mean(0)
-        w = PROFILE_HALF_WIDTH
+        w = max(1, self.n_beat // 100)  # a moving average over 2% of the pulse
         kernel = torch.ones(1, 1, 2 * w + 1, dtype=torch.float64)
         pad = lambda v: torch.nn.functional.conv1d(v.reshape(1, 1, -1), kernel, padding=w).reshape(-1)  # noqa: E731
         return pad(q) / pad(torch.ones_like(q))  # the moving average, renormalised at the pulse's edges

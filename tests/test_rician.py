@@ -1,0 +1,97 @@
+"""The rician level (torchladar/levels/rician.py): its closed forms against scipy, its exact mean
+against the baseband chain without noise, its noise against the baseband chain's, what it refuses."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from torchladar.config import ConfigError
+from torchladar.levels.rician import NOISE_ONLY_BELOW_CNR_DB, rayleigh_correlation, rician_mean
+from torchladar.simulator import Simulator
+
+scipy = pytest.importorskip("scipy")
+from scipy import special, stats  # noqa: E402
+
+
+def test_the_rician_mean_is_scipys():
+    sigma = 0.7  # E|n|**2 = sigma**2: each quadrature has sigma/sqrt(2)
+    s = torch.tensor([0.0, 0.1, 0.5, 1.0, 3.0, 6.0], dtype=torch.float64)
+    ours = rician_mean(s, torch.tensor(sigma, dtype=torch.float64))
+    ref = [stats.rice(b=float(v) / (sigma / math.sqrt(2)), scale=sigma / math.sqrt(2)).mean() for v in s]
+    assert torch.allclose(ours, torch.tensor(ref, dtype=torch.float64), rtol=1e-10)
+    big = torch.tensor([50.0, 1e4], dtype=torch.float64)  # far above threshold: |s| + sigma**2/(4|s|)
+    assert torch.allclose(rician_mean(big, torch.tensor(sigma, dtype=torch.float64)), big + sigma**2 / (4 * big),
+                          rtol=1e-8)
+
+
+def test_the_rayleigh_correlation_is_the_hypergeometric_function():
+    z = torch.tensor([0.0, 1e-6, 0.1, 0.5, 0.9, 0.999, 1.0], dtype=torch.float64)
+    ref = torch.tensor([special.hyp2f1(-0.5, -0.5, 1.0, float(v)) for v in z], dtype=torch.float64)
+    assert torch.allclose(rayleigh_correlation(z), ref, rtol=1e-12, atol=1e-12)
+
+
+def test_without_noise_the_mean_is_the_baseband_chain(short_cfg):
+    quiet = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
+    bb = Simulator.from_config(short_cfg(*quiet, "sim.fidelity=baseband"), input_power_w=1e-9).run().spectrum
+    ri = Simulator.from_config(short_cfg(*quiet, "sim.fidelity=rician"), input_power_w=1e-9).run().spectrum
+    assert float((ri - bb).abs().max() / bb.abs().max()) < 1e-10
+
+
+@pytest.mark.parametrize("power_dbm", [-95, -78])  # the noise-only closed form, and the pilot
+def test_the_noise_and_the_signal_match_the_baseband_chain(short_cfg, power_dbm):
+    """400 baseband trials against the rician level's expectations: the far-bin noise level and
+    the target bin's power, each within 3 standard errors (about 2 % and 3-5 %)."""
+    base = [f"scene.input_power_dbm={power_dbm}", "sim.pulses=1"]
+    sim = Simulator.from_config(short_cfg(*base, "sim.fidelity=rician", "sim.trials=2"))
+    assert sim.level.noise_only == (sim.level.cnr_db <= NOISE_ONLY_BELOW_CNR_DB)
+    ref = Simulator.from_config(short_cfg(*base, "sim.fidelity=baseband", "sim.trials=400")).run()
+    fast = Simulator.from_config(short_cfg(*base, "sim.fidelity=rician", "sim.trials=4000")).run()
+    _, _, kt = sim.truth()
+    for out in (ref, fast):
+        out.power = out.spectrum.abs().double() ** 2
+    n_ref, n_fast = ref.results["noise_power"], fast.results["noise_power"]
+    far_bins = 42 - 17
+    assert abs(n_fast / n_ref - 1) < 3 * math.sqrt(1 / (400 * far_bins) + 1 / (4000 * far_bins)) * 1.5
+    s_ref, s_fast = ref.power[:, kt[0]], fast.power[:, kt[0]]
+    se = math.hypot(float(s_ref.std()) / math.sqrt(400), float(s_fast.std()) / math.sqrt(4000))
+    assert abs(float(s_fast.mean() - s_ref.mean())) < 3 * se
+
+
+def test_rician_refuses_what_it_does_not_model(short_cfg):
+    for override, key in (("receiver.detector=iq", "receiver.detector"), ("impairments.target=speckle", "target"),
+                          ("impairments.laser_linewidth_hz=5e3", "phase noise"),
+                          ("receiver.integration=noncoherent", "non-coherent")):
+        extra = ["receiver.estimator=parabolic"] if "noncoherent" in override else []
+        with pytest.raises(ConfigError, match=key):
+            Simulator.from_config(short_cfg("sim.fidelity=rician", override, *extra))
+    with pytest.raises(ConfigError, match="per-trial scene"):
+        Simulator.from_config(short_cfg("sim.fidelity=rician", "sim.trials=2"),
+                              input_power_w=torch.tensor([1e-10, 2e-10], dtype=torch.float64))
+
+
+def test_auto_runs_rician_on_the_thesis_scene_and_says_so(cfg):
+    sim = Simulator.from_config(cfg("sim.fidelity=auto", "sim.trials=4", "sim.pulses=2"))
+    assert sim.fidelity == "rician" and "exact by construction" in sim.fidelity_reason
+    out = sim.run()
+    assert out.results["validity"]["exact"] and out.results["validity"]["noise_profile"] == "closed form"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("power_dbm", [-84, -72, -63])
+def test_rician_against_passband_off_the_calibration_grid(cfg, power_dbm):
+    """The section-5.3 system at 100 m (not the grid the levels were measured on): output SNR
+    within max(0.3 dB, 2 sigma) of passband's and Pd within 2 sigma (python -m benchmarks.rician
+    runs the whole grid)."""
+    near = ["system=thesis_simulation", "scene.range_m=100", "scene.gate_m=0.001", f"scene.input_power_dbm={power_dbm}",
+            "sim.pulses=1"]
+    ref = Simulator.from_config(cfg(*near, "sim.trials=128", "sim.seed=1")).run().results
+    fast = Simulator.from_config(cfg(*near, "sim.fidelity=rician", "sim.trials=2048", "sim.seed=2")).run().results
+    if ref["output_snr_db"] is not None and fast["output_snr_db"] is not None:
+        se = math.hypot(*((r["output_snr_db_ci95"][1] - r["output_snr_db_ci95"][0]) / 3.92 for r in (ref, fast)))
+        assert abs(fast["output_snr_db"] - ref["output_snr_db"]) <= max(0.3, 2 * se)
+    pd_se = math.hypot(*(math.sqrt(max(r["detection_probability"] * (1 - r["detection_probability"]), 1 / n) / n)
+                         for r, n in ((ref, 128), (fast, 2048))))
+    assert abs(fast["detection_probability"] - ref["detection_probability"]) <= 2 * pd_se + 1e-9
