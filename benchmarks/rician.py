@@ -179,7 +179,7 @@ def speed(quick: bool) -> list[dict]:
 
 #: the speed scenes: the noise profile in closed form (the thesis's scene) and from the pilot
 SPEED_SCENES = (("default scene (closed-form noise profile)", []),
-                ("-72 dBm (pilot of 16 pulses)", ["scene.input_power_dbm=-72"]))
+                ("-72 dBm (noise profile from the pilot)", ["scene.input_power_dbm=-72"]))
 
 
 def markdown(result: dict) -> str:
