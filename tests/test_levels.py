@@ -115,28 +115,29 @@ def test_every_level_same_keys_and_per_trial_scenes(short_cfg, level):
 
 
 def test_auto_picks_the_cheapest_level_within_tolerance_never_extrapolating(cfg):
-    table = {"entries": [
-        {"detector": "envelope", "fidelity": "beat", "cnr_db": -20.0, "snr_error_db": 3.0, "snr_error_sigma_db": 0.2},
-        {"detector": "envelope", "fidelity": "beat", "cnr_db": 5.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
-        {"detector": "envelope", "fidelity": "baseband", "cnr_db": -25.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
-        {"detector": "envelope", "fidelity": "baseband", "cnr_db": -15.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1},
-    ]}
-    p_low, p_high = 10 ** ((-84 - 30) / 10), 10 ** ((-59 - 30) / 10)  # CNR about -20 and +4.8 dB
+    from torchladar.levels.auto import bracketed_bound
+
+    beat = [{"detector": "envelope", "fidelity": "beat", "cnr_db": -20.0, "snr_error_db": 3.0, "snr_error_sigma_db": 0.2},
+            {"detector": "envelope", "fidelity": "beat", "cnr_db": 5.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.1}]
+    # nearest-neighbour took the 0.3 dB of CNR 5 dB at 4.8 dB; the bracketing pair's worse bound is 3.4 dB
+    bound, text, error = bracketed_bound(beat, 4.8)
+    assert bound == pytest.approx(3.4) and error == 3.0 and "-20.0 and 5.0" in text
+    assert bracketed_bound(beat, 5.0)[0] == pytest.approx(0.3)
+    assert bracketed_bound(beat, 5.5) is None and bracketed_bound(beat, -25.0) is None  # never extrapolated
+    table = {"entries": beat}
+    p_low = 10 ** ((-84 - 30) / 10)  # CNR about -20 dB
     low = cfg("scene.input_power_dbm=-84")
     level, why = choose(low, p_low, table)
     assert level == "rician" and "exact by construction" in why  # the envelope receiver's exact fast level
-    # where rician does not apply (a per-trial scene), the calibrated levels are bracketed in CNR
-    level, why = choose(low, p_low, table, per_trial=True)
-    assert level == "baseband" and "calibrated at CNR -25.0 and -15.0 dB" in why
-    high = cfg("scene.input_power_dbm=-59")
-    # nearest-neighbour would take beat (0.3 dB at CNR 5); between -20 and 5 dB its bound is 3.4 dB
-    level, why = choose(high, p_high, table, per_trial=True)
-    assert level == "passband" and "beat: calibrated error bound 3.40 dB" in why
-    assert "baseband: scene CNR" in why and "outside its calibrated range" in why  # no extrapolation
-    moved = cfg("scene.input_power_dbm=-84", "system.lo_power_w=5e-3")  # not the calibration's system
-    level, why = choose(moved, p_low, table, per_trial=True)
+    level, why = choose(low, p_low, table, per_trial=True)  # rician needs one scene: baseband is next
+    assert level == "baseband" and "exact by construction" in why
+    strong = cfg("scene.input_power_dbm=0")  # CNR about +64 dB: every exact level's tails would show
+    level, why = choose(strong, 1e-3, table)
+    assert level == "passband" and "beat: scene CNR" in why and "outside its calibrated range" in why
+    moved = cfg("scene.input_power_dbm=0", "system.lo_power_w=5e-3")  # not the calibration's system
+    level, why = choose(moved, 1e-3, table)
     assert level == "passband" and "not calibrated for system.lo_power_w" in why
-    assert choose(high, 1e-9, {"entries": []}, per_trial=True)[0] == "passband"
+    assert choose(strong, 1e-3, {"entries": []})[0] == "passband"
 
 
 @pytest.mark.parametrize("overrides, level", [

@@ -75,13 +75,20 @@ FREE_KEYS = {"system": {"name"},
              "receiver": {"name", "detector", "estimator", "detection_pfa"},
              "scene": {"name", "input_power_dbm", "range_m", "gate_m", "phase_rad", "reflectivity", "extinction_per_m"},
              "impairments": {"name"}, "budget": None, "experiment": None}
-#: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver
-EXACT = {"iq": ("budget", "beat"), "envelope": ("rician",)}
+#: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
+#: for the I/Q receiver every level models the linear chain (budget and beat without the
+#: direct-detection term); for the envelope receiver rician and baseband are the ideal envelope
+#: detector (measured against passband, ``python -m benchmarks.rician``) and if is the chain itself
+EXACT = {"iq": ("budget", "beat", "baseband", "if"), "envelope": ("rician", "baseband", "if")}
+#: the levels that leave out the direct-detection term ``resp*P_in(t)``
+WITHOUT_DIRECT_DETECTION = ("budget", "beat")
 #: the spectral tails the beat-domain levels leave out sit at least this far below the peak [dB]:
 #: beat and budget (I/Q) leave out the carrier's and the sum chirp's tails (-60 to -90 dB); rician
 #: agrees with passband up to the strongest scene its benchmark runs (-50 dBm, 10 pulses: an
 #: expected 71 dB, ``python -m benchmarks.rician``), where both show the chain's own -40 dB floor
-TAILS_BELOW_PEAK_DB = {"beat": 60.0, "budget": 60.0, "rician": 81.0}
+#: baseband (I/Q) aliases the carrier's dechirped tails into the window at -69 dB
+#: (tests/test_levels.py); if drops only the carrier's double-frequency terms, at -81 dB
+TAILS_BELOW_PEAK_DB = {"beat": 60.0, "budget": 60.0, "rician": 81.0, "baseband": 69.0, "if": 81.0}
 
 
 @functools.lru_cache(maxsize=1)
@@ -170,7 +177,7 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -
         snr = expected_output_snr_db(cfg, p)
         if snr > TAILS_BELOW_PEAK_DB[level] - 10:
             return f"a strong return (output SNR about {snr:.0f} dB): the tails it leaves out would show"
-        if level != "rician":
+        if level in WITHOUT_DIRECT_DETECTION:
             dd_db = float(ratio_to_db(p / cfg.system.lo_power_w / 4))  # direct detection / heterodyne, in power
             if snr + dd_db > -10:
                 return (f"the direct-detection term (P_in/P_LO = {p / cfg.system.lo_power_w:.2g}) would reach "
@@ -192,6 +199,8 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
     uncovered = uncovered_options(cfg)
     notes = []
     for level in COST_ORDER[:-1]:
+        if level == "rician" and det != "envelope":
+            continue  # the I/Q receiver is linear: beat is its fast exact level
         rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == level]
         bounds = [bracketed_bound(rows, c) for c in cnrs]
         measured = all(b is not None for b in bounds) and bool(bounds)

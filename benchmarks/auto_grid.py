@@ -1,0 +1,159 @@
+"""``sim.fidelity=auto`` on scenes drawn at random across the configuration space, against passband.
+
+    python -m benchmarks.auto_grid [--scenes 200] [--seed 0] [--out docs/auto.md]
+
+Each scene draws: the receiver (envelope or I/Q), the input power (-110 .. +20 dBm), the LO power
+(20 uW .. 10 mW), the NEP (2.4e-13 .. 2.4e-10 W/rtHz), the modulation index (0.3 .. 1), the
+pulse length (4, 10 or 40 us), the range inside the gate's beat window, the RF amplifier (on or
+off), the filter shape (brick wall or Butterworth) and 1-100 pulses. auto runs it, passband runs
+it (the reference, other seeds), and the two output SNRs must agree within ``sim.tolerance_db``
+plus twice their combined Monte Carlo uncertainty (linear SNR within twice its uncertainty where
+either has no measurable signal). Speed: auto's time per pulse against the NumPy/SciPy float64
+chain's (``benchmarks/numpy_baseline.py``, measured per pulse length in the same process), one
+torch thread. The distribution is written to ``docs/auto.md`` and ``benchmarks/results/auto_grid.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import time
+from pathlib import Path
+
+import torch
+
+from benchmarks.machine import machine, machine_line
+from benchmarks.numpy_baseline import run_baseline
+from torchladar.compose import compose
+from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.simulator import Simulator
+
+PULSE_LENGTHS_S = (4e-6, 10e-6, 40e-6)
+TOLERANCE_DB = 0.5  # sim.tolerance_db's default, which auto runs with
+
+
+def draw_scene(rng: random.Random) -> list[str]:
+    """One scene's overrides (the thesis's system otherwise)."""
+    T = rng.choice(PULSE_LENGTHS_S)
+    B = 260e6
+    k = B / T
+    bins = math.floor(10.7e6 * T)
+    beat_bin = rng.uniform(3, bins - 3)
+    gate = 100e3
+    r = gate + beat_bin / T * SPEED_OF_LIGHT_M_S / (2 * k)
+    log_uniform = lambda lo, hi: 10 ** rng.uniform(math.log10(lo), math.log10(hi))  # noqa: E731
+    pulses = int(round(log_uniform(1, 100)))
+    return [f"receiver.detector={rng.choice(['envelope', 'iq'])}", f"scene.input_power_dbm={rng.uniform(-110, 20):.2f}",
+            f"system.lo_power_w={log_uniform(2e-5, 1e-2):.4g}", f"system.nep_w_rthz={log_uniform(2.4e-13, 2.4e-10):.4g}",
+            f"system.modulation_index={rng.uniform(0.3, 1.0):.3f}", f"system.pulse_length_s={T:g}",
+            f"system.pri_s={max(T * 2.5, 10e-6):g}", f"scene.gate_m={gate:g}", f"scene.range_m={r:.6f}",
+            f"system.rf_amplifier={rng.choice(['true', 'false'])}",
+            f"system.filter_shape={rng.choice(['brickwall', 'butterworth'])}", f"sim.pulses={pulses}"]
+
+
+def result(overrides: list[str], fidelity: str, trials: int, seed: int) -> tuple[dict, float, str]:
+    cfg = compose(overrides + [f"sim.fidelity={fidelity}", f"sim.trials={trials}", f"sim.seed={seed}",
+                               "sim.plots=false", "sim.device=cpu"])
+    start = time.perf_counter()
+    sim = Simulator.from_config(cfg)
+    out = sim.run(progress=False)
+    return out.results, time.perf_counter() - start, sim.fidelity
+
+
+def agree(ref: dict, fast: dict, tolerance_db: float) -> tuple[bool, float | None]:
+    """Whether auto's output SNR is within tolerance + 2 sigma of passband's, and the error [dB]."""
+    se = lambda r: (r["output_snr_db_ci95"][1] - r["output_snr_db_ci95"][0]) / 3.92  # noqa: E731
+    measurable = lambda r: r["output_snr_db"] is not None and None not in r["output_snr_db_ci95"]  # noqa: E731
+    if measurable(ref) and measurable(fast):
+        d = fast["output_snr_db"] - ref["output_snr_db"]
+        return abs(d) <= tolerance_db + 2 * math.hypot(se(ref), se(fast)), d
+    # an interval reaching S <= N in one of them: the linear SNR (S - N)/N, whose standard error
+    # is about (1 + SNR)/sqrt(trials) (the target bin's power is exponential-like there)
+    lin = lambda r: r["output_snr"]  # noqa: E731
+    spread = math.hypot(*((1 + abs(lin(r))) / math.sqrt(r["trials"]) for r in (ref, fast)))
+    return abs(lin(fast) - lin(ref)) <= 2 * spread + (10 ** (tolerance_db / 10) - 1) * (1 + abs(lin(ref))), None
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenes", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="docs/auto.md")
+    ap.add_argument("--json", default="benchmarks/results/auto_grid.json")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    numpy_per_pulse = {}
+    for T in PULSE_LENGTHS_S:
+        cfg = compose([f"system.pulse_length_s={T:g}", f"system.pri_s={max(T * 2.5, 10e-6):g}", "scene.gate_m=599990"
+                       if T < 40e-6 else "scene.gate_m=599900", "sim.plots=false"])
+        numpy_per_pulse[T] = run_baseline(cfg, trials=1, pulses=2, seed=0)[1] / 2
+    rng = random.Random(a.seed)
+    rows = []
+    for i in range(a.scenes):
+        overrides = draw_scene(rng)
+        pulses = int(overrides[-1].split("=")[1])
+        T = float(overrides[5].split("=")[1])
+        ref_trials = max(8, min(64, int(2000 / pulses * 4e-6 / T)))
+        try:
+            auto, seconds, level = result(overrides, "auto", max(64, ref_trials), seed=10 + i)
+            ref, _, _ = result(overrides, "passband", ref_trials, seed=1000 + i)
+        except Exception as err:  # noqa: BLE001 - a scene auto or passband refuses is recorded, not fatal
+            rows.append({"scene": overrides, "error": f"{type(err).__name__}: {err}"})
+            print(f"{i:3d} refused: {type(err).__name__}: {str(err)[:120]}", flush=True)
+            continue
+        ok, err_db = agree(ref, auto, TOLERANCE_DB)
+        per_pulse = seconds / (auto["trials"] * auto["pulses"])
+        keep = ("output_snr", "output_snr_db", "output_snr_db_ci95", "trials", "pulses", "detection_probability",
+                "range_rmse_m", "runtime_s")
+        rows.append({"scene": overrides, "level": level, "reason": auto["fidelity_reason"], "ok": ok,
+                     "snr_passband_db": ref["output_snr_db"], "snr_auto_db": auto["output_snr_db"], "snr_error_db": err_db,
+                     "speedup": numpy_per_pulse[T] / per_pulse, "passband": {k: ref[k] for k in keep},
+                     "auto": {k: auto[k] for k in keep}})
+        print(f"{i:3d} {level:<9} passband {fmt(ref['output_snr_db'])} auto {fmt(auto['output_snr_db'])} "
+              f"{'ok ' if ok else 'BAD'} {numpy_per_pulse[T] / per_pulse:8.0f}x", flush=True)
+    summary = summarise(rows)
+    Path(a.json).write_text(json.dumps({"machine": machine(), "date": time.strftime("%Y-%m-%d"), "seed": a.seed,
+                                        "numpy_per_pulse_s": {str(k): v for k, v in numpy_per_pulse.items()},
+                                        "summary": summary, "scenes": rows}, indent=1, default=str))
+    Path(a.out).write_text(markdown(summary, rows, a, machine()))
+    print(json.dumps(summary, indent=1))
+
+
+def fmt(v) -> str:
+    return "  n/m " if v is None else f"{v:6.2f}"
+
+
+def summarise(rows: list[dict]) -> dict:
+    ran = [r for r in rows if "error" not in r]
+    levels = {}
+    for r in ran:
+        levels.setdefault(r["level"], []).append(r)
+    return {"scenes": len(rows), "ran": len(ran), "refused": len(rows) - len(ran),
+            "within_tolerance": sum(r["ok"] for r in ran), "at_least_100x": sum(r["speedup"] >= 100 for r in ran),
+            "levels": {k: {"scenes": len(v), "within_tolerance": sum(r["ok"] for r in v),
+                           "median_speedup": sorted(r["speedup"] for r in v)[len(v) // 2]} for k, v in levels.items()}}
+
+
+def markdown(summary: dict, rows: list[dict], a, m: dict) -> str:
+    ran = summary["ran"]
+    lines = ["# `auto` on random scenes", "",
+             f"Produced by `python -m benchmarks.auto_grid --scenes {a.scenes} --seed {a.seed}` on {machine_line(m)} "
+             f"({time.strftime('%Y-%m-%d')}). The scene distribution and the agreement rule are in the module's docstring.",
+             "", f"* scenes: {summary['scenes']} drawn, {ran} run, {summary['refused']} refused by configuration checks",
+             f"* auto within `sim.tolerance_db` (0.5 dB) plus Monte Carlo of passband: {summary['within_tolerance']} of {ran}",
+             f"* auto at least 100x the NumPy chain per pulse: {summary['at_least_100x']} of {ran}", "",
+             "| level auto chose | scenes | within tolerance | median speed-up over NumPy |", "| --- | ---: | ---: | ---: |"]
+    for k, v in sorted(summary["levels"].items(), key=lambda kv: -kv[1]["scenes"]):
+        lines.append(f"| {k} | {v['scenes']} | {v['within_tolerance']} | {v['median_speedup']:.0f}x |")
+    bad = [r for r in rows if "error" not in r and not r["ok"]]
+    if bad:
+        lines += ["", "Scenes outside tolerance:", ""] + [f"* `{' '.join(r['scene'])}`: {r['level']}, passband "
+                                                          f"{fmt(r['snr_passband_db'])} dB, auto {fmt(r['snr_auto_db'])} dB"
+                                                          for r in bad]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()
