@@ -182,10 +182,52 @@ SPEED_SCENES = (("default scene (closed-form noise profile)", []),
                 ("-72 dBm (noise profile from the pilot)", ["scene.input_power_dbm=-72"]))
 
 
+MODEL = """## The model
+
+The envelope receiver's rectifier is the only nonlinear stage; LPF1, mean removal, the dechirp,
+LPF2 and the DFT after it are linear. So each range-window bin of a pulse is its expectation plus
+zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws exactly that:
+
+* **The mean, exact.** With `x(t) = s(t) + n(t)` the complex envelope of the BPF2 band that the
+  baseband level synthesises (`s` deterministic, direct-detection term included; `n` circular
+  complex Gaussian with `E|n|^2 = sigma^2` per sample), the ideal envelope detector's output
+  `|x|/pi` has the Rician mean `E|x| = sigma*sqrt(pi)/2 * L_1/2(-u)`, `u = |s|^2/sigma^2`,
+  `L_1/2(-u) = exp(-u/2)*[(1 + u)*I0(u/2) + u*I1(u/2)]`. It is computed once per scene in float64 and
+  run through the receiver's own stages after the detector. Far below threshold it is
+  `sigma*sqrt(pi)/2*(1 + u/2 + ...)`, a square law in `|s|`: the suppression of the weak signal by the
+  noise. Far above, it is `|s| + sigma^2/(4|s|)`: the linear demodulator of the `beat` level.
+* **The noise, Gaussian.** A window bin sums tens of thousands of rectifier samples whose
+  correlation time is a few samples, so it is Gaussian to high accuracy. The false-alarm rates
+  below check this at Pfa 1e-4 and 1e-6. Its second-order statistics are those of the dechirped
+  rectifier noise: white inside the 10.7 MHz window, with a level `q(t)` that changes over the pulse
+  as the reference chirp sweeps the rectified noise's spectrum, `q(t) = S_r(f_i(t))/2 * |H_LPF1(f_i(t))|^2`,
+  `f_i = f0 + k*t`.
+  * Far below threshold (photodiode CNR <= -27 dB, the thesis's own scene), `S_r` is the spectrum of
+    the Rayleigh envelope's autocovariance. That is
+    `C[m] = (sigma^2/pi^2)*(pi/4)*[2F1(-1/2, -1/2; 1; |rho[m]|^2) - 1]`, with `rho` the envelope's
+    correlation coefficient from the front end's `|H|^2` (Middleton; Davenport & Root), evaluated by
+    complete elliptic integrals.
+  * Above it the rectifier's signal x noise products add to it, as bivariate Rician integrals. There
+    the profile is measured instead, by a pilot of the exact baseband chain from a random stream of
+    its own, smoothed over 2 % of the pulse. The pilot is sized for a 0.05 dB Monte Carlo error of the
+    noise level, which each run reports (`simulation.validity.pilot_noise_error_db`).
+  * Against the pilot, the closed form is 0.2 % low at CNR -26 dB, 1.3 % at -20 dB, 5.4 % at -14 dB
+    and 19 % at -8 dB: the signal x noise share, `1.3 % * 10^((CNR + 20.2)/10)`, is 0.33 % at the switch.
+* **What it shares with the baseband level**: the ideal envelope detector. It leaves out the
+  rectifier's harmonics and their aliasing, which the benchmark below finds below Monte Carlo
+  error against passband.
+* **Integration**: N pulses are drawn as one pulse of noise with 1/N of the variance (exact for
+  Gaussian noise); the up/down pair runs one level per direction.
+* **Refused by name**: the I/Q receiver (`beat` is exact for it), per-trial scenes (one noise
+  profile per scene), target models, laser phase noise, Doppler, non-coherent integration and
+  custom receiver stages. `auto` uses it wherever its domain holds: it is verified against passband
+  up to an expected output SNR of 71 dB.""".split("\n")
+
+
 def markdown(result: dict) -> str:
     lines = ["# The rician level: the envelope receiver, fast and exact", "",
              f"Produced by `python -m benchmarks.rician` on {machine_line(result['machine'])} "
-             f"({result['date']}). The level's model is in the docstring of `torchladar/levels/rician.py`.", "",
+             f"({result['date']}).", "", *MODEL, "",
              "## Accuracy against passband", "",
              "rician draws 2048 trials, passband 160 (1 pulse) or 48 (4 or 10 pulses), other seeds. Targets: "
              "output SNR within max(0.3 dB, 2 sigma) (linear SNR within 2 sigma where one run has no measurable "

@@ -77,6 +77,7 @@ from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
 from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db
+from torchladar.waveform import chirp_rate_hz_s
 
 STRENGTHS = ("output_snr_db", "input_power_dbm")
 INPUT_FORMATS = ("complex", "channels", "magnitude")
@@ -185,7 +186,7 @@ def power_for_output_snr(cfg: Any, snr) -> torch.Tensor:
 def beat_window_m(cfg: Any, margin_bins: float = 2.0) -> tuple[float, float]:
     """The ranges whose beat lies ``margin_bins`` bins inside each end of ``(0, f_LPF2]``."""
     s = cfg.system
-    k = s.chirp_bandwidth_hz / s.pulse_length_s
+    k = chirp_rate_hz_s(s)
     lo, hi = margin_bins / s.pulse_length_s, s.lpf2_hz - margin_bins / s.pulse_length_s
     if not lo < hi:
         raise ValueError(f"data.range_margin_bins = {margin_bins} leaves no beat window")
@@ -305,7 +306,7 @@ class RangeDataset(IterableDataset):
         elif d.input_format == "magnitude":
             x = x.abs()
         s = cfg.system
-        k = s.chirp_bandwidth_hz / s.pulse_length_s
+        k = chirp_rate_hz_s(s)
         beat_bin = beat_frequency_hz(truth["range_m"], k, cfg.scene.gate_m) * s.pulse_length_s - self.window_first_bin
         dev = self.device
         out = {"x": x, "range_m": truth["range_m"].to(dev), "beat_bin": beat_bin.to(dev),

@@ -32,6 +32,7 @@ from torchladar import impairments as imp
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.experiments._common import Timer, derived, figure_wanted, finite, pyplot, save_figure, write_csv
 from torchladar.units import db_to_ratio, ratio_to_db
+from torchladar.waveform import chirp_rate_hz_s
 
 REQUIREMENT_M = 0.10  # the glaciological community's range accuracy (thesis section 3.2)
 
@@ -44,13 +45,13 @@ def _sim(cfg: Any, changes: dict, **kw):
 
 def _bin_range_m(cfg: Any, beat_bins: float) -> float:
     s = cfg.system
-    k = s.chirp_bandwidth_hz / s.pulse_length_s
+    k = chirp_rate_hz_s(s)
     return cfg.scene.gate_m + beat_bins / s.pulse_length_s * C / (2 * k)
 
 
 def _true_bin(cfg: Any, range_m: float, gate_m: float) -> int:
     s = cfg.system
-    k = s.chirp_bandwidth_hz / s.pulse_length_s
+    k = chirp_rate_hz_s(s)
     return round(2 * k * (range_m - gate_m) / C * s.pulse_length_s) - 1
 
 
@@ -74,7 +75,7 @@ def _summary(out, cfg: Any | None = None) -> dict[str, Any]:
     pd = r["detection_probability"]
     if cfg is not None and cfg.receiver.integration == "noncoherent" and r["pulses"] > 1:
         s = cfg.system
-        k = s.chirp_bandwidth_hz / s.pulse_length_s
+        k = chirp_rate_hz_s(s)
         true_bin = (torch.round(2 * k * (out.true_range_m - cfg.scene.gate_m) / C * s.pulse_length_s).long() - 1)
         pd = float(imp.detect_noncoherent(out.spectrum, true_bin.clamp(0, out.spectrum.shape[-1] - 1),
                                           cfg.receiver.detection_pfa, r["pulses"]).double().mean())
@@ -95,7 +96,7 @@ def run_speckle(cfg: Any, out_dir: Path | None, echo) -> dict:
     n = e.trials_per_point
     cnrs = [float(v) for v in (e.snrs_db or [0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0])]
     iq1 = {"receiver.detector": "iq", "sim.fidelity": "beat", "sim.pulses": 1, "sim.trials": n}
-    r_bin = _bin_range_m(cfg, round(2 * (cfg.system.chirp_bandwidth_hz / cfg.system.pulse_length_s)
+    r_bin = _bin_range_m(cfg, round(2 * chirp_rate_hz_s(cfg.system)
                                     * (cfg.scene.range_m - cfg.scene.gate_m) / C * cfg.system.pulse_length_s))
     kt = _true_bin(cfg, r_bin, cfg.scene.gate_m)
     ref = _sim(cfg, {**iq1, "sim.fidelity": "budget", "impairments.target": "none"}, range_m=r_bin, input_power_w=1e-12)
@@ -281,7 +282,7 @@ def run_phase_noise(cfg: Any, out_dir: Path | None, echo) -> dict:
 def run_doppler(cfg: Any, out_dir: Path | None, echo) -> dict:
     e, s = cfg.experiment, cfg.system
     vs = [float(v) for v in (e.velocities_m_s or [-1e-2, -3e-3, -1e-3, -3e-4, -1e-4, 0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2])]
-    k = s.chirp_bandwidth_hz / s.pulse_length_s
+    k = chirp_rate_hz_s(s)
     quiet = {"sim.thermal_noise": False, "sim.shot_noise": False, "sim.dtype": "float64", "sim.trials": 1,
              "receiver.estimator": "zoom"}
     still = {}

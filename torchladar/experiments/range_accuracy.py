@@ -40,6 +40,7 @@ from torchladar.experiments._common import (Timer, db, derived, figure_wanted, f
 from torchladar.rng import trial_seed
 from torchladar.simulator import Simulator
 from torchladar.units import db_to_ratio, dbm_to_watts, watts_to_dbm
+from torchladar.waveform import chirp_rate_hz_s
 
 NAME = "range_accuracy"
 DEFAULT_SNRS_DB = [-5.0 + 2.5 * i for i in range(17)]
@@ -51,7 +52,7 @@ OUTLIER_STREAM = 7  # the rng stream of the random sub-bin offsets
 def _setup(cfg: Any, detector: str):
     c = derived(cfg, {"receiver.detector": detector})
     s = c.system
-    k = s.chirp_bandwidth_hz / s.pulse_length_s
+    k = chirp_rate_hz_s(s)
     resolution = SPEED_OF_LIGHT_M_S / (2 * s.chirp_bandwidth_hz)
     k0 = round(2 * k * (c.scene.range_m - c.scene.gate_m) / SPEED_OF_LIGHT_M_S * s.pulse_length_s)
     centre = c.scene.gate_m + k0 * resolution  # a bin centre
