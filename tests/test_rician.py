@@ -89,9 +89,12 @@ def test_rician_against_passband_off_the_calibration_grid(cfg, power_dbm):
             "sim.pulses=1"]
     ref = Simulator.from_config(cfg(*near, "sim.trials=128", "sim.seed=1")).run().results
     fast = Simulator.from_config(cfg(*near, "sim.fidelity=rician", "sim.trials=2048", "sim.seed=2")).run().results
-    if ref["output_snr_db"] is not None and fast["output_snr_db"] is not None:
+    if all(r["output_snr_db"] is not None and None not in r["output_snr_db_ci95"] for r in (ref, fast)):
         se = math.hypot(*((r["output_snr_db_ci95"][1] - r["output_snr_db_ci95"][0]) / 3.92 for r in (ref, fast)))
         assert abs(fast["output_snr_db"] - ref["output_snr_db"]) <= max(0.3, 2 * se)
+    else:  # an interval reaching S <= N: the linear SNR, of standard error about (1 + SNR)/sqrt(trials)
+        se = math.hypot(*((1 + abs(r["output_snr"])) / math.sqrt(n) for r, n in ((ref, 128), (fast, 2048))))
+        assert abs(fast["output_snr"] - ref["output_snr"]) <= 2 * se
     pd_se = math.hypot(*(math.sqrt(max(r["detection_probability"] * (1 - r["detection_probability"]), 1 / n) / n)
                          for r, n in ((ref, 128), (fast, 2048))))
     assert abs(fast["detection_probability"] - ref["detection_probability"]) <= 2 * pd_se + 1e-9

@@ -20,8 +20,8 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 
-from torchladar import budget as lb
 from torchladar.levels import COST_ORDER
+from torchladar.levels.common import scene_cnr_db  # noqa: F401 - auto's CNR axis
 from torchladar.units import ratio_to_db
 
 CALIBRATION_FILE = "calibration.csv"
@@ -53,17 +53,6 @@ def load_calibration() -> dict | None:
     except (FileNotFoundError, OSError):
         return None
     return parse_calibration(text)
-
-
-def scene_cnr_db(cfg: Any, input_power_w: float) -> float:
-    """The photodiode CNR in B_rec (eq. 3-19) times the turbulence mixing efficiency
-    (:func:`torchladar.impairments.mixing_efficiency`: only the mode-matched power mixes)."""
-    from torchladar.impairments import mixing_efficiency
-
-    s = cfg.system
-    snr = lb.coherent_snr(s.responsivity_a_w, input_power_w, s.lo_power_w, s.nep_w_rthz, s.receiver_bandwidth_hz,
-                          s.dark_current_a, s.polarization_angle_rad) * mixing_efficiency(s, cfg.scene)
-    return float(ratio_to_db(float(snr))) if float(snr) > 0 else -math.inf
 
 
 #: the options of the configuration that the calibration grid varies or that cannot change an

@@ -30,7 +30,7 @@ from torchladar.filters import band_mask
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
-from torchladar.units import db_to_amplitude
+from torchladar.units import db_to_amplitude, ratio_to_db
 from torchladar.waveform import chirp_rate_hz_s, envelope_harmonics
 
 
@@ -229,3 +229,15 @@ def sampled_bytes_per_trial(setup: Setup, n: int, pulses: int) -> float:
     imp = setup.impairments
     extra = 6 * n * 16 + imp.phase_bytes_per_trial(setup.sim.pulses) if imp.phase_noise else 0
     return 8 * pulses * n * torch.empty((), dtype=setup.cdtype).element_size() + extra
+
+
+def scene_cnr_db(cfg: Any, input_power_w: float) -> float:
+    """The photodiode CNR in B_rec (eq. 3-19) times the turbulence mixing efficiency
+    (:func:`torchladar.impairments.mixing_efficiency`: only the mode-matched power mixes)."""
+    from torchladar import budget as lb
+    from torchladar.impairments import mixing_efficiency
+
+    s = cfg.system
+    snr = lb.coherent_snr(s.responsivity_a_w, input_power_w, s.lo_power_w, s.nep_w_rthz, s.receiver_bandwidth_hz,
+                          s.dark_current_a, s.polarization_angle_rad) * mixing_efficiency(s, cfg.scene)
+    return float(ratio_to_db(float(snr))) if float(snr) > 0 else -math.inf

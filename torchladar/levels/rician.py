@@ -52,7 +52,7 @@ import torch
 from torchladar.impairments import STREAM_PILOT
 from torchladar.levels.baseband import BasebandLevel
 from torchladar.levels.beat import BeatLevel
-from torchladar.levels.common import Setup
+from torchladar.levels.common import Setup, scene_cnr_db
 from torchladar.signal import Signal
 
 #: the pilot's Monte Carlo error of the noise level when ``sim.pilot_pulses`` is null [dB]
@@ -130,8 +130,6 @@ class RicianLevel(BeatLevel):
         auto = math.ceil(2 / (self.n_beat * (PILOT_ERROR_DB / (10 / math.log(10))) ** 2))
         self.pilot_pulses = int(setup.sim.pilot_pulses or max(auto, 4))
         self.pilot_error_db: float | None = None
-        from torchladar.levels.auto import scene_cnr_db
-
         self.cnr_db = scene_cnr_db(setup.cfg, float(setup.scene.input_power_w.reshape(-1)[0]))
         self.noise_only = self.cnr_db <= NOISE_ONLY_BELOW_CNR_DB
 
