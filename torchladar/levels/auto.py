@@ -71,13 +71,17 @@ FREE_KEYS = {"system": {"name"},
 EXACT = {"iq": ("budget", "beat", "baseband", "if"), "envelope": ("rician", "baseband", "if")}
 #: the levels that leave out the direct-detection term ``resp*P_in(t)``
 WITHOUT_DIRECT_DETECTION = ("budget", "beat")
-#: the spectral tails the beat-domain levels leave out sit at least this far below the peak [dB]:
-#: beat and budget (I/Q) leave out the carrier's and the sum chirp's tails (-60 to -90 dB); rician
-#: agrees with passband up to the strongest scene its benchmark runs (-50 dBm, 10 pulses: an
-#: expected 71 dB, ``python -m benchmarks.rician``), where both show the chain's own -40 dB floor
-#: baseband (I/Q) aliases the carrier's dechirped tails into the window at -69 dB
-#: (tests/test_levels.py); if drops only the carrier's double-frequency terms, at -81 dB
-TAILS_BELOW_PEAK_DB = {"beat": 60.0, "budget": 60.0, "rician": 81.0, "baseband": 69.0, "if": 81.0}
+#: each exact level is verified against passband up to this expected peak over noise floor
+#: (:func:`expected_output_snr_db`) [dB]: the strongest scene its measurements ran. beat, budget,
+#: baseband and if: the calibration grid's -50 dBm, 10 pulses (an expected 61 dB; errors within
+#: 0.02 dB, ``python -m benchmarks.fidelity``); rician: its own benchmark's (71 dB,
+#: ``python -m benchmarks.rician``). Beyond it, what a level leaves out (the spectral tails of the
+#: passband chain's carrier and sum terms, -60 to -90 dB below the peak) is not known to stay hidden.
+VERIFIED_SNR_DB = {"beat": 61.0, "budget": 61.0, "baseband": 61.0, "if": 61.0, "rician": 71.0}
+#: beat and budget leave out the direct-detection term; the calibration grid verifies them up to
+#: its power over the heterodyne term's plus the expected SNR (-56 + 61 dB at -50 dBm, P_LO 1 mW):
+#: the dechirp spreads that term over the window
+VERIFIED_DIRECT_DETECTION_DB = 5.0
 
 
 @functools.lru_cache(maxsize=1)
@@ -145,11 +149,12 @@ def expected_output_snr_db(cfg: Any, input_power_w: float) -> float:
 def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -> str | None:
     """Why ``level`` is not exact by construction for this configuration (None: it is).
 
-    beat and budget for the I/Q receiver, rician for the envelope receiver model the chain's
-    signal exactly in the range window, except for the spectral tails of the passband chain's
-    carrier and sum terms (>= 60 dB below the peak) and, for beat and budget, the direct-detection
-    term ``resp*P_in(t)``, whose amplitude is ``sqrt(P_in/P_LO)/2`` of the heterodyne term's: each
-    must stay 10 dB below the noise floor. The options each level refuses are refused here too.
+    Each level of :data:`EXACT` models the receiver's signal in the range window exactly, except for
+    the spectral tails of the passband chain's carrier and sum terms and, for beat and budget, the
+    direct-detection term ``resp*P_in(t)`` (amplitude ``sqrt(P_in/P_LO)/2`` of the heterodyne
+    term's). A scene qualifies up to the strength where the level was verified against passband
+    (:data:`VERIFIED_SNR_DB`, :data:`VERIFIED_DIRECT_DETECTION_DB`); the options each level refuses
+    are refused here too.
     """
     from torchladar.config import ConfigError
     from torchladar.validation import rician_refusals, validate_run
@@ -164,15 +169,17 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -
         return str(err)
     for p in powers_w:
         snr = expected_output_snr_db(cfg, p)
-        if snr > TAILS_BELOW_PEAK_DB[level] - 10:
-            return f"a strong return (output SNR about {snr:.0f} dB): the tails it leaves out would show"
+        if snr > VERIFIED_SNR_DB[level]:
+            return (f"a strong return (expected output SNR {snr:.0f} dB): {level} is verified against passband up "
+                    f"to {VERIFIED_SNR_DB[level]:.0f} dB")
         if level in WITHOUT_DIRECT_DETECTION:
             dd_db = float(ratio_to_db(p / cfg.system.lo_power_w / 4))  # direct detection / heterodyne, in power
-            if snr + dd_db > -10:
-                return (f"the direct-detection term (P_in/P_LO = {p / cfg.system.lo_power_w:.2g}) would reach "
-                        "the noise floor, and the level leaves it out")
-    if level == "budget" and cfg.impairments.target != "none" if hasattr(cfg, "impairments") else False:
-        return "a fluctuating target: the closed form's range error is a bound, not the estimate"
+            if snr + dd_db > VERIFIED_DIRECT_DETECTION_DB:
+                return (f"the direct-detection term (P_in/P_LO = {p / cfg.system.lo_power_w:.2g}), which {level} "
+                        "leaves out, is stronger than where it was verified")
+    impairments = getattr(cfg, "impairments", None)
+    if level == "budget" and impairments is not None and impairments.target in ("speckle", "mixture"):
+        return "a fading target: the closed form's range error assumes a steady tone"
     return None
 
 

@@ -25,6 +25,7 @@ from functools import cached_property
 from typing import Any
 
 import torch
+from omegaconf import OmegaConf
 
 from torchladar.filters import band_mask
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
@@ -32,6 +33,12 @@ from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
 from torchladar.waveform import chirp_rate_hz_s, envelope_harmonics
+
+
+def _typed(node):
+    """A structured-config node as its dataclass instance; anything else (a namespace of tensors,
+    :mod:`torchladar.differentiable`) as it is."""
+    return OmegaConf.to_object(node) if OmegaConf.is_config(node) else node
 
 
 @dataclass
@@ -44,15 +51,17 @@ class Setup:
     dtype: torch.dtype
     direction: str | None = None  # "up" or "down": this level's chirp (default: system.chirp_direction)
 
-    @property
+    @cached_property
     def system(self):
-        """The ``system`` group: the transceiver hardware."""
-        return self.cfg.system
+        """The ``system`` group, the transceiver hardware, as a typed
+        :class:`~torchladar.config.SystemConfig` read once from the composed config (its keys are
+        read in every stage of a level; a DictConfig lookup costs microseconds each)."""
+        return _typed(self.cfg.system)
 
-    @property
+    @cached_property
     def sim(self):
-        """The ``sim`` group: how the scene is computed."""
-        return self.cfg.sim
+        """The ``sim`` group, how the scene is computed, as a typed :class:`~torchladar.config.SimConfig`."""
+        return _typed(self.cfg.sim)
 
     @property
     def detector(self) -> str:
