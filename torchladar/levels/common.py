@@ -36,9 +36,10 @@ from torchladar.waveform import chirp_rate_hz_s, envelope_harmonics
 
 
 def _typed(node):
-    """A structured-config node as its dataclass instance; anything else (a namespace of tensors,
-    :mod:`torchladar.differentiable`) as it is."""
-    return OmegaConf.to_object(node) if OmegaConf.is_config(node) else node
+    """A structured-config node as its dataclass instance; anything else (an untyped DictConfig, a
+    namespace of tensors from :mod:`torchladar.differentiable`) as it is."""
+    structured = OmegaConf.is_config(node) and OmegaConf.get_type(node) not in (dict, None)
+    return OmegaConf.to_object(node) if structured else node
 
 
 @dataclass
