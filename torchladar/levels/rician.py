@@ -135,7 +135,10 @@ class RicianLevel(BeatLevel):
 
     def tone_bins(self, scene) -> torch.Tensor:
         """``E[Y]``: the range-window bins (normalised by n) of the detector's expected output,
-        ``(scenes, K)`` complex128."""
+        ``(scenes, K)`` complex128, computed once per scene (the pilot and the draws share it)."""
+        return self.cached("mean_cache", lambda: self._mean_bins(scene))
+
+    def _mean_bins(self, scene) -> torch.Tensor:
         bb, su = self.baseband, self.setup
         x = torch.fft.ifft(bb.envelope_spectrum(scene))  # s(t), (scenes, 1, n) complex128
         sigma = torch.sqrt(bb.noise_variance_a2()) if not su.psd_zero else torch.zeros(())
