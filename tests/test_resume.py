@@ -57,3 +57,31 @@ def test_checkpoints_of_another_configuration_are_not_reused(short_cfg, tmp_path
         sim.run(checkpoint_dir=tmp_path / "p")
     other = Simulator.from_config(short_cfg(*base, "sim.seed=7"), input_power_w=1e-10).run(checkpoint_dir=tmp_path / "p")
     assert other.results["resumed_chunks"] == 0
+
+
+@pytest.mark.parametrize("damage", [b"", b"garbage, not a checkpoint", "truncate"])
+def test_a_damaged_chunk_is_moved_aside_and_recomputed(short_cfg, tmp_path, damage):
+    cfg = short_cfg("sim.trials=6", "sim.pulses=2", "sim.max_memory_gb=0.006", "receiver.detector=iq")
+    reference = Simulator.from_config(cfg, input_power_w=1e-10).run()
+    first = Simulator.from_config(cfg, input_power_w=1e-10)
+    first.run(checkpoint_dir=tmp_path / "partial", keep_checkpoints=True)
+    chunks = sorted((tmp_path / "partial").glob("chunk_*.pt"))
+    assert len(chunks) >= 2
+    bad = chunks[1]
+    bad.write_bytes(bad.read_bytes()[:100] if damage == "truncate" else damage)
+    out = Simulator.from_config(cfg, input_power_w=1e-10).run(checkpoint_dir=tmp_path / "partial")
+    assert out.results["corrupt_chunks_recomputed"] == 1
+    assert out.results["resumed_chunks"] == len(chunks) - 1
+    assert torch.equal(out.spectrum, reference.spectrum)
+
+
+def test_resume_false_recomputes_and_partial_goes_only_after_the_results(cfg, tmp_path):
+    from torchladar.app import run
+
+    c = cfg("sim.trials=2", "sim.pulses=1", "sim.fidelity=beat", "sim.resume=false")
+    stale = tmp_path / "partial"
+    stale.mkdir()
+    (stale / "chunk_000000000_0123456789abcdef.pt").write_bytes(b"an old run's chunk")
+    results = run(c, tmp_path, echo=lambda *_: None)
+    assert results["simulation"]["resumed_chunks"] == 0 and results["simulation"]["corrupt_chunks_recomputed"] == 0
+    assert (tmp_path / "results.json").exists() and not stale.exists()

@@ -30,8 +30,9 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchladar.compose import CONF_DIR, CONF_MODULE, compose  # noqa: F401 - re-exported: torchladar.app.compose
+from torchladar.checkpoints import Checkpoints
 from torchladar.config import ConfigError, register_configs
-from torchladar.validation import validate
+from torchladar.validation import check_overrides, validate
 from torchladar.link_budget import LinkBudget
 
 log = logging.getLogger("torchladar")
@@ -56,7 +57,10 @@ def run(cfg: DictConfig, out_dir: Path | None = None, echo=print) -> dict[str, A
 
         sim = Simulator.from_config(cfg, budget=budget)
         echo(sim.plan_text())
-        outcome = sim.run(checkpoint_dir=None if out_dir is None else out_dir / "partial")
+        partial = None if out_dir is None else out_dir / "partial"
+        if partial is not None and not cfg.sim.resume:
+            Checkpoints.discard(partial)  # sim.resume=false recomputes: no chunk of an earlier run is reused
+        outcome = sim.run(checkpoint_dir=partial, keep_checkpoints=True)
         results["simulation"] = outcome.results
         echo(outcome.report(budget))
         if out_dir is not None and cfg.sim.plots:
@@ -69,6 +73,7 @@ def run(cfg: DictConfig, out_dir: Path | None = None, echo=print) -> dict[str, A
     if out_dir is not None:
         path = out_dir / RESULTS
         write_json_atomic(path, results)
+        Checkpoints.discard(out_dir / "partial")  # only once the results are safely on disk
         echo(f"results: {path}")
     return results
 
@@ -151,5 +156,12 @@ def _record_failure(out_dir: Path, message: str) -> None:
 
 
 def main() -> None:
-    """Console entry point (same as ``python -m torchladar``)."""
+    """Console entry point (same as ``python -m torchladar``). The overrides are checked against
+    the schema first (:func:`~torchladar.validation.check_overrides`): a user error exits 2 with
+    one line, no traceback."""
+    try:
+        check_overrides(sys.argv[1:])
+    except ConfigError as err:
+        print(f"torchladar: configuration error: {err}", file=sys.stderr)
+        sys.exit(2)
     _hydra_main()

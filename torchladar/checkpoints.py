@@ -12,12 +12,15 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import shutil
 from pathlib import Path
 from typing import Any
 
 import torch
+
+log = logging.getLogger("torchladar")
 
 
 class Checkpoints:
@@ -34,20 +37,33 @@ class Checkpoints:
         key = json.dumps([data, (scene.range_m.tolist(), scene.input_power_w.tolist()), chunk, fidelity,
                           "directions stacked"], sort_keys=True, default=str)
         self.key = hashlib.sha256(key.encode()).hexdigest()[:16]
-        self.chunks, self.loaded, self.saved = chunks, 0, 0
+        self.chunks, self.loaded, self.saved, self.corrupt = chunks, 0, 0, 0
         self._mark()
 
     def _path(self, first: int) -> Path:
         return self.dir / f"chunk_{first:09d}_{self.key}.pt"
 
     def load(self, first: int) -> tuple[torch.Tensor, dict] | None:
-        """The chunk starting at trial ``first``, or None if it is not done."""
+        """The chunk starting at trial ``first``, or None if it is not done. A chunk file that
+        cannot be read (truncated, empty, garbage) is reported by name, moved aside as
+        ``<name>.corrupt`` and computed again."""
         path = self._path(first)
         if not path.exists():
             return None
-        data = torch.load(path, weights_only=True)
+        try:
+            data = torch.load(path, weights_only=True)
+            spectrum, taps = data["spectrum"], data["taps"]
+            if not isinstance(spectrum, torch.Tensor) or not isinstance(taps, dict):
+                raise TypeError("not a chunk")
+        except Exception as err:  # noqa: BLE001 - any unreadable file is recomputed, never trusted
+            aside = path.with_name(path.name + ".corrupt")
+            os.replace(path, aside)
+            log.warning("checkpoint %s could not be read (%s: %s); moved to %s and recomputed", path,
+                        type(err).__name__, str(err).splitlines()[0] if str(err) else "", aside.name)
+            self.corrupt += 1
+            return None
         self.loaded += 1
-        return data["spectrum"], data["taps"]
+        return spectrum, taps
 
     def save(self, first: int, y: torch.Tensor, taps: dict) -> None:
         tmp = self._path(first).with_suffix(".tmp")
@@ -63,3 +79,8 @@ class Checkpoints:
 
     def finish(self) -> None:
         shutil.rmtree(self.dir, ignore_errors=True)
+
+    @staticmethod
+    def discard(directory: Path | str) -> None:
+        """Remove the chunks of earlier runs (``sim.resume=false``: recompute everything)."""
+        shutil.rmtree(directory, ignore_errors=True)

@@ -68,7 +68,7 @@ def run_facts(setup: Setup, fidelity: str, reason: str, device, runtime_s: float
         "noise_psd_a2_hz": float(setup.noise_psd_a2_hz.mean()),
         "runtime_s": runtime_s,
         "runtime_per_pulse_s": runtime_s / (sim.trials * sim.pulses),
-        "resumed_chunks": 0,
+        "resumed_chunks": 0, "corrupt_chunks_recomputed": 0,
         "stages": stages,
     }
 

@@ -198,13 +198,15 @@ class Simulator:
 
     # --------------------------------------------------------------------------------- the run
 
-    def run(self, progress: bool | None = None, checkpoint_dir: Path | str | None = None) -> Outcome:
+    def run(self, progress: bool | None = None, checkpoint_dir: Path | str | None = None,
+            keep_checkpoints: bool = False) -> Outcome:
         """Run all trials (in memory-bounded chunks) and compute the figures of merit.
 
         ``progress``: a progress bar over pulses (default: only on a terminal, never in CI).
         ``checkpoint_dir``: each finished chunk is saved there (:class:`~torchladar.checkpoints.Checkpoints`);
         a rerun with the same configuration loads the finished chunks instead of recomputing them,
-        and the directory is removed when the run completes.
+        and the directory is removed when the run completes (``keep_checkpoints``: left for the
+        caller to remove once it has written the results, as the app does).
         """
         self._synchronize()
         start = time.perf_counter()
@@ -220,7 +222,9 @@ class Simulator:
         outcome = simulated_outcome(Y, taps, self.directions, self._facts(runtime))
         if store:
             outcome.results["resumed_chunks"] = store.loaded
-            store.finish()
+            outcome.results["corrupt_chunks_recomputed"] = store.corrupt
+            if not keep_checkpoints:
+                store.finish()
         return outcome
 
     def _all_chunks(self, progress, checkpoint_dir):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import json
 import math
+import re
 from dataclasses import fields
 from typing import Any, get_type_hints
 
@@ -332,8 +333,91 @@ def _fingerprint(cfg: Any) -> str | None:
 _VALID: dict[str, None] = {}  # fingerprints of configs found valid, oldest first
 
 
+def _numeric_fields(schema) -> dict[str, str]:
+    """The numeric fields of a config dataclass (``float``, ``int``, optional ones and lists of them):
+    name -> ``"number"`` or ``"list"``."""
+    out = {}
+    for f in fields(schema):
+        text = str(f.type)
+        if text in ("float", "int", "Optional[float]", "Optional[int]", "float | None", "int | None"):
+            out[f.name] = "number"
+        elif text in ("list[float]", "list[int]", "List[float]", "List[int]"):
+            out[f.name] = "list"
+    return out
+
+
+def _finite_in_range(key: str, v: Any) -> None:
+    """Every number of the configuration is finite and of a magnitude physics can mean: dB values
+    within +-300 dB, powers [W] at most 1 MW, anything else within +-1e30 in its SI unit."""
+    if v is None:
+        return
+    _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v), key, v,
+           "must be a finite number")
+    name = key.rsplit(".", 1)[-1]
+    if name.endswith(("_db", "_dbm", "_dbw")) or name.endswith("_dbm]"):
+        _check(abs(v) <= 300, key, v, "must be within -300 .. +300 (dB)")
+    elif name.endswith("_w"):
+        _check(v <= 1e6, key, v, "must be at most 1e6 W")
+    else:
+        _check(abs(v) <= 1e30, key, v, "must be within -1e30 .. +1e30")
+
+
+def validate_numbers(cfg: Any) -> None:
+    """Every numeric key of every group, and every element of its numeric lists (the experiments'
+    grids and ``experiment.batch``), generated from the schema dataclasses so that a new key is
+    covered by itself."""
+    from torchladar.config import BatchGrid
+
+    groups = [(name, getattr(cfg, name, None), schema) for name, schema in get_type_hints(Config).items()]
+    groups.append(("experiment.batch", getattr(getattr(cfg, "experiment", None), "batch", None), BatchGrid))
+    for prefix, node, schema in groups:
+        if node is None or not hasattr(schema, "__dataclass_fields__"):
+            continue
+        for name, kind in _numeric_fields(schema).items():
+            value = getattr(node, name, None)
+            key = f"{prefix}.{name}"
+            for v in (list(value or []) if kind == "list" else [value]):
+                _finite_in_range(key if kind == "number" else f"{key}[]", v)
+
+
+def validate_device(m: Any) -> None:
+    """``sim.device = 'cuda'`` needs a CUDA device (checked before anything runs)."""
+    if m.device == "cuda":
+        import torch  # noqa: PLC0415
+
+        _check(torch.cuda.is_available(), "sim.device", m.device,
+               "no CUDA device is available here: use cpu, or auto (CUDA when there is one)")
+
+
+def validate_complete(cfg: Any) -> None:
+    """No mandatory value left unset: choosing a group's schema node (``system=schema``) leaves
+    its ``name`` and every key without a default missing."""
+    if not isinstance(cfg, DictConfig):
+        return
+    missing = sorted(OmegaConf.missing_keys(cfg))
+    if missing:
+        group = missing[0].split(".")[0]
+        options = group_options(group)
+        raise ConfigError(f"{', '.join(missing[:4])} {'is' if len(missing) == 1 else 'are'} unset: {group} = "
+                          f"'schema' is the group's type, not an option; choose one of {', '.join(options) or '(none)'}")
+
+
+def group_options(group: str) -> list[str]:
+    """The options of a config group that the package ships (``torchladar/conf/<group>/*.yaml``)."""
+    from importlib import resources  # noqa: PLC0415
+
+    try:
+        folder = resources.files("torchladar.conf").joinpath(group)
+        return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+    except (FileNotFoundError, NotADirectoryError, OSError):
+        return []
+
+
 def _validate(cfg: Any) -> None:
+    validate_complete(cfg)
     validate_keys(cfg)
+    validate_numbers(cfg)
+    validate_device(cfg.sim)
     validate_experiment(cfg.experiment)
     validate_system(cfg.system)
     validate_scene(cfg.scene, cfg.system)
@@ -432,3 +516,58 @@ def check_memory(max_memory_gb: float, one_pulse_bytes: float, fit_pulses: int, 
     if not splittable:
         raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small: {need} at {what}, whose "
                           "pulses cannot be computed apart; raise sim.max_memory_gb or use fewer pulses")
+
+
+#: override values a boolean key accepts
+BOOLEAN_WORDS = ("true", "false")
+
+
+def check_overrides(argv: list[str]) -> None:
+    """Command-line overrides checked against the schema before Hydra composes anything, so that
+    torchladar's message comes first: a misspelt key (with the nearest key), a group option that
+    the package does not ship (when no config directory of the user's is added), and a boolean key
+    given anything but ``true`` or ``false`` (OmegaConf would read ``2`` as true)."""
+    from torchladar.config import Config  # noqa: PLC0415
+
+    groups = get_type_hints(Config)
+    own_configs = any(a.startswith(("--config-dir", "-cd", "hydra.searchpath")) for a in argv)
+    for arg in argv:
+        if arg.startswith("-") or "=" not in arg or arg.startswith(("hydra.", "hydra/", "+", "~")):
+            continue
+        key, value = arg.split("=", 1)
+        listed = value.strip().startswith("[")
+        sweep = ("," in value and not listed) or "(" in value
+        if "." not in key:
+            if key in groups and not own_configs and not sweep and value not in group_options(key) + ["schema"]:
+                hint = difflib.get_close_matches(value, group_options(key), n=1)
+                raise ConfigError(f"{key} = {value!r} is invalid: the options are {', '.join(group_options(key))}"
+                                  + (f"; did you mean {hint[0]!r}?" if hint else ""))
+            continue
+        group, name = key.split(".", 1)
+        schema = groups.get(group)
+        if schema is None or "." in name or not hasattr(schema, "__dataclass_fields__"):
+            continue
+        known = {f.name: f for f in fields(schema)}
+        if name not in known:
+            hint = difflib.get_close_matches(name, list(known), n=1)
+            raise ConfigError(f"{key} = {value!r} is invalid: unknown key (not in {schema.__name__})"
+                              + (f"; did you mean {group}.{hint[0]}?" if hint else ""))
+        if not sweep and value.strip().lower() not in ("null", "none"):
+            _check_value(key, value, str(known[name].type), listed)
+
+
+def _check_value(key: str, value: str, kind: str, listed: bool) -> None:
+    """One command-line value of a boolean, integer, float or numeric-list key, as its type says."""
+    if kind in ("list[int]", "List[int]", "list[float]", "List[float]"):
+        items = [v.strip() for v in value.strip().strip("[]").split(",") if v.strip()] if listed else [value]
+        for item in items:
+            _check_value(key, item, "int" if "int" in kind else "float", False)
+    elif kind == "bool":
+        _check(value.strip().lower() in BOOLEAN_WORDS, key, value, "must be true or false")
+    elif kind in ("int", "Optional[int]"):
+        _check(re.fullmatch(r"[+-]?[0-9_]+", value.strip()) is not None, key, value, "must be an integer")
+    elif kind in ("float", "Optional[float]"):
+        try:
+            float(value)
+        except ValueError:
+            raise ConfigError(f"{key} = {value!r} is invalid: must be a number") from None
