@@ -85,3 +85,18 @@ def test_resume_false_recomputes_and_partial_goes_only_after_the_results(cfg, tm
     results = run(c, tmp_path, echo=lambda *_: None)
     assert results["simulation"]["resumed_chunks"] == 0 and results["simulation"]["corrupt_chunks_recomputed"] == 0
     assert (tmp_path / "results.json").exists() and not stale.exists()
+
+
+def test_a_second_run_in_the_same_directory_is_refused_and_a_stale_lock_taken_over(cfg, tmp_path):
+    import os
+
+    from torchladar.app import LOCK, DirectoryInUse, run
+
+    c = cfg("sim.trials=2", "sim.pulses=1", "sim.fidelity=budget")
+    (tmp_path / LOCK).write_text(str(os.getpid()))  # a live process holds it
+    with pytest.raises(DirectoryInUse, match="in use by another torchladar run"):
+        run(c, tmp_path, echo=lambda *_: None)
+    assert not (tmp_path / "results.json").exists()
+    (tmp_path / LOCK).write_text("999999999")  # a process that does not exist: the lock is stale
+    run(c, tmp_path, echo=lambda *_: None)
+    assert (tmp_path / "results.json").exists() and not (tmp_path / LOCK).exists()

@@ -15,6 +15,7 @@ multirun a configuration error fails that job only, and the launcher goes on wit
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import logging
@@ -40,9 +41,64 @@ log = logging.getLogger("torchladar")
 register_configs()
 
 
-def run(cfg: DictConfig, out_dir: Path | None = None, echo=print) -> dict[str, Any]:
-    """Validate ``cfg``, evaluate the budget, simulate, and write ``results.json`` to ``out_dir``."""
+def run(cfg: DictConfig, out_dir: Path | None = None, echo=print, lock: bool = True) -> dict[str, Any]:
+    """Validate ``cfg``, evaluate the budget, simulate, and write ``results.json`` to ``out_dir``
+    (which one run at a time may use: :func:`run_lock`; ``lock=False`` when the caller holds it)."""
     validate(cfg)
+    if out_dir is None or not lock:
+        return _run(cfg, out_dir, echo)
+    with run_lock(out_dir):
+        return _run(cfg, out_dir, echo)
+
+
+LOCK = ".torchladar.lock"
+
+
+class DirectoryInUse(ConfigError):
+    """The run directory is locked by another live torchladar run."""
+
+
+@contextlib.contextmanager
+def run_lock(out_dir: Path):
+    """Exclusive use of a run directory: a lock file created exclusively, holding the process id.
+    A second run in the same directory is refused while the first one lives (a ConfigError naming
+    it); a lock left by a process that no longer exists is taken over."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            break
+        except FileExistsError:
+            try:
+                pid = int(path.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and _alive(pid):
+                raise DirectoryInUse(f"hydra.run.dir = {str(out_dir)!r} is in use by another torchladar run (process "
+                                  f"{pid}): wait for it, or choose another directory") from None
+            path.unlink(missing_ok=True)  # a stale lock: its process is gone
+    else:
+        raise DirectoryInUse(f"hydra.run.dir = {str(out_dir)!r}: its lock {LOCK} cannot be taken")
+    with os.fdopen(fd, "w") as f:
+        f.write(str(os.getpid()))
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
     budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses)
     echo(f"torchladar: system={cfg.system.name} scene={cfg.scene.name} "
          f"receiver={cfg.receiver.detector} fidelity={cfg.sim.fidelity}")
@@ -127,11 +183,20 @@ def _hydra_main(cfg: DictConfig) -> None:
         if done is not None:
             print(f"skipping: complete results exist: {done}")
             return
+    try:
+        with run_lock(out_dir):
+            _locked_job(cfg, out_dir, hydra_cfg)
+    except DirectoryInUse as err:  # another run has the directory: touch nothing of it
+        print(f"torchladar: configuration error: {err}", file=sys.stderr)
+        sys.exit(2)
+
+
+def _locked_job(cfg: DictConfig, out_dir: Path, hydra_cfg) -> None:
     # a job that runs starts clean: no stale results (of another config) or error from before
     for name in (RESULTS, ERROR):
         (out_dir / name).unlink(missing_ok=True)
     try:
-        run(cfg, out_dir)
+        run(cfg, out_dir, lock=False)
     except ConfigError as err:
         message = f"torchladar: configuration error: {err}"
         print(message, file=sys.stderr)
