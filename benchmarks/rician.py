@@ -58,7 +58,7 @@ def statistics(out) -> dict:
     r = out.results
     power = power_spectrum(out.spectrum)
     trials = power.shape[0]
-    _, _, kt = out_truth(out)
+    kt = true_bin(out)
     s_i = power.gather(-1, kt.reshape(-1, 1)).squeeze(-1)
     n = r["noise_power"]
     lo, hi = r["output_snr_db_ci95"]
@@ -120,7 +120,7 @@ def false_alarm_rate(out, pfa: float) -> tuple[float, int]:
     """The fraction of bins more than GUARD_BINS from the true beat that exceed ``-ln(pfa)`` times
     their trial's noise level (the mean of those bins), and how many bins were counted."""
     power = power_spectrum(out.spectrum)
-    _, _, kt = out_truth(out)
+    kt = true_bin(out)
     idx = torch.arange(power.shape[-1])
     far = (idx.unsqueeze(0) - kt.reshape(-1, 1)).abs() > GUARD_BINS
     level = (power * far).sum(-1, keepdim=True) / far.sum(-1, keepdim=True)
@@ -128,10 +128,31 @@ def false_alarm_rate(out, pfa: float) -> tuple[float, int]:
     return float(hits / far.sum()), int(far.sum())
 
 
-def out_truth(out):
+def true_bin(out) -> torch.Tensor:
     """The window index of the true beat, per trial (as the read-out takes it)."""
-    kt = (out.beat_axis_hz - out.results["beat_frequency_hz"]).abs().argmin().expand(out.spectrum.shape[0])
-    return None, None, kt
+    return (out.beat_axis_hz - out.results["beat_frequency_hz"]).abs().argmin().expand(out.spectrum.shape[0])
+
+
+def noise_profile_check() -> list[dict]:
+    """The noise-only closed form against a 64-pulse pilot of the baseband chain, on the default
+    system at powers from far below to near threshold: the mean noise level's ratio (the signal x
+    noise share the closed form leaves out) and the two profiles' correlation over the pulse."""
+    from torchladar.levels.common import scene_cnr_db
+
+    rows = []
+    for power in (-100, -95, -90, -84, -78, -72):
+        cfg = configure([f"scene.input_power_dbm={power}", "sim.pilot_pulses=64"], "rician", 2, 1)
+        sim = Simulator.from_config(cfg)
+        with torch.no_grad():
+            pilot, closed = sim.level.pilot_profile(sim.scene), sim.level.noise_only_profile()
+        rows.append({"input_power_dbm": power, "cnr_db": scene_cnr_db(cfg, float(sim.scene.input_power_w)),
+                     "pilot_over_closed_form": float(pilot.mean() / closed.mean()),
+                     "pilot_error_db": sim.level.pilot_error_db,
+                     "profile_correlation": float(torch.corrcoef(torch.stack([pilot, closed]))[0, 1])})
+        r = rows[-1]
+        print(f"{power} dBm, CNR {r['cnr_db']:.1f} dB: pilot / closed form {r['pilot_over_closed_form']:.4f} "
+              f"(pilot error {r['pilot_error_db']:.3f} dB), correlation {r['profile_correlation']:.3f}", flush=True)
+    return rows
 
 
 def gaussianity(quick: bool) -> list[dict]:
@@ -211,8 +232,8 @@ zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws
     the profile is measured instead, by a pilot of the exact baseband chain from a random stream of
     its own, smoothed over 2 % of the pulse. The pilot is sized for a 0.05 dB Monte Carlo error of the
     noise level, which each run reports (`simulation.validity.pilot_noise_error_db`).
-  * Against the pilot, the closed form is 0.2 % low at CNR -26 dB, 1.3 % at -20 dB, 5.4 % at -14 dB
-    and 19 % at -8 dB: the signal x noise share, `1.3 % * 10^((CNR + 20.2)/10)`, is 0.33 % at the switch.
+  * Against the pilot (the first table below), the closed form falls short by the signal x noise
+    share, about `1.3 % * 10^((CNR + 20.2)/10)`: 0.33 % at the switch.
 * **What it shares with the baseband level**: the ideal envelope detector. It leaves out the
   rectifier's harmonics and their aliasing, which the benchmark below finds below Monte Carlo
   error against passband.
@@ -228,6 +249,13 @@ def markdown(result: dict) -> str:
     lines = ["# The rician level: the envelope receiver, fast and exact", "",
              f"Produced by `python -m benchmarks.rician` on {machine_line(result['machine'])} "
              f"({result['date']}).", "", *MODEL, "",
+             "## The noise-only closed form against the pilot", "",
+             "Default system, one pulse, a pilot of 64 baseband pulses (`noise_profile_check`): the pilot's mean "
+             "noise level over the closed form's, and the two time profiles' correlation over the pulse.", "",
+             "| input power | CNR | pilot / closed form | pilot's own error | correlation |",
+             "| ---: | ---: | ---: | ---: | ---: |",
+             *[f"| {r['input_power_dbm']} dBm | {r['cnr_db']:.1f} dB | {r['pilot_over_closed_form']:.4f} | "
+               f"{r['pilot_error_db']:.3f} dB | {r['profile_correlation']:.3f} |" for r in result["noise_profile"]], "",
              "## Accuracy against passband", "",
              "rician draws 2048 trials, passband 160 (1 pulse) or 48 (4 or 10 pulses), other seeds. Targets: "
              "output SNR within max(0.3 dB, 2 sigma) (linear SNR within 2 sigma where one run has no measurable "
@@ -269,7 +297,8 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="docs/rician.md")
     ap.add_argument("--json", default="benchmarks/results/rician.json")
     a = ap.parse_args(argv)
-    result = {"machine": machine(), "date": time.strftime("%Y-%m-%d"), "accuracy": accuracy(a.quick),
+    result = {"machine": machine(), "date": time.strftime("%Y-%m-%d"), "noise_profile": noise_profile_check(),
+              "accuracy": accuracy(a.quick),
               "gaussianity": gaussianity(a.quick), "speed": speed(a.quick)}
     Path(a.json).write_text(json.dumps(result, indent=1, default=str))
     Path(a.out).write_text(markdown(result))
