@@ -66,9 +66,8 @@ def calibration_table(points: list[dict], tim: dict, command: str, th: int, comm
                   "shows no significant signal there (S - N < 2 standard errors, or S <= N), the error is "
                   f"undefined and the sigma is set to {UNMEASURABLE_SIGMA_DB:g} dB so that auto never picks the "
                   f"level there. relative_cost = the level's median time per pulse over passband's (float32, {th} "
-                  "thread(s), same receiver and pulses). torchladar.levels.auto uses the row of the nearest cnr_db and ignores "
-                  "pulses; rows with the same (detector, fidelity, cnr_db) are ordered worst bound "
-                  "(|error| + 2 sigma) first, so it takes the conservative one."),
+                  "thread(s), same receiver and pulses). torchladar.levels.auto takes the worse bound (|error| + 2 sigma) "
+                  "of the two calibrated cnr_db that bracket a scene's, every row of each, and ignores pulses."),
         "entries": entries,
     }
 
@@ -101,9 +100,10 @@ def compact_calibration(table: dict) -> str:
     lines = ["# The calibration table of sim.fidelity=auto (torchladar/levels/auto.py reads it). Generated, do not edit."]
     lines += [f"# {key}: {gen[key]}" for key in HEADER_KEYS if gen.get(key)]
     lines += [f"# grid: {grid_description(entries)}",
-              "# tolerance: cheapest level first, auto takes the row of the nearest cnr_db (pulses not looked at; of "
-              "equally near rows the first, and rows of one detector, fidelity and cnr_db are written worst bound first) "
-              "and runs the level if |snr_error_db| + 2 snr_error_sigma_db <= sim.tolerance_db; else passband",
+              "# tolerance: a calibrated-only level qualifies for a scene of the calibration's configuration when "
+              "the worse bound |snr_error_db| + 2 snr_error_sigma_db of the two calibrated cnr_db that bracket the "
+              "scene's (every row of each; pulses not looked at) is <= sim.tolerance_db, never outside the calibrated "
+              "range (torchladar/levels/auto.py); rows also veto an exact level",
               "# columns: snr_error_db = the level's output SNR minus passband's [dB]; snr_error_sigma_db = its Monte "
               f"Carlo standard uncertainty, {UNMEASURABLE_SIGMA_DB:g} where it cannot be measured (auto never picks "
               "the level there)",

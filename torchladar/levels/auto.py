@@ -1,12 +1,19 @@
-"""``auto``: pick the cheapest level whose measured error for this kind of scene is in tolerance.
+"""``auto``: the cheapest level that is right for this scene, never a guess.
 
-The calibration table ``torchladar/calibration.csv`` is written by the repository's benchmark
-``python -m benchmarks.fidelity`` and shipped with the package: for each receiver, level and
-photodiode CNR of its scene grid, the output-SNR error against ``passband`` and its Monte Carlo
-uncertainty. For a scene, ``auto`` finds the calibrated CNR nearest to the scene's (the link
-budget's coherent SNR in B_rec, eq. 3-19) and takes, cheapest first, the first level whose error
-bound ``|error| + 2*sigma`` is at most ``sim.tolerance_db``; ``passband`` is the reference and
-always qualifies.
+A level qualifies in one of two ways (:func:`choose`):
+
+* **exact by construction** in the scene's domain (:data:`EXACT`, :func:`exact_domain`): the
+  options it models, and a return no stronger than where it was verified against passband
+  (:data:`VERIFIED_SNR_DB`);
+* **calibrated**: the calibration table ``torchladar/calibration.csv`` (written by the repository's
+  benchmark ``python -m benchmarks.fidelity`` and shipped with the package) holds, per receiver,
+  level and photodiode CNR of its scene grid (eq. 3-19, :func:`scene_cnr_db`), the output-SNR
+  error against ``passband`` and its Monte Carlo uncertainty. The bound ``|error| + 2*sigma`` is
+  taken as the worse of the two calibrated CNRs that bracket the scene's (:func:`bracketed_bound`),
+  never extrapolated, and only for the calibration's own configuration (:func:`uncovered_options`).
+
+Cheapest first, the first level within ``sim.tolerance_db`` runs; ``passband`` is the reference
+and always qualifies. :func:`validity` says the same of a level the user chose.
 """
 
 from __future__ import annotations
