@@ -8,7 +8,8 @@ pulse length (4, 10 or 40 us), the range inside the gate's beat window, the RF a
 off), the filter shape (brick wall or Butterworth) and 1-100 pulses. auto runs it, passband runs
 it (the reference, other seeds), and the two output SNRs must agree within ``sim.tolerance_db``
 plus twice their combined Monte Carlo uncertainty (linear SNR within twice its uncertainty where
-either has no measurable signal). Speed: auto's time per pulse against the NumPy/SciPy float64
+either has no measurable signal). auto runs at least 64 trials and at least 256 pulses in all
+(:data:`MIN_ENSEMBLE`), its whole time (building the simulator, choosing, running) counted. Speed: auto's time per pulse against the NumPy/SciPy float64
 chain's (``benchmarks/numpy_baseline.py``, measured per pulse length in the same process), one
 torch thread. The distribution is written to ``docs/auto.md`` and ``benchmarks/results/auto_grid.json``.
 """
@@ -32,6 +33,9 @@ from torchladar.simulator import Simulator
 
 PULSE_LENGTHS_S = (4e-6, 10e-6, 40e-6)
 TOLERANCE_DB = 0.5  # sim.tolerance_db's default, which auto runs with
+#: auto's ensemble: at least this many pulses (trials x pulses, at least 64 trials), as the
+#: fast levels' speed target counts them; auto's fixed cost per scene is in its time
+MIN_ENSEMBLE = 256
 
 
 def draw_scene(rng: random.Random) -> list[str]:
@@ -97,7 +101,7 @@ def main(argv=None) -> None:
         T = float(overrides[5].split("=")[1])
         ref_trials = max(8, min(64, int(2000 / pulses * 4e-6 / T)))
         try:
-            auto, seconds, level = result(overrides, "auto", max(64, ref_trials), seed=10 + i)
+            auto, seconds, level = result(overrides, "auto", max(64, math.ceil(MIN_ENSEMBLE / pulses)), seed=10 + i)
             ref, _, _ = result(overrides, "passband", ref_trials, seed=1000 + i)
         except Exception as err:  # noqa: BLE001 - a scene auto or passband refuses is recorded, not fatal
             rows.append({"scene": overrides, "error": f"{type(err).__name__}: {err}"})

@@ -131,10 +131,13 @@ def test_auto_picks_the_cheapest_level_within_tolerance_never_extrapolating(cfg)
     assert level == "rician" and "exact by construction" in why  # the envelope receiver's exact fast level
     level, why = choose(low, p_low, table, per_trial=True)  # rician needs one scene: baseband is next
     assert level == "baseband" and "exact by construction" in why
-    strong = cfg("scene.input_power_dbm=0")  # CNR about +64 dB: every exact level's tails would show
+    # CNR about +64 dB: with the mean from the exact chain (levels/exact_mean.py) rician stays exact
+    assert choose(cfg("scene.input_power_dbm=0"), 1e-3, table)[0] == "rician"
+    strong = cfg("scene.input_power_dbm=0", "sim.exact_mean=false")  # the models' tails would show
     level, why = choose(strong, 1e-3, table)
     assert level == "passband" and "beat: scene CNR" in why and "outside its calibrated range" in why
-    moved = cfg("scene.input_power_dbm=0", "system.lo_power_w=5e-3")  # not the calibration's system
+    assert "rician: a strong return" in why
+    moved = cfg("scene.input_power_dbm=0", "system.lo_power_w=5e-3", "sim.exact_mean=false")  # not the calibration's system
     level, why = choose(moved, 1e-3, table)
     assert level == "passband" and "not calibrated for system.lo_power_w" in why
     assert choose(strong, 1e-3, {"entries": []})[0] == "passband"
@@ -142,8 +145,10 @@ def test_auto_picks_the_cheapest_level_within_tolerance_never_extrapolating(cfg)
 
 @pytest.mark.parametrize("overrides, level", [
     (["receiver.detector=iq", "scene.input_power_dbm=-72"], "budget"),   # exact by construction for I/Q
-    (["receiver.detector=iq", "scene.input_power_dbm=20"], "passband"),  # a strong return: the tails would show
-    (["receiver.detector=iq", "scene.input_power_dbm=-15", "system.lo_power_w=6e-5"], "passband"),
+    (["receiver.detector=iq", "scene.input_power_dbm=20", "sim.exact_mean=false"], "passband"),  # the tails would show
+    (["receiver.detector=iq", "scene.input_power_dbm=20"], "budget"),  # the mean from the exact chain
+    (["receiver.detector=iq", "scene.input_power_dbm=-15", "system.lo_power_w=6e-5", "sim.exact_mean=false"], "passband"),
+    (["receiver.detector=iq", "scene.input_power_dbm=-15", "system.lo_power_w=6e-5"], "budget"),
     (["receiver.detector=iq", "system.rf_amplifier=true", "scene.input_power_dbm=-70"], "budget"),
     (["scene.input_power_dbm=-72"], "rician"),
     (["system=thesis_simulation", "scene.range_m=100", "scene.gate_m=0.001", "scene.input_power_dbm=-63"], "rician"),

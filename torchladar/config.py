@@ -117,6 +117,9 @@ class SimConfig:
     # rician: pulses of the baseband chain that measure the noise profile (null: enough for a
     # 0.05 dB Monte Carlo error of the noise level, 18 for the thesis's 40 us pulse)
     pilot_pulses: Optional[int] = None
+    # beat, budget, rician: the range window's mean from the exact chain (the if level, noise-free,
+    # once per scene); null: for a strong return only (torchladar/levels/exact_mean.py)
+    exact_mean: Optional[bool] = None
     tolerance_db: float = 0.5  # auto: the largest output-SNR error allowed against passband
     baseband_sample_rate_hz: float = 1.25e9  # complex-envelope rate of the baseband level
     trials: int = 8

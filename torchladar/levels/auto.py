@@ -4,7 +4,8 @@ A level qualifies in one of two ways (:func:`choose`):
 
 * **exact by construction** in the scene's domain (:data:`EXACT`, :func:`exact_domain`): the
   options it models, and a return no stronger than where it was verified against passband
-  (:data:`VERIFIED_SNR_DB`);
+  (:data:`VERIFIED_SNR_DB`) unless the level takes the range window's mean from the exact chain
+  (beat, budget, rician for a strong return: :mod:`torchladar.levels.exact_mean`);
 * **calibrated**: the calibration table ``torchladar/calibration.csv`` (written by the repository's
   benchmark ``python -m benchmarks.fidelity`` and shipped with the package) holds, per receiver,
   level and photodiode CNR of its scene grid (eq. 3-19, :func:`scene_cnr_db`), the output-SNR
@@ -29,6 +30,7 @@ from omegaconf import OmegaConf
 
 from torchladar.levels import COST_ORDER
 from torchladar.levels.common import scene_cnr_db  # noqa: F401 - auto's CNR axis
+from torchladar.levels.exact_mean import LEVELS_WITH_EXACT_MEAN, exact_mean_on, expected_output_snr_db
 from torchladar.units import ratio_to_db
 
 CALIBRATION_FILE = "calibration.csv"
@@ -67,7 +69,7 @@ def load_calibration() -> dict | None:
 #: calibrated-only level uncovered
 FREE_KEYS = {"system": {"name"},
              "sim": {"name", "fidelity", "tolerance_db", "trials", "pulses", "seed", "dtype", "device", "max_memory_gb",
-                     "taps", "plots", "resume", "pilot_pulses"},
+                     "taps", "plots", "resume", "pilot_pulses", "exact_mean"},
              "receiver": {"name", "detector", "estimator", "detection_pfa"},
              "scene": {"name", "input_power_dbm", "range_m", "gate_m", "phase_rad", "reflectivity", "extinction_per_m"},
              "impairments": {"name"}, "budget": None, "experiment": None}
@@ -113,44 +115,39 @@ def uncovered_options(cfg: Any) -> list[str]:
     return out
 
 
+def bracket(rows: list[dict], cnr: float) -> tuple[float, float] | None:
+    """The two calibrated CNRs that bracket ``cnr`` (equal on a calibrated point); None outside."""
+    points = sorted({r["cnr_db"] for r in rows})
+    if not points or not points[0] - 1e-6 <= cnr <= points[-1] + 1e-6:
+        return None
+    return max(p for p in points if p <= cnr + 1e-6), min(p for p in points if p >= cnr - 1e-6)
+
+
 def bracketed_bound(rows: list[dict], cnr: float) -> tuple[float, str, float] | None:
     """The calibrated error bound ``|error| + 2*sigma`` at ``cnr``: the larger of the two
     calibrated CNRs that bracket it (of each, its worst row), never a point outside the grid;
     with the text saying which, and the largest ``|error|`` there. None outside the calibrated range."""
-    if not rows:
+    pair = bracket(rows, cnr)
+    if pair is None:
         return None
-    points = sorted({r["cnr_db"] for r in rows})
-    if not points[0] - 1e-6 <= cnr <= points[-1] + 1e-6:
-        return None
-    lo = max(p for p in points if p <= cnr + 1e-6)
-    hi = min(p for p in points if p >= cnr - 1e-6)
+    lo, hi = pair
     near = [r for r in rows if r["cnr_db"] in (lo, hi)]
     bound = max(abs(r["snr_error_db"]) + 2 * r["snr_error_sigma_db"] for r in near)
     error = max(abs(r["snr_error_db"]) for r in near)
     return bound, f"calibrated at CNR {lo:.1f} and {hi:.1f} dB", error
 
 
-def expected_output_snr_db(cfg: Any, input_power_w: float) -> float:
-    """An upper bound of the scene's range peak over its noise floor [dB]: the linear receiver's
-    bin SNR with a flat front end, ``|A0*c1/2|**2 / (2*S/T) * N = (resp*pol)**2*P_LO*P_in*c1**2*T*N/(2*S)``
-    (``c1`` the envelope's first harmonic, S the one-sided noise PSD; the envelope detector's
-    output SNR is at most this)."""
-    from torchladar.impairments import mixing_efficiency
-    from torchladar.photodetector import photodiode_noise_psd_a2_hz
-    from torchladar.waveform import envelope_harmonics
-
-    s, sim = cfg.system, cfg.sim
-    psd = float(photodiode_noise_psd_a2_hz(
-        s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, torch.tensor(input_power_w, dtype=torch.float64),
-        s.dark_current_a, thermal=sim.thermal_noise, shot=sim.shot_noise,
-        amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
-        load_resistance_ohm=s.load_resistance_ohm))
-    if psd <= 0:
-        return math.inf
-    c1 = float(envelope_harmonics(s.modulation_index, s.modulation)[1][0])
-    pol = math.cos(s.polarization_angle_rad / 2)
-    signal = (s.responsivity_a_w * pol) ** 2 * s.lo_power_w * input_power_w * c1**2 * mixing_efficiency(s, cfg.scene)
-    return float(ratio_to_db(signal * s.pulse_length_s * sim.pulses / (2 * psd)))
+def refuting_error(rows: list[dict], cnrs: list[float], tolerance_db: float) -> str | None:
+    """For a level exact by construction, whether its calibration refutes it: a row at a bracketing
+    CNR whose error is both significant (``|error| > 2*sigma``) and beyond the tolerance (None: none
+    is). An exact level's calibration error is Monte Carlo noise; only a real one vetoes it."""
+    for pair in filter(None, (bracket(rows, c) for c in cnrs)):
+        for r in rows:
+            e, sigma = abs(r["snr_error_db"]), r["snr_error_sigma_db"]
+            if r["cnr_db"] in pair and e > max(2 * sigma, tolerance_db):
+                return (f"its calibration measured {r['snr_error_db']:+.2f} +- {sigma:.2f} dB at CNR "
+                        f"{r['cnr_db']:.1f} dB (beyond {tolerance_db:g} dB)")
+    return None
 
 
 def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -> str | None:
@@ -174,6 +171,8 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -
         validate_run(cfg, level)
     except ConfigError as err:
         return str(err)
+    if level in LEVELS_WITH_EXACT_MEAN and exact_mean_on(cfg, powers_w, per_trial):
+        return None  # the mean from the exact chain: no strength limit (torchladar/levels/exact_mean.py)
     for p in powers_w:
         snr = expected_output_snr_db(cfg, p)
         if snr > VERIFIED_SNR_DB[level]:
@@ -192,12 +191,13 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -
 
 def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False) -> tuple[str, str]:
     """The level ``auto`` runs and why (one sentence): the cheapest level that is exact by
-    construction in this scene's domain (:func:`exact_domain`) or whose calibrated error,
-    bracketed in CNR (:func:`bracketed_bound`), is within ``sim.tolerance_db`` for every power
-    of the scene; a level's own calibration rows veto it too. ``passband`` is the reference."""
+    construction in this scene's domain (:func:`exact_domain`) and not refuted by its own
+    calibration (:func:`refuting_error`), or whose calibrated error, bracketed in CNR
+    (:func:`bracketed_bound`), is within ``sim.tolerance_db`` for every power of the scene.
+    ``passband`` is the reference."""
     calibration = load_calibration() if calibration is None else calibration
     tol, det = cfg.sim.tolerance_db, cfg.receiver.detector
-    powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).reshape(-1)})
+    powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
     cnrs = [scene_cnr_db(cfg, p) for p in powers]
     uncovered = uncovered_options(cfg)
     notes = []
@@ -209,11 +209,12 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
         measured = all(b is not None for b in bounds) and bool(bounds)
         worst = max((b[0] for b in bounds), default=math.inf) if measured else math.inf
         if level in EXACT[det]:
-            why = exact_domain(level, cfg, powers, per_trial)
-            if why is None and (not measured or worst <= tol):
+            why = exact_domain(level, cfg, powers, per_trial) or refuting_error(rows, cnrs, tol)
+            if why is None:
                 return level, (f"{level}: exact by construction for the {det} receiver in this scene's domain"
-                               + (f" (and {bounds[0][1]}: error bound {worst:.2f} dB)" if measured else ""))
-            notes.append(f"{level}: {why or f'calibrated error bound {worst:.2f} dB > {tol:g} dB'}")
+                               + (f" (and {bounds[0][1]}: measured error {bounds[0][2]:.2f} dB, bound "
+                                  f"{worst:.2f} dB)" if measured else ""))
+            notes.append(f"{level}: {why}")
             continue
         if uncovered:
             notes.append(f"{level}: not calibrated for {', '.join(uncovered[:3])}")
@@ -251,13 +252,15 @@ def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
     calibrated output-SNR error here (``expected_snr_error_db``, bracketed in CNR) and a ``warning``
     when that exceeds ``sim.tolerance_db`` or is unknown (outside the calibration)."""
     det, tol = cfg.receiver.detector, cfg.sim.tolerance_db
-    powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).reshape(-1)})
+    powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
     if fidelity in ("passband", "if", "baseband"):
         return {"exact": True, "model": "sampled chain" + (" (the reference)" if fidelity == "passband" else "")}
     if fidelity in EXACT[det]:
         why = exact_domain(fidelity, cfg, powers, per_trial)
         if why is None:
-            return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain"}
+            mean = exact_mean_on(cfg, powers, per_trial) and fidelity in LEVELS_WITH_EXACT_MEAN
+            return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
+                    "mean": "the exact chain (the if level, noise-free)" if mean else "the level's model"}
         return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
                 "warning": f"sim.fidelity = {fidelity!r} runs outside the domain where it is exact: {why}; "
                            "compare with sim.fidelity=passband (or auto)"}

@@ -23,6 +23,10 @@ keeps the photoreceiver's clipping of the upper sideband; it drops the rectifier
 signal x noise and noise x noise products, so it is wrong below threshold (the benchmark
 shows by how much, and ``auto`` does not pick it there).
 
+For a strong return the tone is replaced by the window's mean from the exact chain (the ``if``
+level run once without noise, :mod:`~torchladar.levels.exact_mean`): the direct-detection term,
+the filters' transients and the tails the tone leaves out set the far bins' floor there.
+
 Coherent integration of N pulses of independent noise is drawn as one pulse of noise with
 1/N of the variance (exact in distribution) unless per-pulse taps are requested.
 
@@ -52,6 +56,7 @@ from torchladar.filters import band_mask
 from torchladar.impairments import STREAM_FOLDED_DOWN
 from torchladar.levels.base import Level
 from torchladar.levels.common import Setup
+from torchladar.levels.passband import IFLevel
 from torchladar.receiver import dechirp_content_hz, dechirp_rate_hz
 from torchladar.rng import randn_per_pulse, randn_per_trial
 from torchladar.stages import integrate
@@ -102,7 +107,10 @@ class BeatLevel(Level):
         return 2 * self._h(-f_i) ** 2
 
     def tone_bins(self, scene) -> torch.Tensor:
-        """Range-window DFT bins (normalised by n) of the noise-free beat, ``(scenes, K)``."""
+        """Range-window DFT bins (normalised by n) of the noise-free beat, ``(scenes, K)``: the
+        tone's model, or for a strong return the exact chain's (:mod:`~torchladar.levels.exact_mean`)."""
+        if self.setup.exact_mean:
+            return IFLevel.cached_window_mean(self)
         return self.tone_samples(scene, bins=True)
 
     def tone_samples(self, scene, bins: bool = False) -> torch.Tensor:
@@ -276,7 +284,8 @@ class BeatLevel(Level):
                              + ("; phase noise cancels in the envelope" if self.envelope and imp.phase_noise else "")))
         return rows + [
             dict(stage="beat_tone", domain="spectrum", rate_hz=self.tone_rate_hz, shape=[scenes, K], dtype="float64",
-                 note=f"{model}; bins of the range window only; once per scene"),
+                 note=(f"{model}; the mean from the exact chain (the if level noise-free, one pulse, float64)"
+                       if su.exact_mean else model) + "; bins of the range window only; once per scene"),
             dict(stage="noise", domain="samples", rate_hz=self.sample_rate_hz, shape=[draws, self.n_beat],
                  dtype=sim.dtype, note="skipped: zero PSD" if su.psd_zero else
                  ("non-stationary PSD profile" if self.envelope else "white") +

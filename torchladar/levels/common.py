@@ -51,6 +51,7 @@ class Setup:
     device: torch.device
     dtype: torch.dtype
     direction: str | None = None  # "up" or "down": this level's chirp (default: system.chirp_direction)
+    noiseless: bool = False  # no receiver noise whatever ``sim`` says (the exact mean, levels/exact_mean.py)
 
     @cached_property
     def system(self):
@@ -124,11 +125,12 @@ class Setup:
     def noise_psd_a2_hz(self) -> torch.Tensor:
         """One-sided PSD S of the photodiode's current noise [A^2/Hz], ``(trials or 1, 1, 1)``."""
         s, sim = self.system, self.cfg.sim
-        return photodiode_noise_psd_a2_hz(
+        psd = photodiode_noise_psd_a2_hz(
             s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
             thermal=sim.thermal_noise, shot=sim.shot_noise,
             amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
             load_resistance_ohm=s.load_resistance_ohm)
+        return torch.zeros_like(psd) if self.noiseless else psd
 
     @property
     def psd_zero(self) -> bool:
@@ -146,6 +148,23 @@ class Setup:
         from torchladar.impairments import ImpairmentModel
 
         return ImpairmentModel.from_config(self.cfg)
+
+    @cached_property
+    def exact_mean(self) -> bool:
+        """The beat, budget and rician levels take the range window's mean from the exact chain
+        (a strong return, :func:`~torchladar.levels.exact_mean.exact_mean_on`); never for a scene
+        that autograd differentiates (the exact chain's mean is a constant)."""
+        from torchladar.levels.exact_mean import exact_mean_on
+
+        sc = self.scene
+        differentiable = any(t.requires_grad for t in (sc.range_m, sc.input_power_w, *sc.params.values()))
+        return not (self.noiseless or differentiable) and exact_mean_on(self.cfg, sc.input_power_w, sc.per_trial)
+
+    def noiseless_copy(self) -> "Setup":
+        """This setup without receiver noise, in float64 (the exact mean), sharing the typed groups."""
+        copy = Setup(self.cfg, self.scene, self.device, torch.float64, direction=self.direction, noiseless=True)
+        copy.__dict__.update({k: self.__dict__[k] for k in ("system", "sim", "impairments") if k in self.__dict__})
+        return copy
 
     def scene_of(self, trials: range) -> Scene:
         """The scene of a chunk of trials: its rows of a per-trial scene, or the one scene."""

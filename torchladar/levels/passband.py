@@ -261,6 +261,25 @@ class IFLevel(PassbandLevel):
         za = s.responsivity_a_w * (p_in * env * env + su.lo_power(scene)) + a0 * env * carrier
         return za, ({"za": za} if "za" in want else {})
 
+    @classmethod
+    def exact_window_mean(cls, setup) -> torch.Tensor:
+        """The range-window bins (normalised by n, as the fast levels' ``tone_bins``) of this level
+        run noise-free for one pulse in float64, ``(1, K)`` complex128: the exact mean of a steady
+        scene (:mod:`~torchladar.levels.exact_mean`)."""
+        with torch.no_grad():
+            y, _ = cls(setup.noiseless_copy()).run_chunk(range(0, 1), pulses=1)
+        return y.to(torch.complex128)
+
+    @classmethod
+    def cached_window_mean(cls, level) -> torch.Tensor:
+        """:meth:`exact_window_mean` of a fast level's setup, computed once and kept as the level's
+        non-persistent buffer (the scene is steady and not differentiated: it never goes stale)."""
+        value = getattr(level, "exact_mean_cache", None)
+        if value is None:
+            value = cls.exact_window_mean(level.setup)
+            level.register_buffer("exact_mean_cache", value, persistent=False)
+        return value
+
     def source_rows(self, scenes: int) -> list[dict]:
         fs, n = self.sample_rate_hz, self.n
         return [dict(stage="if_photocurrent", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",

@@ -53,6 +53,7 @@ from torchladar.impairments import STREAM_PILOT
 from torchladar.levels.baseband import BasebandLevel
 from torchladar.levels.beat import BeatLevel
 from torchladar.levels.common import Setup, scene_cnr_db
+from torchladar.levels.passband import IFLevel
 from torchladar.signal import Signal
 
 #: the pilot's Monte Carlo error of the noise level when ``sim.pilot_pulses`` is null [dB]
@@ -135,16 +136,32 @@ class RicianLevel(BeatLevel):
 
     def tone_bins(self, scene) -> torch.Tensor:
         """``E[Y]``: the range-window bins (normalised by n) of the detector's expected output,
-        ``(scenes, K)`` complex128, computed once per scene (the pilot and the draws share it)."""
-        return self.cached("mean_cache", lambda: self._mean_bins(scene))
+        ``(scenes, K)`` complex128, computed once per scene (the pilot and the draws share it);
+        for a strong return plus what the ideal detector leaves out (:meth:`exact_correction`)."""
+        mean = self.cached("mean_cache", lambda: self._mean_bins(scene))
+        if not self.setup.exact_mean:
+            return mean
+        return mean + self.cached("correction_cache", lambda: self.exact_correction(scene))
+
+    def _envelope(self, scene) -> torch.Tensor:
+        return torch.fft.ifft(self.baseband.envelope_spectrum(scene))  # s(t), (scenes, 1, n) complex128
+
+    def _stages(self, detected: torch.Tensor) -> torch.Tensor:
+        """The detector's output samples through the linear stages to the range-window bins."""
+        bb = self.baseband
+        sig = Signal.from_samples(detected, bb.sample_rate_hz)
+        return bb.receiver.spectra_after("detector", sig)[..., 0, :].to(torch.complex128)
 
     def _mean_bins(self, scene) -> torch.Tensor:
         bb, su = self.baseband, self.setup
-        x = torch.fft.ifft(bb.envelope_spectrum(scene))  # s(t), (scenes, 1, n) complex128
+        x = self._envelope(scene)
         sigma = torch.sqrt(bb.noise_variance_a2()) if not su.psd_zero else torch.zeros(())
-        mean = rician_mean(x.abs(), sigma.to(x.device)) / math.pi  # the detector is |x|/pi
-        sig = Signal.from_samples(mean, bb.sample_rate_hz)
-        return bb.receiver.spectra_after("detector", sig)[..., 0, :].to(torch.complex128)
+        return self._stages(rician_mean(x.abs(), sigma.to(x.device)) / math.pi)  # the detector is |x|/pi
+
+    def exact_correction(self, scene) -> torch.Tensor:
+        """The exact chain's noise-free window minus the ideal detector's (:mod:`~torchladar.levels.exact_mean`):
+        the direct-detection term, the real rectifier's harmonics and the filters' transients."""
+        return IFLevel.cached_window_mean(self) - self._stages(self._envelope(scene).abs() / math.pi)
 
     def noise_scale(self, trials: range, scene) -> torch.Tensor:
         su = self.setup
@@ -158,7 +175,8 @@ class RicianLevel(BeatLevel):
         bb, P = self.baseband, self.pilot_pulses
         with torch.no_grad():
             _, taps = bb.run_chunk(range(0, P), ("presum_fft",), pulses=1)
-        noise = taps["presum_fft"][:, 0, :].to(torch.complex128).cpu() - self.tone_bins(scene).cpu()
+        model_mean = self.cached("mean_cache", lambda: self._mean_bins(scene))  # the pilot's own mean
+        noise = taps["presum_fft"][:, 0, :].to(torch.complex128).cpu() - model_mean.cpu()
         # undo LPF2 (the draws get it again, BeatLevel.run_chunk), then to the beat-rate samples
         d = self._beat_samples(noise / self.lpf2.cpu().double().clamp_min(1e-12))  # (P, n_beat)
         per_pulse = d.square()
@@ -205,8 +223,10 @@ class RicianLevel(BeatLevel):
         su, bb = self.setup, self.baseband
         for row in rows:
             if row["stage"] == "beat_tone":
+                extra = (" plus the exact chain's deterministic correction (the if level noise-free)"
+                         if su.exact_mean else "")
                 row.update(rate_hz=bb.sample_rate_hz, note="exact mean: the Rician mean E|x|/pi of the baseband "
-                           "envelope through LPF1, dechirp, LPF2; bins of the range window only; once per scene")
+                           f"envelope through LPF1, dechirp, LPF2{extra}; bins of the range window only; once per scene")
             if row["stage"] == "noise" and not su.psd_zero:
                 how = (f"the noise-only closed form (CNR {self.cnr_db:.1f} dB)" if self.noise_only else
                        f"measured by a pilot of {self.pilot_pulses} baseband pulses (own stream)")
