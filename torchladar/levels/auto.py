@@ -150,7 +150,8 @@ def refuting_error(rows: list[dict], cnrs: list[float], tolerance_db: float) -> 
     return None
 
 
-def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -> str | None:
+def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
+                 exact_mean: bool | None = None) -> str | None:
     """Why ``level`` is not exact by construction for this configuration (None: it is).
 
     Each level of :data:`EXACT` models the receiver's signal in the range window exactly, except for
@@ -171,7 +172,8 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool) -
         validate_run(cfg, level)
     except ConfigError as err:
         return str(err)
-    if level in LEVELS_WITH_EXACT_MEAN and exact_mean_on(cfg, powers_w, per_trial):
+    exact_mean = exact_mean_on(cfg, powers_w, per_trial) if exact_mean is None else exact_mean
+    if level in LEVELS_WITH_EXACT_MEAN and exact_mean:
         return None  # the mean from the exact chain: no strength limit (torchladar/levels/exact_mean.py)
     for p in powers_w:
         snr = expected_output_snr_db(cfg, p)
@@ -199,7 +201,8 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
     tol, det = cfg.sim.tolerance_db, cfg.receiver.detector
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
     cnrs = [scene_cnr_db(cfg, p) for p in powers]
-    uncovered = uncovered_options(cfg)
+    uncovered = None  # uncovered_options(cfg), only once a calibrated-only level is reached (it is slow)
+    exact_mean = exact_mean_on(cfg, powers, per_trial)  # the same for every level: once
     notes = []
     for level in COST_ORDER[:-1]:
         if level == "rician" and det != "envelope":
@@ -209,13 +212,14 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
         measured = all(b is not None for b in bounds) and bool(bounds)
         worst = max((b[0] for b in bounds), default=math.inf) if measured else math.inf
         if level in EXACT[det]:
-            why = exact_domain(level, cfg, powers, per_trial) or refuting_error(rows, cnrs, tol)
+            why = exact_domain(level, cfg, powers, per_trial, exact_mean) or refuting_error(rows, cnrs, tol)
             if why is None:
                 return level, (f"{level}: exact by construction for the {det} receiver in this scene's domain"
                                + (f" (and {bounds[0][1]}: measured error {bounds[0][2]:.2f} dB, bound "
                                   f"{worst:.2f} dB)" if measured else ""))
             notes.append(f"{level}: {why}")
             continue
+        uncovered = uncovered_options(cfg) if uncovered is None else uncovered
         if uncovered:
             notes.append(f"{level}: not calibrated for {', '.join(uncovered[:3])}")
             continue
@@ -256,9 +260,10 @@ def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
     if fidelity in ("passband", "if", "baseband"):
         return {"exact": True, "model": "sampled chain" + (" (the reference)" if fidelity == "passband" else "")}
     if fidelity in EXACT[det]:
-        why = exact_domain(fidelity, cfg, powers, per_trial)
+        exact_mean = exact_mean_on(cfg, powers, per_trial)
+        why = exact_domain(fidelity, cfg, powers, per_trial, exact_mean)
         if why is None:
-            mean = exact_mean_on(cfg, powers, per_trial) and fidelity in LEVELS_WITH_EXACT_MEAN
+            mean = exact_mean and fidelity in LEVELS_WITH_EXACT_MEAN
             return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
                     "mean": "the exact chain (the if level, noise-free)" if mean else "the level's model"}
         return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
