@@ -49,8 +49,8 @@ class Scene:
             raise ValueError(f"range_m must be > 0, got {self.range_m.tolist()}")
         if torch.any(self.input_power_w < 0) or not torch.all(torch.isfinite(self.input_power_w)):
             raise ValueError(f"input_power_w must be finite and >= 0, got {self.input_power_w.tolist()}")
-        if self.gate_m <= 0:
-            raise ValueError(f"gate_m must be > 0, got {self.gate_m}")
+        if self.gate_m < 0:
+            raise ValueError(f"gate_m must be >= 0, got {self.gate_m}")
 
     @property
     def per_trial(self) -> bool:

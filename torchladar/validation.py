@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchladar.config import Config, ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
-from torchladar.waveform import chirp_rate_hz_s
+from torchladar.waveform import chirp_rate_hz_s, chirp_stop_hz
 
 __all__ = ["ConfigError", "validate", "validate_run", "check_memory"]
 
@@ -79,7 +79,8 @@ def validate_system(s: Any) -> None:
            f"must lie inside BPF1 ({s.bpf1_low_hz:g}, {s.bpf1_high_hz:g}) Hz")
     chirp_stop = s.chirp_start_hz + s.chirp_bandwidth_hz
     _check(s.lpf1_hz >= chirp_stop, "system.lpf1_hz", s.lpf1_hz,
-           f"must pass the chirp: >= chirp stop frequency {chirp_stop:g} Hz")
+           f"must pass the chirp: system.lpf1_hz >= f_stop = system.chirp_start_hz + system.chirp_bandwidth_hz "
+           f"= {chirp_stop:g} Hz (LPF1 keeps the detected envelope, the chirp itself)")
     _check(s.lpf2_hz < s.chirp_start_hz, "system.lpf2_hz", s.lpf2_hz,
            f"must be below system.chirp_start_hz = {s.chirp_start_hz:g} (it must reject the sum "
            "terms of the dechirp)")
@@ -87,8 +88,81 @@ def validate_system(s: Any) -> None:
            f"the range window must hold at least 16 bins of 1/T = {1 / s.pulse_length_s:g} Hz")
 
 
+#: the AM sidebands of the chirp about a carrier f: f - f_stop .. f - f0 and f + f0 .. f + f_stop
+_F_STOP = "f_stop = system.chirp_start_hz + system.chirp_bandwidth_hz"
+
+
+def _inequality(key: str, value: Any, what: str, lhs: tuple[str, float], op: str, rhs: tuple[str, float],
+                where: str) -> None:
+    """``lhs op rhs`` (``op``: ``<=`` or ``<``), or a ConfigError for ``key`` giving the inequality, its
+    numbers and what its symbols are."""
+    ok = lhs[1] <= rhs[1] if op == "<=" else lhs[1] < rhs[1]
+    _check(ok, key, value, f"{what}: need {lhs[0]} {op} {rhs[0]}, but {lhs[1]:.6g} {op} {rhs[1]:.6g} Hz fails "
+                           f"({where})")
+
+
+def validate_chain(s: Any, detector: str) -> None:
+    """The chirp's AM sidebands through the receiver's filters, in the order the chain meets them.
+
+    The return's field envelope ``1 + a*m(t)`` puts the chirp band ``[f0, f_stop]`` on both sides
+    of the IF carrier: ``f_IF -+ [f0, f_stop]``. Both sidebands must lie inside BPF1 (either
+    receiver); for the envelope receiver, up-converted by ``f_up``, inside BPF2, which must reject
+    the lower mixing products ``|f_up - f|``; LPF1 must pass ``f_stop`` (:func:`validate_system`)
+    and reject the rectifier's second harmonic from ``2*(f_up + f_IF) - f_stop``. Each failure
+    names the inequality, its numbers and its keys."""
+    f_if, f_stop, f_up = s.if_offset_hz, chirp_stop_hz(s), s.upconversion_hz
+    where = f"f_IF = system.if_offset_hz = {f_if:g} Hz, {_F_STOP} = {f_stop:g} Hz"
+    _inequality("system.bpf1_low_hz", s.bpf1_low_hz, "the chirp's lower AM sideband must lie inside BPF1",
+                ("system.bpf1_low_hz", s.bpf1_low_hz), "<=", ("f_IF - f_stop", f_if - f_stop), where)
+    _inequality("system.bpf1_high_hz", s.bpf1_high_hz, "the chirp's upper AM sideband must lie inside BPF1",
+                ("f_IF + f_stop", f_if + f_stop), "<=", ("system.bpf1_high_hz", s.bpf1_high_hz), where)
+    if detector != "envelope":
+        return
+    where += f", f_up = system.upconversion_hz = {f_up:g} Hz"
+    _inequality("system.bpf2_low_hz", s.bpf2_low_hz, "the up-converted lower AM sideband must lie inside BPF2",
+                ("system.bpf2_low_hz", s.bpf2_low_hz), "<=", ("f_up + f_IF - f_stop", f_up + f_if - f_stop), where)
+    _inequality("system.bpf2_high_hz", s.bpf2_high_hz, "the up-converted upper AM sideband must lie inside BPF2",
+                ("f_up + f_IF + f_stop", f_up + f_if + f_stop), "<=", ("system.bpf2_high_hz", s.bpf2_high_hz), where)
+    image = max(abs(f_up - (f_if - f_stop)), abs(f_up - (f_if + f_stop)))
+    _inequality("system.bpf2_low_hz", s.bpf2_low_hz, "BPF2 must reject the up-converter's difference products",
+                ("max |f_up - (f_IF -+ f_stop)|", image), "<", ("system.bpf2_low_hz", s.bpf2_low_hz), where)
+    _inequality("system.lpf1_hz", s.lpf1_hz, "LPF1 must reject the rectifier's second harmonic",
+                ("system.lpf1_hz", s.lpf1_hz), "<", ("2*(f_up + f_IF) - f_stop", 2 * (f_up + f_if) - f_stop), where)
+
+
+def validate_nyquist(cfg: Any) -> None:
+    """The stages at ``sim.passband_sample_rate_hz`` hold what they carry (the photoreceiver,
+    BPF1, the up-converter and BPF2 are checked in :func:`validate_sim`): the dechirp product
+    reaches the content entering it plus ``f_stop`` and must lie below the Nyquist frequency
+    (it is computed at that rate when ``sim.decimate_dechirp=false``, and the decimated rate is a
+    divisor of it; the beat level's deterministic tone uses the same rate); the rectifier's second
+    harmonic ``2*(f_up + f_IF) -+ f_stop`` folds about the rate and must stay above LPF1."""
+    from torchladar.receiver import dechirp_content_hz  # noqa: PLC0415 - the receiver imports the config
+
+    s, m, detector = cfg.system, cfg.sim, cfg.receiver.detector
+    if m.fidelity == "baseband":
+        return  # its own rate: validate_sim
+    fs, f_stop = m.passband_sample_rate_hz, chirp_stop_hz(s)
+    content = dechirp_content_hz(s, detector)
+    what = "system.lpf1_hz" if detector == "envelope" else "the IF band's widest offset from system.if_offset_hz"
+    _check(fs >= 2 * (content + f_stop), "sim.passband_sample_rate_hz", fs,
+           f"the dechirp product reaches {what} + f_stop = {content:g} + {f_stop:g} Hz ({_F_STOP}): need "
+           f"sim.passband_sample_rate_hz >= 2*({content + f_stop:g}) = {2 * (content + f_stop):g} Hz")
+    if detector != "envelope" or m.fidelity not in ("passband", "if", "auto"):
+        return
+    band = (2 * (s.upconversion_hz + s.if_offset_hz) - f_stop, 2 * (s.upconversion_hz + s.if_offset_hz) + f_stop)
+    fold = lambda f: abs(f - fs * round(f / fs))  # noqa: E731 - the alias of f at rate fs, in [0, fs/2]
+    crosses = math.floor(band[0] / fs) != math.floor(band[1] / fs)
+    lowest = 0.0 if crosses else min(fold(band[0]), fold(band[1]))
+    _check(lowest > s.lpf1_hz, "sim.passband_sample_rate_hz", fs,
+           f"the rectifier's second harmonic 2*(system.upconversion_hz + system.if_offset_hz) -+ f_stop = "
+           f"{band[0]:g} .. {band[1]:g} Hz aliases down to {lowest:g} Hz at this rate: need it above "
+           f"system.lpf1_hz = {s.lpf1_hz:g} Hz")
+
+
 def validate_scene(sc: Any, s: Any) -> None:
-    _positive(sc, "scene", "range_m", "gate_m")
+    _positive(sc, "scene", "range_m")
+    _non_negative(sc, "scene", "gate_m")  # 0: the reference chirp at transmit time (a short range)
     _fraction(sc, "scene", "reflectivity")
     _non_negative(sc, "scene", "extinction_per_m")
     r0 = getattr(sc, "fried_parameter_m", None)
@@ -153,6 +227,9 @@ def validate_sim(m: Any, s: Any) -> None:
         v = getattr(m, n)
         _check(isinstance(v, int) and v >= 1, f"sim.{n}", v, "must be an integer >= 1")
     _positive(m, "sim", "max_memory_gb", "passband_carrier_hz", "passband_sample_rate_hz")
+    limit = getattr(m, "max_runtime_s", None)
+    _check(limit is None or (isinstance(limit, (int, float)) and not isinstance(limit, bool) and limit > 0),
+           "sim.max_runtime_s", limit, "must be null (no limit) or a run time > 0 s")
     _check(isinstance(m.seed, int) and m.seed >= 0, "sim.seed", m.seed, "must be an integer >= 0")
     from torchladar.receiver import TAP_NAMES  # noqa: PLC0415
 
@@ -402,6 +479,33 @@ def validate_complete(cfg: Any) -> None:
                           f"'schema' is the group's type, not an option; choose one of {', '.join(options) or '(none)'}")
 
 
+#: an interpolation that reads the environment (``${oc.env:NAME}``, also nested in another one)
+_ENV_INTERPOLATION = re.compile(r"(?<!\\)\$\{\s*oc\.env\s*:\s*([^,}]*)")
+
+
+def validate_resolvers(cfg: Any) -> None:
+    """No value reads the environment unless the user opts in with ``sim.allow_env=true``: an
+    ``${oc.env:NAME}`` interpolation would write the variable's value into results.json (the
+    resolved configuration) and into the collected tables (docs/sweeps.md, "Resolvers")."""
+    if not isinstance(cfg, DictConfig) or OmegaConf.select(cfg, "sim.allow_env", default=False) is True:
+        return
+    raw = OmegaConf.to_container(cfg, resolve=False)
+
+    def walk(node: Any, key: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{key}.{k}" if key else str(k))
+        elif isinstance(node, list):
+            for v in node:
+                walk(v, f"{key}[]")
+        elif isinstance(node, str):
+            found = _ENV_INTERPOLATION.search(node)
+            _check(found is None, key, node, f"it reads the environment variable {found.group(1).strip() if found else ''!r}, "
+                   "whose value would be written into results.json: set sim.allow_env=true to allow it")
+
+    walk(raw, "")
+
+
 def group_options(group: str) -> list[str]:
     """The options of a config group that the package ships (``torchladar/conf/<group>/*.yaml``)."""
     from importlib import resources  # noqa: PLC0415
@@ -415,6 +519,7 @@ def group_options(group: str) -> list[str]:
 
 def _validate(cfg: Any) -> None:
     validate_complete(cfg)
+    validate_resolvers(cfg)
     validate_keys(cfg)
     validate_numbers(cfg)
     validate_device(cfg.sim)
@@ -423,6 +528,8 @@ def _validate(cfg: Any) -> None:
     validate_scene(cfg.scene, cfg.system)
     validate_receiver(cfg.receiver)
     validate_sim(cfg.sim, cfg.system)
+    validate_chain(cfg.system, cfg.receiver.detector)
+    validate_nyquist(cfg)
     validate_budget(cfg.budget)
     if getattr(cfg, "impairments", None) is not None:
         validate_impairments(cfg.impairments, cfg)
