@@ -48,7 +48,8 @@ def _pulse_chunked(short_cfg, level: str, *extra: str):
     base = ["sim.trials=2", f"sim.pulses={PULSE_BLOCK + 16}", f"sim.fidelity={level}", "receiver.detector=iq",
             *extra]
     whole = Simulator.from_config(short_cfg(*base), input_power_w=1e-10)
-    gb = whole.level.bytes_per_trial(16) / 2**30
+    # 16 pulses of one trial, beside the arrays the run keeps to its end (torchladar.resources)
+    gb = (whole.level.bytes_per_trial(16) + whole.resources.held_bytes) / 2**30
     split = Simulator.from_config(short_cfg(*base, f"sim.max_memory_gb={gb}"), input_power_w=1e-10)
     assert whole.chunking() == (2, PULSE_BLOCK + 16) and split.chunking() == (1, 16)
     return whole.run(), split.run()

@@ -284,4 +284,5 @@ def test_override_dirname_leaves_out_keys_that_do_not_change_results():
     excluded = set(cfg.hydra.job.config.override_dirname.exclude_keys)
     assert {"sim.plots", "sim.resume", "sim.taps", "sim.max_memory_gb"} <= excluded
     assert not excluded & {"sim.trials", "sim.pulses", "sim.seed", "sim.fidelity", "sim.device"}
-    assert OmegaConf.to_container(cfg.hydra.sweep)["subdir"] == "${hydra.job.num}_${hydra.job.override_dirname}"
+    assert OmegaConf.to_container(cfg.hydra.sweep)["subdir"] == \
+        "${hydra.job.num}_${torchladar.dirname:${hydra.job.override_dirname}}"  # one safe path component

@@ -154,10 +154,12 @@ def write_json_atomic(path: Path, obj: Any) -> None:
 
 
 def _comparable(config: Any) -> Any:
-    """A config as plain JSON data, without the keys that do not change results (``sim.resume``)."""
+    """A config as plain JSON data, without the keys that do not change results (``sim.resume``,
+    ``sim.max_runtime_s``)."""
     data = copy.deepcopy(json.loads(json.dumps(config, allow_nan=False)))
     if isinstance(data, dict) and isinstance(data.get("sim"), dict):
         data["sim"].pop("resume", None)
+        data["sim"].pop("max_runtime_s", None)
     return data
 
 

@@ -2,8 +2,8 @@
 
 Each chunk's integrated spectra and taps are saved as ``chunk_<first trial>_<key>.pt`` in the
 run's ``partial/`` directory, with ``PARTIAL.json`` saying how far the run got. The key is a hash
-of everything that determines a chunk (the resolved configuration without ``sim.plots`` and
-``sim.resume``, the scene, the chunk size and the fidelity), so a rerun of another configuration
+of everything that determines a chunk (the resolved configuration without ``sim.plots``,
+``sim.resume`` and ``sim.max_runtime_s``, the scene, the chunk size and the fidelity), so a rerun of another configuration
 never loads them. Chunks are independent (per-trial random streams, :mod:`torchladar.rng`), so a
 resumed run equals an uninterrupted one. The directory is removed when the run completes.
 """
@@ -34,6 +34,7 @@ class Checkpoints:
         data = OmegaConf.to_container(cfg, resolve=True)
         data["sim"].pop("plots", None)
         data["sim"].pop("resume", None)
+        data["sim"].pop("max_runtime_s", None)  # a limit, not a result
         key = json.dumps([data, (scene.range_m.tolist(), scene.input_power_w.tolist()), chunk, fidelity,
                           "directions stacked"], sort_keys=True, default=str)
         self.key = hashlib.sha256(key.encode()).hexdigest()[:16]

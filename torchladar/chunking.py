@@ -16,8 +16,9 @@ def chunk_size(trials: int, bytes_per_trial: float, max_memory_gb: float) -> int
 
 
 def chunk_shape(trials: int, pulses: int, bytes_per_trial, max_memory_gb: float,
-                splittable_pulses: bool = True, what: str = "this level") -> tuple[int, int]:
-    """``(trials, pulses)`` per chunk within ``max_memory_gb``.
+                splittable_pulses: bool = True, what: str = "this level", held_gb: float = 0.0) -> tuple[int, int]:
+    """``(trials, pulses)`` per chunk within ``max_memory_gb``, less ``held_gb`` (the arrays the run
+    keeps until its end, :func:`~torchladar.resources.held_bytes`).
 
     ``bytes_per_trial(p)``: the working set of one trial of ``p`` pulses (affine in ``p``).
     Whole trials when one fits; otherwise one trial at a time, its pulses in chunks (a multiple
@@ -25,12 +26,13 @@ def chunk_shape(trials: int, pulses: int, bytes_per_trial, max_memory_gb: float,
     drawn twice). A budget too small for one pulse is a :class:`~torchladar.config.ConfigError`
     (:func:`~torchladar.validation.check_memory`).
     """
-    budget = max_memory_gb * 2**30
+    budget = (max_memory_gb - held_gb) * 2**30
     if bytes_per_trial(pulses) <= budget:
-        return chunk_size(trials, bytes_per_trial(pulses), max_memory_gb), pulses
+        return chunk_size(trials, bytes_per_trial(pulses), max_memory_gb - held_gb), pulses
     one = bytes_per_trial(1)
     per_pulse = max(bytes_per_trial(2) - one, 1.0)
     fit = int((budget - (one - per_pulse)) // per_pulse)
-    need = f"one trial of {pulses} pulses needs {bytes_per_trial(pulses) / 2**30:.3g} GB"
+    need = f"one trial of {pulses} pulses needs {bytes_per_trial(pulses) / 2**30:.3g} GB" + (
+        f" beside the {held_gb:.3g} GB the run keeps until its end" if held_gb > 1e-3 else "")
     check_memory(max_memory_gb, one, fit, splittable_pulses, need, what)
     return 1, fit - fit % PULSE_BLOCK if fit >= PULSE_BLOCK else fit

@@ -253,7 +253,8 @@ def collect(sweep_dir: Path) -> tuple[Any, list[str], list[str]]:
         keys.update(dict.fromkeys(values))
         # a result named like an override key (budget.near_field is both) is kept as result.<name>
         flat = {(f"result.{k}" if k in values else k): v for k, v in flat.items()}
-        return {"job": num, "status": status, **values, **flat, "error": error, "dir": where}
+        return {"job": num, "status": status, **values, **flat, "error": error, "dir": where,
+                JOB_OVERRIDES: list(overrides)}
 
     for job in _job_dirs(sweep_dir):
         overrides = yaml.load((job / ".hydra" / "overrides.yaml").read_text(), Loader=_Loader) or []
@@ -282,6 +283,7 @@ def collect(sweep_dir: Path) -> tuple[Any, list[str], list[str]]:
             overrides = sweep.jobs[num] if sweep.jobs is not None else []
             found[num] = make_row(num, MISSING, overrides, {}, "never ran: no job directory", "")
     rows = [found[n] for n in sorted(found)] + sorted(rows, key=lambda r: (r["job"] is None, r["job"] or 0))
+    exact = [r.pop(JOB_OVERRIDES) for r in rows]  # each row's overrides as written (the table types them)
     df = pd.DataFrame(rows)
     keys = [k for k in keys if k in df.columns]
     swept = sweep.swept or [c for c in keys if df[c].astype(str).nunique() > 1]
@@ -292,7 +294,12 @@ def collect(sweep_dir: Path) -> tuple[Any, list[str], list[str]]:
     df = df[lead + metrics + tail]
     df["job"] = df["job"].astype("Int64")
     df.attrs["override_keys"] = keys
+    df.attrs[JOB_OVERRIDES] = exact
     return df, swept, notes
+
+
+#: the ``attrs`` entry of a collected table holding each row's overrides exactly as the job had them
+JOB_OVERRIDES = "job_overrides"
 
 
 def _override_keys(df: Any) -> list[str]:
@@ -451,9 +458,11 @@ def report(df: Any, sweep_dir: Path, notes: Sequence[str], echo=print) -> int:
          + (f" (+{n[STALE]} stale job directories)" if n[STALE] else ""))
     for note in notes:
         echo(f"  note: {note}")
-    keys = _override_keys(df)
-    for _, row in df[df.status != OK].iterrows():
-        what = " ".join(f"{k}={_fmt(row[k])}" for k in keys if k in row and _present(row[k]))
+    keys, exact = _override_keys(df), df.attrs.get(JOB_OVERRIDES)
+    for index, row in df[df.status != OK].iterrows():
+        # the job's overrides exactly as it ran them (a NaN value too), else the table's typed columns
+        what = " ".join(exact[index]) if exact is not None and index < len(exact) else \
+            " ".join(f"{k}={_fmt(row[k])}" for k in keys if k in row and _present(row[k]))
         job = row["job"] if _present(row["job"]) else "?"
         echo(f"  {row['status']:<7} job {job}: {what}" + (f"  [{row['dir']}]" if row["dir"] else "")
              + (f"\n          {row['error']}" if row["error"] else ""))

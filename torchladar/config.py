@@ -124,7 +124,8 @@ class SimConfig:
     seed: int = 0
     dtype: str = "float32"  # float32 | float64
     device: str = "auto"  # cpu | cuda | auto
-    max_memory_gb: float = 2.0
+    max_memory_gb: float = 2.0  # one chunk's working set plus the arrays held for the run (torchladar.resources)
+    max_runtime_s: Optional[float] = None  # refuse a run estimated longer than this [s]; null: no limit
     passband_carrier_hz: float = 2e9  # stand-in for the optical carrier (thesis 5.3)
     passband_sample_rate_hz: float = 10e9
     decimate_dechirp: bool = True  # dechirp at the lowest alias-free rate (exact); false: literal chain
@@ -133,6 +134,7 @@ class SimConfig:
     taps: list[str] = field(default_factory=list)
     plots: bool = True
     resume: bool = True  # skip a job whose run dir holds complete results for the same config
+    allow_env: bool = False  # allow ${oc.env:...} in values (their resolved text goes into results.json)
 
 
 @dataclass
@@ -217,8 +219,38 @@ class Config:
     impairments: ImpairmentConfig = field(default_factory=ImpairmentConfig)
 
 
+#: the longest job directory name a sweep writes [bytes] (file systems allow 255)
+MAX_DIRNAME_BYTES = 200
+
+
+def safe_dirname(name: Any) -> str:
+    """A job directory name made from Hydra's ``override_dirname`` as one harmless path component:
+    path separators become ``_``, a run of dots ``..`` becomes ``__`` (so no value such as
+    ``scene.name=../../x`` can leave the sweep directory), control characters go, and a name
+    over :data:`MAX_DIRNAME_BYTES` bytes is cut and ends with a hash of the whole name (kept unique).
+    The ``torchladar.dirname`` resolver of ``hydra.sweep.subdir`` (``torchladar/conf/config.yaml``).
+
+    >>> safe_dirname("scene.name=../../../escaped")
+    'scene.name=_________escaped'
+    """
+    import hashlib
+    import re
+
+    text = str(name)
+    out = re.sub(r"\.\.+", lambda m: "_" * len(m.group()), re.sub(r"[/\\\x00-\x1f]", "_", text))
+    if len(out.encode()) > MAX_DIRNAME_BYTES:
+        digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+        out = out.encode()[:MAX_DIRNAME_BYTES - 13].decode(errors="ignore") + "~" + digest
+    return out
+
+
 def register_configs() -> None:
-    """Register the schemas; ``torchladar/conf/config.yaml`` and each group option extend them."""
+    """Register the schemas (``torchladar/conf/config.yaml`` and each group option extend them) and
+    the ``torchladar.dirname`` resolver (:func:`safe_dirname`)."""
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("torchladar.dirname"):
+        OmegaConf.register_new_resolver("torchladar.dirname", safe_dirname)
     cs = ConfigStore.instance()
     cs.store(name="torchladar_schema", node=Config)
     for group, node in [

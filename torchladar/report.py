@@ -6,8 +6,9 @@ from typing import Any
 
 
 def plan_text(fidelity: str, reason: str, trials: int, chunk: tuple[int, int], pulses: int, device,
-              rows: list[dict[str, Any]]) -> str:
-    """The plan: the level and why, the chunking, and one line per stage (:meth:`Level.plan`).
+              rows: list[dict[str, Any]], estimates: list[str] = ()) -> str:
+    """The plan: the level and why, the chunking, one line per stage (:meth:`Level.plan`), and
+    the estimated memory and run time (``estimates``: :meth:`~torchladar.resources.Resources.lines`).
 
     ``chunk``: ``(trials, pulses)`` per chunk; ``pulses``: the largest chirp direction's pulses.
     """
@@ -18,7 +19,7 @@ def plan_text(fidelity: str, reason: str, trials: int, chunk: tuple[int, int], p
     for r in rows:
         rate = f"{r['rate_hz'] / 1e9:8.4f} GS/s" if r["rate_hz"] else " " * 13
         lines.append(f"  {r['stage']:<16} {r['domain']:<8} {rate}  {str(r['shape']):<18} {r['dtype']:<8} {r['note']}")
-    return "\n".join(lines)
+    return "\n".join(lines + list(estimates))
 
 
 def report_text(r: dict[str, Any], budget=None) -> str:

@@ -42,6 +42,7 @@ from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
 from torchladar.readout import Outcome, closed_form_outcome, run_facts, simulated_outcome, truth
 from torchladar.report import plan_text
+from torchladar.resources import Resources, check_held, check_runtime, device_memory_bytes, held_bytes, runtime_s
 from torchladar.scene import Scene
 from torchladar.units import dbm_to_watts
 from torchladar.validation import validate, validate_run
@@ -73,6 +74,23 @@ class Simulator:
         self._chunking: tuple[int, int] | None = None
         self.directions = make_directions(self.level, lambda: LEVELS[self.fidelity](
             Setup(cfg, scene, self.device, self.dtype, direction="down")))
+        self._held_gb = 0.0
+        self.resources = self._plan_resources()
+
+    def _plan_resources(self) -> Resources:
+        """The run's memory and time, estimated and checked against ``sim.max_memory_gb``, the
+        machine's memory and ``sim.max_runtime_s`` before anything is computed (:mod:`torchladar.resources`);
+        the arrays held for the whole run come out of the chunks' budget."""
+        sim = self.cfg.sim
+        machine = device_memory_bytes(self.device)
+        held, end = held_bytes(self)
+        check_held(sim.max_memory_gb, held, end, machine)
+        self._held_gb = held / 2**30
+        trials, pulses = self.chunking()
+        chunk = 0.0 if self.fidelity == "budget" else trials * self.level.bytes_per_trial(pulses)
+        estimate = runtime_s(self)
+        check_runtime(estimate, getattr(sim, "max_runtime_s", None))
+        return Resources(chunk, held, end, estimate, *machine)
 
     @classmethod
     def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None, params=None) -> "Simulator":
@@ -175,7 +193,7 @@ class Simulator:
             else:
                 self._chunking = chunk_shape(sim.trials, self._largest_direction(), self.level.bytes_per_trial,
                                              sim.max_memory_gb, self.level.splittable_pulses,
-                                             f"sim.fidelity = {self.fidelity!r}")
+                                             f"sim.fidelity = {self.fidelity!r}", held_gb=self._held_gb)
         return self._chunking
 
     def _largest_direction(self) -> int:
@@ -193,8 +211,10 @@ class Simulator:
         return [plan_row(self.directions)] + rows if self.up_down else rows
 
     def plan_text(self) -> str:
-        return plan_text(self.fidelity, self.fidelity_reason, self.cfg.sim.trials, self.chunking(),
-                         max(len(d.pulses) for d in self.directions), self.device, self.plan())
+        sim = self.cfg.sim
+        return plan_text(self.fidelity, self.fidelity_reason, sim.trials, self.chunking(),
+                         max(len(d.pulses) for d in self.directions), self.device, self.plan(),
+                         self.resources.lines(sim.max_memory_gb, getattr(sim, "max_runtime_s", None)))
 
     # --------------------------------------------------------------------------------- the run
 

@@ -18,11 +18,12 @@ hydra:
   # (hydra.sweep.dir=<dir> names it; rerunning into the same dir resumes, see docs/sweeps.md)
   sweep:
     dir: runs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+    # torchladar.dirname: one path component (no separator, no ..), at most 200 bytes (torchladar.config.safe_dirname)
+    subdir: ${hydra.job.num}_${torchladar.dirname:${hydra.job.override_dirname}}
   job:
     chdir: false
     config:
       override_dirname:
         # keys that do not change the physics stay out of the job directory names (hydra.* and
         # hydra/launcher overrides never enter them); the <num>_ prefix keeps the names unique
-        exclude_keys: [sim.plots, sim.resume, sim.taps, sim.max_memory_gb]
+        exclude_keys: [sim.plots, sim.resume, sim.taps, sim.max_memory_gb, sim.max_runtime_s]

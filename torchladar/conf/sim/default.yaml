@@ -11,6 +11,7 @@ seed: 0
 dtype: float32
 device: auto
 max_memory_gb: 2.0
+max_runtime_s: null
 passband_carrier_hz: 2.0e9
 passband_sample_rate_hz: 10.0e9
 decimate_dechirp: true
@@ -19,3 +20,4 @@ shot_noise: true
 taps: []
 plots: true
 resume: true
+allow_env: false

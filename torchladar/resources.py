@@ -1,0 +1,167 @@
+"""What a run will need, estimated before it starts: memory and time, checked against the limits.
+
+A run holds three kinds of memory: the working set of the chunk being computed (sized by the
+chunker, :mod:`torchladar.chunking`); the arrays kept for the whole run, the integrated spectra of
+every trial ``(directions, trials, K)`` and every tapped signal of every trial and pulse; and, at
+the end, the read-out of those spectra (a complex128 copy, the powers and their squares: about
+five float64 ``(trials, K)`` arrays) beside a second copy of the taps (they are concatenated).
+The peak is the larger of (chunk + held arrays) and (held arrays + read-out). The held arrays come
+out of ``sim.max_memory_gb`` first, and the chunks get what is left. Nothing is streamed to disk:
+a run whose held arrays or read-out do not fit the budget is refused, as is a budget larger than
+the machine's memory.
+
+The run time is estimated from each level's cost per computed sample (:data:`SECONDS_PER_SAMPLE`,
+measured on a 2-core x86 CPU and rounded up): an estimate, not a promise; a GPU is faster. A run
+estimated above ``sim.max_runtime_s`` is refused; one estimated above an hour is warned about.
+Every refusal is a :class:`~torchladar.config.ConfigError` raised before anything is computed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+from torchladar.config import ConfigError
+
+log = logging.getLogger("torchladar")
+
+GB = 2**30
+#: seconds per computed sample (trials x pulses x samples per pulse of the level), per level, on
+#: the CPU. Measured on a 2-core Xeon (float32, the default scene, 8-200 trials x 10 pulses):
+#: passband 1.6e-8 (envelope; 4.9e-9 I/Q), if 1.3e-8, baseband 3.2e-8, beat 6.6e-9, rician 1.5e-8
+#: (per beat-window sample); the table is about 2.5 times that, to be conservative.
+SECONDS_PER_SAMPLE = {"passband": 4e-8, "if": 4e-8, "baseband": 8e-8, "beat": 2e-8, "rician": 4e-8}
+#: a run estimated longer than this gets a warning in its plan and its log [s]
+WARN_RUNTIME_S = 3600.0
+#: per-trial float64 vectors of the read-out (estimates, truth, errors, detections, ...)
+READOUT_VECTORS = 8
+#: float64 (trials, K) arrays at the read-out's peak (``power_spectrum``: a complex128 copy, the
+#: squares of its parts and their sum)
+READOUT_SPECTRA = 5
+
+
+@dataclass
+class Resources:
+    """The estimate of one run (bytes and seconds)."""
+
+    chunk_bytes: float  # the working set of one chunk
+    held_bytes: float  # spectra and taps kept for the whole run
+    end_bytes: float  # at the end: the held arrays, the taps' concatenation and the read-out
+    runtime_s: float  # compute time on the CPU (an estimate)
+    machine_bytes: float  # the memory of the device the chunks run on
+    machine: str  # what machine_bytes is
+
+    @property
+    def peak_bytes(self) -> float:
+        return max(self.chunk_bytes + self.held_bytes, self.end_bytes)
+
+    def lines(self, max_memory_gb: float, max_runtime_s: float | None) -> list[str]:
+        """The plan's lines about it."""
+        limit = "no limit" if max_runtime_s is None else f"sim.max_runtime_s = {max_runtime_s:g} s"
+        out = [f"  memory (estimate): peak {_gb(self.peak_bytes)}: one chunk {_gb(self.chunk_bytes)} + spectra and "
+               f"taps held for the run {_gb(self.held_bytes)}, read-out at the end {_gb(self.end_bytes)}; "
+               f"sim.max_memory_gb = {max_memory_gb:g}, {self.machine} {_gb(self.machine_bytes)}",
+               f"  run time (estimate): {_duration(self.runtime_s)} of compute, from the level's speed measured on a "
+               f"2-core CPU ({limit})"]
+        if self.runtime_s > WARN_RUNTIME_S:
+            out.append(f"  WARNING: this run is estimated to take {_duration(self.runtime_s)} (over an hour); "
+                       "set sim.max_runtime_s to refuse such runs, or reduce sim.trials or sim.pulses")
+        return out
+
+
+def _gb(n: float) -> str:
+    return f"{n / GB:.3g} GB"
+
+
+def _duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.3g} s"
+    if s < 3 * 3600:
+        return f"{s / 60:.3g} min"
+    return f"{s / 3600:.3g} h" if s < 3 * 86400 else f"{s / 86400:.3g} days"
+
+
+def host_memory_bytes() -> tuple[float, str]:
+    """This machine's physical memory [bytes] (``os.sysconf``), or the cgroup's limit when lower
+    (a Slurm or container job), and what it is."""
+    total, what = math.inf, "RAM"
+    try:
+        total = float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        pass
+    for path in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = open(path).read().strip()
+        except OSError:
+            continue
+        if text.isdigit() and float(text) < total:
+            total, what = float(text), "cgroup memory limit"
+    return total, what
+
+
+def device_memory_bytes(device) -> tuple[float, str]:
+    """The memory the chunks run in: the GPU's for a CUDA device, else the host's."""
+    if getattr(device, "type", str(device)) == "cuda":
+        import torch  # noqa: PLC0415
+
+        return float(torch.cuda.get_device_properties(device).total_memory), "GPU memory"
+    return host_memory_bytes()
+
+
+def held_bytes(sim: Any) -> tuple[float, float]:
+    """The arrays a run keeps until its end, and what it holds at the end with the read-out
+    (see the module docstring) [bytes]."""
+    cfg, setup = sim.cfg, sim.setup
+    trials, K = cfg.sim.trials, len(setup.window_bins)
+    readout = trials * (READOUT_VECTORS * 8 + READOUT_SPECTRA * K * 8)
+    if sim.fidelity == "budget":
+        return 0.0, float(readout)
+    item = 16 if "128" in str(setup.cdtype) else 8
+    rows = 1 if sim.noise_free and not sim.scene.per_trial else trials
+    spectra = len(sim.directions) * rows * K * item
+    T = setup.system.pulse_length_s
+    per_pulse = sum(K if t == "presum_fft" else round(sim.level.tap_rate_hz(t) * T) for t in sim.taps) * item
+    taps = trials * cfg.sim.pulses * per_pulse
+    return float(spectra + taps), float(spectra + 2 * taps + readout)
+
+
+def runtime_s(sim: Any) -> float:
+    """The run's compute time on the CPU, from :data:`SECONDS_PER_SAMPLE` [s]."""
+    if sim.fidelity == "budget":
+        return 0.0
+    level, cfg = sim.level, sim.cfg
+    n = getattr(level, "n_beat", None) or level.n
+    pulses = 1 if sim.noise_free else cfg.sim.pulses
+    trials = 1 if sim.noise_free and not sim.scene.per_trial and not sim.taps else cfg.sim.trials
+    total = trials * pulses * n * SECONDS_PER_SAMPLE[sim.fidelity]
+    if sim.fidelity == "rician":  # the pilot: single pulses of the baseband chain
+        total += level.pilot_pulses * level.baseband.n * SECONDS_PER_SAMPLE["baseband"]
+    return float(total)
+
+
+def check_held(max_memory_gb: float, held: float, end: float, machine: tuple[float, str]) -> None:
+    """The budget fits the machine, and what the run holds (during the chunks and at the end) fits the budget."""
+    total, what = machine
+    if max_memory_gb * GB > total:
+        raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is invalid: it exceeds the {what} here "
+                          f"({_gb(total)}), and a run that used it would be killed for want of memory: use at most "
+                          f"{total / GB:.3g}")
+    if max(held, end) >= max_memory_gb * GB:
+        raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small for the arrays this run keeps: "
+                          f"{_gb(held)} held for the whole run (the spectra of every trial, the taps of every pulse), "
+                          f"{_gb(end)} at the end with the read-out; need sim.max_memory_gb > {max(held, end) / GB:.3g}, "
+                          "or fewer sim.trials, sim.pulses or sim.taps (or split the run over sim.seed)")
+
+
+def check_runtime(estimate_s: float, max_runtime_s: float | None) -> None:
+    """A run estimated above ``sim.max_runtime_s`` is refused; above an hour, warned about."""
+    if max_runtime_s is not None and estimate_s > max_runtime_s:
+        raise ConfigError(f"sim.max_runtime_s = {max_runtime_s:g} is exceeded: this run is estimated at "
+                          f"{_duration(estimate_s)} of compute (sim.trials x sim.pulses x samples per pulse x the "
+                          "level's cost per sample, an estimate): raise sim.max_runtime_s, set it to null, or "
+                          "reduce sim.trials or sim.pulses")
+    if estimate_s > WARN_RUNTIME_S:
+        log.warning("this run is estimated to take %s of compute (over an hour)", _duration(estimate_s))
