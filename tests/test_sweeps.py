@@ -286,3 +286,50 @@ def test_override_dirname_leaves_out_keys_that_do_not_change_results():
     assert not excluded & {"sim.trials", "sim.pulses", "sim.seed", "sim.fidelity", "sim.device"}
     assert OmegaConf.to_container(cfg.hydra.sweep)["subdir"] == \
         "${hydra.job.num}_${torchladar.dirname:${hydra.job.override_dirname}}"  # one safe path component
+
+
+# ------------------------------------------------------------- names, values and resolvers
+
+
+def test_a_swept_path_stays_inside_the_sweep_directory(tmp_path):
+    sweep = tmp_path / "a" / "b" / "sweep"
+    out = multirun(sweep, "scene.name=../../../escaped,ok")
+    assert out.returncode == 0, out.stderr
+    written = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    assert written and all(p.parts[:3] == ("a", "b", "sweep") for p in written), written
+    names = [j.name for j in job_dirs(sweep)]
+    assert len(names) == 2 and not any(".." in n or "/" in n for n in names), names
+    assert "scene.name=_________escaped," in names[0], names
+    first = json.loads((job_dirs(sweep)[0] / "results.json").read_text())
+    assert first["config"]["scene"]["name"] == "../../../escaped"  # the value itself is kept
+
+
+def test_job_directory_names_are_one_bounded_path_component():
+    from torchladar.config import MAX_DIRNAME_BYTES, safe_dirname
+
+    assert safe_dirname("system.lo_power_w=5e-05,sim.pulses=10") == "system.lo_power_w=5e-05,sim.pulses=10"
+    assert safe_dirname("a=x/y\\z\n") == "a=x_y_z_"
+    long = [safe_dirname("scene.name=" + "x" * 300 + tail) for tail in ("1", "2")]
+    assert all(len(n.encode()) <= MAX_DIRNAME_BYTES for n in long) and long[0] != long[1]
+
+
+def test_a_failed_jobs_line_lists_its_exact_overrides_nan_included(tmp_path):
+    sweep = tmp_path / "sweep"
+    out = multirun(sweep, "system.lo_power_w=nan,1e-3")
+    assert out.returncode == 1
+    cli = subprocess.run([sys.executable, "-m", "torchladar.collect", str(sweep), "--no-plots"], capture_output=True,
+                         text=True)
+    line = next(ln for ln in cli.stdout.splitlines() if "failed  job 0" in ln)
+    assert "system.lo_power_w=nan" in line and "sim.fidelity=budget" in line, cli.stdout
+
+
+def test_the_environment_reaches_results_only_when_allowed(tmp_path, monkeypatch):
+    monkeypatch.setenv("TORCHLADAR_SECRET", "s3cret")
+    sweep = tmp_path / "sweep"
+    out = multirun(sweep, "system.name=${oc.env:TORCHLADAR_SECRET}", "sim.allow_env=false,true")
+    assert out.returncode == 1  # job 0 refused, job 1 ran
+    refused, allowed = job_dirs(sweep)
+    assert not (refused / "results.json").exists()
+    assert "sim.allow_env=true" in (refused / "error.txt").read_text()
+    assert "s3cret" not in "".join(p.read_text(errors="ignore") for p in refused.rglob("*") if p.is_file())
+    assert json.loads((allowed / "results.json").read_text())["config"]["system"]["name"] == "s3cret"

@@ -319,12 +319,12 @@ def validate_experiment(e: Any) -> None:
             _check(v > 0, f"experiment.{key}", v, "each must be > 0")
     for v in e.modulation_indices:
         _check(v <= 1, "experiment.modulation_indices", v, "each must be in (0, 1]")
-    for key in BATCH_KEYS:
-        values = e.batch[key]
-        if key != "input_power_dbm":
-            for v in values:
-                _check(v >= 0 and (key != "modulation_index" or 0 < v <= 1), f"experiment.batch.{key}", v,
-                       "must be >= 0 (a modulation index in (0, 1])")
+    allowed = {"lo_power_w": (lambda v: v > 0, "each must be > 0 W, as system.lo_power_w"),
+               "nep_w_rthz": (lambda v: v >= 0, "each must be >= 0, as system.nep_w_rthz"),
+               "modulation_index": (lambda v: 0 < v <= 1, "each must be in (0, 1], as system.modulation_index")}
+    for key, (ok, text) in allowed.items():
+        for v in e.batch[key]:
+            _check(ok(v), f"experiment.batch.{key}", v, text)
     for v in e.pulses_list:
         _check(v >= 1, "experiment.pulses_list", v, "each must be an integer >= 1")
     if hasattr(e, "impairment"):
@@ -430,8 +430,8 @@ def _finite_in_range(key: str, v: Any) -> None:
         return
     _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v), key, v,
            "must be a finite number")
-    name = key.rsplit(".", 1)[-1]
-    if name.endswith(("_db", "_dbm", "_dbw")) or name.endswith("_dbm]"):
+    name = re.sub(r"\[\d*\]$", "", key.rsplit(".", 1)[-1])  # a list element: its list's name
+    if name.endswith(("_db", "_dbm", "_dbw")):
         _check(abs(v) <= 300, key, v, "must be within -300 .. +300 (dB)")
     elif name.endswith("_w"):
         _check(v <= 1e6, key, v, "must be at most 1e6 W")
@@ -453,8 +453,11 @@ def validate_numbers(cfg: Any) -> None:
         for name, kind in _numeric_fields(schema).items():
             value = getattr(node, name, None)
             key = f"{prefix}.{name}"
-            for v in (list(value or []) if kind == "list" else [value]):
-                _finite_in_range(key if kind == "number" else f"{key}[]", v)
+            if kind == "number":
+                _finite_in_range(key, value)
+                continue
+            for i, v in enumerate(value or []):
+                _finite_in_range(f"{key}[{i}]", v)
 
 
 def validate_device(m: Any) -> None:
