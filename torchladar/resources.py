@@ -30,10 +30,11 @@ log = logging.getLogger("torchladar")
 
 GB = 2**30
 #: seconds per computed sample (trials x pulses x samples per pulse of the level), per level, on
-#: the CPU. Measured on a 2-core Xeon (float32, the default scene, 8-200 trials x 10 pulses):
-#: passband 1.6e-8 (envelope; 4.9e-9 I/Q), if 1.3e-8, baseband 3.2e-8, beat 6.6e-9, rician 1.5e-8
-#: (per beat-window sample); the table is about 2.5 times that, to be conservative.
-SECONDS_PER_SAMPLE = {"passband": 4e-8, "if": 4e-8, "baseband": 8e-8, "beat": 2e-8, "rician": 4e-8}
+#: the CPU. Measured on a 2-core Xeon shared with other work (float32, the default scene at -75 dBm
+#: and as shipped, 8-2000 trials x 8-10 pulses, one or several chunks): passband 1.6e-8 to 3.9e-8
+#: (4.9e-9 for the I/Q receiver), if 1.3e-8 to 3.9e-8, baseband 3.2e-8 to 1.2e-7, beat 2e-9 to
+#: 6.6e-9, rician 1.5e-8 to 2.5e-8 (per beat-window sample); the table is about 2.5 times the slowest.
+SECONDS_PER_SAMPLE = {"passband": 1e-7, "if": 1e-7, "baseband": 2.5e-7, "beat": 2e-8, "rician": 5e-8}
 #: a run estimated longer than this gets a warning in its plan and its log [s]
 WARN_RUNTIME_S = 3600.0
 #: per-trial float64 vectors of the read-out (estimates, truth, errors, detections, ...)
