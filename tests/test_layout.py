@@ -15,7 +15,8 @@ PACKAGE = ROOT / "torchladar"
 #: the modules a user imports to simulate, laser to range estimate (README, "From laser to range estimate")
 CORE = ("waveform", "scene", "photodetector", "filters", "signal", "stages", "receiver", "levels", "estimation",
         "detection", "budget", "link_budget", "simulator", "readout", "directions", "checkpoints", "chunking",
-        "report", "device", "validation", "config", "compose", "impairments", "rng", "units", "constants", "memory")
+        "report", "device", "validation", "config", "compose", "impairments", "rng", "units", "constants", "memory",
+        "resources")
 
 
 def module_name(path: Path) -> str:
