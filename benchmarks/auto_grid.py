@@ -11,7 +11,7 @@ plus twice their combined Monte Carlo uncertainty (linear SNR within twice its u
 either has no measurable signal). auto runs at least 64 trials and at least 256 pulses in all
 (:data:`MIN_ENSEMBLE`), its whole time (building the simulator, choosing, running) counted. Speed: auto's time per pulse against the NumPy/SciPy float64
 chain's (``benchmarks/numpy_baseline.py``, measured per pulse length in the same process), one
-torch thread. The distribution is written to ``docs/auto.md`` and ``benchmarks/results/auto_grid.json``.
+torch thread; each time is the faster of two identical runs. The distribution is written to ``docs/auto.md`` and ``benchmarks/results/auto_grid.json``.
 """
 
 from __future__ import annotations
@@ -57,13 +57,25 @@ def draw_scene(rng: random.Random) -> list[str]:
             f"system.filter_shape={rng.choice(['brickwall', 'butterworth'])}", f"sim.pulses={pulses}"]
 
 
-def result(overrides: list[str], fidelity: str, trials: int, seed: int) -> tuple[dict, float, str]:
+def result(overrides: list[str], fidelity: str, trials: int, seed: int, repeats: int = 1) -> tuple[dict, float, str]:
+    """One run's results, its time (building the simulator and running it; the fastest of
+    ``repeats`` identical runs, as timings on a shared machine are only ever slowed) and its level."""
     cfg = compose(overrides + [f"sim.fidelity={fidelity}", f"sim.trials={trials}", f"sim.seed={seed}",
                                "sim.plots=false", "sim.device=cpu"])
-    start = time.perf_counter()
-    sim = Simulator.from_config(cfg)
-    out = sim.run(progress=False)
-    return out.results, time.perf_counter() - start, sim.fidelity
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        sim = Simulator.from_config(cfg)
+        out = sim.run(progress=False)
+        best = min(best, time.perf_counter() - start)
+    return out.results, best, sim.fidelity
+
+
+def numpy_seconds_per_pulse(T: float) -> float:
+    """The NumPy/SciPy chain's time per pulse for the pulse length T [s] (the faster of two runs)."""
+    cfg = compose([f"system.pulse_length_s={T:g}", f"system.pri_s={max(T * 2.5, 10e-6):g}", "scene.gate_m=599990"
+                   if T < 40e-6 else "scene.gate_m=599900", "sim.plots=false"])
+    return min(run_baseline(cfg, trials=1, pulses=2, seed=0)[1] / 2 for _ in range(2))
 
 
 def agree(ref: dict, fast: dict, tolerance_db: float) -> tuple[bool, float | None]:
@@ -90,9 +102,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(1)
     numpy_per_pulse = {}
     for T in PULSE_LENGTHS_S:
-        cfg = compose([f"system.pulse_length_s={T:g}", f"system.pri_s={max(T * 2.5, 10e-6):g}", "scene.gate_m=599990"
-                       if T < 40e-6 else "scene.gate_m=599900", "sim.plots=false"])
-        numpy_per_pulse[T] = run_baseline(cfg, trials=1, pulses=2, seed=0)[1] / 2
+        numpy_per_pulse[T] = numpy_seconds_per_pulse(T)
     rng = random.Random(a.seed)
     rows = []
     for i in range(a.scenes):
@@ -101,7 +111,8 @@ def main(argv=None) -> None:
         T = float(overrides[5].split("=")[1])
         ref_trials = max(8, min(64, int(2000 / pulses * 4e-6 / T)))
         try:
-            auto, seconds, level = result(overrides, "auto", max(64, math.ceil(MIN_ENSEMBLE / pulses)), seed=10 + i)
+            auto, seconds, level = result(overrides, "auto", max(64, math.ceil(MIN_ENSEMBLE / pulses)), seed=10 + i,
+                                          repeats=2)
             ref, _, _ = result(overrides, "passband", ref_trials, seed=1000 + i)
         except Exception as err:  # noqa: BLE001 - a scene auto or passband refuses is recorded, not fatal
             rows.append({"scene": overrides, "error": f"{type(err).__name__}: {err}"})
