@@ -73,8 +73,13 @@ def test_results_invariant_to_chunk_size(trials_per_chunk, level, seed):
             "sim.pulses=2", f"sim.fidelity={level}", f"sim.seed={seed}", "receiver.detector=iq"]
     whole_sim = Simulator.from_config(compose(base), input_power_w=1e-10)
     whole = whole_sim.run().spectrum
-    # the chunk's trials, beside the arrays the run keeps to its end (torchladar.resources)
-    gb = (trials_per_chunk * whole_sim.level.bytes_per_trial(2) + whole_sim.resources.held_bytes) / 2**30
+    # the chunk's trials beside the arrays the run keeps to its end, and at least the read-out at
+    # the end (torchladar.resources; for beat, whose chunks are small, the read-out can set the budget)
+    res = whole_sim.resources
+    chunk = trials_per_chunk * whole_sim.level.bytes_per_trial(2) + res.held_bytes
+    gb = max(chunk, res.end_bytes * (1 + 1e-6)) / 2**30
     parts = Simulator.from_config(compose(base + [f"sim.max_memory_gb={gb}"]), input_power_w=1e-10)
-    assert parts.chunk_trials() == trials_per_chunk
+    assert parts.chunk_trials() >= trials_per_chunk
+    if chunk > res.end_bytes:
+        assert parts.chunk_trials() == trials_per_chunk
     torch.testing.assert_close(parts.run().spectrum, whole, rtol=1e-5, atol=1e-6 * float(whole.abs().max()))
