@@ -63,9 +63,10 @@ class Simulator:
         self.device = resolve_device(cfg.sim.device)
         self.dtype = DTYPES[cfg.sim.dtype]
         self.setup = Setup(cfg, scene, self.device, self.dtype)
-        self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, scene.input_power_w, scene.per_trial)
+        exact_mean = self.setup.exact_mean
+        self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, scene.input_power_w, scene.per_trial, exact_mean)
         validate_run(cfg, self.fidelity)
-        self.validity = validity(cfg, self.fidelity, scene.input_power_w, scene.per_trial)
+        self.validity = validity(cfg, self.fidelity, scene.input_power_w, scene.per_trial, exact_mean=exact_mean)
         if "warning" in self.validity:
             log.warning(self.validity["warning"])
         # budget: the beat level's model in closed form

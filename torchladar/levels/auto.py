@@ -192,7 +192,8 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
     return None
 
 
-def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False) -> tuple[str, str]:
+def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False,
+           exact_mean: bool | None = None) -> tuple[str, str]:
     """The level ``auto`` runs and why (one sentence): the cheapest level that is exact by
     construction in this scene's domain (:func:`exact_domain`) and not refuted by its own
     calibration (:func:`refuting_error`), or whose calibrated error, bracketed in CNR
@@ -203,7 +204,8 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
     cnrs = [scene_cnr_db(cfg, p) for p in powers]
     uncovered = None  # uncovered_options(cfg), only once a calibrated-only level is reached (it is slow)
-    exact_mean = exact_mean_on(cfg, powers, per_trial)  # the same for every level: once
+    if exact_mean is None:  # the same for every level: once (a Simulator passes its Setup's)
+        exact_mean = exact_mean_on(cfg, powers, per_trial)
     notes = []
     for level in COST_ORDER[:-1]:
         if level == "rician" and det != "envelope":
@@ -234,7 +236,8 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
     return "passband", "no cheaper level qualifies (" + "; ".join(notes) + ")"
 
 
-def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False) -> tuple[str, str]:
+def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
+                     exact_mean: bool | None = None) -> tuple[str, str]:
     """The level a run uses and why: ``sim.fidelity`` as configured, or ``auto``'s choice
     (:func:`choose`; an up/down chirp pair needs a simulated level, so budget becomes beat)."""
     if cfg.sim.fidelity != "auto":
@@ -244,14 +247,14 @@ def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False) -> tuple[
     if custom_stages(cfg):
         return "passband", (f"custom receiver stages {custom_stages(cfg)}: no cheaper level is calibrated "
                             "for them (passband is the reference)")
-    fidelity, reason = choose(cfg, input_power_w, per_trial=per_trial)
+    fidelity, reason = choose(cfg, input_power_w, per_trial=per_trial, exact_mean=exact_mean)
     if cfg.system.chirp_direction == "up_down" and fidelity == "budget":
         return "beat", reason + "; beat instead of budget: the closed form has no up/down chirp pair"
     return fidelity, reason
 
 
 def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
-             calibration: dict | None = None) -> dict[str, Any]:
+             calibration: dict | None = None, exact_mean: bool | None = None) -> dict[str, Any]:
     """How exact the level that runs is for this scene (``simulation.validity``): ``exact`` (by
     construction in its domain, or the reference), ``model``, and for an approximate level its
     calibrated output-SNR error here (``expected_snr_error_db``, bracketed in CNR) and a ``warning``
@@ -261,7 +264,7 @@ def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
     if fidelity in ("passband", "if", "baseband"):
         return {"exact": True, "model": "sampled chain" + (" (the reference)" if fidelity == "passband" else "")}
     if fidelity in EXACT[det]:
-        exact_mean = exact_mean_on(cfg, powers, per_trial)
+        exact_mean = exact_mean_on(cfg, powers, per_trial) if exact_mean is None else exact_mean
         why = exact_domain(fidelity, cfg, powers, per_trial, exact_mean)
         if why is None:
             mean = exact_mean and fidelity in LEVELS_WITH_EXACT_MEAN
