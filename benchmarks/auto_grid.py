@@ -98,7 +98,13 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="docs/auto.md")
     ap.add_argument("--json", default="benchmarks/results/auto_grid.json")
+    ap.add_argument("--render", action="store_true", help="rewrite --out from --json without running")
     a = ap.parse_args(argv)
+    if a.render:
+        saved = json.loads(Path(a.json).read_text())
+        a.scenes, a.seed = saved["summary"]["scenes"], saved["seed"]
+        Path(a.out).write_text(markdown(saved["summary"], saved["scenes"], a, saved["machine"], saved["date"]))
+        return
     torch.set_num_threads(1)
     numpy_per_pulse = {}
     for T in PULSE_LENGTHS_S:
@@ -151,17 +157,45 @@ def summarise(rows: list[dict]) -> dict:
                            "median_speedup": sorted(r["speedup"] for r in v)[len(v) // 2]} for k, v in levels.items()}}
 
 
-def markdown(summary: dict, rows: list[dict], a, m: dict) -> str:
+def quantiles(values: list[float], qs=(0.1, 0.5, 0.9)) -> list[float]:
+    v = sorted(values)
+    return [v[min(len(v) - 1, int(q * len(v)))] for q in qs]
+
+
+def distribution(rows: list[dict]) -> list[str]:
+    """The speed-up and the output-SNR error as distributions, per level and pulse length."""
+    ran = [r for r in rows if "error" not in r]
+    pulse = lambda r: dict(x.split("=", 1) for x in r["scene"])["system.pulse_length_s"]  # noqa: E731
+    out = ["", "Speed-up over the NumPy chain per pulse (10th, 50th, 90th percentile) and the share at 100x or more:",
+           "", "| level | pulse length | scenes | p10 | median | p90 | >= 100x |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for level in sorted({r["level"] for r in ran}):
+        for T in sorted({pulse(r) for r in ran}, key=float):
+            group = [r["speedup"] for r in ran if r["level"] == level and pulse(r) == T]
+            if group:
+                p10, p50, p90 = quantiles(group)
+                out.append(f"| {level} | {float(T) * 1e6:g} us | {len(group)} | {p10:.0f}x | {p50:.0f}x | {p90:.0f}x | "
+                           f"{sum(g >= 100 for g in group)} |")
+    errors = [abs(r["snr_error_db"]) for r in ran if r["snr_error_db"] is not None]
+    if errors:
+        p50, p90, p100 = quantiles(errors, (0.5, 0.9, 1.0))
+        out += ["", f"|auto - passband| output SNR where both are measurable ({len(errors)} scenes): median "
+                f"{p50:.3f} dB, 90th percentile {p90:.3f} dB, largest {p100:.3f} dB (each within "
+                "`sim.tolerance_db` plus twice the two runs' Monte Carlo error)."]
+    return out
+
+
+def markdown(summary: dict, rows: list[dict], a, m: dict, date: str | None = None) -> str:
     ran = summary["ran"]
     lines = ["# `auto` on random scenes", "",
              f"Produced by `python -m benchmarks.auto_grid --scenes {a.scenes} --seed {a.seed}` on {machine_line(m)} "
-             f"({time.strftime('%Y-%m-%d')}). The scene distribution and the agreement rule are in the module's docstring.",
+             f"({date or time.strftime('%Y-%m-%d')}). The scene distribution and the agreement rule are in the module's docstring.",
              "", f"* scenes: {summary['scenes']} drawn, {ran} run, {summary['refused']} refused by configuration checks",
              f"* auto within `sim.tolerance_db` (0.5 dB) plus Monte Carlo of passband: {summary['within_tolerance']} of {ran}",
              f"* auto at least 100x the NumPy chain per pulse: {summary['at_least_100x']} of {ran}", "",
              "| level auto chose | scenes | within tolerance | median speed-up over NumPy |", "| --- | ---: | ---: | ---: |"]
     for k, v in sorted(summary["levels"].items(), key=lambda kv: -kv[1]["scenes"]):
         lines.append(f"| {k} | {v['scenes']} | {v['within_tolerance']} | {v['median_speedup']:.0f}x |")
+    lines += distribution(rows)
     bad = [r for r in rows if "error" not in r and not r["ok"]]
     if bad:
         lines += ["", "Scenes outside tolerance:", ""] + [f"* `{' '.join(r['scene'])}`: {r['level']}, passband "
