@@ -103,7 +103,8 @@ def main(argv=None) -> None:
     if a.render:
         saved = json.loads(Path(a.json).read_text())
         a.scenes, a.seed = saved["summary"]["scenes"], saved["seed"]
-        Path(a.out).write_text(markdown(saved["summary"], saved["scenes"], a, saved["machine"], saved["date"]))
+        Path(a.out).write_text(markdown(saved["summary"], saved["scenes"], a, saved["machine"], saved["numpy_per_pulse_s"],
+                                          saved["date"]))
         return
     torch.set_num_threads(1)
     numpy_per_pulse = {}
@@ -138,7 +139,7 @@ def main(argv=None) -> None:
     Path(a.json).write_text(json.dumps({"machine": machine(), "date": time.strftime("%Y-%m-%d"), "seed": a.seed,
                                         "numpy_per_pulse_s": {str(k): v for k, v in numpy_per_pulse.items()},
                                         "summary": summary, "scenes": rows}, indent=1, default=str))
-    Path(a.out).write_text(markdown(summary, rows, a, machine()))
+    Path(a.out).write_text(markdown(summary, rows, a, machine(), {f"{k:g}": v for k, v in numpy_per_pulse.items()}))
     print(json.dumps(summary, indent=1))
 
 
@@ -162,19 +163,25 @@ def quantiles(values: list[float], qs=(0.1, 0.5, 0.9)) -> list[float]:
     return [v[min(len(v) - 1, int(q * len(v)))] for q in qs]
 
 
-def distribution(rows: list[dict]) -> list[str]:
-    """The speed-up and the output-SNR error as distributions, per level and pulse length."""
+def distribution(rows: list[dict], numpy_per_pulse: dict[str, float]) -> list[str]:
+    """The speed-up and the output-SNR error as distributions, per level and pulse length, with
+    auto's median time per scene (from the speed-up, the ensemble and the NumPy time per pulse)."""
     ran = [r for r in rows if "error" not in r]
     pulse = lambda r: dict(x.split("=", 1) for x in r["scene"])["system.pulse_length_s"]  # noqa: E731
-    out = ["", "Speed-up over the NumPy chain per pulse (10th, 50th, 90th percentile) and the share at 100x or more:",
-           "", "| level | pulse length | scenes | p10 | median | p90 | >= 100x |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    seconds = lambda r: numpy_per_pulse[pulse(r)] * r["auto"]["trials"] * r["auto"]["pulses"] / r["speedup"]  # noqa: E731
+    out = ["", "Speed-up over the NumPy chain per pulse (10th, 50th, 90th percentile), the share at 100x or more, "
+           "auto's median time per scene (building the simulator and running it) and the NumPy chain's time per pulse:",
+           "", "| level | pulse length | scenes | p10 | median | p90 | >= 100x | median time per scene | NumPy per pulse |",
+           "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for level in sorted({r["level"] for r in ran}):
         for T in sorted({pulse(r) for r in ran}, key=float):
-            group = [r["speedup"] for r in ran if r["level"] == level and pulse(r) == T]
+            group = [r for r in ran if r["level"] == level and pulse(r) == T]
             if group:
-                p10, p50, p90 = quantiles(group)
+                p10, p50, p90 = quantiles([r["speedup"] for r in group])
                 out.append(f"| {level} | {float(T) * 1e6:g} us | {len(group)} | {p10:.0f}x | {p50:.0f}x | {p90:.0f}x | "
-                           f"{sum(g >= 100 for g in group)} |")
+                           f"{sum(r['speedup'] >= 100 for r in group)} | "
+                           f"{quantiles([seconds(r) for r in group], (0.5,))[0] * 1e3:.0f} ms | "
+                           f"{numpy_per_pulse[T] * 1e3:.1f} ms |")
     errors = [abs(r["snr_error_db"]) for r in ran if r["snr_error_db"] is not None]
     if errors:
         p50, p90, p100 = quantiles(errors, (0.5, 0.9, 1.0))
@@ -184,7 +191,8 @@ def distribution(rows: list[dict]) -> list[str]:
     return out
 
 
-def markdown(summary: dict, rows: list[dict], a, m: dict, date: str | None = None) -> str:
+def markdown(summary: dict, rows: list[dict], a, m: dict, numpy_per_pulse: dict[str, float],
+             date: str | None = None) -> str:
     ran = summary["ran"]
     lines = ["# `auto` on random scenes", "",
              f"Produced by `python -m benchmarks.auto_grid --scenes {a.scenes} --seed {a.seed}` on {machine_line(m)} "
@@ -195,7 +203,7 @@ def markdown(summary: dict, rows: list[dict], a, m: dict, date: str | None = Non
              "| level auto chose | scenes | within tolerance | median speed-up over NumPy |", "| --- | ---: | ---: | ---: |"]
     for k, v in sorted(summary["levels"].items(), key=lambda kv: -kv[1]["scenes"]):
         lines.append(f"| {k} | {v['scenes']} | {v['within_tolerance']} | {v['median_speedup']:.0f}x |")
-    lines += distribution(rows)
+    lines += distribution(rows, numpy_per_pulse)
     bad = [r for r in rows if "error" not in r and not r["ok"]]
     if bad:
         lines += ["", "Scenes outside tolerance:", ""] + [f"* `{' '.join(r['scene'])}`: {r['level']}, passband "

@@ -173,8 +173,8 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
         validate_run(cfg, level)
     except ConfigError as err:
         return str(err)
-    exact_mean = exact_mean_on(cfg, powers_w, per_trial) if exact_mean is None else exact_mean
-    if level in LEVELS_WITH_EXACT_MEAN and exact_mean:
+    if level in LEVELS_WITH_EXACT_MEAN and (exact_mean_on(cfg, powers_w, per_trial) if exact_mean is None
+                                            else exact_mean):
         return None  # the mean from the exact chain: no strength limit (torchladar/levels/exact_mean.py)
     for p in powers_w:
         snr = expected_output_snr_db(cfg, p)
@@ -264,10 +264,11 @@ def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
     if fidelity in ("passband", "if", "baseband"):
         return {"exact": True, "model": "sampled chain" + (" (the reference)" if fidelity == "passband" else "")}
     if fidelity in EXACT[det]:
-        exact_mean = exact_mean_on(cfg, powers, per_trial) if exact_mean is None else exact_mean
+        if exact_mean is None and fidelity in LEVELS_WITH_EXACT_MEAN:
+            exact_mean = exact_mean_on(cfg, powers, per_trial)
         why = exact_domain(fidelity, cfg, powers, per_trial, exact_mean)
         if why is None:
-            mean = exact_mean and fidelity in LEVELS_WITH_EXACT_MEAN
+            mean = bool(exact_mean) and fidelity in LEVELS_WITH_EXACT_MEAN
             return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
                     "mean": "the exact chain (the if level, noise-free)" if mean else "the level's model"}
         return {"exact": False, "model": fidelity, "expected_snr_error_db": None,

@@ -11,7 +11,7 @@ What the models leave out is deterministic:
 * for the envelope receiver, the real rectifier's harmonics and their aliasing.
 
 Far below the noise floor none of this shows. For a strong return it is the far bins' floor, so
-it sets the output SNR (which then saturates at 20 to 45 dB however strong the return) and the
+it sets the output SNR (which then saturates, at 45 dB or less on ``docs/auto.md``'s random scenes) and the
 range bias. There the levels take the mean from the ``if`` level (the photocurrent in closed
 form at IF, then the whole receiver at 10 GS/s; exact to the carrier's double-frequency terms,
 81 dB below the peak) run once per scene, noise-free, in float64
@@ -25,8 +25,8 @@ when what the models leave out could reach 1 % of the noise floor, i.e. the expe
 (:func:`expected_output_snr_db`) plus the larger of the direct-detection
 term's power relative to the heterodyne term's and the tails' -60 dB exceeds -20 dB. It needs a
 steady scene: one mean for every trial and pulse (no per-trial scene, target model or laser
-phase noise; for I/Q no Doppler across pulses). Its cost is one ``if`` pulse per scene (about
-1/20 of a NumPy pulse).
+phase noise; for I/Q no Doppler across pulses). Its cost is building the ``if`` level and
+running one noise-free pulse, once per scene; the plan's ``beat_tone`` row says when it runs.
 """
 
 from __future__ import annotations
