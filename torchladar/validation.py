@@ -521,8 +521,8 @@ def group_options(group: str) -> list[str]:
 
 
 def _validate(cfg: Any) -> None:
+    validate_resolvers(cfg)  # first: it reads the raw text, before anything resolves an interpolation
     validate_complete(cfg)
-    validate_resolvers(cfg)
     validate_keys(cfg)
     validate_numbers(cfg)
     validate_device(cfg.sim)
