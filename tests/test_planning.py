@@ -3,6 +3,7 @@ limits (torchladar.resources); and a gate at zero range, which validation now ac
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -64,13 +65,20 @@ def test_max_runtime_limits_only_what_it_should(cfg):
         Simulator.from_config(cfg("sim.max_runtime_s=60", "sim.trials=1000"))
 
 
-def test_the_application_refuses_a_huge_run_before_computing(tmp_path):
+@pytest.mark.parametrize("extra, message", [
+    ([], "sim.per_trial_file = true needs about .* of disk for the per-trial table"),
+    (["sim.keep_spectra=true"], "sim.max_memory_gb = 2 is too small .*sim.keep_spectra = null or false"),
+])
+def test_the_application_refuses_a_huge_run_before_computing(tmp_path, extra, message):
+    """10^12 trials: streamed, they hold nothing, but their per-trial table would fill the disk;
+    kept, their spectra would not fit the memory budget. Either is refused before a chunk runs."""
     out = subprocess.run([sys.executable, "-m", "torchladar", "sim.trials=1000000000000", "sim.plots=false",
-                          f"hydra.run.dir={tmp_path}"], capture_output=True, text=True)
+                          f"hydra.run.dir={tmp_path}", *extra], capture_output=True, text=True)
     assert out.returncode == 2, out.stderr
-    assert "configuration error: sim.max_memory_gb = 2 is too small" in out.stderr
+    assert re.search("configuration error: " + message, out.stderr), out.stderr
     assert "Traceback" not in out.stderr + out.stdout
     assert not (tmp_path / "partial").exists() and not (tmp_path / "results.json").exists()
+    assert not list(tmp_path.glob("*per_trial*"))
 
 
 @pytest.mark.parametrize("fidelity", ["passband", "beat"])

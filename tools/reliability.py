@@ -7,8 +7,9 @@ Every run is the application itself (``python -m torchladar``) on a small chunke
 ``sim.max_memory_gb``), in a fresh directory tree under a temporary root with ``HOME`` and
 ``TMPDIR`` inside it. The child records the final integrated spectra of every trial (the
 ``(directions, trials, K)`` array the read-out starts from) beside ``results.json``, so a run is
-compared bitwise with the uninterrupted reference: the spectra with ``torch.equal`` and every
-number of results.json's ``simulation`` block (except run times and chunk counters).
+compared bitwise with the uninterrupted reference: the spectra with ``torch.equal``, every
+number of results.json's ``simulation`` block (except run times and chunk counters) and every
+value of the per-trial table (``per_trial.parquet``).
 
 1. **Kills.** SIGKILL at ``--kills`` random moments spread over the run: the i-th kill waits for
    ``i*8//kills`` of the 8 chunk files (its checkpoint directory for the first ones), then a
@@ -43,8 +44,9 @@ from pathlib import Path
 #: the chunked scene every run computes
 SCENE = ["sim.fidelity=baseband", "sim.trials=48", "sim.pulses=8", "sim.max_memory_gb=0.15", "sim.plots=false",
          "scene.input_power_dbm=-75"]
-#: results.json keys that differ between equal runs (time, and how many chunks were loaded)
-VOLATILE = {"runtime_s", "runtime_per_pulse_s", "resumed_chunks", "corrupt_chunks_recomputed"}
+#: results.json keys that differ between equal runs (time, how many chunks were loaded, and the
+#: per-trial table's path, in each run's own directory: its contents are compared)
+VOLATILE = {"runtime_s", "runtime_per_pulse_s", "resumed_chunks", "corrupt_chunks_recomputed", "per_trial_file"}
 SPECTRA = "spectra.pt"
 #: the chunks of SCENE (48 trials, 6 per chunk within its sim.max_memory_gb)
 CHUNKS = 8
@@ -55,9 +57,9 @@ import sys, torch
 from pathlib import Path
 import torchladar.simulator as S
 out = Path(sys.argv[1]); orig = S.simulated_outcome
-def keep(Y, *a, **k):
+def keep(readout, Y, *a, **k):
     torch.save(Y.clone(), out / "spectra.pt")
-    return orig(Y, *a, **k)
+    return orig(readout, Y, *a, **k)
 S.simulated_outcome = keep
 sys.argv = ["torchladar", *sys.argv[2:], f"hydra.run.dir={out}"]
 from torchladar.app import main
@@ -88,16 +90,19 @@ class Lab:
 
 
 def outcome(run_dir: Path) -> tuple[dict, object] | None:
-    """The comparable results and the spectra of a finished run (None if it did not finish)."""
+    """The comparable results, the per-trial table and the spectra of a finished run (None if it
+    did not finish)."""
+    import pyarrow.parquet as pq
     import torch
 
     try:
         results = json.loads((run_dir / "results.json").read_text())
         spectra = torch.load(run_dir / SPECTRA, weights_only=True)
+        table = pq.read_table(run_dir / "per_trial.parquet").to_pydict()
     except (OSError, ValueError, RuntimeError):
         return None
     sim = {k: v for k, v in results["simulation"].items() if k not in VOLATILE}
-    return {"simulation": sim, "budget": results["budget"], "complete": results["complete"]}, spectra
+    return {"simulation": sim, "budget": results["budget"], "complete": results["complete"], "per_trial": table}, spectra
 
 
 def same(a, b) -> bool:

@@ -35,6 +35,7 @@ from torchladar.checkpoints import Checkpoints
 from torchladar.config import ConfigError, register_configs
 from torchladar.validation import check_overrides, validate
 from torchladar.link_budget import LinkBudget
+from torchladar.resources import check_disk, per_trial_bytes
 
 log = logging.getLogger("torchladar")
 
@@ -116,7 +117,11 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
         partial = None if out_dir is None else out_dir / "partial"
         if partial is not None and not cfg.sim.resume:
             Checkpoints.discard(partial)  # sim.resume=false recomputes: no chunk of an earlier run is reused
-        outcome = sim.run(checkpoint_dir=partial, keep_checkpoints=True)
+        table = out_dir / PER_TRIAL if out_dir is not None and cfg.sim.per_trial_file else None
+        if table is not None:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            check_disk(per_trial_bytes(sim), out_dir)  # before any chunk is computed
+        outcome = sim.run(checkpoint_dir=partial, keep_checkpoints=True, per_trial_file=table)
         results["simulation"] = outcome.results
         echo(outcome.report(budget))
         if out_dir is not None and cfg.sim.plots:
@@ -136,6 +141,7 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
 
 RESULTS = "results.json"
 ERROR = "error.txt"
+PER_TRIAL = "per_trial.parquet"  # torchladar.per_trial
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
@@ -155,11 +161,11 @@ def write_json_atomic(path: Path, obj: Any) -> None:
 
 def _comparable(config: Any) -> Any:
     """A config as plain JSON data, without the keys that do not change results (``sim.resume``,
-    ``sim.max_runtime_s``)."""
+    ``sim.max_runtime_s``, ``sim.keep_spectra``)."""
     data = copy.deepcopy(json.loads(json.dumps(config, allow_nan=False)))
     if isinstance(data, dict) and isinstance(data.get("sim"), dict):
-        data["sim"].pop("resume", None)
-        data["sim"].pop("max_runtime_s", None)
+        for key in ("resume", "max_runtime_s", "keep_spectra"):
+            data["sim"].pop(key, None)
     return data
 
 
@@ -195,7 +201,7 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 def _locked_job(cfg: DictConfig, out_dir: Path, hydra_cfg) -> None:
     # a job that runs starts clean: no stale results (of another config) or error from before
-    for name in (RESULTS, ERROR):
+    for name in (RESULTS, ERROR, PER_TRIAL):
         (out_dir / name).unlink(missing_ok=True)
     try:
         run(cfg, out_dir, lock=False)

@@ -129,6 +129,11 @@ class SimConfig:
     device: str = "auto"  # cpu | cuda | auto
     max_memory_gb: float = 2.0  # one chunk's working set plus the arrays held for the run (torchladar.resources)
     max_runtime_s: Optional[float] = None  # refuse a run estimated longer than this [s]; null: no limit
+    # keep every trial's spectrum and range estimate in memory (Outcome.spectrum); false: stream
+    # the trials (read out chunk by chunk, rows to per_trial.parquet); null: keep when they take
+    # at most half of max_memory_gb (torchladar.resources)
+    keep_spectra: Optional[bool] = None
+    per_trial_file: bool = True  # the app writes per_trial.parquet (one row per trial and chirp)
     passband_carrier_hz: float = 2e9  # stand-in for the optical carrier (thesis 5.3)
     passband_sample_rate_hz: float = 10e9
     decimate_dechirp: bool = True  # dechirp at the lowest alias-free rate (exact); false: literal chain

@@ -9,12 +9,12 @@ range-Doppler coupling and half their difference, times ``2|k|/c``, estimates ``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import torch
 
-from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.levels.base import Level
 
 
@@ -48,23 +48,21 @@ def combined_estimate(estimates: list[torch.Tensor]) -> torch.Tensor:
     return estimates[0] if len(estimates) == 1 else 0.5 * (estimates[0] + estimates[1])
 
 
-def up_down_results(reads, true_range: torch.Tensor, setup, detector: str) -> dict[str, Any]:
-    """The down chirps' SNR and detection, each direction's (Doppler-coupled) range error, and
-    the Doppler estimate ``f_D = |k|*(R_up - R_down)/c`` (I/Q only: the envelope detector
-    discards the IF carrier, so its beat carries no Doppler and the key is ``None``)."""
-    (up, est_up), (down, est_down) = reads
-    k = setup.chirp_rate_hz_s
+def up_down_results(down: dict[str, Any], bias_up_m: float, bias_down_m: float, doppler, doppler_sq,
+                    setup) -> dict[str, Any]:
+    """The down chirps' SNR and detection (``down``), each direction's (Doppler-coupled) range
+    bias, and the Doppler estimate ``f_D = |k|*(R_up - R_down)/c`` (I/Q only: the envelope
+    detector discards the IF carrier, so its beat carries no Doppler and the key is ``None``);
+    ``doppler`` and ``doppler_sq``: the running moments of ``f_D`` and of its squared error."""
     res = {f"{key}_down": down[key] for key in ("output_snr", "output_snr_db", "output_snr_db_ci95",
-                                                 "detection_probability")}
-    res["range_bias_up_m"] = float((est_up - true_range).mean())
-    res["range_bias_down_m"] = float((est_down - true_range).mean())
-    f_true = setup.doppler_hz
-    res["doppler_true_hz"] = f_true
-    if detector == "iq":
-        f_est = k * (est_up - est_down) / SPEED_OF_LIGHT_M_S
-        res["doppler_estimate_hz"] = float(f_est.mean())
-        res["doppler_rmse_hz"] = float(torch.sqrt(torch.mean((f_est - f_true) ** 2)))
-        res["range_rate_estimate_m_s"] = float(-f_est.mean() * setup.system.wavelength_m / 2)
+                                                 "detection_probability", "detection_probability_ci95")}
+    res["range_bias_up_m"] = bias_up_m
+    res["range_bias_down_m"] = bias_down_m
+    res["doppler_true_hz"] = setup.doppler_hz
+    if doppler.count:
+        res["doppler_estimate_hz"] = doppler.mean
+        res["doppler_rmse_hz"] = math.sqrt(doppler_sq.mean)
+        res["range_rate_estimate_m_s"] = -doppler.mean * setup.system.wavelength_m / 2
     else:
         res["doppler_estimate_hz"] = res["doppler_rmse_hz"] = res["range_rate_estimate_m_s"] = None
     return res

@@ -185,34 +185,58 @@ def power_spectrum(spectrum: torch.Tensor) -> torch.Tensor:
     return spectrum.to(torch.float64).square()
 
 
-def output_snr(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str, float | None]:
-    """The output SNR (``docs/conventions.md``) of ``spectrum`` ``(trials, K)`` at window index ``true_bin``.
+def trial_levels(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str, torch.Tensor]:
+    """What the read-out takes from each trial's spectrum ``(trials, K)`` (float64, per trial):
 
-    Returns the signal and noise levels, the linear SNR, its dB value (``None`` when S <= N:
-    no measurable signal) and a 95 % interval in dB (``None`` ends where the bound is <= 0).
+    * ``signal_power``: ``|Y[k_t]|**2`` at window index ``true_bin`` ``k_t``;
+    * ``far_sum``, ``far_bins``: the sum and count of the powers more than :data:`GUARD_BINS` bins
+      from ``k_t`` (the output SNR's noise level);
+    * ``peak``, ``peak_power``: the strongest bin and its power;
+    * ``noise_floor``: the mean power more than :data:`GUARD_BINS` bins from the peak (the
+      detector's noise level: it does not know ``k_t``).
+
+    Each row depends on its own trial only, so a run can be read out chunk by chunk.
     """
     power = power_spectrum(spectrum)
     trials, K = power.shape
     kt = torch.as_tensor(true_bin, device=power.device).reshape(-1).expand(trials)
-    s_i = power.gather(-1, kt.unsqueeze(-1)).squeeze(-1)
-    idx = torch.arange(K, device=power.device)
-    far = (idx.unsqueeze(0) - kt.unsqueeze(-1)).abs() > GUARD_BINS
-    n = float((power * far).sum() / far.sum())
-    s = float(s_i.mean())
-    se = float(s_i.std(unbiased=True)) / math.sqrt(trials) if trials > 1 else float("nan")
+    idx = torch.arange(K, device=power.device).unsqueeze(0)
+    far = (idx - kt.unsqueeze(-1)).abs() > GUARD_BINS
+    peak_power, peak = power.max(dim=-1)
+    far_peak = (idx - peak.unsqueeze(-1)).abs() > GUARD_BINS
+    return {"signal_power": power.gather(-1, kt.unsqueeze(-1)).squeeze(-1),
+            "far_sum": (power * far).sum(-1), "far_bins": far.sum(-1).double(),
+            "peak": peak, "peak_power": peak_power,
+            "noise_floor": (power * far_peak).sum(-1) / far_peak.sum(-1)}
+
+
+def snr_figures(s: float, se: float, n: float) -> dict[str, float | None]:
+    """The output SNR (``docs/conventions.md``) from the mean signal-bin power ``s``, its standard
+    error ``se`` (NaN: unknown) and the noise level ``n``: the levels, the linear SNR, its dB value
+    (``None`` when S <= N: no measurable signal) and a 95 % interval in dB (``None`` ends where the
+    bound is <= 0)."""
     snr = (s - n) / n if n > 0 else float("inf")
     lo, hi = (s - 1.96 * se - n) / n, (s + 1.96 * se - n) / n
     return {"signal_power": s, "noise_power": n, "output_snr": snr, "output_snr_db": finite_db(snr),
             "output_snr_db_ci95": [finite_db(lo), finite_db(hi)] if math.isfinite(se) else [None, None]}
 
 
+def output_snr(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str, float | None]:
+    """The output SNR (``docs/conventions.md``) of ``spectrum`` ``(trials, K)`` at window index
+    ``true_bin`` (:func:`snr_figures`)."""
+    levels = trial_levels(spectrum, true_bin)
+    s_i, trials = levels["signal_power"], spectrum.shape[0]
+    se = float(s_i.std(unbiased=True)) / math.sqrt(trials) if trials > 1 else float("nan")
+    return snr_figures(float(s_i.mean()), se, float(levels["far_sum"].sum() / levels["far_bins"].sum()))
+
+
+def detected(levels: dict[str, torch.Tensor], true_bin: torch.Tensor | int, threshold: float) -> torch.Tensor:
+    """Per-trial detection (bool) from :func:`trial_levels`: the strongest bin lies within one bin
+    of ``true_bin`` and exceeds ``threshold`` times the trial's noise floor."""
+    kt = torch.as_tensor(true_bin, device=levels["peak"].device).reshape(-1)
+    return (levels["peak_power"] > threshold * levels["noise_floor"]) & ((levels["peak"] - kt).abs() <= 1)
+
+
 def detect(spectrum: torch.Tensor, true_bin: torch.Tensor | int, pfa: float) -> torch.Tensor:
     """Per-trial detection (bool) at the threshold ``-ln(pfa)`` times the trial's noise level."""
-    power = power_spectrum(spectrum)
-    trials, K = power.shape
-    peak = power.argmax(dim=-1)
-    idx = torch.arange(K, device=power.device)
-    far = (idx.unsqueeze(0) - peak.unsqueeze(-1)).abs() > GUARD_BINS
-    noise = (power * far).sum(-1) / far.sum(-1)
-    kt = torch.as_tensor(true_bin, device=power.device).reshape(-1).expand(trials)
-    return (power.max(dim=-1).values > -math.log(pfa) * noise) & ((peak - kt).abs() <= 1)
+    return detected(trial_levels(spectrum, true_bin), true_bin, -math.log(pfa))

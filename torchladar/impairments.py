@@ -266,10 +266,9 @@ def noncoherent_threshold_factor(pfa: float, pulses: int) -> float:
 def detect_noncoherent(spectrum: torch.Tensor, true_bin, pfa: float, pulses: int) -> torch.Tensor:
     """:func:`torchladar.estimation.detect` with the threshold of non-coherent integration
     (:func:`noncoherent_threshold_factor`) instead of ``-ln(Pfa)``, which is far too high there."""
-    from torchladar.estimation import detect  # noqa: PLC0415
+    from torchladar.estimation import detected, trial_levels  # noqa: PLC0415
 
-    eta = noncoherent_threshold_factor(pfa, pulses)
-    return detect(spectrum, true_bin, math.exp(-eta))
+    return detected(trial_levels(spectrum, true_bin), true_bin, noncoherent_threshold_factor(pfa, pulses))
 
 
 # --------------------------------------------------------------------------- validation helpers

@@ -62,7 +62,7 @@ def plot_taps(snapshot: dict[str, torch.Tensor], rates_hz: dict[str, float], pat
 
 def plot_range_spectrum(outcome, path: Path) -> Path:
     """Mean over trials of the integrated |Y|^2 against range, with the true range marked."""
-    power = (outcome.spectrum.abs() ** 2).mean(0)
+    power = outcome.mean_power
     r = outcome.range_axis_m - outcome.range_axis_m.new_tensor(0.0)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(r / 1e3, ratio_to_db(power.clamp_min(1e-300)), lw=0.8, label="mean |Y|^2 over trials")

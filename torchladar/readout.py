@@ -7,34 +7,64 @@ what :meth:`Simulator.run <torchladar.simulator.Simulator.run>` returns.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
 from typing import Any
 
 import torch
 
 from torchladar.budget import beat_frequency_hz
 from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.detection import wilson_interval
 from torchladar.directions import Direction, combined_estimate, up_down_results
-from torchladar.estimation import detect, estimate_range_m, output_snr
-from torchladar.impairments import detect_noncoherent
+from torchladar.estimation import detected, estimate_range_m, power_spectrum, snr_figures, trial_levels
+from torchladar.impairments import noncoherent_threshold_factor
 from torchladar.levels.common import Setup
+from torchladar.moments import RunningMoments
 from torchladar.report import report_text
 from torchladar.units import watts_to_dbm
 
 
-@dataclass
-class Outcome:
-    """What a run produced: the ``simulation`` results, the integrated spectrum and the taps."""
+class SpectraNotKept(RuntimeError):
+    """A per-trial array of a run that did not keep them (``sim.keep_spectra``)."""
 
-    results: dict[str, Any]
-    spectrum: torch.Tensor  # (trials, K) complex, integrated range spectrum
-    beat_axis_hz: torch.Tensor  # (K,)
-    range_axis_m: torch.Tensor  # (K,)
-    range_estimates_m: torch.Tensor  # (trials,)
-    true_range_m: torch.Tensor  # (trials,) or (1,)
-    taps: dict[str, torch.Tensor] = field(default_factory=dict)
-    tap_rates_hz: dict[str, float] = field(default_factory=dict)
-    spectrum_down: torch.Tensor | None = None  # up_down: the down chirps' integrated spectrum
+
+class Outcome:
+    """What a run produced: the ``simulation`` results, the integrated spectra and range
+    estimates of every trial, the taps, and the trial-mean power spectrum.
+
+    A run that streamed its trials (``sim.keep_spectra``: false, or null with spectra too large
+    for ``sim.max_memory_gb``) keeps no per-trial array: ``spectrum``, ``spectrum_down`` and
+    ``range_estimates_m`` raise :class:`SpectraNotKept`; the per-trial values are in the
+    per-trial table (``results["per_trial_file"]``, :mod:`torchladar.per_trial`).
+    """
+
+    def __init__(self, results: dict[str, Any], spectrum: torch.Tensor | None, beat_axis_hz: torch.Tensor,
+                 range_axis_m: torch.Tensor, range_estimates_m: torch.Tensor | None, true_range_m: torch.Tensor,
+                 taps: dict[str, torch.Tensor] | None = None, tap_rates_hz: dict[str, float] | None = None,
+                 spectrum_down: torch.Tensor | None = None, mean_power: torch.Tensor | None = None,
+                 kept: bool = True):
+        self.results = results
+        self._spectrum, self._spectrum_down, self._estimates = spectrum, spectrum_down, range_estimates_m
+        self.beat_axis_hz, self.range_axis_m = beat_axis_hz, range_axis_m  # (K,)
+        self.true_range_m = true_range_m  # (trials,) or (1,)
+        self.taps, self.tap_rates_hz = taps or {}, tap_rates_hz or {}
+        self.kept = kept
+        #: (K,) float64: |Y|^2 averaged over the trials (the first chirp direction's)
+        self.mean_power = mean_power if mean_power is not None else power_spectrum(spectrum).mean(0)
+
+    def _kept(self, value, name: str):
+        if not self.kept:
+            raise SpectraNotKept(f"Outcome.{name}: this run streamed its trials and kept no per-trial array "
+                                 "(sim.keep_spectra = false, or null with spectra larger than sim.max_memory_gb); "
+                                 "read the per-trial table (results['per_trial_file']) or set sim.keep_spectra=true")
+        return value
+
+    spectrum = property(lambda self: self._kept(self._spectrum, "spectrum"),
+                        doc="(trials, K) complex, the integrated range spectrum")
+    spectrum_down = property(lambda self: self._kept(self._spectrum_down, "spectrum_down"),
+                             doc="up_down: the down chirps' integrated spectrum (else None)")
+    range_estimates_m = property(lambda self: self._kept(self._estimates, "range_estimates_m"),
+                                 doc="(trials,) float64, the range estimate of each trial [m]")
 
     def report(self, budget=None) -> str:
         return report_text(self.results, budget)
@@ -45,9 +75,11 @@ def truth(setup: Setup, trials: int) -> tuple[torch.Tensor, torch.Tensor, torch.
     ``+-f_D``, :attr:`~torchladar.levels.common.Setup.beat_doppler_hz`) and the window index of
     the beat, per trial, for one chirp direction's level setup."""
     scene, bins = setup.scene, setup.window_bins
-    true_range = scene.range_m.expand(trials) if scene.range_m.numel() == 1 else scene.range_m
+    true_range = scene.range_m
     true_beat = beat_frequency_hz(true_range, setup.chirp_rate_hz_s, scene.gate_m) + setup.beat_doppler_hz
     true_idx = (torch.round(true_beat * setup.system.pulse_length_s).long() - bins.start).clamp(0, len(bins) - 1)
+    if true_range.numel() == 1:  # one scene for every trial: views, however many trials
+        true_range, true_beat, true_idx = (t.reshape(-1).expand(trials) for t in (true_range, true_beat, true_idx))
     return true_range, true_beat, true_idx
 
 
@@ -80,49 +112,110 @@ def axes(setup: Setup) -> tuple[torch.Tensor, torch.Tensor]:
     return beat_axis, setup.scene.gate_m + SPEED_OF_LIGHT_M_S * beat_axis / (2 * setup.chirp_rate_hz_s)
 
 
-def read_out(Y: torch.Tensor, direction: Direction) -> tuple[dict[str, Any], torch.Tensor]:
-    """Output SNR and detection of one direction's integrated spectra, and its range estimates."""
-    setup, level = direction.level.setup, direction.level
-    cfg, s = setup.cfg, setup.system
-    _, _, true_idx = truth(setup, cfg.sim.trials)
-    est = estimate_range_m(Y, setup.window_bins.start, 1 / s.pulse_length_s, setup.chirp_rate_hz_s,
-                           setup.scene.gate_m, cfg.receiver.estimator, level.dft_length)
-    if setup.impairments.noncoherent:  # the threshold of the mean of `pulses` exponential powers
-        detected = detect_noncoherent(Y, true_idx, cfg.receiver.detection_pfa, len(direction.pulses))
-    else:
-        detected = detect(Y, true_idx, cfg.receiver.detection_pfa)
-    out = output_snr(Y, true_idx)
-    out["detection_probability"] = float(detected.double().mean())
-    return out, est
+class RunReadout:
+    """The read-out of a run, one trial chunk at a time: each chunk's per-trial rows (for the
+    per-trial table) and running sums (:class:`~torchladar.moments.RunningMoments`) for the
+    ``simulation`` results, so that no array of all the trials is needed.
 
-
-def simulated_outcome(Y: torch.Tensor, taps: dict, directions: list[Direction], facts: dict[str, Any]) -> Outcome:
-    """The figures of merit from the integrated spectra ``Y`` ``(directions, trials, K)``.
-
-    The ``range_*`` keys come from the directions' combined estimate
+    Per direction: the output SNR (:func:`~torchladar.estimation.snr_figures`: the mean and
+    spread of the signal-bin power, the noise level as the total far-bin power over the far-bin
+    count), the detection probability with its Wilson interval and the range estimate. The
+    ``range_*`` keys come from the directions' combined estimate
     (:func:`~torchladar.directions.combined_estimate`); ``output_snr*`` and
-    ``detection_probability`` from the first direction (an up_down pair's down chirps' under ``*_down``).
+    ``detection_probability*`` from the first direction (an up_down pair's down chirps' under
+    ``*_down``).
     """
-    setup = directions[0].level.setup
-    trials = setup.cfg.sim.trials
-    true_range, _, _ = truth(setup, trials)
-    reads = [read_out(Y[d], direction) for d, direction in enumerate(directions)]
-    est = combined_estimate([r[1] for r in reads])
-    err = est - true_range
+
+    def __init__(self, directions: list[Direction], trials: int):
+        self.directions, self.trials = directions, trials
+        self.setup = directions[0].level.setup
+        cfg = self.setup.cfg
+        self.true_range, _, _ = truth(self.setup, trials)
+        self.true_idx = [truth(d.level.setup, trials)[2] for d in directions]
+        self.thresholds = [noncoherent_threshold_factor(cfg.receiver.detection_pfa, len(d.pulses))
+                           if self.setup.impairments.noncoherent else -math.log(cfg.receiver.detection_pfa)
+                           for d in directions]
+        n = len(directions)
+        self.signal = [RunningMoments() for _ in range(n)]
+        self.far_sum, self.far_bins, self.hits = [0.0] * n, [0.0] * n, [0] * n
+        self.bias = [RunningMoments() for _ in range(n)]  # each direction's range error
+        self.error, self.error_sq = RunningMoments(), RunningMoments()  # the combined estimate's
+        self.doppler, self.doppler_sq = RunningMoments(), RunningMoments()  # up_down, iq
+        self.power_sum: torch.Tensor | None = None  # (K,) sum of |Y|^2 over trials, first direction
+
+    def add(self, Y: torch.Tensor, trials: range) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """Read out one trial chunk's spectra ``Y`` ``(directions, len(trials), K)``: the chunk's
+        rows (one dict of ``(len(trials),)`` columns per direction, in :mod:`torchladar.per_trial`'s
+        columns) and its combined range estimates."""
+        cfg, s = self.setup.cfg, self.setup.system
+        truth_range = self.true_range[trials.start:trials.stop]
+        rows, estimates = [], []
+        for d, direction in enumerate(self.directions):
+            setup = direction.level.setup
+            kt = self.true_idx[d][trials.start:trials.stop]
+            est = estimate_range_m(Y[d], setup.window_bins.start, 1 / s.pulse_length_s, setup.chirp_rate_hz_s,
+                                   setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length)
+            levels = trial_levels(Y[d], kt)
+            hit = detected(levels, kt, self.thresholds[d])
+            self.signal[d].add(levels["signal_power"])
+            self.far_sum[d] += float(levels["far_sum"].sum())
+            self.far_bins[d] += float(levels["far_bins"].sum())
+            self.hits[d] += int(hit.sum())
+            self.bias[d].add(est - truth_range)
+            if d == 0:
+                total = power_spectrum(Y[0]).sum(0)
+                self.power_sum = total if self.power_sum is None else self.power_sum + total
+            rows.append({"trial": torch.arange(trials.start, trials.stop), "true_range_m": truth_range.expand(len(est)),
+                         "range_estimate_m": est, "signal_power_a2": levels["signal_power"],
+                         "peak_power_a2": levels["peak_power"], "noise_floor_a2": levels["noise_floor"],
+                         "noise_power_a2": levels["far_sum"] / levels["far_bins"], "detected": hit})
+            estimates.append(est)
+        est = combined_estimate(estimates)
+        err = est - truth_range
+        self.error.add(err)
+        self.error_sq.add(err.square())
+        if len(estimates) == 2 and cfg.receiver.detector == "iq":
+            f_est = self.setup.chirp_rate_hz_s * (estimates[0] - estimates[1]) / SPEED_OF_LIGHT_M_S
+            self.doppler.add(f_est)
+            self.doppler_sq.add((f_est - self.setup.doppler_hz).square())
+        return rows, est
+
+    def direction_results(self, d: int) -> dict[str, Any]:
+        """One direction's output SNR and detection probability (with its Wilson interval)."""
+        m = self.signal[d]
+        se = m.std() / math.sqrt(m.count) if m.count > 1 else float("nan")
+        out = snr_figures(m.mean, se, self.far_sum[d] / self.far_bins[d])
+        out["detection_probability"] = self.hits[d] / m.count
+        out["detection_probability_ci95"] = list(wilson_interval(self.hits[d], m.count))
+        return out
+
+    def results(self) -> dict[str, Any]:
+        """The ``simulation`` figures of merit of the trials added so far."""
+        res = self.direction_results(0)
+        res.update({"range_rmse_m": math.sqrt(self.error_sq.mean), "range_bias_m": self.error.mean,
+                    "range_std_m": self.error.std() if self.error.count > 1 else 0.0})
+        if len(self.directions) == 2:
+            res.update(up_down_results(self.direction_results(1), self.bias[0].mean, self.bias[1].mean,
+                                       self.doppler, self.doppler_sq, self.setup))
+        return res
+
+    def mean_power(self) -> torch.Tensor:
+        """(K,) float64: ``|Y|^2`` of the first direction averaged over the trials added."""
+        return self.power_sum / self.signal[0].count
+
+
+def simulated_outcome(readout: RunReadout, Y: torch.Tensor | None, estimates: torch.Tensor | None, taps: dict,
+                      facts: dict[str, Any]) -> Outcome:
+    """The outcome of a simulated run from its read-out; ``Y`` ``(directions, trials, K)`` and the
+    combined ``estimates`` when the run kept them (else None)."""
     results = dict(facts)
-    results.update(reads[0][0])
-    results.update({
-        "range_rmse_m": float(torch.sqrt(torch.mean(err**2))),
-        "range_bias_m": float(err.mean()),
-        "range_std_m": float(err.std()) if trials > 1 else 0.0,
-    })
-    if len(directions) == 2:
-        results.update(up_down_results(reads, true_range, setup, setup.cfg.receiver.detector))
-    beat_axis, range_axis = axes(setup)
-    level = directions[0].level
+    results.update(readout.results())
+    beat_axis, range_axis = axes(readout.setup)
+    level = readout.directions[0].level
     rates = {t: level.tap_rate_hz(t.removesuffix("_down")) for t in taps}
-    return Outcome(results, Y[0], beat_axis, range_axis, est, true_range, taps, rates,
-                   Y[1] if len(directions) == 2 else None)
+    kept = Y is not None
+    return Outcome(results, Y[0] if kept else None, beat_axis, range_axis, estimates, readout.true_range, taps, rates,
+                   Y[1] if kept and len(readout.directions) == 2 else None, readout.mean_power(), kept)
 
 
 def closed_form_outcome(level, facts: dict[str, Any]) -> Outcome:

@@ -1,14 +1,17 @@
 """What a run will need, estimated before it starts: memory and time, checked against the limits.
 
 A run holds three kinds of memory: the working set of the chunk being computed (sized by the
-chunker, :mod:`torchladar.chunking`); the arrays kept for the whole run, the integrated spectra of
-every trial ``(directions, trials, K)`` and every tapped signal of every trial and pulse; and, at
-the end, the read-out of those spectra (a complex128 copy, the powers and their squares: about
-five float64 ``(trials, K)`` arrays) beside a second copy of the taps (they are concatenated).
-The peak is the larger of (chunk + held arrays) and (held arrays + read-out). The held arrays come
-out of ``sim.max_memory_gb`` first, and the chunks get what is left. Nothing is streamed to disk:
-a run whose held arrays or read-out do not fit the budget is refused, as is a budget larger than
-the machine's memory.
+chunker, :mod:`torchladar.chunking`); the arrays kept for the whole run (when the run keeps its
+spectra, ``sim.keep_spectra``: the integrated spectra ``(directions, trials, K)`` and the range
+estimates of every trial; always: every tapped signal of every trial and pulse); and each
+chunk's read-out (:class:`~torchladar.readout.RunReadout`: a complex128 copy of its spectra, the
+powers and their masks, about five float64 ``(chunk trials, K)`` arrays), with, at the end, a
+second copy of the taps (they are concatenated). The held arrays come out of
+``sim.max_memory_gb`` first, and the chunks get what is left. ``sim.keep_spectra`` null keeps the
+spectra when they (with the rest of what is held) take at most half the budget, and streams the
+trials otherwise: each chunk is read out, its rows go to the per-trial table
+(:mod:`torchladar.per_trial`) and its spectra are dropped. A run whose held arrays or read-out
+still do not fit the budget is refused, as is a budget larger than the machine's memory.
 
 The run time is estimated from each level's cost per computed sample (:data:`SECONDS_PER_SAMPLE`,
 measured on a 2-core x86 CPU and rounded up): an estimate, not a promise; a GPU is faster. A run
@@ -49,11 +52,12 @@ class Resources:
     """The estimate of one run (bytes and seconds)."""
 
     chunk_bytes: float  # the working set of one chunk
-    held_bytes: float  # spectra and taps kept for the whole run
-    end_bytes: float  # at the end: the held arrays, the taps' concatenation and the read-out
+    held_bytes: float  # spectra (when kept) and taps kept for the whole run
+    end_bytes: float  # the held arrays with a chunk's read-out, and the taps' concatenation
     runtime_s: float  # compute time on the CPU (an estimate)
     machine_bytes: float  # the memory of the device the chunks run on
     machine: str  # what machine_bytes is
+    kept: bool = True  # the run keeps its spectra (else it streams its trials)
 
     @property
     def peak_bytes(self) -> float:
@@ -62,8 +66,9 @@ class Resources:
     def lines(self, max_memory_gb: float, max_runtime_s: float | None) -> list[str]:
         """The plan's lines about it."""
         limit = "no limit" if max_runtime_s is None else f"sim.max_runtime_s = {max_runtime_s:g} s"
-        out = [f"  memory (estimate): peak {_gb(self.peak_bytes)}: one chunk {_gb(self.chunk_bytes)} + spectra and "
-               f"taps held for the run {_gb(self.held_bytes)}, read-out at the end {_gb(self.end_bytes)}; "
+        held = "spectra and taps" if self.kept else "taps (trials streamed: no spectra kept)"
+        out = [f"  memory (estimate): peak {_gb(self.peak_bytes)}: one chunk {_gb(self.chunk_bytes)} + {held} held "
+               f"for the run {_gb(self.held_bytes)}, with the read-out {_gb(self.end_bytes)}; "
                f"sim.max_memory_gb = {max_memory_gb:g}, {self.machine} {_gb(self.machine_bytes)}",
                f"  run time (estimate): {_duration(self.runtime_s)} of compute, from the level's speed measured on a "
                f"2-core CPU ({limit})"]
@@ -112,21 +117,36 @@ def device_memory_bytes(device) -> tuple[float, str]:
     return host_memory_bytes()
 
 
-def held_bytes(sim: Any) -> tuple[float, float]:
-    """The arrays a run keeps until its end, and what it holds at the end with the read-out
-    (see the module docstring) [bytes]."""
+def held_bytes(sim: Any, keep: bool) -> float:
+    """The arrays a run keeps until its end (see the module docstring) [bytes]; ``keep``: the
+    spectra and range estimates of every trial too."""
     cfg, setup = sim.cfg, sim.setup
-    trials, K = cfg.sim.trials, len(setup.window_bins)
-    readout = trials * (READOUT_VECTORS * 8 + READOUT_SPECTRA * K * 8)
     if sim.fidelity == "budget":
-        return 0.0, float(readout)
+        return 0.0
+    trials, K = cfg.sim.trials, len(setup.window_bins)
     item = 16 if "128" in str(setup.cdtype) else 8
     rows = 1 if sim.noise_free and not sim.scene.per_trial else trials
-    spectra = len(sim.directions) * rows * K * item
-    T = setup.system.pulse_length_s
+    spectra = len(sim.directions) * rows * K * item + (len(sim.directions) + 1) * trials * 8 if keep else 0
+    return float(spectra + taps_bytes(sim))
+
+
+def taps_bytes(sim: Any) -> float:
+    """Every tapped signal of every trial and pulse [bytes]."""
+    if sim.fidelity == "budget" or not sim.taps:
+        return 0.0
+    setup = sim.setup
+    item = 16 if "128" in str(setup.cdtype) else 8
+    K, T = len(setup.window_bins), setup.system.pulse_length_s
     per_pulse = sum(K if t == "presum_fft" else round(sim.level.tap_rate_hz(t) * T) for t in sim.taps) * item
-    taps = trials * cfg.sim.pulses * per_pulse
-    return float(spectra + taps), float(spectra + 2 * taps + readout)
+    return float(sim.cfg.sim.trials * sim.cfg.sim.pulses * per_pulse)
+
+
+def readout_bytes(sim: Any, chunk_trials: int) -> float:
+    """One chunk's read-out (see the module docstring) [bytes]; the budget level's is its whole
+    closed form (:data:`READOUT_VECTORS` per trial and :data:`READOUT_SPECTRA` window arrays)."""
+    K = len(sim.setup.window_bins)
+    rows = sim.cfg.sim.trials if sim.fidelity == "budget" else chunk_trials
+    return float(rows * (READOUT_VECTORS * 8 + READOUT_SPECTRA * K * 8))
 
 
 def runtime_s(sim: Any) -> float:
@@ -143,7 +163,7 @@ def runtime_s(sim: Any) -> float:
     return float(total)
 
 
-def check_held(max_memory_gb: float, held: float, end: float, machine: tuple[float, str]) -> None:
+def check_held(max_memory_gb: float, held: float, end: float, machine: tuple[float, str], kept: bool) -> None:
     """The budget fits the machine, and what the run holds (during the chunks and at the end) fits the budget."""
     total, what = machine
     if max_memory_gb * GB > total:
@@ -151,10 +171,38 @@ def check_held(max_memory_gb: float, held: float, end: float, machine: tuple[flo
                           f"({_gb(total)}), and a run that used it would be killed for want of memory: use at most "
                           f"{total / GB:.3g}")
     if max(held, end) >= max_memory_gb * GB:
+        kept_text = "the spectra of every trial (sim.keep_spectra = true), " if kept else ""
         raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small for the arrays this run keeps: "
-                          f"{_gb(held)} held for the whole run (the spectra of every trial, the taps of every pulse), "
+                          f"{_gb(held)} held for the whole run ({kept_text}the taps of every pulse), "
                           f"{_gb(end)} at the end with the read-out; need sim.max_memory_gb > {max(held, end) / GB:.3g}, "
-                          "or fewer sim.trials, sim.pulses or sim.taps (or split the run over sim.seed)")
+                          + ("or sim.keep_spectra = null or false (stream the trials), " if kept else "")
+                          + "or fewer sim.trials, sim.pulses or sim.taps (or split the run over sim.seed)")
+
+
+def spectra_kept(requested: bool | None, held_kept: float, max_memory_gb: float) -> bool:
+    """Whether a run keeps its spectra: as ``sim.keep_spectra`` says, or (null) when what it then
+    holds takes at most half of ``sim.max_memory_gb``."""
+    return held_kept <= 0.5 * max_memory_gb * GB if requested is None else bool(requested)
+
+
+#: bytes per row of the per-trial table on disk (9 columns, uncompressed; torchladar.per_trial)
+PER_TRIAL_ROW_BYTES = 70
+
+
+def per_trial_bytes(sim: Any) -> float:
+    """The per-trial table's size on disk: a row per trial and chirp direction [bytes]."""
+    return 0.0 if sim.fidelity == "budget" else float(sim.cfg.sim.trials * len(sim.directions) * PER_TRIAL_ROW_BYTES)
+
+
+def check_disk(need: float, directory: Any) -> None:
+    """The per-trial table fits the free space where it is written."""
+    import shutil  # noqa: PLC0415
+
+    free = float(shutil.disk_usage(directory).free)
+    if need > free:
+        raise ConfigError(f"sim.per_trial_file = true needs about {_gb(need)} of disk for the per-trial table of "
+                          f"this run, and {directory} has {_gb(free)} free: set sim.per_trial_file=false, or reduce "
+                          "sim.trials (or split the run over sim.seed)")
 
 
 def check_runtime(estimate_s: float, max_runtime_s: float | None) -> None:

@@ -40,9 +40,11 @@ from torchladar.levels import LEVELS, BeatLevel, Setup
 from torchladar.levels.auto import resolve_fidelity, validity
 from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
-from torchladar.readout import Outcome, closed_form_outcome, run_facts, simulated_outcome, truth
+from torchladar.per_trial import PerTrialWriter
+from torchladar.readout import Outcome, RunReadout, closed_form_outcome, run_facts, simulated_outcome, truth
 from torchladar.report import plan_text
-from torchladar.resources import Resources, check_held, check_runtime, device_memory_bytes, held_bytes, runtime_s
+from torchladar.resources import (Resources, check_held, check_runtime, device_memory_bytes, held_bytes, readout_bytes,
+                                  runtime_s, spectra_kept, taps_bytes)
 from torchladar.scene import Scene
 from torchladar.units import dbm_to_watts
 from torchladar.validation import validate, validate_run
@@ -81,17 +83,21 @@ class Simulator:
     def _plan_resources(self) -> Resources:
         """The run's memory and time, estimated and checked against ``sim.max_memory_gb``, the
         machine's memory and ``sim.max_runtime_s`` before anything is computed (:mod:`torchladar.resources`);
-        the arrays held for the whole run come out of the chunks' budget."""
+        the arrays held for the whole run come out of the chunks' budget. Decides whether the run
+        keeps its spectra (``sim.keep_spectra``)."""
         sim = self.cfg.sim
         machine = device_memory_bytes(self.device)
-        held, end = held_bytes(self)
-        check_held(sim.max_memory_gb, held, end, machine)
+        self.keep_spectra = spectra_kept(getattr(sim, "keep_spectra", True), held_bytes(self, True), sim.max_memory_gb)
+        held = held_bytes(self, self.keep_spectra)
+        check_held(sim.max_memory_gb, held, held, machine, self.keep_spectra)
         self._held_gb = held / 2**30
         trials, pulses = self.chunking()
+        end = held + taps_bytes(self) + readout_bytes(self, trials)
+        check_held(sim.max_memory_gb, held, end, machine, self.keep_spectra)
         chunk = 0.0 if self.fidelity == "budget" else trials * self.level.bytes_per_trial(pulses)
         estimate = runtime_s(self)
         check_runtime(estimate, getattr(sim, "max_runtime_s", None))
-        return Resources(chunk, held, end, estimate, *machine)
+        return Resources(chunk, held, end, estimate, *machine, kept=self.keep_spectra)
 
     @classmethod
     def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None, params=None) -> "Simulator":
@@ -220,7 +226,7 @@ class Simulator:
     # --------------------------------------------------------------------------------- the run
 
     def run(self, progress: bool | None = None, checkpoint_dir: Path | str | None = None,
-            keep_checkpoints: bool = False) -> Outcome:
+            keep_checkpoints: bool = False, per_trial_file: Path | str | None = None) -> Outcome:
         """Run all trials (in memory-bounded chunks) and compute the figures of merit.
 
         ``progress``: a progress bar over pulses (default: only on a terminal, never in CI).
@@ -228,19 +234,30 @@ class Simulator:
         a rerun with the same configuration loads the finished chunks instead of recomputing them,
         and the directory is removed when the run completes (``keep_checkpoints``: left for the
         caller to remove once it has written the results, as the app does).
+        ``per_trial_file``: write the per-trial table there (:mod:`torchladar.per_trial`), chunk by
+        chunk; ``results["per_trial_file"]`` names it (None: not written).
         """
         self._synchronize()
         start = time.perf_counter()
         if self.fidelity == "budget":
             outcome = closed_form_outcome(self.level, self._facts(0.0))
+            outcome.results["per_trial_file"] = None  # the closed form draws no trials
             return self._timed(outcome, start)
-        Y, taps, store = self._all_chunks(progress, checkpoint_dir)
+        writer = None if per_trial_file is None else PerTrialWriter(per_trial_file, self._chirps())
+        try:
+            readout, Y, estimates, taps, store = self._all_chunks(progress, checkpoint_dir, writer)
+            path = writer.close() if writer else None
+        except BaseException:
+            if writer:
+                writer.abort()
+            raise
         self._synchronize()
         runtime = time.perf_counter() - start
         trials = self.cfg.sim.trials
-        if Y.shape[1] == 1 and trials > 1:
+        if Y is not None and Y.shape[1] == 1 and trials > 1:
             Y = Y.expand(-1, trials, -1)
-        outcome = simulated_outcome(Y, taps, self.directions, self._facts(runtime))
+        outcome = simulated_outcome(readout, Y, estimates, taps, self._facts(runtime))
+        outcome.results["per_trial_file"] = None if path is None else str(path)
         if store:
             outcome.results["resumed_chunks"] = store.loaded
             outcome.results["corrupt_chunks_recomputed"] = store.corrupt
@@ -248,9 +265,15 @@ class Simulator:
                 store.finish()
         return outcome
 
-    def _all_chunks(self, progress, checkpoint_dir):
-        """Every trial chunk (loaded or computed): ``Y`` ``(directions, trials or 1, K)``, the taps
-        and the checkpoint store."""
+    def _chirps(self) -> list[str]:
+        d = self.setup.system.chirp_direction
+        return ["up", "down"] if d == "up_down" else [d]
+
+    def _all_chunks(self, progress, checkpoint_dir, writer: PerTrialWriter | None):
+        """Every trial chunk (loaded or computed), read out as it comes (:class:`~torchladar.readout.RunReadout`,
+        its rows to ``writer``): the read-out, the spectra ``Y`` ``(directions, trials or 1, K)`` and
+        the combined range estimates when the run keeps them (else None), the taps and the
+        checkpoint store."""
         sim = self.cfg.sim
         chunk = self.chunk_trials()
         starts = range(0, sim.trials, chunk)
@@ -259,24 +282,35 @@ class Simulator:
         pulse_chunks = -(-self._largest_direction() // self.chunking()[1])
         show = (sys.stderr.isatty() and len(starts) * pulse_chunks > 1 and not os.environ.get("CI")
                 ) if progress is None else progress
-        Y, tap_parts = None, {}
+        readout = RunReadout(self.directions, sim.trials)
+        same = self.noise_free and not self.scene.per_trial and not self.taps  # every trial is the same
+        Y, estimates, first, tap_parts = None, None, None, {}
         bar = tqdm(total=sim.trials * sim.pulses, desc="pulses", unit="pulse", unit_scale=True, disable=not show)
         with torch.no_grad(), bar:
             for a in starts:
                 trials = range(a, min(a + chunk, sim.trials))
-                y, taps = self._trial_chunk(trials, store, bar)
-                if Y is None:  # the output, allocated once: (directions, trials, K), or (.., 1, K) when noise-free
-                    rows = sim.trials if y.shape[1] == len(trials) else 1
-                    Y = torch.empty((y.shape[0], rows, y.shape[-1]), dtype=y.dtype)
-                if Y.shape[1] > 1 or a == 0:  # a noise-free spectrum is the same in every chunk
-                    Y[:, a:a + y.shape[1]] = y.cpu()
+                if same and first is not None:
+                    y, taps = first, {}
+                    bar.update(len(trials) * sim.pulses)
+                else:
+                    y, taps = self._trial_chunk(trials, store, bar)
+                    first = y
+                rows, est = readout.add(y.expand(-1, len(trials), -1) if y.shape[1] < len(trials) else y, trials)
+                if writer:
+                    writer.write(rows)
+                if self.keep_spectra:
+                    if Y is None:  # allocated once: (directions, trials, K), or (.., 1, K) when noise-free
+                        rows = sim.trials if y.shape[1] == len(trials) else 1
+                        Y = torch.empty((y.shape[0], rows, y.shape[-1]), dtype=y.dtype)
+                        estimates = torch.empty(sim.trials, dtype=torch.float64)
+                    if Y.shape[1] > 1 or a == 0:  # a noise-free spectrum is the same in every chunk
+                        Y[:, a:a + y.shape[1]] = y.cpu()
+                    estimates[a:a + len(trials)] = est.cpu()
                 for k, v in taps.items():
                     tap_parts.setdefault(k, []).append(v.cpu())
-                del y, taps
+                del y, taps, rows, est
                 release_freed_memory()  # a chunk's temporaries back to the OS (torchladar.memory)
-                if self.noise_free and not self.scene.per_trial and not self.taps:
-                    break  # every trial is the same
-        return Y, {k: torch.cat(v) for k, v in tap_parts.items()}, store
+        return readout, Y, estimates, {k: torch.cat(v) for k, v in tap_parts.items()}, store
 
     def _trial_chunk(self, trials: range, store: Checkpoints | None, bar) -> tuple[torch.Tensor, dict]:
         """One trial chunk's spectra ``(directions, trials or 1, K)`` and taps, from the store

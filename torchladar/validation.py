@@ -674,6 +674,8 @@ def _check_value(key: str, value: str, kind: str, listed: bool) -> None:
             _check_value(key, item, "int" if "int" in kind else "float", False)
     elif kind == "bool":
         _check(value.strip().lower() in BOOLEAN_WORDS, key, value, "must be true or false")
+    elif kind == "Optional[bool]":  # null was let through above
+        _check(value.strip().lower() in BOOLEAN_WORDS, key, value, "must be true, false or null")
     elif kind in ("int", "Optional[int]"):
         _check(re.fullmatch(r"[+-]?[0-9_]+", value.strip()) is not None, key, value, "must be an integer")
     elif kind in ("float", "Optional[float]"):

@@ -26,4 +26,4 @@ hydra:
       override_dirname:
         # keys that do not change the physics stay out of the job directory names (hydra.* and
         # hydra/launcher overrides never enter them); the <num>_ prefix keeps the names unique
-        exclude_keys: [sim.plots, sim.resume, sim.taps, sim.max_memory_gb, sim.max_runtime_s]
+        exclude_keys: [sim.plots, sim.resume, sim.taps, sim.max_memory_gb, sim.max_runtime_s, sim.keep_spectra]

@@ -89,6 +89,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         "range_rmse_m": None if rmse is None else float(torch.sqrt(torch.mean(rmse**2))),
         "range_bias_m": float(bias.mean()), "range_std_m": None if spread is None else float(spread.mean()),
         "detection_probability": float(pd.mean()),
+        "detection_probability_ci95": [float(pd.mean())] * 2,  # an expectation: no Monte Carlo spread
         "range_estimates_m": est.expand(trials) if rows == 1 else est,
     }
 

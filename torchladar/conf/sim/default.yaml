@@ -12,6 +12,8 @@ dtype: float32
 device: auto
 max_memory_gb: 2.0
 max_runtime_s: null
+keep_spectra: null
+per_trial_file: true
 passband_carrier_hz: 2.0e9
 passband_sample_rate_hz: 10.0e9
 decimate_dechirp: true

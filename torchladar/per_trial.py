@@ -1,0 +1,87 @@
+"""The per-trial table of a run: one row per trial and chirp direction, in Parquet.
+
+A run writes it a row group per trial chunk as the chunks finish (so it never holds all the
+trials, :mod:`torchladar.readout`), into a temporary file that is renamed into place when the
+run completes: a ``per_trial.parquet`` that exists is whole. ``results.json`` names it as
+``simulation.per_trial_file``. Columns:
+
+=====================  ======================================================================
+``trial``              the trial's index (int64)
+``chirp``              ``up`` or ``down`` (an ``up_down`` run has a row for each; its range
+                       estimate, ``range_*`` in results.json, is the mean of the two)
+``true_range_m``       the true range [m]
+``range_estimate_m``   this direction's range estimate (``receiver.estimator``) [m]
+``signal_power_a2``    ``|Y|^2`` at the bin of the true beat [A^2]
+``peak_power_a2``      ``|Y|^2`` of the strongest bin [A^2]
+``noise_floor_a2``     mean ``|Y|^2`` more than 8 bins from the strongest bin: the detector's
+                       noise level [A^2]
+``noise_power_a2``     mean ``|Y|^2`` more than 8 bins from the true beat's bin: the output
+                       SNR's noise level [A^2]
+``detected``           the detector's decision (bool; ``docs/conventions.md``)
+=====================  ======================================================================
+
+results.json's figures follow from these rows: ``detection_probability`` is the mean of
+``detected``, ``signal_power`` the mean of ``signal_power_a2`` and, where every trial has the same
+true beat (the far bins are as many in each), ``noise_power`` the mean of ``noise_power_a2``.
+
+>>> import pandas as pd  # doctest: +SKIP
+>>> df = pd.read_parquet(results["simulation"]["per_trial_file"])  # doctest: +SKIP
+>>> df.groupby("chirp").detected.mean()  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+FILE = "per_trial.parquet"
+COLUMNS = ("trial", "chirp", "true_range_m", "range_estimate_m", "signal_power_a2", "peak_power_a2",
+           "noise_floor_a2", "noise_power_a2", "detected")
+
+
+class PerTrialWriter:
+    """Writes the per-trial table to ``path``: :meth:`write` a chunk's rows, :meth:`close` to
+    put the file in place (:meth:`abort` removes the unfinished one)."""
+
+    def __init__(self, path: Path | str, chirps: list[str]):
+        import pyarrow as pa  # noqa: PLC0415
+        import pyarrow.parquet as pq  # noqa: PLC0415
+
+        self.path, self.chirps = Path(path), chirps
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._pa = pa
+        self.schema = pa.schema([("trial", pa.int64()), ("chirp", pa.string()), ("true_range_m", pa.float64()),
+                                 ("range_estimate_m", pa.float64()), ("signal_power_a2", pa.float64()),
+                                 ("peak_power_a2", pa.float64()), ("noise_floor_a2", pa.float64()),
+                                 ("noise_power_a2", pa.float64()), ("detected", pa.bool_())])
+        self.writer = pq.ParquetWriter(self.tmp, self.schema)
+
+    def write(self, rows: list[dict[str, torch.Tensor]]) -> None:
+        """One trial chunk: a dict of ``(trials,)`` columns per chirp direction."""
+        pa = self._pa
+        for chirp, cols in zip(self.chirps, rows):
+            n = len(cols["trial"])
+            arrays = [pa.array(_numpy(cols[c])) if c != "chirp" else pa.array([chirp] * n, pa.string())
+                      for c in COLUMNS]
+            self.writer.write_table(pa.Table.from_arrays(arrays, schema=self.schema))
+
+    def close(self) -> Path:
+        self.writer.close()
+        os.replace(self.tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        try:
+            self.writer.close()
+        finally:
+            self.tmp.unlink(missing_ok=True)
+
+
+def _numpy(t: torch.Tensor) -> np.ndarray:
+    t = t.detach().cpu()
+    return t.numpy() if t.dtype == torch.bool else t.to(torch.int64 if not t.is_floating_point() else
+                                                        torch.float64).numpy()
