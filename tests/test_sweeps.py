@@ -333,3 +333,18 @@ def test_the_environment_reaches_results_only_when_allowed(tmp_path, monkeypatch
     assert "sim.allow_env=true" in (refused / "error.txt").read_text()
     assert "s3cret" not in "".join(p.read_text(errors="ignore") for p in refused.rglob("*") if p.is_file())
     assert json.loads((allowed / "results.json").read_text())["config"]["system"]["name"] == "s3cret"
+
+
+@pytest.mark.parametrize("args", [
+    ["scene.input_power_dbm=-90,-80,-70", "receiver.detector=envelope,iq"],
+    ["sim.seed=range(0,4)", "system.lo_power_w=1e-3", "scene.input_power_dbm=-90,-80", "sim.seed=1,2"],
+    ["receiver=choice(envelope,iq)", "sim.trials=2"],
+])
+def test_the_jobs_are_those_of_hydras_basic_sweeper(args):
+    """torchladar.collect expands a sweep with the public override parser; Hydra's own (private)
+    BasicSweeper is the reference, in this test only."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+    from torchladar.collect import _jobs, _parse
+
+    assert _jobs(_parse(args)) == BasicSweeper.split_arguments(_parse(args), None)[0]

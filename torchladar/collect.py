@@ -47,6 +47,7 @@ missing (0 with ``--allow-missing``), 2 when the directory is not a sweep.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import numbers
@@ -125,15 +126,31 @@ def _primary_config_dir(mr: Any) -> Path | None:
     return here if (here / "config.yaml").is_file() else None
 
 
+def _jobs(overrides: list[Any]) -> list[list[str]]:
+    """Every job's overrides, as Hydra's basic sweeper orders them: the cartesian product of the
+    overrides' values (a later override of a key replaces an earlier one in its place), through
+    the public override parser (``sweep_string_iterator``)."""
+    values: dict[str, list[str]] = {}
+    for o in overrides:
+        key = o.get_key_element()
+        if o.is_sweep_override():
+            if not o.is_discrete_sweep():
+                raise SweepError(f"{key}: a {o.value_type.name} sweep has no list of jobs (the basic sweeper "
+                                 "runs discrete sweeps only)")
+            values[key] = [f"{key}={v}" for v in o.sweep_string_iterator()]
+        else:
+            values[key] = [f"{key}={o.get_value_element_as_str()}"]
+    return [list(job) for job in itertools.product(*values.values())]
+
+
 def _split(args: list[str], config_dir: Path | None) -> tuple[list[list[str]], list[str]]:
-    """Hydra's basic sweeper, applied to ``args``: the list of every job's overrides."""
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    """The basic sweeper's jobs for ``args``: the list of every job's overrides, and the swept keys."""
     from hydra.core.override_parser.types import ValueType
 
     overrides = _parse(args)
     swept = [_column(o) for o in overrides if o.is_sweep_override()]
     if not any(o.value_type == ValueType.GLOB_CHOICE_SWEEP for o in overrides):
-        return BasicSweeper.split_arguments(overrides, None)[0], swept
+        return _jobs(overrides), swept
     # glob(...) lists a config group's options: that needs the config loader of the sweep's
     # config directory (with torchladar's schemas registered, as when the sweep ran)
     if config_dir is None:
@@ -146,7 +163,7 @@ def _split(args: list[str], config_dir: Path | None) -> tuple[list[list[str]], l
     register_configs()
     with initialize_config_dir(config_dir=str(config_dir.resolve()), version_base="1.3"):
         loader = GlobalHydra.instance().config_loader()
-        jobs = BasicSweeper.split_arguments(_parse(args, loader), None)[0]
+        jobs = _jobs(_parse(args, loader))
     return jobs, swept
 
 
@@ -478,6 +495,20 @@ def _present(v: Any) -> bool:
         return True
 
 
+def collect_and_write(sweep_dir: Path, out: Path | None = None, x: str | None = None, by: str | None = None,
+                      plots: bool = True, echo=print) -> tuple[int, list[Path]]:
+    """Collect ``sweep_dir``, report its jobs (``echo``), write the tables (and figures) into
+    ``out`` (default: the sweep directory); return the failed and missing count and the paths."""
+    sweep_dir = Path(sweep_dir)
+    df, swept, notes = collect(sweep_dir)
+    out = Path(out) if out is not None else sweep_dir
+    bad = report(df, sweep_dir, notes, echo=echo)
+    paths = write_tables(df, out)
+    if plots:
+        paths += plot(df, swept, out, x=x, by=by, title=str(sweep_dir))
+    return bad, paths
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="torchladar-collect", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -490,12 +521,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--no-plots", action="store_true", help="write the tables only")
     args = p.parse_args(argv)
     try:
-        df, swept, notes = collect(args.sweep_dir)
-        out = args.out if args.out is not None else args.sweep_dir
-        bad = report(df, args.sweep_dir, notes)
-        paths = write_tables(df, out)
-        if not args.no_plots:
-            paths += plot(df, swept, out, x=args.x, by=args.by, title=str(args.sweep_dir))
+        bad, paths = collect_and_write(args.sweep_dir, args.out, args.x, args.by, not args.no_plots)
     except SweepError as err:
         print(f"torchladar-collect: {err}", file=sys.stderr)
         return EXIT_USAGE

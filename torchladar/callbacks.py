@@ -1,0 +1,46 @@
+"""Hydra callbacks of the application (``hydra.callbacks`` in ``torchladar/conf/config.yaml``).
+
+:class:`CollectSweep` collects a multirun when it ends, as ``torchladar-collect <sweep dir>``
+would (:mod:`torchladar.collect`): ``sweep.csv``, ``sweep.parquet`` and the figures in the sweep
+directory, and the failed or missing jobs in the log. The offline collector stays for sweeps
+that were interrupted, run on a cluster, or resumed. ``hydra.callbacks.collect_sweep.plots=false``
+writes the tables only; ``~hydra.callbacks.collect_sweep`` turns it off.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from hydra.experimental.callback import Callback
+
+log = logging.getLogger("torchladar")
+
+
+class CollectSweep(Callback):
+    """At the end of a multirun: the sweep's tables and figures (:func:`torchladar.collect.collect_and_write`)."""
+
+    def __init__(self, plots: bool = True):
+        self.plots = plots
+
+    def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+        from torchladar.collect import SweepError, collect_and_write  # noqa: PLC0415
+
+        sweep_dir = Path(config.hydra.sweep.dir)
+        try:
+            import pandas  # noqa: F401, PLC0415
+        except ImportError:
+            log.warning("the sweep was not collected: torchladar-collect needs pandas; install it with "
+                        'pip install "torchladar[sweep]", then run torchladar-collect %s', sweep_dir)
+            return
+        try:
+            bad, paths = collect_and_write(sweep_dir, plots=self.plots, echo=log.info)
+        except SweepError as err:
+            log.error("the sweep was not collected: %s", err)
+            return
+        for path in paths:
+            log.info("sweep table: %s", path)
+        if bad:
+            log.warning("%d job(s) of the sweep failed or are missing (listed above); rerun the sweep into "
+                        "the same hydra.sweep.dir to compute them", bad)
