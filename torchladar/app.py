@@ -35,6 +35,7 @@ from torchladar.checkpoints import Checkpoints
 from torchladar.config import ConfigError, register_configs
 from torchladar.validation import check_overrides, validate
 from torchladar.link_budget import LinkBudget
+from torchladar.objective import objective
 from torchladar.resources import check_disk, per_trial_bytes
 
 log = logging.getLogger("torchladar")
@@ -121,7 +122,9 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
         if table is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             check_disk(per_trial_bytes(sim), out_dir)  # before any chunk is computed
-        outcome = sim.run(checkpoint_dir=partial, keep_checkpoints=True, per_trial_file=table)
+        detections = out_dir / DETECTIONS if out_dir is not None else None
+        outcome = sim.run(checkpoint_dir=partial, keep_checkpoints=True, per_trial_file=table,
+                          detections_file=detections)
         results["simulation"] = outcome.results
         echo(outcome.report(budget))
         if out_dir is not None and cfg.sim.plots:
@@ -142,6 +145,7 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
 RESULTS = "results.json"
 ERROR = "error.txt"
 PER_TRIAL = "per_trial.parquet"  # torchladar.per_trial
+DETECTIONS = "detections.parquet"  # receiver.cfar's detections (torchladar.cfar)
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
@@ -161,10 +165,10 @@ def write_json_atomic(path: Path, obj: Any) -> None:
 
 def _comparable(config: Any) -> Any:
     """A config as plain JSON data, without the keys that do not change results (``sim.resume``,
-    ``sim.max_runtime_s``, ``sim.keep_spectra``)."""
+    ``sim.max_runtime_s``, ``sim.keep_spectra``, what the job returns to a sweeper)."""
     data = copy.deepcopy(json.loads(json.dumps(config, allow_nan=False)))
     if isinstance(data, dict) and isinstance(data.get("sim"), dict):
-        for key in ("resume", "max_runtime_s", "keep_spectra"):
+        for key in ("resume", "max_runtime_s", "keep_spectra", "objective", "objective_target"):
             data["sim"].pop(key, None)
     return data
 
@@ -183,28 +187,30 @@ def complete_results(cfg: DictConfig, out_dir: Path) -> Path | None:
 
 
 @hydra.main(config_path=f"pkg://{CONF_MODULE}", config_name="config", version_base="1.3")
-def _hydra_main(cfg: DictConfig) -> None:
+def _hydra_main(cfg: DictConfig) -> float | list[float] | None:
+    """One job; returns its objective (``sim.objective``, :mod:`torchladar.objective`) to the sweeper."""
     hydra_cfg = HydraConfig.get()
     out_dir = Path(hydra_cfg.runtime.output_dir)
     if cfg.sim.resume:
         done = complete_results(cfg, out_dir)
         if done is not None:
             print(f"skipping: complete results exist: {done}")
-            return
+            return objective(json.loads(done.read_text()), cfg.sim.objective, cfg.sim.objective_target)
     try:
         with run_lock(out_dir):
-            _locked_job(cfg, out_dir, hydra_cfg)
+            results = _locked_job(cfg, out_dir, hydra_cfg)
+        return objective(results, cfg.sim.objective, cfg.sim.objective_target)
     except DirectoryInUse as err:  # another run has the directory: touch nothing of it
         print(f"torchladar: configuration error: {err}", file=sys.stderr)
         sys.exit(2)
 
 
-def _locked_job(cfg: DictConfig, out_dir: Path, hydra_cfg) -> None:
+def _locked_job(cfg: DictConfig, out_dir: Path, hydra_cfg) -> dict[str, Any]:
     # a job that runs starts clean: no stale results (of another config) or error from before
-    for name in (RESULTS, ERROR, PER_TRIAL):
+    for name in (RESULTS, ERROR, PER_TRIAL, DETECTIONS):
         (out_dir / name).unlink(missing_ok=True)
     try:
-        run(cfg, out_dir, lock=False)
+        return run(cfg, out_dir, lock=False)
     except ConfigError as err:
         message = f"torchladar: configuration error: {err}"
         print(message, file=sys.stderr)

@@ -96,6 +96,18 @@ class ChainConfig:
 
 
 @dataclass
+class CfarConfig:
+    """Detection without the truth: CFAR on the integrated range spectrum (torchladar.cfar)."""
+
+    method: str = "none"  # none | ca (cell averaging) | os (ordered statistic)
+    pfa: float = 1.0e-4  # design per-cell false-alarm probability
+    train: int = 16  # training cells on each side of the cell under test
+    guard: int = 2  # guard cells on each side, left out of the training
+    rank: Optional[int] = None  # os: the rank of the noise estimate among the 2*train cells (null: 3/4 of them)
+    match_bins: float = 1.0  # scoring: a detection within this many bins of the true beat is the target's
+
+
+@dataclass
 class ReceiverConfig:
     """What follows the RF chain: the detector and the range read-out."""
 
@@ -106,6 +118,7 @@ class ReceiverConfig:
     estimator: Any = "candan"
     detection_pfa: float = 1e-4  # per-cell false-alarm probability of the simple threshold
     integration: str = "coherent"  # coherent (mean of Y, eq. 3-25) | noncoherent (mean of |Y|^2)
+    cfar: CfarConfig = field(default_factory=CfarConfig)  # detections without the truth (detections.parquet)
 
 
 @dataclass
@@ -134,6 +147,10 @@ class SimConfig:
     # at most half of max_memory_gb (torchladar.resources)
     keep_spectra: Optional[bool] = None
     per_trial_file: bool = True  # the app writes per_trial.parquet (one row per trial and chirp)
+    # what the run returns to a Hydra sweeper (Optuna, ...): a results key or a list of them,
+    # e.g. output_snr_db, simulation.detection_probability, config.system.lo_power_w (torchladar.objective)
+    objective: Any = None
+    objective_target: Optional[float] = None  # return |objective - target| (a single objective)
     passband_carrier_hz: float = 2e9  # stand-in for the optical carrier (thesis 5.3)
     passband_sample_rate_hz: float = 10e9
     decimate_dechirp: bool = True  # dechirp at the lowest alias-free rate (exact); false: literal chain

@@ -38,15 +38,18 @@ import numpy as np
 import torch
 
 FILE = "per_trial.parquet"
+DETECTIONS_FILE = "detections.parquet"
 COLUMNS = ("trial", "chirp", "true_range_m", "range_estimate_m", "signal_power_a2", "peak_power_a2",
            "noise_floor_a2", "noise_power_a2", "detected")
 
 
-class PerTrialWriter:
-    """Writes the per-trial table to ``path``: :meth:`write` a chunk's rows, :meth:`close` to
-    put the file in place (:meth:`abort` removes the unfinished one)."""
+class TableWriter:
+    """Writes a Parquet table to ``path`` a row group at a time: :meth:`write` one trial
+    chunk's rows, :meth:`close` to put the file in place (:meth:`abort` removes the unfinished
+    one). ``fields``: ``(name, pyarrow type)`` in column order, one of them ``chirp``, filled
+    from ``chirps`` (the run's chirp directions, one block of rows each)."""
 
-    def __init__(self, path: Path | str, chirps: list[str]):
+    def __init__(self, path: Path | str, fields: list[tuple[str, object]], chirps: list[str]):
         import pyarrow as pa  # noqa: PLC0415
         import pyarrow.parquet as pq  # noqa: PLC0415
 
@@ -54,19 +57,16 @@ class PerTrialWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         self._pa = pa
-        self.schema = pa.schema([("trial", pa.int64()), ("chirp", pa.string()), ("true_range_m", pa.float64()),
-                                 ("range_estimate_m", pa.float64()), ("signal_power_a2", pa.float64()),
-                                 ("peak_power_a2", pa.float64()), ("noise_floor_a2", pa.float64()),
-                                 ("noise_power_a2", pa.float64()), ("detected", pa.bool_())])
+        self.schema = pa.schema(fields)
         self.writer = pq.ParquetWriter(self.tmp, self.schema)
 
     def write(self, rows: list[dict[str, torch.Tensor]]) -> None:
-        """One trial chunk: a dict of ``(trials,)`` columns per chirp direction."""
+        """One trial chunk: a dict of equally long columns per chirp direction (``chirp`` aside)."""
         pa = self._pa
         for chirp, cols in zip(self.chirps, rows):
             n = len(cols["trial"])
-            arrays = [pa.array(_numpy(cols[c])) if c != "chirp" else pa.array([chirp] * n, pa.string())
-                      for c in COLUMNS]
+            arrays = [pa.array([chirp] * n, type=f.type) if f.name == "chirp" else pa.array(_numpy(cols[f.name]), type=f.type)
+                      for f in self.schema]
             self.writer.write_table(pa.Table.from_arrays(arrays, schema=self.schema))
 
     def close(self) -> Path:
@@ -79,6 +79,24 @@ class PerTrialWriter:
             self.writer.close()
         finally:
             self.tmp.unlink(missing_ok=True)
+
+
+def per_trial_writer(path: Path | str, chirps: list[str]) -> TableWriter:
+    """The per-trial table (see the module docstring)."""
+    import pyarrow as pa  # noqa: PLC0415
+
+    types = {"trial": pa.int64(), "chirp": pa.string(), "detected": pa.bool_()}
+    return TableWriter(path, [(c, types.get(c, pa.float64())) for c in COLUMNS], chirps)
+
+
+def detection_writer(path: Path | str, chirps: list[str]) -> TableWriter:
+    """The CFAR detections (:mod:`torchladar.cfar`), a row per detection: ``trial``, ``chirp``,
+    ``range_m``, ``power_db`` (``|Y|^2`` in dB re 1 A^2), ``snr_db`` (over the CFAR's noise
+    level) and ``target`` (the matched target's index, or -1)."""
+    import pyarrow as pa  # noqa: PLC0415
+
+    return TableWriter(path, [("trial", pa.int64()), ("chirp", pa.string()), ("range_m", pa.float64()),
+                              ("power_db", pa.float64()), ("snr_db", pa.float64()), ("target", pa.int64())], chirps)
 
 
 def _numpy(t: torch.Tensor) -> np.ndarray:

@@ -12,7 +12,8 @@ from typing import Any
 
 import torch
 
-from torchladar.budget import beat_frequency_hz
+from torchladar.budget import beat_frequency_hz, range_from_beat_m
+from torchladar.cfar import detection_list, score
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import wilson_interval
 from torchladar.directions import Direction, combined_estimate, up_down_results
@@ -142,14 +143,17 @@ class RunReadout:
         self.error, self.error_sq = RunningMoments(), RunningMoments()  # the combined estimate's
         self.doppler, self.doppler_sq = RunningMoments(), RunningMoments()  # up_down, iq
         self.power_sum: torch.Tensor | None = None  # (K,) sum of |Y|^2 over trials, first direction
+        self.cfar = cfg.receiver.cfar if cfg.receiver.cfar.method != "none" else None
+        self.cfar_matched, self.cfar_false, self.cfar_cells, self.cfar_found = [0] * n, [0] * n, [0] * n, [0] * n
 
-    def add(self, Y: torch.Tensor, trials: range) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    def add(self, Y: torch.Tensor, trials: range) -> tuple[list[dict], torch.Tensor, list[dict]]:
         """Read out one trial chunk's spectra ``Y`` ``(directions, len(trials), K)``: the chunk's
         rows (one dict of ``(len(trials),)`` columns per direction, in :mod:`torchladar.per_trial`'s
-        columns) and its combined range estimates."""
+        columns), its combined range estimates, and its CFAR detections (a dict of columns per
+        direction; empty without ``receiver.cfar``)."""
         cfg, s = self.setup.cfg, self.setup.system
         truth_range = self.true_range[trials.start:trials.stop]
-        rows, estimates = [], []
+        rows, estimates, found = [], [], []
         for d, direction in enumerate(self.directions):
             setup = direction.level.setup
             kt = self.true_idx[d][trials.start:trials.stop]
@@ -170,6 +174,8 @@ class RunReadout:
                          "peak_power_a2": levels["peak_power"], "noise_floor_a2": levels["noise_floor"],
                          "noise_power_a2": levels["far_sum"] / levels["far_bins"], "detected": hit})
             estimates.append(est)
+            if self.cfar is not None:
+                found.append(self._cfar(d, Y[d], kt, trials))
         est = combined_estimate(estimates)
         err = est - truth_range
         self.error.add(err)
@@ -178,7 +184,33 @@ class RunReadout:
             f_est = self.setup.chirp_rate_hz_s * (estimates[0] - estimates[1]) / SPEED_OF_LIGHT_M_S
             self.doppler.add(f_est)
             self.doppler_sq.add((f_est - self.setup.doppler_hz).square())
-        return rows, est
+        return rows, est, found
+
+    def _cfar(self, d: int, Y: torch.Tensor, kt: torch.Tensor, trials: range) -> dict[str, torch.Tensor]:
+        """One direction's CFAR detections of the chunk (:mod:`torchladar.cfar`), scored."""
+        setup, cfg = self.directions[d].level.setup, self.setup.cfg
+        T = setup.system.pulse_length_s
+        to_range = lambda at: range_from_beat_m(at / T, setup.chirp_rate_hz_s, setup.scene.gate_m)  # noqa: E731
+        det = detection_list(Y, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
+                             self.directions[d].level.dft_length)
+        sc = score(det, kt, self.cfar.match_bins)
+        self.cfar_matched[d] += int(sc["matched"].sum())
+        self.cfar_false[d] += int(sc["false_alarms"])
+        self.cfar_cells[d] += int(sc["noise_cells"])
+        self.cfar_found[d] += len(det["row"])
+        return {"trial": det["row"] + trials.start, "range_m": det["range_m"], "power_db": det["power_db"],
+                "snr_db": det["snr_db"], "target": sc["target"]}
+
+    def cfar_results(self, d: int) -> dict[str, Any]:
+        """One direction's CFAR figures: its detection probability and per-cell false-alarm rate,
+        each with its Wilson interval, and the detections per trial."""
+        n = self.signal[d].count
+        return {"cfar_detection_probability": self.cfar_matched[d] / n,
+                "cfar_detection_probability_ci95": list(wilson_interval(self.cfar_matched[d], n)),
+                "cfar_false_alarms": self.cfar_false[d], "cfar_noise_cells": self.cfar_cells[d],
+                "cfar_false_alarm_rate": self.cfar_false[d] / self.cfar_cells[d],
+                "cfar_false_alarm_rate_ci95": list(wilson_interval(self.cfar_false[d], self.cfar_cells[d])),
+                "cfar_detections_per_trial": self.cfar_found[d] / n}
 
     def direction_results(self, d: int) -> dict[str, Any]:
         """One direction's output SNR and detection probability (with its Wilson interval)."""
@@ -194,6 +226,10 @@ class RunReadout:
         res = self.direction_results(0)
         res.update({"range_rmse_m": math.sqrt(self.error_sq.mean), "range_bias_m": self.error.mean,
                     "range_std_m": self.error.std() if self.error.count > 1 else 0.0})
+        if self.cfar is not None:
+            res.update(self.cfar_results(0))
+            if len(self.directions) == 2:
+                res.update({f"{k}_down": v for k, v in self.cfar_results(1).items()})
         if len(self.directions) == 2:
             res.update(up_down_results(self.direction_results(1), self.bias[0].mean, self.bias[1].mean,
                                        self.doppler, self.doppler_sq, self.setup))

@@ -40,14 +40,14 @@ from torchladar.levels import LEVELS, BeatLevel, Setup
 from torchladar.levels.auto import resolve_fidelity, validity
 from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
-from torchladar.per_trial import PerTrialWriter
+from torchladar.per_trial import TableWriter, detection_writer, per_trial_writer
 from torchladar.readout import Outcome, RunReadout, closed_form_outcome, run_facts, simulated_outcome, truth
 from torchladar.report import plan_text
 from torchladar.resources import (Resources, check_held, check_runtime, device_memory_bytes, held_bytes, readout_bytes,
                                   runtime_s, spectra_kept, taps_bytes)
 from torchladar.scene import Scene
 from torchladar.units import dbm_to_watts
-from torchladar.validation import validate, validate_run
+from torchladar.validation import validate, validate_cfar, validate_run
 
 __all__ = ["Simulator", "Outcome"]
 
@@ -68,6 +68,7 @@ class Simulator:
         exact_mean = self.setup.exact_mean
         self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, scene.input_power_w, scene.per_trial, exact_mean)
         validate_run(cfg, self.fidelity)
+        validate_cfar(cfg.receiver.cfar, len(self.setup.window_bins))
         self.validity = validity(cfg, self.fidelity, scene.input_power_w, scene.per_trial, exact_mean=exact_mean)
         if "warning" in self.validity:
             log.warning(self.validity["warning"])
@@ -226,7 +227,8 @@ class Simulator:
     # --------------------------------------------------------------------------------- the run
 
     def run(self, progress: bool | None = None, checkpoint_dir: Path | str | None = None,
-            keep_checkpoints: bool = False, per_trial_file: Path | str | None = None) -> Outcome:
+            keep_checkpoints: bool = False, per_trial_file: Path | str | None = None,
+            detections_file: Path | str | None = None) -> Outcome:
         """Run all trials (in memory-bounded chunks) and compute the figures of merit.
 
         ``progress``: a progress bar over pulses (default: only on a terminal, never in CI).
@@ -235,7 +237,8 @@ class Simulator:
         and the directory is removed when the run completes (``keep_checkpoints``: left for the
         caller to remove once it has written the results, as the app does).
         ``per_trial_file``: write the per-trial table there (:mod:`torchladar.per_trial`), chunk by
-        chunk; ``results["per_trial_file"]`` names it (None: not written).
+        chunk; ``results["per_trial_file"]`` names it (None: not written). ``detections_file``:
+        the same for the CFAR detections (``receiver.cfar``), ``results["detections_file"]``.
         """
         self._synchronize()
         start = time.perf_counter()
@@ -243,13 +246,17 @@ class Simulator:
             outcome = closed_form_outcome(self.level, self._facts(0.0))
             outcome.results["per_trial_file"] = None  # the closed form draws no trials
             return self._timed(outcome, start)
-        writer = None if per_trial_file is None else PerTrialWriter(per_trial_file, self._chirps())
+        cfar = self.cfg.receiver.cfar.method != "none"
+        writers = {"rows": None if per_trial_file is None else per_trial_writer(per_trial_file, self._chirps()),
+                   "detections": None if detections_file is None or not cfar else
+                   detection_writer(detections_file, self._chirps())}
         try:
-            readout, Y, estimates, taps, store = self._all_chunks(progress, checkpoint_dir, writer)
-            path = writer.close() if writer else None
+            readout, Y, estimates, taps, store = self._all_chunks(progress, checkpoint_dir, writers)
+            paths = {k: w.close() if w else None for k, w in writers.items()}
         except BaseException:
-            if writer:
-                writer.abort()
+            for w in writers.values():
+                if w:
+                    w.abort()
             raise
         self._synchronize()
         runtime = time.perf_counter() - start
@@ -257,7 +264,9 @@ class Simulator:
         if Y is not None and Y.shape[1] == 1 and trials > 1:
             Y = Y.expand(-1, trials, -1)
         outcome = simulated_outcome(readout, Y, estimates, taps, self._facts(runtime))
-        outcome.results["per_trial_file"] = None if path is None else str(path)
+        outcome.results["per_trial_file"] = None if paths["rows"] is None else str(paths["rows"])
+        if cfar:
+            outcome.results["detections_file"] = None if paths["detections"] is None else str(paths["detections"])
         if store:
             outcome.results["resumed_chunks"] = store.loaded
             outcome.results["corrupt_chunks_recomputed"] = store.corrupt
@@ -269,9 +278,9 @@ class Simulator:
         d = self.setup.system.chirp_direction
         return ["up", "down"] if d == "up_down" else [d]
 
-    def _all_chunks(self, progress, checkpoint_dir, writer: PerTrialWriter | None):
+    def _all_chunks(self, progress, checkpoint_dir, writers: dict[str, TableWriter | None]):
         """Every trial chunk (loaded or computed), read out as it comes (:class:`~torchladar.readout.RunReadout`,
-        its rows to ``writer``): the read-out, the spectra ``Y`` ``(directions, trials or 1, K)`` and
+        its rows and detections to ``writers``): the read-out, the spectra ``Y`` ``(directions, trials or 1, K)`` and
         the combined range estimates when the run keeps them (else None), the taps and the
         checkpoint store."""
         sim = self.cfg.sim
@@ -295,9 +304,12 @@ class Simulator:
                 else:
                     y, taps = self._trial_chunk(trials, store, bar)
                     first = y
-                rows, est = readout.add(y.expand(-1, len(trials), -1) if y.shape[1] < len(trials) else y, trials)
-                if writer:
-                    writer.write(rows)
+                rows, est, found = readout.add(y.expand(-1, len(trials), -1) if y.shape[1] < len(trials) else y,
+                                               trials)
+                if writers["rows"]:
+                    writers["rows"].write(rows)
+                if writers["detections"]:
+                    writers["detections"].write(found)
                 if self.keep_spectra:
                     if Y is None:  # allocated once: (directions, trials, K), or (.., 1, K) when noise-free
                         rows = sim.trials if y.shape[1] == len(trials) else 1
@@ -308,7 +320,7 @@ class Simulator:
                     estimates[a:a + len(trials)] = est.cpu()
                 for k, v in taps.items():
                     tap_parts.setdefault(k, []).append(v.cpu())
-                del y, taps, rows, est
+                del y, taps, rows, est, found
                 release_freed_memory()  # a chunk's temporaries back to the OS (torchladar.memory)
         return readout, Y, estimates, {k: torch.cat(v) for k, v in tap_parts.items()}, store
 

@@ -190,11 +190,32 @@ def validate_receiver(r: Any) -> None:
     _check_estimator(r.estimator)
     _check(isinstance(r.detection_pfa, (int, float)) and 0 < r.detection_pfa < 1,
            "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")
+    if getattr(r, "cfar", None) is not None:
+        validate_cfar(r.cfar)
     if hasattr(r, "integration"):
         _choice(r, "receiver", "integration", ("coherent", "noncoherent"))
         _check(r.integration == "coherent" or r.estimator == "parabolic", "receiver.integration", r.integration,
                f"noncoherent integration keeps only |Y|, so it needs receiver.estimator = parabolic (got "
                f"{r.estimator!r}: candan, quinn and zoom interpolate the complex bins)")
+
+
+def validate_cfar(c: Any, window_bins: int | None = None) -> None:
+    """``receiver.cfar``: the method, the design Pfa, the cells, and (given the range window's
+    bins) that the window holds the training and guard cells."""
+    from torchladar.cfar import METHODS  # noqa: PLC0415
+
+    _check(c.method in METHODS, "receiver.cfar.method", c.method, f"must be one of {', '.join(METHODS)}")
+    _check(isinstance(c.pfa, (int, float)) and 0 < c.pfa < 1, "receiver.cfar.pfa", c.pfa, "must be in (0, 1)")
+    _check(isinstance(c.train, int) and c.train >= 1, "receiver.cfar.train", c.train, "must be an integer >= 1")
+    _check(isinstance(c.guard, int) and c.guard >= 0, "receiver.cfar.guard", c.guard, "must be an integer >= 0")
+    _check(c.rank is None or (isinstance(c.rank, int) and 1 <= c.rank <= 2 * c.train), "receiver.cfar.rank", c.rank,
+           f"must be null or an integer in [1, 2*train = {2 * c.train}]")
+    _check(isinstance(c.match_bins, (int, float)) and 0 <= c.match_bins <= 8, "receiver.cfar.match_bins",
+           c.match_bins, "must be in [0, 8] bins")
+    if window_bins is not None and c.method != "none":
+        need = 2 * (c.train + c.guard) + 1
+        _check(window_bins >= need, "receiver.cfar.train", c.train,
+               f"the range window has {window_bins} bins, fewer than 2*(train + guard) + 1 = {need}")
 
 
 def _check_estimator(est: Any) -> None:
@@ -215,6 +236,23 @@ def _check_estimator(est: Any) -> None:
            "must build a callable estimator(spectrum, dft_length) -> (peak bin, sub-bin offset)")
 
 
+def validate_objective(keys: Any, target: Any) -> None:
+    """``sim.objective``: null, a results key, or a list of them (:mod:`torchladar.objective`);
+    ``sim.objective_target`` only with a single key."""
+    if keys is None:
+        _check(target is None, "sim.objective_target", target, "needs a sim.objective (it is null)")
+        return
+    many = not isinstance(keys, str)
+    names = [keys] if not many else list(keys) if hasattr(keys, "__iter__") else [keys]
+    for k in names:
+        _check(isinstance(k, str) and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*", k) is not None,
+               "sim.objective", k, "must be a results key (output_snr_db, simulation.detection_probability, "
+               "budget.snr_final_db, config.system.lo_power_w, ...) or a list of them")
+    _check(not many or len(names) >= 1, "sim.objective", keys, "must name at least one results key")
+    _check(target is None or not many, "sim.objective_target", target,
+           "applies to a single sim.objective, not a list of them")
+
+
 def validate_sim(m: Any, s: Any) -> None:
     _choice(m, "sim", "fidelity", ("passband", "if", "baseband", "beat", "rician", "budget", "auto"))
     pilot = getattr(m, "pilot_pulses", None)
@@ -231,6 +269,7 @@ def validate_sim(m: Any, s: Any) -> None:
     _check(limit is None or (isinstance(limit, (int, float)) and not isinstance(limit, bool) and limit > 0),
            "sim.max_runtime_s", limit, "must be null (no limit) or a run time > 0 s")
     _check(isinstance(m.seed, int) and m.seed >= 0, "sim.seed", m.seed, "must be an integer >= 0")
+    validate_objective(getattr(m, "objective", None), getattr(m, "objective_target", None))
     from torchladar.receiver import TAP_NAMES  # noqa: PLC0415
 
     for t in m.taps:
@@ -443,10 +482,11 @@ def validate_numbers(cfg: Any) -> None:
     """Every numeric key of every group, and every element of its numeric lists (the experiments'
     grids and ``experiment.batch``), generated from the schema dataclasses so that a new key is
     covered by itself."""
-    from torchladar.config import BatchGrid
+    from torchladar.config import BatchGrid, CfarConfig
 
     groups = [(name, getattr(cfg, name, None), schema) for name, schema in get_type_hints(Config).items()]
     groups.append(("experiment.batch", getattr(getattr(cfg, "experiment", None), "batch", None), BatchGrid))
+    groups.append(("receiver.cfar", getattr(getattr(cfg, "receiver", None), "cfar", None), CfarConfig))
     for prefix, node, schema in groups:
         if node is None or not hasattr(schema, "__dataclass_fields__"):
             continue
@@ -543,6 +583,10 @@ def validate_run(cfg: Any, fidelity: str) -> None:
     the up/down chirp pair, the taps it has, and what the closed form models."""
     s, sim, rcv = cfg.system, cfg.sim, cfg.receiver
     up_down = s.chirp_direction == "up_down"
+    cfar = getattr(rcv, "cfar", None)
+    if cfar is not None and cfar.method != "none" and fidelity == "budget":
+        raise ConfigError(f"receiver.cfar.method = {cfar.method!r} needs a simulated level: sim.fidelity = 'budget' "
+                          "is the closed form, with no spectra to search (use beat, rician or an exact level)")
     if up_down and fidelity == "budget":
         raise ConfigError("system.chirp_direction = 'up_down' needs a simulated level: sim.fidelity = 'budget' "
                           "is one chirp direction in closed form (use 'up' or 'down' there)")

@@ -12,6 +12,11 @@ defaults:
   - _self_
 
 hydra:
+  # at the end of a multirun, sweep.csv, sweep.parquet and the figures (torchladar.callbacks)
+  callbacks:
+    collect_sweep:
+      _target_: torchladar.callbacks.CollectSweep
+      plots: true
   run:
     dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   # a sweep (-m) writes one job directory per point: runs/multirun/<date>/<time>/<num>_<overrides>/
@@ -26,4 +31,5 @@ hydra:
       override_dirname:
         # keys that do not change the physics stay out of the job directory names (hydra.* and
         # hydra/launcher overrides never enter them); the <num>_ prefix keeps the names unique
-        exclude_keys: [sim.plots, sim.resume, sim.taps, sim.max_memory_gb, sim.max_runtime_s, sim.keep_spectra]
+        exclude_keys: [sim.plots, sim.resume, sim.taps, sim.max_memory_gb, sim.max_runtime_s, sim.keep_spectra,
+                       sim.objective, sim.objective_target]

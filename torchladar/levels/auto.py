@@ -70,7 +70,8 @@ def load_calibration() -> dict | None:
 FREE_KEYS = {"system": {"name"},
              "sim": {"name", "fidelity", "tolerance_db", "trials", "pulses", "seed", "dtype", "device", "max_memory_gb",
                      "taps", "plots", "resume", "pilot_pulses", "exact_mean", "max_runtime_s",
-                     "allow_env", "keep_spectra", "per_trial_file"},
+                     "allow_env", "keep_spectra", "per_trial_file", "objective",
+                     "objective_target"},
              "receiver": {"name", "detector", "estimator", "detection_pfa"},
              "scene": {"name", "input_power_dbm", "range_m", "gate_m", "phase_rad", "reflectivity", "extinction_per_m"},
              "impairments": {"name"}, "budget": None, "experiment": None}

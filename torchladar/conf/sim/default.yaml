@@ -14,6 +14,8 @@ max_memory_gb: 2.0
 max_runtime_s: null
 keep_spectra: null
 per_trial_file: true
+objective: null
+objective_target: null
 passband_carrier_hz: 2.0e9
 passband_sample_rate_hz: 10.0e9
 decimate_dechirp: true

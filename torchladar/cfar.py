@@ -1,0 +1,139 @@
+"""Detection without the truth: CFAR on the integrated range spectrum, a detection list per trial,
+and its score against the truth afterwards.
+
+``receiver.cfar.method``:
+
+* ``ca``, cell averaging: the noise level of a cell is the mean power of ``2*train`` training
+  cells around it (``guard`` cells each side left out), the threshold ``alpha*N`` with
+  ``alpha = M*(Pfa**(-1/M) - 1)`` for M training cells, exact for exponential noise powers
+  (:func:`torchladar.detection.ca_cfar`; Richards, *Fundamentals of Radar Signal Processing*,
+  sec. 6.5);
+* ``os``, ordered statistic: the noise level is the ``rank``-th smallest of the training cells'
+  powers (default ``rank = 3M/4``, rounded), robust to a second target among them; the factor
+  ``alpha`` solves ``Pfa = prod_{i=0}^{rank-1} (M - i)/(M - i + alpha)`` (Rohling 1983), by bisection;
+* ``none``: no CFAR (the default).
+
+The design ``receiver.cfar.pfa`` is the per-cell probability that a noise cell exceeds its
+threshold. The cells that exceed it are grouped into detections: a detection is an exceeding
+cell that is a local maximum (at least both neighbours' power), its range interpolated by the
+configured estimator from the cell and its neighbours (``zoom``, which refines one global peak,
+uses ``candan`` here), its power ``|Y|^2`` in dB (re 1 A^2) and its SNR estimate, the power over
+the CFAR's noise level.
+
+Scoring matches detections to the truth within ``receiver.cfar.match_bins`` bins of the true
+beat: a trial whose target has a detection that close is a CFAR detection
+(``cfar_detection_probability``); an exceeding cell farther than ``GUARD`` bins from the true beat
+is a false alarm, counted per noise cell (``cfar_false_alarm_rate``, to compare with the design
+Pfa), and a detection that matches no target is listed with ``target = -1``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from torchladar.detection import ca_cfar
+from torchladar.estimation import GUARD_BINS, interpolate_peak, power_spectrum
+
+METHODS = ("none", "ca", "os")
+
+
+def os_alpha(pfa: float, train_cells: int, rank: int) -> float:
+    """The OS-CFAR factor: ``Pfa = prod_{i<rank} (M - i)/(M - i + alpha)`` solved for ``alpha`` (bisection)."""
+    def pfa_of(alpha: float) -> float:
+        return math.exp(sum(math.log((train_cells - i) / (train_cells - i + alpha)) for i in range(rank)))
+
+    lo, hi = 0.0, 1.0
+    while pfa_of(hi) > pfa:
+        hi *= 2
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if pfa_of(mid) > pfa else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def os_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2, rank: int | None = None
+            ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Ordered-statistic CFAR along the last axis of ``power`` (..., K): ``(detections, threshold)``.
+
+    A cell nearer an edge than ``guard + train`` takes the training cells its side lacks from the
+    other side (beyond its guard cells there), so every cell has ``2*train`` of them."""
+    K = power.shape[-1]
+    M = 2 * train
+    if K < M + 2 * guard + 1:
+        raise ValueError(f"os-CFAR needs at least {M + 2 * guard + 1} bins (2*train + 2*guard + 1): the window has {K}")
+    rank = rank if rank is not None else max(1, round(0.75 * M))
+    p = power.to(torch.float64)
+    idx = torch.arange(K, device=p.device).unsqueeze(-1)
+    # nl cells left of the guard, M - nl right of it: train each side, fewer on a side the edge cuts
+    left_room, right_room = (idx - guard).clamp_min(0), (K - 1 - idx - guard).clamp_min(0)
+    nl = torch.minimum(left_room, torch.full_like(idx, train))
+    nl = M - torch.minimum(M - nl, right_room)
+    j = torch.arange(M, device=p.device)
+    cells = torch.where(j < nl, idx - guard - nl + j, idx + guard + 1 + (j - nl))  # (K, M), never the cell under test
+    train_powers = p[..., cells]  # (..., K, M)
+    noise = train_powers.kthvalue(rank, dim=-1).values
+    threshold = os_alpha(pfa, M, rank) * noise
+    return p > threshold, threshold
+
+
+def cfar(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
+    """``receiver.cfar`` on ``power`` (..., K): the exceeding cells and the noise level of each."""
+    method, pfa, train, guard = cfg.method, cfg.pfa, cfg.train, cfg.guard
+    if method == "ca":
+        hit, threshold = ca_cfar(power, pfa, train, guard)
+        # the noise level is the threshold over the cell's own alpha (fewer training cells at the edges)
+        K = power.shape[-1]
+        idx = torch.arange(K, device=power.device)
+        m = ((idx - guard).clamp(0, K) - (idx - guard - train).clamp(0, K)
+             + (idx + guard + 1 + train).clamp(0, K) - (idx + guard + 1).clamp(0, K)).to(torch.float64)
+        return hit, threshold / (m * (pfa ** (-1 / m) - 1))
+    rank = cfg.rank if cfg.rank is not None else None
+    hit, threshold = os_cfar(power, pfa, train, guard, rank)
+    M = 2 * train
+    return hit, threshold / os_alpha(pfa, M, rank if rank is not None else max(1, round(0.75 * M)))
+
+
+def detection_list(spectrum: torch.Tensor, cfg, estimator, first_bin: int, to_range_m, dft_length: int | None
+                   ) -> dict[str, torch.Tensor]:
+    """The detections of each trial of ``spectrum`` (trials, K): columns ``row`` (the trial's
+    row in the chunk), ``bin``, ``range_m``, ``power_db``, ``snr_db`` (one entry per detection),
+    and per cell the exceedances ``hit`` (trials, K). ``first_bin``: the window's first DFT bin;
+    ``to_range_m``: fractional DFT bin -> range; ``dft_length``: the DFT's length (the
+    estimators' bias correction)."""
+    power = power_spectrum(spectrum)
+    hit, noise = cfar(power, cfg)
+    K = power.shape[-1]
+    left = torch.nn.functional.pad(power[..., :-1], (1, 0), value=-math.inf)
+    right = torch.nn.functional.pad(power[..., 1:], (0, 1), value=-math.inf)
+    peak = hit & (power >= left) & (power >= right)
+    row, k = peak.nonzero(as_tuple=True)
+    # the estimator on each detection's cell and neighbours (edges: the cell alone)
+    lo = (k - 1).clamp(0, K - 3)
+    three = spectrum[row.unsqueeze(-1), lo.unsqueeze(-1) + torch.arange(3, device=k.device)]
+    method = "candan" if estimator == "zoom" else estimator
+    if len(k):
+        centre, delta = interpolate_peak(three, method, dft_length)
+        delta = torch.where(centre == (k - lo), delta.double(), torch.zeros_like(delta, dtype=torch.float64))
+    else:
+        delta = torch.zeros(0, dtype=torch.float64)
+    at = (k.double() + delta + first_bin)
+    p, n = power[row, k], noise[row, k]
+    return {"row": row, "bin": k, "range_m": to_range_m(at),
+            "power_db": 10 * torch.log10(p), "snr_db": 10 * torch.log10(p / n), "hit": hit}
+
+
+def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: float) -> dict[str, torch.Tensor]:
+    """Match the detections to the trials' true bins: ``target`` per detection (0, or -1 for none),
+    ``matched`` per trial (bool), and the false alarms: exceeding cells more than
+    :data:`~torchladar.estimation.GUARD_BINS` bins from the true bin, and the count of such cells."""
+    hit = found["hit"]
+    trials, K = hit.shape
+    kt = true_idx.reshape(-1).expand(trials)
+    near = (found["bin"] - kt[found["row"]]).abs() <= match_bins
+    matched = torch.zeros(trials, dtype=torch.bool, device=hit.device)
+    matched[found["row"][near]] = True
+    far = (torch.arange(K, device=hit.device).unsqueeze(0) - kt.unsqueeze(-1)).abs() > GUARD_BINS
+    return {"target": torch.where(near, 0, -1), "matched": matched,
+            "false_alarms": (hit & far).sum(), "noise_cells": far.sum()}
