@@ -4,20 +4,55 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
-import scipy.stats as st
 import torch
+from scipy import integrate, special
 
 from torchladar.detection import (
     albersheim_snr_db, ca_cfar, detection_probability_known_tone, empirical_threshold, marcum_q1,
-    threshold_factor, wilson_interval,
+    marcum_q1_quadrature, threshold_factor, wilson_interval,
 )
 
 
-@pytest.mark.parametrize("a,b", [(0.0, 1.0), (1.0, 2.0), (4.0, 3.0), (6.3, 4.3), (10.0, 12.0)])
-def test_marcum_q_matches_scipy_noncentral_chi2(a, b):
-    assert float(marcum_q1(a, b)) == pytest.approx(st.ncx2.sf(b * b, 2, a * a) if a > 0 else st.chi2.sf(b * b, 2),
-                                                   abs=1e-9)
+def _rice_tail(a: float, b: float) -> float:
+    """Q1(a, b) from its definition, the Rice density's tail (adaptive quadrature; i0e scaled)."""
+    pdf = lambda x: x * math.exp(-0.5 * (x - a) ** 2) * special.i0e(a * x)  # noqa: E731
+    if b < a:  # the bulk lies below b: 1 - the head
+        return 1.0 - integrate.quad(pdf, 0.0, b, epsabs=1e-14, epsrel=1e-13)[0]
+    return integrate.quad(pdf, b, b + 60.0, epsabs=1e-300, epsrel=1e-13, limit=200)[0]
+
+
+@pytest.mark.parametrize("a,b", [(0.0, 1.0), (1.0, 2.0), (4.0, 3.0), (6.3, 4.3), (10.0, 12.0), (3.0, 9.0)])
+def test_marcum_q_is_the_rice_tail(a, b):
+    want = _rice_tail(a, b)
+    assert float(marcum_q1(a, b)) == pytest.approx(want, rel=1e-9, abs=1e-15)
+    assert float(marcum_q1_quadrature(a, b)) == pytest.approx(want, rel=1e-8, abs=1e-11)
+
+
+def test_marcum_q_scipy_and_torch_quadrature_agree():
+    a = torch.tensor([0.0, 0.1, 0.5, 1, 2, 3, 4.3, 6, 8, 10, 15, 20, 30, 40], dtype=torch.float64)[:, None]
+    b = torch.tensor([0.0, 0.3, 1, 2, 3, 4.29, 5, 6, 8, 10, 12, 15, 20, 30], dtype=torch.float64)[None, :]
+    fast, quad = marcum_q1(a, b), marcum_q1_quadrature(a, b)
+    assert fast.shape == quad.shape == (14, 14) and fast.dtype == torch.float64
+    assert torch.allclose(fast, quad, rtol=0, atol=1e-11)
+    big = fast > 1e-12
+    assert torch.allclose(fast[big], quad[big], rtol=1e-8, atol=0)
+
+
+def test_marcum_q_differentiates_through_the_quadrature():
+    a = torch.tensor([0.5, 3.0, 6.0], dtype=torch.float64, requires_grad=True)
+    b = torch.tensor([1.0, 4.0, 5.0], dtype=torch.float64, requires_grad=True)
+    q = marcum_q1(a, b)
+    assert q.requires_grad
+    da, db = torch.autograd.grad(q.sum(), (a, b))
+    an, bn = a.detach().numpy(), b.detach().numpy()
+    # dQ1/da = b exp(-(a^2 + b^2)/2) I1(ab), dQ1/db = -b exp(-(a^2 + b^2)/2) I0(ab)
+    scale = bn * np.exp(-0.5 * (an - bn) ** 2)
+    assert da.numpy() == pytest.approx(scale * special.i1e(an * bn), rel=1e-7)
+    assert db.numpy() == pytest.approx(-scale * special.i0e(an * bn), rel=1e-7)
+    with torch.no_grad():
+        assert not marcum_q1(a, b).requires_grad
 
 
 def test_monte_carlo_pd_of_a_known_tone_within_its_wilson_interval():
@@ -64,6 +99,31 @@ def test_albersheim_against_the_known_tone_detector():
         lo, hi = (mid, hi) if float(detection_probability_known_tone(10 ** (mid / 10), 1e-4)) < 0.9 else (lo, mid)
     assert snr_db == pytest.approx(lo, abs=0.3)
     assert albersheim_snr_db(0.9, 1e-4, 10) < snr_db - 5  # integration helps
+
+
+def _wilson_closed_form(k: int, n: int, confidence: float) -> tuple[float, float]:
+    z = math.sqrt(2) * float(special.erfinv(confidence))
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@pytest.mark.parametrize("n", [1, 7, 64, 300, 4000, 1_000_000])
+@pytest.mark.parametrize("confidence", [0.9, 0.95, 0.99])
+def test_wilson_interval_is_the_closed_form(n, confidence):
+    for k in sorted({0, 1, n // 3, n // 2, n - 1, n}):
+        got = wilson_interval(k, n, confidence)
+        assert got == pytest.approx(_wilson_closed_form(k, n, confidence), rel=1e-12, abs=1e-15), (k, n)
+    assert wilson_interval(float(n // 2), n, confidence) == wilson_interval(n // 2, n, confidence)
+
+
+def test_wilson_interval_refuses_counts_that_are_not_counts():
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    for bad in (2.5, -1, 11):
+        with pytest.raises(ValueError, match="successes"):
+            wilson_interval(bad, 10)
 
 
 def test_wilson_interval_properties():

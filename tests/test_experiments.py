@@ -248,6 +248,26 @@ def test_isotonic_fit():
     assert iso([1.0, 0.0]) == pytest.approx([0.5, 0.5])
     v = [0.0, 0.2, 0.4]
     assert iso(v) == v
+    assert iso([]) == []
+
+
+def _pool_adjacent_violators(values):
+    blocks = []  # [mean, count]
+    for v in values:
+        blocks.append([v, 1])
+        while len(blocks) > 1 and blocks[-2][0] > blocks[-1][0]:
+            (m2, n2), (m1, n1) = blocks.pop(), blocks.pop()
+            blocks.append([(m1 * n1 + m2 * n2) / (n1 + n2), n1 + n2])
+    return [m for m, n in blocks for _ in range(n)]
+
+
+def test_isotonic_fit_is_pool_adjacent_violators():
+    gen = torch.Generator().manual_seed(5)
+    for size in (1, 2, 5, 17, 40):
+        v = torch.rand(size, generator=gen, dtype=torch.float64).tolist()
+        fit = mdp._isotonic(v)
+        assert fit == pytest.approx(_pool_adjacent_violators(v), rel=1e-12, abs=1e-15)
+        assert all(x <= y for x, y in zip(fit, fit[1:]))
 
 
 def test_detection_curve_equals_the_batched_run():

@@ -323,6 +323,27 @@ def test_noise_free_random_impairment_runs_every_trial(short_cfg):
     assert len(set(peaks.tolist())) == 4  # each trial its own speckle, though there is no noise
 
 
+def _noncoherent_threshold_by_bisection(pfa: float, pulses: int) -> float:
+    """The threshold as torchladar found it before scipy's inverse: bisection of torch's
+    regularised upper incomplete gamma, Q(N, N*eta) = Pfa."""
+    n = torch.tensor(float(pulses), dtype=torch.float64)
+    lo, hi = 0.0, -math.log(pfa) + 1.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if float(torch.special.gammaincc(n, n * mid)) > pfa else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+@pytest.mark.parametrize("pulses", [1, 2, 3, 10, 30, 1000])
+@pytest.mark.parametrize("pfa", [0.1, 1e-3, 1e-6, 1e-9])
+def test_noncoherent_threshold_is_the_inverse_incomplete_gamma(pfa, pulses):
+    eta = imp.noncoherent_threshold_factor(pfa, pulses)
+    assert eta == pytest.approx(_noncoherent_threshold_by_bisection(pfa, pulses), rel=1e-9)
+    # the mean of N unit-mean exponential powers is Gamma(N, scale 1/N): its survival at eta is Pfa
+    assert stats.gamma.sf(eta, pulses, scale=1 / pulses) == pytest.approx(pfa, rel=1e-9)
+    assert (eta < -math.log(pfa)) == (pulses > 1)
+
+
 def test_noncoherent_one_pulse_is_the_magnitude_of_coherent(short_cfg):
     base = ["sim.trials=3", "sim.pulses=1", "receiver.estimator=parabolic", "sim.fidelity=baseband"]
     coh = run(short_cfg(*base), input_power_w=1e-10)

@@ -38,19 +38,39 @@ def empirical_threshold(noise_power: torch.Tensor, pfa: float) -> float:
 
 
 def marcum_q1(a: torch.Tensor | float, b: torch.Tensor | float, points: int = 20001) -> torch.Tensor:
-    """First-order Marcum Q ``Q1(a, b) = int_b^inf x*exp(-(x**2 + a**2)/2)*I0(a*x) dx``.
+    """First-order Marcum Q ``Q1(a, b) = int_b^inf x*exp(-(x**2 + a**2)/2)*I0(a*x) dx``, the
+    survival function of the non-central chi-square with 2 degrees of freedom:
+    ``Q1(a, b) = ncx2.sf(b**2, df=2, nc=a**2)``; broadcasts over ``a`` and ``b``.
 
-    Simpson quadrature of the Rice density with the scaled Bessel function ``i0e`` (good to
-    ~1e-10 absolute against scipy's non-central chi-square); broadcasts over ``a`` and ``b``.
-    """
+    Evaluated by ``scipy.stats.ncx2.sf`` (~1e-14 relative where ``Q1 > 1e-12``; it underflows to
+    0 below ~1e-250) and returned as float64 on the inputs' device. Where a gradient is wanted
+    (grad enabled and ``a`` or ``b`` requires it) it is :func:`marcum_q1_quadrature` instead,
+    which is differentiable in torch (``points`` is its number of nodes)."""
     a = torch.as_tensor(a, dtype=torch.float64)
-    b = torch.as_tensor(b, dtype=torch.float64)
+    b = torch.as_tensor(b, dtype=torch.float64, device=a.device)
+    if torch.is_grad_enabled() and (a.requires_grad or b.requires_grad):
+        return marcum_q1_quadrature(a, b, points)
+    from scipy.stats import ncx2  # noqa: PLC0415 - scipy.stats takes a while to import
+
+    a, b = torch.broadcast_tensors(a, b)
+    an, bn = a.detach().cpu().numpy(), b.detach().cpu().numpy()
+    q = ncx2.sf(bn * bn, 2, an * an)
+    return torch.as_tensor(q, dtype=torch.float64).reshape(a.shape).to(a.device)
+
+
+def marcum_q1_quadrature(a: torch.Tensor | float, b: torch.Tensor | float, points: int = 20001) -> torch.Tensor:
+    """:func:`marcum_q1` in torch, differentiable in ``a`` and ``b`` and on any device: Simpson
+    quadrature of the Rice density with the scaled Bessel function ``i0e`` over ``[b, max(a, b) +
+    40]`` with ``points`` (odd) nodes per element (with the default, ~1e-12 absolute and ~1e-9
+    relative where ``Q1 > 1e-12``; memory ``points`` float64 per element)."""
+    a = torch.as_tensor(a, dtype=torch.float64)
+    b = torch.as_tensor(b, dtype=torch.float64, device=a.device)
     a, b = torch.broadcast_tensors(a, b)
     top = torch.maximum(a, b) + 40.0
-    u = torch.linspace(0.0, 1.0, points, dtype=torch.float64)
+    u = torch.linspace(0.0, 1.0, points, dtype=torch.float64, device=a.device)
     x = b.unsqueeze(-1) + (top - b).unsqueeze(-1) * u
     pdf = x * torch.exp(-0.5 * (x - a.unsqueeze(-1)) ** 2) * torch.special.i0e(a.unsqueeze(-1) * x)
-    w = torch.ones(points, dtype=torch.float64)
+    w = torch.ones(points, dtype=torch.float64, device=a.device)
     w[1:-1:2], w[2:-1:2] = 4.0, 2.0  # Simpson's rule (points odd)
     h = (top - b) / (points - 1)
     return ((pdf * w).sum(-1) * h / 3).clamp(0.0, 1.0)
@@ -73,19 +93,18 @@ def albersheim_snr_db(pd: float, pfa: float, pulses: int = 1) -> float:
 
 
 def wilson_interval(successes: int | float, trials: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion."""
+    """Wilson score interval for a binomial proportion (``scipy.stats.binomtest(...).proportion_ci``
+    with ``method="wilson"``): ``successes`` a whole number in ``[0, trials]``; ``(0, 1)`` for no
+    trials."""
     if trials <= 0:
         return (0.0, 1.0)
-    z = _z(confidence)
-    p = successes / trials
-    den = 1 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / den
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    k = float(successes)
+    if not (k.is_integer() and 0 <= k <= trials):
+        raise ValueError(f"successes = {successes} is invalid: must be a whole number in [0, trials = {trials}]")
+    from scipy.stats import binomtest  # noqa: PLC0415 - scipy.stats takes a while to import
 
-
-def _z(confidence: float) -> float:
-    return math.sqrt(2) * float(torch.special.erfinv(torch.tensor(confidence, dtype=torch.float64)))
+    ci = binomtest(int(k), int(trials)).proportion_ci(confidence_level=confidence, method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def ca_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2) -> tuple[torch.Tensor, torch.Tensor]:

@@ -249,18 +249,13 @@ def real_part_rfft(x: torch.Tensor) -> torch.Tensor:
 def noncoherent_threshold_factor(pfa: float, pulses: int) -> float:
     """The threshold over the mean noise power for a per-cell ``Pfa`` after non-coherent
     integration of ``pulses`` pulses: the mean of N exponential powers is Gamma(N, 1/N), so
-    ``Q(N, N*eta) = Pfa`` (regularised upper incomplete gamma); ``-ln(Pfa)`` for N = 1."""
+    ``Q(N, N*eta) = Pfa`` (regularised upper incomplete gamma), ``eta =
+    scipy.special.gammainccinv(N, Pfa)/N``; ``-ln(Pfa)`` for N = 1."""
     if pulses == 1:
         return -math.log(pfa)
-    n = torch.tensor(float(pulses), dtype=torch.float64)
-    lo, hi = 0.0, -math.log(pfa) + 1.0
-    for _ in range(200):  # bisection: Q(N, N*eta) decreases with eta
-        mid = 0.5 * (lo + hi)
-        if float(torch.special.gammaincc(n, n * mid)) > pfa:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    from scipy.special import gammainccinv  # noqa: PLC0415
+
+    return float(gammainccinv(pulses, pfa)) / pulses
 
 
 def detect_noncoherent(spectrum: torch.Tensor, true_bin, pfa: float, pulses: int) -> torch.Tensor:

@@ -120,7 +120,7 @@ def run_speckle(cfg: Any, out_dir: Path | None, echo) -> dict:
             rows.append(row)
             curves[target].append(row)
     g = imp.target_factor("speckle", range(20000), 1, cfg.sim.seed).abs().reshape(-1)
-    from scipy import stats  # noqa: PLC0415 - scipy is a test extra; the experiment needs it
+    from scipy import stats  # noqa: PLC0415 - scipy.stats takes a while to import
 
     ks = stats.kstest(g.numpy(), stats.rayleigh(scale=math.sqrt(0.5)).cdf)
     # the thesis scene (600 km, link-budget power, 10 pulses) with the I/Q receiver

@@ -111,11 +111,7 @@ def minimum_detectable_power(cfg, start_dbm: float, stop_dbm: float, trials_per_
 
 
 def _isotonic(values: list[float]) -> list[float]:
-    """Non-decreasing least-squares fit (pool adjacent violators, equal weights)."""
-    blocks: list[list[float]] = []  # [mean, count]
-    for v in values:
-        blocks.append([v, 1.0])
-        while len(blocks) > 1 and blocks[-2][0] > blocks[-1][0]:
-            (m2, n2), (m1, n1) = blocks.pop(), blocks.pop()
-            blocks.append([(m1 * n1 + m2 * n2) / (n1 + n2), n1 + n2])
-    return [m for m, n in blocks for _ in range(int(n))]
+    """Non-decreasing least-squares fit (``scipy.optimize.isotonic_regression``, equal weights)."""
+    from scipy.optimize import isotonic_regression  # noqa: PLC0415
+
+    return isotonic_regression(values).x.tolist()
