@@ -41,7 +41,9 @@ key spans more than two decades. The output SNR carries its 95 % interval as err
 upper bar where the interval reaches SNR <= 0, i.e. -inf dB). Only ``ok`` jobs are plotted.
 
 Every failed, missing or stale job is printed. The exit status is 3 when any job failed or is
-missing (0 with ``--allow-missing``), 2 when the directory is not a sweep.
+missing (0 with ``--allow-missing``), 2 when the directory is not a sweep or pandas is not installed
+(it comes with the sweep extra, ``pip install "torchladar[sweep]"``; pyarrow too, without which
+``sweep.parquet`` is left out).
 """
 
 from __future__ import annotations
@@ -489,6 +491,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--allow-missing", action="store_true", help="exit 0 even if jobs failed or are missing")
     p.add_argument("--no-plots", action="store_true", help="write the tables only")
     args = p.parse_args(argv)
+    try:
+        import pandas  # noqa: F401, PLC0415 - the sweep extra
+    except ModuleNotFoundError as err:
+        print(f"torchladar-collect: {err.name or 'pandas'} is not installed; the collector needs the sweep extra: "
+              'pip install "torchladar[sweep]"', file=sys.stderr)
+        return EXIT_USAGE
     try:
         df, swept, notes = collect(args.sweep_dir)
         out = args.out if args.out is not None else args.sweep_dir
