@@ -1,9 +1,11 @@
 """The Hydra application: ``python -m torchladar`` (or the ``torchladar`` console script).
 
 Composes ``config.yaml`` of the package's config module ``torchladar/conf/`` (Hydra search path
-``pkg://torchladar.conf``) with the command-line overrides, validates it, prints the link
-budget, runs the simulation at the configured fidelity and writes ``results.json`` (and
-figures) into the run directory, ``runs/<date>/<time>/`` (``runs/multirun/...`` for ``-m``).
+``pkg://torchladar.conf``) with the command-line overrides, validates it, logs the link budget,
+runs the simulation at the configured fidelity and writes ``results.json`` (and figures) into the
+run directory, ``runs/<date>/<time>/`` (``runs/multirun/...`` for ``-m``). What it reports goes
+through the ``torchladar`` logger to the console and the run directory's ``app.log``
+(:mod:`torchladar.logs`).
 
 ``results.json`` is written atomically (a temporary file, then ``os.replace``) with a top-level
 ``"complete": true``, so a file that exists is whole. With ``sim.resume=true`` (the default) a job
@@ -35,20 +37,25 @@ from torchladar.checkpoints import Checkpoints
 from torchladar.config import ConfigError, register_configs
 from torchladar.validation import check_overrides, validate
 from torchladar.link_budget import LinkBudget
+from torchladar.logs import console_unless_configured
 
 log = logging.getLogger("torchladar")
 
 register_configs()
 
 
-def run(cfg: DictConfig, out_dir: Path | None = None, echo=print, lock: bool = True) -> dict[str, Any]:
+def run(cfg: DictConfig, out_dir: Path | None = None, echo=log.info, lock: bool = True) -> dict[str, Any]:
     """Validate ``cfg``, evaluate the budget, simulate, and write ``results.json`` to ``out_dir``
-    (which one run at a time may use: :func:`run_lock`; ``lock=False`` when the caller holds it)."""
+    (which one run at a time may use: :func:`run_lock`; ``lock=False`` when the caller holds it).
+
+    The plan, the link budget and the report are ``echo``'s: by default INFO records of the
+    ``torchladar`` logger (:mod:`torchladar.logs`), on stdout if no logging is configured."""
     validate(cfg)
-    if out_dir is None or not lock:
-        return _run(cfg, out_dir, echo)
-    with run_lock(out_dir):
-        return _run(cfg, out_dir, echo)
+    with console_unless_configured():
+        if out_dir is None or not lock:
+            return _run(cfg, out_dir, echo)
+        with run_lock(out_dir):
+            return _run(cfg, out_dir, echo)
 
 
 LOCK = ".torchladar.lock"
@@ -180,10 +187,11 @@ def complete_results(cfg: DictConfig, out_dir: Path) -> Path | None:
 def _hydra_main(cfg: DictConfig) -> None:
     hydra_cfg = HydraConfig.get()
     out_dir = Path(hydra_cfg.runtime.output_dir)
+    log.debug("composed config:\n%s", OmegaConf.to_yaml(cfg))
     if cfg.sim.resume:
         done = complete_results(cfg, out_dir)
         if done is not None:
-            print(f"skipping: complete results exist: {done}")
+            log.info(f"skipping: complete results exist: {done}")
             return
     try:
         with run_lock(out_dir):

@@ -9,6 +9,7 @@ defaults:
   - budget: physical
   - impairments: none
   - experiment: none
+  - override hydra/job_logging: torchladar  # console: the message alone; <run dir>/app.log: with a timestamp
   - _self_
 
 hydra:
