@@ -10,6 +10,7 @@ defaults:
   - impairments: none
   - experiment: none
   - override hydra/job_logging: torchladar  # console: the message alone; <run dir>/app.log: with a timestamp
+  - override hydra/help: torchladar  # --help: the groups, their options, examples
   - _self_
 
 hydra:

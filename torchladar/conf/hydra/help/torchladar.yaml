@@ -1,0 +1,80 @@
+# torchladar's --help (selected in config.yaml). tests/test_help.py checks that the groups list
+# every option in torchladar/conf/ and that every example composes and validates.
+app_name: torchladar
+header: ""
+footer: ""
+template: |
+  torchladar: a batched PyTorch simulator of a coherent laser radar receiver, the 1319 nm
+  chirped-AM system of the PhD thesis "Computer Simulations for Ladar Transceiver Performance"
+  (260 MHz / 40 us chirp, optical heterodyne, envelope or I/Q detection, dechirp, FFT, coherent
+  integration), with the thesis's chapter-3 link budget beside it. A noise ensemble runs in one
+  batched pass on a CPU or a GPU, at a fidelity from the faithful 10 GS/s passband chain to a
+  closed form; each run logs the link budget, its plan and a report (console and app.log) and
+  writes results.json and figures into its run directory, runs/<date>/<time>/.
+
+  Usage: python -m torchladar [group=option ...] [key=value ...]     (or: torchladar ...)
+         python -m torchladar -m key=a,b,c ...     a sweep: one job per combination
+
+  == Config groups (group=option) ==
+    system        thesis_link_budget (default), thesis_simulation
+                  the ladar: laser, chirp, LO, photodiode, RF filters (chapter 3 / section 5.3)
+    scene         thesis_600km (default)
+                  the target: range, range gate, reflectivity, input power (null: link budget)
+    receiver      envelope (default), iq
+                  the thesis's envelope detector or a linear I/Q receiver; estimator, Pfa
+    sim           default (default)
+                  fidelity (passband/if/baseband/beat/rician/budget/auto), trials, pulses,
+                  seed, dtype, device, memory and run-time limits
+    budget        physical (default), thesis
+                  the link budget's conventions: physical, or the numbers printed in the thesis
+    impairments   none (default)
+                  speckle/glint targets, laser phase noise, Doppler, turbulence (keys of it:
+                  impairments.target=speckle, impairments.laser_linewidth_hz=1e4, ...)
+    experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
+                  impairment_speckle, impairment_turbulence, integration, lo_snr, mdp_lo,
+                  mdp_modulation, mdp_nep, noise_tables, range_accuracy
+                  the thesis's chapter-5 tables and figures, and the impairment studies
+    hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
+
+  Every key is typed and checked before anything runs; python -m torchladar --cfg job prints
+  the composed config (every key with its value).
+
+  == Examples ==
+    # the thesis scene: 600 km, link-budget power, envelope receiver, passband fidelity
+    python -m torchladar
+    # the linear I/Q receiver
+    python -m torchladar receiver=iq
+    # the closed form: no random numbers, milliseconds
+    python -m torchladar sim.fidelity=budget
+    # the cheapest fidelity level that is exact for this scene, 1000 trials
+    python -m torchladar receiver=iq sim.fidelity=auto sim.trials=1000
+    # set the input power, integrate more pulses
+    python -m torchladar scene.input_power_dbm=-80 sim.pulses=100
+    # the section-5.3 parameter set and the link budget as the thesis prints it
+    python -m torchladar system=thesis_simulation budget=thesis
+    # chapter 5: thermal and shot noise tables 5-1 to 5-4 (closed form)
+    python -m torchladar experiment=noise_tables
+    # chapter 5: minimum detectable power against LO power (table 5-8)
+    python -m torchladar experiment=mdp_lo
+    # impairments: glint and speckle targets against the thesis's deterministic return
+    python -m torchladar experiment=impairment_speckle
+    # one speckle scene with the I/Q receiver
+    python -m torchladar receiver=iq sim.fidelity=beat impairments.target=speckle
+    # a power sweep, one job per power, into runs/power
+    python -m torchladar -m sim.fidelity=budget scene.input_power_dbm=-110,-100,-90 hydra.sweep.dir=runs/power
+    # the sweep as one table (sweep.csv, sweep.parquet) and figures
+    torchladar-collect runs/power
+    # a sweep run in parallel on this machine (pip install "torchladar[sweep]")
+    python -m torchladar -m hydra/launcher=joblib sim.fidelity=budget system.lo_power_w=5e-5,5e-4,5e-3
+    # a long run; if it is interrupted, the same line resumes it from its finished chunks
+    python -m torchladar sim.trials=2000 hydra.run.dir=runs/long
+    # quiet: warnings only, on the console and in app.log
+    python -m torchladar hydra.job_logging.root.level=WARNING
+    # verbose: torchladar's debug records too (the composed config)
+    python -m torchladar hydra.verbose=torchladar
+    # print the composed config, run nothing
+    python -m torchladar --cfg job receiver=iq
+
+  A sweep rerun into the same hydra.sweep.dir runs only the jobs that are not complete.
+  Hydra's own flags (--cfg, --info, --multirun, ...) and groups: python -m torchladar --hydra-help
+  Documentation: README.md and docs/ (conventions.md, sweeps.md, physics.md, ...).
