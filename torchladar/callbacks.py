@@ -4,7 +4,8 @@
 would (:mod:`torchladar.collect`): ``sweep.csv``, ``sweep.parquet`` and the figures in the sweep
 directory, and the failed or missing jobs in the log. The offline collector stays for sweeps
 that were interrupted, run on a cluster, or resumed. ``hydra.callbacks.collect_sweep.plots=false``
-writes the tables only; ``~hydra.callbacks.collect_sweep`` turns it off.
+(or the sweep's ``sim.plots=false``) writes the tables only; ``~hydra.callbacks.collect_sweep``
+turns it off.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
+from omegaconf import OmegaConf
 
 log = logging.getLogger("torchladar")
 
@@ -35,7 +37,8 @@ class CollectSweep(Callback):
                         'pip install "torchladar[sweep]", then run torchladar-collect %s', sweep_dir)
             return
         try:
-            bad, paths = collect_and_write(sweep_dir, plots=self.plots, echo=log.info)
+            plots = self.plots and bool(OmegaConf.select(config, "sim.plots", default=True))
+            bad, paths = collect_and_write(sweep_dir, plots=plots, echo=log.info)
         except SweepError as err:
             log.error("the sweep was not collected: %s", err)
             return
