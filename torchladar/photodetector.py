@@ -77,6 +77,26 @@ def photodiode_noise_psd_a2_hz(
     return psd
 
 
+def noise_psd_terms_a2_hz(
+    responsivity_a_w: float, nep_w_rthz, lo_power_w, input_power_w, dark_current_a: float,
+    thermal: bool = True, shot: bool = True, amplifier_noise_figure_db: float | None = None,
+    load_resistance_ohm: float = 50.0,
+) -> dict[str, torch.Tensor]:
+    """The terms of :func:`photodiode_noise_psd_a2_hz` one by one [A^2/Hz] (float64 tensors, a
+    switched-off source zero): ``thermal`` ``(resp*NEP)**2``, ``lo_shot`` ``2*q*resp*P_lo``,
+    ``signal_dark_shot`` ``2*q*(resp*P_in + I_dark)`` and ``rf_amplifier`` (input-referred)."""
+    p_in = torch.as_tensor(input_power_w, dtype=torch.float64)
+    zero = torch.zeros_like(p_in)
+    f_amp = 0.0 if amplifier_noise_figure_db is None else db_to_ratio(amplifier_noise_figure_db) - 1.0
+    return {
+        "thermal": zero + (responsivity_a_w * torch.as_tensor(nep_w_rthz, dtype=torch.float64)) ** 2 * thermal,
+        "lo_shot": zero + 2.0 * ELECTRON_CHARGE_C * responsivity_a_w * torch.as_tensor(lo_power_w, dtype=torch.float64)
+        * shot,
+        "signal_dark_shot": 2.0 * ELECTRON_CHARGE_C * (responsivity_a_w * p_in + dark_current_a) * shot,
+        "rf_amplifier": zero + f_amp * BOLTZMANN_J_K * ROOM_TEMPERATURE_K / load_resistance_ohm,
+    }
+
+
 def white_noise_spectrum(psd_a2_hz: torch.Tensor, n: int, sample_rate_hz: float, bins: tuple[int, int],
                          trials: range, pulses: int | range, seed: int, stream: int = 0,
                          dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu",

@@ -99,11 +99,29 @@ def run_facts(setup: Setup, fidelity: str, reason: str, device, runtime_s: float
         "range_resolution_m": SPEED_OF_LIGHT_M_S / (2 * s.chirp_bandwidth_hz),
         "detection_pfa": cfg.receiver.detection_pfa,
         "noise_psd_a2_hz": float(setup.noise_psd_a2_hz.mean()),
+        "noise_psd_terms_a2_hz": {k: float(v.mean()) for k, v in setup.noise_psd_terms().items()},
+        "photodiode_cnr_db": _finite_db(float(setup.photodiode_cnr().mean())),
+        "integration": cfg.receiver.integration,
+        "detection_threshold": detection_threshold(setup),
         "runtime_s": runtime_s,
         "runtime_per_pulse_s": runtime_s / (sim.trials * sim.pulses),
         "resumed_chunks": 0, "corrupt_chunks_recomputed": 0,
         "stages": stages,
     }
+
+
+def _finite_db(ratio: float) -> float | None:
+    """``10*log10(ratio)``, or None where it is not finite (no noise: infinite; no signal: zero)."""
+    return 10 * math.log10(ratio) if 0 < ratio < math.inf else None
+
+
+def detection_threshold(setup: Setup, pulses: int | None = None) -> float:
+    """The detector's threshold over a trial's noise level: ``-ln(Pfa)``, or for non-coherent
+    integration of ``pulses`` (default: the direction's) :func:`~torchladar.impairments.noncoherent_threshold_factor`."""
+    pfa = setup.cfg.receiver.detection_pfa
+    if setup.impairments.noncoherent:
+        return noncoherent_threshold_factor(pfa, len(setup.direction_pulses) if pulses is None else pulses)
+    return -math.log(pfa)
 
 
 def axes(setup: Setup) -> tuple[torch.Tensor, torch.Tensor]:
@@ -130,12 +148,9 @@ class RunReadout:
     def __init__(self, directions: list[Direction], trials: int):
         self.directions, self.trials = directions, trials
         self.setup = directions[0].level.setup
-        cfg = self.setup.cfg
         self.true_range, _, _ = truth(self.setup, trials)
         self.true_idx = [truth(d.level.setup, trials)[2] for d in directions]
-        self.thresholds = [noncoherent_threshold_factor(cfg.receiver.detection_pfa, len(d.pulses))
-                           if self.setup.impairments.noncoherent else -math.log(cfg.receiver.detection_pfa)
-                           for d in directions]
+        self.thresholds = [detection_threshold(d.level.setup, len(d.pulses)) for d in directions]
         n = len(directions)
         self.signal = [RunningMoments() for _ in range(n)]
         self.far_sum, self.far_bins, self.hits = [0.0] * n, [0.0] * n, [0] * n

@@ -28,7 +28,7 @@ import torch
 from omegaconf import OmegaConf
 
 from torchladar.filters import band_mask
-from torchladar.photodetector import photodiode_noise_psd_a2_hz
+from torchladar.photodetector import noise_psd_terms_a2_hz, photodiode_noise_psd_a2_hz
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
@@ -131,6 +131,23 @@ class Setup:
             amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
             load_resistance_ohm=s.load_resistance_ohm)
         return torch.zeros_like(psd) if self.noiseless else psd
+
+    def noise_psd_terms(self) -> dict[str, torch.Tensor]:
+        """:attr:`noise_psd_a2_hz` term by term (:func:`~torchladar.photodetector.noise_psd_terms_a2_hz`)."""
+        s, sim = self.system, self.cfg.sim
+        terms = noise_psd_terms_a2_hz(
+            s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
+            thermal=sim.thermal_noise, shot=sim.shot_noise,
+            amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
+            load_resistance_ohm=s.load_resistance_ohm)
+        return {k: torch.zeros_like(v) if self.noiseless else v for k, v in terms.items()}
+
+    def photodiode_cnr(self) -> torch.Tensor:
+        """The IF carrier-to-noise ratio at the photodiode (a ratio, ``(trials or 1, 1, 1)``):
+        the IF power ``A0**2/2`` (without the RF amplifier's gain) over the noise ``S*B_rec`` (eq.
+        3-19 with the simulated noise: the switched-off sources left out, an amplifier's added)."""
+        a0 = self.if_amplitude_a(self.scene) / self.voltage_gain
+        return (a0.square() / 2) / (self.noise_psd_a2_hz * self.system.receiver_bandwidth_hz)
 
     @property
     def psd_zero(self) -> bool:

@@ -1,0 +1,97 @@
+"""The printed report explains the run: where it sits against its receiver's threshold, what
+limits it, and what would change that -- each claim checked against the simulator itself."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from torchladar.link_budget import LinkBudget
+from torchladar.report import ESTIMATION_THRESHOLD_SNR_DB, NOISE_NAMES, RECTIFIER_THRESHOLD_CNR_DB, report_text
+from torchladar.simulator import Simulator
+
+TINY = ["sim.trials=2", "sim.pulses=1"]
+
+
+def run(cfg):
+    budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses)
+    outcome = Simulator.from_config(cfg, budget=budget).run(progress=False)
+    return outcome, outcome.report(budget)
+
+
+def line(report: str, label: str) -> str:
+    (found,) = [ln for ln in report.splitlines() if ln.strip().startswith(label)]
+    return found
+
+
+def test_the_default_scene_is_reported_below_the_envelope_threshold_with_its_limiting_noise(short_cfg):
+    outcome, report = run(short_cfg(*TINY))
+    r = outcome.results
+    assert r["photodiode_cnr_db"] < RECTIFIER_THRESHOLD_CNR_DB[0]
+    assert "below the envelope detector's threshold" in line(report, "regime")
+    assert f"CNR {r['photodiode_cnr_db']:.1f} dB" in line(report, "regime")
+    terms = r["noise_psd_terms_a2_hz"]
+    assert sum(terms.values()) == pytest.approx(r["noise_psd_a2_hz"], rel=1e-12)
+    top = max(terms, key=terms.get)
+    limits = line(report, "limited by")
+    assert "the detector's threshold" in limits
+    assert limits.split("; ")[1].startswith(f"{NOISE_NAMES[top]} noise")
+    assert "would change it" in report and "I/Q receiver" in line(report, "would change it")
+
+
+def test_the_limiting_noise_follows_the_noise_sources(short_cfg):
+    _, report = run(short_cfg(*TINY, "sim.thermal_noise=false"))
+    assert line(report, "limited by").split("; ")[1].startswith("LO shot noise (100 %")
+    _, report = run(short_cfg(*TINY, "sim.shot_noise=false"))
+    assert line(report, "limited by").split("; ")[1].startswith("thermal noise (100 %")
+
+
+def test_a_strong_iq_scene_is_reported_above_the_range_threshold(short_cfg):
+    outcome, report = run(short_cfg(*TINY, "receiver.detector=iq", "scene.input_power_dbm=-60", "sim.fidelity=baseband"))
+    assert outcome.results["output_snr_db"] > ESTIMATION_THRESHOLD_SNR_DB[1]
+    assert "above the range estimate's threshold" in line(report, "regime")
+    assert "threshold" not in line(report, "limited by")
+    assert "would change it" not in report
+
+
+def test_an_undefined_lower_bound_prints_as_less_than(short_cfg):
+    outcome, _ = run(short_cfg(*TINY, "sim.fidelity=budget"))
+    r = dict(outcome.results, output_snr_db_ci95=[None, -2.0])
+    snr = line(report_text(r), "output SNR")
+    assert "< -2.00 dB" in snr and " - " not in snr
+    r = dict(outcome.results, output_snr_db=None, output_snr_db_ci95=[None, 1.5])
+    assert "< 1.50 dB" in line(report_text(r), "output SNR")
+
+
+def _remedies(report: str) -> dict[str, float]:
+    text = line(report, "would change it")
+    out = {}
+    if m := re.search(r"\+([\d.]+) dB input power", text):
+        out["power_db"] = float(m.group(1))
+    if m := re.search(r"about (\d+) pulses", text):
+        out["pulses"] = int(m.group(1))
+    return out
+
+
+def test_the_iq_remedies_reach_the_range_threshold(short_cfg):
+    """The input power and the pulse count the report names bring the I/Q receiver (the budget
+    level: its expectation) to the top of the range estimate's threshold, to within what the
+    tone's own sidelobes add to the far bins' noise level as it grows (0.1 dB at 15 dB here)."""
+    base = ["receiver.detector=iq", "sim.fidelity=budget", "sim.pulses=2", "scene.input_power_dbm=-95"]
+    outcome, report = run(short_cfg(*base))
+    assert "below the range estimate's threshold" in line(report, "regime")
+    fix = _remedies(report)
+    target = ESTIMATION_THRESHOLD_SNR_DB[1]
+    louder, _ = run(short_cfg(*base, f"scene.input_power_dbm={-95 + fix['power_db']}"))
+    assert louder.results["output_snr_db"] == pytest.approx(target, abs=0.25)
+    longer, _ = run(short_cfg(*base, f"sim.pulses={fix['pulses']}"))
+    assert target - 0.25 <= longer.results["output_snr_db"] < target + 0.3
+    assert outcome.results["output_snr_db"] < target - 1
+
+
+def test_the_envelope_power_remedy_reaches_the_threshold_region(short_cfg):
+    _, report = run(short_cfg(*TINY, "sim.fidelity=budget"))
+    fix = _remedies(report)
+    louder, _ = run(short_cfg(*TINY, "sim.fidelity=budget", f"scene.input_power_dbm={-96.82 + fix['power_db']}"))
+    assert louder.results["photodiode_cnr_db"] == pytest.approx(RECTIFIER_THRESHOLD_CNR_DB[0], abs=0.1)
