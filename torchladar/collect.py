@@ -36,9 +36,13 @@ figure ``sweep_<key>.png`` with the key against ``simulation.output_snr_db``,
 ``simulation.range_rmse_m``, ``simulation.detection_probability`` and ``simulation.runtime_s``
 (for a sweep whose results hold no ``simulation`` block, ``budget.snr_final_db``,
 ``budget.snr_coherent_db`` and ``budget.range_accuracy_m``), one line per value of a second swept
-key (``--by``), one figure per combination of any further swept keys, and a log x-axis when the
-key spans more than two decades. The output SNR carries its 95 % interval as error bars (only the
-upper bar where the interval reaches SNR <= 0, i.e. -inf dB). Only ``ok`` jobs are plotted.
+key (``--by``), one figure per combination of any further swept keys, a log x-axis for
+log-spaced values (:func:`log_spaced`), titles naming the swept keys, plain tick labels and the
+detection probability on [0, 1]. The output SNR and the detection probability carry their 95 %
+intervals as error bars (the SNR only the upper bar where its interval reaches SNR <= 0, i.e.
+-inf dB). Under Hydra's basic launcher the jobs run one after another in one process and the
+first one's run time includes the process's warm-up: it is drawn hollow, off the line. Only
+``ok`` jobs are plotted (:func:`sweep_figures` returns the figures unwritten).
 
 Every failed, missing or stale job is printed. The exit status is 3 when any job failed or is
 missing (0 with ``--allow-missing``), 2 when the directory is not a sweep.
@@ -91,6 +95,7 @@ class Sweep:
     jobs: list[list[str]] | None  # None: the sweep size is unknown
     swept: list[str] = field(default_factory=list)
     note: str = ""
+    launcher: str = ""  # hydra.launcher._target_ of multirun.yaml
 
 
 def _parse(strings: Sequence[str], config_loader: Any = None) -> list[Any]:
@@ -176,9 +181,10 @@ def read_sweep(sweep_dir: Path) -> Sweep:
         return Sweep(None, note="no multirun.yaml: the sweep size is unknown, gaps in job numbers count as missing")
     mr = OmegaConf.load(path)
     target = str(OmegaConf.select(mr, "hydra.sweeper._target_", default=""))
+    launcher = str(OmegaConf.select(mr, "hydra.launcher._target_", default="") or "")
     if not target.endswith("BasicSweeper"):
         return Sweep(None, note=f"sweeper {target or '?'} decides its jobs as it goes: the sweep size is "
-                                "unknown, gaps in job numbers count as missing")
+                                "unknown, gaps in job numbers count as missing", launcher=launcher)
     params = OmegaConf.select(mr, "hydra.sweeper.params", default=None)
     params = OmegaConf.to_container(params, resolve=False) if params is not None else {}
     task = list(OmegaConf.select(mr, "hydra.overrides.task", default=[]) or [])
@@ -187,8 +193,8 @@ def read_sweep(sweep_dir: Path) -> Sweep:
         jobs, swept = _split(args, _primary_config_dir(mr))
     except Exception as err:  # noqa: BLE001 - degrade to counting the job directories
         return Sweep(None, note=f"could not expand the sweep of multirun.yaml ({err}): the sweep size is "
-                                "unknown, gaps in job numbers count as missing")
-    return Sweep(jobs, swept)
+                                "unknown, gaps in job numbers count as missing", launcher=launcher)
+    return Sweep(jobs, swept, launcher=launcher)
 
 
 # -------------------------------------------------------------------------------- the jobs
@@ -312,6 +318,7 @@ def collect(sweep_dir: Path) -> tuple[Any, list[str], list[str]]:
     df["job"] = df["job"].astype("Int64")
     df.attrs["override_keys"] = keys
     df.attrs[JOB_OVERRIDES] = exact
+    df.attrs["launcher"] = sweep.launcher
     return df, swept, notes
 
 
@@ -374,12 +381,19 @@ def metrics_of(df: Any) -> list[str]:
 
 def plot(df: Any, swept: Sequence[str], out: Path, x: str | None = None, by: str | None = None,
          title: str = "") -> list[Path]:
-    """The standard figures (see the module docstring); returns the files written."""
-    import matplotlib
+    """The standard figures (see the module docstring) written into ``out``; returns the files."""
+    paths = []
+    for name, fig in sweep_figures(df, swept, x, by, title):
+        path = out / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=120)
+        paths.append(path)
+    return paths
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def sweep_figures(df: Any, swept: Sequence[str], x: str | None = None, by: str | None = None,
+                  title: str = "") -> list[tuple[str, Any]]:
+    """The standard figures as ``(file name, matplotlib Figure)`` pairs, not yet written."""
     ok = df[df.status == OK]
     metrics = metrics_of(df)
     varying = [k for k in swept if k in ok.columns and ok[k].astype(str).nunique() > 1]
@@ -389,7 +403,10 @@ def plot(df: Any, swept: Sequence[str], out: Path, x: str | None = None, by: str
                              f"{', '.join(_override_keys(df)) or 'none'})")
     if not metrics or ok.empty:
         return []
-    paths = []
+    # Hydra's basic launcher runs the jobs one after another in one process: the first carries
+    # the process's warm-up (imports, first calls) in its run time
+    warm = int(ok.job.min()) if str(df.attrs.get("launcher", "")).endswith("BasicLauncher") else None
+    figures = []
     for xk in [x] if x else varying:
         others = [k for k in varying if k != xk]
         bk = by if by and by != xk else (others[0] if others else None)
@@ -401,12 +418,12 @@ def plot(df: Any, swept: Sequence[str], out: Path, x: str | None = None, by: str
                 sub = sub[sub[k].astype(str) == str(v)]
             if sub.empty:
                 continue
-            path = out / ("sweep_" + _safe(xk) + "".join(f"__{_safe(k)}={_safe(_fmt(v))}" for k, v in combo.items())
-                          + ".png")
-            _figure(plt, sub, xk, bk, metrics, path,
-                    " ".join(f"{k}={_fmt(v)}" for k, v in combo.items()) or title)
-            paths.append(path)
-    return paths
+            name = ("sweep_" + _safe(xk) + "".join(f"__{_safe(k)}={_safe(_fmt(v))}" for k, v in combo.items())
+                    + ".png")
+            heading = f"sweep of {xk}" + (f", one line per {bk}" if bk else "") + "".join(
+                f"; {k}={_fmt(v)}" for k, v in combo.items()) + (f" ({title})" if title else "")
+            figures.append((name, _figure(sub, xk, bk, metrics, heading, warm)))
+    return figures
 
 
 def _sorted_unique(df: Any, keys: Sequence[str]) -> list[tuple]:
@@ -414,53 +431,103 @@ def _sorted_unique(df: Any, keys: Sequence[str]) -> list[tuple]:
     return sorted(seen, key=lambda t: tuple((0, v) if _numeric([v]) else (1, str(v)) for v in t))
 
 
-def _figure(plt: Any, df: Any, xk: str, bk: str | None, metrics: list[str], path: Path, title: str) -> None:
+def log_spaced(values: Sequence[float]) -> bool:
+    """Positive values spanning at least a decade and closer to evenly spaced in log than in
+    linear terms (two values: a decade apart or more): the axis is drawn log."""
+    xs = sorted(float(v) for v in values)
+    if len(xs) < 2 or xs[0] <= 0 or xs[-1] / xs[0] < 10:
+        return False
+    if len(xs) == 2:
+        return True
+
+    def spread(steps: list[float]) -> float:
+        mean = sum(steps) / len(steps)
+        return math.sqrt(sum((d - mean) ** 2 for d in steps) / len(steps)) / mean
+
+    return spread([math.log(b / a) for a, b in zip(xs, xs[1:])]) < spread([b - a for a, b in zip(xs, xs[1:])])
+
+
+def _plain_ticks(axis: Any, log: bool) -> None:
+    """Plain tick labels ("0.0005", "50"), never "4.58x10^1" or an offset; on a log axis the minor
+    ticks are labelled only where it spans less than a decade (all of them under half a decade)."""
+    from matplotlib.ticker import FuncFormatter
+
+    def minor(v: float, _pos: Any) -> str:
+        lo, hi = sorted(axis.get_view_interval())
+        decades = math.log10(hi / lo) if lo > 0 else math.inf
+        mantissa = round(v / 10 ** math.floor(math.log10(v) + 1e-9), 6) if v > 0 else 0
+        return f"{v:.3g}" if decades < 0.5 or (decades < 1 and mantissa in (2, 5)) else ""
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.6g}"))
+    if log:
+        axis.set_minor_formatter(FuncFormatter(minor))
+
+
+def _series(ax: Any, g: Any, metric: str, xv: list, label: str | None) -> None:
+    y = g[metric].astype(float)
+    lo, hi = f"{metric}_ci95.lo", f"{metric}_ci95.hi"
+    if lo in g.columns and hi in g.columns:
+        ylo, yhi = g[lo].astype(float), g[hi].astype(float)
+        # no lower end: the interval reaches SNR <= 0 (-inf dB); draw the upper bar only
+        has = yhi.notna() & y.notna()
+        err = [(y - ylo).where(has & ylo.notna(), 0.0), (yhi - y).where(has, 0.0)]
+        ax.errorbar(xv, y, yerr=err, marker="o", ms=4, capsize=3, label=label)
+    else:
+        ax.plot(xv, y, marker="o", ms=4, label=label)
+
+
+def _figure(df: Any, xk: str, bk: str | None, metrics: list[str], heading: str, warm: int | None) -> Any:
+    from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
 
     numeric = _numeric(df[xk])
     xs_all = sorted(df[xk].dropna().unique(), key=lambda v: v if numeric else str(v))
     positions = None if numeric else {str(v): i for i, v in enumerate(xs_all)}
-    logx = numeric and min(xs_all) > 0 and max(xs_all) / min(xs_all) > 100
+    logx = numeric and log_spaced(xs_all)
     ncols = 2 if len(metrics) > 1 else 1
     nrows = math.ceil(len(metrics) / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(5.2 * ncols, 3.6 * nrows), squeeze=False)
+    fig = Figure(figsize=(5.2 * ncols, 3.8 * nrows))
+    axes = fig.subplots(nrows, ncols, squeeze=False)
     groups = [(None, df)] if bk is None else [(v, df[df[bk].astype(str) == str(v)]) for (v,) in _sorted_unique(df, [bk])]
     for ax, metric in zip(axes.flat, metrics):
+        name = LABELS.get(metric, metric)
+        title = f"{name.split(' [')[0]} against {xk}"
         for value, g in groups:
             g = g.sort_values(xk, key=(None if numeric else (lambda s: s.astype(str))))
-            xv = list(g[xk]) if numeric else [positions[str(v)] for v in g[xk]]
-            y = g[metric].astype(float)
             label = None if bk is None else f"{bk}={_fmt(value)}"
-            lo, hi = f"{metric}_ci95.lo", f"{metric}_ci95.hi"
-            if lo in g.columns and hi in g.columns:
-                ylo, yhi = g[lo].astype(float), g[hi].astype(float)
-                # no lower end: the interval reaches SNR <= 0 (-inf dB); draw the upper bar only
-                has = yhi.notna() & y.notna()
-                err = [(y - ylo).where(has & ylo.notna(), 0.0), (yhi - y).where(has, 0.0)]
-                ax.errorbar(xv, y, yerr=err, marker="o", ms=4, capsize=3, label=label)
-            else:
-                ax.plot(xv, y, marker="o", ms=4, label=label)
+            first = g[g.job == warm] if metric == "simulation.runtime_s" and warm is not None else g.iloc[0:0]
+            g = g.drop(first.index)
+            place = (lambda frame: list(frame[xk]) if numeric else [positions[str(v)] for v in frame[xk]])
+            _series(ax, g, metric, place(g), label)
+            if len(first):
+                ax.plot(place(first), first[metric].astype(float), "o", mfc="none", color="0.4", ms=6,
+                        label=f"job {warm}: includes the process's warm-up")
+                title = f"{name.split(' [')[0]} against {xk} (job {warm} with warm-up: hollow)"
         if logx:
             ax.set_xscale("log")
-        if metric in LOG_Y and (df[metric].astype(float) > 0).all():
+        logy = metric in LOG_Y and bool((df[metric].astype(float) > 0).all())
+        if logy:
             ax.set_yscale("log")
+        if metric.endswith("detection_probability"):
+            ax.set_ylim(-0.03, 1.03)
         if numeric and all(float(v).is_integer() for v in xs_all) and not logx:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         if positions is not None:
             ax.set_xticks(range(len(xs_all)), [_fmt(v) for v in xs_all], rotation=20)
+        else:
+            _plain_ticks(ax.xaxis, logx)
+        _plain_ticks(ax.yaxis, logy)
+        ax.set_title(title, fontsize=8)
         ax.set_xlabel(xk)
-        ax.set_ylabel(LABELS.get(metric, metric))
+        ax.set_ylabel(name)
         ax.grid(True, which="both", alpha=0.3)
-        if bk is not None:
+        if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(metrics):]:
         ax.set_visible(False)
-    if title:
-        fig.suptitle(title, fontsize=9)
+    fig.suptitle(heading, fontsize=9)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig
 
 
 # ------------------------------------------------------------------------------------ main
@@ -505,7 +572,7 @@ def collect_and_write(sweep_dir: Path, out: Path | None = None, x: str | None = 
     bad = report(df, sweep_dir, notes, echo=echo)
     paths = write_tables(df, out)
     if plots:
-        paths += plot(df, swept, out, x=x, by=by, title=str(sweep_dir))
+        paths += plot(df, swept, out, x=x, by=by)
     return bad, paths
 
 

@@ -93,6 +93,7 @@ def _write(rows, keys, out_dir: Path) -> None:
                 "o-", label=None if by is None else f"{by} = {g:g}")
     if x_key != "input_power_dbm":
         ax.set_xscale("log")
+    ax.set_title(f"output SNR against {x_key}, swept inside one batch", fontsize=9)
     ax.set_xlabel(x_key)
     ax.set_ylabel("output SNR [dB]")
     ax.grid(alpha=0.3)

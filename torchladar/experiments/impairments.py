@@ -175,7 +175,7 @@ def run_speckle(cfg: Any, out_dir: Path | None, echo) -> dict:
                       label="RMSE within one resolution cell")
         ax[1, 1].axvline(REQUIREMENT_M, color="k", ls=":", label="10 cm")
         ax[1, 1].set_xscale("log")
-        ax[1, 1].set(xlabel="range error [m]", title=f"600 km, I/Q, {cfg.sim.pulses} pulses, link-budget power")
+        ax[1, 1].set(xlabel="range error [m]", ylabel="target model", title=f"600 km, I/Q, {cfg.sim.pulses} pulses, link-budget power")
         ax[1, 1].legend(fontsize=7, loc="lower right")
         ax[1, 1].tick_params(axis="y", labelsize=7)
         figure = save_figure(fig, out_dir, "physics_speckle")
