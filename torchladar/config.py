@@ -31,43 +31,43 @@ class SystemConfig:
 
     name: str = MISSING
     # laser and transmitter (eq. 3-2)
-    wavelength_m: float = 1319e-9
-    transmit_power_w: float = 10e-3
-    optical_amplifier_gain_db: float = 23.0
-    aperture_diameter_m: float = 1.0
-    system_efficiency: float = 0.3
+    wavelength_m: float = 1319e-9  # laser wavelength [m]
+    transmit_power_w: float = 10e-3  # laser power before the optical amplifier [W]
+    optical_amplifier_gain_db: float = 23.0  # optical amplifier gain (eq. 3-2) [dB]
+    aperture_diameter_m: float = 1.0  # transmit/receive aperture D [m] (eqs. 3-4, 3-2)
+    system_efficiency: float = 0.3  # optical efficiency of the transceiver (eq. 3-2)
     # chirp waveform (eq. 4-1) and modulation (eq. 4-2)
-    chirp_start_hz: float = 100e6
-    chirp_bandwidth_hz: float = 260e6
-    pulse_length_s: float = 40e-6
-    pri_s: float = 100e-6
-    chirp_phase_rad: float = 0.0
+    chirp_start_hz: float = 100e6  # RF chirp start frequency f0 (eq. 4-1) [Hz]
+    chirp_bandwidth_hz: float = 260e6  # chirp bandwidth B [Hz]
+    pulse_length_s: float = 40e-6  # chirp (pulse) length T [s]
+    pri_s: float = 100e-6  # pulse repetition interval [s]
+    chirp_phase_rad: float = 0.0  # chirp start phase phi [rad]
     chirp_direction: str = "up"  # up | down (from the stop frequency) | up_down (alternate pulses: up, down, ...)
-    modulation_index: float = 1.0
+    modulation_index: float = 1.0  # AM modulation index a (eq. 4-2)
     modulation: str = "field"  # field | intensity
     # local oscillator and photodiode (eqs. 3-12, 3-13, 3-16)
-    lo_power_w: float = 1e-3
-    if_offset_hz: float = 600e6
-    polarization_angle_rad: float = 0.0
-    responsivity_a_w: float = 0.7
-    nep_w_rthz: float = 2.4e-11
-    dark_current_a: float = 1e-9
-    receiver_bandwidth_hz: float = 800e6
+    lo_power_w: float = 1e-3  # LO power P_LO [W]
+    if_offset_hz: float = 600e6  # LO frequency shift f_IF (the AOM) [Hz]
+    polarization_angle_rad: float = 0.0  # angle gamma between the return's and the LO's polarisations [rad]
+    responsivity_a_w: float = 0.7  # photodiode responsivity [A/W]
+    nep_w_rthz: float = 2.4e-11  # photoreceiver noise-equivalent power (eq. 3-12) [W/sqrt(Hz)]
+    dark_current_a: float = 1e-9  # photodiode dark current [A]
+    receiver_bandwidth_hz: float = 800e6  # photoreceiver bandwidth B_rec [Hz]
     # optional RF amplifier after the photoreceiver (thesis 4.2-2-2 a)
     rf_amplifier: bool = False
-    rf_amplifier_gain_db: float = 30.0
-    rf_amplifier_noise_figure_db: float = 5.5
-    load_resistance_ohm: float = 50.0
+    rf_amplifier_gain_db: float = 30.0  # its power gain [dB]
+    rf_amplifier_noise_figure_db: float = 5.5  # its noise figure F [dB]
+    load_resistance_ohm: float = 50.0  # the load the amplifier's noise is referred through [ohm]
     # RF chain (thesis 5.3): BPF1 -> x cos(2 pi f_up t) -> BPF2 -> |.| -> LPF1 -> dechirp -> LPF2
-    bpf1_low_hz: float = 160e6
-    bpf1_high_hz: float = 1.06e9
-    upconversion_hz: float = 3e9
-    bpf2_low_hz: float = 3.2e9
-    bpf2_high_hz: float = 4.0e9
-    lpf1_hz: float = 467e6
-    lpf2_hz: float = 10.7e6
+    bpf1_low_hz: float = 160e6  # BPF1 lower edge [Hz]
+    bpf1_high_hz: float = 1.06e9  # BPF1 upper edge [Hz]
+    upconversion_hz: float = 3e9  # up-converter frequency f_up [Hz]
+    bpf2_low_hz: float = 3.2e9  # BPF2 lower edge [Hz]
+    bpf2_high_hz: float = 4.0e9  # BPF2 upper edge [Hz]
+    lpf1_hz: float = 467e6  # LPF1 cut-off, after the rectifier [Hz]
+    lpf2_hz: float = 10.7e6  # LPF2 cut-off, after the dechirp: the range window [Hz]
     filter_shape: str = "brickwall"  # brickwall | butterworth
-    filter_order: int = 8
+    filter_order: int = 8  # Butterworth order
 
 
 @dataclass
@@ -75,10 +75,10 @@ class SceneConfig:
     """One extended Lambertian target seen through a range gate."""
 
     name: str = MISSING
-    range_m: float = 600e3
-    gate_m: float = 599.9e3
-    reflectivity: float = 0.5
-    extinction_per_m: float = 0.0
+    range_m: float = 600e3  # target range R [m]
+    gate_m: float = 599.9e3  # range gate: the dechirp reference starts at 2*gate/c [m]
+    reflectivity: float = 0.5  # Lambertian target reflectivity (eq. 3-6)
+    extinction_per_m: float = 0.0  # atmospheric extinction alpha, two-way exp(-2*alpha*R) [1/m]
     input_power_dbm: Optional[float] = None  # null: the link budget's received power
     phase_rad: float = 0.0  # optical phase of the return relative to the LO
     fried_parameter_m: Optional[float] = None  # turbulence coherence length r0 at the receiver; null: none
@@ -135,9 +135,9 @@ class SimConfig:
     exact_mean: Optional[bool] = None
     tolerance_db: float = 0.5  # auto: the largest output-SNR error allowed against passband
     baseband_sample_rate_hz: float = 1.25e9  # complex-envelope rate of the baseband level
-    trials: int = 8
-    pulses: int = 10
-    seed: int = 0
+    trials: int = 8  # independent noise realisations (Monte Carlo trials)
+    pulses: int = 10  # pulses per trial, integrated (eq. 3-25)
+    seed: int = 0  # random seed (each trial its own stream, torchladar/rng.py)
     dtype: str = "float32"  # float32 | float64
     device: str = "auto"  # cpu | cuda | auto
     max_memory_gb: float = 2.0  # one chunk's working set plus the arrays held for the run (torchladar.resources)
@@ -152,12 +152,12 @@ class SimConfig:
     objective: Any = None
     objective_target: Optional[float] = None  # return |objective - target| (a single objective)
     passband_carrier_hz: float = 2e9  # stand-in for the optical carrier (thesis 5.3)
-    passband_sample_rate_hz: float = 10e9
+    passband_sample_rate_hz: float = 10e9  # passband sample rate [Hz]
     decimate_dechirp: bool = True  # dechirp at the lowest alias-free rate (exact); false: literal chain
-    thermal_noise: bool = True
-    shot_noise: bool = True
-    taps: list[str] = field(default_factory=list)
-    plots: bool = True
+    thermal_noise: bool = True  # draw the thermal noise (eq. 3-12)
+    shot_noise: bool = True  # draw the shot noise (eq. 3-13)
+    taps: list[str] = field(default_factory=list)  # intermediate signals to keep (docs/conventions.md)
+    plots: bool = True  # write range_spectrum.png and taps.png
     resume: bool = True  # skip a job whose run dir holds complete results for the same config
     allow_env: bool = False  # allow ${oc.env:...} in values (their resolved text goes into results.json)
 
@@ -168,7 +168,7 @@ class BudgetConfig:
 
     name: str = MISSING
     aperture_constant: float = 1.0  # K_a of eq. 3-4
-    near_field: bool = True
+    near_field: bool = True  # beamwidth of eq. 3-4 in the near field
     solid_angle: str = "cone"  # cone (physical) | theta_squared (eq. 3-3 as written)
     coherent_factor: float = 2.0  # 2: mean square of eq. 3-16; 1: eq. 3-19
     incoherent_shot_current_a: Optional[float] = None  # null: resp*P_r + I_dark
@@ -192,17 +192,17 @@ class ImpairmentConfig:
     # Doppler (eq. 2-5), line-of-sight components: target positive receding, platform positive
     # toward the target; f_D = -2*(v_target - v_platform)/lambda
     target_velocity_m_s: float = 0.0
-    platform_velocity_m_s: float = 0.0
+    platform_velocity_m_s: float = 0.0  # the platform's line-of-sight velocity [m/s]
 
 
 @dataclass
 class BatchGrid:
     """Values of the parameters that ``experiment=batch_sweep`` sweeps as per-trial tensors."""
 
-    input_power_dbm: list[float] = field(default_factory=list)
-    lo_power_w: list[float] = field(default_factory=list)
-    nep_w_rthz: list[float] = field(default_factory=list)
-    modulation_index: list[float] = field(default_factory=list)
+    input_power_dbm: list[float] = field(default_factory=list)  # input powers [dBm]
+    lo_power_w: list[float] = field(default_factory=list)  # LO powers [W]
+    nep_w_rthz: list[float] = field(default_factory=list)  # NEPs [W/sqrt(Hz)]
+    modulation_index: list[float] = field(default_factory=list)  # modulation indices
 
 
 @dataclass
@@ -211,26 +211,26 @@ class ExperimentConfig:
     plain scene). Each experiment reads the lists it needs; see ``torchladar/experiments``."""
 
     name: str = "none"
-    receivers: list[str] = field(default_factory=lambda: ["envelope", "iq"])
-    input_powers_dbm: list[float] = field(default_factory=list)
-    lo_powers_w: list[float] = field(default_factory=list)
-    pulses_list: list[int] = field(default_factory=list)
-    modulation_indices: list[float] = field(default_factory=list)
-    neps_w_rthz: list[float] = field(default_factory=list)
-    snrs_db: list[float] = field(default_factory=list)
-    estimators: list[str] = field(default_factory=list)
+    receivers: list[str] = field(default_factory=lambda: ["envelope", "iq"])  # the detectors compared
+    input_powers_dbm: list[float] = field(default_factory=list)  # input powers [dBm] (integration)
+    lo_powers_w: list[float] = field(default_factory=list)  # LO powers [W] (mdp_lo)
+    pulses_list: list[int] = field(default_factory=list)  # pulse counts (integration)
+    modulation_indices: list[float] = field(default_factory=list)  # modulation indices (mdp_modulation)
+    neps_w_rthz: list[float] = field(default_factory=list)  # NEPs [W/sqrt(Hz)] (mdp_nep)
+    snrs_db: list[float] = field(default_factory=list)  # output SNRs [dB] (range_accuracy, impairment_speckle)
+    estimators: list[str] = field(default_factory=list)  # range estimators compared (range_accuracy)
     search_dbm: list[float] = field(default_factory=lambda: [-110.0, -40.0])  # MDP search interval
-    pd_target: float = 0.9
-    trials_per_point: int = 64
+    pd_target: float = 0.9  # the detection probability that defines the MDP
+    trials_per_point: int = 64  # Monte Carlo trials per point
     thesis_units: bool = False  # reproduce the thesis's unit slips (tables 5-1 to 5-4)
     # batch_sweep: the grid (cartesian product of the non-empty lists) swept inside ONE batch
     batch: BatchGrid = field(default_factory=lambda: BatchGrid())
     # impairments: which sweep (speckle | phase_noise | doppler | turbulence) and its values
     impairment: str = "speckle"
-    ranges_m: list[float] = field(default_factory=list)
-    linewidths_hz: list[float] = field(default_factory=list)
-    velocities_m_s: list[float] = field(default_factory=list)
-    d_over_r0: list[float] = field(default_factory=list)
+    ranges_m: list[float] = field(default_factory=list)  # ranges [m] (impairment_phase_noise)
+    linewidths_hz: list[float] = field(default_factory=list)  # laser linewidths [Hz] (impairment_phase_noise)
+    velocities_m_s: list[float] = field(default_factory=list)  # line-of-sight velocities [m/s] (impairment_doppler)
+    d_over_r0: list[float] = field(default_factory=list)  # aperture over Fried parameter (impairment_turbulence)
 
 
 @dataclass
