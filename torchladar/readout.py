@@ -158,7 +158,7 @@ class RunReadout:
         self.error, self.error_sq = RunningMoments(), RunningMoments()  # the combined estimate's
         self.doppler, self.doppler_sq = RunningMoments(), RunningMoments()  # up_down, iq
         self.power_sum: torch.Tensor | None = None  # (K,) sum of |Y|^2 over trials, first direction
-        self.cfar = cfg.receiver.cfar if cfg.receiver.cfar.method != "none" else None
+        self.cfar = self.setup.cfg.receiver.cfar if self.setup.cfg.receiver.cfar.method != "none" else None
         self.cfar_matched, self.cfar_false, self.cfar_cells, self.cfar_found = [0] * n, [0] * n, [0] * n, [0] * n
 
     def add(self, Y: torch.Tensor, trials: range) -> tuple[list[dict], torch.Tensor, list[dict]]:
