@@ -300,3 +300,22 @@ def test_multirun_runs_the_experiments(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     names = sorted(json.loads(p.read_text())["experiment"]["name"] for p in tmp_path.rglob("results.json"))
     assert names == ["lo_snr", "noise_tables"]
+
+
+def test_the_roc_matches_marcum_q_and_swerling_within_its_intervals(tmp_path):
+    """experiment=roc at two bin SNRs, 20 000 trials each: of the 36 (target, SNR, Pfa) points, at
+    most 2 closed forms fall outside the simulated Pd's 99 % Wilson interval (0.4 expected), none
+    by more than 0.02, and the simulated false-alarm rate is the design Pfa within 20 % where it
+    is counted on 800 or more alarms."""
+    from torchladar.app import compose, run
+
+    res = run(compose(["experiment=roc", "experiment.snrs_db=[3.0,10.0]", "sim.plots=false"]), tmp_path,
+              echo=lambda *_: None)["experiment"]
+    points = res["points"]
+    assert len(points) == 36 and {p["target"] for p in points} == {"none", "speckle"}
+    assert sum(not p["inside"] for p in points) <= 2
+    assert max(abs(p["pd"] - p["pd_theory"]) for p in points) < 0.02
+    for p in points:
+        if p["pfa_design"] * p["noise_cells"] >= 800:
+            assert p["pfa"] == pytest.approx(p["pfa_design"], rel=0.2)
+    assert (tmp_path / "roc.csv").is_file()

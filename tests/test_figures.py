@@ -154,6 +154,7 @@ EXPERIMENTS = {
     "impairment_phase_noise": ["experiment.ranges_m=[100.0]", "experiment.trials_per_point=4"],
     "impairment_speckle": ["experiment.snrs_db=[10.0]", "experiment.trials_per_point=20"],
     "impairment_turbulence": ["experiment.d_over_r0=[0.0,1.0]", "experiment.trials_per_point=4"],
+    "roc": ["experiment.snrs_db=[8.0]", "experiment.trials_per_point=200"],
 }
 
 

@@ -231,6 +231,8 @@ class ExperimentConfig:
     linewidths_hz: list[float] = field(default_factory=list)  # laser linewidths [Hz] (impairment_phase_noise)
     velocities_m_s: list[float] = field(default_factory=list)  # line-of-sight velocities [m/s] (impairment_doppler)
     d_over_r0: list[float] = field(default_factory=list)  # aperture over Fried parameter (impairment_turbulence)
+    targets: list[str] = field(default_factory=list)  # roc: target models (none: steady, speckle)
+    pfas: list[float] = field(default_factory=list)  # roc: design false-alarm probabilities
 
 
 @dataclass

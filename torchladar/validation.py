@@ -335,7 +335,7 @@ def validate_keys(cfg: Any) -> None:
 
 
 EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
-                    "range_accuracy", "impairments")
+                    "range_accuracy", "impairments", "roc")
 IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 
 
@@ -366,6 +366,10 @@ def validate_experiment(e: Any) -> None:
             _check(ok(v), f"experiment.batch.{key}", v, text)
     for v in e.pulses_list:
         _check(v >= 1, "experiment.pulses_list", v, "each must be an integer >= 1")
+    for t in getattr(e, "targets", []):
+        _check(t in ("none", "speckle"), "experiment.targets", t, "each must be none (steady) or speckle")
+    for v in getattr(e, "pfas", []):
+        _check(0 < v < 1, "experiment.pfas", v, "each must be a probability in (0, 1)")
     if hasattr(e, "impairment"):
         _choice(e, "experiment", "impairment", IMPAIRMENT_SWEEPS)
         for key in ("ranges_m", "d_over_r0", "linewidths_hz"):

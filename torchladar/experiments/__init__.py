@@ -15,6 +15,7 @@ mdp_modulation     minimum detectable power against modulation index           t
 mdp_nep            minimum detectable power against NEP                        table 5-7
 mdp_lo             minimum detectable power against LO power                   table 5-8
 range_accuracy     range RMSE against output SNR per estimator, CRLB, eq. 3-1  (section 3.2)
+roc                Pd against Pfa beside Marcum Q and Swerling I               (section 3.2)
 =================  ==========================================================  ===============
 """
 
