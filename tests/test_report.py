@@ -95,3 +95,12 @@ def test_the_envelope_power_remedy_reaches_the_threshold_region(short_cfg):
     fix = _remedies(report)
     louder, _ = run(short_cfg(*TINY, "sim.fidelity=budget", f"scene.input_power_dbm={-96.82 + fix['power_db']}"))
     assert louder.results["photodiode_cnr_db"] == pytest.approx(RECTIFIER_THRESHOLD_CNR_DB[0], abs=0.1)
+
+
+def test_a_range_rmse_the_closed_form_cannot_give_is_said_and_cfar_is_reported(cfg):
+    res = dict(Simulator.from_config(cfg("sim.fidelity=budget", "receiver.detector=iq")).run().results)
+    res["range_rmse_m"] = None  # what the closed form returns when the estimator's spread cannot be propagated
+    assert "range RMSE / bias      n/a (not in closed form)" in report_text(res)
+    out = Simulator.from_config(cfg("receiver.detector=iq", "sim.fidelity=beat", "receiver.cfar.method=ca",
+                                    "scene.input_power_dbm=-85")).run(progress=False)
+    assert "CFAR                   Pd 1.000" in out.report() and "(design 0.0001)" in out.report()

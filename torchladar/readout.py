@@ -220,7 +220,7 @@ class RunReadout:
         """One direction's CFAR figures: its detection probability and per-cell false-alarm rate,
         each with its Wilson interval, and the detections per trial."""
         n = self.signal[d].count
-        return {"cfar_detection_probability": self.cfar_matched[d] / n,
+        return {"cfar_design_pfa": self.cfar.pfa, "cfar_detection_probability": self.cfar_matched[d] / n,
                 "cfar_detection_probability_ci95": list(wilson_interval(self.cfar_matched[d], n)),
                 "cfar_false_alarms": self.cfar_false[d], "cfar_noise_cells": self.cfar_cells[d],
                 "cfar_false_alarm_rate": self.cfar_false[d] / self.cfar_cells[d],

@@ -131,8 +131,12 @@ def report_text(r: dict[str, Any], budget=None) -> str:
     thr = r.get("detection_threshold", -math.log(r["detection_pfa"]))
     lines += [f"  detection probability  {r['detection_probability']:.3f} (threshold {thr:.3g} x the noise level, "
               f"Pfa = {r['detection_pfa']:g})",
-              f"  range RMSE / bias      {r['range_rmse_m']:.4g} m / {r['range_bias_m']:+.4g} m "
+              f"  range RMSE / bias      {_metres(r['range_rmse_m'])} / {_metres(r['range_bias_m'], '+')} "
               f"(resolution {r['range_resolution_m']:.4g} m)"]
+    if "cfar_detection_probability" in r:
+        lines.append(f"  CFAR                   Pd {r['cfar_detection_probability']:.3f}, false alarms "
+                     f"{r['cfar_false_alarm_rate']:.3g} per cell (design {r['cfar_design_pfa']:g}), "
+                     f"{r['cfar_detections_per_trial']:.3g} detections per trial")
     if budget is not None:
         lines.append(f"  budget range accuracy  {budget.range_accuracy_m:.4g} m (eq. 3-1)")
     if "noise_psd_terms_a2_hz" in r:
@@ -146,3 +150,9 @@ def report_text(r: dict[str, Any], budget=None) -> str:
     if warning:
         lines.append(f"  validity               WARNING: {warning}")
     return "\n".join(lines)
+
+
+def _metres(value: float | None, sign: str = "") -> str:
+    """A range figure [m], or why there is none (the closed form cannot always propagate the
+    estimator's spread: ``range_rmse_m`` null)."""
+    return "n/a (not in closed form)" if value is None else f"{value:{sign}.4g} m"
