@@ -49,6 +49,9 @@ def check_readable(fig: Figure, path: Path) -> None:
     visible = [ax for ax in fig.axes if ax.get_visible()]
     assert visible, f"{path.name} has no axes"
     for ax in visible:
+        if ax.get_label() == "<colorbar>":  # a colour scale: its label says what it measures
+            assert ax.get_ylabel() or ax.get_xlabel(), f"{path.name}: a colour bar without a label"
+            continue
         twins = _twin_of(ax, visible)
         where = f"{path.name}, axes {ax.get_title() or ax.get_ylabel() or fig.axes.index(ax)}"
         assert ax.get_title() or any(t.get_title() for t in twins), f"{where}: no title"
@@ -155,6 +158,7 @@ EXPERIMENTS = {
     "impairment_speckle": ["experiment.snrs_db=[10.0]", "experiment.trials_per_point=20"],
     "impairment_turbulence": ["experiment.d_over_r0=[0.0,1.0]", "experiment.trials_per_point=4"],
     "roc": ["experiment.snrs_db=[8.0]", "experiment.trials_per_point=200"],
+    "range_doppler": ["experiment.velocities_m_s=[0.001]", "experiment.trials_per_point=2", "sim.pulses=16"],
 }
 
 

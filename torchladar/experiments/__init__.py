@@ -16,6 +16,7 @@ mdp_nep            minimum detectable power against NEP                        t
 mdp_lo             minimum detectable power against LO power                   table 5-8
 range_accuracy     range RMSE against output SNR per estimator, CRLB, eq. 3-1  (section 3.2)
 roc                Pd against Pfa beside Marcum Q and Swerling I               (section 3.2)
+range_doppler      range-Doppler maps: Doppler estimate, resolution, aliasing  (section 6.2)
 =================  ==========================================================  ===============
 """
 

@@ -33,7 +33,8 @@ template: |
                   impairments.target=speckle, impairments.laser_linewidth_hz=1e4, ...)
     experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
                   impairment_speckle, impairment_turbulence, integration, lo_snr, mdp_lo,
-                  mdp_modulation, mdp_nep, noise_tables, range_accuracy, roc
+                  mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
+                roc
                   the thesis's chapter-5 tables and figures, and the impairment studies
     hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
 
