@@ -319,3 +319,14 @@ def test_the_roc_matches_marcum_q_and_swerling_within_its_intervals(tmp_path):
         if p["pfa_design"] * p["noise_cells"] >= 800:
             assert p["pfa"] == pytest.approx(p["pfa_design"], rel=0.2)
     assert (tmp_path / "roc.csv").is_file()
+
+
+def test_an_experiment_says_what_it_wrote_and_not_the_scenes_link_budget(tmp_path):
+    from torchladar.app import compose, run
+
+    lines: list[str] = []
+    run(compose(["experiment=noise_tables"]), tmp_path, echo=lines.append)
+    text = "\n".join(lines)
+    assert f"noise_tables: wrote {tmp_path / 'noise_tables.csv'}" in text
+    assert f"noise_tables: wrote {tmp_path / 'noise_tables.png'}" in text
+    assert "link budget (" not in text  # in results.json and the debug log, not the report

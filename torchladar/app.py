@@ -111,15 +111,21 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
     budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses)
     echo(f"torchladar: system={cfg.system.name} scene={cfg.scene.name} "
          f"receiver={cfg.receiver.detector} fidelity={cfg.sim.fidelity}")
-    echo(f"link budget ({cfg.budget.name} conventions):\n{budget.table()}")
     results: dict[str, Any] = {"budget": budget.results()}
     if cfg.experiment.name != "none":  # a thesis experiment (torchladar/conf/experiment/), not the scene
         from torchladar.experiments import run_experiment
 
+        # the scene's link budget is beside the point of an experiment: in results.json and the debug log
+        log.debug("link budget (%s conventions):\n%s", cfg.budget.name, budget.table())
+        before = set(out_dir.iterdir()) if out_dir is not None and out_dir.is_dir() else set()
         results["experiment"] = run_experiment(cfg, out_dir, echo)
+        for path in sorted(set(out_dir.iterdir()) - before if out_dir is not None else []):
+            if path.is_file() and not path.name.startswith("."):
+                echo(f"{cfg.experiment.name}: wrote {path}")
     else:
         from torchladar.simulator import Simulator
 
+        echo(f"link budget ({cfg.budget.name} conventions):\n{budget.table()}")
         sim = Simulator.from_config(cfg, budget=budget)
         echo(sim.plan_text())
         partial = None if out_dir is None else out_dir / "partial"
