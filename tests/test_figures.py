@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
+from test_experiments import TINY as TINY_EXPERIMENTS  # tests/ is on the path, as for conftest
 from torchladar.app import compose, run
 
 SHORT = ["system.pulse_length_s=4e-6", "system.pri_s=10e-6", "scene.gate_m=599990"]
@@ -141,17 +142,7 @@ def test_log_spaced_values_get_a_log_axis(values, log):
 
 #: each experiment at a tiny size (tests/test_experiments.py's, and the impairment sweeps cut short)
 EXPERIMENTS = {
-    "noise_tables": [], "lo_snr": [],
-    "integration": ["experiment.trials_per_point=4", "experiment.pulses_list=[1,2]",
-                    "experiment.input_powers_dbm=[-85.0]", "sim.fidelity=beat"],
-    "mdp_modulation": ["experiment.trials_per_point=8", "experiment.modulation_indices=[0.6]",
-                       "experiment.receivers=[iq]", "experiment.search_dbm=[-90.0,-72.0]", "sim.fidelity=beat"],
-    "mdp_nep": ["experiment.trials_per_point=8", "experiment.neps_w_rthz=[1.2e-11]", "experiment.receivers=[iq]",
-                "experiment.search_dbm=[-95.0,-77.0]", "sim.fidelity=beat"],
-    "mdp_lo": ["experiment.trials_per_point=8", "experiment.lo_powers_w=[5.0e-3]", "experiment.receivers=[iq]",
-               "experiment.search_dbm=[-100.0,-82.0]", "sim.fidelity=beat"],
-    "range_accuracy": ["experiment.trials_per_point=8", "experiment.snrs_db=[5.0,25.0]", "experiment.receivers=[iq]",
-                       "experiment.estimators=[candan,zoom]", "sim.fidelity=beat", "sim.max_memory_gb=0.01"],
+    **TINY_EXPERIMENTS,
     "batch_sweep": ["experiment.trials_per_point=2", "sim.fidelity=beat"],
     "impairment_doppler": ["experiment.velocities_m_s=[0.0,1.0e-3]"],
     "impairment_phase_noise": ["experiment.ranges_m=[100.0]", "experiment.trials_per_point=4"],

@@ -33,8 +33,8 @@ import math
 
 import torch
 
-from torchladar.detection import ca_cfar
-from torchladar.estimation import GUARD_BINS, interpolate_peak, power_spectrum
+from torchladar.detection import ca_noise
+from torchladar.estimation import GUARD_BINS, interpolate_peak
 
 METHODS = ("none", "ca", "os")
 
@@ -53,9 +53,9 @@ def os_alpha(pfa: float, train_cells: int, rank: int) -> float:
     return 0.5 * (lo + hi)
 
 
-def os_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2, rank: int | None = None
-            ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Ordered-statistic CFAR along the last axis of ``power`` (..., K): ``(detections, threshold)``.
+def os_noise(power: torch.Tensor, train: int = 16, guard: int = 2, rank: int | None = None) -> torch.Tensor:
+    """The ordered statistic's noise level of each cell along the last axis of ``power`` (..., K):
+    the ``rank``-th smallest (default ``3M/4``) of its ``M = 2*train`` training cells.
 
     A cell nearer an edge than ``guard + train`` takes the training cells its side lacks from the
     other side (beyond its guard cells there), so every cell has ``2*train`` of them."""
@@ -63,7 +63,6 @@ def os_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2, ra
     M = 2 * train
     if K < M + 2 * guard + 1:
         raise ValueError(f"os-CFAR needs at least {M + 2 * guard + 1} bins (2*train + 2*guard + 1): the window has {K}")
-    rank = rank if rank is not None else max(1, round(0.75 * M))
     p = power.to(torch.float64)
     idx = torch.arange(K, device=p.device).unsqueeze(-1)
     # nl cells left of the guard, M - nl right of it: train each side, fewer on a side the edge cuts
@@ -72,37 +71,41 @@ def os_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2, ra
     nl = M - torch.minimum(M - nl, right_room)
     j = torch.arange(M, device=p.device)
     cells = torch.where(j < nl, idx - guard - nl + j, idx + guard + 1 + (j - nl))  # (K, M), never the cell under test
-    train_powers = p[..., cells]  # (..., K, M)
-    noise = train_powers.kthvalue(rank, dim=-1).values
-    threshold = os_alpha(pfa, M, rank) * noise
-    return p > threshold, threshold
+    return p[..., cells].kthvalue(os_rank(train, rank), dim=-1).values
+
+
+def os_rank(train: int, rank: int | None) -> int:
+    """The ordered statistic's rank: as given, or 3/4 of the ``2*train`` training cells."""
+    return rank if rank is not None else max(1, round(1.5 * train))
+
+
+def os_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2, rank: int | None = None
+            ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Ordered-statistic CFAR along the last axis of ``power`` (..., K): ``(detections, threshold)``,
+    the threshold :func:`os_alpha` times :func:`os_noise`."""
+    threshold = os_alpha(pfa, 2 * train, os_rank(train, rank)) * os_noise(power, train, guard, rank)
+    return power.to(torch.float64) > threshold, threshold
 
 
 def cfar(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
     """``receiver.cfar`` on ``power`` (..., K): the exceeding cells and the noise level of each."""
-    method, pfa, train, guard = cfg.method, cfg.pfa, cfg.train, cfg.guard
-    if method == "ca":
-        hit, threshold = ca_cfar(power, pfa, train, guard)
-        # the noise level is the threshold over the cell's own alpha (fewer training cells at the edges)
-        K = power.shape[-1]
-        idx = torch.arange(K, device=power.device)
-        m = ((idx - guard).clamp(0, K) - (idx - guard - train).clamp(0, K)
-             + (idx + guard + 1 + train).clamp(0, K) - (idx + guard + 1).clamp(0, K)).to(torch.float64)
-        return hit, threshold / (m * (pfa ** (-1 / m) - 1))
-    rank = cfg.rank if cfg.rank is not None else None
-    hit, threshold = os_cfar(power, pfa, train, guard, rank)
-    M = 2 * train
-    return hit, threshold / os_alpha(pfa, M, rank if rank is not None else max(1, round(0.75 * M)))
+    if cfg.method == "ca":
+        noise, m = ca_noise(power, cfg.train, cfg.guard)
+        alpha = m * (cfg.pfa ** (-1 / m) - 1)
+    else:
+        noise = os_noise(power, cfg.train, cfg.guard, cfg.rank)
+        alpha = os_alpha(cfg.pfa, 2 * cfg.train, os_rank(cfg.train, cfg.rank))
+    return power > alpha * noise, noise
 
 
-def detection_list(spectrum: torch.Tensor, cfg, estimator, first_bin: int, to_range_m, dft_length: int | None
-                   ) -> dict[str, torch.Tensor]:
-    """The detections of each trial of ``spectrum`` (trials, K): columns ``row`` (the trial's
+def detection_list(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, first_bin: int, to_range_m,
+                   dft_length: int | None) -> dict[str, torch.Tensor]:
+    """The detections of each trial of ``spectrum`` (trials, K), of powers ``power`` (float64,
+    :func:`~torchladar.estimation.power_spectrum`): columns ``row`` (the trial's
     row in the chunk), ``bin``, ``range_m``, ``power_db``, ``snr_db`` (one entry per detection),
     and per cell the exceedances ``hit`` (trials, K). ``first_bin``: the window's first DFT bin;
     ``to_range_m``: fractional DFT bin -> range; ``dft_length``: the DFT's length (the
     estimators' bias correction)."""
-    power = power_spectrum(spectrum)
     hit, noise = cfar(power, cfg)
     K = power.shape[-1]
     left = torch.nn.functional.pad(power[..., :-1], (1, 0), value=-math.inf)

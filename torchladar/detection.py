@@ -107,12 +107,10 @@ def wilson_interval(successes: int | float, trials: int, confidence: float = 0.9
     return (float(ci.low), float(ci.high))
 
 
-def ca_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
-    """Cell-averaging CFAR along the last axis of ``power`` (..., K).
-
-    Returns ``(detections, threshold)``, both (..., K). Cells whose training window runs off
-    the edge use the cells that exist (M counts them), so the edges keep the same Pfa.
-    """
+def ca_noise(power: torch.Tensor, train: int = 16, guard: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cell averaging's noise level of each cell along the last axis of ``power`` (..., K): the
+    mean of up to ``train`` cells each side beyond ``guard`` guard cells, and their count M
+    (fewer where the window runs off the edge), both (..., K)."""
     K = power.shape[-1]
     p = power.to(torch.float64)
     csum = torch.nn.functional.pad(torch.cumsum(p, -1), (1, 0))
@@ -125,7 +123,16 @@ def ca_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2) ->
     s_left, m_left = window_sum(idx - guard - train, idx - guard)
     s_right, m_right = window_sum(idx + guard + 1, idx + guard + 1 + train)
     m = (m_left + m_right).to(torch.float64)
-    noise = (s_left + s_right) / m
-    alpha = m * (pfa ** (-1 / m) - 1)
-    threshold = alpha * noise
-    return p > threshold, threshold
+    return (s_left + s_right) / m, m
+
+
+def ca_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cell-averaging CFAR along the last axis of ``power`` (..., K).
+
+    Returns ``(detections, threshold)``, both (..., K): the threshold ``alpha*N``,
+    ``alpha = M*(Pfa**(-1/M) - 1)`` with N and M from :func:`ca_noise`. Cells whose training
+    window runs off the edge use the cells that exist (M counts them), so the edges keep the same Pfa.
+    """
+    noise, m = ca_noise(power, train, guard)
+    threshold = m * (pfa ** (-1 / m) - 1) * noise
+    return power.to(torch.float64) > threshold, threshold

@@ -37,6 +37,7 @@ from typing import Any, Callable
 import torch
 
 from torchladar.budget import range_from_beat_m
+from torchladar.moments import RunningMoments
 from torchladar.units import finite_db
 
 GUARD_BINS = 8
@@ -185,7 +186,8 @@ def power_spectrum(spectrum: torch.Tensor) -> torch.Tensor:
     return spectrum.to(torch.float64).square()
 
 
-def trial_levels(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str, torch.Tensor]:
+def trial_levels(spectrum: torch.Tensor | None, true_bin: torch.Tensor | int, power: torch.Tensor | None = None
+                 ) -> dict[str, torch.Tensor]:
     """What the read-out takes from each trial's spectrum ``(trials, K)`` (float64, per trial):
 
     * ``signal_power``: ``|Y[k_t]|**2`` at window index ``true_bin`` ``k_t``;
@@ -196,8 +198,9 @@ def trial_levels(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[s
       detector's noise level: it does not know ``k_t``).
 
     Each row depends on its own trial only, so a run can be read out chunk by chunk.
+    ``spectrum`` may be given as its powers (``power``, float64 ``(trials, K)``) instead.
     """
-    power = power_spectrum(spectrum)
+    power = power_spectrum(spectrum) if power is None else power
     trials, K = power.shape
     kt = torch.as_tensor(true_bin, device=power.device).reshape(-1).expand(trials)
     idx = torch.arange(K, device=power.device).unsqueeze(0)
@@ -221,13 +224,20 @@ def snr_figures(s: float, se: float, n: float) -> dict[str, float | None]:
             "output_snr_db_ci95": [finite_db(lo), finite_db(hi)] if math.isfinite(se) else [None, None]}
 
 
+def snr_of_moments(signal: RunningMoments, far_sum: float, far_bins: float) -> dict[str, float | None]:
+    """:func:`snr_figures` from the running moments of the signal-bin powers and the far bins'
+    total power and count (a run read out chunk by chunk, or one spectrum at once)."""
+    se = signal.std() / math.sqrt(signal.count) if signal.count > 1 else float("nan")
+    return snr_figures(signal.mean, se, far_sum / far_bins)
+
+
 def output_snr(spectrum: torch.Tensor, true_bin: torch.Tensor | int) -> dict[str, float | None]:
     """The output SNR (``docs/conventions.md``) of ``spectrum`` ``(trials, K)`` at window index
-    ``true_bin`` (:func:`snr_figures`)."""
+    ``true_bin`` (:func:`snr_of_moments`, as a run's read-out computes it)."""
     levels = trial_levels(spectrum, true_bin)
-    s_i, trials = levels["signal_power"], spectrum.shape[0]
-    se = float(s_i.std(unbiased=True)) / math.sqrt(trials) if trials > 1 else float("nan")
-    return snr_figures(float(s_i.mean()), se, float(levels["far_sum"].sum() / levels["far_bins"].sum()))
+    signal = RunningMoments()
+    signal.add(levels["signal_power"])
+    return snr_of_moments(signal, float(levels["far_sum"].sum()), float(levels["far_bins"].sum()))
 
 
 def detected(levels: dict[str, torch.Tensor], true_bin: torch.Tensor | int, threshold: float) -> torch.Tensor:

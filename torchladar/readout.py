@@ -17,7 +17,7 @@ from torchladar.cfar import detection_list, score
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import wilson_interval
 from torchladar.directions import Direction, combined_estimate, up_down_results
-from torchladar.estimation import detected, estimate_range_m, power_spectrum, snr_figures, trial_levels
+from torchladar.estimation import detected, estimate_range_m, power_spectrum, snr_of_moments, trial_levels
 from torchladar.impairments import noncoherent_threshold_factor
 from torchladar.levels.common import Setup
 from torchladar.moments import RunningMoments
@@ -174,7 +174,8 @@ class RunReadout:
             kt = self.true_idx[d][trials.start:trials.stop]
             est = estimate_range_m(Y[d], setup.window_bins.start, 1 / s.pulse_length_s, setup.chirp_rate_hz_s,
                                    setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length)
-            levels = trial_levels(Y[d], kt)
+            power = power_spectrum(Y[d])  # once per chunk and direction: levels, mean power, CFAR
+            levels = trial_levels(None, kt, power)
             hit = detected(levels, kt, self.thresholds[d])
             self.signal[d].add(levels["signal_power"])
             self.far_sum[d] += float(levels["far_sum"].sum())
@@ -182,7 +183,7 @@ class RunReadout:
             self.hits[d] += int(hit.sum())
             self.bias[d].add(est - truth_range)
             if d == 0:
-                total = power_spectrum(Y[0]).sum(0)
+                total = power.sum(0)
                 self.power_sum = total if self.power_sum is None else self.power_sum + total
             rows.append({"trial": torch.arange(trials.start, trials.stop), "true_range_m": truth_range.expand(len(est)),
                          "range_estimate_m": est, "signal_power_a2": levels["signal_power"],
@@ -190,7 +191,7 @@ class RunReadout:
                          "noise_power_a2": levels["far_sum"] / levels["far_bins"], "detected": hit})
             estimates.append(est)
             if self.cfar is not None:
-                found.append(self._cfar(d, Y[d], kt, trials))
+                found.append(self._cfar(d, Y[d], power, kt, trials))
         est = combined_estimate(estimates)
         err = est - truth_range
         self.error.add(err)
@@ -201,12 +202,13 @@ class RunReadout:
             self.doppler_sq.add((f_est - self.setup.doppler_hz).square())
         return rows, est, found
 
-    def _cfar(self, d: int, Y: torch.Tensor, kt: torch.Tensor, trials: range) -> dict[str, torch.Tensor]:
+    def _cfar(self, d: int, Y: torch.Tensor, power: torch.Tensor, kt: torch.Tensor, trials: range
+              ) -> dict[str, torch.Tensor]:
         """One direction's CFAR detections of the chunk (:mod:`torchladar.cfar`), scored."""
         setup, cfg = self.directions[d].level.setup, self.setup.cfg
         T = setup.system.pulse_length_s
         to_range = lambda at: range_from_beat_m(at / T, setup.chirp_rate_hz_s, setup.scene.gate_m)  # noqa: E731
-        det = detection_list(Y, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
+        det = detection_list(Y, power, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
                              self.directions[d].level.dft_length)
         sc = score(det, kt, self.cfar.match_bins)
         self.cfar_matched[d] += int(sc["matched"].sum())
@@ -229,11 +231,10 @@ class RunReadout:
 
     def direction_results(self, d: int) -> dict[str, Any]:
         """One direction's output SNR and detection probability (with its Wilson interval)."""
-        m = self.signal[d]
-        se = m.std() / math.sqrt(m.count) if m.count > 1 else float("nan")
-        out = snr_figures(m.mean, se, self.far_sum[d] / self.far_bins[d])
-        out["detection_probability"] = self.hits[d] / m.count
-        out["detection_probability_ci95"] = list(wilson_interval(self.hits[d], m.count))
+        out = snr_of_moments(self.signal[d], self.far_sum[d], self.far_bins[d])
+        n = self.signal[d].count
+        out["detection_probability"] = self.hits[d] / n
+        out["detection_probability_ci95"] = list(wilson_interval(self.hits[d], n))
         return out
 
     def results(self) -> dict[str, Any]:

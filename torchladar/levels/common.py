@@ -121,25 +121,25 @@ class Setup:
         s = self.system
         return range(1, int(math.floor(s.lpf2_hz * s.pulse_length_s + 1e-9)) + 1)
 
-    @cached_property
-    def noise_psd_a2_hz(self) -> torch.Tensor:
-        """One-sided PSD S of the photodiode's current noise [A^2/Hz], ``(trials or 1, 1, 1)``."""
+    def _photodiode(self, noise_model):
+        """``noise_model`` (the photodetector's PSD function, whole or term by term) of this
+        scene's photodiode, LO, powers, enabled sources and RF amplifier."""
         s, sim = self.system, self.cfg.sim
-        psd = photodiode_noise_psd_a2_hz(
+        return noise_model(
             s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
             thermal=sim.thermal_noise, shot=sim.shot_noise,
             amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
             load_resistance_ohm=s.load_resistance_ohm)
+
+    @cached_property
+    def noise_psd_a2_hz(self) -> torch.Tensor:
+        """One-sided PSD S of the photodiode's current noise [A^2/Hz], ``(trials or 1, 1, 1)``."""
+        psd = self._photodiode(photodiode_noise_psd_a2_hz)
         return torch.zeros_like(psd) if self.noiseless else psd
 
     def noise_psd_terms(self) -> dict[str, torch.Tensor]:
         """:attr:`noise_psd_a2_hz` term by term (:func:`~torchladar.photodetector.noise_psd_terms_a2_hz`)."""
-        s, sim = self.system, self.cfg.sim
-        terms = noise_psd_terms_a2_hz(
-            s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
-            thermal=sim.thermal_noise, shot=sim.shot_noise,
-            amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
-            load_resistance_ohm=s.load_resistance_ohm)
+        terms = self._photodiode(noise_psd_terms_a2_hz)
         return {k: torch.zeros_like(v) if self.noiseless else v for k, v in terms.items()}
 
     def photodiode_cnr(self) -> torch.Tensor:
