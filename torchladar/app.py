@@ -38,6 +38,7 @@ from torchladar.config import ConfigError, register_configs
 from torchladar.validation import check_overrides, validate
 from torchladar.link_budget import LinkBudget
 from torchladar.objective import objective
+from torchladar.per_trial import DETECTIONS_FILE, FILE
 from torchladar.resources import check_disk, per_trial_bytes
 from torchladar.logs import console_unless_configured
 
@@ -157,8 +158,7 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
 
 RESULTS = "results.json"
 ERROR = "error.txt"
-PER_TRIAL = "per_trial.parquet"  # torchladar.per_trial
-DETECTIONS = "detections.parquet"  # receiver.cfar's detections (torchladar.cfar)
+PER_TRIAL, DETECTIONS = FILE, DETECTIONS_FILE  # the per-trial table and receiver.cfar's detections
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:

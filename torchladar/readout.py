@@ -136,7 +136,7 @@ class RunReadout:
     per-trial table) and running sums (:class:`~torchladar.moments.RunningMoments`) for the
     ``simulation`` results, so that no array of all the trials is needed.
 
-    Per direction: the output SNR (:func:`~torchladar.estimation.snr_figures`: the mean and
+    Per direction: the output SNR (:func:`~torchladar.estimation.snr_of_moments`: the mean and
     spread of the signal-bin power, the noise level as the total far-bin power over the far-bin
     count), the detection probability with its Wilson interval and the range estimate. The
     ``range_*`` keys come from the directions' combined estimate
@@ -146,7 +146,7 @@ class RunReadout:
     """
 
     def __init__(self, directions: list[Direction], trials: int):
-        self.directions, self.trials = directions, trials
+        self.directions = directions
         self.setup = directions[0].level.setup
         self.true_range, _, _ = truth(self.setup, trials)
         self.true_idx = [truth(d.level.setup, trials)[2] for d in directions]

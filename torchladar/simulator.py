@@ -312,8 +312,8 @@ class Simulator:
                     writers["detections"].write(found)
                 if self.keep_spectra:
                     if Y is None:  # allocated once: (directions, trials, K), or (.., 1, K) when noise-free
-                        rows = sim.trials if y.shape[1] == len(trials) else 1
-                        Y = torch.empty((y.shape[0], rows, y.shape[-1]), dtype=y.dtype)
+                        kept_rows = sim.trials if y.shape[1] == len(trials) else 1
+                        Y = torch.empty((y.shape[0], kept_rows, y.shape[-1]), dtype=y.dtype)
                         estimates = torch.empty(sim.trials, dtype=torch.float64)
                     if Y.shape[1] > 1 or a == 0:  # a noise-free spectrum is the same in every chunk
                         Y[:, a:a + y.shape[1]] = y.cpu()
