@@ -1,6 +1,6 @@
 """``sim.fidelity=auto`` on scenes drawn at random across the configuration space, against passband.
 
-    python -m benchmarks.auto_grid [--scenes 200] [--seed 0] [--out docs/auto.md]
+    python -m benchmarks.auto_grid [--scenes 200] [--seed 0] [--out docs/auto.md] [--reference JSON]
 
 Each scene draws: the receiver (envelope or I/Q), the input power (-110 .. +20 dBm), the LO power
 (20 uW .. 10 mW), the NEP (2.4e-13 .. 2.4e-10 W/rtHz), the modulation index (0.3 .. 1), the
@@ -12,6 +12,11 @@ either has no measurable signal). auto runs at least 64 trials and at least 256 
 (:data:`MIN_ENSEMBLE`), its whole time (building the simulator, choosing, running) counted. Speed: auto's time per pulse against the NumPy/SciPy float64
 chain's (``benchmarks/numpy_baseline.py``, measured per pulse length in the same process), one
 torch thread; each time is the faster of two identical runs. The distribution is written to ``docs/auto.md`` and ``benchmarks/results/auto_grid.json``.
+
+Passband takes most of the time. ``--reference`` takes each
+scene's passband result from an earlier run's JSON instead, where the scene (its overrides,
+trials and seed) is the same, and says so per scene and in the summary: for a change that leaves
+the passband level alone, only auto is run again.
 """
 
 from __future__ import annotations
@@ -99,6 +104,7 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="docs/auto.md")
     ap.add_argument("--json", default="benchmarks/results/auto_grid.json")
     ap.add_argument("--render", action="store_true", help="rewrite --out from --json without running")
+    ap.add_argument("--reference", help="an earlier run's JSON whose passband results of the same scenes are reused")
     a = ap.parse_args(argv)
     if a.render:
         saved = json.loads(Path(a.json).read_text())
@@ -111,16 +117,18 @@ def main(argv=None) -> None:
     for T in PULSE_LENGTHS_S:
         numpy_per_pulse[T] = numpy_seconds_per_pulse(T)
     rng = random.Random(a.seed)
+    reused = reference_results(a.reference)
     rows = []
     for i in range(a.scenes):
         overrides = draw_scene(rng)
         pulses = int(overrides[-1].split("=")[1])
         T = float(overrides[5].split("=")[1])
-        ref_trials = max(8, min(64, int(2000 / pulses * 4e-6 / T)))
+        ref_trials = reference_trials(pulses, T)
         try:
             auto, seconds, level = result(overrides, "auto", max(64, math.ceil(MIN_ENSEMBLE / pulses)), seed=10 + i,
                                           repeats=2)
-            ref, _, _ = result(overrides, "passband", ref_trials, seed=1000 + i)
+            key = (tuple(overrides), ref_trials, 1000 + i)
+            ref = reused.get(key) or result(overrides, "passband", ref_trials, seed=1000 + i)[0]
         except Exception as err:  # noqa: BLE001 - a scene auto or passband refuses is recorded, not fatal
             rows.append({"scene": overrides, "error": f"{type(err).__name__}: {err}"})
             print(f"{i:3d} refused: {type(err).__name__}: {str(err)[:120]}", flush=True)
@@ -130,6 +138,7 @@ def main(argv=None) -> None:
         keep = ("output_snr", "output_snr_db", "output_snr_db_ci95", "trials", "pulses", "detection_probability",
                 "range_rmse_m", "runtime_s")
         rows.append({"scene": overrides, "level": level, "reason": auto["fidelity_reason"], "ok": ok,
+                     "reference": {"trials": ref_trials, "seed": 1000 + i, "reused": key in reused},
                      "snr_passband_db": ref["output_snr_db"], "snr_auto_db": auto["output_snr_db"], "snr_error_db": err_db,
                      "speedup": numpy_per_pulse[T] / per_pulse, "passband": {k: ref[k] for k in keep},
                      "auto": {k: auto[k] for k in keep}})
@@ -143,6 +152,27 @@ def main(argv=None) -> None:
     print(json.dumps(summary, indent=1))
 
 
+def reference_trials(pulses: int, T: float) -> int:
+    """Passband's trials for a scene of ``pulses`` pulses of length ``T`` [s]: about 2000 pulses
+    of 4 us (8 to 64 trials)."""
+    return max(8, min(64, int(2000 / pulses * 4e-6 / T)))
+
+
+def reference_results(path: str | None) -> dict:
+    """An earlier run's passband results by (overrides, trials, seed); empty without ``path``."""
+    if not path:
+        return {}
+    out = {}
+    for i, r in enumerate(json.loads(Path(path).read_text())["scenes"]):
+        if "error" in r:
+            continue
+        pulses = int(r["scene"][-1].split("=")[1])
+        T = float(r["scene"][5].split("=")[1])
+        ref = r.get("reference") or {"trials": reference_trials(pulses, T), "seed": 1000 + i}
+        out[(tuple(r["scene"]), ref["trials"], ref["seed"])] = r["passband"]
+    return out
+
+
 def fmt(v) -> str:
     return "  n/m " if v is None else f"{v:6.2f}"
 
@@ -153,6 +183,7 @@ def summarise(rows: list[dict]) -> dict:
     for r in ran:
         levels.setdefault(r["level"], []).append(r)
     return {"scenes": len(rows), "ran": len(ran), "refused": len(rows) - len(ran),
+            "passband_reused": sum(bool(r.get("reference", {}).get("reused")) for r in ran),
             "within_tolerance": sum(r["ok"] for r in ran), "at_least_100x": sum(r["speedup"] >= 100 for r in ran),
             "levels": {k: {"scenes": len(v), "within_tolerance": sum(r["ok"] for r in v),
                            "median_speedup": sorted(r["speedup"] for r in v)[len(v) // 2]} for k, v in levels.items()}}
@@ -199,7 +230,10 @@ def markdown(summary: dict, rows: list[dict], a, m: dict, numpy_per_pulse: dict[
              f"({date or time.strftime('%Y-%m-%d')}). The scene distribution and the agreement rule are in the module's docstring.",
              "", f"* scenes: {summary['scenes']} drawn, {ran} run, {summary['refused']} refused by configuration checks",
              f"* auto within `sim.tolerance_db` (0.5 dB) plus Monte Carlo of passband: {summary['within_tolerance']} of {ran}",
-             f"* auto at least 100x the NumPy chain per pulse: {summary['at_least_100x']} of {ran}", "",
+             f"* auto at least 100x the NumPy chain per pulse: {summary['at_least_100x']} of {ran}",
+             f"* passband references: {ran - summary.get('passband_reused', 0)} computed in this run, "
+             f"{summary.get('passband_reused', 0)} reused from an earlier run's JSON (`--reference`: the same scene, "
+             "trials and seed)", "",
              "| level auto chose | scenes | within tolerance | median speed-up over NumPy |", "| --- | ---: | ---: | ---: |"]
     for k, v in sorted(summary["levels"].items(), key=lambda kv: -kv[1]["scenes"]):
         lines.append(f"| {k} | {v['scenes']} | {v['within_tolerance']} | {v['median_speedup']:.0f}x |")

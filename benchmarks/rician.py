@@ -230,7 +230,7 @@ zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws
     complete elliptic integrals.
   * Above it the rectifier's signal x noise products add to it, as bivariate Rician integrals. There
     the profile is measured instead, by a pilot of the exact baseband chain from a random stream of
-    its own, smoothed over 2 % of the pulse. The pilot is sized for a 0.05 dB Monte Carlo error of the
+    its own, smoothed over 2 % of the pulse. The pilot is sized for a 0.1 dB Monte Carlo error of the
     noise level, which each run reports (`simulation.validity.pilot_noise_error_db`).
   * Against the pilot (the first table below), the closed form falls short by the signal x noise
     share, about `1.3 % * 10^((CNR + 20.2)/10)`: 0.33 % at the switch.

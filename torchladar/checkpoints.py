@@ -10,6 +10,7 @@ resumed run equals an uninterrupted one. The directory is removed when the run c
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import logging
@@ -31,7 +32,7 @@ class Checkpoints:
 
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
-        data = OmegaConf.to_container(cfg, resolve=True)
+        data = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else OmegaConf.to_container(cfg, resolve=True)
         data["sim"].pop("plots", None)
         data["sim"].pop("resume", None)
         data["sim"].pop("max_runtime_s", None)  # a limit, not a result

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any, Dict, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
 
 
@@ -128,7 +128,7 @@ class SimConfig:
     name: str = MISSING
     fidelity: str = "passband"  # passband | if | baseband | beat | rician | budget | auto
     # rician: pulses of the baseband chain that measure the noise profile (null: enough for a
-    # 0.05 dB Monte Carlo error of the noise level, 18 for the thesis's 40 us pulse)
+    # 0.1 dB Monte Carlo error of the noise level, 5 for the thesis's 40 us pulse, 44 for a 4 us one)
     pilot_pulses: Optional[int] = None
     # beat, budget, rician: the range window's mean from the exact chain (the if level, noise-free,
     # once per scene); null: for a strong return only (torchladar/levels/exact_mean.py)
@@ -294,4 +294,15 @@ def register_configs() -> None:
 
 class ConfigError(ValueError):
     """A configuration value is out of range or inconsistent; the message names the key."""
+
+
+def read_once(cfg: Any) -> Any:
+    """A composed configuration as the plain dataclasses of its schema (:class:`Config`), its
+    interpolations resolved, for the code that reads it throughout a run: a DictConfig lookup
+    costs tens of microseconds, a dataclass attribute tens of nanoseconds, and a run's setup reads
+    several hundred keys. Anything else (an untyped DictConfig, an already typed config, a
+    namespace of tensors from :mod:`torchladar.differentiable`) is returned as it is."""
+    if OmegaConf.is_config(cfg) and OmegaConf.get_type(cfg) is Config:
+        return OmegaConf.to_object(cfg)
+    return cfg
 

@@ -84,12 +84,16 @@ def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = T
     from hydra.errors import HydraException
     from hydra.utils import instantiate
 
-    from torchladar.config import ConfigError
+    from torchladar.config import ChainConfig, ConfigError
 
     rcv = cfg.receiver
     chain = getattr(rcv, "chain", None)
+    stages = chain.get("stages") if hasattr(chain, "get") else getattr(chain, "stages", None)
+    # the default chain is built directly (instantiating it costs a millisecond per level)
+    default = chain is None or (getattr(chain, "_target_", None) == ChainConfig._target_ and not stages
+                                and getattr(chain, "_partial_", False) is True)
     try:
-        make = instantiate(chain) if chain is not None else Receiver.build
+        make = Receiver.build if default else instantiate(chain)
         return make(system=cfg.system, detector=rcv.detector, input_rate_hz=input_rate_hz, n=n, decimate=decimate,
                     sweep=sweep, domain=domain, integration=getattr(rcv, "integration", "coherent"))
     except (ValueError, TypeError, ImportError, AttributeError, HydraException) as err:

@@ -34,6 +34,7 @@ import torch
 from tqdm.auto import tqdm
 
 from torchladar.checkpoints import Checkpoints
+from torchladar.config import read_once
 from torchladar.device import DTYPES, resolve_device
 from torchladar.directions import make_directions, plan_row
 from torchladar.levels import LEVELS, BeatLevel, Setup
@@ -58,9 +59,13 @@ class Simulator:
     """A batched run of the configured scene at ``sim.fidelity``. Build it with :meth:`from_config`.
 
     ``cfg`` must be valid (:func:`~torchladar.validation.validate`; :meth:`from_config` checks it).
+    It is read once, into its typed dataclasses (:func:`~torchladar.config.read_once`): :attr:`cfg`;
+    :attr:`config` is the configuration as given (the checkpoints' identity).
     """
 
     def __init__(self, cfg: Any, scene: Scene):
+        self.config = cfg
+        cfg = read_once(cfg)
         self.cfg, self.scene = cfg, scene
         self.device = resolve_device(cfg.sim.device)
         self.dtype = DTYPES[cfg.sim.dtype]
@@ -286,7 +291,7 @@ class Simulator:
         sim = self.cfg.sim
         chunk = self.chunk_trials()
         starts = range(0, sim.trials, chunk)
-        store = Checkpoints(checkpoint_dir, self.cfg, self.scene, self.fidelity, chunk, len(starts)) \
+        store = Checkpoints(checkpoint_dir, self.config, self.scene, self.fidelity, chunk, len(starts)) \
             if checkpoint_dir else None
         pulse_chunks = -(-self._largest_direction() // self.chunking()[1])
         show = (sys.stderr.isatty() and len(starts) * pulse_chunks > 1 and not os.environ.get("CI")

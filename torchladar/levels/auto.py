@@ -20,6 +20,7 @@ and always qualifies. :func:`validity` says the same of a level the user chose.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import math
 from importlib import resources
@@ -105,8 +106,12 @@ def _calibrated_config() -> dict:
 def uncovered_options(cfg: Any) -> list[str]:
     """The keys where ``cfg`` leaves the calibration grid's configuration (not a swept or a free key)."""
     ref = _calibrated_config()
-    mine = OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else \
-        {g: dict(vars(cfg)[g].__dict__) if hasattr(vars(cfg)[g], "__dict__") else {} for g in vars(cfg)}
+    if OmegaConf.is_config(cfg):
+        mine = OmegaConf.to_container(cfg, resolve=True)
+    elif dataclasses.is_dataclass(cfg):  # read once (torchladar.config.read_once)
+        mine = dataclasses.asdict(cfg)
+    else:  # a namespace of groups (torchladar.differentiable)
+        mine = {g: dict(vars(cfg)[g].__dict__) if hasattr(vars(cfg)[g], "__dict__") else {} for g in vars(cfg)}
     out = []
     for group, free in FREE_KEYS.items():
         if free is None:

@@ -32,10 +32,10 @@ running one noise-free pulse, once per scene; the plan's ``beat_tone`` row says 
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 
 from torchladar.impairments import ImpairmentModel, mixing_efficiency
 from torchladar.photodetector import photodiode_noise_psd_a2_hz
@@ -54,7 +54,7 @@ def steady_scene(cfg: Any, per_trial: bool) -> str | None:
     """Why one mean cannot serve every trial and pulse of the scene (None: it can)."""
     if per_trial:
         return "a per-trial scene"
-    if not OmegaConf.is_config(cfg):
+    if isinstance(cfg, SimpleNamespace):
         return "a differentiable (namespace) configuration"
     imp = ImpairmentModel.from_config(cfg)
     if imp.target != "none":

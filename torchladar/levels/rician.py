@@ -32,7 +32,7 @@ expectation plus zero-mean noise, and this level draws exactly that, in the beat
   ``beat`` level draws its own). The pilot's own Monte Carlo error of the noise level is reported
   (``simulation.validity.pilot_noise_error_db``); it is about ``4.34*sqrt(2/(P*n_beat))`` dB for
   P pilot pulses, and ``sim.pilot_pulses=null`` (the default) takes enough for
-  :data:`PILOT_ERROR_DB` (18 pulses of the thesis's 40 us chirp).
+  :data:`PILOT_ERROR_DB` (5 pulses of the thesis's 40 us chirp, 44 of a 4 us one).
 
 What it takes from the baseband level, it keeps: the ideal envelope detector (the rectifier's
 harmonics and their aliasing are left out; ``docs/benchmarks.md`` measures baseband against
@@ -56,8 +56,11 @@ from torchladar.levels.common import Setup, scene_cnr_db
 from torchladar.levels.passband import IFLevel
 from torchladar.signal import Signal
 
-#: the pilot's Monte Carlo error of the noise level when ``sim.pilot_pulses`` is null [dB]
-PILOT_ERROR_DB = 0.05
+#: the pilot's Monte Carlo error (one standard error) of the noise level when ``sim.pilot_pulses``
+#: is null [dB]: the level's target is the output SNR within max(0.3 dB, 2 sigma) of the exact
+#: chain, and 0.3 dB is three of these (a common error of the run: the reported interval, from
+#: the run's trials, does not hold it; ``simulation.validity.pilot_noise_error_db`` does)
+PILOT_ERROR_DB = 0.1
 #: at or below this photodiode CNR [dB] the noise profile is the noise-only closed form: the
 #: signal x noise products add ``1.3 % * 10**((CNR + 20.2)/10)`` to the noise (measured against
 #: the pilot by ``python -m benchmarks.rician``), 0.33 % (0.014 dB) here
