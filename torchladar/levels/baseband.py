@@ -62,7 +62,6 @@ class BasebandLevel(SampledLevel):
             raise ValueError("the front end's baseband response is not one contiguous band")
         self.noise_bins = nz.numel()
         self.noise_stream = 0  # the random stream of the receiver noise (the rician level's pilot uses its own)
-        self.single_pulse_trials = False  # the rician pilot: each trial's pulses drawn as a run of their own
         # the chain after the front end, fed the complex envelope (Receiver, domain "baseband")
         self.receiver = build_receiver(setup.cfg, input_rate_hz=self.sample_rate_hz, n=self.n, sweep=setup.sweep,
                                        domain="baseband").to(setup.device)
@@ -144,8 +143,6 @@ class BasebandLevel(SampledLevel):
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup
         span, total, scene = su.chunk(trials, pulses)
-        if self.single_pulse_trials:
-            span, total = range(len(span)), len(span)
         pulses = len(span)
         impaired = su.impairments.per_pulse(total)
         if impaired:
@@ -153,17 +150,29 @@ class BasebandLevel(SampledLevel):
         else:
             spec = self.cached("spectrum_cache", lambda: self.envelope_spectrum(scene).to(su.cdtype))
         if not su.psd_zero:
-            psd = su.noise_psd_of(trials)
-            g = torch.view_as_complex(randn_per_pulse(trials, span, total, (self.noise_bins, 2), su.sim.seed,
-                                                      self.noise_stream, su.dtype, su.device))
-            # complex white noise, two-sided PSD 2S: E|N_k|^2 = n * (2S * fs)
-            scale = torch.sqrt(psd * (self.n * 2 * self.sample_rate_hz) / 2).to(su.device, su.dtype)
             spec = spec if impaired else spec.expand(len(trials), pulses, -1).clone()
-            at = 0
-            for sl in self.noise_slices:
-                width = sl.stop - sl.start
-                spec[..., sl] += g[..., at:at + width] * (scale * self.response[sl].to(su.dtype))  # one full-size product
-                at += width
+            self.add_noise(spec, trials, span, total)
+        return self.back_end(spec, want)
+
+    def add_noise(self, spec: torch.Tensor, trials: range, span: range, total: int) -> torch.Tensor:
+        """Add the receiver noise of the pulses ``span`` (of ``total``) of ``trials`` to the DFT
+        ``spec`` ``(trials, pulses, n)``, in place and in the band only: complex white noise of
+        two-sided PSD 2S through the front end, ``E|N_k|**2 = n*(2S*fs)*|H_k|**2``."""
+        su = self.setup
+        psd = su.noise_psd_of(trials)
+        g = torch.view_as_complex(randn_per_pulse(trials, span, total, (self.noise_bins, 2), su.sim.seed,
+                                                  self.noise_stream, su.dtype, su.device))
+        scale = torch.sqrt(psd * (self.n * 2 * self.sample_rate_hz) / 2).to(su.device, su.dtype)
+        at = 0
+        for sl in self.noise_slices:
+            width = sl.stop - sl.start
+            spec[..., sl] += g[..., at:at + width] * (scale * self.response[sl].to(su.dtype))  # one full-size product
+            at += width
+        return spec
+
+    def back_end(self, spec: torch.Tensor, want=()) -> tuple[torch.Tensor, dict]:
+        """The chain after the front end fed the complex envelope's DFT ``spec``: the integrated
+        range-window spectra and the taps in ``want``."""
         taps: dict[str, torch.Tensor] = {}
         sig = Signal.from_spectrum(spec, self.n, self.sample_rate_hz, True)
         if "iq" in want:

@@ -65,6 +65,14 @@ PILOT_ERROR_DB = 0.1
 #: signal x noise products add ``1.3 % * 10**((CNR + 20.2)/10)`` to the noise (measured against
 #: the pilot by ``python -m benchmarks.rician``), 0.33 % (0.014 dB) here
 NOISE_ONLY_BELOW_CNR_DB = -27.0
+#: up to this photodiode CNR [dB] the pilot runs the same noise without the signal as a control
+#: variate: it measures only the signal x noise excess over the noise-only closed form, whose
+#: pulse-to-pulse spread is far smaller than the noise level's, for twice the work per pulse (the
+#: variance falls 85x at CNR -26 dB, 9.5x at -16 dB, 3.4x at -11 dB and 1.6x at -6 dB for the 40 us
+#: chirp; 7.8x at -16 dB, 2.9x at -11 dB and 1.3x at -6 dB for a 4 us one: it pays below about -10 dB)
+CONTROL_BELOW_CNR_DB = -10.0
+#: the controlled pilot's pulses before it sizes itself from its own spread
+CONTROL_FIRST_PULSES = 8
 
 
 def rician_mean(s_abs: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
@@ -129,13 +137,13 @@ class RicianLevel(BeatLevel):
         # one pulse per pilot trial from its own stream, whatever the run's pulses
         self.baseband = BasebandLevel(setup)
         self.baseband.noise_stream = STREAM_PILOT
-        self.baseband.single_pulse_trials = True
         # P pulses of n_beat samples estimate the mean noise level to sqrt(2/(P*n_beat)) (chi-square)
         auto = math.ceil(2 / (self.n_beat * (PILOT_ERROR_DB / (10 / math.log(10))) ** 2))
         self.pilot_pulses = int(setup.sim.pilot_pulses or max(auto, 4))
         self.pilot_error_db: float | None = None
         self.cnr_db = scene_cnr_db(setup.cfg, float(setup.scene.input_power_w.reshape(-1)[0]))
         self.noise_only = self.cnr_db <= NOISE_ONLY_BELOW_CNR_DB
+        self.controlled = not self.noise_only and self.cnr_db <= CONTROL_BELOW_CNR_DB
 
     def tone_bins(self, scene) -> torch.Tensor:
         """``E[Y]``: the range-window bins (normalised by n) of the detector's expected output,
@@ -146,8 +154,12 @@ class RicianLevel(BeatLevel):
             return mean
         return mean + self.cached("correction_cache", lambda: self.exact_correction(scene))
 
+    def _spectrum(self, scene) -> torch.Tensor:
+        """The noise-free envelope's DFT after the front end, ``(scenes, 1, n)`` complex128, once per scene."""
+        return self.cached("envelope_spectrum_cache", lambda: self.baseband.envelope_spectrum(scene))
+
     def _envelope(self, scene) -> torch.Tensor:
-        return torch.fft.ifft(self.baseband.envelope_spectrum(scene))  # s(t), (scenes, 1, n) complex128
+        return torch.fft.ifft(self._spectrum(scene))  # s(t), (scenes, 1, n) complex128
 
     def _stages(self, detected: torch.Tensor) -> torch.Tensor:
         """The detector's output samples through the linear stages to the range-window bins."""
@@ -168,29 +180,80 @@ class RicianLevel(BeatLevel):
 
     def noise_scale(self, trials: range, scene) -> torch.Tensor:
         su = self.setup
-        profile = self.noise_only_profile if self.noise_only else lambda: self.pilot_profile(scene)
+        profile = self.closed_form_profile if self.noise_only else lambda: self.pilot_profile(scene)
         std = self.cached("noise_std_cache", lambda: profile().sqrt().to(su.device))
         return std.to(su.dtype).reshape(1, 1, -1)
 
     def pilot_profile(self, scene) -> torch.Tensor:
         """The per-sample variance of the dechirped noise at the beat rate, ``(n_beat,)`` float64
-        [A^2], from the pilot (see the module docstring); sets :attr:`pilot_error_db`."""
-        bb, P = self.baseband, self.pilot_pulses
-        with torch.no_grad():
-            _, taps = bb.run_chunk(range(0, P), ("presum_fft",), pulses=1)
-        model_mean = self.cached("mean_cache", lambda: self._mean_bins(scene))  # the pilot's own mean
-        noise = taps["presum_fft"][:, 0, :].to(torch.complex128).cpu() - model_mean.cpu()
-        # undo LPF2 (the draws get it again, BeatLevel.run_chunk), then to the beat-rate samples
-        d = self._beat_samples(noise / self.lpf2.cpu().double().clamp_min(1e-12))  # (P, n_beat)
-        per_pulse = d.square()
-        level = per_pulse.mean(-1)  # each pilot pulse's noise level
-        self.pilot_error_db = float(10 * math.log10(1 + float(level.std() / level.mean()) / math.sqrt(P))) \
-            if P > 1 else None
-        q = per_pulse.mean(0)
+        [A^2], from the pilot (see the module docstring); sets :attr:`pilot_pulses` to the pulses
+        it took and :attr:`pilot_error_db`."""
+        squares = self._pilot_squares(scene, range(0, self.pilot_first_pulses()))
+        if self.controlled and self.setup.sim.pilot_pulses is None:  # as many more as its own spread asks for
+            need = min(self.pilot_pulses, math.ceil(len(squares) * (self._pilot_error(squares) / self._target) ** 2))
+            if need > len(squares):
+                squares = torch.cat([squares, self._pilot_squares(scene, range(len(squares), need))])
+        self.pilot_pulses = len(squares)
+        error = self._pilot_error(squares)
+        self.pilot_error_db = float(10 * math.log10(1 + error)) if len(squares) > 1 else None
+        q = squares.mean(0)
+        if self.controlled:
+            q = q + self.closed_form_profile()
         w = max(1, self.n_beat // 100)  # a moving average over 2% of the pulse
         kernel = torch.ones(1, 1, 2 * w + 1, dtype=torch.float64)
         pad = lambda v: torch.nn.functional.conv1d(v.reshape(1, 1, -1), kernel, padding=w).reshape(-1)  # noqa: E731
         return pad(q) / pad(torch.ones_like(q))  # the moving average, renormalised at the pulse's edges
+
+    @property
+    def _target(self) -> float:
+        """The relative Monte Carlo error of the noise level that the pilot aims at."""
+        return 10 ** (PILOT_ERROR_DB / 10) - 1
+
+    def pilot_first_pulses(self) -> int:
+        """The pilot's pulses before it looks at its own spread: ``sim.pilot_pulses``; by default
+        the chi-square count for :data:`PILOT_ERROR_DB` (:attr:`pilot_pulses`), or with the control
+        variate :data:`CONTROL_FIRST_PULSES` (it then takes as many more as its spread asks for,
+        at most that count)."""
+        if self.setup.sim.pilot_pulses is not None or not self.controlled:
+            return self.pilot_pulses
+        return min(self.pilot_pulses, CONTROL_FIRST_PULSES)
+
+    def _pilot_error(self, squares: torch.Tensor) -> float:
+        """The relative standard error of the pilot's mean noise level, from its pulses' spread."""
+        level = squares.mean(-1)
+        mean = float(level.mean()) + (float(self.closed_form_profile().mean()) if self.controlled else 0.0)
+        return float(level.std()) / mean / math.sqrt(len(level)) if len(level) > 1 else math.inf
+
+    def _pilot_squares(self, scene, trials: range) -> torch.Tensor:
+        """Each pilot pulse's squared dechirped noise at the beat rate, ``(len(trials), n_beat)``
+        float64 [A^2], scaled to the draws: the baseband chain's range window minus its exact mean,
+        with LPF2 undone (the draws get it again, :meth:`BeatLevel.run_chunk`), to the beat-rate
+        samples. These hold the window's ``2K`` real degrees of freedom on ``n_beat = 2K + 2``
+        samples, and the draws put ``mean(q)/n_beat`` into each bin, so the squares are scaled by
+        ``n_beat/(2K)`` (without it the drawn noise is ``K/(K + 1)`` of the chain's: 0.10 dB low
+        for a 4 us pulse). With the control variate, minus the same noise's scaled square without
+        the signal, whose expectation is the closed form (:meth:`noise_only_profile`)."""
+        bb = self.baseband
+        su = bb.setup
+        signal = self._spectrum(scene).to(su.cdtype)
+        noise = torch.zeros((len(trials), 1, bb.n), dtype=su.cdtype, device=su.device)
+        bb.add_noise(noise, trials, range(1), 1)  # one pulse per pilot trial, from the pilot's own stream
+        with torch.no_grad():  # with the control variate, the same noise without the signal alongside
+            _, taps = bb.back_end(torch.cat([signal + noise, noise]) if self.controlled else signal + noise,
+                                  ("presum_fft",))
+        window = taps["presum_fft"][:, 0, :].to(torch.complex128).cpu()
+        window, alone = window[:len(trials)], window[len(trials):]
+        lpf2 = self.lpf2.cpu().double().clamp_min(1e-12)
+        scale = self.n_beat / (2 * len(su.window_bins))
+        model_mean = self.cached("mean_cache", lambda: self._mean_bins(scene)).cpu()  # the pilot's own mean
+        squares = self._beat_samples((window - model_mean) / lpf2).square() * scale
+        if self.controlled:  # its mean is zero: the mean removal takes the constant E|n|/pi away
+            squares = squares - self._beat_samples(alone / lpf2).square() * scale
+        return squares
+
+    def closed_form_profile(self) -> torch.Tensor:
+        """:meth:`noise_only_profile`, computed once per level."""
+        return self.cached("closed_form_cache", self.noise_only_profile)
 
     def noise_only_profile(self) -> torch.Tensor:
         """The per-sample variance profile at the beat rate, ``(n_beat,)`` float64 [A^2], of the
