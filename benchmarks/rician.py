@@ -30,6 +30,7 @@ from benchmarks.numpy_baseline import run_baseline
 from torchladar.compose import compose
 from torchladar.estimation import GUARD_BINS, power_spectrum
 from torchladar.simulator import Simulator
+from torchladar.units import dbm_to_watts
 
 NEAR = ["system=thesis_simulation", "scene.range_m=100", "scene.gate_m=0.001"]
 SCENES = (
@@ -133,25 +134,45 @@ def true_bin(out) -> torch.Tensor:
     return (out.beat_axis_hz - out.results["beat_frequency_hz"]).abs().argmin().expand(out.spectrum.shape[0])
 
 
+#: the noise-profile check's pulse lengths: overrides, and pilot pulses for about 0.03 dB
+PROFILE_PULSES = (("40 us", [], 64),
+                  ("10 us", ["system.pulse_length_s=1e-5", "system.pri_s=2.5e-5", "scene.gate_m=0.001",
+                             "scene.range_m=40"], 256),
+                  ("4 us", ["system.pulse_length_s=4e-6", "system.pri_s=1e-5", "scene.gate_m=0.001",
+                            "scene.range_m=15.13"], 640))
+
+
 def noise_profile_check() -> list[dict]:
-    """The noise-only closed form against a 64-pulse pilot of the baseband chain, on the default
-    system at powers from far below to near threshold: the mean noise level's ratio (the signal x
-    noise share the closed form leaves out) and the two profiles' correlation over the pulse."""
+    """The noise-only closed form against the pilot of the baseband chain, on the default system at
+    three pulse lengths and powers from far below to near threshold: the plain pilot's mean noise
+    level over the closed form's (the signal x noise share the closed form leaves out) and the two
+    time profiles' correlation; and the controlled pilot (the same noise without the signal as a
+    control variate on the closed form): its level and how much it shrinks the variance."""
     from torchladar.levels.common import scene_cnr_db
 
     rows = []
-    for power in (-100, -95, -90, -84, -78, -72):
-        cfg = configure([f"scene.input_power_dbm={power}", "sim.pilot_pulses=64"], "rician", 2, 1)
-        sim = Simulator.from_config(cfg)
-        with torch.no_grad():
-            pilot, closed = sim.level.pilot_profile(sim.scene), sim.level.noise_only_profile()
-        rows.append({"input_power_dbm": power, "cnr_db": scene_cnr_db(cfg, float(sim.scene.input_power_w)),
-                     "pilot_over_closed_form": float(pilot.mean() / closed.mean()),
-                     "pilot_error_db": sim.level.pilot_error_db,
-                     "profile_correlation": float(torch.corrcoef(torch.stack([pilot, closed]))[0, 1])})
-        r = rows[-1]
-        print(f"{power} dBm, CNR {r['cnr_db']:.1f} dB: pilot / closed form {r['pilot_over_closed_form']:.4f} "
-              f"(pilot error {r['pilot_error_db']:.3f} dB), correlation {r['profile_correlation']:.3f}", flush=True)
+    for length, overrides, pulses in PROFILE_PULSES:
+        for power in (-100, -90, -84, -78, -72):
+            cfg = configure(overrides + [f"scene.input_power_dbm={power}", f"sim.pilot_pulses={pulses}"], "rician", 2, 1)
+            row = {"pulse_length": length, "input_power_dbm": power, "pilot_pulses": pulses,
+                   "cnr_db": scene_cnr_db(cfg, float(dbm_to_watts(power)))}
+            with torch.no_grad():
+                for controlled in (False, True):
+                    level = Simulator.from_config(cfg).level
+                    level.controlled = controlled  # the plain pilot, then the controlled one
+                    profile, closed = level.pilot_profile(level.setup.scene), level.noise_only_profile()
+                    key = "controlled" if controlled else "plain"
+                    row[f"{key}_over_closed_form"] = float(profile.mean() / closed.mean())
+                    row[f"{key}_error_db"] = level.pilot_error_db
+                    if not controlled:
+                        row["profile_correlation"] = float(torch.corrcoef(torch.stack([profile, closed]))[0, 1])
+            row["variance_reduction"] = (10 ** (row["plain_error_db"] / 10) - 1) ** 2 / \
+                (10 ** (row["controlled_error_db"] / 10) - 1) ** 2
+            rows.append(row)
+            print(f"{length}, {power} dBm, CNR {row['cnr_db']:.1f} dB: plain pilot / closed form "
+                  f"{row['plain_over_closed_form']:.4f} ({row['plain_error_db']:.3f} dB), controlled "
+                  f"{row['controlled_over_closed_form']:.4f} ({row['controlled_error_db']:.3f} dB), variance / "
+                  f"{row['variance_reduction']:.1f}", flush=True)
     return rows
 
 
@@ -230,10 +251,17 @@ zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws
     complete elliptic integrals.
   * Above it the rectifier's signal x noise products add to it, as bivariate Rician integrals. There
     the profile is measured instead, by a pilot of the exact baseband chain from a random stream of
-    its own, smoothed over 2 % of the pulse. The pilot is sized for a 0.1 dB Monte Carlo error of the
-    noise level, which each run reports (`simulation.validity.pilot_noise_error_db`).
-  * Against the pilot (the first table below), the closed form falls short by the signal x noise
-    share, about `1.3 % * 10^((CNR + 20.2)/10)`: 0.33 % at the switch.
+    its own, smoothed over 2 % of the pulse. Its squared window noise at the beat rate holds the
+    window's 2K real degrees of freedom on `n_beat = 2K + 2` samples, so it is scaled by `n_beat/(2K)`
+    to give the draws the chain's noise per bin.
+  * Up to CNR -10 dB the pilot runs the same noise without the signal alongside, as a control
+    variate: it measures only the signal x noise excess over the closed form, whose spread from pulse
+    to pulse is far smaller (the first table below: the variance falls 3 to 100 times).
+  * The pilot is sized for a 0.1 dB Monte Carlo error of the noise level (three of them make the
+    0.3 dB target), the controlled one from its own spread after 8 pulse pairs; each run reports the
+    error (`simulation.validity.pilot_noise_error_db`).
+  * Against the plain pilot (the first table below), the closed form falls short by the signal x
+    noise share, about `1.3 % * 10^((CNR + 20.2)/10)`: 0.33 % at the switch.
 * **What it shares with the baseband level**: the ideal envelope detector. It leaves out the
   rectifier's harmonics and their aliasing, which the benchmark below finds below Monte Carlo
   error against passband.
@@ -250,12 +278,18 @@ def markdown(result: dict) -> str:
              f"Produced by `python -m benchmarks.rician` on {machine_line(result['machine'])} "
              f"({result['date']}).", "", *MODEL, "",
              "## The noise-only closed form against the pilot", "",
-             "Default system, one pulse, a pilot of 64 baseband pulses (`noise_profile_check`): the pilot's mean "
-             "noise level over the closed form's, and the two time profiles' correlation over the pulse.", "",
-             "| input power | CNR | pilot / closed form | pilot's own error | correlation |",
-             "| ---: | ---: | ---: | ---: | ---: |",
-             *[f"| {r['input_power_dbm']} dBm | {r['cnr_db']:.1f} dB | {r['pilot_over_closed_form']:.4f} | "
-               f"{r['pilot_error_db']:.3f} dB | {r['profile_correlation']:.3f} |" for r in result["noise_profile"]], "",
+             "Default system at three pulse lengths, one pulse (`noise_profile_check`): the plain pilot's mean "
+             "noise level over the closed form's (64, 256 and 640 baseband pulses for 40, 10 and 4 us), the two "
+             "time profiles' correlation over the pulse, and the controlled pilot (the same noise without the "
+             "signal alongside, as a control variate on the closed form; as many pulse pairs): its level and by "
+             "how much it divides the variance of the noise level.", "",
+             "| pulse | input power | CNR | plain pilot / closed form | its error | correlation | controlled / "
+             "closed form | its error | variance / |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+             *[f"| {r['pulse_length']} | {r['input_power_dbm']} dBm | {r['cnr_db']:.1f} dB | "
+               f"{r['plain_over_closed_form']:.4f} | {r['plain_error_db']:.3f} dB | {r['profile_correlation']:.3f} | "
+               f"{r['controlled_over_closed_form']:.4f} | {r['controlled_error_db']:.3f} dB | "
+               f"{r['variance_reduction']:.1f} |" for r in result["noise_profile"]], "",
              "## Accuracy against passband", "",
              "rician draws 2048 trials, passband 160 (1 pulse) or 48 (4 or 10 pulses), other seeds. Targets: "
              "output SNR within max(0.3 dB, 2 sigma) (linear SNR within 2 sigma where one run has no measurable "

@@ -60,6 +60,27 @@ def test_the_noise_and_the_signal_match_the_baseband_chain(short_cfg, power_dbm)
     assert abs(float(s_fast.mean() - s_ref.mean())) < 3 * se
 
 
+@pytest.mark.parametrize("power_dbm, controlled", [(-80, True), (-68, False)])
+def test_the_pilot_gives_the_draws_the_chains_noise_per_bin(short_cfg, power_dbm, controlled):
+    """The noise per range bin the rician level draws (the pilot's profile, ``mean(q)/n_beat``)
+    against the baseband chain's own, measured over 2000 pulses (the window bins minus the exact
+    mean), for a 4 us pulse: within 3 standard errors (the two Monte Carlo errors, 0.5 % together;
+    the closed form the control variate leans on is 0.6 % high there). Without the pilot's
+    ``n_beat/(2K)`` scale the draws were K/(K + 1) = 0.977 of the chain's."""
+    base = [f"scene.input_power_dbm={power_dbm}", "sim.pulses=1", "sim.pilot_pulses=2000"]
+    sim = Simulator.from_config(short_cfg(*base, "sim.fidelity=rician", "sim.trials=2"))
+    level = sim.level
+    assert level.controlled == controlled and not level.noise_only
+    with torch.no_grad():
+        drawn = float(level.expected_noise_per_bin())
+        mean = level._mean_bins(level.setup.scene).reshape(-1)
+    chain = Simulator.from_config(short_cfg(*base, "sim.fidelity=baseband", "sim.trials=2000", "sim.dtype=float64"))
+    measured = float((chain.run().spectrum.to(torch.complex128) - mean).abs().square().mean())
+    K = len(level.setup.window_bins)
+    sigma = math.hypot(1 / math.sqrt(2000 * K), 10 ** (level.pilot_error_db / 10) - 1)
+    assert abs(drawn / measured - 1) < 3 * sigma + (0.006 if controlled else 0.0)
+
+
 def test_rician_refuses_what_it_does_not_model(short_cfg):
     for override, key in (("receiver.detector=iq", "receiver.detector"), ("impairments.target=speckle", "target"),
                           ("impairments.laser_linewidth_hz=5e3", "phase noise"),

@@ -158,8 +158,9 @@ def runtime_s(sim: Any) -> float:
     pulses = 1 if sim.noise_free else cfg.sim.pulses
     trials = 1 if sim.noise_free and not sim.scene.per_trial and not sim.taps else cfg.sim.trials
     total = trials * pulses * n * SECONDS_PER_SAMPLE[sim.fidelity]
-    if sim.fidelity == "rician":  # the pilot: single pulses of the baseband chain
-        total += level.pilot_pulses * level.baseband.n * SECONDS_PER_SAMPLE["baseband"]
+    if sim.fidelity == "rician":  # the pilot: single pulses of the baseband chain (pairs with its control variate)
+        pairs = 2 if getattr(level, "controlled", False) else 1
+        total += pairs * level.pilot_pulses * level.baseband.n * SECONDS_PER_SAMPLE["baseband"]
     return float(total)
 
 

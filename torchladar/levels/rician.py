@@ -27,12 +27,19 @@ expectation plus zero-mean noise, and this level draws exactly that, in the beat
   integrals, would add ``1.3 % * 10**((CNR + 20.2)/10)`` (0.33 % at the switch). Above it they
   are measured: a pilot of ``sim.pilot_pulses`` pulses of the exact baseband chain, from a random stream of its
   own (:data:`~torchladar.impairments.STREAM_PILOT`), gives the dechirped noise at the beat rate,
-  ``d_p(t)`` (the window bins minus ``E[Y]``), whose variance profile ``q(t) = mean_p d_p(t)**2``,
+  ``d_p(t)`` (the window bins minus ``E[Y]``), whose variance profile ``q(t) = c*mean_p d_p(t)**2``,
   smoothed over 2 % of the pulse, is the non-stationary profile the ensemble is drawn with (as the
-  ``beat`` level draws its own). The pilot's own Monte Carlo error of the noise level is reported
-  (``simulation.validity.pilot_noise_error_db``); it is about ``4.34*sqrt(2/(P*n_beat))`` dB for
-  P pilot pulses, and ``sim.pilot_pulses=null`` (the default) takes enough for
-  :data:`PILOT_ERROR_DB` (5 pulses of the thesis's 40 us chirp, 44 of a 4 us one).
+  ``beat`` level draws its own). ``c = n_beat/(2K)``: the K window bins are ``2K`` real degrees of
+  freedom on ``n_beat = 2K + 2`` samples, and the draws put ``mean(q)/n_beat`` into each bin. Up to
+  :data:`CONTROL_BELOW_CNR_DB` the pilot runs the same noise without the signal alongside, as a
+  control variate: ``q = q_closed + c*mean_p(d_p**2 - d0_p**2)``, the signal x noise excess over
+  the closed form measured with a far smaller spread. The pilot's own Monte Carlo error of the
+  noise level is reported (``simulation.validity.pilot_noise_error_db``); the plain pilot's is
+  about ``4.34*sqrt(2/(P*n_beat))`` dB for P pulses, and ``sim.pilot_pulses=null`` (the default)
+  takes enough for :data:`PILOT_ERROR_DB` (5 pulses of the thesis's 40 us chirp, 44 of a 4 us
+  one), the controlled pilot as many as its spread after :data:`CONTROL_FIRST_PULSES` asks for.
+  The closed form is 0.6 % above the pilot for a 4 us chirp (0.03 dB; within 0.2 % at 10 and 40 us),
+  an error the controlled pilot keeps.
 
 What it takes from the baseband level, it keeps: the ideal envelope detector (the rectifier's
 harmonics and their aliasing are left out; ``docs/benchmarks.md`` measures baseband against
@@ -67,9 +74,9 @@ PILOT_ERROR_DB = 0.1
 NOISE_ONLY_BELOW_CNR_DB = -27.0
 #: up to this photodiode CNR [dB] the pilot runs the same noise without the signal as a control
 #: variate: it measures only the signal x noise excess over the noise-only closed form, whose
-#: pulse-to-pulse spread is far smaller than the noise level's, for twice the work per pulse (the
-#: variance falls 85x at CNR -26 dB, 9.5x at -16 dB, 3.4x at -11 dB and 1.6x at -6 dB for the 40 us
-#: chirp; 7.8x at -16 dB, 2.9x at -11 dB and 1.3x at -6 dB for a 4 us one: it pays below about -10 dB)
+#: pulse-to-pulse spread is far smaller than the noise level's, for twice the work per pulse. The
+#: variance falls 95x at CNR -26 dB, 25x at -20 dB, 7x at -14 dB and 2.4x at -8 dB for the 40 us
+#: chirp, 76x, 19x, 5x and 1.6x for a 4 us one (``python -m benchmarks.rician``): it pays below -10 dB
 CONTROL_BELOW_CNR_DB = -10.0
 #: the controlled pilot's pulses before it sizes itself from its own spread
 CONTROL_FIRST_PULSES = 8
@@ -295,7 +302,11 @@ class RicianLevel(BeatLevel):
                            f"envelope through LPF1, dechirp, LPF2{extra}; bins of the range window only; once per scene")
             if row["stage"] == "noise" and not su.psd_zero:
                 how = (f"the noise-only closed form (CNR {self.cnr_db:.1f} dB)" if self.noise_only else
-                       f"measured by a pilot of {self.pilot_pulses} baseband pulses (own stream)")
+                       f"measured by a pilot of {CONTROL_FIRST_PULSES} to {self.pilot_pulses} baseband pulse pairs "
+                       "(own stream; the same noise without the signal as a control variate on the closed form)"
+                       if self.controlled and self.setup.sim.pilot_pulses is None else
+                       f"measured by a pilot of {self.pilot_pulses} baseband pulses (own stream"
+                       + ("; the same noise without the signal as a control variate)" if self.controlled else ")"))
                 row["note"] = f"Gaussian, its profile {how}, once per scene; " + row["note"].split("; ", 1)[-1]
         return rows
 
@@ -305,4 +316,5 @@ class RicianLevel(BeatLevel):
             return {"model": "rician: exact mean; Gaussian noise, the noise-only closed-form profile",
                     "noise_profile": "closed form", "signal_x_noise_excess_db": 10 * math.log10(1 + excess)}
         return {"model": "rician: exact mean; Gaussian noise with a pilot-measured profile", "noise_profile": "pilot",
-                "pilot_pulses": self.pilot_pulses, "pilot_noise_error_db": self.pilot_error_db}
+                "pilot_pulses": self.pilot_pulses, "pilot_noise_error_db": self.pilot_error_db,
+                "pilot_control_variate": self.controlled}
