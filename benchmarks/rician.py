@@ -1,6 +1,10 @@
 """The rician level against the exact chains: accuracy on scenes it was not tuned on, Gaussianity, speed.
 
     python -m benchmarks.rician [--quick] [--out docs/rician.md] [--json benchmarks/results/rician.json]
+                                [--sections noise_profile,accuracy,gaussianity,speed]
+
+``--sections`` reruns only those (the others are read back from ``--json``, each with the date it
+was measured on, which the document prints).
 
 * **accuracy**: on the default thesis scene (600 km, link-budget power), the fidelity benchmark's
   grid (envelope receiver, -95 .. -50 dBm, 1 and 10 pulses) and off-grid scenes (the section-5.3
@@ -273,10 +277,18 @@ zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws
   up to an expected output SNR of 71 dB.""".split("\n")
 
 
+def measured_on(result: dict) -> str:
+    """The date of the run, or of each section where they were run on different days or calls."""
+    dates = result.get("dates") or {}
+    if len(set(dates.values())) <= 1:
+        return result["date"]
+    return "; ".join(f"{name}: {dates[name]}" for name in SECTIONS if name in dates)
+
+
 def markdown(result: dict) -> str:
     lines = ["# The rician level: the envelope receiver, fast and exact", "",
              f"Produced by `python -m benchmarks.rician` on {machine_line(result['machine'])} "
-             f"({result['date']}).", "", *MODEL, "",
+             f"({measured_on(result)}).", "", *MODEL, "",
              "## The noise-only closed form against the pilot", "",
              "Default system at three pulse lengths, one pulse (`noise_profile_check`): the plain pilot's mean "
              "noise level over the closed form's (64, 256 and 640 baseband pulses for 40, 10 and 4 us), the two "
@@ -325,15 +337,29 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the benchmark's sections, in the order it runs them
+SECTIONS = ("noise_profile", "accuracy", "gaussianity", "speed")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a few scenes and fewer trials (a smoke run)")
     ap.add_argument("--out", default="docs/rician.md")
     ap.add_argument("--json", default="benchmarks/results/rician.json")
+    ap.add_argument("--sections", default=",".join(SECTIONS), help="the sections to run (the rest from --json)")
     a = ap.parse_args(argv)
-    result = {"machine": machine(), "date": time.strftime("%Y-%m-%d"), "noise_profile": noise_profile_check(),
-              "accuracy": accuracy(a.quick),
-              "gaussianity": gaussianity(a.quick), "speed": speed(a.quick)}
+    wanted = a.sections.split(",")
+    unknown = sorted(set(wanted) - set(SECTIONS))
+    if unknown:
+        ap.error(f"unknown sections {unknown}: choose from {', '.join(SECTIONS)}")
+    result = json.loads(Path(a.json).read_text()) if set(wanted) != set(SECTIONS) else {}
+    dates = result.get("dates") or {k: result.get("date") for k in SECTIONS}
+    runs = {"noise_profile": lambda: noise_profile_check(), "accuracy": lambda: accuracy(a.quick),
+            "gaussianity": lambda: gaussianity(a.quick), "speed": lambda: speed(a.quick)}
+    for name in SECTIONS:
+        if name in wanted:
+            result[name], dates[name] = runs[name](), time.strftime("%Y-%m-%d")
+    result.update(machine=machine(), date=time.strftime("%Y-%m-%d"), dates=dates)
     Path(a.json).write_text(json.dumps(result, indent=1, default=str))
     Path(a.out).write_text(markdown(result))
     print(f"wrote {a.out} and {a.json}")
