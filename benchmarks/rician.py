@@ -212,10 +212,11 @@ def speed(quick: bool) -> list[dict]:
         for rep in range(3):
             cfg = configure(overrides, "rician", trials, pulses, seed=rep)  # composing the config is not timed
             start = time.perf_counter()
-            Simulator.from_config(cfg).run(progress=False)
+            out = Simulator.from_config(cfg).run(progress=False)
             best = min(best, time.perf_counter() - start)
         per = best / (trials * pulses)
         rows.append({"scene": scene, "trials": trials, "pulses": pulses, "ensemble_pulses": trials * pulses,
+                     "mean": out.results["validity"]["mean"],
                      "seconds": best, "per_pulse_s": per, "numpy_per_pulse_s": numpy_per_pulse,
                      "speedup": numpy_per_pulse / per})
         print(f"rician, {scene}, {trials} x {pulses} pulses: {per * 1e6:.1f} us/pulse, NumPy "
@@ -329,11 +330,15 @@ def markdown(result: dict) -> str:
     lines += ["", "## Speed (one torch thread)", "",
               "The whole run (building the simulator and the level, the pilot included; composing the config "
               "not) over trials x pulses, best of 3, against the NumPy/SciPy float64 chain's time per pulse measured "
-              "in the same process (its first 2 pulses, the deterministic part included).", "",
-              "| scene | trials x pulses | per pulse | NumPy per pulse | speed-up |", "| --- | --- | ---: | ---: | ---: |"]
+              "in the same process (its first 2 pulses, the deterministic part included). *mean*: where the "
+              "level's mean comes from: its model, or for a return strong enough that the model's deterministic "
+              "error could reach 1 % of the noise floor (256 pulses at -72 dBm) the exact chain (the if level once "
+              "without noise, a 400 000-sample pulse: most of that scene's time).", "",
+              "| scene | trials x pulses | mean | per pulse | NumPy per pulse | speed-up |",
+              "| --- | --- | --- | ---: | ---: | ---: |"]
     for r in result["speed"]:
-        lines.append(f"| {r['scene']} | {r['trials']} x {r['pulses']} | {r['per_pulse_s'] * 1e6:.1f} us | "
-                     f"{r['numpy_per_pulse_s'] * 1e3:.1f} ms | {r['speedup']:.0f}x |")
+        lines.append(f"| {r['scene']} | {r['trials']} x {r['pulses']} | {r.get('mean', '-')} | "
+                     f"{r['per_pulse_s'] * 1e6:.1f} us | {r['numpy_per_pulse_s'] * 1e3:.1f} ms | {r['speedup']:.0f}x |")
     return "\n".join(lines) + "\n"
 
 
