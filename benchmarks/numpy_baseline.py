@@ -54,7 +54,7 @@ def input_power_w(cfg: Any) -> float:
         return 1e-3 * 10.0 ** (float(cfg.scene.input_power_dbm) / 10.0)
     from torchladar.link_budget import LinkBudget  # only for the power value itself
 
-    return float(LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses).received_power_w)
+    return float(LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses, cfg.receiver).received_power_w)
 
 
 def chirp(t: np.ndarray, f0: float, k: float, T: float, phi: float = 0.0) -> np.ndarray:

@@ -285,6 +285,13 @@ CORPUS = [
     ("impairments.speckle_correlation=1.5", "impairments.speckle_correlation"),
     ("impairments.laser_linewidth_hz=-1", "impairments.laser_linewidth_hz"),
     ("impairments.platform_velocity_m_s=1e7", "impairments.platform_velocity_m_s"),
+    # the LO's RIN and the balanced pair (docs/physics.md, section 5)
+    ("system.lo_rin_db_hz=-90", "system.lo_rin_db_hz"),  # noisier than any laser it models
+    ("system.lo_rin_db_hz=-1e3", "system.lo_rin_db_hz"),
+    ("system.lo_rin_db_hz=nan", "system.lo_rin_db_hz"),
+    ("receiver.cmrr_db=-3", "receiver.cmrr_db"),
+    ("receiver.cmrr_db=150 receiver.balanced=true", "receiver.cmrr_db"),
+    ("receiver.balanced=maybe", "receiver.balanced"),
 ]
 
 #: what a configuration error says besides the key and its value: the range, the inequality or the fix

@@ -29,7 +29,7 @@ def sweep(powers_dbm, trials: int, pulses: int, extra=()) -> list[dict]:
         for detector in ("envelope", "iq"):
             cfg = compose([f"receiver.detector={detector}", f"sim.trials={trials}", f"sim.pulses={pulses}",
                            f"scene.input_power_dbm={p_dbm}", "sim.plots=false", *extra])
-            budget = LinkBudget.from_config(cfg.system, cfg.scene.copy(), cfg.budget, pulses)
+            budget = LinkBudget.from_config(cfg.system, cfg.scene.copy(), cfg.budget, pulses, cfg.receiver)
             res = Simulator.from_config(cfg).run().results
             row[f"{detector}_snr_db"] = res["output_snr_db"]
             row[f"{detector}_snr_ci95"] = res["output_snr_db_ci95"]

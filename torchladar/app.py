@@ -109,7 +109,7 @@ def _alive(pid: int) -> bool:
 
 
 def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
-    budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses)
+    budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses, cfg.receiver)
     echo(f"torchladar: system={cfg.system.name} scene={cfg.scene.name} "
          f"receiver={cfg.receiver.detector} fidelity={cfg.sim.fidelity}")
     results: dict[str, Any] = {"budget": budget.results()}

@@ -208,20 +208,25 @@ def coherent_snr(
     coherent_factor: Number = 2.0,
     shot_current_a: Number | None = None,
     electron_charge_c: Number = ELECTRON_CHARGE_C,
+    lo_rin_db_hz: Number | None = None,
+    cmrr_db: Number | None = None,
 ) -> torch.Tensor:
     """SNR of heterodyne detection at the photodiode output, eq. 3-19 (a ratio).
 
     Signal: :func:`coherent_signal_power_a2`. Noise: thermal (3-12) plus the shot noise of the
     mean current ``resp*(P_lo + P_r) + I_dark`` (3-13) in the receiver bandwidth, unless
-    ``shot_current_a`` is given.
+    ``shot_current_a`` is given; with ``lo_rin_db_hz`` the LO's RIN ``S_RIN*B``
+    (:func:`lo_rin_noise_psd_a2_hz`). ``cmrr_db`` None: one photodiode; a number: a balanced pair
+    (its RIN suppressed by the CMRR, its two dark currents ``2*I_dark`` in the shot noise).
     """
     if shot_current_a is None:
-        shot_current_a = (
-            photocurrent_a(responsivity_a_w, _t(lo_power_w) + _t(received_power_w)) + _t(dark_current_a)
-        )
+        dark = _t(dark_current_a) if cmrr_db is None else 2.0 * _t(dark_current_a)
+        shot_current_a = photocurrent_a(responsivity_a_w, _t(lo_power_w) + _t(received_power_w)) + dark
     noise = thermal_noise_power_a2(responsivity_a_w, nep_w_rthz, bandwidth_hz) + shot_noise_power_a2(
         shot_current_a, bandwidth_hz, electron_charge_c
     )
+    if lo_rin_db_hz is not None:
+        noise = noise + lo_rin_noise_psd_a2_hz(responsivity_a_w, lo_power_w, lo_rin_db_hz, cmrr_db) * _t(bandwidth_hz)
     signal = coherent_signal_power_a2(
         responsivity_a_w, received_power_w, lo_power_w, polarization_angle_rad, coherent_factor
     )
@@ -240,6 +245,48 @@ def noise_psd_a2_hz(
     bandwidth it gives their sum; the simulation draws its noise from this PSD.
     """
     return (_t(responsivity_a_w) * _t(nep_w_rthz)) ** 2 + 2.0 * _t(electron_charge_c) * _t(mean_current_a)
+
+
+def lo_rin_noise_psd_a2_hz(
+    responsivity_a_w: Number, lo_power_w: Number, rin_db_hz: Number, cmrr_db: Number | None = None
+) -> torch.Tensor:
+    """One-sided PSD of the current noise of the LO's relative intensity noise [A^2/Hz].
+
+    RIN is the one-sided PSD of the LO power's relative fluctuation ``dP/P_lo`` [1/Hz], so the
+    photocurrent ``resp*P_lo*(1 + dP/P_lo)`` carries ``S_RIN = (resp*P_lo)**2*10**(RIN/10)``,
+    taken as white over the IF band. A balanced pair (``cmrr_db`` a number) subtracts it as a
+    common-mode current: ``S_RIN*10**(-CMRR/10)``.
+
+    >>> round(float(lo_rin_noise_psd_a2_hz(1.0, 1e-3, -150.0)), 30)  # (1 mA)^2 * 1e-15
+    1e-21
+    """
+    psd = (_t(responsivity_a_w) * _t(lo_power_w)) ** 2 * 10.0 ** (_t(rin_db_hz) / 10.0)
+    return psd if cmrr_db is None else psd * 10.0 ** (-_t(cmrr_db) / 10.0)
+
+
+def optimum_lo_power_w(
+    responsivity_a_w: Number,
+    nep_w_rthz: Number,
+    rin_db_hz: Number,
+    dark_current_a: Number = 0.0,
+    received_power_w: Number = 0.0,
+    cmrr_db: Number | None = None,
+    electron_charge_c: Number = ELECTRON_CHARGE_C,
+) -> torch.Tensor:
+    """The LO power that maximises the heterodyne SNR when the LO has RIN [W].
+
+    The SNR is ``c*resp**2*P_r*P_lo / (B*(a + b*P_lo + r*P_lo**2))`` with ``a = (resp*NEP)**2 +
+    2*q*(resp*P_r + I_dark)``, ``b = 2*q*resp`` and ``r = resp**2*10**(RIN/10)`` (a balanced pair:
+    ``x 10**(-CMRR/10)``, and ``2*I_dark``); it peaks at ``P_opt = sqrt(a/r)``, where the RIN equals
+    the thermal (and signal, dark-current shot) noise, at ``c*resp**2*P_r/(B*(b + 2*sqrt(a*r)))``:
+    the shot-noise limit ``c*resp**2*P_r/(B*b)`` times ``1/(1 + 2*sqrt(a*r)/b)``. Without RIN the
+    SNR rises to the shot-noise limit and has no optimum.
+    """
+    dark = _t(dark_current_a) if cmrr_db is None else 2.0 * _t(dark_current_a)
+    a = (_t(responsivity_a_w) * _t(nep_w_rthz)) ** 2 + 2.0 * _t(electron_charge_c) * (
+        _t(responsivity_a_w) * _t(received_power_w) + dark)
+    r = lo_rin_noise_psd_a2_hz(responsivity_a_w, 1.0, rin_db_hz, cmrr_db)
+    return torch.sqrt(a / r)
 
 
 # -------------------------------------------------------- pulse compression and integration (3-20 .. 3-25)

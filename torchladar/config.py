@@ -48,6 +48,8 @@ class SystemConfig:
     # local oscillator and photodiode (eqs. 3-12, 3-13, 3-16)
     lo_power_w: float = 1e-3  # LO power P_LO [W]
     if_offset_hz: float = 600e6  # LO frequency shift f_IF (the AOM) [Hz]
+    # the LO laser's relative intensity noise, one-sided, white over the IF band [dB/Hz]; null: none
+    lo_rin_db_hz: Optional[float] = None
     polarization_angle_rad: float = 0.0  # angle gamma between the return's and the LO's polarisations [rad]
     responsivity_a_w: float = 0.7  # photodiode responsivity [A/W]
     nep_w_rthz: float = 2.4e-11  # photoreceiver noise-equivalent power (eq. 3-12) [W/sqrt(Hz)]
@@ -113,6 +115,8 @@ class ReceiverConfig:
 
     name: str = MISSING
     detector: str = "envelope"  # envelope (thesis) | iq (linear I/Q)
+    balanced: bool = False  # a balanced pair of photodiodes (docs/physics.md, section 5); false: one photodiode
+    cmrr_db: float = 25.0  # the balanced pair's common-mode rejection [dB] (only used when balanced)
     chain: ChainConfig = field(default_factory=ChainConfig)
     # a name of torchladar.estimation.ESTIMATORS, or a {_target_: ...} node of the user's own
     estimator: Any = "candan"

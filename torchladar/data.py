@@ -75,7 +75,7 @@ from torchladar.budget import beat_frequency_hz, stretch_output_snr
 from torchladar.validation import check_taps, validate
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m
-from torchladar.photodetector import photodiode_noise_psd_a2_hz
+from torchladar.photodetector import lo_noise_options, photodiode_noise_psd_a2_hz
 from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db
 from torchladar.waveform import chirp_rate_hz_s
 
@@ -151,7 +151,7 @@ def _stretch_terms(cfg: Any) -> tuple[float, float, float]:
         return float(photodiode_noise_psd_a2_hz(
             s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, torch.tensor(p, dtype=torch.float64), s.dark_current_a,
             thermal=sim.thermal_noise, shot=sim.shot_noise, amplifier_noise_figure_db=nf,
-            load_resistance_ohm=s.load_resistance_ohm))
+            load_resistance_ohm=s.load_resistance_ohm, **lo_noise_options(s, cfg.receiver)))
 
     s0, s1 = psd(0.0), psd(1.0) - psd(0.0)
     kappa = float(stretch_output_snr(if_power_per_w / s.receiver_bandwidth_hz, s.receiver_bandwidth_hz,

@@ -4,6 +4,8 @@
 thesis's numerical example: beam (3-4) -> gain (3-3) -> spot (3-7) -> cross-section (3-6) ->
 received power (3-2) -> direct-detection SNR (3-14) -> coherent SNR (3-19) -> pulse
 compression (3-24) -> coherent integration (3-25) -> range accuracy (3-1) and resolution (3-23).
+The coherent SNR's noise holds the LO's RIN when ``system.lo_rin_db_hz`` is set, suppressed by the
+CMRR of a balanced pair (``receiver.balanced``; docs/physics.md, section 5).
 Atmosphere: two-way extinction ``exp(-2*alpha*R)`` (``scene.extinction_per_m``) in the received
 power, and turbulence (``scene.fried_parameter_m``) as the heterodyne mixing efficiency ``eta``
 on the coherent signal power (:func:`torchladar.impairments.turbulence_efficiency`; the
@@ -22,7 +24,23 @@ from typing import Any
 
 from torchladar import budget as lb
 from torchladar.constants import ELECTRON_CHARGE_C
+from torchladar.photodetector import lo_noise_options
 from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db, watts_to_dbm
+
+
+def _coherent_noise_a2(s: Any, b: Any, lo_noise: dict, p_r: float, q: float) -> tuple[Any, float]:
+    """The coherent receiver's shot noise (eq. 3-13, of ``resp*(P_lo + P_r) + I_dark``, or
+    ``budget.coherent_shot_current_a``; a balanced pair: two dark currents) and the LO's RIN in the
+    bandwidth (0 without it) [A^2]."""
+    resp, bw = s.responsivity_a_w, s.receiver_bandwidth_hz
+    i_coh = b.coherent_shot_current_a
+    if i_coh is None:
+        dark = s.dark_current_a if lo_noise["cmrr_db"] is None else 2.0 * s.dark_current_a
+        i_coh = lb.photocurrent_a(resp, s.lo_power_w + p_r) + dark
+    rin = 0.0
+    if lo_noise["lo_rin_db_hz"] is not None:
+        rin = lb.lo_rin_noise_psd_a2_hz(resp, s.lo_power_w, lo_noise["lo_rin_db_hz"], lo_noise["cmrr_db"]) * bw
+    return lb.shot_noise_power_a2(i_coh, bw, q), rin
 
 
 @dataclass(frozen=True)
@@ -57,13 +75,19 @@ class LinkBudget:
     power_source: str = "link equation"
     """Where ``received_power_w`` (the power of the SNR chain) comes from: ``link equation``, or
     ``scene.input_power_dbm`` when a scene sets the power."""
+    lo_rin_noise_power_a2: float = 0.0
+    """The LO's relative intensity noise in the receiver bandwidth, ``S_RIN*B`` [A^2]
+    (:func:`torchladar.budget.lo_rin_noise_psd_a2_hz`; suppressed by the CMRR of a balanced pair;
+    0 with ``system.lo_rin_db_hz`` null), in the coherent SNR's noise."""
 
     @classmethod
-    def from_config(cls, system: Any, scene: Any, budget: Any, pulses: int) -> "LinkBudget":
+    def from_config(cls, system: Any, scene: Any, budget: Any, pulses: int, receiver: Any = None) -> "LinkBudget":
         """Evaluate the budget for the ``system``, ``scene`` and ``budget`` config groups; a scene
         that sets ``scene.input_power_dbm`` has its SNR chain evaluated at that power (the link
-        equation's P_r stays under ``link_received_power_w``)."""
+        equation's P_r stays under ``link_received_power_w``). ``receiver``: whether the photodiodes
+        are a balanced pair (None: one photodiode); the LO's RIN is ``system.lo_rin_db_hz``."""
         s, b = system, budget
+        lo_noise = lo_noise_options(s, receiver)  # the LO's RIN, and a balanced pair's CMRR
         q = ELECTRON_CHARGE_C if b.electron_charge_c is None else b.electron_charge_c
         theta_sq = lb.beamwidth_sq_rad2(s.aperture_diameter_m, scene.range_m, s.wavelength_m,
                                         b.aperture_constant, b.near_field)
@@ -86,10 +110,7 @@ class LinkBudget:
         shot_inc = lb.shot_noise_power_a2(i_inc, bw, q)
         sig_inc = lb.direct_signal_power_a2(resp, p_r)
 
-        i_coh = b.coherent_shot_current_a
-        if i_coh is None:
-            i_coh = lb.photocurrent_a(resp, s.lo_power_w + p_r) + s.dark_current_a
-        shot_coh = lb.shot_noise_power_a2(i_coh, bw, q)
+        shot_coh, rin = _coherent_noise_a2(s, b, lo_noise, p_r, q)
         sig_coh = lb.coherent_signal_power_a2(resp, p_r, s.lo_power_w, s.polarization_angle_rad,
                                               b.coherent_factor)
         from torchladar.impairments import mixing_efficiency  # noqa: PLC0415
@@ -97,7 +118,7 @@ class LinkBudget:
         eta = mixing_efficiency(s, scene)
         if eta != 1.0:  # turbulence: only the mode-matched part of the field mixes with the LO
             sig_coh = sig_coh * eta
-        snr_coh = sig_coh / (thermal + shot_coh)
+        snr_coh = sig_coh / (thermal + shot_coh + rin)  # rin: 0.0 without RIN (x + 0.0 is x, bitwise)
         comp = lb.compression_ratio(s.chirp_bandwidth_hz, s.pulse_length_s)
         integ = lb.integration_gain(pulses)
         snr_final = snr_coh * comp * integ
@@ -118,6 +139,7 @@ class LinkBudget:
             range_resolution_m=f(lb.range_resolution_m(s.chirp_bandwidth_hz)),
             near_field=near, snr_stretch_db=f(ratio_to_db(stretch)), turbulence_efficiency=f(eta),
             link_received_power_w=f(link_p_r), power_source="link equation" if given is None else "scene.input_power_dbm",
+            lo_rin_noise_power_a2=f(rin),
         )
 
     @classmethod
@@ -127,7 +149,7 @@ class LinkBudget:
 
         cfg = compose(["system=thesis_link_budget", "scene=thesis_600km", f"budget={convention}",
                        f"sim.pulses={pulses}"])
-        return cls.from_config(cfg.system, cfg.scene, cfg.budget, pulses)
+        return cls.from_config(cfg.system, cfg.scene, cfg.budget, pulses, cfg.receiver)
 
     RESULT_KEYS = ("received_power_w", "snr_incoherent_db", "snr_coherent_db", "compression_gain_db",
                    "integration_gain_db", "snr_final_db", "range_accuracy_m", "range_resolution_m")
@@ -154,6 +176,8 @@ class LinkBudget:
             ("direct-detection SNR (3-14)", f"{self.snr_incoherent_db:.2f} dB", ""),
             ("coherent: signal power", f"{self.coherent_signal_power_a2:.4g} A^2", ""),
             ("coherent: shot noise (3-13)", f"{self.coherent_shot_noise_power_a2:.4g} A^2", ""),
+            *([("coherent: LO RIN", f"{self.lo_rin_noise_power_a2:.4g} A^2", "(resp*P_lo)^2*RIN*B")]
+              if self.lo_rin_noise_power_a2 else []),
             ("coherent SNR (3-19)", f"{self.snr_coherent_db:.2f} dB", ""),
             ("compression gain B*T (3-24)", f"{self.compression_gain_db:.2f} dB", ""),
             ("integration gain N (3-25)", f"{self.integration_gain_db:.2f} dB", ""),

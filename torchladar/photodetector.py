@@ -13,7 +13,11 @@ After the photoreceiver's low-pass this is eq. 3-16's heterodyne current (docs/c
 
 Noise: white Gaussian current with one-sided PSD ``S = (resp*NEP)**2 + 2*q*(resp*(P_lo + P_in)
 + I_dark)`` [A^2/Hz] (:func:`torchladar.budget.noise_psd_a2_hz`), plus an optional RF amplifier's
-input-referred ``(F - 1)*k_B*T0/R_load``, band-limited to the photoreceiver. Sampled at fs,
+input-referred ``(F - 1)*k_B*T0/R_load`` and the LO's relative intensity noise (RIN)
+``(resp*P_lo)**2*10**(RIN/10)`` (:func:`torchladar.budget.lo_rin_noise_psd_a2_hz`), band-limited
+to the photoreceiver. A balanced pair of photodiodes (``cmrr_db`` a number) suppresses the RIN
+by its common-mode rejection, ``x 10**(-CMRR/10)``, and has two dark currents (docs/physics.md,
+section 5). Sampled at fs,
 white noise of one-sided PSD S has per-sample variance ``S*fs/2``; its unnormalised rfft bins
 are circular complex Gaussian with ``E|X_k|**2 = n*S*fs/2``. The noise is drawn directly as
 those bins, and only in the band that the filters pass.
@@ -25,10 +29,11 @@ Precision: the deterministic photocurrent is formed in float64: the LO's DC term
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 
-from torchladar.budget import noise_psd_a2_hz
+from torchladar.budget import lo_rin_noise_psd_a2_hz, noise_psd_a2_hz
 from torchladar.constants import BOLTZMANN_J_K, ELECTRON_CHARGE_C, ROOM_TEMPERATURE_K
 from torchladar.rng import pulse_span, randn_per_pulse
 from torchladar.units import db_to_ratio
@@ -59,14 +64,22 @@ def photodiode_noise_psd_a2_hz(
     responsivity_a_w: float, nep_w_rthz: float, lo_power_w: float, input_power_w: torch.Tensor,
     dark_current_a: float, thermal: bool = True, shot: bool = True,
     amplifier_noise_figure_db: float | None = None, load_resistance_ohm: float = 50.0,
+    lo_rin_db_hz: float | None = None, cmrr_db: float | None = None,
 ) -> torch.Tensor:
     """One-sided PSD of the current noise at the photodiode output [A^2/Hz] (float64 tensor).
 
+    ``S = thermal + shot + rf_amplifier + lo_rin``, the terms of :func:`noise_psd_terms_a2_hz`.
     ``thermal``/``shot`` switch each source; an RF amplifier with noise figure F adds
-    ``(F - 1)*k_B*T0/R_load`` referred to its input current.
+    ``(F - 1)*k_B*T0/R_load`` referred to its input current; ``lo_rin_db_hz`` (None: none) adds
+    the LO's RIN ``(resp*P_lo)**2*10**(RIN/10)``. ``cmrr_db`` None is one photodiode; a number is a
+    balanced pair of that common-mode rejection: the RIN ``x 10**(-CMRR/10)`` and the shot noise of
+    two dark currents, ``2*q*(resp*(P_lo + P_in) + 2*I_dark)`` (the LO and the return split between
+    the diodes, so their shot noise is one diode's with all of it); the thermal term is the
+    balanced photoreceiver's NEP (one differential amplifier), unchanged.
     """
     p_in = torch.as_tensor(input_power_w, dtype=torch.float64)
-    mean_current = responsivity_a_w * (lo_power_w + p_in) + dark_current_a
+    dark = dark_current_a if cmrr_db is None else 2.0 * dark_current_a
+    mean_current = responsivity_a_w * (lo_power_w + p_in) + dark
     psd = torch.zeros_like(p_in)
     if thermal:
         psd = psd + noise_psd_a2_hz(responsivity_a_w, nep_w_rthz, 0.0)
@@ -74,27 +87,52 @@ def photodiode_noise_psd_a2_hz(
         psd = psd + 2.0 * ELECTRON_CHARGE_C * mean_current
     if amplifier_noise_figure_db is not None:
         psd = psd + (db_to_ratio(amplifier_noise_figure_db) - 1.0) * BOLTZMANN_J_K * ROOM_TEMPERATURE_K / load_resistance_ohm
+    if lo_rin_db_hz is not None:
+        psd = psd + lo_rin_noise_psd_a2_hz(responsivity_a_w, lo_power_w, lo_rin_db_hz, cmrr_db)
     return psd
 
 
 def noise_psd_terms_a2_hz(
     responsivity_a_w: float, nep_w_rthz, lo_power_w, input_power_w, dark_current_a: float,
     thermal: bool = True, shot: bool = True, amplifier_noise_figure_db: float | None = None,
-    load_resistance_ohm: float = 50.0,
+    load_resistance_ohm: float = 50.0, lo_rin_db_hz: float | None = None, cmrr_db: float | None = None,
 ) -> dict[str, torch.Tensor]:
     """The terms of :func:`photodiode_noise_psd_a2_hz` one by one [A^2/Hz] (float64 tensors, a
     switched-off source zero): ``thermal`` ``(resp*NEP)**2``, ``lo_shot`` ``2*q*resp*P_lo``,
-    ``signal_dark_shot`` ``2*q*(resp*P_in + I_dark)`` and ``rf_amplifier`` (input-referred)."""
+    ``signal_dark_shot`` ``2*q*(resp*P_in + I_dark)`` (a balanced pair: ``2*I_dark``),
+    ``rf_amplifier`` (input-referred) and ``lo_rin`` ``(resp*P_lo)**2*10**(RIN/10)`` (a balanced
+    pair: ``x 10**(-CMRR/10)``)."""
     p_in = torch.as_tensor(input_power_w, dtype=torch.float64)
     zero = torch.zeros_like(p_in)
     f_amp = 0.0 if amplifier_noise_figure_db is None else db_to_ratio(amplifier_noise_figure_db) - 1.0
+    dark = dark_current_a if cmrr_db is None else 2.0 * dark_current_a
+    rin = zero if lo_rin_db_hz is None else zero + lo_rin_noise_psd_a2_hz(
+        responsivity_a_w, torch.as_tensor(lo_power_w, dtype=torch.float64), lo_rin_db_hz, cmrr_db)
     return {
         "thermal": zero + (responsivity_a_w * torch.as_tensor(nep_w_rthz, dtype=torch.float64)) ** 2 * thermal,
         "lo_shot": zero + 2.0 * ELECTRON_CHARGE_C * responsivity_a_w * torch.as_tensor(lo_power_w, dtype=torch.float64)
         * shot,
-        "signal_dark_shot": 2.0 * ELECTRON_CHARGE_C * (responsivity_a_w * p_in + dark_current_a) * shot,
+        "signal_dark_shot": 2.0 * ELECTRON_CHARGE_C * (responsivity_a_w * p_in + dark) * shot,
         "rf_amplifier": zero + f_amp * BOLTZMANN_J_K * ROOM_TEMPERATURE_K / load_resistance_ohm,
+        "lo_rin": rin,
     }
+
+
+def lo_noise_options(system: Any, receiver: Any) -> dict[str, float | None]:
+    """The LO-RIN and balanced-detection keywords of the noise-PSD functions from the ``system``
+    and ``receiver`` groups: ``lo_rin_db_hz`` (``system.lo_rin_db_hz``) and ``cmrr_db``
+    (``receiver.cmrr_db`` when ``receiver.balanced``, else None: one photodiode). Both None when
+    both are off, which leaves every PSD as it was (bitwise)."""
+    balanced = bool(getattr(receiver, "balanced", False))
+    return {"lo_rin_db_hz": getattr(system, "lo_rin_db_hz", None),
+            "cmrr_db": float(receiver.cmrr_db) if balanced else None}
+
+
+def common_mode_gain(cmrr_db: float | None) -> float:
+    """The amplitude a balanced pair leaves of a common-mode current (the direct-detection term
+    ``resp*(P_in(t) + P_lo)`` and the LO's intensity noise): ``10**(-CMRR/20)``; 1 for one
+    photodiode (``cmrr_db`` None)."""
+    return 1.0 if cmrr_db is None else 10.0 ** (-float(cmrr_db) / 20.0)
 
 
 def white_noise_spectrum(psd_a2_hz: torch.Tensor, n: int, sample_rate_hz: float, bins: tuple[int, int],

@@ -31,7 +31,7 @@ RECTIFIER_THRESHOLD_CNR_DB = (0.0, 10.0)
 #: bin for the target (docs/conventions.md, "Range estimators"; docs/reproduction.md: 12.6 to 14.3 dB)
 ESTIMATION_THRESHOLD_SNR_DB = (12.0, 15.0)
 NOISE_NAMES = {"thermal": "thermal", "lo_shot": "LO shot", "signal_dark_shot": "signal and dark-current shot",
-               "rf_amplifier": "RF amplifier"}
+               "rf_amplifier": "RF amplifier", "lo_rin": "LO intensity (RIN)"}
 
 
 def _signed(v: float) -> str:

@@ -115,7 +115,7 @@ class Simulator:
                 if budget is None:
                     from torchladar.link_budget import LinkBudget
 
-                    budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses)
+                    budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses, cfg.receiver)
                 input_power_w = budget.received_power_w
             else:
                 input_power_w = float(dbm_to_watts(cfg.scene.input_power_dbm))

@@ -56,6 +56,12 @@ def _choice(cfg: Any, prefix: str, name: str, options: tuple[str, ...]) -> None:
     _check(v in options, f"{prefix}.{name}", v, f"must be one of {', '.join(options)}")
 
 
+#: the LO RIN ``system.lo_rin_db_hz`` accepts [dB/Hz]: from far below any laser's to a noisy diode's
+RIN_DB_HZ = (-200.0, -100.0)
+#: the common-mode rejection ``receiver.cmrr_db`` accepts [dB]
+CMRR_DB = (0.0, 100.0)
+
+
 def validate_system(s: Any) -> None:
     p = "system"
     _positive(s, p, "wavelength_m", "transmit_power_w", "aperture_diameter_m", "chirp_start_hz",
@@ -69,6 +75,10 @@ def validate_system(s: Any) -> None:
     _choice(s, p, "filter_shape", ("brickwall", "butterworth"))
     _check(isinstance(s.filter_order, int) and 1 <= s.filter_order <= 64, "system.filter_order",
            s.filter_order, "must be an integer in [1, 64]")
+    rin = getattr(s, "lo_rin_db_hz", None)
+    _check(rin is None or (isinstance(rin, (int, float)) and not isinstance(rin, bool) and RIN_DB_HZ[0] <= rin <= RIN_DB_HZ[1]),
+           "system.lo_rin_db_hz", rin, f"must be null (no LO intensity noise) or a RIN in [{RIN_DB_HZ[0]:g}, "
+           f"{RIN_DB_HZ[1]:g}] dB/Hz (a good laser: -150 to -165 dB/Hz)")
     _check(s.pri_s >= s.pulse_length_s, "system.pri_s", s.pri_s,
            f"must be >= system.pulse_length_s = {s.pulse_length_s}")
     _check(s.bpf1_low_hz < s.bpf1_high_hz, "system.bpf1_low_hz", s.bpf1_low_hz,
@@ -187,6 +197,13 @@ def validate_scene(sc: Any, s: Any) -> None:
 
 def validate_receiver(r: Any) -> None:
     _choice(r, "receiver", "detector", ("envelope", "iq"))
+    if hasattr(r, "balanced"):
+        _check(isinstance(r.balanced, bool), "receiver.balanced", r.balanced, "must be true or false")
+    if hasattr(r, "cmrr_db"):
+        v = r.cmrr_db
+        _check(isinstance(v, (int, float)) and not isinstance(v, bool) and CMRR_DB[0] <= v <= CMRR_DB[1],
+               "receiver.cmrr_db", v, f"must be a common-mode rejection in [{CMRR_DB[0]:g}, {CMRR_DB[1]:g}] dB "
+               "(0: none; a balanced receiver: 20 to 40 dB)")
     _check_estimator(r.estimator)
     _check(isinstance(r.detection_pfa, (int, float)) and 0 < r.detection_pfa < 1,
            "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")

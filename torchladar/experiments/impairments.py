@@ -369,7 +369,7 @@ def run_turbulence(cfg: Any, out_dir: Path | None, echo) -> dict:
     for x in xs:
         r0 = None if x == 0 else s.aperture_diameter_m / x
         c = derived(cfg, {"scene.fried_parameter_m": r0})
-        budget = LinkBudget.from_config(c.system, c.scene, c.budget, c.sim.pulses)
+        budget = LinkBudget.from_config(c.system, c.scene, c.budget, c.sim.pulses, c.receiver)
         summary = _run(cfg, {"scene.fried_parameter_m": r0, "receiver.detector": "iq", "sim.fidelity": "beat",
                              "sim.trials": n})
         cf = _sim(cfg, {"scene.fried_parameter_m": r0, "receiver.detector": "iq", "sim.fidelity": "budget"})

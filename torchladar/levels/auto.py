@@ -31,8 +31,8 @@ from omegaconf import OmegaConf
 
 from torchladar.levels import COST_ORDER
 from torchladar.levels.common import scene_cnr_db  # noqa: F401 - auto's CNR axis
-from torchladar.levels.exact_mean import LEVELS_WITH_EXACT_MEAN, exact_mean_on, expected_output_snr_db
-from torchladar.units import ratio_to_db
+from torchladar.levels.exact_mean import (LEVELS_WITH_EXACT_MEAN, direct_detection_db, exact_mean_on,
+                                         expected_output_snr_db)
 
 CALIBRATION_FILE = "calibration.csv"
 TEXT_COLUMNS = ("detector", "fidelity")
@@ -76,6 +76,11 @@ FREE_KEYS = {"system": {"name"},
              "receiver": {"name", "detector", "estimator", "detection_pfa"},
              "scene": {"name", "input_power_dbm", "range_m", "gate_m", "phase_rad", "reflectivity", "extinction_per_m"},
              "impairments": {"name"}, "budget": None, "experiment": None}
+#: ``(group, key, switch)``: a key that changes nothing unless its boolean ``switch`` of the same
+#: group is on, so that it never leaves the calibration uncovered by itself (``receiver.cmrr_db``
+#: of a single-ended receiver). The LO's RIN and a balanced pair (``system.lo_rin_db_hz``,
+#: ``receiver.balanced``) are not free: the calibration grid has neither (the exact levels model them)
+INERT_UNLESS = (("receiver", "cmrr_db", "balanced"),)
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
 #: for the I/Q receiver every level models the linear chain (budget and beat without the
 #: direct-detection term); for the envelope receiver rician and baseband are the ideal envelope
@@ -119,7 +124,8 @@ def uncovered_options(cfg: Any) -> list[str]:
         for key, value in (mine.get(group) or {}).items():
             if key not in free and ref.get(group, {}).get(key) != value:
                 out.append(f"{group}.{key}")
-    return out
+    inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if not (mine.get(g) or {}).get(needs, False)}
+    return [k for k in out if k not in inert]
 
 
 def bracket(rows: list[dict], cnr: float) -> tuple[float, float] | None:
@@ -188,7 +194,7 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
             return (f"a strong return (expected output SNR {snr:.0f} dB): {level} is verified against passband up "
                     f"to {VERIFIED_SNR_DB[level]:.0f} dB")
         if level in WITHOUT_DIRECT_DETECTION:
-            dd_db = float(ratio_to_db(p / cfg.system.lo_power_w / 4))  # direct detection / heterodyne, in power
+            dd_db = direct_detection_db(cfg, p)  # direct detection / heterodyne, in power (less a balanced pair's CMRR)
             if snr + dd_db > VERIFIED_DIRECT_DETECTION_DB:
                 return (f"the direct-detection term (P_in/P_LO = {p / cfg.system.lo_power_w:.2g}), which {level} "
                         "leaves out, is stronger than where it was verified")

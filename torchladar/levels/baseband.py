@@ -6,7 +6,8 @@ The photocurrent's IF band is synthesised directly as a complex envelope about f
 
 * signal: ``A0*e(t - dtau)*exp(j*theta)`` plus the direct-detection term
   ``resp*P_in*e**2`` (its analytic signal in closed form: DC, the chirp and, for field
-  modulation, twice the chirp), shifted by ``-f_IF``; computed once per scene in float64;
+  modulation, twice the chirp; a balanced pair: ``x 10**(-CMRR/20)``), shifted by ``-f_IF``;
+  computed once per scene in float64;
 * noise: circular complex Gaussian DFT bins of two-sided PSD 2S, drawn only in the band;
 * envelope receiver: the up-converted BPF2 output is ``Re{(1/2)*x*exp(j*2*pi*(f_IF + f_up)*t)}``
   and an ideal envelope detector's low-pass output is ``(2/pi)*|x|/2`` (the full-wave
@@ -126,7 +127,8 @@ class BasebandLevel(SampledLevel):
         return spec.expand(len(trials), pulses, -1).clone()
 
     def _direct_detection(self, tr: torch.Tensor, scene) -> torch.Tensor:
-        """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain), complex128."""
+        """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain and, for a balanced
+        pair, its common-mode rejection ``10**(-CMRR/20)``), complex128."""
         su, s = self.setup, self.setup.system
         a = su.modulation_index(scene)
         gate = chirp_gate(tr, s.pulse_length_s)
@@ -139,7 +141,8 @@ class BasebandLevel(SampledLevel):
         else:  # 1 + a*m
             analytic = 1 + a * one
         p = scene.power_w().to(tr.device)
-        return s.responsivity_a_w * p * su.voltage_gain * analytic
+        dd = s.responsivity_a_w * p * su.voltage_gain * analytic
+        return dd * su.common_mode_gain if su.common_mode_gain != 1.0 else dd  # a balanced pair's rejection
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup

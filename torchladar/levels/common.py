@@ -28,7 +28,8 @@ import torch
 from omegaconf import OmegaConf
 
 from torchladar.filters import band_mask
-from torchladar.photodetector import noise_psd_terms_a2_hz, photodiode_noise_psd_a2_hz
+from torchladar.photodetector import (common_mode_gain, lo_noise_options, noise_psd_terms_a2_hz,
+                                      photodiode_noise_psd_a2_hz)
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
@@ -123,13 +124,25 @@ class Setup:
 
     def _photodiode(self, noise_model):
         """``noise_model`` (the photodetector's PSD function, whole or term by term) of this
-        scene's photodiode, LO, powers, enabled sources and RF amplifier."""
+        scene's photodiode (or balanced pair), LO and its RIN, powers, enabled sources and RF amplifier."""
         s, sim = self.system, self.cfg.sim
         return noise_model(
             s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
             thermal=sim.thermal_noise, shot=sim.shot_noise,
             amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
-            load_resistance_ohm=s.load_resistance_ohm)
+            load_resistance_ohm=s.load_resistance_ohm, **self.lo_noise)
+
+    @cached_property
+    def lo_noise(self) -> dict:
+        """The LO's RIN and the balanced pair's CMRR (:func:`~torchladar.photodetector.lo_noise_options`)."""
+        return lo_noise_options(self.system, self.cfg.receiver)
+
+    @property
+    def common_mode_gain(self) -> float:
+        """What a balanced pair leaves of the common-mode photocurrent, the direct-detection term
+        ``resp*(P_in*e**2 + P_lo)``: ``10**(-CMRR/20)`` in amplitude (1: one photodiode; the levels
+        multiply by it only when it is not 1, so a single-ended run is bitwise unchanged)."""
+        return common_mode_gain(self.lo_noise["cmrr_db"])
 
     @cached_property
     def noise_psd_a2_hz(self) -> torch.Tensor:
@@ -278,12 +291,14 @@ def sampled_bytes_per_trial(setup: Setup, n: int, pulses: int) -> float:
 
 
 def scene_cnr_db(cfg: Any, input_power_w: float) -> float:
-    """The photodiode CNR in B_rec (eq. 3-19) times the turbulence mixing efficiency
-    (:func:`torchladar.impairments.mixing_efficiency`: only the mode-matched power mixes)."""
+    """The photodiode CNR in B_rec (eq. 3-19, with the LO's RIN and a balanced pair when configured)
+    times the turbulence mixing efficiency (:func:`torchladar.impairments.mixing_efficiency`: only
+    the mode-matched power mixes)."""
     from torchladar import budget as lb
     from torchladar.impairments import mixing_efficiency
 
     s = cfg.system
     snr = lb.coherent_snr(s.responsivity_a_w, input_power_w, s.lo_power_w, s.nep_w_rthz, s.receiver_bandwidth_hz,
-                          s.dark_current_a, s.polarization_angle_rad) * mixing_efficiency(s, cfg.scene)
+                          s.dark_current_a, s.polarization_angle_rad, **lo_noise_options(s, cfg.receiver)
+                          ) * mixing_efficiency(s, cfg.scene)
     return float(ratio_to_db(float(snr))) if float(snr) > 0 else -math.inf

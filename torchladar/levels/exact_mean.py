@@ -23,7 +23,8 @@ plus the difference between this mean and the ideal detector's noise-free one.
 When: ``sim.exact_mean`` true (always), false (never) or null, the default (:func:`exact_mean_on`):
 when what the models leave out could reach 1 % of the noise floor, i.e. the expected output SNR
 (:func:`expected_output_snr_db`) plus the larger of the direct-detection
-term's power relative to the heterodyne term's and the tails' -60 dB exceeds -20 dB. It needs a
+term's power relative to the heterodyne term's (:func:`direct_detection_db`, less the CMRR of a
+balanced pair) and the tails' -60 dB exceeds -20 dB. It needs a
 steady scene: one mean for every trial and pulse (no per-trial scene, target model or laser
 phase noise; for I/Q no Doppler across pulses). Its cost is building the ``if`` level and
 running one noise-free pulse, once per scene; the plan's ``beat_tone`` row says when it runs.
@@ -38,7 +39,7 @@ from typing import Any
 import torch
 
 from torchladar.impairments import ImpairmentModel, mixing_efficiency
-from torchladar.photodetector import photodiode_noise_psd_a2_hz
+from torchladar.photodetector import lo_noise_options, photodiode_noise_psd_a2_hz
 from torchladar.units import ratio_to_db
 from torchladar.waveform import envelope_harmonics
 
@@ -66,10 +67,19 @@ def steady_scene(cfg: Any, per_trial: bool) -> str | None:
     return None
 
 
+def direct_detection_db(cfg: Any, input_power_w: float) -> float:
+    """The direct-detection term's power over the heterodyne term's [dB]: ``P_in/(4*P_LO)`` (amplitudes
+    ``resp*P_in`` and ``2*resp*sqrt(P_in*P_LO)``), and for a balanced pair ``- CMRR`` (it is common-mode)."""
+    s = cfg.system
+    if s.lo_power_w <= 0:
+        return math.inf
+    cmrr = lo_noise_options(s, cfg.receiver)["cmrr_db"]
+    return float(ratio_to_db(input_power_w / s.lo_power_w / 4)) - (0.0 if cmrr is None else cmrr)
+
+
 def model_error_over_noise_db(cfg: Any, input_power_w: float) -> float:
     """The models' deterministic error over the noise floor, an upper estimate [dB] (see the module)."""
-    dd_db = float(ratio_to_db(input_power_w / cfg.system.lo_power_w / 4)) if cfg.system.lo_power_w > 0 else math.inf
-    return expected_output_snr_db(cfg, input_power_w) + max(MODEL_TAILS_DB, dd_db)
+    return expected_output_snr_db(cfg, input_power_w) + max(MODEL_TAILS_DB, direct_detection_db(cfg, input_power_w))
 
 
 def exact_mean_on(cfg: Any, input_power_w, per_trial: bool) -> bool:
@@ -95,7 +105,7 @@ def expected_output_snr_db(cfg: Any, input_power_w: float) -> float:
         s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, torch.tensor(input_power_w, dtype=torch.float64),
         s.dark_current_a, thermal=sim.thermal_noise, shot=sim.shot_noise,
         amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
-        load_resistance_ohm=s.load_resistance_ohm))
+        load_resistance_ohm=s.load_resistance_ohm, **lo_noise_options(s, cfg.receiver)))
     if psd <= 0:
         return math.inf
     c1 = float(envelope_harmonics(s.modulation_index, s.modulation)[1][0])

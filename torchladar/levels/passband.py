@@ -5,7 +5,9 @@ law of their sum (:mod:`torchladar.photodetector`). ``if``: no optical carrier; 
 photocurrent is written in closed form at IF (``docs/conventions.md``),
 ``resp*[P_in*e(t - dtau)**2 + P_lo] + A0*e(t - dtau)*cos(2*pi*f_IF*t + theta)``:
 the square law without its double-frequency terms, which the photoreceiver removes anyway.
-Both then run the same :class:`~torchladar.receiver.Receiver`.
+Both then run the same :class:`~torchladar.receiver.Receiver`. A balanced pair of photodiodes
+(``receiver.balanced``) keeps the cross term and multiplies the common-mode rest (direct
+detection and the LO's DC) by ``10**(-CMRR/20)``; the LO's RIN is in the noise PSD.
 
 The deterministic photocurrent and the linear front end (photoreceiver, amplifier, BPF1) run
 once per scene in float64; noise is drawn as the DFT bins the front end passes
@@ -89,11 +91,13 @@ class PassbandLevel(SampledLevel):
         e_r = received_field(t, env, scene.power_w().to(su.device), carrier, dtau, scene.phase_rad)
         lo = su.lo_power(scene)
         e_lo = lo_field(t, lo if isinstance(lo, float) else lo.to(su.device), sim.passband_carrier_hz, s.if_offset_hz)
-        eta = su.impairments.mixing_efficiency
-        if split or eta != 1.0:  # the cross term (times sqrt(eta): only the mode-matched field mixes)
+        eta, cm = su.impairments.mixing_efficiency, su.common_mode_gain
+        if split or eta != 1.0 or cm != 1.0:  # the cross term (times sqrt(eta): only the mode-matched field mixes)
             pol = math.cos(s.polarization_angle_rad / 2.0) * math.sqrt(eta)
             cross = s.responsivity_a_w * 2.0 * pol * e_r * e_lo
             rest = s.responsivity_a_w * (e_r * e_r + e_lo * e_lo)
+            if cm != 1.0:  # a balanced pair: the common-mode (direct-detection) current x 10^(-CMRR/20)
+                rest = rest * cm
             if split:
                 return (cross, rest), {}
             za = rest + cross
@@ -256,9 +260,12 @@ class IFLevel(PassbandLevel):
         f_if = s.if_offset_hz + su.doppler_hz if su.doppler_hz != 0.0 else s.if_offset_hz
         cycles = f_if * t
         carrier = torch.cos(2 * math.pi * (cycles - torch.floor(cycles)) + theta)
+        rest = s.responsivity_a_w * (p_in * env * env + su.lo_power(scene))
+        if su.common_mode_gain != 1.0:  # a balanced pair: the common-mode current x 10^(-CMRR/20)
+            rest = rest * su.common_mode_gain
         if split:
-            return (a0 * env * carrier, s.responsivity_a_w * (p_in * env * env + su.lo_power(scene))), {}
-        za = s.responsivity_a_w * (p_in * env * env + su.lo_power(scene)) + a0 * env * carrier
+            return (a0 * env * carrier, rest), {}
+        za = rest + a0 * env * carrier
         return za, ({"za": za} if "za" in want else {})
 
     @classmethod

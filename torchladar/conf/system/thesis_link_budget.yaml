@@ -15,6 +15,7 @@ pri_s: 100e-6
 modulation_index: 1.0
 lo_power_w: 1e-3
 if_offset_hz: 600e6
+lo_rin_db_hz: null  # the thesis's LO has no intensity noise (docs/physics.md, section 5)
 responsivity_a_w: 0.7
 nep_w_rthz: 2.4e-11
 dark_current_a: 1e-9
