@@ -29,7 +29,7 @@ from torchladar.estimation import detect
 from torchladar.experiments import lo_snr, mdp, noise_tables
 from torchladar.simulator import Simulator
 
-NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy")
+NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin")
 
 #: tiny sizes: a few trials, one or two list values, the beat level
 TINY = {
@@ -45,6 +45,7 @@ TINY = {
                "experiment.search_dbm=[-100.0,-82.0]", "sim.fidelity=beat"],
     "range_accuracy": ["experiment.trials_per_point=8", "experiment.snrs_db=[5.0,25.0]", "experiment.receivers=[iq]",
                        "experiment.estimators=[candan,zoom]", "sim.fidelity=beat", "sim.max_memory_gb=0.01"],
+    "lo_rin": ["experiment.trials_per_point=4", "experiment.lo_powers_w=[1.0e-3,1.0e-1]", "sim.fidelity=beat"],
 }
 
 # A bin-centred target: the beat on bin 173 of the range window (the default scene's is 173.45).

@@ -217,7 +217,7 @@ class ExperimentConfig:
     name: str = "none"
     receivers: list[str] = field(default_factory=lambda: ["envelope", "iq"])  # the detectors compared
     input_powers_dbm: list[float] = field(default_factory=list)  # input powers [dBm] (integration)
-    lo_powers_w: list[float] = field(default_factory=list)  # LO powers [W] (mdp_lo)
+    lo_powers_w: list[float] = field(default_factory=list)  # LO powers [W] (mdp_lo, lo_snr, lo_rin)
     pulses_list: list[int] = field(default_factory=list)  # pulse counts (integration)
     modulation_indices: list[float] = field(default_factory=list)  # modulation indices (mdp_modulation)
     neps_w_rthz: list[float] = field(default_factory=list)  # NEPs [W/sqrt(Hz)] (mdp_nep)

@@ -17,6 +17,7 @@ mdp_lo             minimum detectable power against LO power                   t
 range_accuracy     range RMSE against output SNR per estimator, CRLB, eq. 3-1  (section 3.2)
 roc                Pd against Pfa beside Marcum Q and Swerling I               (section 3.2)
 range_doppler      range-Doppler maps: Doppler estimate, resolution, aliasing  (section 6.2)
+lo_rin             SNR against LO power with LO RIN: one photodiode, balanced  (beyond fig. 5-5)
 =================  ==========================================================  ===============
 """
 

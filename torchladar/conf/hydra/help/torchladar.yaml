@@ -32,10 +32,11 @@ template: |
                   speckle/glint targets, laser phase noise, Doppler, turbulence (keys of it:
                   impairments.target=speckle, impairments.laser_linewidth_hz=1e4, ...)
     experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
-                  impairment_speckle, impairment_turbulence, integration, lo_snr, mdp_lo,
+                  impairment_speckle, impairment_turbulence, integration, lo_rin, lo_snr, mdp_lo,
                   mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
                 roc
-                  the thesis's chapter-5 tables and figures, and the impairment studies
+                  the thesis's chapter-5 tables and figures, the impairment studies, and the
+                  LO's intensity noise with one photodiode or a balanced pair (lo_rin)
     hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
 
   Every key is typed and checked before anything runs; python -m torchladar --cfg job prints
@@ -58,6 +59,10 @@ template: |
     python -m torchladar experiment=noise_tables
     # chapter 5: minimum detectable power against LO power (table 5-8)
     python -m torchladar experiment=mdp_lo
+    # the LO's intensity noise against LO power: one photodiode or a balanced pair
+    python -m torchladar experiment=lo_rin
+    # a balanced receiver with a noisy LO, one scene
+    python -m torchladar receiver=iq sim.fidelity=beat system.lo_rin_db_hz=-150 receiver.balanced=true
     # impairments: glint and speckle targets against the thesis's deterministic return
     python -m torchladar experiment=impairment_speckle
     # one speckle scene with the I/Q receiver
