@@ -75,6 +75,13 @@ def test_off_is_bitwise_the_noise_without_rin_and_the_term_is_zero():
     assert float(su.noise_psd_terms()["lo_rin"].sum()) == 0.0 and su.common_mode_gain == 1.0
 
 
+def test_the_experiments_noise_free_runs_switch_the_rin_off_too():
+    from torchladar.experiments._common import NOISE_FREE, derived
+
+    assert not setup_of(make(*RIN, "sim.thermal_noise=false", "sim.shot_noise=false")).psd_zero  # RIN is its own
+    assert setup_of(derived(make(*RIN, "receiver.balanced=true"), NOISE_FREE)).psd_zero
+
+
 def test_the_setup_and_the_report_name_the_rin_term():
     from torchladar.report import limits_text
 

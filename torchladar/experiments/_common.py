@@ -17,6 +17,9 @@ from omegaconf import OmegaConf
 from torchladar.units import finite_db
 
 THESIS_CHARGE_C = 1.6e-19  # the thesis's rounded electron charge (section 3.3, section 5.3)
+#: the changes that make a run noise-free: the photodiode's thermal and shot noise off, and no LO
+#: intensity noise (``system.lo_rin_db_hz`` is its own switch, docs/physics.md section 5)
+NOISE_FREE = {"sim.thermal_noise": False, "sim.shot_noise": False, "system.lo_rin_db_hz": None}
 
 
 def derived(cfg: Any, changes: dict[str, Any] | None = None, **kw: Any) -> Any:

@@ -30,7 +30,7 @@ import torch
 from torchladar import budget as lb
 from torchladar import impairments as imp
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
-from torchladar.experiments._common import Timer, derived, figure_wanted, finite, pyplot, save_figure, write_csv
+from torchladar.experiments._common import NOISE_FREE, Timer, derived, figure_wanted, finite, pyplot, save_figure, write_csv
 from torchladar.units import db_to_ratio, ratio_to_db
 from torchladar.waveform import chirp_rate_hz_s
 
@@ -231,8 +231,8 @@ def run_phase_noise(cfg: Any, out_dir: Path | None, echo) -> dict:
     # spectral broadening within one pulse: the noise-free I/Q range spectrum at 600 km
     spectra = {}
     for w in (0.0, dnu):
-        out = _sim(cfg, {"receiver.detector": "iq", "sim.fidelity": "beat", "sim.trials": 4, "sim.thermal_noise": False,
-                         "sim.shot_noise": False, "sim.taps": ["presum_fft"], "impairments.laser_linewidth_hz": w,
+        out = _sim(cfg, {"receiver.detector": "iq", "sim.fidelity": "beat", "sim.trials": 4, **NOISE_FREE,
+                         "sim.taps": ["presum_fft"], "impairments.laser_linewidth_hz": w,
                          "scene.input_power_dbm": power_dbm})
         spectra[w] = (out.taps["presum_fft"].abs() ** 2, out.spectrum.abs() ** 2, out.beat_axis_hz)
     write_csv(out_dir, "physics_phase_noise", list(rows[0]), [list(r.values()) for r in rows])
@@ -283,7 +283,7 @@ def run_doppler(cfg: Any, out_dir: Path | None, echo) -> dict:
     e, s = cfg.experiment, cfg.system
     vs = [float(v) for v in (e.velocities_m_s or [-1e-2, -3e-3, -1e-3, -3e-4, -1e-4, 0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2])]
     k = chirp_rate_hz_s(s)
-    quiet = {"sim.thermal_noise": False, "sim.shot_noise": False, "sim.dtype": "float64", "sim.trials": 1,
+    quiet = {**NOISE_FREE, "sim.dtype": "float64", "sim.trials": 1,
              "receiver.estimator": "zoom"}
     still = {}
     for det in ("iq", "envelope"):

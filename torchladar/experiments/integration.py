@@ -22,7 +22,7 @@ from typing import Any
 import torch
 
 from torchladar.estimation import GUARD_BINS
-from torchladar.experiments._common import (Timer, db, derived, figure_wanted, finite, machine, pyplot,
+from torchladar.experiments._common import (NOISE_FREE, Timer, db, derived, figure_wanted, finite, machine, pyplot,
                                              save_figure, write_csv)
 from torchladar.levels.auto import scene_cnr_db
 from torchladar.simulator import Simulator
@@ -77,7 +77,7 @@ def one_run(cfg: Any, detector: str, pulses: int, power_dbm: float, trials: int)
 
 def noise_free_floor_db(cfg: Any, detector: str, power_dbm: float) -> float | None:
     c = derived(cfg, {"receiver.detector": detector, "sim.pulses": 1, "sim.trials": 1,
-                      "scene.input_power_dbm": power_dbm, "sim.thermal_noise": False, "sim.shot_noise": False})
+                      "scene.input_power_dbm": power_dbm, **NOISE_FREE})
     return Simulator.from_config(c).run(progress=False).results["output_snr_db"]
 
 

@@ -35,7 +35,7 @@ import torch
 from torchladar.budget import range_accuracy_m
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, crlb_range_m, estimate_range_m
-from torchladar.experiments._common import (Timer, db, derived, figure_wanted, finite, machine, pyplot,
+from torchladar.experiments._common import (NOISE_FREE, Timer, db, derived, figure_wanted, finite, machine, pyplot,
                                              save_figure, write_csv)
 from torchladar.rng import trial_seed
 from torchladar.simulator import Simulator
@@ -62,7 +62,7 @@ def _setup(cfg: Any, detector: str):
 def _energy_and_noise(c: Any, centre: float, p_ref_w: float, trials: int) -> tuple[float, float]:
     """Tone energy (sum over the window of |Y|^2, noise-free, bin-centred) at ``p_ref_w`` and
     the mean noise per bin (noise-only run)."""
-    quiet = derived(c, {"sim.thermal_noise": False, "sim.shot_noise": False, "sim.trials": 1})
+    quiet = derived(c, {**NOISE_FREE, "sim.trials": 1})
     y = Simulator.from_config(quiet, range_m=centre, input_power_w=p_ref_w).run(progress=False).spectrum
     energy = float((y[0].abs() ** 2).sum())
     noisy = derived(c, {"sim.trials": trials})
@@ -163,7 +163,7 @@ def _deterministic_error(c: Any, centre: float, resolution: float, estimators: l
                          ) -> dict[str, dict[str, float]]:
     """Noise-free range error of each estimator over sub-bin offsets -0.5..0.5 bin: the floor
     its RMSE cannot go below (RMS and largest)."""
-    quiet = derived(c, {"sim.thermal_noise": False, "sim.shot_noise": False, "sim.trials": offsets})
+    quiet = derived(c, {**NOISE_FREE, "sim.trials": offsets})
     off = torch.linspace(-0.5, 0.5, offsets, dtype=torch.float64)
     sim = Simulator.from_config(quiet, range_m=centre + off * resolution, input_power_w=1e-11)
     out = sim.run(progress=False)

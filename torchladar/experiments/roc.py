@@ -30,7 +30,8 @@ import torch
 
 from torchladar.detection import marcum_q1, wilson_interval
 from torchladar.estimation import GUARD_BINS, power_spectrum
-from torchladar.experiments._common import Timer, derived, figure_wanted, finite, machine, pyplot, save_figure, write_csv
+from torchladar.experiments._common import (NOISE_FREE, Timer, derived, figure_wanted, finite, machine, pyplot, save_figure,
+                                             write_csv)
 from torchladar.readout import axes
 from torchladar.simulator import Simulator
 from torchladar.units import db_to_ratio
@@ -58,7 +59,7 @@ def one_point(cfg: Any, snr_db: float, target: str, trials: int, pfas: list[floa
     out = sim.run(progress=False)
     _, _, kt = sim.truth()
     N = out.results["noise_power"]
-    steady = Simulator.from_config(derived(c, {"sim.thermal_noise": False, "sim.shot_noise": False,
+    steady = Simulator.from_config(derived(c, {**NOISE_FREE,
                                                "impairments.target": "none", "sim.trials": 1}), input_power_w=power_w,
                                      range_m=centre_m)
     tone = power_spectrum(steady.run(progress=False).spectrum)[0, int(kt[0])]
