@@ -13,7 +13,8 @@ Both curves rise with ``P_lo`` while thermal noise dominates and flatten at the 
 limit ``S_coh/P_n-sh -> c*resp*P_r/(2*q*B)`` once ``2*q*resp*P_lo > (resp*NEP)**2``, i.e.
 above ``P_lo = resp*NEP**2/(2*q)``: +2.55 dBm physically, but -27.45 dBm on the thesis's LO
 axis (its 1000x slip), where the curve is flat long before 0 dBm. Both are plotted;
-``experiment.thesis_units`` picks the one reported as ``curve``.
+``experiment.thesis_units`` picks the one reported as ``curve``. (With the LO's intensity noise
+the SNR has an optimum instead and falls beyond it: ``experiment=lo_rin``, :mod:`.lo_rin`.)
 """
 
 from __future__ import annotations
