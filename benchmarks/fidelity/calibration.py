@@ -9,16 +9,23 @@ from pathlib import Path
 
 import torch
 
-from torchladar.levels.auto import choose, scene_cnr_db
+from torchladar.levels.auto import EXACT, choose, resolve_fidelity, scene_cnr_db
 from torchladar.simulator import Simulator
 from torchladar.units import dbm_to_watts
 
+from benchmarks.fidelity.errors import against_passband, run_level
 from benchmarks.fidelity.plan import DETECTORS, Plan, compose, overrides, run_sim
 from benchmarks.fidelity.timing import Case, Sampler, run_rounds, summarise, tkey
 from benchmarks.machine import machine
 
 
 UNMEASURABLE_SIGMA_DB = 99.0
+#: the levels with calibration rows (every level but passband, for the receivers it runs for). auto
+#: qualifies a level by its rows only where it is not exact by construction (budget and beat for the
+#: envelope receiver); for an exact level (rician, baseband, if for the envelope receiver; budget,
+#: beat, baseband, if for I/Q) the rows can only refute it, with an error both significant and beyond
+#: the tolerance (torchladar.levels.auto.refuting_error)
+CALIBRATED_LEVELS = ("budget", "beat", "rician", "baseband", "if")
 
 
 def calibration_entry(pt: dict, level: str, tim: dict, th: int) -> dict:
@@ -29,9 +36,12 @@ def calibration_entry(pt: dict, level: str, tim: dict, th: int) -> dict:
     t = tim.get(tkey(th, det, P, level))
     pb = tim.get(tkey(th, det, P, "passband"))
     pbs = pt["levels"]["passband"]
-    sig = pbs.get("signal_significance")
+    # both runs must show a significant signal (the closed form's, without MC error, always does): where
+    # one does not, its dB SNR is the log of a number near zero, and neither the error nor the delta
+    # method's sigma means anything (it would let a passband fluctuation refute an exact level)
+    significant = [s.get("signal_significance") for s in (pbs, st)]
     measurable = c["snr_error_db"] is not None and c["snr_error_sigma_db"] is not None and \
-        math.isfinite(c["snr_error_sigma_db"]) and (sig is None or sig > 2)
+        math.isfinite(c["snr_error_sigma_db"]) and all(sig is None or sig > 2 for sig in significant)
     return {
         "detector": det, "fidelity": level, "cnr_db": round(pt["cnr_db"], 3),
         "input_power_dbm": pt["input_power_dbm"], "pulses": P,
@@ -47,7 +57,8 @@ def calibration_entry(pt: dict, level: str, tim: dict, th: int) -> dict:
 
 def calibration_table(points: list[dict], tim: dict, command: str, th: int, commit: str | None = None) -> dict:
     """The full table (kept in the run's JSON); :func:`write_calibration` writes what ``auto`` reads of it."""
-    entries = [calibration_entry(pt, level, tim, th) for pt in points for level in ("budget", "beat", "baseband", "if")]
+    entries = [calibration_entry(pt, level, tim, th) for pt in points for level in CALIBRATED_LEVELS
+               if level in pt["levels"]]
 
     def bound(e):
         return abs(e["snr_error_db"]) + 2 * e["snr_error_sigma_db"]
@@ -67,7 +78,10 @@ def calibration_table(points: list[dict], tim: dict, command: str, th: int, comm
                   f"undefined and the sigma is set to {UNMEASURABLE_SIGMA_DB:g} dB so that auto never picks the "
                   f"level there. relative_cost = the level's median time per pulse over passband's (float32, {th} "
                   "thread(s), same receiver and pulses). torchladar.levels.auto takes the worse bound (|error| + 2 sigma) "
-                  "of the two calibrated cnr_db that bracket a scene's, every row of each, and ignores pulses."),
+                  "of the two calibrated cnr_db that bracket a scene's, every row of each, and ignores pulses; for a level "
+                  "exact by construction in the scene's domain (torchladar.levels.auto.EXACT: "
+                  + "; ".join(f"{det}: {', '.join(lvs)}" for det, lvs in EXACT.items()) + ") the rows only veto it, where an error is both beyond 2 sigma and beyond "
+                  "sim.tolerance_db (auto.refuting_error)."),
         "entries": entries,
     }
 
@@ -86,10 +100,14 @@ def grid_description(entries: list[dict]) -> str:
 
     powers = sorted(unique("input_power_dbm"))
     cnrs = [e["cnr_db"] for e in entries]
+    per_det = {det: list(dict.fromkeys(e["fidelity"] for e in entries if e["detector"] == det))
+               for det in unique("detector")}
+    levels = (", ".join(unique("fidelity")) if len({tuple(v) for v in per_det.values()}) <= 1 else
+              "; ".join(f"{det}: {', '.join(lvs)}" for det, lvs in per_det.items()))
     return (f"receivers {', '.join(unique('detector'))} x input powers {', '.join(f'{p:g}' for p in powers)} dBm "
             f"(photodiode CNR {min(cnrs):+.1f} to {max(cnrs):+.1f} dB) x pulses "
             f"{', '.join(str(p) for p in sorted(unique('pulses')))}, on torchladar/conf/config.yaml's default scene; levels "
-            f"{', '.join(unique('fidelity'))}, each against passband")
+            f"{levels}, each against passband")
 
 
 def compact_calibration(table: dict) -> str:
@@ -154,6 +172,8 @@ def phase_auto(plan: Plan, device: str, sampler: Sampler, calibration: dict | No
     ra, rp = oa.results, op.results
     res["auto_snr_db"], res["passband_snr_db"] = ra["output_snr_db"], rp["output_snr_db"]
     res["auto_fidelity"] = ra["fidelity"]
+    res["auto_run_only_s"] = ra["runtime_s"]
+    res["validity"] = ra.get("validity")
     res["identical_spectrum"] = bool(torch.equal(oa.spectrum, op.spectrum))
     if res["identical_spectrum"]:
         res["error_db"], res["error_note"] = 0.0, "auto ran passband itself: the same spectra, no error"
@@ -162,13 +182,52 @@ def phase_auto(plan: Plan, device: str, sampler: Sampler, calibration: dict | No
     else:
         res["error_db"] = ra["output_snr_db"] - rp["output_snr_db"]
         res["error_note"] = "difference of two independent MC estimates"
+    if not res["identical_spectrum"]:
+        res["accuracy"] = auto_accuracy(plan, device, ra["fidelity"], cfg_auto, len(points), log)
     # what auto picks on the grid scenes
     res["grid_choices"] = []
     for pt in points:
         cfg = compose(overrides(pt["detector"], "auto", pt["input_power_dbm"], 8, pt["pulses"], device=device))
-        lv, why = choose(cfg, float(dbm_to_watts(pt["input_power_dbm"])), calibration)
+        p = float(dbm_to_watts(pt["input_power_dbm"]))
+        lv, why = choose(cfg, p, calibration)  # the library's own rule, with this run's table
         res["grid_choices"].append({"detector": pt["detector"], "input_power_dbm": pt["input_power_dbm"],
-                                    "pulses": pt["pulses"], "cnr_db": pt["cnr_db"], "choice": lv, "reason": why})
+                                    "pulses": pt["pulses"], "cnr_db": pt["cnr_db"], "choice": lv, "reason": why,
+                                    # what a run does with the table the package ships now (this run's, once written)
+                                    "shipped_table_choice": resolve_fidelity(cfg, p)[0]})
     log(f"  auto on the default scene (CNR {res['cnr_db']:.1f} dB): {chosen}; speed-up "
         f"{res['speedup_median']:.2f}x (median)")
     return res
+
+
+def auto_accuracy(plan: Plan, device: str, level: str, cfg_auto, n_points: int, log) -> dict:
+    """auto's level against passband on the default scene, on the grid's ensembles (of the nearest
+    pulse count) and seeds past the grid's (seed + 100 x the number of grid points): the default
+    run's 8 trials cannot resolve an error, whereas these give it with its MC sigma, also in linear
+    terms where the dB error is undefined (no significant signal in one run)."""
+    P = int(cfg_auto.sim.pulses)
+
+    def trials(lv):
+        d = plan.trials[lv]
+        return d[min(d, key=lambda p: (abs(p - P), -p))]
+
+    base = ["sim.plots=false", f"sim.device={device}", f"sim.pulses={P}"]
+    runs = {}
+    for lv in ("passband", level):
+        T = trials(lv)
+        cfg = compose(base + [f"sim.fidelity={lv}", f"sim.trials={T}", f"sim.seed={plan.seeds[lv] + 100 * n_points}"])
+        runs[lv] = run_level(cfg, lv, T)
+    (ref, sref, _), (td, st, r) = runs["passband"], runs[level]
+    c = against_passband(plan, level, trials(level), trials("passband"), td, st, ref, sref)
+    sig = [x.get("signal_significance") for x in (sref, st)]
+    measurable = c["snr_error_db"] is not None and all(x is None or x > 2 for x in sig)
+    out = {"level": level, "pulses": P, "trials": {"level": trials(level), "passband": trials("passband")},
+           "seeds": {"level": st["seed"], "passband": sref["seed"]}, "level_snr_db": st["output_snr_db"],
+           "passband_snr_db": sref["output_snr_db"], "signal_significance": {"level": sig[1], "passband": sig[0]},
+           "measurable": measurable, "vs_passband": c, "fidelity_ran": r["fidelity"]}
+    lin = c["linear_snr"]
+    log(f"  auto's {level} against passband on the default scene ({out['trials']['level']} and "
+        f"{out['trials']['passband']} trials x {P} pulses): "
+        + (f"{c['snr_error_db']:+.2f} +- {c['snr_error_sigma_db']:.2f} dB" if measurable else "dB error not measurable")
+        + f"; linear SNR {lin['level']:+.4f} vs {lin['passband']:+.4f} (difference {lin['difference']:+.4f} +- "
+        f"{lin['sigma']:.4f})")
+    return out

@@ -20,7 +20,7 @@ from benchmarks.fidelity.calibration import calibration_table, phase_auto, write
 from benchmarks.fidelity.errors import phase_accuracy, phase_precision, phase_sigma_check
 from benchmarks.fidelity.figures import fig_pareto, fig_scaling
 from benchmarks.fidelity.memory import memory_child, memory_main
-from benchmarks.fidelity.plan import DETECTORS, LEVELS, ROOT, Plan, default_plan, quick_plan, snapshot_conf
+from benchmarks.fidelity.plan import DETECTORS, ROOT, Plan, default_plan, levels_for, quick_plan, snapshot_conf
 from benchmarks.fidelity.report import (HEADINGS, csv_rows, jsonable, md_floors, md_ladder, md_scaling, md_targets, ms,
                                         write_sections)
 from benchmarks.fidelity.scaling import phase_scaling
@@ -196,7 +196,8 @@ def log_timing(res: dict, plan: Plan) -> None:
             for P in plan.pulses:
                 if tkey(th, det, P, "passband") in res["timing"]:
                     log(f"  {th} thr. {det} x {P}: " + ", ".join(
-                        f"{lv} {ms(res['timing'][tkey(th, det, P, lv)]['median_s'])}" for lv in LEVELS))
+                        f"{lv} {ms(res['timing'][tkey(th, det, P, lv)]['median_s'])}" for lv in levels_for(det)
+                        if tkey(th, det, P, lv) in res["timing"]))
     if "baseline" in res["timing"]:
         log(f"  baseline {ms(res['timing']['baseline']['median_s'])} per pulse")
 

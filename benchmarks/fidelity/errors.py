@@ -14,7 +14,7 @@ from torchladar.levels.auto import scene_cnr_db
 from torchladar.simulator import Simulator
 from torchladar.units import dbm_to_watts
 
-from benchmarks.fidelity.plan import DETECTORS, LEVELS, REGIMES, Plan, compose, overrides, run_sim, true_index
+from benchmarks.fidelity.plan import DETECTORS, REGIMES, Plan, compose, levels_for, overrides, run_sim, true_index
 
 
 def per_trial(sim: Simulator, out) -> dict[str, np.ndarray]:
@@ -137,6 +137,44 @@ def compare(a: dict, b: dict, sa: dict, sb: dict, paired: bool) -> dict:
 # ------------------------------------------------------------------------------ grid: errors
 
 
+def run_level(cfg, level: str, trials: int) -> tuple[dict | None, dict, Any]:
+    """Run one configuration; its per-trial data (``None`` for the closed form), its statistics and
+    the results."""
+    sim, out, sec = run_sim(cfg)
+    r = out.results
+    if level == "budget":
+        st = {"trials": trials, "output_snr_db": r["output_snr_db"], "output_snr_db_sigma": 0.0,
+              "signal_power": r["signal_power"], "noise_power": r["noise_power"],
+              "range_rmse_m": r["range_rmse_m"], "range_rmse_rel_sigma": 0.0,
+              "detection_probability": r["detection_probability"], "detection_sigma": 0.0,
+              "signal_significance": None}
+        td = None
+    else:
+        td = per_trial(sim, out)
+        st = level_stats(td)
+        a, b = st["output_snr_db"], r["output_snr_db"]
+        st["matches_simulator"] = (a is None and b is None) or (a is not None and b is not None and abs(a - b) < 1e-6)
+    st.update(seed=cfg.sim.seed, runtime_s=sec, fidelity=r["fidelity"])
+    return td, st, r
+
+
+def against_passband(plan: Plan, level: str, trials: int, pb_trials: int, td: dict | None, st: dict, ref: dict,
+                     sref: dict) -> dict:
+    """``level``'s run (``td``, ``st``) against passband's (``ref``, ``sref``): paired where they draw
+    the same noise (the same seed, a simulated level, no more trials than passband's)."""
+    paired = plan.seeds[level] == plan.seeds["passband"] and level != "budget" and trials <= pb_trials
+    b, sb = ref, sref
+    if paired and trials < pb_trials:
+        # per-trial streams: trial i draws the same noise whatever the ensemble, so the
+        # level pairs with passband's first trials
+        b = {k: v[:trials] for k, v in ref.items()}
+        sb = level_stats(b)
+    c = compare(td, b, st, sb, paired)
+    c["passband_trials_used"] = len(b["s"])
+    c["linear_snr"] = linear_snr_difference(td, b, st, paired)
+    return c
+
+
 def phase_accuracy(plan: Plan, device: str, log) -> list[dict]:
     points = []
     idx = -1
@@ -149,49 +187,46 @@ def phase_accuracy(plan: Plan, device: str, log) -> list[dict]:
                 point = {"detector": det, "input_power_dbm": power, "pulses": P,
                          "regime": REGIMES.get(power, f"{power:g} dBm"), "levels": {}}
                 data = {}
-                for level in LEVELS:
+                levels = levels_for(det)
+                for level in levels:
                     T = plan.trials[level][P]
-                    seed = plan.seeds[level] + 100 * idx
-                    cfg = compose(overrides(det, level, power, T, P, seed, device=device))
-                    sim, out, sec = run_sim(cfg)
+                    cfg = compose(overrides(det, level, power, T, P, plan.seeds[level] + 100 * idx, device=device))
                     point["cnr_db"] = scene_cnr_db(cfg, float(dbm_to_watts(power)))
-                    r = out.results
-                    if level == "budget":
-                        st = {"trials": T, "output_snr_db": r["output_snr_db"], "output_snr_db_sigma": 0.0,
-                              "signal_power": r["signal_power"], "noise_power": r["noise_power"],
-                              "range_rmse_m": r["range_rmse_m"], "range_rmse_rel_sigma": 0.0,
-                              "detection_probability": r["detection_probability"], "detection_sigma": 0.0,
-                              "signal_significance": None}
-                        data[level] = None
-                    else:
-                        td = per_trial(sim, out)
-                        st = level_stats(td)
-                        data[level] = td
-                        a, b = st["output_snr_db"], r["output_snr_db"]
-                        st["matches_simulator"] = (a is None and b is None) or (
-                            a is not None and b is not None and abs(a - b) < 1e-6)
-                    st.update(seed=seed, runtime_s=sec, fidelity=r["fidelity"])
-                    point["levels"][level] = st
+                    data[level], point["levels"][level], _ = run_level(cfg, level, T)
                 ref, sref = data["passband"], point["levels"]["passband"]
-                for level in LEVELS[1:]:
-                    paired = plan.seeds[level] == plan.seeds["passband"] and level != "budget" and \
-                        plan.trials[level][P] <= plan.trials["passband"][P]
-                    b, sb = ref, sref
-                    if paired and plan.trials[level][P] < plan.trials["passband"][P]:
-                        # per-trial streams: trial i draws the same noise whatever the ensemble, so the
-                        # level pairs with passband's first trials
-                        m = plan.trials[level][P]
-                        b = {k: v[:m] for k, v in ref.items()}
-                        sb = level_stats(b)
-                    point["levels"][level]["vs_passband"] = compare(data[level], b, point["levels"][level], sb,
-                                                                    paired)
-                    point["levels"][level]["vs_passband"]["passband_trials_used"] = len(b["s"])
+                for level in levels[1:]:
+                    point["levels"][level]["vs_passband"] = against_passband(
+                        plan, level, plan.trials[level][P], plan.trials["passband"][P], data[level],
+                        point["levels"][level], ref, sref)
                 points.append(point)
                 pb = sref["output_snr_db"]
                 log(f"  {det:8s} {power:6.1f} dBm (CNR {point['cnr_db']:+6.1f} dB) {P:2d} pulses: passband "
                     + ("no signal" if pb is None else f"{pb:6.2f} +- {sref['output_snr_db_sigma']:.2f} dB") + "; "
-                    + ", ".join(f"{lv} " + fmt_err(point["levels"][lv]["vs_passband"]) for lv in LEVELS[1:]))
+                    + ", ".join(f"{lv} " + fmt_err(point["levels"][lv]["vs_passband"]) for lv in levels[1:]))
     return points
+
+
+def linear_snr_difference(a: dict | None, b: dict, sa: dict, paired: bool) -> dict:
+    """The output SNR's difference in linear terms, ``(S - N)/N`` of ``a`` minus ``b``'s, with its
+    MC sigma (delta method): defined also where one run shows no signal (S <= N), where the dB
+    error is not."""
+    def lin(d):
+        S, N = float(d["s"].mean()), float(d["n"].mean())
+        return (S - N) / N, np.array([1 / N, -S / N**2])
+
+    xb, gb = lin(b)
+    if a is None:  # the closed form: no MC uncertainty of its own
+        xa = (sa["signal_power"] - sa["noise_power"]) / sa["noise_power"]
+        var = float(gb @ cov(b["s"], b["n"]) @ gb)
+    else:
+        xa, ga = lin(a)
+        if paired and len(a["s"]) == len(b["s"]):
+            g = np.concatenate([ga, -gb])
+            var = float(g @ cov(a["s"], a["n"], b["s"], b["n"]) @ g)
+        else:
+            var = float(ga @ cov(a["s"], a["n"]) @ ga + gb @ cov(b["s"], b["n"]) @ gb)
+    d, sd = xa - xb, math.sqrt(max(var, 0.0))
+    return {"level": xa, "passband": xb, "difference": d, "sigma": sd, "within_mc": bool(abs(d) < 2 * sd) or d == 0}
 
 
 def small(x: float, sign: bool = True) -> str:
@@ -211,7 +246,7 @@ def phase_precision(plan: Plan, device: str, log) -> list[dict]:
     rows = []
     for det in DETECTORS:
         for power in plan.precision_powers:
-            for level in LEVELS:
+            for level in levels_for(det):
                 outs = {}
                 for dtype in ("float32", "float64"):
                     cfg = compose(overrides(det, level, power, plan.precision_trials, 1, plan.seeds[level],
@@ -238,11 +273,16 @@ def phase_sigma_check(plan: Plan, device: str, log) -> list[dict]:
     rows = []
     for det in DETECTORS:
         for level, T in plan.sigma_check_trials.items():
-            snrs, sigmas = [], []
+            if level not in levels_for(det):
+                continue
+            snrs, sigmas, pilot = [], [], []
             for seed in range(100, 100 + plan.sigma_check_seeds):
                 cfg = compose(overrides(det, level, plan.timing_power_dbm, T, 1, seed, device=device))
                 sim, out, _ = run_sim(cfg)
                 st = level_stats(per_trial(sim, out))
+                pe = (out.results.get("validity") or {}).get("pilot_noise_error_db")
+                if pe is not None:  # rician's pilot: an MC error common to the run's trials
+                    pilot.append(pe)
                 if st["output_snr_db"] is not None:
                     snrs.append(st["output_snr_db"])
                     sigmas.append(st["output_snr_db_sigma"])
@@ -250,6 +290,8 @@ def phase_sigma_check(plan: Plan, device: str, log) -> list[dict]:
                    "input_power_dbm": plan.timing_power_dbm,
                    "seed_scatter_db": float(np.std(snrs, ddof=1)) if len(snrs) > 1 else None,
                    "mean_delta_sigma_db": float(np.mean(sigmas)) if sigmas else None}
+            if pilot:
+                row["mean_pilot_noise_error_db"] = float(np.mean(pilot))
             rows.append(row)
             log(f"  {det} {level}: scatter over {len(snrs)} seeds {row['seed_scatter_db']:.3f} dB, "
                 f"delta-method sigma {row['mean_delta_sigma_db']:.3f} dB")

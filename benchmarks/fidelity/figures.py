@@ -6,11 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.fidelity.plan import DETECTORS, LEVELS, REGIMES, Plan
+from benchmarks.fidelity.plan import DETECTORS, LEVELS, ONLY_FOR, REGIMES, Plan
 from benchmarks.fidelity.timing import tkey
 
 
-COLORS = {"passband": "k", "if": "tab:gray", "baseband": "tab:blue", "beat": "tab:orange", "budget": "tab:green"}
+COLORS = {"passband": "k", "if": "tab:gray", "baseband": "tab:blue", "rician": "tab:purple", "beat": "tab:orange",
+          "budget": "tab:green"}
 MARKERS = {"far below": "v", "below": "s", "near": "o", "above": "^", "far above": "D"}
 
 
@@ -32,10 +33,10 @@ def fig_pareto(res: dict, plan: Plan, path: Path) -> None:
                 ax.axvline(pb["median_s"], color="k", ls="--", lw=0.8)
             for level in LEVELS[1:]:
                 s = tim.get(tkey(th, det, P, level))
-                if not s:
+                if not s:  # a level not timed for this receiver (rician: envelope only)
                     continue
                 for pt in res["grid"]:
-                    if pt["detector"] != det or pt["pulses"] != P:
+                    if pt["detector"] != det or pt["pulses"] != P or level not in pt["levels"]:
                         continue
                     c = pt["levels"][level]["vs_passband"]
                     if c["snr_error_db"] is None:
@@ -56,7 +57,9 @@ def fig_pareto(res: dict, plan: Plan, path: Path) -> None:
             ax.grid(True, which="both", alpha=0.3)
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color=COLORS[lv], marker="o", ls="", label=lv) for lv in LEVELS[1:]]
+    shown = {pt_lv for pt in res["grid"] for pt_lv in pt["levels"]}
+    handles = [Line2D([], [], color=COLORS[lv], marker="o", ls="", label=lv + (" (envelope)" if lv in ONLY_FOR else ""))
+               for lv in LEVELS[1:] if lv in shown]
     handles += [Line2D([], [], color="0.4", marker=mk, ls="", label=f"{rg}") for rg, mk in MARKERS.items()]
     handles += [Line2D([], [], color="k", ls="--", label="passband time"),
                 Line2D([], [], color="r", ls=":", label="tolerance 0.5 dB")]

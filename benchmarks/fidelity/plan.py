@@ -21,9 +21,17 @@ from torchladar.simulator import Simulator
 ROOT = Path(__file__).resolve().parent.parent.parent
 
 
-LEVELS = ("passband", "if", "baseband", "beat", "budget")
+LEVELS = ("passband", "if", "baseband", "rician", "beat", "budget")
 DETECTORS = ("envelope", "iq")
+#: levels that run for one receiver only: ``rician`` refuses the I/Q receiver (a ConfigError;
+#: ``beat`` is exact for it), so the (iq, rician) pair is measured nowhere
+ONLY_FOR = {"rician": "envelope"}
 REGIMES = {-95.0: "far below", -84.0: "below", -72.0: "near", -59.0: "above", -50.0: "far above"}
+
+
+def levels_for(det: str, levels=LEVELS) -> tuple[str, ...]:
+    """The levels of ``levels`` that run for receiver ``det`` (``passband`` first)."""
+    return tuple(lv for lv in levels if ONLY_FOR.get(lv, det) == det)
 
 
 # ------------------------------------------------------------------------------------ plans
@@ -60,16 +68,18 @@ def default_plan() -> Plan:
     return Plan(
         powers_dbm=[-95.0, -84.0, -72.0, -59.0, -50.0], pulses=[1, 10],
         trials={"passband": {1: 64, 10: 32}, "if": {1: 32, 10: 16}, "baseband": {1: 256, 10: 64},
-                "beat": {1: 4096, 10: 4096}, "budget": {1: 64, 10: 32}},
-        seeds={"passband": 0, "if": 0, "baseband": 1, "beat": 2, "budget": 0},
+                "beat": {1: 4096, 10: 4096}, "rician": {1: 2048, 10: 1024},
+                "budget": {1: 64, 10: 32}},
+        seeds={"passband": 0, "if": 0, "baseband": 1, "beat": 2, "rician": 3, "budget": 0},
         precision_powers=[-84.0, -72.0, -59.0], precision_trials=8,
         timing_power_dbm=-72.0,
         timing_trials={"passband": {1: 32, 10: 4}, "if": {1: 32, 10: 4}, "baseband": {1: 256, 10: 16},
-                       "beat": {1: 1024, 10: 1024}, "budget": {1: 32, 10: 32}},
+                       "beat": {1: 1024, 10: 1024}, "rician": {1: 1024, 10: 1024},
+                       "budget": {1: 32, 10: 32}},
         rounds=5, baseline_ensemble=(2, 2),
         scaling_counts=[1, 4, 16, 32, 64, 128, 256], scaling_lengths_us=[10.0, 20.0, 40.0, 80.0],
         scaling_length_trials={"passband": 16, "baseband": 64, "beat": 256}, scaling_repeats=2,
-        sigma_check_seeds=8, sigma_check_trials={"passband": 16, "baseband": 64, "beat": 512},
+        sigma_check_seeds=8, sigma_check_trials={"passband": 16, "baseband": 64, "beat": 512, "rician": 512},
         auto_rounds=4, max_timing_s=240.0, max_wait_total_s=45.0,
     )
 
@@ -77,15 +87,17 @@ def default_plan() -> Plan:
 def quick_plan() -> Plan:
     return Plan(
         powers_dbm=[-72.0], pulses=[1],
-        trials={"passband": {1: 16}, "if": {1: 8}, "baseband": {1: 64}, "beat": {1: 512}, "budget": {1: 16}},
-        seeds={"passband": 0, "if": 0, "baseband": 1, "beat": 2, "budget": 0},
+        trials={"passband": {1: 16}, "if": {1: 8}, "baseband": {1: 64}, "beat": {1: 512}, "rician": {1: 512},
+                "budget": {1: 16}},
+        seeds={"passband": 0, "if": 0, "baseband": 1, "beat": 2, "rician": 3, "budget": 0},
         precision_powers=[-72.0], precision_trials=4,
         timing_power_dbm=-72.0,
-        timing_trials={"passband": {1: 8}, "if": {1: 8}, "baseband": {1: 32}, "beat": {1: 256}, "budget": {1: 16}},
+        timing_trials={"passband": {1: 8}, "if": {1: 8}, "baseband": {1: 32}, "beat": {1: 256}, "rician": {1: 256},
+                       "budget": {1: 16}},
         rounds=2, baseline_ensemble=(1, 2),
         scaling_counts=[1, 4, 16, 64], scaling_lengths_us=[20.0, 40.0],
         scaling_length_trials={"passband": 4, "baseband": 16, "beat": 64}, scaling_repeats=1,
-        sigma_check_seeds=3, sigma_check_trials={"passband": 8, "baseband": 32, "beat": 128},
+        sigma_check_seeds=3, sigma_check_trials={"passband": 8, "baseband": 32, "beat": 128, "rician": 128},
         auto_rounds=2, max_timing_s=40.0, max_wait_total_s=5.0, time_float64=False,
     )
 
@@ -144,4 +156,4 @@ def samples_per_pulse(sim: Simulator) -> int | None:
     lv = sim.level
     if sim.fidelity == "budget":
         return None
-    return int(lv.n_beat if sim.fidelity == "beat" else lv.n)
+    return int(lv.n_beat if sim.fidelity in ("beat", "rician") else lv.n)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.fidelity.errors import fmt_err
-from benchmarks.fidelity.plan import DETECTORS, LEVELS, Plan
+from benchmarks.fidelity.plan import DETECTORS, LEVELS, ONLY_FOR, Plan, levels_for
 from benchmarks.fidelity.timing import tkey
 from benchmarks.machine import machine_line
 
@@ -53,10 +53,11 @@ def ladder_intro(res: dict, plan: Plan) -> list[str]:
          "Scenes: `torchladar/conf/config.yaml` defaults (600 km, gate 100 m short) with `scene.input_power_dbm` as listed; "
          "the photodiode CNR is `torchladar.levels.auto.scene_cnr_db`. Errors are the level minus `passband` on "
          "the same scene, +- one MC standard uncertainty (see the module docstring of `benchmarks/fidelity/__init__.py`): "
-         "`if` shares passband's noise draws (paired), `baseband` and `beat` use other seeds (independent; every "
-         "grid point has its own seeds), "
+         "`if` shares passband's noise draws (paired), `baseband`, `rician` and `beat` use other seeds (independent; "
+         "every grid point has its own seeds), "
          "`budget` has no MC uncertainty of its own. *(MC)*: |error| < 2 sigma, i.e. within Monte Carlo "
-         "uncertainty. 'n/a': no measurable signal (S <= N) in one of the two runs.", "",
+         "uncertainty. 'n/a': no measurable signal (S <= N) in one of the two runs. "
+         + only_for_note(res) + "", "",
          "### Run time per pulse", "",
          f"Scene {plan.timing_power_dbm:g} dBm; median (min) over {res['timing_rounds']} interleaved rounds of "
          "the whole run (building the simulator included) / (trials x pulses), with torch at "
@@ -69,9 +70,18 @@ def ladder_intro(res: dict, plan: Plan) -> list[str]:
          f"{plan.baseline_ensemble[0]} x {plan.baseline_ensemble[1]} trials x pulses, one pulse at a time) over the "
          "level's time per pulse. *Throughput*: samples per second at the level's own rate (a sample: one time "
          "sample of one pulse of one trial of the signal the level simulates: passband/if 400 000 real samples "
-         "at 10 GS/s per 40 us pulse, baseband 50 000 complex at 1.25 GS/s, beat 858 at 21.45 MS/s; all pulses "
-         "counted, also where beat folds them into one draw) and passband-equivalent (400 000 per pulse).", ""]
+         "at 10 GS/s per 40 us pulse, baseband 50 000 complex at 1.25 GS/s, beat and rician 858 at 21.45 MS/s; all "
+         "pulses counted, also where beat and rician fold them into one draw) and passband-equivalent (400 000 per "
+         "pulse).", ""]
     return L
+
+
+def only_for_note(res: dict) -> str:
+    """The sentence on the levels that run for one receiver only (``rician``: envelope), where the run has them."""
+    shown = {lv for pt in res["grid"] for lv in pt["levels"]}
+    return " ".join(f"`{lv}` runs for the {det} receiver only (it refuses the other with a ConfigError; beat is "
+                    "exact for the I/Q receiver), so the tables, the figure and the calibration have no rows for it "
+                    "there." for lv, det in ONLY_FOR.items() if lv in shown)
 
 
 def ladder_runtime(res: dict, plan: Plan) -> list[str]:
@@ -105,7 +115,8 @@ def ladder_runtime(res: dict, plan: Plan) -> list[str]:
                          + " | ".join(vsb)
                          + f" | {g(s.get('throughput_samples_s'), '{:.2e}')} | {s['passband_equiv_samples_s']:.2e} |")
     L += ["", "(+: fewer than 3 uncontended samples; all samples used.) The beat level draws N pulses of noise "
-          "as one draw of 1/N the variance (no per-pulse taps), so its time per pulse falls with N; the budget "
+          "as one draw of 1/N the variance (no per-pulse taps), so its time per pulse falls with N (rician too, after "
+          "its once-per-scene exact mean and noise profile); the budget "
           "level computes its closed form once per distinct scene (a fixed scene: once), so its time per pulse falls with trials x pulses.", ""]
     return L
 
@@ -119,7 +130,9 @@ def ladder_errors(res: dict, plan: Plan) -> list[str]:
     for pt in res["grid"]:
         pb = pt["levels"]["passband"]
         pbtxt = "no signal" if pb["output_snr_db"] is None else f"{pb['output_snr_db']:.2f} +- {pb['output_snr_db_sigma']:.2f}"
-        for level in LEVELS[1:]:
+        for level in levels_for(pt["detector"])[1:]:
+            if level not in pt["levels"]:  # a run without the level
+                continue
             st, c = pt["levels"][level], pt["levels"][level]["vs_passband"]
             mc = lambda w: " *(MC)*" if w else ""  # noqa: E731
             err = "n/a" if c["snr_error_db"] is None else f"{fmt_err(c)}{mc(c['snr_within_mc'])}"
@@ -130,7 +143,7 @@ def ladder_errors(res: dict, plan: Plan) -> list[str]:
     tr = plan.trials
     L += ["", "Trials per run (1 / 10 pulses): " + ", ".join(
         f"{lv} {tr[lv][plan.pulses[0]]}" + (f"/{tr[lv][plan.pulses[-1]]}" if len(plan.pulses) > 1 else "")
-        for lv in LEVELS) + "; range RMSE and Pd at the thresholds of `receiver.detection_pfa`. Passband's range "
+        + (f" ({ONLY_FOR[lv]} only)" if lv in ONLY_FOR else "") for lv in LEVELS if lv in tr) + "; range RMSE and Pd at the thresholds of `receiver.detection_pfa`. Passband's range "
         "RMSE below threshold is dominated by outliers anywhere in the window.", ""]
     return L
 
@@ -148,6 +161,14 @@ def ladder_precision(res: dict, plan: Plan) -> list[str]:
             L.append(f"| {r['detector']} | {r['level']} | {r['trials']} | {r['seeds']} | {g(r['seed_scatter_db'], '{:.3f}')} "
                      f"| {g(r['mean_delta_sigma_db'], '{:.3f}')} |")
         L.append("")
+        for r in sc:
+            if r.get("mean_pilot_noise_error_db") is not None:
+                pe, d = r["mean_pilot_noise_error_db"], r["mean_delta_sigma_db"]
+                L += [f"The {r['level']} level's scatter over seeds also holds its pilot's Monte Carlo error of the "
+                      f"noise level (`simulation.validity.pilot_noise_error_db`, {pe:.3f} dB on average here), common "
+                      "to all trials of a run, which the delta method over the run's trials does not see: together "
+                      f"sqrt({d:.3f}^2 + {pe:.3f}^2) = {(d * d + pe * pe) ** 0.5:.3f} dB. The errors against passband "
+                      "above carry the delta-method sigma only.", ""]
     L += ["### float32 against float64", "",
           f"Same seed, so the same float32 normals in both; {plan.precision_trials} trials x 1 pulse. "
           "max |Y32 - Y64| over max |Y64| across the range window of all trials, the same at the true bin, and the "
@@ -206,7 +227,9 @@ def md_floors(res: dict, plan: Plan) -> str:
          "(2 x 25 600 normals per pulse) + irfft/rfft at 400 000 + irfft/rfft at 80 000 (the decimated dechirp); "
          "passband/if iq: randn + ifft/fft (complex) at 80 000; baseband envelope: randn (2 x 24 001) + ifft "
          "(complex) + rfft + irfft + rfft at 50 000; baseband iq: randn (2 x 25 601) + ifft/fft (complex) at "
-         "50 000; beat: randn of 858 (x2 for iq) per trial (one draw for all pulses) + an rfft (fft) of 858. "
+         "50 000; beat: randn of 858 (x2 for iq) per trial (one draw for all pulses) + an rfft (fft) of 858; "
+         "rician (envelope only): the same as beat's, since it draws the same one Gaussian draw at the beat rate (its "
+         "once-per-scene exact mean and noise profile, the pilot included, are in its time, not in its floor). "
          "*floor*: one `torch.randn` for the ensemble; *streams*: the package's per-trial generators "
          "(`torchladar.rng.randn_per_trial`, one seeded generator per trial).", "",
          "| threads | receiver | pulses | level | dtype | trials | level | floor | level / floor | streams floor "
@@ -215,7 +238,7 @@ def md_floors(res: dict, plan: Plan) -> str:
     for th in plan.threads:
         for det in DETECTORS:
             for P in plan.pulses:
-                for level in ("passband", "if", "baseband", "beat"):
+                for level in ("passband", "if", "baseband", "rician", "beat"):
                     for dtype in ("float32", "float64"):
                         s = tim.get(tkey(th, det, P, level, dtype))
                         fl_level = "passband" if level == "if" else level
@@ -249,13 +272,32 @@ def md_targets(res: dict) -> str:
         L += ["", f"auto on the default scene: photodiode CNR {a['cnr_db']:.1f} dB, {a['trials']} trials x "
               f"{a['pulses']} pulses, {a['detector']} receiver; with the new table it picks "
               f"`{a['chosen_with_new_table']}` ({a['reason']}); the simulator (shipped table) ran "
-              f"`{a['auto_fidelity']}`. Output SNR: auto {g(a['auto_snr_db'])} dB, passband "
-              f"{g(a['passband_snr_db'])} dB ('-': no measurable signal).", "",
-              "auto's choice on the grid scenes (`sim.tolerance_db` = "
-              f"{a['tolerance_db']:g} dB):", "",
-              "| receiver | input | CNR | pulses | auto picks |", "| --- | ---: | ---: | ---: | --- |"]
-        for c in a["grid_choices"]:
-            L.append(f"| {c['detector']} | {c['input_power_dbm']:g} dBm | {c['cnr_db']:+.1f} dB | {c['pulses']} | {c['choice']} |")
+              f"`{a['auto_fidelity']}`. Output SNR of that run: auto {g(a['auto_snr_db'])} dB, passband "
+              f"{g(a['passband_snr_db'])} dB ('-': no measurable signal; {a['trials']} trials resolve no error here)."]
+        acc = a.get("accuracy")
+        if acc:
+            c, lin = acc["vs_passband"], acc["vs_passband"]["linear_snr"]
+            L[-1] += (f" The error check on the grid's ensembles ({acc['trials']['level']} trials of `{acc['level']}`, "
+                      f"{acc['trials']['passband']} of passband, {acc['pulses']} pulses, seeds {acc['seeds']['level']} "
+                      f"and {acc['seeds']['passband']}): output SNR {g(acc['level_snr_db'])} against "
+                      f"{g(acc['passband_snr_db'])} dB, "
+                      + (f"error {fmt_err(c)} dB" if acc["measurable"] else "error in dB not measurable (no significant "
+                         "signal in one run)")
+                      + f"; in linear terms {lin['level']:+.4f} against {lin['passband']:+.4f}, difference "
+                      f"{lin['difference']:+.4f} +- {lin['sigma']:.4f}"
+                      + (" (within MC)." if lin["within_mc"] else " (beyond 2 sigma)."))
+        choices = a["grid_choices"]
+        shipped = all(c.get("shipped_table_choice", c["choice"]) == c["choice"] for c in choices)
+        L += ["", "auto's choice on the grid scenes (`torchladar.levels.auto.choose` with this run's table, "
+              f"`sim.tolerance_db` = {a['tolerance_db']:g} dB"
+              + ("; the same as `resolve_fidelity` with the table the package ships" if shipped and
+                 any("shipped_table_choice" in c for c in choices) else "") + "):", ""]
+        extra = not shipped
+        L += ["| receiver | input | CNR | pulses | auto picks |" + (" shipped table |" if extra else ""),
+              "| --- | ---: | ---: | ---: | --- |" + (" --- |" if extra else "")]
+        for c in choices:
+            L.append(f"| {c['detector']} | {c['input_power_dbm']:g} dBm | {c['cnr_db']:+.1f} dB | {c['pulses']} "
+                     f"| {c['choice']} |" + (f" {c.get('shipped_table_choice', '-')} |" if extra else ""))
     L.append("")
     return "\n".join(L)
 

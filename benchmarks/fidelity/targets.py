@@ -82,6 +82,13 @@ def floor_limits(tim: dict, th: int, P_ref: int) -> list[str]:
                    f"{b['median_s'] / bf['median_s']:.1f}x; and the per-trial generators "
                    f"(`randn_per_trial` seeds one generator per trial: {bs['median_s'] / bf['median_s']:.1f}x the "
                    "bare RNG floor)")
+    r = tim.get(tkey(th, "envelope", P_ref, "rician"))
+    rf = tim.get(tkey(th, "envelope", P_ref, "rician", kind="floor"))
+    if r and rf and r.get("run_only_median_s"):
+        lim.append(f"rician: beat's draw plus its once-per-scene work (the exact Rician mean through the baseband "
+                   "receiver's stages at 1.25 GS/s, and the noise profile: the closed form, or a pilot of baseband "
+                   f"pulses{r.get('pilot_note', '')}): without building, the run is "
+                   f"{r['run_only_median_s'] / rf['median_s']:.1f}x the floor instead of {r['median_s'] / rf['median_s']:.1f}x")
     q = tim.get(tkey(th, "iq", P_ref, "passband"))
     if q and "over_floor_median" in q:
         lim.append(f"passband iq ({q['over_floor_median']:.1f}x): its plan has no 400 000-point FFT, but per pulse "
@@ -151,15 +158,51 @@ def beat_target(pts: list[dict]) -> dict:
                      + ("; " + ", ".join(f"{p:g} dBm x {P} {n} ({zz:.1f} sigma)" for p, P, n, zz in over2) if over2 else "")}
 
 
+def auto_error_verdict(a: dict) -> tuple[bool | None, str]:
+    """Whether auto's error on the default scene is within ``sim.tolerance_db`` (None: not resolved),
+    and the text: from the check on the grid's ensembles (``accuracy``) where the run has one; the
+    default run's own 8 trials cannot resolve it."""
+    tol = a["tolerance_db"]
+    if a.get("identical_spectrum"):
+        return True, "error +0.00 dB (auto ran passband itself: the same spectra)"
+    acc = a.get("accuracy")
+    if not acc:  # a run before the check: the default run's own difference
+        within = a["error_db"] is not None and abs(a["error_db"]) <= tol
+        return within, "error " + ("n/a" if a["error_db"] is None else f"{a['error_db']:+.2f} dB") + f" ({a['error_note']})"
+    c, lin = acc["vs_passband"], acc["vs_passband"]["linear_snr"]
+    ens = (f"{acc['trials']['level']} trials of {acc['level']} against {acc['trials']['passband']} of passband, "
+           f"{acc['pulses']} pulses")
+    lin_txt = (f"linear output SNR {lin['level']:+.4f} against {lin['passband']:+.4f}, difference "
+               f"{lin['difference']:+.4f} +- {lin['sigma']:.4f}" + (" *(MC)*" if lin["within_mc"] else ""))
+    if acc["measurable"]:
+        e, sg = c["snr_error_db"], c["snr_error_sigma_db"]
+        verdict = True if abs(e) <= tol else (False if abs(e) - 2 * sg > tol else None)
+        return verdict, f"error {fmt_err(c)} dB ({ens}; {lin_txt})"
+    exact = (a.get("validity") or {}).get("exact")
+    return None, (f"error in dB not measurable: no significant signal in "
+                  f"{'passband' if (acc['signal_significance']['passband'] or 0) <= 2 else acc['level']} at {ens} "
+                  f"({lin_txt}); {acc['level']} is " + ("exact by construction here (simulation.validity)"
+                                                        if exact else "not exact by construction here"))
+
+
 def auto_target(a: dict) -> dict:
     """auto on the default scene: >= 50x faster than passband, its error within tolerance."""
-    within = a["error_db"] is not None and abs(a["error_db"]) <= a["tolerance_db"]
     sp = "; ".join(f"{v['speedup_median']:.2f}x at {th_txt(v['threads'])}" for v in a["time"].values())
+    fast = max(v["speedup_median"] for v in a["time"].values()) >= 50
+    within, err = auto_error_verdict(a)
+    reached = False if (not fast or within is False) else within
+    limit = a["reason"]
+    if not fast and a["auto_fidelity"] != "passband":
+        t = a["time"][next(iter(a["time"]))]
+        per_scene = t["auto"]["median_s"] * a["trials"] * a["pulses"]
+        limit += (f"; speed: {a['trials']} x {a['pulses']} pulses are too few to amortise {a['auto_fidelity']}'s "
+                  f"once-per-scene work: the whole auto run takes {per_scene * 1e3:.0f} ms (median; the simulator's own "
+                  f"runtime_s {a['auto_run_only_s'] * 1e3:.0f} ms, the rest is building it), passband "
+                  f"{t['passband']['median_s'] * 1e3:.1f} ms per pulse")
     return {"target": "auto on the default scene >= 50x faster than passband, error within tolerance",
-            "reached": max(v["speedup_median"] for v in a["time"].values()) >= 50 and within,
-            "value": f"auto ran {a['auto_fidelity']} (CNR {a['cnr_db']:.1f} dB): {sp} (median), error "
-                     + ("n/a" if a["error_db"] is None else f"{a['error_db']:+.2f} dB") + f" ({a['error_note']})",
-            "limit": a["reason"], "measured": a["speedup_median"]}
+            "reached": reached,
+            "value": f"auto ran {a['auto_fidelity']} (CNR {a['cnr_db']:.1f} dB): {sp} (median); {err}",
+            "limit": limit + ("" if within is not None else "; error not resolved"), "measured": a["speedup_median"]}
 
 
 def linearity_target(scaling: dict) -> dict:

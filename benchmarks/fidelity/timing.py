@@ -13,11 +13,13 @@ import torch
 from torchladar.rng import randn_per_trial
 from torchladar.simulator import Simulator
 
-from benchmarks.fidelity.plan import DETECTORS, LEVELS, Plan, compose, overrides, run_sim, samples_per_pulse
+from benchmarks.fidelity.plan import DETECTORS, Plan, compose, levels_for, overrides, run_sim, samples_per_pulse
 from benchmarks.machine import cpu_snapshot, other_load
 
 
 PASSBAND_SAMPLES = 400_000
+#: the levels whose floors are timed (if shares passband's; rician draws as beat does)
+FLOOR_LEVELS = ("passband", "baseband", "beat", "rician")
 
 
 class Sampler:
@@ -122,9 +124,9 @@ def floor_fn(sim: Simulator, trials: int, pulses: int, streams: bool) -> Callabl
                 torch.fft.ifft(X)
                 torch.fft.fft(X)
         return f
-    if fid == "beat":
+    if fid in ("beat", "rician"):
         nb = lv.n_beat
-        draws = 1  # no taps: N pulses folded into one draw
+        draws = 1  # no taps: N pulses folded into one draw (rician: the same draw, of its own noise profile)
 
         def f():
             if det == "envelope":
@@ -156,7 +158,7 @@ def build_timing_cases(plan: Plan, device: str, baseline) -> list[Case]:
         for det in DETECTORS:
             # the primary thread count at every pulse count, the others at the largest only
             for P in plan.pulses if th == plan.threads[0] else [max(plan.pulses)]:
-                for level in LEVELS:
+                for level in levels_for(det):
                     T = plan.timing_trials[level][P]
                     # float64 at the primary thread count and the largest pulse count only (run time)
                     f64 = plan.time_float64 and level not in ("budget", "if") and th == plan.threads[0] and \
@@ -169,9 +171,17 @@ def build_timing_cases(plan: Plan, device: str, baseline) -> list[Case]:
                             return out.results["runtime_s"]
 
                         probe = Simulator.from_config(cfg)
+                        extra = {"samples_per_pulse": samples_per_pulse(probe)}
+                        if level == "rician":
+                            lv = probe.level
+                            extra["pilot_note"] = (
+                                " (here the closed form)" if lv.noise_only else
+                                f" (here a pilot of {lv.pilot_first_pulses()} to {lv.pilot_pulses} pulse pairs)"
+                                if lv.controlled and cfg.sim.pilot_pulses is None else
+                                f" (here {lv.pilot_pulses} pulses)")
                         cases.append(Case(tkey(th, det, P, level, dtype), "level", det, level, dtype, P, T, fn,
-                                          extra={"samples_per_pulse": samples_per_pulse(probe)}, threads=th))
-                        if level in ("passband", "baseband", "beat"):
+                                          extra=extra, threads=th))
+                        if level in FLOOR_LEVELS:
                             for kind in ("floor", "floor_streams"):
                                 cases.append(Case(tkey(th, det, P, level, dtype, kind), kind, det, level, dtype, P,
                                                   T, floor_fn(probe, T, P, kind == "floor_streams"), threads=th))
@@ -216,6 +226,8 @@ def timing_summary(cases: list[Case], busy_limit: float) -> dict[str, dict]:
                  threads=c.threads, samples=[{"s": t, "other_load_cores": ld} for t, ld in c.samples])
         if "run_only_s" in c.extra:
             s["run_only_median_s"] = statistics.median(c.extra["run_only_s"]) / per
+        if "pilot_note" in c.extra:
+            s["pilot_note"] = c.extra["pilot_note"]
         if c.extra.get("samples_per_pulse"):
             spp = c.extra["samples_per_pulse"]
             s["samples_per_pulse"] = spp
