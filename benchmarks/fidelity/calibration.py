@@ -43,7 +43,9 @@ def calibration_entry(pt: dict, level: str, tim: dict, th: int) -> dict:
     measurable = c["snr_error_db"] is not None and c["snr_error_sigma_db"] is not None and \
         math.isfinite(c["snr_error_sigma_db"]) and all(sig is None or sig > 2 for sig in significant)
     return {
-        "detector": det, "fidelity": level, "cnr_db": round(pt["cnr_db"], 3),
+        # the CNR as computed, not rounded: auto brackets a scene's CNR within 1e-6 dB, and rounded to 3
+        # decimals the grid's own top scene (13.83516 dB) fell outside the calibrated range (13.835 dB)
+        "detector": det, "fidelity": level, "cnr_db": pt["cnr_db"],
         "input_power_dbm": pt["input_power_dbm"], "pulses": P,
         "snr_error_db": c["snr_error_db"] if c["snr_error_db"] is not None else 0.0,
         "snr_error_sigma_db": c["snr_error_sigma_db"] if measurable else UNMEASURABLE_SIGMA_DB,
