@@ -108,7 +108,7 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     if a.render:
         saved = json.loads(Path(a.json).read_text())
-        a.scenes, a.seed = saved["summary"]["scenes"], saved["seed"]
+        a.scenes, a.seed, a.reference = saved["summary"]["scenes"], saved["seed"], saved.get("reference")
         Path(a.out).write_text(markdown(saved["summary"], saved["scenes"], a, saved["machine"], saved["numpy_per_pulse_s"],
                                           saved["date"]))
         return
@@ -145,11 +145,22 @@ def main(argv=None) -> None:
         print(f"{i:3d} {level:<9} passband {fmt(ref['output_snr_db'])} auto {fmt(auto['output_snr_db'])} "
               f"{'ok ' if ok else 'BAD'} {numpy_per_pulse[T] / per_pulse:8.0f}x", flush=True)
     summary = summarise(rows)
+    a.reference = reference_origin(a.reference)
     Path(a.json).write_text(json.dumps({"machine": machine(), "date": time.strftime("%Y-%m-%d"), "seed": a.seed,
+                                        "reference": a.reference,
                                         "numpy_per_pulse_s": {str(k): v for k, v in numpy_per_pulse.items()},
                                         "summary": summary, "scenes": rows}, indent=1, default=str))
     Path(a.out).write_text(markdown(summary, rows, a, machine(), {f"{k:g}": v for k, v in numpy_per_pulse.items()}))
     print(json.dumps(summary, indent=1))
+
+
+def reference_origin(path: str | None) -> str | None:
+    """Where reused passband results come from, for the document: the earlier JSON's date and its
+    own origin (a chain of reuses names the run that computed them)."""
+    if not path:
+        return None
+    saved = json.loads(Path(path).read_text())
+    return saved.get("reference") or f"the run of {saved['date']} (its benchmarks/results/auto_grid.json)"
 
 
 def reference_trials(pulses: int, T: float) -> int:
@@ -226,14 +237,15 @@ def markdown(summary: dict, rows: list[dict], a, m: dict, numpy_per_pulse: dict[
              date: str | None = None) -> str:
     ran = summary["ran"]
     lines = ["# `auto` on random scenes", "",
-             f"Produced by `python -m benchmarks.auto_grid --scenes {a.scenes} --seed {a.seed}` on {machine_line(m)} "
+             f"Produced by `python -m benchmarks.auto_grid --scenes {a.scenes} --seed {a.seed}"
+             f"{' --reference <an earlier JSON>' if getattr(a, 'reference', None) else ''}` on {machine_line(m)} "
              f"({date or time.strftime('%Y-%m-%d')}). The scene distribution and the agreement rule are in the module's docstring.",
              "", f"* scenes: {summary['scenes']} drawn, {ran} run, {summary['refused']} refused by configuration checks",
              f"* auto within `sim.tolerance_db` (0.5 dB) plus Monte Carlo of passband: {summary['within_tolerance']} of {ran}",
              f"* auto at least 100x the NumPy chain per pulse: {summary['at_least_100x']} of {ran}",
              f"* passband references: {ran - summary.get('passband_reused', 0)} computed in this run, "
-             f"{summary.get('passband_reused', 0)} reused from an earlier run's JSON (`--reference`: the same scene, "
-             "trials and seed)", "",
+             f"{summary.get('passband_reused', 0)} reused from "
+             f"{getattr(a, 'reference', None) or 'an earlier run'} (`--reference`: the same scene, trials and seed)", "",
              "| level auto chose | scenes | within tolerance | median speed-up over NumPy |", "| --- | ---: | ---: | ---: |"]
     for k, v in sorted(summary["levels"].items(), key=lambda kv: -kv[1]["scenes"]):
         lines.append(f"| {k} | {v['scenes']} | {v['within_tolerance']} | {v['median_speedup']:.0f}x |")
