@@ -3,6 +3,7 @@ composes and runs a configuration (on a snapshot of ``conf/``)."""
 
 from __future__ import annotations
 
+import atexit
 import math
 import shutil
 import tempfile
@@ -109,10 +110,12 @@ _CONF_SNAPSHOT: Path | None = None
 
 def snapshot_conf() -> Path:
     """Copy ``conf/`` once, so that a long run composes the configuration its code was imported with,
-    whatever happens to the working tree meanwhile."""
+    whatever happens to the working tree meanwhile (removed when the process exits)."""
     global _CONF_SNAPSHOT
     if _CONF_SNAPSHOT is None:
-        dst = Path(tempfile.mkdtemp(prefix="benchmarks-fidelity-conf-")) / "conf"
+        top = Path(tempfile.mkdtemp(prefix="benchmarks-fidelity-conf-"))
+        atexit.register(shutil.rmtree, top, ignore_errors=True)
+        dst = top / "conf"
         shutil.copytree(_app.CONF_DIR, dst)
         _CONF_SNAPSHOT = dst
     return _CONF_SNAPSHOT
