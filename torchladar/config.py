@@ -43,6 +43,12 @@ class SystemConfig:
     pri_s: float = 100e-6  # pulse repetition interval [s]
     chirp_phase_rad: float = 0.0  # chirp start phase phi [rad]
     chirp_direction: str = "up"  # up | down (from the stop frequency) | up_down (alternate pulses: up, down, ...)
+    # chirp nonlinearity (docs/physics.md, section 6): the transmitted chirp's instantaneous-frequency error df(t)
+    chirp_nonlinearity_model: str = "none"  # none (a linear chirp) | polynomial (A*P_n(2t/T - 1), Legendre) | sinusoidal (A*sin(2*pi*t/P))
+    chirp_nonlinearity_hz: float = 1e6  # its peak frequency error A [Hz] (0: none)
+    chirp_nonlinearity_order: int = 2  # polynomial: the order n, 2 (quadratic bow) | 3 (cubic)
+    chirp_nonlinearity_period_s: float = 10e-6  # sinusoidal: the ripple period P [s]
+    reference_correction: bool = False  # the receiver's reference chirp carries the same error (a reference-chirp correction)
     modulation_index: float = 1.0  # AM modulation index a (eq. 4-2)
     modulation: str = "field"  # field | intensity
     # local oscillator and photodiode (eqs. 3-12, 3-13, 3-16)

@@ -33,7 +33,7 @@ from torch import nn
 from torchladar.filters import MaskFilter
 from torchladar.signal import Signal
 from torchladar.units import db_to_amplitude
-from torchladar.waveform import analytic_chirp, chirp
+from torchladar.waveform import ChirpNonlinearity, analytic_chirp, chirp
 
 
 def _whole_bins(freq_hz: float, sig: Signal) -> int | None:
@@ -256,13 +256,15 @@ class Dechirp(nn.Module):
     beat from ``-|k|*dtau`` to ``+|k|*dtau`` so the range window is the same for both directions.
 
     The reference starts at the window start, i.e. it is the transmitted chirp delayed to the
-    range gate. It is built in float64 (:mod:`torchladar.waveform`) and kept as a buffer.
+    range gate; ``error`` (a reference-chirp correction, ``system.reference_correction``) gives it
+    the transmitted chirp's frequency error too (:class:`~torchladar.waveform.ChirpNonlinearity`). It is built in float64 (:mod:`torchladar.waveform`) and kept as a buffer.
     """
 
     def __init__(self, start_hz: float, rate_hz_s: float, duration_s: float, phase_rad: float = 0.0,
-                 analytic: bool = False):
+                 analytic: bool = False, error: ChirpNonlinearity | None = None):
         super().__init__()
         self.start_hz, self.rate_hz_s, self.duration_s = start_hz, rate_hz_s, duration_s
+        self.error = error  # the reference's frequency error (a reference-chirp correction); None: linear
         self.phase_rad, self.analytic = phase_rad, analytic
         self.mirror = analytic and rate_hz_s < 0  # a down chirp's complex product is conjugated
         self.register_buffer("ref", None, persistent=False)
@@ -277,9 +279,10 @@ class Dechirp(nn.Module):
             t = torch.arange(n, dtype=torch.float64, device=device) / sample_rate_hz
             if self.analytic:
                 self.ref = analytic_chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad,
-                                          dtype=dtype)
+                                          dtype=dtype, error=self.error)
             else:
-                self.ref = chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad, dtype=dtype)
+                self.ref = chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad, dtype=dtype,
+                                 error=self.error)
             self._ref_key = key
         return self.ref
 

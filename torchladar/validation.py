@@ -21,7 +21,8 @@ from omegaconf import DictConfig, OmegaConf
 from torchladar.config import Config, ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
-from torchladar.waveform import chirp_rate_hz_s, chirp_stop_hz
+from torchladar.waveform import (NONLINEARITY_MODELS, NONLINEARITY_ORDERS, chirp_nonlinearity, chirp_rate_hz_s,
+                                 chirp_stop_hz)
 
 __all__ = ["ConfigError", "validate", "validate_run", "check_memory"]
 
@@ -75,6 +76,7 @@ def validate_system(s: Any) -> None:
     _choice(s, p, "filter_shape", ("brickwall", "butterworth"))
     _check(isinstance(s.filter_order, int) and 1 <= s.filter_order <= 64, "system.filter_order",
            s.filter_order, "must be an integer in [1, 64]")
+    validate_nonlinearity(s)
     rin = getattr(s, "lo_rin_db_hz", None)
     _check(rin is None or (isinstance(rin, (int, float)) and not isinstance(rin, bool) and RIN_DB_HZ[0] <= rin <= RIN_DB_HZ[1]),
            "system.lo_rin_db_hz", rin, f"must be null (no LO intensity noise) or a RIN in [{RIN_DB_HZ[0]:g}, "
@@ -96,6 +98,44 @@ def validate_system(s: Any) -> None:
            "terms of the dechirp)")
     _check(s.lpf2_hz * s.pulse_length_s >= 16, "system.lpf2_hz", s.lpf2_hz,
            f"the range window must hold at least 16 bins of 1/T = {1 / s.pulse_length_s:g} Hz")
+
+
+def validate_nonlinearity(s: Any) -> None:
+    """``system.chirp_nonlinearity_*`` and ``system.reference_correction`` (docs/physics.md, section 6)."""
+    p = "system"
+    _choice(s, p, "chirp_nonlinearity_model", NONLINEARITY_MODELS)
+    peak = s.chirp_nonlinearity_hz
+    _check(isinstance(peak, (int, float)) and not isinstance(peak, bool) and math.isfinite(peak)
+           and 0 <= peak <= s.chirp_bandwidth_hz / 4, "system.chirp_nonlinearity_hz", peak,
+           f"must be a peak frequency error in [0, system.chirp_bandwidth_hz/4 = {s.chirp_bandwidth_hz / 4:g}] Hz")
+    order = s.chirp_nonlinearity_order
+    _check(isinstance(order, int) and not isinstance(order, bool) and order in NONLINEARITY_ORDERS,
+           "system.chirp_nonlinearity_order", order, "must be 2 (a quadratic bow) or 3 (cubic)")
+    period = s.chirp_nonlinearity_period_s
+    _check(isinstance(period, (int, float)) and not isinstance(period, bool) and math.isfinite(period)
+           and period * s.chirp_bandwidth_hz >= 1, "system.chirp_nonlinearity_period_s", period,
+           f"must be a ripple period [s] >= 1/system.chirp_bandwidth_hz = {1 / s.chirp_bandwidth_hz:g} s")
+    _check(isinstance(s.reference_correction, bool), "system.reference_correction", s.reference_correction,
+           "must be true or false")
+    if chirp_nonlinearity(s) is not None:
+        _check(s.chirp_start_hz - peak > s.lpf2_hz, "system.chirp_nonlinearity_hz", peak,
+               f"the chirp's lowest frequency system.chirp_start_hz - system.chirp_nonlinearity_hz must stay above "
+               f"system.lpf2_hz = {s.lpf2_hz:g} Hz (LPF2 must reject the dechirp's sum terms)")
+
+
+#: the levels that model a nonlinear chirp (``system.chirp_nonlinearity_model``): the sampled chains
+NONLINEAR_CHIRP_LEVELS = ("passband", "if", "baseband")
+
+
+def _nonlinear_chirp(cfg: Any, fidelity: str) -> None:
+    """beat, rician and budget synthesise the dechirped tone (its statistics) of a linear chirp."""
+    s = cfg.system
+    if fidelity not in NONLINEAR_CHIRP_LEVELS and chirp_nonlinearity(s) is not None:
+        what = {"beat": "it synthesises the dechirped tone of a linear chirp",
+                "rician": "its beat-domain draws and noise profile assume a linear chirp",
+                "budget": "the closed form assumes a linear chirp"}.get(fidelity, "it assumes a linear chirp")
+        raise ConfigError(f"system.chirp_nonlinearity_model = {s.chirp_nonlinearity_model!r} is invalid for "
+                          f"sim.fidelity = {fidelity!r}: {what}; use passband, if or baseband")
 
 
 #: the AM sidebands of the chirp about a carrier f: f - f_stop .. f - f0 and f + f0 .. f + f_stop
@@ -614,6 +654,7 @@ def validate_run(cfg: Any, fidelity: str) -> None:
     if up_down and sim.pulses < 2:
         raise ConfigError(f"system.chirp_direction = 'up_down' alternates up and down chirps: sim.pulses = "
                           f"{sim.pulses} must be at least 2")
+    _nonlinear_chirp(cfg, fidelity)
     stages = custom_stages(cfg)
     if stages and fidelity in ("beat", "budget"):
         raise ConfigError(f"receiver.chain.stages = {stages} is invalid for sim.fidelity = {fidelity!r}: it "
@@ -652,6 +693,7 @@ def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
         ("Doppler (impairments.*_velocity_m_s)", imp.doppler_hz != 0.0),
         ("non-coherent integration (receiver.integration)", imp.noncoherent),
         ("custom receiver stages (receiver.chain.stages)", bool(custom_stages(cfg))),
+        ("a nonlinear chirp (system.chirp_nonlinearity_model)", chirp_nonlinearity(cfg.system) is not None),
         ("a per-trial scene (the noise profile is measured per scene)", per_trial_scene)) if on]
     return why
 

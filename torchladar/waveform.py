@@ -2,6 +2,11 @@
 
 ``m(t) = cos(2*pi*(f0*t + k*t**2/2) + phi_c)`` for ``0 <= t <= T``, ``k = B/T``, and 0 outside.
 
+Chirp nonlinearity (``system.chirp_nonlinearity_model``, :class:`ChirpNonlinearity`,
+docs/physics.md section 6): an instantaneous-frequency error ``df(t)`` adds
+``E(t) = int_0^t df(t') dt'`` cycles to the phase, ``2*pi*(f0*t + k*t**2/2 + E(t)) + phi_c``; the
+sampled levels pass it as ``error`` (None, the default: the linear chirp, bitwise unchanged).
+
 Precision: the phase is accumulated in *cycles* in float64 and wrapped to [0, 1) before the
 cosine, whatever the dtype of the result. A float32 phase over a 1 ms pulse at 1 GHz holds
 ~1e6 cycles with a resolution of ~0.06 cycles; the wrapped float64 phase is good to ~1e-10.
@@ -18,6 +23,7 @@ tensor([1., 1., 0.], dtype=torch.float64)
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 
@@ -28,15 +34,85 @@ def chirp_rate_hz_s(system) -> float:
 
 
 def chirp_stop_hz(system) -> float:
-    """The highest modulation frequency ``f0 + B`` [Hz] of a ``system`` config."""
-    return system.chirp_start_hz + system.chirp_bandwidth_hz
+    """The highest modulation frequency ``f0 + B`` [Hz] of a ``system`` config (plus the peak
+    frequency error ``system.chirp_nonlinearity_hz`` of a nonlinear chirp, :func:`chirp_nonlinearity`)."""
+    stop = system.chirp_start_hz + system.chirp_bandwidth_hz
+    error = chirp_nonlinearity(system)
+    return stop + error.peak_hz if error is not None else stop
 
 
-def chirp_phase_cycles(t_s: torch.Tensor, start_hz: float, rate_hz_s: float, phase_rad: float = 0.0
-                       ) -> torch.Tensor:
-    """Wrapped chirp phase ``frac(f0*t + k*t**2/2 + phi_c/(2*pi))`` in cycles, float64."""
+#: ``system.chirp_nonlinearity_model``'s options
+NONLINEARITY_MODELS = ("none", "polynomial", "sinusoidal")
+#: ``system.chirp_nonlinearity_order``'s options (polynomial): 2, the quadratic bow; 3, the cubic
+NONLINEARITY_ORDERS = (2, 3)
+
+
+@dataclass(frozen=True)
+class ChirpNonlinearity:
+    """The transmitted chirp's instantaneous-frequency error ``df(t)`` [Hz] over the pulse ``0 <= t <= T``.
+
+    ``polynomial``: ``df = A*P_n(u)``, ``u = 2*t/T - 1``, ``P_n`` the Legendre polynomial of order
+    ``n`` (2: ``(3u**2 - 1)/2``, the quadratic bow; 3: ``(5u**3 - 3u)/2``, the cubic): orthogonal
+    to a constant and a linear error (a frequency offset and a rate error, which are not
+    nonlinearity), peak ``|df| = A`` at the pulse's ends. ``sinusoidal``: ``df = A*sin(2*pi*t/P)``.
+    ``A = peak_hz``, ``P = period_s``. :meth:`phase_cycles` is ``E(t) = int_0^t df`` in cycles.
+
+    >>> e = ChirpNonlinearity("sinusoidal", 1e6, 40e-6, period_s=10e-6)
+    >>> round(float(e.phase_cycles(torch.tensor([5e-6], dtype=torch.float64))[0]), 6)  # A*P/pi at P/2
+    3.183099
+    """
+
+    model: str
+    peak_hz: float
+    duration_s: float
+    order: int = 2
+    period_s: float = 0.0
+
+    def error_hz(self, t_s: torch.Tensor) -> torch.Tensor:
+        """``df(t)`` [Hz], float64."""
+        t = t_s.to(torch.float64)
+        if self.model == "sinusoidal":
+            return self.peak_hz * torch.sin(2 * math.pi * t / self.period_s)
+        u = 2.0 * t / self.duration_s - 1.0
+        p = (3 * u * u - 1) / 2 if self.order == 2 else (5 * u * u * u - 3 * u) / 2
+        return self.peak_hz * p
+
+    def phase_cycles(self, t_s: torch.Tensor) -> torch.Tensor:
+        """``E(t) = int_0^t df(t') dt'`` [cycles], float64 (not wrapped)."""
+        t = t_s.to(torch.float64)
+        if self.model == "sinusoidal":  # A*P/(2*pi)*(1 - cos(2*pi*t/P))
+            return self.peak_hz * self.period_s / (2 * math.pi) * (1 - torch.cos(2 * math.pi * t / self.period_s))
+        # int P_n du = (P_{n+1} - P_{n-1})/(2n + 1), zero at u = -1; dt = T/2 du
+        u = 2.0 * t / self.duration_s - 1.0
+        q = (u * u * u - u) / 2 if self.order == 2 else (5 * u ** 4 - 6 * u * u + 1) / 8
+        return (self.peak_hz * self.duration_s / 2) * q
+
+
+def chirp_nonlinearity(system) -> ChirpNonlinearity | None:
+    """The transmitted chirp's frequency error of a ``system`` config; None for a linear chirp
+    (``system.chirp_nonlinearity_model = none`` or a zero ``system.chirp_nonlinearity_hz``)."""
+    model = getattr(system, "chirp_nonlinearity_model", "none")
+    peak = float(getattr(system, "chirp_nonlinearity_hz", 0.0) or 0.0)
+    if model == "none" or peak == 0.0:
+        return None
+    return ChirpNonlinearity(model, peak, float(system.pulse_length_s), int(getattr(system, "chirp_nonlinearity_order", 2)),
+                             float(getattr(system, "chirp_nonlinearity_period_s", 0.0)))
+
+
+def reference_nonlinearity(system) -> ChirpNonlinearity | None:
+    """The receiver's reference chirp's frequency error: the transmitted one's with
+    ``system.reference_correction`` (a reference-chirp correction), None (linear) without."""
+    return chirp_nonlinearity(system) if getattr(system, "reference_correction", False) else None
+
+
+def chirp_phase_cycles(t_s: torch.Tensor, start_hz: float, rate_hz_s: float, phase_rad: float = 0.0,
+                       error: ChirpNonlinearity | None = None) -> torch.Tensor:
+    """Wrapped chirp phase ``frac(f0*t + k*t**2/2 + E(t) + phi_c/(2*pi))`` in cycles, float64
+    (``E`` the frequency ``error``'s phase, :class:`ChirpNonlinearity`; None: none)."""
     t = t_s.to(torch.float64)
     cycles = start_hz * t + 0.5 * rate_hz_s * t * t + phase_rad / (2 * math.pi)
+    if error is not None:
+        cycles = cycles + error.phase_cycles(t)
     return cycles - torch.floor(cycles)
 
 
@@ -46,16 +122,19 @@ def chirp_gate(t_s: torch.Tensor, duration_s: float) -> torch.Tensor:
 
 
 def chirp(t_s: torch.Tensor, start_hz: float, rate_hz_s: float, duration_s: float,
-          phase_rad: float = 0.0, dtype: torch.dtype = torch.float64) -> torch.Tensor:
-    """The unit-amplitude chirp m(t), zero outside the pulse, cast to ``dtype``."""
-    phase = chirp_phase_cycles(t_s, start_hz, rate_hz_s, phase_rad)
+          phase_rad: float = 0.0, dtype: torch.dtype = torch.float64,
+          error: ChirpNonlinearity | None = None) -> torch.Tensor:
+    """The unit-amplitude chirp m(t), zero outside the pulse, cast to ``dtype`` (with the
+    frequency ``error``, if any)."""
+    phase = chirp_phase_cycles(t_s, start_hz, rate_hz_s, phase_rad, error)
     return (torch.cos(2 * math.pi * phase) * chirp_gate(t_s, duration_s)).to(dtype)
 
 
 def analytic_chirp(t_s: torch.Tensor, start_hz: float, rate_hz_s: float, duration_s: float,
-                   phase_rad: float = 0.0, dtype: torch.dtype = torch.complex128) -> torch.Tensor:
+                   phase_rad: float = 0.0, dtype: torch.dtype = torch.complex128,
+                   error: ChirpNonlinearity | None = None) -> torch.Tensor:
     """``exp(j*2*pi*phase(t))`` inside the pulse, 0 outside: the I/Q receiver's reference."""
-    phase = chirp_phase_cycles(t_s, start_hz, rate_hz_s, phase_rad)
+    phase = chirp_phase_cycles(t_s, start_hz, rate_hz_s, phase_rad, error)
     return (torch.polar(chirp_gate(t_s, duration_s), 2 * math.pi * phase)).to(dtype)
 
 

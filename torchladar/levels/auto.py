@@ -80,7 +80,16 @@ FREE_KEYS = {"system": {"name"},
 #: group is on, so that it never leaves the calibration uncovered by itself (``receiver.cmrr_db``
 #: of a single-ended receiver). The LO's RIN and a balanced pair (``system.lo_rin_db_hz``,
 #: ``receiver.balanced``) are not free: the calibration grid has neither (the exact levels model them)
-INERT_UNLESS = (("receiver", "cmrr_db", "balanced"),)
+INERT_UNLESS = (("receiver", "cmrr_db", "balanced"),
+                ("system", "chirp_nonlinearity_hz", "chirp_nonlinearity_model"),
+                ("system", "chirp_nonlinearity_order", "chirp_nonlinearity_model"),
+                ("system", "chirp_nonlinearity_period_s", "chirp_nonlinearity_model"),
+                ("system", "reference_correction", "chirp_nonlinearity_model"))
+#: a switch of :data:`INERT_UNLESS` is off at these values (``system.chirp_nonlinearity_model = none``).
+#: A nonlinear chirp is not free (the calibration grid's chirp is linear); the levels that assume a
+#: linear chirp (beat, rician, budget) refuse it (``validation.validate_run``), so :func:`exact_domain`
+#: does not take them as exact either: auto runs baseband, if or passband
+_OFF = (False, None, "none")
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
 #: for the I/Q receiver every level models the linear chain (budget and beat without the
 #: direct-detection term); for the envelope receiver rician and baseband are the ideal envelope
@@ -124,7 +133,7 @@ def uncovered_options(cfg: Any) -> list[str]:
         for key, value in (mine.get(group) or {}).items():
             if key not in free and ref.get(group, {}).get(key) != value:
                 out.append(f"{group}.{key}")
-    inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if not (mine.get(g) or {}).get(needs, False)}
+    inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if (mine.get(g) or {}).get(needs, False) in _OFF}
     return [k for k in out if k not in inert]
 
 

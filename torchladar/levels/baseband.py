@@ -82,7 +82,7 @@ class BasebandLevel(SampledLevel):
         t = torch.arange(self.n, dtype=torch.float64, device=dev) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
-        m = chirp(tr, *su.sweep, s.pulse_length_s, s.chirp_phase_rad)
+        m = chirp(tr, *su.sweep, s.pulse_length_s, s.chirp_phase_rad, error=su.chirp_error)
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         theta = su.if_phase_rad(scene).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
@@ -131,7 +131,7 @@ class BasebandLevel(SampledLevel):
         su, s = self.setup, self.setup.system
         a = su.modulation_index(scene)
         gate = chirp_gate(tr, s.pulse_length_s)
-        phase = 2 * math.pi * chirp_phase_cycles(tr, *su.sweep, s.chirp_phase_rad)
+        phase = 2 * math.pi * chirp_phase_cycles(tr, *su.sweep, s.chirp_phase_rad, su.chirp_error)
         one = torch.exp(1j * phase) * gate
         if s.modulation == "field":  # (1 + a*m)^2/(1 + a^2/2), analytic: DC + 2a e^{j psi} + a^2/2 e^{j 2 psi}
             two = torch.exp(2j * phase) * gate

@@ -33,7 +33,7 @@ from torchladar.photodetector import (common_mode_gain, lo_noise_options, noise_
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
-from torchladar.waveform import chirp_rate_hz_s, envelope_harmonics
+from torchladar.waveform import ChirpNonlinearity, chirp_nonlinearity, chirp_rate_hz_s, envelope_harmonics
 
 
 def _typed(node):
@@ -78,6 +78,14 @@ class Setup:
     @property
     def chirp_rate_hz_s(self) -> float:
         return chirp_rate_hz_s(self.system)
+
+    @cached_property
+    def chirp_error(self) -> ChirpNonlinearity | None:
+        """The transmitted chirp's frequency error (``system.chirp_nonlinearity_model``,
+        :func:`~torchladar.waveform.chirp_nonlinearity`); None: a linear chirp. The sampled levels
+        add it to the transmitted chirp (and :class:`~torchladar.stages.Dechirp` to its reference
+        with ``system.reference_correction``)."""
+        return chirp_nonlinearity(self.system)
 
     @property
     def sweep_direction(self) -> str:

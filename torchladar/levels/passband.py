@@ -85,7 +85,7 @@ class PassbandLevel(SampledLevel):
         su, s, sim = self.setup, self.setup.system, self.setup.sim
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
-        m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad)
+        m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad, error=su.chirp_error)
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         carrier = sim.passband_carrier_hz + su.doppler_hz if su.doppler_hz != 0.0 else sim.passband_carrier_hz
         e_r = received_field(t, env, scene.power_w().to(su.device), carrier, dtau, scene.phase_rad)
@@ -252,7 +252,7 @@ class IFLevel(PassbandLevel):
         su, s = self.setup, self.setup.system
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(su.device)
-        m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad)
+        m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad, error=su.chirp_error)
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         p_in = scene.power_w().to(su.device)
         a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here

@@ -12,6 +12,11 @@ chirp_start_hz: 100e6
 chirp_bandwidth_hz: 260e6
 pulse_length_s: 40e-6
 pri_s: 100e-6
+chirp_nonlinearity_model: none  # the thesis's chirp is linear (docs/physics.md, section 6)
+chirp_nonlinearity_hz: 1e6
+chirp_nonlinearity_order: 2
+chirp_nonlinearity_period_s: 10e-6
+reference_correction: false
 modulation_index: 1.0
 lo_power_w: 1e-3
 if_offset_hz: 600e6
