@@ -46,6 +46,8 @@ TINY = {
     "range_accuracy": ["experiment.trials_per_point=8", "experiment.snrs_db=[5.0,25.0]", "experiment.receivers=[iq]",
                        "experiment.estimators=[candan,zoom]", "sim.fidelity=beat", "sim.max_memory_gb=0.01"],
     "lo_rin": ["experiment.trials_per_point=4", "experiment.lo_powers_w=[1.0e-3,1.0e-1]", "sim.fidelity=beat"],
+    "chirp_nonlinearity": ["experiment.receivers=[iq]", "system.pulse_length_s=4e-6", "system.pri_s=1e-5",
+                           "scene.gate_m=0.001", "scene.range_m=15.13"],
 }
 
 # A bin-centred target: the beat on bin 173 of the range window (the default scene's is 173.45).

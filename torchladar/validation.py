@@ -392,7 +392,7 @@ def validate_keys(cfg: Any) -> None:
 
 
 EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
-                    "range_accuracy", "impairments", "roc", "range_doppler", "lo_rin")
+                    "range_accuracy", "impairments", "roc", "range_doppler", "lo_rin", "chirp_nonlinearity")
 IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 
 
@@ -633,6 +633,11 @@ def _validate(cfg: Any) -> None:
     validate_receiver(cfg.receiver)
     validate_sim(cfg.sim, cfg.system)
     validate_chain(cfg.system, cfg.receiver.detector)
+    if cfg.experiment.name == "chirp_nonlinearity" and chirp_nonlinearity(cfg.system) is None:
+        raise ConfigError(f"system.chirp_nonlinearity_model = {cfg.system.chirp_nonlinearity_model!r} (with "
+                          f"system.chirp_nonlinearity_hz = {cfg.system.chirp_nonlinearity_hz!r}) is invalid for "
+                          "experiment=chirp_nonlinearity: it compares a nonlinear chirp with the linear one; use "
+                          "polynomial or sinusoidal with a peak error > 0")
     validate_nyquist(cfg)
     validate_budget(cfg.budget)
     if getattr(cfg, "impairments", None) is not None:

@@ -18,6 +18,7 @@ range_accuracy     range RMSE against output SNR per estimator, CRLB, eq. 3-1  (
 roc                Pd against Pfa beside Marcum Q and Swerling I               (section 3.2)
 range_doppler      range-Doppler maps: Doppler estimate, resolution, aliasing  (section 6.2)
 lo_rin             SNR against LO power with LO RIN: one photodiode, balanced  (beyond fig. 5-5)
+chirp_nonlinearity range sidelobes, width: nonlinear chirp, reference correction (beyond)
 =================  ==========================================================  ===============
 """
 

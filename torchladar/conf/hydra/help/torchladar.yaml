@@ -34,9 +34,10 @@ template: |
     experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
                   impairment_speckle, impairment_turbulence, integration, lo_rin, lo_snr, mdp_lo,
                   mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
-                roc
-                  the thesis's chapter-5 tables and figures, the impairment studies, and the
-                  LO's intensity noise with one photodiode or a balanced pair (lo_rin)
+                roc, chirp_nonlinearity
+                  the thesis's chapter-5 tables and figures, the impairment studies, the
+                  LO's intensity noise with one photodiode or a balanced pair (lo_rin), and a
+                  nonlinear chirp with and without the reference correction (chirp_nonlinearity)
     hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
 
   Every key is typed and checked before anything runs; python -m torchladar --cfg job prints
@@ -61,6 +62,10 @@ template: |
     python -m torchladar experiment=mdp_lo
     # the LO's intensity noise against LO power: one photodiode or a balanced pair
     python -m torchladar experiment=lo_rin
+    # a nonlinear chirp (100 kHz quadratic bow): sidelobes and width, with and without correction
+    python -m torchladar experiment=chirp_nonlinearity
+    # one scene with a sinusoidal chirp error and the reference-chirp correction
+    python -m torchladar receiver=iq sim.fidelity=baseband system.chirp_nonlinearity_model=sinusoidal system.reference_correction=true
     # a balanced receiver with a noisy LO, one scene
     python -m torchladar receiver=iq sim.fidelity=beat system.lo_rin_db_hz=-150 receiver.balanced=true
     # impairments: glint and speckle targets against the thesis's deterministic return
