@@ -154,6 +154,9 @@ class Receiver(nn.Module):
     ``integration``: ``coherent`` (eq. 3-25, the mean of the pulses' complex spectra) or
     ``noncoherent`` (the root of the mean of ``|Y_p|**2``).
 
+    ``reference_error``: the dechirp reference's frequency error (a reference-chirp correction,
+    ``system.reference_correction``; :class:`~torchladar.waveform.ChirpNonlinearity`); None: linear.
+
     ``stages``: modules that replace the default stage of the same name (each maps a
     :class:`~torchladar.signal.Signal` to a Signal), e.g. ``{"detector": MySquareLaw()}``;
     the exact shortcuts that assume the default stage are then skipped for it.
