@@ -296,13 +296,14 @@ CORPUS = [
     ("system.chirp_nonlinearity_model=cubic", "system.chirp_nonlinearity_model"),
     ("system.chirp_nonlinearity_hz=-1", "system.chirp_nonlinearity_hz"),
     ("system.chirp_nonlinearity_hz=nan", "system.chirp_nonlinearity_hz"),
-    ("system.chirp_nonlinearity_hz=1e8", "system.chirp_nonlinearity_hz"),  # over B/4
+    ("system.chirp_nonlinearity_model=polynomial system.chirp_nonlinearity_hz=1e8", "system.chirp_nonlinearity_hz"),  # over B/4
     ("system.chirp_nonlinearity_model=polynomial system.chirp_nonlinearity_hz=6e7 system.chirp_start_hz=7e7",
      "system.chirp_nonlinearity_hz"),  # the chirp's lowest frequency under LPF2
     ("system.chirp_nonlinearity_order=4", "system.chirp_nonlinearity_order"),
     ("system.chirp_nonlinearity_order=1", "system.chirp_nonlinearity_order"),
     ("system.chirp_nonlinearity_period_s=0", "system.chirp_nonlinearity_period_s"),
     ("system.chirp_nonlinearity_period_s=inf", "system.chirp_nonlinearity_period_s"),
+    ("system.chirp_nonlinearity_model=sinusoidal system.chirp_nonlinearity_period_s=1e-9", "system.chirp_nonlinearity_period_s"),
     ("system.reference_correction=maybe", "system.reference_correction"),
     ("system.chirp_nonlinearity_model=sinusoidal sim.fidelity=beat receiver=iq", "system.chirp_nonlinearity_model"),
     ("system.chirp_nonlinearity_model=polynomial sim.fidelity=budget", "system.chirp_nonlinearity_model"),

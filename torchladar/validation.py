@@ -105,15 +105,16 @@ def validate_nonlinearity(s: Any) -> None:
     p = "system"
     _choice(s, p, "chirp_nonlinearity_model", NONLINEARITY_MODELS)
     peak = s.chirp_nonlinearity_hz
+    on = s.chirp_nonlinearity_model != "none"  # the error's keys are inert without a model
     _check(isinstance(peak, (int, float)) and not isinstance(peak, bool) and math.isfinite(peak)
-           and 0 <= peak <= s.chirp_bandwidth_hz / 4, "system.chirp_nonlinearity_hz", peak,
+           and 0 <= peak and (not on or peak <= s.chirp_bandwidth_hz / 4), "system.chirp_nonlinearity_hz", peak,
            f"must be a peak frequency error in [0, system.chirp_bandwidth_hz/4 = {s.chirp_bandwidth_hz / 4:g}] Hz")
     order = s.chirp_nonlinearity_order
     _check(isinstance(order, int) and not isinstance(order, bool) and order in NONLINEARITY_ORDERS,
            "system.chirp_nonlinearity_order", order, "must be 2 (a quadratic bow) or 3 (cubic)")
     period = s.chirp_nonlinearity_period_s
     _check(isinstance(period, (int, float)) and not isinstance(period, bool) and math.isfinite(period)
-           and period * s.chirp_bandwidth_hz >= 1, "system.chirp_nonlinearity_period_s", period,
+           and period > 0 and (not on or period * s.chirp_bandwidth_hz >= 1), "system.chirp_nonlinearity_period_s", period,
            f"must be a ripple period [s] >= 1/system.chirp_bandwidth_hz = {1 / s.chirp_bandwidth_hz:g} s")
     _check(isinstance(s.reference_correction, bool), "system.reference_correction", s.reference_correction,
            "must be true or false")
