@@ -71,7 +71,7 @@ def lobe_metrics(power: torch.Tensor, f: torch.Tensor) -> dict[str, float]:
 
 
 def one_variant(cfg: Any, receiver: str, variant: str) -> tuple[dict[str, Any], torch.Tensor, torch.Tensor]:
-    changes = {**NOISE_FREE, "receiver.detector": receiver, "sim.trials": 1, "sim.pulses": 1,
+    changes = {**NOISE_FREE, "experiment.name": "none", "receiver.detector": receiver, "sim.trials": 1, "sim.pulses": 1,
                "system.reference_correction": variant == "corrected"}
     if variant == "linear":
         changes["system.chirp_nonlinearity_model"] = "none"
