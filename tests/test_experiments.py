@@ -29,7 +29,7 @@ from torchladar.estimation import detect
 from torchladar.experiments import lo_snr, mdp, noise_tables
 from torchladar.simulator import Simulator
 
-NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin")
+NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin", "chirp_nonlinearity")
 
 #: tiny sizes: a few trials, one or two list values, the beat level
 TINY = {
