@@ -109,13 +109,13 @@ def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
             echo(f"chirp_nonlinearity: {receiver:8s} {variant:9s}: PSL {row['psl_db']:7.2f} dB, -3 dB width "
                  f"{row['width_3db_bins']:.3f} bins ({100 * row['width_3db_m']:.2f} cm), peak loss "
                  f"{row['peak_loss_db']:.2f} dB, peak moved {row['peak_shift_bins']:+.3f} bins")
-    files = [write_csv(out_dir, NAME, list(rows[0]), [list(r.values()) for r in rows])]
-    if figure_wanted(cfg, out_dir):
-        files.append(_figure(curves, list(e.receivers), error, out_dir))
+    csv_name = write_csv(out_dir, NAME, list(rows[0]), [list(r.values()) for r in rows])
+    fig_name = _figure(curves, list(e.receivers), error, out_dir) if figure_wanted(cfg, out_dir) else None
+    files = [csv_name, fig_name]
     return finite({"name": NAME, "rows": rows, "model": error.model, "peak_hz": error.peak_hz,
                    "order": error.order if error.model == "polynomial" else None,
                    "period_s": error.period_s if error.model == "sinusoidal" else None,
-                   "oversample": OVERSAMPLE, "files": [f for f in files if f], "runtime_s": timer.elapsed_s,
+                   "oversample": OVERSAMPLE, "csv": csv_name, "figure": fig_name, "files": [f for f in files if f], "runtime_s": timer.elapsed_s,
                    "machine": machine()})
 
 
