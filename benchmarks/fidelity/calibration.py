@@ -9,7 +9,7 @@ from pathlib import Path
 
 import torch
 
-from torchladar.levels.auto import EXACT, choose, resolve_fidelity, scene_cnr_db
+from torchladar.levels.auto import EXACT, UNMEASURABLE_SIGMA_DB, choose, resolve_fidelity, scene_cnr_db
 from torchladar.simulator import Simulator
 from torchladar.units import dbm_to_watts
 
@@ -18,8 +18,6 @@ from benchmarks.fidelity.plan import DETECTORS, Plan, compose, overrides, run_si
 from benchmarks.fidelity.timing import Case, Sampler, run_rounds, summarise, tkey
 from benchmarks.machine import machine
 
-
-UNMEASURABLE_SIGMA_DB = 99.0
 #: the levels with calibration rows (every level but passband, for the receivers it runs for). auto
 #: qualifies a level by its rows only where it is not exact by construction (budget and beat for the
 #: envelope receiver); for an exact level (rician, baseband, if for the envelope receiver; budget,

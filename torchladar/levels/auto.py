@@ -35,6 +35,9 @@ from torchladar.levels.exact_mean import (LEVELS_WITH_EXACT_MEAN, direct_detecti
                                          expected_output_snr_db)
 
 CALIBRATION_FILE = "calibration.csv"
+#: the ``snr_error_sigma_db`` of a calibration row whose error could not be measured (either run
+#: without a significant signal): it never qualifies a level, and says nothing of an exact one
+UNMEASURABLE_SIGMA_DB = 99.0
 TEXT_COLUMNS = ("detector", "fidelity")
 
 
@@ -240,7 +243,7 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
             if why is None:
                 return level, (f"{level}: exact by construction for the {det} receiver in this scene's domain"
                                + (f" (and {bounds[0][1]}: measured error {bounds[0][2]:.2f} dB, bound "
-                                  f"{worst:.2f} dB)" if measured else ""))
+                                  f"{worst:.2f} dB)" if measured and worst < UNMEASURABLE_SIGMA_DB else ""))
             notes.append(f"{level}: {why}")
             continue
         uncovered = uncovered_options(cfg) if uncovered is None else uncovered
