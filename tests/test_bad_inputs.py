@@ -309,6 +309,20 @@ CORPUS = [
     ("system.chirp_nonlinearity_model=polynomial sim.fidelity=budget", "system.chirp_nonlinearity_model"),
     ("system.chirp_nonlinearity_model=polynomial sim.fidelity=rician", "system.chirp_nonlinearity_model"),
     ("experiment=chirp_nonlinearity system.chirp_nonlinearity_model=none", "system.chirp_nonlinearity_model"),
+    # the ADC (docs/physics.md, section 7)
+    ("receiver.adc_bits=0", "receiver.adc_bits"),
+    ("receiver.adc_bits=25", "receiver.adc_bits"),
+    ("receiver.adc_bits=-3", "receiver.adc_bits"),
+    ("receiver.adc_full_scale_a=0", "receiver.adc_full_scale_a"),
+    ("receiver.adc_full_scale_a=-1e-6", "receiver.adc_full_scale_a"),
+    ("receiver.adc_full_scale_a=inf", "receiver.adc_full_scale_a"),
+    ("receiver.adc_rate_hz=1e7", "receiver.adc_rate_hz"),  # below 2*lpf2_hz
+    ("receiver.adc_rate_hz=2.14e7", "receiver.adc_rate_hz"),  # 2*lpf2_hz exactly: the Nyquist bin in the window
+    ("receiver.adc_rate_hz=1e15", "receiver.adc_rate_hz"),
+    ("receiver.adc_rate_hz=nan", "receiver.adc_rate_hz"),
+    ("receiver.adc_bits=12 sim.fidelity=beat", "receiver.adc_bits"),
+    ("receiver.adc_bits=12 sim.fidelity=beat receiver=iq", "receiver.adc_bits"),
+    ("receiver.adc_bits=12 sim.fidelity=rician", "receiver.adc_bits"),
 ]
 
 #: what a configuration error says besides the key and its value: the range, the inequality or the fix

@@ -129,6 +129,10 @@ class ReceiverConfig:
     detection_pfa: float = 1e-4  # per-cell false-alarm probability of the simple threshold
     integration: str = "coherent"  # coherent (mean of Y, eq. 3-25) | noncoherent (mean of |Y|^2)
     cfar: CfarConfig = field(default_factory=CfarConfig)  # detections without the truth (detections.parquet)
+    # an ADC on the dechirped beat after LPF2, before the range FFT (docs/physics.md, section 7)
+    adc_bits: Optional[int] = None  # null: ideal (no ADC) | its resolution b, an integer 1..24
+    adc_full_scale_a: float = 1e-6  # full scale FS [A, the dechirped signal's units]: codes -2^(b-1)..2^(b-1)-1 of q = 2*FS/2^b
+    adc_rate_hz: Optional[float] = None  # null: the beat rate (2K+2)/T; else >= (2K+1)/T (just above 2*system.lpf2_hz)
 
 
 @dataclass

@@ -34,7 +34,7 @@ from torch import nn
 
 from torchladar.signal import Signal
 from torchladar.stages import (
-    BandFilter, Dechirp, Gain, IQDemodulator, LinearDetector, MeanRemoval, Mixer, PulseIntegration,
+    ADC, BandFilter, Dechirp, Gain, IQDemodulator, LinearDetector, MeanRemoval, Mixer, PulseIntegration,
     RangeSpectrum, Resampler,
 )
 from torchladar.waveform import ChirpNonlinearity, chirp_rate_hz_s, chirp_stop_hz, reference_nonlinearity
@@ -94,13 +94,32 @@ def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = T
                                 and getattr(chain, "_partial_", False) is True)
     try:
         make = Receiver.build if default else instantiate(chain)
-        return make(system=cfg.system, detector=rcv.detector, input_rate_hz=input_rate_hz, n=n, decimate=decimate,
-                    sweep=sweep, domain=domain, integration=getattr(rcv, "integration", "coherent"))
+        receiver = make(system=cfg.system, detector=rcv.detector, input_rate_hz=input_rate_hz, n=n,
+                        decimate=decimate, sweep=sweep, domain=domain,
+                        integration=getattr(rcv, "integration", "coherent"))
     except (ValueError, TypeError, ImportError, AttributeError, HydraException) as err:
         if isinstance(err, ConfigError):
             raise
         raise ConfigError(f"receiver.chain cannot be built for the {domain!r} chain: {type(err).__name__}: "
                           f"{str(err).strip().splitlines()[0] if str(err).strip() else ''}") from err
+    if getattr(rcv, "adc_bits", None) is not None:  # off: nothing is added (the chain is bitwise unchanged)
+        receiver.add_adc(rcv.adc_bits, rcv.adc_full_scale_a,
+                         adc_rate_hz(cfg.system.pulse_length_s, cfg.system.lpf2_hz, rcv.adc_rate_hz))
+    return receiver
+
+
+def adc_samples(pulse_length_s: float, lpf2_hz: float, rate_hz: float | None = None) -> int:
+    """The ADC's samples per pulse: ``2K + 2`` at the beat rate (``rate_hz`` None; K the range
+    window's bins, ``floor(lpf2_hz*T)``), else ``round(rate_hz*T)`` (the rate is rounded to a
+    whole number of samples per pulse)."""
+    if rate_hz is None:
+        return 2 * int(math.floor(lpf2_hz * pulse_length_s + 1e-9)) + 2
+    return max(1, round(rate_hz * pulse_length_s))
+
+
+def adc_rate_hz(pulse_length_s: float, lpf2_hz: float, rate_hz: float | None = None) -> float:
+    """The ADC's sample rate [Hz]: :func:`adc_samples` over the pulse length T."""
+    return adc_samples(pulse_length_s, lpf2_hz, rate_hz) / pulse_length_s
 
 
 def run_stages(back: nn.ModuleDict, stages: Iterable[str], stage_taps: dict[str, str], range_spectrum: RangeSpectrum,
@@ -252,6 +271,15 @@ class Receiver(nn.Module):
         return cls.build(system=system, detector=receiver.detector, input_rate_hz=input_rate_hz, n=n,
                          decimate=decimate, sweep=sweep, integration=getattr(receiver, "integration", "coherent"))
 
+    def add_adc(self, bits: int, full_scale_a: float, sample_rate_hz: float) -> None:
+        """Append an :class:`~torchladar.stages.ADC` after LPF2 (the last back-end stage), before the
+        range spectrum: where a stretch-processing receiver digitises."""
+        self.back["adc"] = ADC(bits, full_scale_a, sample_rate_hz)
+
+    @property
+    def adc(self) -> ADC | None:
+        return self.back["adc"] if "adc" in self.back else None
+
     @property
     def tap_names(self) -> tuple[str, ...]:
         return ENVELOPE_TAPS if self.detector == "envelope" else IQ_TAPS
@@ -338,9 +366,11 @@ class Receiver(nn.Module):
             if name in ("resample", "iq_demodulator"):
                 rate, m = out_rate, round(n * out_rate / sample_rate_hz)
                 cplx = cplx or name == "iq_demodulator"
+            if name == "adc":
+                m, rate = round(m * stage.sample_rate_hz / rate), stage.sample_rate_hz
             if isinstance(stage, nn.Identity):
                 continue
-            domain = "samples" if name in ("detector", "dechirp") else "spectrum"
+            domain = "samples" if name in ("detector", "dechirp", "adc") else "spectrum"
             rows.append(dict(stage=name, domain=domain, rate_hz=rate, shape=[pulses, m], dtype=dtype,
                              note=self._note(name, stage, cplx)))
         return rows, rate
@@ -348,6 +378,9 @@ class Receiver(nn.Module):
     def _note(self, name: str, stage: nn.Module, cplx: bool) -> str:
         if name in self.custom_stages:
             return f"custom stage {type(stage).__module__}.{type(stage).__qualname__}"
+        if name == "adc":
+            return (f"{stage.bits}-bit ADC, FS {stage.full_scale:.4g} A, q {stage.step:.4g} A"
+                    + ("; I and Q each" if self.detector == "iq" else "; real"))
         if self.domain == "if":
             return "complex" if cplx else "real"
         return {"detector": "ideal envelope (2/pi)|x|/2",

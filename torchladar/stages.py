@@ -15,6 +15,7 @@ stage                   what it computes                                domain
 :class:`MeanRemoval`    subtract the mean over the pulse (zero the DC bin)  spectrum
 :class:`IQDemodulator`  complex envelope ``x_a(t)*exp(-j*2*pi*f_IF*t)``     spectrum*
 :class:`Dechirp`        multiply by the reference chirp ``m(t - tau_g)``    samples
+:class:`ADC`            resample to the ADC rate, uniform quantiser, clip  samples
 :class:`RangeSpectrum`  the DFT bins of the range window, normalised by n   spectrum
 :class:`PulseIntegration` mean over pulses (eq. 3-25), or of their power    spectrum
 ======================  ==============================================  ===========
@@ -293,6 +294,44 @@ class Dechirp(nn.Module):
         ref = self.reference(sig.n, sig.sample_rate_hz, x.dtype, x.device)
         y = x * ref
         return Signal.from_samples(y.conj() if self.mirror else y, sig.sample_rate_hz)
+
+
+class ADC(nn.Module):
+    """An analogue-to-digital converter on the dechirped beat after LPF2 (docs/physics.md, section 7).
+
+    The signal is first resampled to ``sample_rate_hz`` (:meth:`Signal.resample`: exact for the
+    band-limited LPF2 output; for a non-brick-wall LPF2 an ideal anti-alias filter at the new
+    Nyquist frequency), then each real sample (the I and the Q sample apart for a complex signal)
+    is quantised by a ``bits``-bit mid-tread uniform quantiser of step ``q = 2*FS/2**bits`` with
+    two's-complement codes::
+
+        y = q * clamp(round(x/q), -2**(bits-1), 2**(bits-1) - 1)
+
+    (``round`` to the nearest integer, halves to even): the levels ``-FS, ..., FS - q``, so
+    ``x`` is clipped at ``-FS`` and at ``FS - q``. The resampled signal's spectrum is rescaled
+    with its length, so :class:`RangeSpectrum` (divided by the new n) gives the same bin amplitudes.
+    """
+
+    def __init__(self, bits: int, full_scale: float, sample_rate_hz: float):
+        super().__init__()
+        if not (isinstance(bits, int) and 1 <= bits <= 24):
+            raise ValueError(f"bits = {bits!r} is invalid: use an integer in [1, 24]")
+        if not full_scale > 0:
+            raise ValueError(f"full_scale = {full_scale!r} is invalid: use a full-scale amplitude > 0")
+        self.bits, self.full_scale, self.sample_rate_hz = bits, float(full_scale), float(sample_rate_hz)
+        self.step = 2.0 * self.full_scale / 2.0**bits
+
+    def quantise(self, x: torch.Tensor) -> torch.Tensor:
+        """The quantiser on samples ``x`` (real, or complex: I and Q each)."""
+        if x.is_complex():
+            return torch.complex(self.quantise(x.real), self.quantise(x.imag))
+        top = 2.0 ** (self.bits - 1)
+        return torch.clamp(torch.round(x / self.step), -top, top - 1) * self.step
+
+    def forward(self, sig: Signal) -> Signal:
+        if sig.sample_rate_hz != self.sample_rate_hz:
+            sig = sig.resample(self.sample_rate_hz)
+        return Signal.from_samples(self.quantise(sig.samples()), self.sample_rate_hz)
 
 
 class RangeSpectrum(nn.Module):

@@ -257,6 +257,50 @@ def validate_receiver(r: Any) -> None:
                f"{r.estimator!r}: candan, quinn and zoom interpolate the complex bins)")
 
 
+#: the ADC resolutions ``receiver.adc_bits`` accepts
+ADC_BITS = (1, 24)
+#: the most samples per pulse ``receiver.adc_rate_hz`` may give
+ADC_MAX_SAMPLES = 10**7
+#: the levels that model an ADC (``receiver.adc_bits``): the sampled chains quantise the LPF2 output,
+#: the closed form adds the quantisation noise q^2/12 (docs/physics.md, section 7)
+ADC_LEVELS = ("passband", "if", "baseband", "budget")
+
+
+def validate_adc(r: Any, s: Any) -> None:
+    """``receiver.adc_bits``, ``receiver.adc_full_scale_a`` and ``receiver.adc_rate_hz`` (docs/physics.md,
+    section 7): the rate must hold the range window's K bins below its Nyquist frequency, ``rate*T >= 2K + 1``."""
+    if not hasattr(r, "adc_bits"):
+        return
+    bits = r.adc_bits
+    _check(bits is None or (isinstance(bits, int) and not isinstance(bits, bool) and ADC_BITS[0] <= bits <= ADC_BITS[1]),
+           "receiver.adc_bits", bits, f"must be null (an ideal receiver, no ADC) or an integer in "
+           f"[{ADC_BITS[0]}, {ADC_BITS[1]}] bits")
+    fs = r.adc_full_scale_a
+    _check(isinstance(fs, (int, float)) and not isinstance(fs, bool) and math.isfinite(fs) and fs > 0,
+           "receiver.adc_full_scale_a", fs, "must be a full-scale amplitude > 0 [A, the dechirped signal's units]")
+    rate = r.adc_rate_hz
+    k = int(math.floor(s.lpf2_hz * s.pulse_length_s + 1e-9))
+    need = (2 * k + 1) / s.pulse_length_s
+    _check(rate is None or (isinstance(rate, (int, float)) and not isinstance(rate, bool) and math.isfinite(rate)
+                            and 2 * k + 1 <= round(rate * s.pulse_length_s) <= ADC_MAX_SAMPLES),
+           "receiver.adc_rate_hz", rate, f"must be null (the beat rate (2K+2)/T = {(2 * k + 2) / s.pulse_length_s:g} Hz) "
+           f"or a rate >= (2K+1)/T = {need:g} Hz (2*system.lpf2_hz = {2 * s.lpf2_hz:g} Hz and the Nyquist bin past "
+           f"the range window's K = {k} bins), and at most {ADC_MAX_SAMPLES:g} samples per pulse, "
+           f"{ADC_MAX_SAMPLES / s.pulse_length_s:g} Hz")
+
+
+def _adc(cfg: Any, fidelity: str) -> None:
+    """beat and rician draw the beat's noise folded over the pulses (beat) or its statistics (rician):
+    they have no per-pulse samples to quantise."""
+    bits = getattr(cfg.receiver, "adc_bits", None)
+    if bits is not None and fidelity not in ADC_LEVELS:
+        what = {"beat": "it draws the range window's noise (the pulses folded into one draw), not the ADC's "
+                        "per-pulse samples",
+                "rician": "its beat-domain draws and noise profile have no ADC samples"}.get(fidelity, "")
+        raise ConfigError(f"receiver.adc_bits = {bits!r} is invalid for sim.fidelity = {fidelity!r}: {what}; use "
+                          f"{', '.join(ADC_LEVELS[:-1])} (the samples quantised) or budget (q^2/12 added)")
+
+
 def validate_cfar(c: Any, window_bins: int | None = None) -> None:
     """``receiver.cfar``: the method, the design Pfa, the cells, and (given the range window's
     bins) that the window holds the training and guard cells."""
@@ -634,6 +678,7 @@ def _validate(cfg: Any) -> None:
     validate_receiver(cfg.receiver)
     validate_sim(cfg.sim, cfg.system)
     validate_chain(cfg.system, cfg.receiver.detector)
+    validate_adc(cfg.receiver, cfg.system)
     if cfg.experiment.name == "chirp_nonlinearity" and chirp_nonlinearity(cfg.system) is None:
         raise ConfigError(f"system.chirp_nonlinearity_model = {cfg.system.chirp_nonlinearity_model!r} (with "
                           f"system.chirp_nonlinearity_hz = {cfg.system.chirp_nonlinearity_hz!r}) is invalid for "
@@ -661,6 +706,7 @@ def validate_run(cfg: Any, fidelity: str) -> None:
         raise ConfigError(f"system.chirp_direction = 'up_down' alternates up and down chirps: sim.pulses = "
                           f"{sim.pulses} must be at least 2")
     _nonlinear_chirp(cfg, fidelity)
+    _adc(cfg, fidelity)
     stages = custom_stages(cfg)
     if stages and fidelity in ("beat", "budget"):
         raise ConfigError(f"receiver.chain.stages = {stages} is invalid for sim.fidelity = {fidelity!r}: it "
@@ -700,6 +746,7 @@ def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
         ("non-coherent integration (receiver.integration)", imp.noncoherent),
         ("custom receiver stages (receiver.chain.stages)", bool(custom_stages(cfg))),
         ("a nonlinear chirp (system.chirp_nonlinearity_model)", chirp_nonlinearity(cfg.system) is not None),
+        ("an ADC (receiver.adc_bits)", getattr(cfg.receiver, "adc_bits", None) is not None),
         ("a per-trial scene (the noise profile is measured per scene)", per_trial_scene)) if on]
     return why
 

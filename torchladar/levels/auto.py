@@ -87,12 +87,19 @@ INERT_UNLESS = (("receiver", "cmrr_db", "balanced"),
                 ("system", "chirp_nonlinearity_hz", "chirp_nonlinearity_model"),
                 ("system", "chirp_nonlinearity_order", "chirp_nonlinearity_model"),
                 ("system", "chirp_nonlinearity_period_s", "chirp_nonlinearity_model"),
-                ("system", "reference_correction", "chirp_nonlinearity_model"))
+                ("system", "reference_correction", "chirp_nonlinearity_model"),
+                ("receiver", "adc_full_scale_a", "adc_bits"),
+                ("receiver", "adc_rate_hz", "adc_bits"))
 #: a switch of :data:`INERT_UNLESS` is off at these values (``system.chirp_nonlinearity_model = none``).
 #: A nonlinear chirp is not free (the calibration grid's chirp is linear); the levels that assume a
 #: linear chirp (beat, rician, budget) refuse it (``validation.validate_run``), so :func:`exact_domain`
-#: does not take them as exact either: auto runs baseband, if or passband
+#: does not take them as exact either: auto runs baseband, if or passband. An ADC
+#: (``receiver.adc_bits``, null: none) is not free either; beat and rician refuse it, and the budget's
+#: q^2/12 is a model (white, uniform error), not exact: :func:`exact_domain` takes only the sampled
+#: chains (:data:`ADC_EXACT`) as exact with an ADC
 _OFF = (False, None, "none")
+#: the levels that quantise the ADC's samples themselves (``receiver.adc_bits``)
+ADC_EXACT = ("passband", "if", "baseband")
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
 #: for the I/Q receiver every level models the linear chain (budget and beat without the
 #: direct-detection term); for the envelope receiver rician and baseband are the ideal envelope
@@ -197,6 +204,10 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
         validate_run(cfg, level)
     except ConfigError as err:
         return str(err)
+    bits = getattr(cfg.receiver, "adc_bits", None)
+    if bits is not None and level not in ADC_EXACT:
+        return (f"an ADC (receiver.adc_bits = {bits}): {level} adds its quantisation noise as q^2/12, a model; "
+                f"only {', '.join(ADC_EXACT)} quantise the samples")
     if level in LEVELS_WITH_EXACT_MEAN and (exact_mean_on(cfg, powers_w, per_trial) if exact_mean is None
                                             else exact_mean):
         return None  # the mean from the exact chain: no strength limit (torchladar/levels/exact_mean.py)

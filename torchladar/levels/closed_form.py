@@ -49,7 +49,10 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     if imp.doppler_hz != 0.0 and pulses > 1 and not level.envelope:
         tone = tone * pulse_doppler_phase(imp.doppler_hz, pulses, imp.pri_s).mean()
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
-    n_bin = level.expected_noise_per_bin() / pulses  # (scenes,)
+    n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse
+    if getattr(cfg.receiver, "adc_bits", None) is not None:
+        n_bin = n_bin + adc_noise_per_bin(cfg, tone, n_bin, level.envelope)
+    n_bin = n_bin / pulses
     trials = cfg.sim.trials
     # one row per distinct scene: a fixed scene is computed once (its trials are all the same)
     rows = max(tone.shape[0], n_bin.numel())
@@ -92,6 +95,62 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         "detection_probability_ci95": [float(pd.mean())] * 2,  # an expectation: no Monte Carlo spread
         "range_estimates_m": est.expand(trials) if rows == 1 else est,
     }
+
+
+#: the budget's ADC model holds while the expected peak (the noise-free beat's plus this many sigma)
+#: stays inside the full scale
+ADC_PEAK_SIGMAS = 4.0
+#: ... and the rms at the ADC spans at least this many steps q (q^2/12, white: docs/physics.md, section 7)
+ADC_MIN_RMS_STEPS = 2.0
+
+
+def adc_noise_per_bin(cfg, tone: torch.Tensor, n_bin: torch.Tensor, envelope: bool) -> torch.Tensor:
+    """The ADC's quantisation noise per range bin and pulse ``E|Q_k|^2 = c*q^2/(12*n_adc)`` (c = 1 for
+    the envelope receiver's real beat, 2 for I and Q), ``(scenes,)`` (docs/physics.md, section 7).
+
+    Exact in expectation only when the error is uniform and white: the refusals (:class:`ConfigError`)
+    are the expected peak ``max|x| + 4*sigma`` beyond the full scale (clipping: the noise-free beat
+    ``x`` rebuilt at the ADC rate from the window bins ``tone``, sigma the analogue noise per I or
+    Q sample, ``(2K+1)*E|N_k|^2`` over the LPF2 band (``/2`` each for I/Q)) and an rms below 2q."""
+    from torchladar.config import ConfigError
+    from torchladar.receiver import adc_samples
+
+    s, rcv = cfg.system, cfg.receiver
+    bits, fs = rcv.adc_bits, float(rcv.adc_full_scale_a)
+    n_adc = adc_samples(s.pulse_length_s, s.lpf2_hz, rcv.adc_rate_hz)
+    q = 2 * fs / 2**bits
+    K = tone.shape[-1]
+    parts = 1 if envelope else 2
+    t = tone.to(torch.complex128).cpu()
+    if envelope:
+        full = t.new_zeros(t.shape[:-1] + (n_adc // 2 + 1,))
+        full[..., 1:K + 1] = t * n_adc
+        x = torch.fft.irfft(full, n=n_adc)
+        peak, power = x.abs().amax(-1), (x**2).mean(-1)
+    else:
+        full = t.new_zeros(t.shape[:-1] + (n_adc,))
+        full[..., 1:K + 1] = t * n_adc
+        x = torch.fft.ifft(full)
+        peak = torch.maximum(x.real.abs().amax(-1), x.imag.abs().amax(-1))
+        power = (x.abs() ** 2).mean(-1) / 2
+    var = (2 * K + 1) * n_bin.to(torch.float64).cpu() / parts  # per real (I or Q) sample
+    rows = max(peak.numel(), var.numel())
+    peak, power, var = (v.expand(rows) if v.numel() == 1 else v for v in (peak.reshape(-1), power.reshape(-1),
+                                                                          var.reshape(-1)))
+    top = float((peak + ADC_PEAK_SIGMAS * var.sqrt()).max())
+    where = "the LPF2 output's I and Q" if parts == 2 else "the LPF2 output"
+    if top > fs:
+        raise ConfigError(f"receiver.adc_full_scale_a = {fs!r} is invalid for sim.fidelity = 'budget': {where} "
+                          f"reaches {top:.4g} A (the noise-free peak + {ADC_PEAK_SIGMAS:g} sigma): the ADC clips, "
+                          "which the closed form's q^2/12 does not model; raise the full scale (docs/physics.md, "
+                          "section 7: FS = 4*rms) or use passband, if or baseband")
+    rms = float(torch.sqrt(power + var).min())
+    if rms < ADC_MIN_RMS_STEPS * q:
+        raise ConfigError(f"receiver.adc_bits = {bits!r} is invalid for sim.fidelity = 'budget': the rms at the ADC "
+                          f"({rms:.4g} A) is below {ADC_MIN_RMS_STEPS:g} steps q = 2*FS/2^bits = {q:.4g} A, where the "
+                          "quantisation error is neither uniform nor white; use more bits, a smaller "
+                          "receiver.adc_full_scale_a, or passband, if or baseband")
+    return torch.full_like(n_bin.to(torch.float64), parts * q**2 / (12 * n_adc))
 
 
 def detection_within_one_bin(p: torch.Tensor, n_bin: torch.Tensor, kt: torch.Tensor, eta: float) -> torch.Tensor:

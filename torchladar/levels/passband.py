@@ -272,9 +272,14 @@ class IFLevel(PassbandLevel):
     def exact_window_mean(cls, setup) -> torch.Tensor:
         """The range-window bins (normalised by n, as the fast levels' ``tone_bins``) of this level
         run noise-free for one pulse in float64, ``(1, K)`` complex128: the exact mean of a steady
-        scene (:mod:`~torchladar.levels.exact_mean`)."""
+        scene (:mod:`~torchladar.levels.exact_mean`). Without the ADC (``receiver.adc_bits``): the
+        noise dithers the quantiser, whose mean output is then the input's; quantising the noise-free
+        signal would add distortion the noisy run does not have."""
         with torch.no_grad():
-            y, _ = cls(setup.noiseless_copy()).run_chunk(range(0, 1), pulses=1)
+            level = cls(setup.noiseless_copy())
+            if level.receiver.adc is not None:
+                level.receiver.back.pop("adc")
+            y, _ = level.run_chunk(range(0, 1), pulses=1)
         return y.to(torch.complex128)
 
     @classmethod

@@ -7,3 +7,6 @@ balanced: false  # one photodiode, as the thesis; true: a balanced pair (docs/ph
 cmrr_db: 25.0  # the balanced pair's common-mode rejection [dB]
 estimator: candan
 detection_pfa: 1.0e-4
+adc_bits: null  # an ADC after LPF2 (docs/physics.md, section 7); null: ideal, no ADC
+adc_full_scale_a: 1.0e-06  # its full scale FS [A] (only used with adc_bits)
+adc_rate_hz: null  # its rate; null: the beat rate (2K+2)/T (only used with adc_bits)
