@@ -157,7 +157,7 @@ def test_off_adds_no_stage_and_on_adds_one_after_lpf2():
 
 
 def test_clipping_lowers_the_output_snr_and_the_budget_refuses_it():
-    """A strong tone (peak 6e-4 A at the ADC for I/Q) into a 16-bit ADC of full scale 1.5e-4 A:
+    """A strong tone (largest I or Q sample 5.6e-4 A at the ADC) into a 16-bit ADC of full scale 1.5e-4 A:
     the clipped tone's harmonics fill the far bins."""
     base = ["sim.fidelity=baseband", "receiver=iq", "sim.trials=4"]
     ideal, clipped = run(*base), run(*base, *adc(16, 1.5e-4))

@@ -88,9 +88,16 @@ def exact_at_24_bits() -> None:
 def clipping() -> None:
     base = SHORT + ["sim.fidelity=baseband", "receiver=iq", "sim.trials=4"]
     a = results(base)
+    sim = Simulator.from_config(compose(base + adc(24, 1.0)))
+    seen = []
+    stage = sim.level.receiver.back["adc"]
+    stage.register_forward_pre_hook(lambda m, args: seen.append(args[0].resample(m.sample_rate_hz).samples()))
+    sim.run(progress=False)
+    x = torch.cat([v.reshape(-1) for v in seen])
+    peak = float(torch.maximum(x.real.abs().max(), x.imag.abs().max()))
     for fs in (1e-3, 6e-4, 3e-4, 1.5e-4):
         b = results(base + adc(16, fs))
-        print(f"5. baseband iq (tone peak 6.2e-4 A at the ADC), 16 bits, FS {fs:g} A: output SNR "
+        print(f"5. baseband iq (largest I or Q at the ADC {peak:.3g} A), 16 bits, FS {fs:g} A: output SNR "
               f"{db(a['output_snr_db'])} -> {db(b['output_snr_db'])} dB")
 
 
