@@ -323,6 +323,11 @@ CORPUS = [
     ("receiver.adc_bits=12 sim.fidelity=beat", "receiver.adc_bits"),
     ("receiver.adc_bits=12 sim.fidelity=beat receiver=iq", "receiver.adc_bits"),
     ("receiver.adc_bits=12 sim.fidelity=rician", "receiver.adc_bits"),
+    ("experiment=adc experiment.adc_bits=[0]", "experiment.adc_bits"),
+    ("experiment=adc experiment.adc_loadings=[-1.0]", "experiment.adc_loadings"),
+    ("experiment=adc experiment.adc_loading=0", "experiment.adc_loading"),
+    ("experiment=adc sim.fidelity=beat", "sim.fidelity"),
+    ("experiment=adc receiver.adc_bits=null", "receiver.adc_bits"),
 ]
 
 #: what a configuration error says besides the key and its value: the range, the inequality or the fix

@@ -247,6 +247,9 @@ class ExperimentConfig:
     d_over_r0: list[float] = field(default_factory=list)  # aperture over Fried parameter (impairment_turbulence)
     targets: list[str] = field(default_factory=list)  # roc: target models (none: steady, speckle)
     pfas: list[float] = field(default_factory=list)  # roc: design false-alarm probabilities
+    adc_bits: list[int] = field(default_factory=list)  # adc: the resolutions swept at FS = adc_loading*rms
+    adc_loadings: list[float] = field(default_factory=list)  # adc: full scales swept, over the rms at the ADC (at receiver.adc_bits)
+    adc_loading: float = 5.0  # adc: the full scale of the bits sweep, over the rms at the ADC
 
 
 @dataclass

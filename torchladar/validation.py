@@ -437,7 +437,8 @@ def validate_keys(cfg: Any) -> None:
 
 
 EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
-                    "range_accuracy", "impairments", "roc", "range_doppler", "lo_rin", "chirp_nonlinearity")
+                    "range_accuracy", "impairments", "roc", "range_doppler", "lo_rin", "chirp_nonlinearity",
+                    "adc")
 IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 
 
@@ -470,6 +471,14 @@ def validate_experiment(e: Any) -> None:
         _check(v >= 1, "experiment.pulses_list", v, "each must be an integer >= 1")
     for t in getattr(e, "targets", []):
         _check(t in ("none", "speckle"), "experiment.targets", t, "each must be none (steady) or speckle")
+    for b in getattr(e, "adc_bits", []):
+        _check(isinstance(b, int) and not isinstance(b, bool) and ADC_BITS[0] <= b <= ADC_BITS[1], "experiment.adc_bits",
+               b, f"each must be an integer in [{ADC_BITS[0]}, {ADC_BITS[1]}] bits")
+    for v in getattr(e, "adc_loadings", []):
+        _check(math.isfinite(v) and v > 0, "experiment.adc_loadings", v, "each must be a full scale over the rms > 0")
+    if hasattr(e, "adc_loading"):
+        _check(math.isfinite(e.adc_loading) and e.adc_loading > 0, "experiment.adc_loading", e.adc_loading,
+               "must be a full scale over the rms > 0")
     for v in getattr(e, "pfas", []):
         _check(0 < v < 1, "experiment.pfas", v, "each must be a probability in (0, 1)")
     if hasattr(e, "impairment"):
@@ -684,6 +693,12 @@ def _validate(cfg: Any) -> None:
                           f"system.chirp_nonlinearity_hz = {cfg.system.chirp_nonlinearity_hz!r}) is invalid for "
                           "experiment=chirp_nonlinearity: it compares a nonlinear chirp with the linear one; use "
                           "polynomial or sinusoidal with a peak error > 0")
+    if cfg.experiment.name == "adc":
+        _check(cfg.sim.fidelity in ("passband", "if", "baseband"), "sim.fidelity", cfg.sim.fidelity,
+               "experiment=adc needs a level that quantises its samples: passband, if or baseband")
+        _check(not cfg.experiment.adc_loadings or cfg.receiver.adc_bits is not None, "receiver.adc_bits",
+               cfg.receiver.adc_bits, "experiment=adc sweeps the full scale (experiment.adc_loadings) at these bits: "
+               "set an integer")
     validate_nyquist(cfg)
     validate_budget(cfg.budget)
     if getattr(cfg, "impairments", None) is not None:

@@ -19,6 +19,7 @@ roc                Pd against Pfa beside Marcum Q and Swerling I               (
 range_doppler      range-Doppler maps: Doppler estimate, resolution, aliasing  (section 6.2)
 lo_rin             SNR against LO power with LO RIN: one photodiode, balanced  (beyond fig. 5-5)
 chirp_nonlinearity range sidelobes, width: nonlinear chirp, reference correction (beyond)
+adc                output SNR against ADC bits and full scale after LPF2          (beyond)
 =================  ==========================================================  ===============
 """
 

@@ -34,10 +34,11 @@ template: |
     experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
                   impairment_speckle, impairment_turbulence, integration, lo_rin, lo_snr, mdp_lo,
                   mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
-                roc, chirp_nonlinearity
+                roc, chirp_nonlinearity, adc
                   the thesis's chapter-5 tables and figures, the impairment studies, the
-                  LO's intensity noise with one photodiode or a balanced pair (lo_rin), and a
-                  nonlinear chirp with and without the reference correction (chirp_nonlinearity)
+                  LO's intensity noise with one photodiode or a balanced pair (lo_rin), a
+                  nonlinear chirp with and without the reference correction (chirp_nonlinearity),
+                  and an ADC after LPF2: output SNR against bits and full scale (adc)
     hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
 
   Every key is typed and checked before anything runs; python -m torchladar --cfg job prints
@@ -64,6 +65,10 @@ template: |
     python -m torchladar experiment=lo_rin
     # a nonlinear chirp (100 kHz quadratic bow): sidelobes and width, with and without correction
     python -m torchladar experiment=chirp_nonlinearity
+    # an ADC after LPF2: output SNR against its bits and its full scale, beside the closed form
+    python -m torchladar experiment=adc
+    # one scene through a 6-bit ADC of full scale 0.5 uA (I and Q each)
+    python -m torchladar receiver=iq sim.fidelity=baseband receiver.adc_bits=6 receiver.adc_full_scale_a=5e-7
     # one scene with a sinusoidal chirp error and the reference-chirp correction
     python -m torchladar receiver=iq sim.fidelity=baseband system.chirp_nonlinearity_model=sinusoidal system.reference_correction=true
     # a balanced receiver with a noisy LO, one scene
