@@ -182,6 +182,14 @@ def test_the_budget_adds_q2_over_12_per_bin_and_agrees_with_the_sampled_chain():
     assert quantised.results["output_snr_db"] < ideal.results["output_snr_db"]
 
 
+
+def test_the_budget_refuses_a_quantiser_the_noise_does_not_dither():
+    """The strong 4 us tone spans thousands of 8-bit steps of FS = 1e-3 A, but its noise (1e-7 A rms per I
+    or Q) is under a tenth of q = 7.8e-6 A: the same error on every pulse, which integration keeps."""
+    with pytest.raises(ConfigError, match=r"receiver\.adc_bits.*does not dither"):
+        run("sim.fidelity=budget", "receiver=iq", *adc(8, 1e-3))
+
+
 # ------------------------------------------------------------------------------ refusals and auto
 
 

@@ -102,6 +102,9 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
 ADC_PEAK_SIGMAS = 4.0
 #: ... and the rms at the ADC spans at least this many steps q (q^2/12, white: docs/physics.md, section 7)
 ADC_MIN_RMS_STEPS = 2.0
+#: ... and the analogue noise alone at least this many steps (it dithers the quantiser: the error is then
+#: independent from pulse to pulse and coherent integration divides it by N, as the noise)
+ADC_MIN_NOISE_STEPS = 0.5
 
 
 def adc_noise_per_bin(cfg, tone: torch.Tensor, n_bin: torch.Tensor, envelope: bool) -> torch.Tensor:
@@ -111,7 +114,8 @@ def adc_noise_per_bin(cfg, tone: torch.Tensor, n_bin: torch.Tensor, envelope: bo
     Exact in expectation only when the error is uniform and white: the refusals (:class:`ConfigError`)
     are the expected peak ``max|x| + 4*sigma`` beyond the full scale (clipping: the noise-free beat
     ``x`` rebuilt at the ADC rate from the window bins ``tone``, sigma the analogue noise per I or
-    Q sample, ``(2K+1)*E|N_k|^2`` over the LPF2 band (``/2`` each for I/Q)) and an rms below 2q."""
+    Q sample, ``(2K+1)*E|N_k|^2`` over the LPF2 band (``/2`` each for I/Q)), an rms below 2q, and an
+    analogue noise below q/2 (a strong tone alone spans many steps, but its error repeats on every pulse)."""
     from torchladar.config import ConfigError
     from torchladar.receiver import adc_samples
 
@@ -150,6 +154,13 @@ def adc_noise_per_bin(cfg, tone: torch.Tensor, n_bin: torch.Tensor, envelope: bo
                           f"({rms:.4g} A) is below {ADC_MIN_RMS_STEPS:g} steps q = 2*FS/2^bits = {q:.4g} A, where the "
                           "quantisation error is neither uniform nor white; use more bits, a smaller "
                           "receiver.adc_full_scale_a, or passband, if or baseband")
+    noise = float(var.sqrt().min())
+    if noise < ADC_MIN_NOISE_STEPS * q:
+        raise ConfigError(f"receiver.adc_bits = {bits!r} is invalid for sim.fidelity = 'budget': the analogue noise at "
+                          f"the ADC ({noise:.4g} A rms) is below {ADC_MIN_NOISE_STEPS:g} of a step q = {q:.4g} A: it "
+                          "does not dither the quantiser, whose error then repeats from pulse to pulse (integration "
+                          "does not average it); use more bits, a smaller receiver.adc_full_scale_a, or passband, if "
+                          "or baseband")
     return torch.full_like(n_bin.to(torch.float64), parts * q**2 / (12 * n_adc))
 
 
