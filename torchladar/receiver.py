@@ -4,13 +4,16 @@ Envelope (``detector="envelope"``, thesis sections 4.2-2 and 5.3)::
 
     z --photoreceiver--> [rf_amplifier] --bpf1--> z_filt --upconverter--> z3gig --bpf2--> z3g_filt
       --detector |.|--> rect_z3gbp --lpf1--> rect_z3gfilt --[resample]--> --mean_removal-->
-      --dechirp x m(t)--> mult --lpf2--> --range_spectrum--> presum_fft --integration--> Y
+      --dechirp x m(t)--> mult --lpf2--> [adc] --range_spectrum--> presum_fft --integration--> Y
 
 I/Q (``detector="iq"``)::
 
     z --photoreceiver--> [rf_amplifier] --bpf1--> z_filt --iq_demodulator--> iq
-      --dechirp x exp(+j*2*pi*phase(t))--> mult --lpf2--> --range_spectrum--> presum_fft
+      --dechirp x exp(+j*2*pi*phase(t))--> mult --lpf2--> [adc] --range_spectrum--> presum_fft
       --integration--> Y
+
+``[adc]``: with ``receiver.adc_bits`` set, an :class:`~torchladar.stages.ADC` after LPF2 (resample to
+its rate, quantise; docs/physics.md, section 7), appended by :func:`build_receiver`; none by default.
 
 The front end (photoreceiver, amplifier, BPF1) is linear, so the simulator runs it once on the
 deterministic float64 photocurrent and adds the noise after it (:meth:`Receiver.front_end`);
