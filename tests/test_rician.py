@@ -7,13 +7,11 @@ import math
 
 import pytest
 import torch
+from scipy import special, stats  # a runtime dependency: the reference for the closed forms
 
 from torchladar.config import ConfigError
 from torchladar.levels.rician import NOISE_ONLY_BELOW_CNR_DB, rayleigh_correlation, rician_mean
 from torchladar.simulator import Simulator
-
-scipy = pytest.importorskip("scipy")
-from scipy import special, stats  # noqa: E402
 
 
 def test_the_rician_mean_is_scipys():
