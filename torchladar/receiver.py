@@ -88,12 +88,12 @@ def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = T
     from hydra.utils import instantiate
 
     from torchladar.config import ChainConfig, ConfigError
+    from torchladar.validation import custom_stages
 
     rcv = cfg.receiver
     chain = getattr(rcv, "chain", None)
-    stages = chain.get("stages") if hasattr(chain, "get") else getattr(chain, "stages", None)
     # the default chain is built directly (instantiating it costs a millisecond per level)
-    default = chain is None or (getattr(chain, "_target_", None) == ChainConfig._target_ and not stages
+    default = chain is None or (getattr(chain, "_target_", None) == ChainConfig._target_ and not custom_stages(cfg)
                                 and getattr(chain, "_partial_", False) is True)
     try:
         make = Receiver.build if default else instantiate(chain)

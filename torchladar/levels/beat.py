@@ -248,15 +248,16 @@ class BeatLevel(Level):
         su = self.setup
         return torch.sqrt(su.noise_psd_of(trials)).reshape(-1, 1, 1).to(su.device, su.dtype) * self.noise_std.to(su.dtype)
 
-    def _beat_samples(self, window: torch.Tensor) -> torch.Tensor:
-        """The band-limited dechirped signal at the beat rate from its range-window bins."""
-        b = self.setup.window_bins
+    def _beat_samples(self, window: torch.Tensor, n: int | None = None) -> torch.Tensor:
+        """The band-limited dechirped signal from its range-window bins, on ``n`` samples over the
+        pulse (default: the beat rate's ``n_beat``)."""
+        b, n = self.setup.window_bins, n or self.n_beat
         if self.envelope:
-            full = window.new_zeros(window.shape[:-1] + (self.n_beat // 2 + 1,))
-            full[..., b.start:b.stop] = window * self.n_beat
-            return torch.fft.irfft(full, n=self.n_beat)
-        full = window.new_zeros(window.shape[:-1] + (self.n_beat,))
-        full[..., b.start:b.stop] = window * self.n_beat
+            full = window.new_zeros(window.shape[:-1] + (n // 2 + 1,))
+            full[..., b.start:b.stop] = window * n
+            return torch.fft.irfft(full, n=n)
+        full = window.new_zeros(window.shape[:-1] + (n,))
+        full[..., b.start:b.stop] = window * n
         return torch.fft.ifft(full)
 
     def tap_rate_hz(self, tap: str) -> float:

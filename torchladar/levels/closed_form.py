@@ -51,7 +51,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
     n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse
     if getattr(cfg.receiver, "adc_bits", None) is not None:
-        n_bin = n_bin + adc_noise_per_bin(cfg, tone, n_bin, level.envelope)
+        n_bin = n_bin + adc_noise_per_bin(level, tone, n_bin)
     n_bin = n_bin / pulses
     trials = cfg.sim.trials
     # one row per distinct scene: a fixed scene is computed once (its trials are all the same)
@@ -107,7 +107,7 @@ ADC_MIN_RMS_STEPS = 2.0
 ADC_MIN_NOISE_STEPS = 0.5
 
 
-def adc_noise_per_bin(cfg, tone: torch.Tensor, n_bin: torch.Tensor, envelope: bool) -> torch.Tensor:
+def adc_noise_per_bin(level, tone: torch.Tensor, n_bin: torch.Tensor) -> torch.Tensor:
     """The ADC's quantisation noise per range bin and pulse ``E|Q_k|^2 = c*q^2/(12*n_adc)`` (c = 1 for
     the envelope receiver's real beat, 2 for I and Q), ``(scenes,)`` (docs/physics.md, section 7).
 
@@ -119,22 +119,16 @@ def adc_noise_per_bin(cfg, tone: torch.Tensor, n_bin: torch.Tensor, envelope: bo
     from torchladar.config import ConfigError
     from torchladar.receiver import adc_samples
 
-    s, rcv = cfg.system, cfg.receiver
+    s, rcv, envelope = level.setup.system, level.setup.cfg.receiver, level.envelope
     bits, fs = rcv.adc_bits, float(rcv.adc_full_scale_a)
     n_adc = adc_samples(s.pulse_length_s, s.lpf2_hz, rcv.adc_rate_hz)
     q = 2 * fs / 2**bits
     K = tone.shape[-1]
     parts = 1 if envelope else 2
-    t = tone.to(torch.complex128).cpu()
+    x = level._beat_samples(tone.to(torch.complex128).cpu(), n_adc)  # the noise-free beat at the ADC rate
     if envelope:
-        full = t.new_zeros(t.shape[:-1] + (n_adc // 2 + 1,))
-        full[..., 1:K + 1] = t * n_adc
-        x = torch.fft.irfft(full, n=n_adc)
         peak, power = x.abs().amax(-1), (x**2).mean(-1)
     else:
-        full = t.new_zeros(t.shape[:-1] + (n_adc,))
-        full[..., 1:K + 1] = t * n_adc
-        x = torch.fft.ifft(full)
         peak = torch.maximum(x.real.abs().amax(-1), x.imag.abs().amax(-1))
         power = (x.abs() ** 2).mean(-1) / 2
     var = (2 * K + 1) * n_bin.to(torch.float64).cpu() / parts  # per real (I or Q) sample

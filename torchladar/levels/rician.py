@@ -147,6 +147,7 @@ class RicianLevel(BeatLevel):
         # P pulses of n_beat samples estimate the mean noise level to sqrt(2/(P*n_beat)) (chi-square)
         auto = math.ceil(2 / (self.n_beat * (PILOT_ERROR_DB / (10 / math.log(10))) ** 2))
         self.pilot_pulses = int(setup.sim.pilot_pulses or max(auto, 4))
+        self.pilot_pulses_taken: int | None = None  # the pulses the pilot took (it sizes itself with the control variate)
         self.pilot_error_db: float | None = None
         self.cnr_db = scene_cnr_db(setup.cfg, float(setup.scene.input_power_w.reshape(-1)[0]))
         self.noise_only = self.cnr_db <= NOISE_ONLY_BELOW_CNR_DB
@@ -193,14 +194,14 @@ class RicianLevel(BeatLevel):
 
     def pilot_profile(self, scene) -> torch.Tensor:
         """The per-sample variance of the dechirped noise at the beat rate, ``(n_beat,)`` float64
-        [A^2], from the pilot (see the module docstring); sets :attr:`pilot_pulses` to the pulses
-        it took and :attr:`pilot_error_db`."""
+        [A^2], from the pilot (see the module docstring); sets :attr:`pilot_pulses_taken` (at most
+        :attr:`pilot_pulses`) and :attr:`pilot_error_db`."""
         squares = self._pilot_squares(scene, range(0, self.pilot_first_pulses()))
         if self.controlled and self.setup.sim.pilot_pulses is None:  # as many more as its own spread asks for
             need = min(self.pilot_pulses, math.ceil(len(squares) * (self._pilot_error(squares) / self._target) ** 2))
             if need > len(squares):
                 squares = torch.cat([squares, self._pilot_squares(scene, range(len(squares), need))])
-        self.pilot_pulses = len(squares)
+        self.pilot_pulses_taken = len(squares)
         error = self._pilot_error(squares)
         self.pilot_error_db = float(10 * math.log10(1 + error)) if len(squares) > 1 else None
         q = squares.mean(0)
@@ -316,5 +317,5 @@ class RicianLevel(BeatLevel):
             return {"model": "rician: exact mean; Gaussian noise, the noise-only closed-form profile",
                     "noise_profile": "closed form", "signal_x_noise_excess_db": 10 * math.log10(1 + excess)}
         return {"model": "rician: exact mean; Gaussian noise with a pilot-measured profile", "noise_profile": "pilot",
-                "pilot_pulses": self.pilot_pulses, "pilot_noise_error_db": self.pilot_error_db,
+                "pilot_pulses": self.pilot_pulses_taken, "pilot_noise_error_db": self.pilot_error_db,
                 "pilot_control_variate": self.controlled}
