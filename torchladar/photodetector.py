@@ -128,6 +128,16 @@ def lo_noise_options(system: Any, receiver: Any) -> dict[str, float | None]:
             "cmrr_db": float(receiver.cmrr_db) if balanced else None}
 
 
+def noise_options(system: Any, sim: Any, receiver: Any) -> dict[str, Any]:
+    """The keywords of :func:`photodiode_noise_psd_a2_hz` and :func:`noise_psd_terms_a2_hz` that
+    the ``system``, ``sim`` and ``receiver`` groups set: the sources switched on, the RF
+    amplifier's noise figure (None without it), the load, and the LO's RIN and balanced pair
+    (:func:`lo_noise_options`)."""
+    return dict(thermal=sim.thermal_noise, shot=sim.shot_noise,
+                amplifier_noise_figure_db=system.rf_amplifier_noise_figure_db if system.rf_amplifier else None,
+                load_resistance_ohm=system.load_resistance_ohm, **lo_noise_options(system, receiver))
+
+
 def common_mode_gain(cmrr_db: float | None) -> float:
     """The amplitude a balanced pair leaves of a common-mode current (the direct-detection term
     ``resp*(P_in(t) + P_lo)`` and the LO's intensity noise): ``10**(-CMRR/20)``; 1 for one

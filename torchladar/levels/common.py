@@ -28,7 +28,7 @@ import torch
 from omegaconf import OmegaConf
 
 from torchladar.filters import band_mask
-from torchladar.photodetector import (common_mode_gain, lo_noise_options, noise_psd_terms_a2_hz,
+from torchladar.photodetector import (common_mode_gain, lo_noise_options, noise_options, noise_psd_terms_a2_hz,
                                       photodiode_noise_psd_a2_hz)
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
@@ -136,21 +136,20 @@ class Setup:
         s, sim = self.system, self.cfg.sim
         return noise_model(
             s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
-            thermal=sim.thermal_noise, shot=sim.shot_noise,
-            amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
-            load_resistance_ohm=s.load_resistance_ohm, **self.lo_noise)
+            **self.noise_options)
 
     @cached_property
-    def lo_noise(self) -> dict:
-        """The LO's RIN and the balanced pair's CMRR (:func:`~torchladar.photodetector.lo_noise_options`)."""
-        return lo_noise_options(self.system, self.cfg.receiver)
+    def noise_options(self) -> dict:
+        """The noise model's switches, RF amplifier, load, LO RIN and balanced pair
+        (:func:`~torchladar.photodetector.noise_options`), read once."""
+        return noise_options(self.system, self.cfg.sim, self.cfg.receiver)
 
     @property
     def common_mode_gain(self) -> float:
         """What a balanced pair leaves of the common-mode photocurrent, the direct-detection term
         ``resp*(P_in*e**2 + P_lo)``: ``10**(-CMRR/20)`` in amplitude (1: one photodiode; the levels
         multiply by it only when it is not 1, so a single-ended run is bitwise unchanged)."""
-        return common_mode_gain(self.lo_noise["cmrr_db"])
+        return common_mode_gain(self.noise_options["cmrr_db"])
 
     @cached_property
     def noise_psd_a2_hz(self) -> torch.Tensor:

@@ -39,7 +39,7 @@ from typing import Any
 import torch
 
 from torchladar.impairments import ImpairmentModel, mixing_efficiency
-from torchladar.photodetector import lo_noise_options, photodiode_noise_psd_a2_hz
+from torchladar.photodetector import lo_noise_options, noise_options, photodiode_noise_psd_a2_hz
 from torchladar.units import ratio_to_db
 from torchladar.waveform import envelope_harmonics
 
@@ -103,9 +103,7 @@ def expected_output_snr_db(cfg: Any, input_power_w: float) -> float:
     s, sim = cfg.system, cfg.sim
     psd = float(photodiode_noise_psd_a2_hz(
         s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, torch.tensor(input_power_w, dtype=torch.float64),
-        s.dark_current_a, thermal=sim.thermal_noise, shot=sim.shot_noise,
-        amplifier_noise_figure_db=s.rf_amplifier_noise_figure_db if s.rf_amplifier else None,
-        load_resistance_ohm=s.load_resistance_ohm, **lo_noise_options(s, cfg.receiver)))
+        s.dark_current_a, **noise_options(s, sim, cfg.receiver)))
     if psd <= 0:
         return math.inf
     c1 = float(envelope_harmonics(s.modulation_index, s.modulation)[1][0])
