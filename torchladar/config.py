@@ -314,6 +314,13 @@ class ConfigError(ValueError):
     """A configuration value is out of range or inconsistent; the message names the key."""
 
 
+def custom_stages(cfg: Any) -> list[str]:
+    """The names of the receiver stages the configuration replaces (``receiver.chain.stages``)."""
+    chain = getattr(cfg.receiver, "chain", None)
+    stages = chain.get("stages") if hasattr(chain, "get") else getattr(chain, "stages", None)
+    return sorted(stages or {})
+
+
 def read_once(cfg: Any) -> Any:
     """A composed configuration as the plain dataclasses of its schema (:class:`Config`), its
     interpolations resolved, for the code that reads it throughout a run: a DictConfig lookup

@@ -87,8 +87,7 @@ def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = T
     from hydra.errors import HydraException
     from hydra.utils import instantiate
 
-    from torchladar.config import ChainConfig, ConfigError
-    from torchladar.validation import custom_stages
+    from torchladar.config import ChainConfig, ConfigError, custom_stages
 
     rcv = cfg.receiver
     chain = getattr(rcv, "chain", None)

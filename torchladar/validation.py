@@ -18,7 +18,7 @@ from typing import Any, get_type_hints
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchladar.config import Config, ConfigError
+from torchladar.config import Config, ConfigError, custom_stages
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
 from torchladar.waveform import (NONLINEARITY_MODELS, NONLINEARITY_ORDERS, chirp_nonlinearity, chirp_rate_hz_s,
@@ -770,13 +770,6 @@ def _rician_domain(cfg: Any) -> None:
     why = rician_refusals(cfg)
     if why:
         raise ConfigError("sim.fidelity = 'rician' is invalid with " + "; ".join(why) + ": use baseband, if or passband")
-
-
-def custom_stages(cfg: Any) -> list[str]:
-    """The names of the receiver stages the configuration replaces (``receiver.chain.stages``)."""
-    chain = getattr(cfg.receiver, "chain", None)
-    stages = chain.get("stages") if hasattr(chain, "get") else getattr(chain, "stages", None)
-    return sorted(stages or {})
 
 
 def _closed_form_models(cfg: Any) -> None:

@@ -277,7 +277,7 @@ def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
     (:func:`choose`; an up/down chirp pair needs a simulated level, so budget becomes beat)."""
     if cfg.sim.fidelity != "auto":
         return cfg.sim.fidelity, "as configured"
-    from torchladar.validation import custom_stages
+    from torchladar.config import custom_stages
 
     if custom_stages(cfg):
         return "passband", (f"custom receiver stages {custom_stages(cfg)}: no cheaper level is calibrated "
