@@ -34,7 +34,7 @@ import math
 import torch
 
 from torchladar.detection import ca_noise
-from torchladar.estimation import GUARD_BINS, interpolate_peak
+from torchladar.estimation import GUARD_BINS, interpolate_peak, oversampled_spectrum
 
 METHODS = ("none", "ca", "os")
 
@@ -87,18 +87,70 @@ def os_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2, ra
     return power.to(torch.float64) > threshold, threshold
 
 
-def cfar(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
-    """``receiver.cfar`` on ``power`` (..., K): the exceeding cells and the noise level of each."""
+def cfar_threshold(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
+    """``receiver.cfar``'s threshold ``alpha*N`` and noise level ``N`` of each cell of ``power`` (..., K)."""
     if cfg.method == "ca":
         noise, m = ca_noise(power, cfg.train, cfg.guard)
         alpha = m * (cfg.pfa ** (-1 / m) - 1)
     else:
         noise = os_noise(power, cfg.train, cfg.guard, cfg.rank)
         alpha = os_alpha(cfg.pfa, 2 * cfg.train, os_rank(cfg.train, cfg.rank))
-    return power > alpha * noise, noise
+    return alpha * noise, noise
+
+
+def cfar(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
+    """``receiver.cfar`` on ``power`` (..., K): the exceeding cells and the noise level of each."""
+    threshold, noise = cfar_threshold(power, cfg)
+    return power > threshold, noise
 
 
 def detection_list(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, first_bin: int, to_range_m,
+                   dft_length: int | None) -> dict[str, torch.Tensor]:
+    """:func:`bin_detections` on the DFT's bins, or with ``receiver.cfar.oversample`` > 1
+    :func:`oversampled_detections`."""
+    if getattr(cfg, "oversample", 1) > 1:
+        return oversampled_detections(spectrum, power, cfg, first_bin, to_range_m, dft_length)
+    return bin_detections(spectrum, power, cfg, estimator, first_bin, to_range_m, dft_length)
+
+
+def local_peaks(hit: torch.Tensor, power: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The exceeding cells that are local maxima (at least both neighbours' power): ``(row, cell)``."""
+    left = torch.nn.functional.pad(power[..., :-1], (1, 0), value=-math.inf)
+    right = torch.nn.functional.pad(power[..., 1:], (0, 1), value=-math.inf)
+    return (hit & (power >= left) & (power >= right)).nonzero(as_tuple=True)
+
+
+def oversampled_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, first_bin: int, to_range_m,
+                           dft_length: int) -> dict[str, torch.Tensor]:
+    """Detections on the spectrum interpolated ``F = receiver.cfar.oversample`` times finer than the
+    bins (:func:`~torchladar.estimation.oversampled_spectrum`: zero padding), which tells apart two
+    targets whose peaks fall in adjacent bins. Each interpolated cell is tested against the CFAR
+    threshold of its nearest bin (the training cells are the DFT's bins, independent as the CFAR
+    assumes; an interpolated noise cell has the bins' exponential distribution, so the per-cell
+    Pfa holds for each interpolated cell). A detection's range is the maximiser of ``|Y(nu)|**2``
+    near its cell (the ``zoom`` refinement, whatever ``receiver.estimator``: the three-bin
+    estimators assume bins one apart). ``bin``: the detection's nearest bin; ``hit`` is per
+    interpolated cell, ``oversample`` says how many per bin."""
+    from torchladar.estimation import _zoom  # noqa: PLC0415
+
+    F = cfg.oversample
+    threshold, noise = cfar_threshold(power, cfg)
+    fine = oversampled_spectrum(spectrum, F, dft_length)
+    fine_power = fine.real.square() + fine.imag.square()
+    nearest = (torch.arange(fine.shape[-1], device=power.device) + F // 2) // F  # each cell's nearest bin
+    hit = fine_power > threshold[..., nearest]
+    row, j = local_peaks(hit, fine_power)
+    at = torch.zeros(0, dtype=torch.float64, device=power.device)
+    if len(j):
+        centre = j.double() / F
+        k = torch.floor(centre)
+        at = k + _zoom(spectrum[row].to(torch.complex128), k.long(), centre - k, dft_length)
+    p, n = fine_power[row, j], noise[row, nearest[j]]
+    return {"row": row, "bin": torch.round(at).long(), "range_m": to_range_m(at + first_bin),
+            "power_db": 10 * torch.log10(p), "snr_db": 10 * torch.log10(p / n), "hit": hit, "oversample": F}
+
+
+def bin_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, first_bin: int, to_range_m,
                    dft_length: int | None) -> dict[str, torch.Tensor]:
     """The detections of each trial of ``spectrum`` (trials, K), of powers ``power`` (float64,
     :func:`~torchladar.estimation.power_spectrum`): columns ``row`` (the trial's
@@ -108,10 +160,7 @@ def detection_list(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, 
     estimators' bias correction)."""
     hit, noise = cfar(power, cfg)
     K = power.shape[-1]
-    left = torch.nn.functional.pad(power[..., :-1], (1, 0), value=-math.inf)
-    right = torch.nn.functional.pad(power[..., 1:], (0, 1), value=-math.inf)
-    peak = hit & (power >= left) & (power >= right)
-    row, k = peak.nonzero(as_tuple=True)
+    row, k = local_peaks(hit, power)
     # the estimator on each detection's cell and neighbours (edges: the cell alone)
     lo = (k - 1).clamp(0, K - 3)
     three = spectrum[row.unsqueeze(-1), lo.unsqueeze(-1) + torch.arange(3, device=k.device)]
@@ -128,15 +177,21 @@ def detection_list(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, 
 
 
 def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: float) -> dict[str, torch.Tensor]:
-    """Match the detections to the trials' true bins: ``target`` per detection (0, or -1 for none),
-    ``matched`` per trial (bool), and the false alarms: exceeding cells more than
-    :data:`~torchladar.estimation.GUARD_BINS` bins from the true bin, and the count of such cells."""
+    """Match the detections to the trials' true bins ``true_idx`` (``(trials,)``, or ``(trials,
+    targets)`` for several targets): ``target`` per detection (the nearest target within
+    ``match_bins``, or -1 for none), ``matched`` per trial (bool; ``(trials, targets)`` for several
+    targets), and the false alarms: exceeding cells more than :data:`~torchladar.estimation.GUARD_BINS`
+    bins from every target's true bin, and the count of such cells."""
     hit = found["hit"]
     trials, K = hit.shape
-    kt = true_idx.reshape(-1).expand(trials)
-    near = (found["bin"] - kt[found["row"]]).abs() <= match_bins
-    matched = torch.zeros(trials, dtype=torch.bool, device=hit.device)
-    matched[found["row"][near]] = True
-    far = (torch.arange(K, device=hit.device).unsqueeze(0) - kt.unsqueeze(-1)).abs() > GUARD_BINS
-    return {"target": torch.where(near, 0, -1), "matched": matched,
+    several = true_idx.ndim == 2
+    kt = (true_idx if several else true_idx.reshape(-1, 1)).expand(trials, -1)  # (trials, targets)
+    distance = (found["bin"].unsqueeze(-1) - kt[found["row"]]).abs()  # (detections, targets)
+    nearest = distance.argmin(-1) if distance.shape[0] else torch.zeros(0, dtype=torch.long, device=hit.device)
+    near = distance.gather(-1, nearest.unsqueeze(-1)).squeeze(-1) <= match_bins
+    matched = torch.zeros(kt.shape, dtype=torch.bool, device=hit.device)
+    matched[found["row"][near], nearest[near]] = True
+    cells = (torch.arange(K, device=hit.device) / found.get("oversample", 1)).reshape(1, K, 1)  # in bins
+    far = ((cells - kt.unsqueeze(1)).abs() > GUARD_BINS).all(-1)
+    return {"target": torch.where(near, nearest, -1), "matched": matched if several else matched[:, 0],
             "false_alarms": (hit & far).sum(), "noise_cells": far.sum()}

@@ -18,7 +18,7 @@ Groups (``torchladar/conf/<group>/<option>.yaml``):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
@@ -79,8 +79,19 @@ class SystemConfig:
 
 
 @dataclass
+class TargetConfig:
+    """One point target of ``scene.targets``."""
+
+    range_m: float = MISSING  # its range R [m]
+    input_power_dbm: Optional[float] = None  # its received power [dBm]; null: the link budget's at its range and reflectivity
+    reflectivity: float = 0.5  # Lambertian reflectivity (eq. 3-6), for the link budget's power
+    phase_rad: float = 0.0  # optical phase of its return relative to the LO (sets how returns in one cell interfere)
+
+
+@dataclass
 class SceneConfig:
-    """One extended Lambertian target seen through a range gate."""
+    """The targets seen through a range gate: one extended Lambertian target (``range_m``,
+    ``input_power_dbm``, ``reflectivity``, ``phase_rad``), or the point targets of ``targets``."""
 
     name: str = MISSING
     range_m: float = 600e3  # target range R [m]
@@ -90,6 +101,10 @@ class SceneConfig:
     input_power_dbm: Optional[float] = None  # null: the link budget's received power
     phase_rad: float = 0.0  # optical phase of the return relative to the LO
     fried_parameter_m: Optional[float] = None  # turbulence coherence length r0 at the receiver; null: none
+    # several point targets, each {range_m, input_power_dbm, reflectivity, phase_rad}: they replace the one
+    # target above (range_m, input_power_dbm, reflectivity and phase_rad are then not used); their fields add.
+    # The scalar figures of merit (output SNR, range error) are the first target's; the CFAR scores each
+    targets: List[TargetConfig] = field(default_factory=list)
 
 
 @dataclass
@@ -113,6 +128,9 @@ class CfarConfig:
     guard: int = 2  # guard cells on each side, left out of the training
     rank: Optional[int] = None  # os: the rank of the noise estimate among the 2*train cells (null: 3/4 of them)
     match_bins: float = 1.0  # scoring: a detection within this many bins of the true beat is the target's
+    # search a spectrum interpolated this many times finer than the bins (zero padding; 2 tells apart
+    # targets in adjacent bins; ranges then by the zoom refinement); 1: the DFT's bins
+    oversample: int = 1
 
 
 @dataclass

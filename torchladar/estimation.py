@@ -56,12 +56,29 @@ def dtft_from_bins(spectrum: torch.Tensor, nu: torch.Tensor, dft_length: int) ->
     """
     K = spectrum.shape[-1]
     x = nu.unsqueeze(-1) - torch.arange(K, dtype=nu.dtype, device=nu.device)  # (..., M, K)
+    return (dirichlet_kernel(x, dft_length).to(spectrum.dtype) * spectrum.unsqueeze(-2)).sum(-1)
+
+
+def dirichlet_kernel(x: torch.Tensor, dft_length: int) -> torch.Tensor:
+    """``D(x) = exp(j*pi*x*(N-1)/N)*sin(pi*x)/(N*sin(pi*x/N))`` (complex128): a DFT bin's
+    contribution to the DTFT ``x`` bins away (:func:`dtft_from_bins`)."""
     n = dft_length
     small = x.abs() < 1e-12
     den = torch.where(small, torch.ones_like(x), n * torch.sin(math.pi * x / n))
     d = torch.where(small, torch.ones_like(x), torch.sin(math.pi * x) / den)
-    kernel = torch.polar(d.abs(), math.pi * x * (n - 1) / n + torch.where(d < 0, math.pi, 0.0))
-    return (kernel.to(spectrum.dtype) * spectrum.unsqueeze(-2)).sum(-1)
+    return torch.polar(d.abs(), math.pi * x * (n - 1) / n + torch.where(d < 0, math.pi, 0.0))
+
+
+def oversampled_spectrum(spectrum: torch.Tensor, oversample: int, dft_length: int) -> torch.Tensor:
+    """The DTFT of the window's bins (:func:`dtft_from_bins`) on a grid ``oversample`` times finer,
+    at window indices ``0, 1/oversample, ..., K - 1``: ``(..., (K - 1)*oversample + 1)`` complex128
+    (zero padding, as one matrix product). Each interpolated cell of white noise keeps the bins'
+    variance (``sum_k |D(nu - k)|**2 = 1`` over all the DFT's bins; the window's are all but the
+    far tails of the sum)."""
+    K = spectrum.shape[-1]
+    nu = torch.arange((K - 1) * oversample + 1, dtype=torch.float64, device=spectrum.device) / oversample
+    kernel = dirichlet_kernel(nu.unsqueeze(-1) - torch.arange(K, dtype=torch.float64, device=nu.device), dft_length)
+    return spectrum.to(torch.complex128) @ kernel.transpose(0, 1)
 
 
 def _zoom(spectrum: torch.Tensor, k: torch.Tensor, delta: torch.Tensor, n: int, points: int = 33) -> torch.Tensor:
@@ -186,8 +203,8 @@ def power_spectrum(spectrum: torch.Tensor) -> torch.Tensor:
     return spectrum.to(torch.float64).square()
 
 
-def trial_levels(spectrum: torch.Tensor | None, true_bin: torch.Tensor | int, power: torch.Tensor | None = None
-                 ) -> dict[str, torch.Tensor]:
+def trial_levels(spectrum: torch.Tensor | None, true_bin: torch.Tensor | int, power: torch.Tensor | None = None,
+                 other_bins: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """What the read-out takes from each trial's spectrum ``(trials, K)`` (float64, per trial):
 
     * ``signal_power``: ``|Y[k_t]|**2`` at window index ``true_bin`` ``k_t``;
@@ -199,12 +216,16 @@ def trial_levels(spectrum: torch.Tensor | None, true_bin: torch.Tensor | int, po
 
     Each row depends on its own trial only, so a run can be read out chunk by chunk.
     ``spectrum`` may be given as its powers (``power``, float64 ``(trials, K)``) instead.
+    ``other_bins`` ``(trials or 1, others)``: the window indices of a scene's other targets, whose
+    bins (within :data:`GUARD_BINS`) are left out of the far bins too.
     """
     power = power_spectrum(spectrum) if power is None else power
     trials, K = power.shape
     kt = torch.as_tensor(true_bin, device=power.device).reshape(-1).expand(trials)
     idx = torch.arange(K, device=power.device).unsqueeze(0)
     far = (idx - kt.unsqueeze(-1)).abs() > GUARD_BINS
+    if other_bins is not None:
+        far = far & ((idx.unsqueeze(-1) - other_bins.unsqueeze(1)).abs() > GUARD_BINS).all(-1)
     peak_power, peak = power.max(dim=-1)
     far_peak = (idx - peak.unsqueeze(-1)).abs() > GUARD_BINS
     return {"signal_power": power.gather(-1, kt.unsqueeze(-1)).squeeze(-1),

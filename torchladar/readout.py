@@ -84,6 +84,14 @@ def truth(setup: Setup, trials: int) -> tuple[torch.Tensor, torch.Tensor, torch.
     return true_range, true_beat, true_idx
 
 
+def target_bins(setup: Setup) -> torch.Tensor:
+    """The window index of every target's beat, ``(trials or 1, targets)`` (:func:`truth`'s
+    ``true_idx`` for each target of a scene with several)."""
+    scene, bins = setup.scene, setup.window_bins
+    beat = beat_frequency_hz(scene.ranges_m, setup.chirp_rate_hz_s, scene.gate_m) + setup.beat_doppler_hz
+    return (torch.round(beat * setup.system.pulse_length_s).long() - bins.start).clamp(0, len(bins) - 1)
+
+
 def run_facts(setup: Setup, fidelity: str, reason: str, device, runtime_s: float, true_beat,
               stages: list[dict]) -> dict[str, Any]:
     """The results every run has, whatever its level: what ran, where, on what, how long."""
@@ -107,7 +115,16 @@ def run_facts(setup: Setup, fidelity: str, reason: str, device, runtime_s: float
         "runtime_per_pulse_s": runtime_s / (sim.trials * sim.pulses),
         "resumed_chunks": 0, "corrupt_chunks_recomputed": 0,
         "stages": stages,
+        **_targets_facts(setup.scene),
     }
+
+
+def _targets_facts(scene) -> dict[str, Any]:
+    """A scene of several targets (one scene for every trial): each target's range, power and phase."""
+    if scene.targets == 1 or scene.per_trial:
+        return {"targets": scene.targets} if scene.targets > 1 else {}
+    return {"targets": [{"range_m": float(r), "input_power_dbm": float(watts_to_dbm(float(p))), "phase_rad": float(ph)}
+                        for r, p, ph in zip(scene.ranges_m[0], scene.powers_w[0], scene.phases_rad[0])]}
 
 
 def _finite_db(ratio: float) -> float | None:
@@ -150,6 +167,8 @@ class RunReadout:
         self.setup = directions[0].level.setup
         self.true_range, _, _ = truth(self.setup, trials)
         self.true_idx = [truth(d.level.setup, trials)[2] for d in directions]
+        several = self.setup.scene.targets > 1  # the targets' bins, each direction's: (trials or 1, targets)
+        self.target_idx = [target_bins(d.level.setup) for d in directions] if several else None
         self.thresholds = [detection_threshold(d.level.setup, len(d.pulses)) for d in directions]
         n = len(directions)
         self.signal = [RunningMoments() for _ in range(n)]
@@ -160,6 +179,7 @@ class RunReadout:
         self.power_sum: torch.Tensor | None = None  # (K,) sum of |Y|^2 over trials, first direction
         self.cfar = self.setup.cfg.receiver.cfar if self.setup.cfg.receiver.cfar.method != "none" else None
         self.cfar_matched, self.cfar_false, self.cfar_cells, self.cfar_found = [0] * n, [0] * n, [0] * n, [0] * n
+        self.cfar_each, self.cfar_all = [None] * n, [0] * n  # several targets: per target, and all at once
 
     def add(self, Y: torch.Tensor, trials: range) -> tuple[list[dict], torch.Tensor, list[dict]]:
         """Read out one trial chunk's spectra ``Y`` ``(directions, len(trials), K)``: the chunk's
@@ -175,7 +195,8 @@ class RunReadout:
             est = estimate_range_m(Y[d], setup.window_bins.start, 1 / s.pulse_length_s, setup.chirp_rate_hz_s,
                                    setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length)
             power = power_spectrum(Y[d])  # once per chunk and direction: levels, mean power, CFAR
-            levels = trial_levels(None, kt, power)
+            others = None if self.target_idx is None else self._rows(self.target_idx[d], trials)
+            levels = trial_levels(None, kt, power, None if others is None else others[:, 1:])
             hit = detected(levels, kt, self.thresholds[d])
             self.signal[d].add(levels["signal_power"])
             self.far_sum[d] += float(levels["far_sum"].sum())
@@ -191,7 +212,7 @@ class RunReadout:
                          "noise_power_a2": levels["far_sum"] / levels["far_bins"], "detected": hit})
             estimates.append(est)
             if self.cfar is not None:
-                found.append(self._cfar(d, Y[d], power, kt, trials))
+                found.append(self._cfar(d, Y[d], power, kt if others is None else others, trials))
         est = combined_estimate(estimates)
         err = est - truth_range
         self.error.add(err)
@@ -202,16 +223,27 @@ class RunReadout:
             self.doppler_sq.add((f_est - self.setup.doppler_hz).square())
         return rows, est, found
 
+    @staticmethod
+    def _rows(table: torch.Tensor, trials: range) -> torch.Tensor:
+        """A chunk's rows of a per-trial ``(trials or 1, ...)`` table (the one row of a single scene)."""
+        return table[trials.start:trials.stop] if table.shape[0] > 1 else table
+
     def _cfar(self, d: int, Y: torch.Tensor, power: torch.Tensor, kt: torch.Tensor, trials: range
               ) -> dict[str, torch.Tensor]:
-        """One direction's CFAR detections of the chunk (:mod:`torchladar.cfar`), scored."""
+        """One direction's CFAR detections of the chunk (:mod:`torchladar.cfar`), scored against
+        the true bins ``kt`` (``(trials,)``, or ``(trials or 1, targets)``)."""
         setup, cfg = self.directions[d].level.setup, self.setup.cfg
         T = setup.system.pulse_length_s
         to_range = lambda at: range_from_beat_m(at / T, setup.chirp_rate_hz_s, setup.scene.gate_m)  # noqa: E731
         det = detection_list(Y, power, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
                              self.directions[d].level.dft_length)
         sc = score(det, kt, self.cfar.match_bins)
-        self.cfar_matched[d] += int(sc["matched"].sum())
+        matched = sc["matched"]
+        if matched.ndim == 2:  # several targets: each one's count, the first's as the scalar figure
+            self.cfar_each[d] = matched.sum(0) + (0 if self.cfar_each[d] is None else self.cfar_each[d])
+            self.cfar_all[d] += int(matched.all(-1).sum())
+            matched = matched[:, 0]
+        self.cfar_matched[d] += int(matched.sum())
         self.cfar_false[d] += int(sc["false_alarms"])
         self.cfar_cells[d] += int(sc["noise_cells"])
         self.cfar_found[d] += len(det["row"])
@@ -222,7 +254,11 @@ class RunReadout:
         """One direction's CFAR figures: its detection probability and per-cell false-alarm rate,
         each with its Wilson interval, and the detections per trial."""
         n = self.signal[d].count
-        return {"cfar_design_pfa": self.cfar.pfa, "cfar_detection_probability": self.cfar_matched[d] / n,
+        several = {} if self.cfar_each[d] is None else {
+            "cfar_detection_probability_per_target": [int(c) / n for c in self.cfar_each[d]],
+            "cfar_all_targets_probability": self.cfar_all[d] / n,
+            "cfar_all_targets_probability_ci95": list(wilson_interval(self.cfar_all[d], n))}
+        return {**several, "cfar_design_pfa": self.cfar.pfa, "cfar_detection_probability": self.cfar_matched[d] / n,
                 "cfar_detection_probability_ci95": list(wilson_interval(self.cfar_matched[d], n)),
                 "cfar_false_alarms": self.cfar_false[d], "cfar_noise_cells": self.cfar_cells[d],
                 "cfar_false_alarm_rate": self.cfar_false[d] / self.cfar_cells[d],

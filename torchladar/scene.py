@@ -1,4 +1,4 @@
-"""The target as the simulation sees it: delay relative to the range gate, power, phase.
+"""The targets as the simulation sees them: delay relative to the range gate, power, phase.
 
 A target at range R returns the transmitted field delayed by ``tau = 2R/c``; the receiver
 opens its window at the gate delay ``tau_g = 2R_gate/c`` and the reference chirp starts there.
@@ -10,6 +10,13 @@ Per-trial scenes: ``range_m`` and ``input_power_w`` may be tensors of shape ``(t
 broadcast to ``(trials, 1, 1)`` against ``(trials, pulses, samples)`` signals. ``params`` holds
 per-trial values of the system parameters that can be swept inside one batch
 (:data:`SWEEPABLE`: LO power, NEP, modulation index); absent ones come from the config.
+
+Several point targets: ``range_m`` and ``input_power_w`` of shape ``(trials or 1, targets)``,
+``phase_rad`` a float, ``(targets,)`` or ``(trials, targets)``. Their fields add at the photodiode (returns within one
+range cell interfere). ``range_m``, ``input_power_w`` and ``phase_rad`` then read as the *first*
+target's (the one the scalar figures of merit refer to); :attr:`Scene.ranges_m`,
+:attr:`Scene.powers_w` and :attr:`Scene.phases_rad` hold every target's, and :meth:`Scene.target`
+gives one target as a scene of its own (the levels that are linear in the return field sum them).
 """
 
 from __future__ import annotations
@@ -27,7 +34,8 @@ SWEEPABLE = ("lo_power_w", "nep_w_rthz", "modulation_index")
 
 @dataclass
 class Scene:
-    """One target per trial. ``range_m``, ``input_power_w``: float or ``(trials,)`` tensors."""
+    """The targets of each trial. ``range_m``, ``input_power_w``: a float, ``(trials,)`` (one
+    target), or ``(trials or 1, targets)``; ``phase_rad``: a float, ``(targets,)`` or ``(trials or 1, targets)``."""
 
     range_m: torch.Tensor
     gate_m: float
@@ -43,25 +51,62 @@ class Scene:
         for k, v in self.params.items():
             if torch.any(v < 0) or not torch.all(torch.isfinite(v)):
                 raise ValueError(f"params[{k!r}] must be finite and >= 0, got {v.tolist()}")
-        self.range_m = torch.as_tensor(self.range_m, dtype=torch.float64).reshape(-1)
-        self.input_power_w = torch.as_tensor(self.input_power_w, dtype=torch.float64).reshape(-1)
-        if torch.any(self.range_m <= 0):
-            raise ValueError(f"range_m must be > 0, got {self.range_m.tolist()}")
-        if torch.any(self.input_power_w < 0) or not torch.all(torch.isfinite(self.input_power_w)):
-            raise ValueError(f"input_power_w must be finite and >= 0, got {self.input_power_w.tolist()}")
+        ranges = torch.as_tensor(self.range_m, dtype=torch.float64)
+        powers = torch.as_tensor(self.input_power_w, dtype=torch.float64)
+        count = max(ranges.shape[1] if ranges.ndim == 2 else 1, powers.shape[1] if powers.ndim == 2 else 1)
+        as_table = lambda v: v.reshape(-1, 1) if v.ndim < 2 else v  # noqa: E731
+        self.ranges_m, self.powers_w = (as_table(v).expand(-1, count) if as_table(v).shape[1] == 1 else as_table(v)
+                                        for v in (ranges, powers))
+        if self.ranges_m.shape[1] != count or self.powers_w.shape[1] != count or ranges.ndim > 2 or powers.ndim > 2:
+            raise ValueError(f"range_m {tuple(ranges.shape)} and input_power_w {tuple(powers.shape)} must be "
+                             "(trials,) for one target, or (trials or 1, targets) with the same targets")
+        phases = torch.as_tensor(self.phase_rad, dtype=torch.float64)
+        phases = phases.reshape(1, -1) if phases.ndim < 2 else phases
+        phases = phases.expand(-1, count) if phases.shape[1] == 1 else phases
+        if phases.ndim > 2 or phases.shape[1] != count or not torch.all(torch.isfinite(phases)):
+            raise ValueError(f"phase_rad {tuple(phases.shape)} must be a finite float, one per target ({count}) "
+                             "or (trials, targets)")
+        self.phases_rad = phases  # (trials or 1, targets)
+        # the first target's, as one target's scene always had them (bitwise the same tensors for one)
+        self.range_m = ranges.reshape(-1) if count == 1 else self.ranges_m[:, 0]
+        self.input_power_w = powers.reshape(-1) if count == 1 else self.powers_w[:, 0]
+        if not isinstance(self.phase_rad, float):  # a float, or (trials or 1, 1, 1)
+            self.phase_rad = float(phases[0, 0]) if phases.shape[0] == 1 else phases[:, 0].reshape(-1, 1, 1)
+        if torch.any(self.ranges_m <= 0):
+            raise ValueError(f"range_m must be > 0, got {self.ranges_m.tolist()}")
+        if torch.any(self.powers_w < 0) or not torch.all(torch.isfinite(self.powers_w)):
+            raise ValueError(f"input_power_w must be finite and >= 0, got {self.powers_w.tolist()}")
         if self.gate_m < 0:
             raise ValueError(f"gate_m must be >= 0, got {self.gate_m}")
 
     @property
+    def targets(self) -> int:
+        """The number of point targets per trial."""
+        return self.ranges_m.shape[1]
+
+    def target(self, i: int) -> "Scene":
+        """Target ``i`` alone, as a one-target scene (the same parameters)."""
+        return Scene(self.ranges_m[:, i], self.gate_m, self.powers_w[:, i], self.phases_rad[:, i:i + 1], self.params)
+
+    def each_target(self) -> list["Scene"]:
+        """Every target as a one-target scene; this scene itself when it has one."""
+        return [self] if self.targets == 1 else [self.target(i) for i in range(self.targets)]
+
+    def total_power_w(self) -> torch.Tensor:
+        """The received optical power of all the targets [W], ``(trials or 1, 1, 1)`` (their
+        mean-power sum: the photodiode's shot noise)."""
+        return self.power_w() if self.targets == 1 else self.powers_w.sum(-1).reshape(-1, 1, 1)
+
+    @property
     def per_trial(self) -> bool:
         """True when range, power or a swept parameter varies across trials."""
-        return (self.range_m.numel() > 1 or self.input_power_w.numel() > 1
-                or any(v.numel() > 1 for v in self.params.values()))
+        return self.rows > 1
 
     @property
     def rows(self) -> int:
         """Distinct scenes held: 1, or the number of trials when anything varies per trial."""
-        return max([self.range_m.numel(), self.input_power_w.numel()] + [v.numel() for v in self.params.values()])
+        return max([self.ranges_m.shape[0], self.powers_w.shape[0], self.phases_rad.shape[0]]
+                   + [v.numel() for v in self.params.values()])
 
     def value(self, name: str, default: float):
         """A swept parameter as ``(trials or 1, 1, 1)`` float64, or ``default`` (a float)."""
@@ -78,6 +123,9 @@ class Scene:
 
     def select(self, trials: slice) -> "Scene":
         """The scene of a chunk of trials (per-trial tensors sliced, scalars kept)."""
-        pick = lambda v: v[trials] if v.numel() > 1 else v  # noqa: E731
+        pick = lambda v: v[trials] if v.shape[0] > 1 else v  # noqa: E731
+        if self.targets > 1 or self.phases_rad.shape[0] > 1:
+            return Scene(pick(self.ranges_m), self.gate_m, pick(self.powers_w), pick(self.phases_rad),
+                         {k: pick(v) for k, v in self.params.items()})
         return Scene(pick(self.range_m), self.gate_m, pick(self.input_power_w), self.phase_rad,
                      {k: pick(v) for k, v in self.params.items()})

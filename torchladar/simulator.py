@@ -55,6 +55,20 @@ __all__ = ["Simulator", "Outcome"]
 log = logging.getLogger("torchladar")
 
 
+def _target_power_w(cfg: Any, target: Any) -> float:
+    """A point target's received power [W]: its ``input_power_dbm``, or the link budget's at its
+    range and reflectivity (the scene's other parameters: extinction, turbulence)."""
+    if target.input_power_dbm is not None:
+        return float(dbm_to_watts(target.input_power_dbm))
+    from omegaconf import OmegaConf
+
+    from torchladar.link_budget import LinkBudget
+
+    scene = OmegaConf.merge(cfg.scene, {"range_m": target.range_m, "reflectivity": target.reflectivity,
+                                        "input_power_dbm": None, "targets": []})
+    return LinkBudget.from_config(cfg.system, scene, cfg.budget, cfg.sim.pulses, cfg.receiver).received_power_w
+
+
 class Simulator:
     """A batched run of the configured scene at ``sim.fidelity``. Build it with :meth:`from_config`.
 
@@ -71,10 +85,13 @@ class Simulator:
         self.dtype = DTYPES[cfg.sim.dtype]
         self.setup = Setup(cfg, scene, self.device, self.dtype)
         exact_mean = self.setup.exact_mean
-        self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, scene.input_power_w, scene.per_trial, exact_mean)
-        validate_run(cfg, self.fidelity)
+        # several targets: the levels' strength limits see their power together
+        power = scene.input_power_w if scene.targets == 1 else scene.powers_w.sum(-1)
+        self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, power, scene.per_trial, exact_mean, scene.targets)
+        validate_run(cfg, self.fidelity, scene.targets)
         validate_cfar(cfg.receiver.cfar, len(self.setup.window_bins))
-        self.validity = validity(cfg, self.fidelity, scene.input_power_w, scene.per_trial, exact_mean=exact_mean)
+        self.validity = validity(cfg, self.fidelity, power, scene.per_trial, exact_mean=exact_mean,
+                                 targets=scene.targets)
         if "warning" in self.validity:
             log.warning(self.validity["warning"])
         # budget: the beat level's model in closed form
@@ -110,6 +127,15 @@ class Simulator:
         """Build from a composed config; ``range_m``/``input_power_w`` tensors override the scene,
         ``params`` gives per-trial LO power, NEP or modulation index (:data:`torchladar.scene.SWEEPABLE`)."""
         validate(cfg)
+        targets = list(getattr(cfg.scene, "targets", None) or [])
+        if targets:  # the point targets of scene.targets: (1, targets) each
+            if range_m is None:
+                range_m = torch.tensor([[float(t.range_m) for t in targets]], dtype=torch.float64)
+            if input_power_w is None:
+                input_power_w = torch.tensor([[_target_power_w(cfg, t) for t in targets]], dtype=torch.float64)
+            phase = torch.tensor([float(t.phase_rad) for t in targets], dtype=torch.float64)
+        else:
+            phase = cfg.scene.phase_rad
         if input_power_w is None:
             if cfg.scene.input_power_dbm is None:
                 if budget is None:
@@ -120,7 +146,7 @@ class Simulator:
             else:
                 input_power_w = float(dbm_to_watts(cfg.scene.input_power_dbm))
         scene = Scene(cfg.scene.range_m if range_m is None else range_m, cfg.scene.gate_m,
-                      input_power_w, cfg.scene.phase_rad, dict(params or {}))
+                      input_power_w, phase, dict(params or {}))
         return cls(cfg, scene)
 
     # conveniences that reach into the setup and the level

@@ -223,17 +223,62 @@ def validate_scene(sc: Any, s: Any) -> None:
         v = sc.input_power_dbm
         _check(isinstance(v, (int, float)) and math.isfinite(v) and v <= 60, "scene.input_power_dbm",
                v, "must be a finite power in dBm (<= 60 dBm), or null for the link budget's value")
-    if s is not None:
-        from torchladar.constants import SPEED_OF_LIGHT_M_S as c
+    if s is not None and not getattr(sc, "targets", None):  # scene.targets replace the one target
+        _in_beat_window(sc.range_m, "scene.range_m", sc.gate_m, s)
+    for i, target in enumerate(getattr(sc, "targets", None) or []):
+        key = f"scene.targets[{i}]"
+        r = target.range_m
+        _check(isinstance(r, (int, float)) and math.isfinite(r) and r > 0, f"{key}.range_m", r, "must be a range > 0 m")
+        v = target.input_power_dbm
+        _check(v is None or (isinstance(v, (int, float)) and math.isfinite(v) and v <= 60), f"{key}.input_power_dbm",
+               v, "must be a finite power in dBm (<= 60 dBm), or null for the link budget's value")
+        _check(0 <= target.reflectivity <= 1, f"{key}.reflectivity", target.reflectivity, "must be in [0, 1]")
+        _check(math.isfinite(target.phase_rad), f"{key}.phase_rad", target.phase_rad, "must be finite")
+        if s is not None:
+            _in_beat_window(r, f"{key}.range_m", sc.gate_m, s)
 
-        k = chirp_rate_hz_s(s)
-        beat = 2 * k * (sc.range_m - sc.gate_m) / c
-        lo, hi = 2.0 / s.pulse_length_s, s.lpf2_hz - 2.0 / s.pulse_length_s
-        window = (sc.gate_m + c * lo / (2 * k), sc.gate_m + c * hi / (2 * k))
-        _check(lo <= beat <= hi, "scene.range_m", sc.range_m,
-               f"must lie inside the gate's beat window: with scene.gate_m = {sc.gate_m:g} the beat "
-               f"frequency {beat:g} Hz must be in [{lo:g}, {hi:g}] Hz, i.e. range in "
-               f"[{window[0]:.6g}, {window[1]:.6g}] m")
+
+def _in_beat_window(range_m: float, key: str, gate_m: float, s: Any) -> None:
+    """A target's beat frequency inside the gate's range window, two bins clear of each edge."""
+    from torchladar.constants import SPEED_OF_LIGHT_M_S as c
+
+    k = chirp_rate_hz_s(s)
+    beat = 2 * k * (range_m - gate_m) / c
+    lo, hi = 2.0 / s.pulse_length_s, s.lpf2_hz - 2.0 / s.pulse_length_s
+    window = (gate_m + c * lo / (2 * k), gate_m + c * hi / (2 * k))
+    _check(lo <= beat <= hi, key, range_m,
+           f"must lie inside the gate's beat window: with scene.gate_m = {gate_m:g} the beat "
+           f"frequency {beat:g} Hz must be in [{lo:g}, {hi:g}] Hz, i.e. range in "
+           f"[{window[0]:.6g}, {window[1]:.6g}] m")
+
+
+#: the levels that model several targets (their fields add): the sampled chains, and beat for the
+#: linear I/Q receiver (a sum of tones); the envelope detector mixes targets with each other, which
+#: beat's linearised envelope, rician's one-target noise profile and the budget's closed form do not
+MULTI_TARGET_LEVELS = ("passband", "if", "baseband", "auto")
+
+
+def scene_targets(cfg: Any) -> int:
+    """The number of point targets of the configured scene (``scene.targets``; 1 without)."""
+    return len(getattr(cfg.scene, "targets", None) or []) or 1
+
+
+def validate_targets(cfg: Any, fidelity: str, targets: int) -> None:
+    """What several point targets need of the level and the options."""
+    if targets < 2:
+        return
+    det = cfg.receiver.detector
+    if fidelity not in MULTI_TARGET_LEVELS and not (fidelity == "beat" and det == "iq"):
+        raise ConfigError(f"scene.targets ({targets} targets) is invalid for sim.fidelity = {fidelity!r} with "
+                          f"receiver.detector = {det!r}: use passband, if or baseband"
+                          + (" (or beat: the I/Q receiver is linear, its targets' tones add)" if det == "iq" else
+                             " (the envelope detector mixes the targets with each other)"))
+    imp = getattr(cfg, "impairments", None)
+    if imp is not None and (imp.target != "none" or imp.laser_linewidth_hz > 0 or imp.target_velocity_m_s != 0
+                            or imp.platform_velocity_m_s != 0):
+        raise ConfigError(f"scene.targets ({targets} targets) with impairments.name = {imp.name!r} is not supported: "
+                          "the target models, phase noise and Doppler are drawn for one target (use impairments=none; "
+                          "for a diffuse target, give its scatterers their own targets' phases)")
 
 
 def validate_receiver(r: Any) -> None:
@@ -314,6 +359,8 @@ def validate_cfar(c: Any, window_bins: int | None = None) -> None:
            f"must be null or an integer in [1, 2*train = {2 * c.train}]")
     _check(isinstance(c.match_bins, (int, float)) and 0 <= c.match_bins <= 8, "receiver.cfar.match_bins",
            c.match_bins, "must be in [0, 8] bins")
+    ov = getattr(c, "oversample", 1)
+    _check(isinstance(ov, int) and 1 <= ov <= 16, "receiver.cfar.oversample", ov, "must be an integer in 1..16")
     if window_bins is not None and c.method != "none":
         need = 2 * (c.train + c.guard) + 1
         _check(window_bins >= need, "receiver.cfar.train", c.train,
@@ -705,7 +752,7 @@ def _validate(cfg: Any) -> None:
         validate_impairments(cfg.impairments, cfg)
 
 
-def validate_run(cfg: Any, fidelity: str) -> None:
+def validate_run(cfg: Any, fidelity: str, targets: int | None = None) -> None:
     """What the level that runs (``fidelity``, with ``auto`` resolved) needs of the configuration:
     the up/down chirp pair, the taps it has, and what the closed form models."""
     s, sim, rcv = cfg.system, cfg.sim, cfg.receiver
@@ -722,6 +769,7 @@ def validate_run(cfg: Any, fidelity: str) -> None:
                           f"{sim.pulses} must be at least 2")
     _nonlinear_chirp(cfg, fidelity)
     _adc(cfg, fidelity)
+    validate_targets(cfg, fidelity, scene_targets(cfg) if targets is None else targets)
     stages = custom_stages(cfg)
     if stages and fidelity in ("beat", "budget"):
         raise ConfigError(f"receiver.chain.stages = {stages} is invalid for sim.fidelity = {fidelity!r}: it "

@@ -183,7 +183,7 @@ def refuting_error(rows: list[dict], cnrs: list[float], tolerance_db: float) -> 
 
 
 def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
-                 exact_mean: bool | None = None) -> str | None:
+                 exact_mean: bool | None = None, targets: int = 1) -> str | None:
     """Why ``level`` is not exact by construction for this configuration (None: it is).
 
     Each level of :data:`EXACT` models the receiver's signal in the range window exactly, except for
@@ -201,7 +201,7 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
         if why:
             return "; ".join(why)
     try:
-        validate_run(cfg, level)
+        validate_run(cfg, level, targets)
     except ConfigError as err:
         return str(err)
     bits = getattr(cfg.receiver, "adc_bits", None)
@@ -228,12 +228,13 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
 
 
 def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False,
-           exact_mean: bool | None = None) -> tuple[str, str]:
+           exact_mean: bool | None = None, targets: int = 1) -> tuple[str, str]:
     """The level ``auto`` runs and why (one sentence): the cheapest level that is exact by
     construction in this scene's domain (:func:`exact_domain`) and not refuted by its own
     calibration (:func:`refuting_error`), or whose calibrated error, bracketed in CNR
     (:func:`bracketed_bound`), is within ``sim.tolerance_db`` for every power of the scene.
-    ``passband`` is the reference."""
+    ``passband`` is the reference. ``targets``: the scene's point targets (several: only the levels
+    that model them, exact by construction; the calibration has one target)."""
     calibration = load_calibration() if calibration is None else calibration
     tol, det = cfg.sim.tolerance_db, cfg.receiver.detector
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
@@ -250,7 +251,7 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
         measured = all(b is not None for b in bounds) and bool(bounds)
         worst = max((b[0] for b in bounds), default=math.inf) if measured else math.inf
         if level in EXACT[det]:
-            why = exact_domain(level, cfg, powers, per_trial, exact_mean) or refuting_error(rows, cnrs, tol)
+            why = exact_domain(level, cfg, powers, per_trial, exact_mean, targets) or refuting_error(rows, cnrs, tol)
             if why is None:
                 return level, (f"{level}: exact by construction for the {det} receiver in this scene's domain"
                                + (f" (and {bounds[0][1]}: measured error {bounds[0][2]:.2f} dB, bound "
@@ -258,6 +259,8 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
             notes.append(f"{level}: {why}")
             continue
         uncovered = uncovered_options(cfg) if uncovered is None else uncovered
+        if targets > 1 and not uncovered:
+            uncovered = [f"{targets} targets"]
         if uncovered:
             notes.append(f"{level}: not calibrated for {', '.join(uncovered[:3])}")
             continue
@@ -272,7 +275,7 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
 
 
 def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
-                     exact_mean: bool | None = None) -> tuple[str, str]:
+                     exact_mean: bool | None = None, targets: int = 1) -> tuple[str, str]:
     """The level a run uses and why: ``sim.fidelity`` as configured, or ``auto``'s choice
     (:func:`choose`; an up/down chirp pair needs a simulated level, so budget becomes beat)."""
     if cfg.sim.fidelity != "auto":
@@ -282,14 +285,14 @@ def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
     if custom_stages(cfg):
         return "passband", (f"custom receiver stages {custom_stages(cfg)}: no cheaper level is calibrated "
                             "for them (passband is the reference)")
-    fidelity, reason = choose(cfg, input_power_w, per_trial=per_trial, exact_mean=exact_mean)
+    fidelity, reason = choose(cfg, input_power_w, per_trial=per_trial, exact_mean=exact_mean, targets=targets)
     if cfg.system.chirp_direction == "up_down" and fidelity == "budget":
         return "beat", reason + "; beat instead of budget: the closed form has no up/down chirp pair"
     return fidelity, reason
 
 
 def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
-             calibration: dict | None = None, exact_mean: bool | None = None) -> dict[str, Any]:
+             calibration: dict | None = None, exact_mean: bool | None = None, targets: int = 1) -> dict[str, Any]:
     """How exact the level that runs is for this scene (``simulation.validity``): ``exact`` (by
     construction in its domain, or the reference), ``model``, and for an approximate level its
     calibrated output-SNR error here (``expected_snr_error_db``, bracketed in CNR) and a ``warning``
@@ -301,7 +304,7 @@ def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
     if fidelity in EXACT[det]:
         if exact_mean is None and fidelity in LEVELS_WITH_EXACT_MEAN:
             exact_mean = exact_mean_on(cfg, powers, per_trial)
-        why = exact_domain(fidelity, cfg, powers, per_trial, exact_mean)
+        why = exact_domain(fidelity, cfg, powers, per_trial, exact_mean, targets)
         if why is None:
             mean = bool(exact_mean) and fidelity in LEVELS_WITH_EXACT_MEAN
             return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",

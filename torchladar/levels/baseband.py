@@ -76,10 +76,24 @@ class BasebandLevel(SampledLevel):
 
     def envelope_parts(self, scene) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The noise-free complex envelope's IF term and direct-detection term (samples, complex128,
-        ``(scenes, 1, n)``, before the front end's response), and the time axis."""
+        ``(scenes, 1, n)``, before the front end's response), and the time axis.
+
+        Several targets: their IF terms add (the fields add, so returns in one range cell
+        interfere); their direct-detection terms add too, without the targets' cross terms
+        ``2*resp*sqrt(P_i*P_j)*e_i*e_j*cos(theta_i - theta_j)`` (the if and passband levels keep
+        them). Those are at most the size of the direct-detection term itself, ``sqrt(P_in/P_lo)/2``
+        of the IF term: only a return near the LO's power sees them."""
+        t = torch.arange(self.n, dtype=torch.float64, device=self.setup.device) / self.sample_rate_hz
+        parts = [self.target_parts(target, t) for target in scene.each_target()]
+        x, dd = parts[0]
+        for more_x, more_dd in parts[1:]:
+            x, dd = x + more_x, dd + more_dd
+        return x, dd, t
+
+    def target_parts(self, scene, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One target's IF term and direct-detection term (:meth:`envelope_parts`)."""
         su, s = self.setup, self.setup.system
         dev = su.device
-        t = torch.arange(self.n, dtype=torch.float64, device=dev) / self.sample_rate_hz
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
         m = chirp(tr, *su.sweep, s.pulse_length_s, s.chirp_phase_rad, error=su.chirp_error)
@@ -89,7 +103,7 @@ class BasebandLevel(SampledLevel):
         if su.doppler_hz != 0.0:  # the IF at f_IF + f_D
             x = x * torch.exp(2j * math.pi * torch.frac(su.doppler_hz * t))
         dd = self._direct_detection(tr, scene) * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
-        return x, dd, t
+        return x, dd
 
     def noise_variance_a2(self) -> torch.Tensor:
         """``E|n(t)|**2`` of the complex noise envelope after the front end [A^2], per sample,

@@ -116,9 +116,21 @@ class BeatLevel(Level):
     def tone_samples(self, scene, bins: bool = False) -> torch.Tensor:
         """The noise-free beat at the tone rate, ``(scenes, dft_length)`` (complex for I/Q, real for
         the envelope), or with ``bins`` its range-window bins (:meth:`tone_bins`)."""
-        su, s = self.setup, self.setup.system
         n = self.dft_length
         t = torch.arange(n, dtype=torch.float64) / self.tone_rate_hz
+        targets = scene.each_target()
+        x = self.target_tone(targets[0], t)
+        for target in targets[1:]:  # the I/Q receiver is linear: the targets' tones add
+            x = x + self.target_tone(target, t)
+        if not bins:
+            return x
+        spec = torch.fft.rfft(x) if self.envelope else torch.fft.fft(x)
+        b = self.setup.window_bins
+        return spec[:, b.start:b.stop] / n * self.lpf2.cpu()
+
+    def target_tone(self, scene, t: torch.Tensor) -> torch.Tensor:
+        """One target's noise-free beat at the tone rate, ``(scenes, dft_length)`` (:meth:`tone_samples`)."""
+        su, s = self.setup, self.setup.system
         dtau = scene.delay_offset_s().reshape(-1, 1)
         start, k = su.sweep  # k signed: a down chirp's beat is at -|k|*dtau (mirrored below for I/Q)
         gate = chirp_gate(t - dtau, s.pulse_length_s)
@@ -135,21 +147,11 @@ class BeatLevel(Level):
                 amp = a0 * c1 / (4 * math.pi) * (self._h(f_d - f_r) + self._h(f_d + f_r)) * self._lpf1(f_r) * gate
             else:
                 amp = a0 * c1 / (4 * math.pi) * (self._h(-f_r) + self._h(f_r)) * self._lpf1(f_r) * gate
-            x = amp * torch.cos(phase)
-            if not bins:
-                return x
-            spec = torch.fft.rfft(x)
-        else:
-            theta = su.if_phase_rad(scene).reshape(-1, 1)
-            amp = a0 * c1 / 2 * self._h(f_d - f_r if f_d != 0.0 else -f_r) * gate
-            x = amp * torch.exp(1j * (phase + theta))
-            if su.mirror:  # the down chirp's dechirped I/Q signal, conjugated (stages.Dechirp)
-                x = x.conj()
-            if not bins:
-                return x
-            spec = torch.fft.fft(x)
-        b = su.window_bins
-        return spec[:, b.start:b.stop] / n * self.lpf2.cpu()
+            return amp * torch.cos(phase)
+        theta = su.if_phase_rad(scene).reshape(-1, 1)
+        amp = a0 * c1 / 2 * self._h(f_d - f_r if f_d != 0.0 else -f_r) * gate
+        x = amp * torch.exp(1j * (phase + theta))
+        return x.conj() if su.mirror else x  # the down chirp's dechirped I/Q signal, conjugated (stages.Dechirp)
 
     @property
     def per_pulse_noise(self) -> bool:

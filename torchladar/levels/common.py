@@ -135,7 +135,7 @@ class Setup:
         scene's photodiode (or balanced pair), LO and its RIN, powers, enabled sources and RF amplifier."""
         s, sim = self.system, self.cfg.sim
         return noise_model(
-            s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
+            s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.total_power_w(), s.dark_current_a,
             **self.noise_options)
 
     @cached_property

@@ -84,11 +84,11 @@ class PassbandLevel(SampledLevel):
         ``split``: its IF (cross) term and the rest, as a pair, instead."""
         su, s, sim = self.setup, self.setup.system, self.setup.sim
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
-        dtau = scene.delay_offset_s().to(su.device)
-        m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad, error=su.chirp_error)
-        env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         carrier = sim.passband_carrier_hz + su.doppler_hz if su.doppler_hz != 0.0 else sim.passband_carrier_hz
-        e_r = received_field(t, env, scene.power_w().to(su.device), carrier, dtau, scene.phase_rad)
+        targets = scene.each_target()
+        e_r = self.received_field(t, targets[0], carrier)
+        for target in targets[1:]:  # the fields add
+            e_r = e_r + self.received_field(t, target, carrier)
         lo = su.lo_power(scene)
         e_lo = lo_field(t, lo if isinstance(lo, float) else lo.to(su.device), sim.passband_carrier_hz, s.if_offset_hz)
         eta, cm = su.impairments.mixing_efficiency, su.common_mode_gain
@@ -105,6 +105,19 @@ class PassbandLevel(SampledLevel):
             za = square_law(e_r, e_lo, s.responsivity_a_w, s.polarization_angle_rad)
         taps = {k: v for k, v in (("y_ret", e_r), ("y_LO", e_lo.expand_as(za)), ("za", za)) if k in want}
         return za, taps
+
+    def received_field(self, t: torch.Tensor, scene, carrier_hz: float) -> torch.Tensor:
+        """One target's return field on the stand-in carrier [sqrt(W)], float64, ``(scenes, 1, n)``."""
+        su = self.setup
+        return received_field(t, self.envelope(t, scene), scene.power_w().to(su.device), carrier_hz,
+                              scene.delay_offset_s().to(su.device), scene.phase_rad)
+
+    def envelope(self, t: torch.Tensor, scene) -> torch.Tensor:
+        """One target's modulation envelope ``e(m(t - dtau))``, float64, ``(scenes, 1, n)``."""
+        su, s = self.setup, self.setup.system
+        m = chirp(t - scene.delay_offset_s().to(su.device), *su.sweep, s.pulse_length_s, s.chirp_phase_rad,
+                  error=su.chirp_error)
+        return modulation_envelope(m, su.modulation_index(scene), s.modulation)
 
     def deterministic(self, scene, want=()) -> tuple[torch.Tensor, torch.Tensor | None, dict]:
         """Spectra after BPF1 (and after the photoreceiver if ``z`` is tapped), float64 -> the
@@ -251,21 +264,27 @@ class IFLevel(PassbandLevel):
     def photocurrent(self, scene, want=(), split: bool = False) -> tuple[torch.Tensor, dict]:
         su, s = self.setup, self.setup.system
         t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
-        dtau = scene.delay_offset_s().to(su.device)
-        m = chirp(t - dtau, *su.sweep, s.pulse_length_s, s.chirp_phase_rad, error=su.chirp_error)
-        env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
-        p_in = scene.power_w().to(su.device)
-        a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here
-        theta = su.if_phase_rad(scene).to(su.device)
         f_if = s.if_offset_hz + su.doppler_hz if su.doppler_hz != 0.0 else s.if_offset_hz
         cycles = f_if * t
-        carrier = torch.cos(2 * math.pi * (cycles - torch.floor(cycles)) + theta)
-        rest = s.responsivity_a_w * (p_in * env * env + su.lo_power(scene))
+        wt = 2 * math.pi * (cycles - torch.floor(cycles))
+        if scene.targets == 1:
+            env, theta = self.envelope(t, scene), su.if_phase_rad(scene).to(su.device)
+            a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here
+            cross = a0 * env * torch.cos(wt + theta)
+            direct = scene.power_w().to(su.device) * env * env
+        else:  # the fields add: IF terms sum; the direct detection is |sum_i sqrt(P_i) e_i exp(j theta_i)|^2
+            cross, field = 0.0, 0.0
+            for target in scene.each_target():
+                env, theta = self.envelope(t, target), su.if_phase_rad(target).to(su.device)
+                cross = cross + su.if_amplitude_a(target).to(su.device) / su.voltage_gain * env * torch.cos(wt + theta)
+                field = field + torch.sqrt(target.power_w().to(su.device)) * env * torch.exp(1j * theta)
+            direct = field.abs().square()
+        rest = s.responsivity_a_w * (direct + su.lo_power(scene))
         if su.common_mode_gain != 1.0:  # a balanced pair: the common-mode current x 10^(-CMRR/20)
             rest = rest * su.common_mode_gain
         if split:
-            return (a0 * env * carrier, rest), {}
-        za = rest + a0 * env * carrier
+            return (cross, rest), {}
+        za = rest + cross
         return za, ({"za": za} if "za" in want else {})
 
     @classmethod

@@ -1,0 +1,198 @@
+"""Several point targets per trial (scene.targets, torchladar.scene): fields that add, what each
+level keeps, refusals by name, and detection without the truth that tells two targets apart."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+import pytest
+import torch
+
+from torchladar.config import ConfigError
+from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.scene import Scene
+from torchladar.simulator import Simulator
+from test_chain import on_bin_range_m, power_for_snr_w
+
+QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
+CELL_M = SPEED_OF_LIGHT_M_S / (2 * 260e6)  # the range resolution c/(2B): one DFT bin of the window
+
+
+def two_targets(cfg, *overrides, bins=(12.3, 19.7), powers_dbm=(-80.0, -86.0), phases=(0.0, 1.0)):
+    """A config with two point targets ``bins`` window bins beyond the gate (scene.targets)."""
+    base = cfg(*overrides)
+    items = ",".join(f"{{range_m:{on_bin_range_m(base, b)!r},input_power_dbm:{p},phase_rad:{ph}}}"
+                     for b, p, ph in zip(bins, powers_dbm, phases))
+    return cfg(*overrides, f"scene.targets=[{items}]")
+
+
+def spectrum(cfg):
+    return Simulator.from_config(cfg).run(progress=False).spectrum
+
+
+def rel_diff(a, b):
+    return float((a - b).abs().max() / b.abs().max())
+
+
+def test_one_target_scene_is_what_it_was():
+    """One target: range, power and phase are the tensors and float given; the target table is
+    their (rows, 1) view."""
+    sc = Scene(torch.tensor([10.0, 11.0]), 1.0, 1e-9, 0.5)
+    assert sc.targets == 1 and sc.phase_rad == 0.5 and sc.range_m.shape == (2,)
+    assert torch.equal(sc.ranges_m[:, 0], sc.range_m) and sc.each_target() == [sc]
+    assert sc.total_power_w() is not None and float(sc.total_power_w().reshape(-1)[0]) == 1e-9
+
+
+def test_a_scene_of_several_targets_reads_as_its_first_and_splits():
+    f64 = dict(dtype=torch.float64)
+    sc = Scene(torch.tensor([[10.0, 12.0, 15.0]], **f64), 1.0, torch.tensor([[1e-9, 2e-9, 3e-9]], **f64),
+               torch.tensor([0.1, 0.2, 0.3], **f64))
+    assert sc.targets == 3 and not sc.per_trial and sc.rows == 1
+    assert float(sc.range_m) == 10.0 and float(sc.input_power_w) == 1e-9 and sc.phase_rad == pytest.approx(0.1)
+    second = sc.target(1)
+    assert second.targets == 1 and float(second.range_m) == 12.0 and second.phase_rad == pytest.approx(0.2)
+    assert float(sc.total_power_w().reshape(-1)[0]) == pytest.approx(6e-9)
+    per_trial = Scene(torch.tensor([[10.0, 12.0]]).expand(4, 2), 1.0, 1e-9, torch.rand(4, 2, dtype=torch.float64))
+    assert per_trial.per_trial and per_trial.rows == 4
+    part = per_trial.select(slice(1, 3))
+    assert part.rows == 2 and part.targets == 2 and torch.equal(part.phases_rad, per_trial.phases_rad[1:3])
+    assert part.target(1).phase_rad.shape == (2, 1, 1)
+
+
+@pytest.mark.parametrize("ranges,powers,phases", [
+    (torch.ones(2, 3), torch.ones(2, 2), 0.0),  # targets disagree
+    (torch.ones(1, 2), 1e-9, torch.tensor([0.0, 1.0, 2.0])),  # a phase per target, wrong count
+    (torch.ones(1, 2, 1), 1e-9, 0.0),  # three axes
+    (torch.tensor([[10.0, -1.0]]), 1e-9, 0.0),  # a negative range
+])
+def test_bad_target_tables_are_refused(ranges, powers, phases):
+    with pytest.raises(ValueError):
+        Scene(ranges, 1.0, powers, phases)
+
+
+@pytest.mark.parametrize("level,bound", [("if", 1e-3), ("baseband", 1e-3), ("beat", 2e-3)])
+def test_two_targets_at_every_iq_level_match_passband(short_cfg, level, bound):
+    """Two targets, noise-free, I/Q receiver: each level's window spectrum against passband's,
+    to the bounds the one-target comparisons have (test_levels: the carrier's spectral tails)."""
+    pb = spectrum(two_targets(short_cfg, *QUIET, "receiver.detector=iq"))
+    other = spectrum(two_targets(short_cfg, *QUIET, "receiver.detector=iq", f"sim.fidelity={level}"))
+    assert rel_diff(other, pb) < bound
+
+
+@pytest.mark.parametrize("level,bound", [("if", 1e-3), ("baseband", 5e-3)])
+def test_two_targets_through_the_envelope_detector_match_passband(short_cfg, level, bound):
+    """The sampled chains keep the rectifier's mixing of the two targets; baseband to the bound
+    of its one-target comparison (5e-3 with the 800 MHz photoreceiver, test_levels)."""
+    pb = spectrum(two_targets(short_cfg, *QUIET))
+    other = spectrum(two_targets(short_cfg, *QUIET, f"sim.fidelity={level}"))
+    assert rel_diff(other, pb) < bound
+
+
+def one_of(cfg, *overrides, bins, power_dbm, phase):
+    base = cfg(*overrides)
+    return cfg(*overrides, f"scene.range_m={on_bin_range_m(base, bins)!r}", f"scene.input_power_dbm={power_dbm}",
+               f"scene.phase_rad={phase}")
+
+
+@pytest.mark.parametrize("detector,level", [("iq", "if"), ("iq", "beat"), ("envelope", "if")])
+def test_the_linear_receiver_superposes_and_the_envelope_detector_mixes(short_cfg, detector, level):
+    """Fields add: the I/Q receiver's spectrum of two targets is the sum of each one's (beat:
+    1.4e-16 of the peak, float64 rounding; if: 2.1e-7, the targets' direct-detection cross term,
+    which the if level keeps). The envelope detector is not linear: its spectrum of two targets
+    differs from the sum of each one's by the rectifier's products of the two, measured 25 % of
+    the peak here (noise-free, so the envelope is the signals' alone)."""
+    base = (*QUIET, f"receiver.detector={detector}", f"sim.fidelity={level}")
+    both = spectrum(two_targets(short_cfg, *base))
+    each = [spectrum(one_of(short_cfg, *base, bins=b, power_dbm=p, phase=ph))
+            for b, p, ph in ((12.3, -80.0, 0.0), (19.7, -86.0, 1.0))]
+    difference = rel_diff(each[0] + each[1], both)
+    if detector == "iq":
+        assert difference < 1e-6
+    else:
+        assert difference > 1e-2
+
+
+@pytest.mark.parametrize("overrides,level", [
+    (("sim.fidelity=rician",), "rician"), (("sim.fidelity=budget",), "budget"),
+    (("sim.fidelity=beat",), "beat"),  # the envelope receiver's linearised beat
+])
+def test_levels_that_cannot_hold_several_targets_refuse_them_by_name(short_cfg, overrides, level):
+    with pytest.raises(ConfigError, match=rf"scene.targets .*sim.fidelity = '{level}'"):
+        Simulator.from_config(two_targets(short_cfg, *overrides))
+
+
+def test_several_targets_with_impairments_are_refused(short_cfg):
+    with pytest.raises(ConfigError, match="scene.targets .*impairments"):
+        Simulator.from_config(two_targets(short_cfg, "impairments.target=speckle", "sim.fidelity=baseband"))
+
+
+def test_a_target_outside_the_window_is_refused_by_its_index(short_cfg):
+    with pytest.raises(ConfigError, match=r"scene.targets\[1\].range_m"):
+        Simulator.from_config(two_targets(short_cfg, bins=(12.3, 60.0)))
+
+
+@pytest.mark.parametrize("detector,level", [("iq", "beat"), ("envelope", "baseband")])
+def test_auto_runs_the_cheapest_level_that_holds_several_targets(short_cfg, detector, level):
+    sim = Simulator.from_config(two_targets(short_cfg, f"receiver.detector={detector}", "sim.fidelity=auto"))
+    assert sim.fidelity == level, sim.fidelity_reason
+
+
+def test_results_name_the_targets(short_cfg):
+    out = Simulator.from_config(two_targets(short_cfg, *QUIET, "sim.fidelity=if")).run(progress=False)
+    targets = out.results["targets"]
+    assert [t["input_power_dbm"] for t in targets] == pytest.approx([-80.0, -86.0])
+    assert [t["phase_rad"] for t in targets] == pytest.approx([0.0, 1.0])
+
+
+def resolution_run(short_cfg, separation_cells: float, trials: int, tmp_path, *overrides):
+    """Two equal targets ``separation_cells`` apart at 20 dB output SNR each (I/Q, beat level),
+    random relative phases per trial, searched by CA-CFAR on a spectrum oversampled twice."""
+    cfg = short_cfg("receiver.detector=iq", "sim.fidelity=beat", "sim.pulses=1", f"sim.trials={trials}",
+                    "receiver.cfar.method=ca", "receiver.cfar.oversample=2", *overrides)
+    first = on_bin_range_m(cfg, 17.64)
+    truth = torch.tensor([first, first + separation_cells * CELL_M], dtype=torch.float64)
+    phases = torch.rand(trials, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64) * 2 * math.pi
+    scene = Scene(truth.expand(trials, 2), cfg.scene.gate_m, power_for_snr_w(cfg, 20.0), phases)
+    out = Simulator(cfg, scene).run(progress=False, detections_file=tmp_path / "detections.parquet")
+    return out.results, pd.read_parquet(tmp_path / "detections.parquet"), truth
+
+
+def errors_cells(found: pd.DataFrame, truth: torch.Tensor, target: int) -> pd.Series:
+    """Per trial, the range error [cells] of the detection matched to ``target`` nearest its truth."""
+    mine = found[found.target == target]
+    error = (mine.range_m - float(truth[target])) / CELL_M
+    return error.groupby(mine.trial).agg(lambda e: e.loc[e.abs().idxmin()])
+
+
+@pytest.mark.slow
+def test_two_targets_one_and_a_half_cells_apart_are_resolved(short_cfg, tmp_path):
+    """The resolution target, rect window: at 1.5 cells both are detected in >= 99 % of 2000
+    trials (measured 99.55 %, Wilson interval 99.15-99.76 %), each with a range bias and RMS error
+    within 0.1 cell (measured: 0.006 and 0.048 cells); at 0.5 cell they are one peak (both
+    detected in at most 1 % of 1000 trials; measured 0)."""
+    res, found, truth = resolution_run(short_cfg, 1.5, 2000, tmp_path)
+    assert res["cfar_all_targets_probability"] >= 0.99, res["cfar_all_targets_probability_ci95"]
+    for target in (0, 1):
+        e = errors_cells(found, truth, target)
+        assert abs(e.mean()) < 0.1 and math.sqrt((e**2).mean()) < 0.1, (target, e.mean(), (e**2).mean() ** 0.5)
+    res, _, _ = resolution_run(short_cfg, 0.5, 1000, tmp_path)
+    assert res["cfar_all_targets_probability"] <= 0.01
+
+
+def test_the_oversampled_cfar_keeps_its_design_pfa(cfg):
+    """Noise only, CA-CFAR on a spectrum oversampled twice: every interpolated cell has the bins'
+    exponential noise, so the exceedances per interpolated cell match the design Pfa (1e-2 here,
+    ~1.3e5 cells; the cells are correlated in pairs, so the bound is the binomial 99.9 % interval
+    of half as many independent cells)."""
+    from scipy import stats
+
+    pfa = 1e-2
+    out = Simulator.from_config(cfg("receiver.detector=iq", "sim.fidelity=beat", "sim.pulses=1",
+                                    "scene.input_power_dbm=-200", "sim.trials=2000", "receiver.cfar.method=ca",
+                                    "receiver.cfar.oversample=2", f"receiver.cfar.pfa={pfa}")).run(progress=False)
+    r = out.results
+    cells, count = r["cfar_noise_cells"], r["cfar_false_alarms"]
+    assert cells >= 1e5
+    lo, hi = stats.binom.interval(0.999, cells // 2, pfa)
+    assert 2 * lo <= count <= 2 * hi, (count / cells, pfa)
