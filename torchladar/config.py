@@ -268,6 +268,11 @@ class ExperimentConfig:
     pfas: list[float] = field(default_factory=list)  # roc: design false-alarm probabilities
     adc_bits: list[int] = field(default_factory=list)  # adc: the resolutions swept at FS = adc_loading*rms
     adc_loadings: list[float] = field(default_factory=list)  # adc: full scales swept, over the rms at the ADC (at receiver.adc_bits)
+    # scan: a pixels x pixels raster over a 3-D scene (torchladar/terrain.py), each pixel a trial
+    scan_pixels: int = 64
+    footprint_samples: int = 16  # scan: points sampled across each beam footprint
+    height_map: Optional[str] = None  # scan: a .npy array of surface heights [m]; null: the built-in scene
+    extent_m: Optional[float] = None  # scan: the scene's side [m]; null: pixels x the footprint's 1/e^2 diameter
     adc_loading: float = 5.0  # adc: the full scale of the bits sweep, over the rms at the ADC
 
 

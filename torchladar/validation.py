@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import json
 import math
+import os
 import re
 from dataclasses import fields
 from typing import Any, get_type_hints
@@ -485,7 +486,7 @@ def validate_keys(cfg: Any) -> None:
 
 EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
                     "range_accuracy", "impairments", "roc", "range_doppler", "lo_rin", "chirp_nonlinearity",
-                    "adc")
+                    "adc", "scan")
 IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 
 
@@ -494,6 +495,15 @@ BATCH_KEYS = ("input_power_dbm", "lo_power_w", "nep_w_rthz", "modulation_index")
 
 def validate_experiment(e: Any) -> None:
     _choice(e, "experiment", "name", EXPERIMENT_NAMES)
+    if e.name == "scan":
+        _check(isinstance(e.scan_pixels, int) and 2 <= e.scan_pixels <= 1024, "experiment.scan_pixels",
+               e.scan_pixels, "must be an integer in 2..1024")
+        _check(isinstance(e.footprint_samples, int) and 1 <= e.footprint_samples <= 256,
+               "experiment.footprint_samples", e.footprint_samples, "must be an integer in 1..256")
+        _check(e.extent_m is None or (math.isfinite(e.extent_m) and e.extent_m > 0), "experiment.extent_m",
+               e.extent_m, "must be null (pixels x footprint) or a length > 0 m")
+        _check(e.height_map is None or os.path.isfile(e.height_map), "experiment.height_map", e.height_map,
+               "must be null (the built-in scene) or the path of a .npy array of heights [m]")
     for r in e.receivers:
         _check(r in ("envelope", "iq"), "experiment.receivers", r, "each must be envelope or iq")
     for est in e.estimators:

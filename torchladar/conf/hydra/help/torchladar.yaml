@@ -34,11 +34,12 @@ template: |
     experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
                   impairment_speckle, impairment_turbulence, integration, lo_rin, lo_snr, mdp_lo,
                   mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
-                roc, chirp_nonlinearity, adc
+                roc, chirp_nonlinearity, adc, scan
                   the thesis's chapter-5 tables and figures, the impairment studies, the
                   LO's intensity noise with one photodiode or a balanced pair (lo_rin), a
                   nonlinear chirp with and without the reference correction (chirp_nonlinearity),
-                  and an ADC after LPF2: output SNR against bits and full scale (adc)
+                  an ADC after LPF2: output SNR against bits and full scale (adc), and a
+                  scanning range imager over a 3-D scene: images, point clouds (scan)
     hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
 
   Every key is typed and checked before anything runs; python -m torchladar --cfg job prints
