@@ -138,6 +138,33 @@ def noise_options(system: Any, sim: Any, receiver: Any) -> dict[str, Any]:
                 load_resistance_ohm=system.load_resistance_ohm, **lo_noise_options(system, receiver))
 
 
+#: homodyne: each quadrature (I, Q) of an ideal 90-degree hybrid gets this share of the return and of the LO
+HYBRID_SPLIT = 0.5
+
+
+def is_homodyne(system: Any) -> bool:
+    """``system.if_offset_hz = 0``: homodyne detection with a 90-degree optical hybrid (the LO at the
+    optical carrier, I and Q each on its own photodiode or balanced pair; docs/physics.md, section 8)."""
+    return float(system.if_offset_hz) == 0.0
+
+
+def quadrature_noise(noise_model):
+    """``noise_model`` (:func:`photodiode_noise_psd_a2_hz` or :func:`noise_psd_terms_a2_hz`) of one
+    quadrature of a 90-degree hybrid, referred to the heterodyne complex-envelope convention.
+
+    Each quadrature's photodiode (or balanced pair) sees half the return and half the LO
+    (:data:`HYBRID_SPLIT`) and has its own thermal noise: its one-sided PSD ``S_h`` is the model at
+    ``P_LO/2`` and ``P_in/2`` (thermal ``(resp*NEP)**2``, shot ``2*q*(resp*(P_LO + P_in)/2 + n_d*I_dark)``,
+    RIN ``c*(resp*P_LO/2)**2*10**(RIN/10)``). ``I + jQ`` then carries complex noise of two-sided PSD
+    ``S_h``, which the levels draw as a complex envelope's ``2*S``: the returned PSD is ``S = S_h/2``
+    [A^2/Hz]."""
+    def model(responsivity_a_w, nep_w_rthz, lo_power_w, input_power_w, dark_current_a, **options):
+        out = noise_model(responsivity_a_w, nep_w_rthz, lo_power_w * HYBRID_SPLIT, input_power_w * HYBRID_SPLIT,
+                          dark_current_a, **options)
+        return {k: v / 2 for k, v in out.items()} if isinstance(out, dict) else out / 2
+    return model
+
+
 def common_mode_gain(cmrr_db: float | None) -> float:
     """The amplitude a balanced pair leaves of a common-mode current (the direct-detection term
     ``resp*(P_in(t) + P_lo)`` and the LO's intensity noise): ``10**(-CMRR/20)``; 1 for one

@@ -35,6 +35,7 @@ from typing import Any, Iterable, Mapping
 import torch
 from torch import nn
 
+from torchladar.photodetector import is_homodyne
 from torchladar.signal import Signal
 from torchladar.stages import (
     ADC, BandFilter, Dechirp, Gain, IQDemodulator, LinearDetector, MeanRemoval, Mixer, PulseIntegration,
@@ -67,10 +68,13 @@ def dechirp_rate_hz(sample_rate_hz: float, n: int, content_hz: float, chirp_stop
 
 def dechirp_content_hz(system: Any, detector: str) -> float:
     """The highest frequency of the signal entering the dechirp [Hz]: LPF1's edge after the
-    envelope detector; the IF band's widest offset from f_IF after the I/Q demodulator."""
+    envelope detector; the IF band's widest offset from f_IF after the I/Q demodulator; homodyne
+    (``f_IF = 0``), the top of I and Q's band, the photoreceiver's or the homodyne band-pass's."""
     s = system
     if detector == "envelope":
         return s.lpf1_hz
+    if is_homodyne(s):
+        return min(s.homodyne_filter_high_hz, s.receiver_bandwidth_hz)
     hi = min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
     return max(abs(s.bpf1_low_hz - s.if_offset_hz), abs(hi - s.if_offset_hz))
 

@@ -21,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchladar.config import Config, ConfigError, custom_stages
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
+from torchladar.photodetector import is_homodyne
 from torchladar.waveform import (NONLINEARITY_MODELS, NONLINEARITY_ORDERS, chirp_nonlinearity, chirp_rate_hz_s,
                                  chirp_stop_hz)
 
@@ -66,10 +67,10 @@ CMRR_DB = (0.0, 100.0)
 def validate_system(s: Any) -> None:
     p = "system"
     _positive(s, p, "wavelength_m", "transmit_power_w", "aperture_diameter_m", "chirp_start_hz",
-              "chirp_bandwidth_hz", "pulse_length_s", "pri_s", "lo_power_w", "if_offset_hz",
+              "chirp_bandwidth_hz", "pulse_length_s", "pri_s", "lo_power_w",
               "responsivity_a_w", "receiver_bandwidth_hz", "load_resistance_ohm", "bpf1_low_hz",
               "bpf1_high_hz", "upconversion_hz", "bpf2_low_hz", "bpf2_high_hz", "lpf1_hz", "lpf2_hz")
-    _non_negative(s, p, "nep_w_rthz", "dark_current_a", "rf_amplifier_noise_figure_db")
+    _non_negative(s, p, "nep_w_rthz", "dark_current_a", "rf_amplifier_noise_figure_db", "if_offset_hz")
     _fraction(s, p, "system_efficiency", "modulation_index")
     _choice(s, p, "modulation", ("field", "intensity"))
     _choice(s, p, "chirp_direction", ("up", "down", "up_down"))
@@ -87,8 +88,12 @@ def validate_system(s: Any) -> None:
            f"must be below system.bpf1_high_hz = {s.bpf1_high_hz}")
     _check(s.bpf2_low_hz < s.bpf2_high_hz, "system.bpf2_low_hz", s.bpf2_low_hz,
            f"must be below system.bpf2_high_hz = {s.bpf2_high_hz}")
-    _check(s.bpf1_low_hz < s.if_offset_hz < s.bpf1_high_hz, "system.if_offset_hz", s.if_offset_hz,
-           f"must lie inside BPF1 ({s.bpf1_low_hz:g}, {s.bpf1_high_hz:g}) Hz")
+    if is_homodyne(s):
+        validate_homodyne_filter(s)
+    else:
+        _check(s.bpf1_low_hz < s.if_offset_hz < s.bpf1_high_hz, "system.if_offset_hz", s.if_offset_hz,
+               f"must lie inside BPF1 ({s.bpf1_low_hz:g}, {s.bpf1_high_hz:g}) Hz, or be 0 (homodyne, a 90-degree "
+               "optical hybrid, with receiver.detector = 'iq')")
     chirp_stop = s.chirp_start_hz + s.chirp_bandwidth_hz
     _check(s.lpf1_hz >= chirp_stop, "system.lpf1_hz", s.lpf1_hz,
            f"must pass the chirp: system.lpf1_hz >= f_stop = system.chirp_start_hz + system.chirp_bandwidth_hz "
@@ -98,6 +103,31 @@ def validate_system(s: Any) -> None:
            "terms of the dechirp)")
     _check(s.lpf2_hz * s.pulse_length_s >= 16, "system.lpf2_hz", s.lpf2_hz,
            f"the range window must hold at least 16 bins of 1/T = {1 / s.pulse_length_s:g} Hz")
+
+
+def validate_homodyne_filter(s: Any) -> None:
+    """Homodyne (``system.if_offset_hz = 0``): the band-pass on ``|f|`` of I and Q that replaces BPF1
+    (whose edges about the IF mean nothing at baseband; they are inert): a DC block below the chirp's
+    lowest frequency and a low-pass above its highest, inside the photoreceiver's band."""
+    p = "system"
+    _positive(s, p, "homodyne_filter_low_hz", "homodyne_filter_high_hz")
+    low, high = s.homodyne_filter_low_hz, s.homodyne_filter_high_hz
+    f_low, f_stop = chirp_band_hz(s)
+    where = f"homodyne: I and Q carry the chirp band |f| = {f_low:g} .. {f_stop:g} Hz ({_F_STOP}, less and plus " \
+            "system.chirp_nonlinearity_hz when on)"
+    _inequality("system.homodyne_filter_low_hz", low, "the homodyne band-pass's DC block must pass the chirp band",
+                ("system.homodyne_filter_low_hz", low), "<=", ("f_low", f_low), where)
+    _inequality("system.homodyne_filter_high_hz", high, "the homodyne band-pass must pass the chirp band",
+                ("f_stop", f_stop), "<=", ("system.homodyne_filter_high_hz", high), where)
+    _inequality("system.receiver_bandwidth_hz", s.receiver_bandwidth_hz, "the photoreceiver must pass the chirp band",
+                ("f_stop", f_stop), "<=", ("system.receiver_bandwidth_hz", s.receiver_bandwidth_hz), where)
+
+
+def chirp_band_hz(s: Any) -> tuple[float, float]:
+    """The chirp's lowest and highest frequency [Hz]: ``f0`` and ``f_stop``, widened by the peak
+    frequency error of a nonlinear chirp."""
+    err = s.chirp_nonlinearity_hz if chirp_nonlinearity(s) is not None else 0.0
+    return s.chirp_start_hz - err, chirp_stop_hz(s)
 
 
 def validate_nonlinearity(s: Any) -> None:
@@ -161,6 +191,11 @@ def validate_chain(s: Any, detector: str) -> None:
     the lower mixing products ``|f_up - f|``; LPF1 must pass ``f_stop`` (:func:`validate_system`)
     and reject the rectifier's second harmonic from ``2*(f_up + f_IF) - f_stop``. Each failure
     names the inequality, its numbers and its keys."""
+    if is_homodyne(s):
+        _check(detector == "iq", "system.if_offset_hz", s.if_offset_hz,
+               f"0 (homodyne) needs receiver.detector = 'iq' (a 90-degree optical hybrid gives I and Q at the "
+               f"photodiodes), not receiver.detector = {detector!r}: the envelope receiver needs an IF carrier")
+        return  # the homodyne band-pass replaces BPF1: validate_homodyne_filter
     f_if, f_stop, f_up = s.if_offset_hz, chirp_stop_hz(s), s.upconversion_hz
     where = f"f_IF = system.if_offset_hz = {f_if:g} Hz, {_F_STOP} = {f_stop:g} Hz"
     _inequality("system.bpf1_low_hz", s.bpf1_low_hz, "the chirp's lower AM sideband must lie inside BPF1",
@@ -385,7 +420,10 @@ def validate_sim(m: Any, s: Any) -> None:
         _check(fs > need, "sim.baseband_sample_rate_hz", fs,
                f"must exceed LPF1 + chirp stop + LPF2 = {need:g} Hz so the dechirp does not alias "
                "into the range window")
-        band = min(s.bpf1_high_hz, s.receiver_bandwidth_hz) - s.bpf1_low_hz
+        if is_homodyne(s):  # I + jQ over -f_top .. f_top
+            band = 2 * min(s.homodyne_filter_high_hz, s.receiver_bandwidth_hz)
+        else:
+            band = min(s.bpf1_high_hz, s.receiver_bandwidth_hz) - s.bpf1_low_hz
         _check(fs >= band, "sim.baseband_sample_rate_hz", fs,
                f"must hold the IF band ({band:g} Hz wide) as a complex envelope")
     if s is not None and m.fidelity in ("passband", "if", "auto"):
@@ -509,10 +547,17 @@ def validate_impairments(i: Any, cfg: Any) -> None:
     rate = i.target_velocity_m_s - i.platform_velocity_m_s
     if rate != 0:
         f_d = -2 * rate / s.wavelength_m
-        lo, hi = s.bpf1_low_hz, min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
-        _check(lo < s.if_offset_hz + f_d < hi, "impairments.target_velocity_m_s", i.target_velocity_m_s,
-               f"the range rate {rate:g} m/s shifts the IF by f_D = {f_d:.4g} Hz to {s.if_offset_hz + f_d:.4g} Hz, "
-               f"outside the photoreceiver x BPF1 band ({lo:g}, {hi:g}) Hz")
+        if is_homodyne(s):  # the sidebands f_D -+ [f_low, f_stop], either sign of f_D
+            f_low, f_stop = chirp_band_hz(s)
+            room = min(f_low - s.homodyne_filter_low_hz, min(s.homodyne_filter_high_hz, s.receiver_bandwidth_hz) - f_stop)
+            _check(abs(f_d) <= room, "impairments.target_velocity_m_s", i.target_velocity_m_s,
+                   f"the range rate {rate:g} m/s shifts I + jQ by f_D = {f_d:.4g} Hz: the chirp band's sidebands "
+                   f"leave the homodyne band-pass (room {room:.4g} Hz)")
+        else:
+            lo, hi = s.bpf1_low_hz, min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
+            _check(lo < s.if_offset_hz + f_d < hi, "impairments.target_velocity_m_s", i.target_velocity_m_s,
+                   f"the range rate {rate:g} m/s shifts the IF by f_D = {f_d:.4g} Hz to {s.if_offset_hz + f_d:.4g} Hz, "
+                   f"outside the photoreceiver x BPF1 band ({lo:g}, {hi:g}) Hz")
         if rcv.detector == "iq":
             k = chirp_rate_hz_s(s)
             beat = 2 * k * (cfg.scene.range_m - cfg.scene.gate_m) / SPEED_OF_LIGHT_M_S + f_d
@@ -721,6 +766,7 @@ def validate_run(cfg: Any, fidelity: str) -> None:
         raise ConfigError(f"system.chirp_direction = 'up_down' alternates up and down chirps: sim.pulses = "
                           f"{sim.pulses} must be at least 2")
     _nonlinear_chirp(cfg, fidelity)
+    _homodyne(cfg, fidelity)
     _adc(cfg, fidelity)
     stages = custom_stages(cfg)
     if stages and fidelity in ("beat", "budget"):
@@ -735,6 +781,21 @@ def validate_run(cfg: Any, fidelity: str) -> None:
         _closed_form_models(cfg)
         return
     check_taps(sim.taps, fidelity, rcv.detector)
+
+
+#: the levels that model homodyne detection (``system.if_offset_hz = 0``, docs/physics.md, section 8)
+HOMODYNE_LEVELS = ("baseband", "beat", "budget")
+
+
+def _homodyne(cfg: Any, fidelity: str) -> None:
+    """passband and if synthesise one photodiode's photocurrent about an IF carrier (and rician is the
+    envelope receiver, refused for the I/Q receiver): homodyne is I + jQ at baseband."""
+    if is_homodyne(cfg.system) and fidelity not in HOMODYNE_LEVELS:
+        what = {"passband": "it synthesises one photodiode's fields and square law about an IF carrier",
+                "if": "it synthesises one photodiode's photocurrent at the IF",
+                "rician": "it models the envelope receiver"}.get(fidelity, "it needs an IF")
+        raise ConfigError(f"system.if_offset_hz = {cfg.system.if_offset_hz!r} (homodyne, a 90-degree optical hybrid) "
+                          f"is invalid for sim.fidelity = {fidelity!r}: {what}; use {', '.join(HOMODYNE_LEVELS)}")
 
 
 def check_taps(taps, fidelity: str, detector: str) -> None:

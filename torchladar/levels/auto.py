@@ -31,6 +31,7 @@ from omegaconf import OmegaConf
 
 from torchladar.levels import COST_ORDER
 from torchladar.levels.common import scene_cnr_db  # noqa: F401 - auto's CNR axis
+from torchladar.photodetector import is_homodyne
 from torchladar.levels.exact_mean import (LEVELS_WITH_EXACT_MEAN, direct_detection_db, exact_mean_on,
                                          expected_output_snr_db)
 
@@ -98,6 +99,10 @@ INERT_UNLESS = (("receiver", "cmrr_db", "balanced"),
 #: q^2/12 is a model (white, uniform error), not exact: :func:`exact_domain` takes only the sampled
 #: chains (:data:`ADC_EXACT`) as exact with an ADC
 _OFF = (False, None, "none")
+#: the ``system`` keys read only for homodyne (``system.if_offset_hz = 0``, itself not free: the calibration
+#: is heterodyne). Homodyne's exact levels are baseband (the hybrid's I + jQ itself, at any strength),
+#: beat and budget; passband and if refuse it (``validation.validate_run``)
+HOMODYNE_ONLY = ("homodyne_filter_low_hz", "homodyne_filter_high_hz")
 #: the levels that quantise the ADC's samples themselves (``receiver.adc_bits``)
 ADC_EXACT = ("passband", "if", "baseband")
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
@@ -144,6 +149,8 @@ def uncovered_options(cfg: Any) -> list[str]:
             if key not in free and ref.get(group, {}).get(key) != value:
                 out.append(f"{group}.{key}")
     inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if (mine.get(g) or {}).get(needs, False) in _OFF}
+    if (mine.get("system") or {}).get("if_offset_hz") != 0:  # heterodyne: the homodyne band-pass is inert
+        inert |= {f"system.{k}" for k in HOMODYNE_ONLY}
     return [k for k in out if k not in inert]
 
 
@@ -204,6 +211,8 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
         validate_run(cfg, level)
     except ConfigError as err:
         return str(err)
+    if level == "baseband" and is_homodyne(cfg.system):
+        return None  # I + jQ itself: no carrier or IF terms left out, at any strength
     bits = getattr(cfg.receiver, "adc_bits", None)
     if bits is not None and level not in ADC_EXACT:
         return (f"an ADC (receiver.adc_bits = {bits}): {level} adds its quantisation noise as q^2/12, a model; "
@@ -305,7 +314,8 @@ def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
         if why is None:
             mean = bool(exact_mean) and fidelity in LEVELS_WITH_EXACT_MEAN
             return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
-                    "mean": "the exact chain (the if level, noise-free)" if mean else "the level's model"}
+                    "mean": (f"the exact chain (the {'baseband' if is_homodyne(cfg.system) else 'if'} level, "
+                             "noise-free)") if mean else "the level's model"}
         return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
                 "warning": f"sim.fidelity = {fidelity!r} runs outside the domain where it is exact: {why}; "
                            "compare with sim.fidelity=passband (or auto)"}

@@ -15,6 +15,15 @@ The photocurrent's IF band is synthesised directly as a complex envelope about f
 * I/Q receiver: the complex envelope is exactly what the passband chain's I/Q demodulator
   produces, so the level is exact for it (statistically: the noise is drawn differently).
 
+Homodyne (``system.if_offset_hz = 0``, docs/physics.md, section 8): the complex envelope at f_IF = 0
+*is* the 90-degree hybrid's ``I + jQ``, so this level is exact for it: the signal
+``(A0/2)*e(t - dtau)*exp(j*theta)`` (:meth:`Setup.if_amplitude_a`), the noise one quadrature's
+(:meth:`Setup.noise_psd_a2_hz`, independent in I and Q), the front end the photoreceiver times the
+homodyne band-pass on ``|f|`` (:meth:`Setup.baseband_response`), and the direct-detection term the
+real ``(1 + j)*resp*(P_in/2)*e**2`` (common to I and Q, inside the band; a balanced hybrid:
+``x 10**(-CMRR/20)``). The LO's DC current ``resp*P_LO/2`` sits in the DFT's DC bin, which the
+band-pass's DC block zeroes exactly, and is left out.
+
 What it leaves out (measured by ``python -m benchmarks.fidelity``): the rectifier's harmonics and
 the aliasing of them at 10 GS/s; ``|x|``'s own harmonics above 625 MHz alias at this rate.
 
@@ -36,6 +45,7 @@ import torch
 from torchladar.levels.base import SampledLevel
 from torchladar.levels.common import Setup
 from torchladar.levels.passband import impairment_rows, window_rows
+from torchladar.photodetector import HYBRID_SPLIT
 from torchladar.receiver import build_receiver
 from torchladar.rng import randn_per_pulse
 from torchladar.signal import Signal
@@ -88,7 +98,11 @@ class BasebandLevel(SampledLevel):
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
         if su.doppler_hz != 0.0:  # the IF at f_IF + f_D
             x = x * torch.exp(2j * math.pi * torch.frac(su.doppler_hz * t))
-        dd = self._direct_detection(tr, scene) * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
+        dd = self._direct_detection(tr, scene)
+        if su.homodyne:  # I and Q each get half of the real term (the LO's DC is outside the homodyne band-pass)
+            dd = dd.real * ((1 + 1j) * HYBRID_SPLIT)
+        else:
+            dd = dd * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
         return x, dd, t
 
     def noise_variance_a2(self) -> torch.Tensor:

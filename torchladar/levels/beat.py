@@ -55,12 +55,19 @@ import torch
 from torchladar.filters import band_mask
 from torchladar.impairments import STREAM_FOLDED_DOWN
 from torchladar.levels.base import Level
+from torchladar.levels.baseband import BasebandLevel
 from torchladar.levels.common import Setup
 from torchladar.levels.passband import IFLevel
 from torchladar.receiver import dechirp_content_hz, dechirp_rate_hz
 from torchladar.rng import randn_per_pulse, randn_per_trial
 from torchladar.stages import integrate
 from torchladar.waveform import chirp_gate, chirp_stop_hz
+
+
+def exact_chain(setup: Setup) -> type:
+    """The level whose noise-free run is the exact mean (:mod:`~torchladar.levels.exact_mean`): ``if``,
+    or for homodyne (no IF) ``baseband``, whose complex envelope is then the hybrid's ``I + jQ`` exactly."""
+    return BasebandLevel if setup.homodyne else IFLevel
 
 
 class BeatLevel(Level):
@@ -110,7 +117,7 @@ class BeatLevel(Level):
         """Range-window DFT bins (normalised by n) of the noise-free beat, ``(scenes, K)``: the
         tone's model, or for a strong return the exact chain's (:mod:`~torchladar.levels.exact_mean`)."""
         if self.setup.exact_mean:
-            return IFLevel.cached_window_mean(self)
+            return exact_chain(self.setup).cached_window_mean(self)
         return self.tone_samples(scene, bins=True)
 
     def tone_samples(self, scene, bins: bool = False) -> torch.Tensor:

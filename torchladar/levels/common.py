@@ -28,8 +28,8 @@ import torch
 from omegaconf import OmegaConf
 
 from torchladar.filters import band_mask
-from torchladar.photodetector import (common_mode_gain, lo_noise_options, noise_options, noise_psd_terms_a2_hz,
-                                      photodiode_noise_psd_a2_hz)
+from torchladar.photodetector import (HYBRID_SPLIT, common_mode_gain, is_homodyne, lo_noise_options, noise_options,
+                                      noise_psd_terms_a2_hz, photodiode_noise_psd_a2_hz, quadrature_noise)
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
@@ -130,10 +130,19 @@ class Setup:
         s = self.system
         return range(1, int(math.floor(s.lpf2_hz * s.pulse_length_s + 1e-9)) + 1)
 
+    @property
+    def homodyne(self) -> bool:
+        """``system.if_offset_hz = 0``: a 90-degree optical hybrid gives I and Q at the photodiodes
+        (:func:`~torchladar.photodetector.is_homodyne`; docs/physics.md, section 8)."""
+        return is_homodyne(self.system)
+
     def _photodiode(self, noise_model):
         """``noise_model`` (the photodetector's PSD function, whole or term by term) of this
-        scene's photodiode (or balanced pair), LO and its RIN, powers, enabled sources and RF amplifier."""
+        scene's photodiode (or balanced pair), LO and its RIN, powers, enabled sources and RF amplifier;
+        homodyne: one quadrature's, referred to the complex envelope (:func:`~torchladar.photodetector.quadrature_noise`)."""
         s, sim = self.system, self.cfg.sim
+        if self.homodyne:
+            noise_model = quadrature_noise(noise_model)
         return noise_model(
             s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
             **self.noise_options)
@@ -153,7 +162,8 @@ class Setup:
 
     @cached_property
     def noise_psd_a2_hz(self) -> torch.Tensor:
-        """One-sided PSD S of the photodiode's current noise [A^2/Hz], ``(trials or 1, 1, 1)``."""
+        """One-sided PSD S of the photodiode's current noise [A^2/Hz], ``(trials or 1, 1, 1)``; homodyne:
+        half of one quadrature's ``S_h``, so that the complex envelope's ``2*S`` is ``I + jQ``'s ``S_h``."""
         psd = self._photodiode(photodiode_noise_psd_a2_hz)
         return torch.zeros_like(psd) if self.noiseless else psd
 
@@ -165,9 +175,11 @@ class Setup:
     def photodiode_cnr(self) -> torch.Tensor:
         """The IF carrier-to-noise ratio at the photodiode (a ratio, ``(trials or 1, 1, 1)``):
         the IF power ``A0**2/2`` (without the RF amplifier's gain) over the noise ``S*B_rec`` (eq.
-        3-19 with the simulated noise: the switched-off sources left out, an amplifier's added)."""
+        3-19 with the simulated noise: the switched-off sources left out, an amplifier's added). Homodyne:
+        one quadrature's, ``<i_I**2> = a0**2/2`` over ``S_h*B_rec = 2*S*B_rec``."""
         a0 = self.if_amplitude_a(self.scene) / self.voltage_gain
-        return (a0.square() / 2) / (self.noise_psd_a2_hz * self.system.receiver_bandwidth_hz)
+        cnr = (a0.square() / 2) / (self.noise_psd_a2_hz * self.system.receiver_bandwidth_hz)
+        return cnr / 2 if self.homodyne else cnr
 
     @property
     def psd_zero(self) -> bool:
@@ -241,10 +253,14 @@ class Setup:
         return db_to_amplitude(s.rf_amplifier_gain_db) if s.rf_amplifier else 1.0
 
     def if_amplitude_a(self, scene: Scene) -> torch.Tensor:
-        """``A0`` [A], ``(trials or 1, 1, 1)``, float64, including the RF amplifier's gain."""
+        """``A0`` [A], ``(trials or 1, 1, 1)``, float64, including the RF amplifier's gain. Homodyne: each
+        quadrature's ``resp*sqrt(P_LO*P_in)`` (half the return and half the LO: ``A0/2``), the amplitude
+        of ``I + jQ``."""
         s = self.system
         pol = math.cos(s.polarization_angle_rad / 2)
         a0 = 2 * s.responsivity_a_w * pol * torch.sqrt(self.lo_power(scene) * scene.power_w()) * self.voltage_gain
+        if self.homodyne:
+            a0 = a0 * HYBRID_SPLIT
         eta = self.impairments.mixing_efficiency
         return a0 if eta == 1.0 else a0 * math.sqrt(eta)
 
@@ -277,9 +293,15 @@ class Setup:
 
         ``H_photoreceiver(f_IF + nu) * H_bpf1(f_IF + nu) [* H_bpf2(f_IF + f_up + nu)]``; zero
         where ``f_IF + nu <= 0`` (the complex envelope holds positive IF frequencies only).
+        Homodyne (``f_IF = 0``, I/Q receiver): I and Q each through the photoreceiver and the
+        homodyne band-pass, ``H_photoreceiver(|nu|) * H_hom(|nu|)`` at both signs of ``nu``.
         """
         s = self.system
         shape = dict(shape=s.filter_shape, order=s.filter_order)
+        if self.homodyne:
+            f = nu_hz.to(torch.float64).abs()
+            return band_mask(f, 0.0, s.receiver_bandwidth_hz, **shape) * band_mask(
+                f, s.homodyne_filter_low_hz, s.homodyne_filter_high_hz, **shape)
         f = s.if_offset_hz + nu_hz.to(torch.float64)
         h = band_mask(f.abs(), 0.0, s.receiver_bandwidth_hz, **shape) * band_mask(
             f.abs(), s.bpf1_low_hz, s.bpf1_high_hz, **shape)

@@ -39,7 +39,8 @@ from typing import Any
 import torch
 
 from torchladar.impairments import ImpairmentModel, mixing_efficiency
-from torchladar.photodetector import lo_noise_options, noise_options, photodiode_noise_psd_a2_hz
+from torchladar.photodetector import (HYBRID_SPLIT, is_homodyne, lo_noise_options, noise_options,
+                                      photodiode_noise_psd_a2_hz, quadrature_noise)
 from torchladar.units import ratio_to_db
 from torchladar.waveform import envelope_harmonics
 
@@ -69,12 +70,14 @@ def steady_scene(cfg: Any, per_trial: bool) -> str | None:
 
 def direct_detection_db(cfg: Any, input_power_w: float) -> float:
     """The direct-detection term's power over the heterodyne term's [dB]: ``P_in/(4*P_LO)`` (amplitudes
-    ``resp*P_in`` and ``2*resp*sqrt(P_in*P_LO)``), and for a balanced pair ``- CMRR`` (it is common-mode)."""
+    ``resp*P_in`` and ``2*resp*sqrt(P_in*P_LO)``), and for a balanced pair ``- CMRR`` (it is common-mode).
+    Homodyne: ``(1 + j)*resp*P_in/2`` over ``resp*sqrt(P_in*P_LO)``, ``P_in/(2*P_LO)``."""
     s = cfg.system
     if s.lo_power_w <= 0:
         return math.inf
     cmrr = lo_noise_options(s, cfg.receiver)["cmrr_db"]
-    return float(ratio_to_db(input_power_w / s.lo_power_w / 4)) - (0.0 if cmrr is None else cmrr)
+    ratio = input_power_w / s.lo_power_w / (2 if is_homodyne(s) else 4)
+    return float(ratio_to_db(ratio)) - (0.0 if cmrr is None else cmrr)
 
 
 def model_error_over_noise_db(cfg: Any, input_power_w: float) -> float:
@@ -99,9 +102,12 @@ def expected_output_snr_db(cfg: Any, input_power_w: float) -> float:
     """An upper bound of the scene's range peak over its noise floor [dB]: the linear receiver's
     bin SNR with a flat front end, ``|A0*c1/2|**2 / (2*S/T) * N = (resp*pol)**2*P_LO*P_in*c1**2*T*N/(2*S)``
     (``c1`` the envelope's first harmonic, S the one-sided noise PSD; the envelope detector's
-    output SNR is at most this)."""
+    output SNR is at most this). Homodyne: ``A0/2`` and one quadrature's noise referred to the complex
+    envelope (:func:`~torchladar.photodetector.quadrature_noise`)."""
     s, sim = cfg.system, cfg.sim
-    psd = float(photodiode_noise_psd_a2_hz(
+    homodyne = is_homodyne(s)
+    model = quadrature_noise(photodiode_noise_psd_a2_hz) if homodyne else photodiode_noise_psd_a2_hz
+    psd = float(model(
         s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, torch.tensor(input_power_w, dtype=torch.float64),
         s.dark_current_a, **noise_options(s, sim, cfg.receiver)))
     if psd <= 0:
@@ -109,4 +115,6 @@ def expected_output_snr_db(cfg: Any, input_power_w: float) -> float:
     c1 = float(envelope_harmonics(s.modulation_index, s.modulation)[1][0])
     pol = math.cos(s.polarization_angle_rad / 2)
     signal = (s.responsivity_a_w * pol) ** 2 * s.lo_power_w * input_power_w * c1**2 * mixing_efficiency(s, cfg.scene)
+    if homodyne:
+        signal = signal * HYBRID_SPLIT**2
     return float(ratio_to_db(signal * s.pulse_length_s * sim.pulses / (2 * psd)))

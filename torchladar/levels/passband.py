@@ -268,30 +268,6 @@ class IFLevel(PassbandLevel):
         za = rest + a0 * env * carrier
         return za, ({"za": za} if "za" in want else {})
 
-    @classmethod
-    def exact_window_mean(cls, setup) -> torch.Tensor:
-        """The range-window bins (normalised by n, as the fast levels' ``tone_bins``) of this level
-        run noise-free for one pulse in float64, ``(1, K)`` complex128: the exact mean of a steady
-        scene (:mod:`~torchladar.levels.exact_mean`). Without the ADC (``receiver.adc_bits``): the
-        noise dithers the quantiser, whose mean output is then the input's; quantising the noise-free
-        signal would add distortion the noisy run does not have."""
-        with torch.no_grad():
-            level = cls(setup.noiseless_copy())
-            if level.receiver.adc is not None:
-                level.receiver.back.pop("adc")
-            y, _ = level.run_chunk(range(0, 1), pulses=1)
-        return y.to(torch.complex128)
-
-    @classmethod
-    def cached_window_mean(cls, level) -> torch.Tensor:
-        """:meth:`exact_window_mean` of a fast level's setup, computed once and kept as the level's
-        non-persistent buffer (the scene is steady and not differentiated: it never goes stale)."""
-        value = getattr(level, "exact_mean_cache", None)
-        if value is None:
-            value = cls.exact_window_mean(level.setup)
-            level.register_buffer("exact_mean_cache", value, persistent=False)
-        return value
-
     def source_rows(self, scenes: int) -> list[dict]:
         fs, n = self.sample_rate_hz, self.n
         return [dict(stage="if_photocurrent", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
