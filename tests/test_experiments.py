@@ -29,7 +29,8 @@ from torchladar.estimation import detect
 from torchladar.experiments import lo_snr, mdp, noise_tables
 from torchladar.simulator import Simulator
 
-NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin", "chirp_nonlinearity", "adc")
+NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin", "chirp_nonlinearity", "adc",
+         "homodyne")
 
 #: tiny sizes: a few trials, one or two list values, the beat level
 TINY = {
@@ -51,6 +52,8 @@ TINY = {
     "adc": ["experiment.adc_bits=[4,8]", "experiment.adc_loadings=[2.0]", "experiment.trials_per_point=4",
             "system.pulse_length_s=4e-6", "system.pri_s=1e-5", "scene.gate_m=0.001", "scene.range_m=15.13",
             "scene.input_power_dbm=-95"],
+    "homodyne": ["experiment.trials_per_point=4", "experiment.input_powers_dbm=[-90.0]", "experiment.lo_powers_w=[5.0e-4]",
+                 "sim.fidelity=beat"],
 }
 
 # A bin-centred target: the beat on bin 173 of the range window (the default scene's is 173.45).

@@ -20,6 +20,7 @@ range_doppler      range-Doppler maps: Doppler estimate, resolution, aliasing  (
 lo_rin             SNR against LO power with LO RIN: one photodiode, balanced  (beyond fig. 5-5)
 chirp_nonlinearity range sidelobes, width: nonlinear chirp, reference correction (beyond)
 adc                output SNR against ADC bits and full scale after LPF2          (beyond)
+homodyne           output SNR against power: homodyne (90-degree hybrid) vs I/Q  (section 6.2)
 =================  ==========================================================  ===============
 """
 

@@ -34,11 +34,12 @@ template: |
     experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
                   impairment_speckle, impairment_turbulence, integration, lo_rin, lo_snr, mdp_lo,
                   mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
-                roc, chirp_nonlinearity, adc
+                roc, chirp_nonlinearity, adc, homodyne
                   the thesis's chapter-5 tables and figures, the impairment studies, the
                   LO's intensity noise with one photodiode or a balanced pair (lo_rin), a
                   nonlinear chirp with and without the reference correction (chirp_nonlinearity),
-                  and an ADC after LPF2: output SNR against bits and full scale (adc)
+                  an ADC after LPF2: output SNR against bits and full scale (adc), and
+                  homodyne I/Q with a 90-degree optical hybrid against heterodyne (homodyne)
     hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
 
   Every key is typed and checked before anything runs; python -m torchladar --cfg job prints
@@ -67,6 +68,10 @@ template: |
     python -m torchladar experiment=chirp_nonlinearity
     # an ADC after LPF2: output SNR against its bits and its full scale, beside the closed form
     python -m torchladar experiment=adc
+    # homodyne I/Q (a 90-degree optical hybrid) against heterodyne: output SNR against power
+    python -m torchladar experiment=homodyne
+    # one homodyne scene (the LO at the carrier: no IF, I and Q at the photodiodes)
+    python -m torchladar receiver=iq sim.fidelity=baseband system.if_offset_hz=0
     # one scene through a 6-bit ADC of full scale 0.5 uA (I and Q each)
     python -m torchladar receiver=iq sim.fidelity=baseband receiver.adc_bits=6 receiver.adc_full_scale_a=5e-7
     # one scene with a sinusoidal chirp error and the reference-chirp correction
