@@ -55,8 +55,8 @@ class SystemConfig:
     lo_power_w: float = 1e-3  # LO power P_LO [W]
     if_offset_hz: float = 600e6  # LO frequency shift f_IF (the AOM) [Hz]; 0: homodyne, a 90-degree optical hybrid (receiver.detector=iq)
     # homodyne (f_IF = 0): the band-pass on |f| of I and Q that replaces BPF1 (docs/physics.md, section 8)
-    homodyne_filter_low_hz: float = 50e6  # homodyne: its lower edge, the DC block below the chirp's start [Hz]
-    homodyne_filter_high_hz: float = 400e6  # homodyne: its upper edge, the low-pass above the chirp's stop [Hz]
+    homodyne_filter_low_hz: float = 50e6  # homodyne: the lower edge of I and Q's band-pass on |f| (it replaces BPF1), a DC block below the chirp's start [Hz]
+    homodyne_filter_high_hz: float = 400e6  # homodyne: its upper edge, a low-pass above the chirp's stop [Hz]
     # the LO laser's relative intensity noise, one-sided, white over the IF band [dB/Hz]; null: none
     lo_rin_db_hz: Optional[float] = None
     polarization_angle_rad: float = 0.0  # angle gamma between the return's and the LO's polarisations [rad]
