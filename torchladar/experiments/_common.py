@@ -77,6 +77,15 @@ def pyplot():
     return plt
 
 
+def ci_errorbar(ax, x, points: Sequence[dict], value: str, interval: str, **kw) -> None:
+    """Draw ``points``' ``value`` against ``x`` with error bars from their ``interval`` ``[low, high]``
+    (the 95 % interval of a simulated output SNR); an unknown value or bound (None) draws none."""
+    y = [float("nan") if p[value] is None else p[value] for p in points]
+    below = [v - (p[interval][0] if p[interval][0] is not None else v) for v, p in zip(y, points)]
+    above = [(p[interval][1] if p[interval][1] is not None else v) - v for v, p in zip(y, points)]
+    ax.errorbar(x, y, yerr=[below, above], **kw)
+
+
 def save_figure(fig, out_dir: Path, name: str) -> str:
     path = Path(out_dir) / f"{name}.png"
     fig.tight_layout()

@@ -20,7 +20,8 @@ from typing import Any
 
 import torch
 
-from torchladar.experiments._common import Timer, derived, figure_wanted, finite, machine, pyplot, save_figure, write_csv
+from torchladar.experiments._common import (Timer, ci_errorbar, derived, figure_wanted, finite, machine, pyplot,
+                                           save_figure, write_csv)
 from torchladar.photodetector import noise_options, photodiode_noise_psd_a2_hz, quadrature_noise
 from torchladar.units import dbm_to_watts, ratio_to_db
 
@@ -28,6 +29,8 @@ NAME = "homodyne"
 DEFAULT_INPUT_DBM = [-95.0, -90.0, -85.0, -80.0, -75.0, -70.0]
 DEFAULT_LO_W = [5e-4, 2e-2]
 MODES = {"heterodyne": None, "homodyne": 0.0}  # system.if_offset_hz: None keeps the configured IF
+COLOURS = {"heterodyne": "tab:blue", "homodyne": "tab:red"}
+LINE_STYLES = ["-", "--", ":", "-."]  # one per LO power
 
 
 def snr_ratio(cfg: Any, lo_w: float, pr_w: float) -> float:
@@ -96,22 +99,16 @@ def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
 
 
 def _figure(cfg, los, points, summary, out_dir) -> str:
-    plt = pyplot()
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 8.5))
-    colour = {"heterodyne": "tab:blue", "homodyne": "tab:red"}
-    style = ["-", "--", ":", "-."]
+    fig, (top, bottom) = pyplot().subplots(2, 1, figsize=(8, 8.5))
+    colour, style = COLOURS, LINE_STYLES
     for i, lo in enumerate(los):
         for mode in MODES:
             mine = [p for p in points if p["lo_power_w"] == lo and p["mode"] == mode]
             x = [p["input_power_dbm"] for p in mine]
             top.plot(x, [p["budget_output_snr_db"] for p in mine], color=colour[mode], ls=style[i % 4], lw=1.2,
                      label=f"{mode} I/Q, P_LO {lo * 1e3:g} mW: budget (closed form)")
-            sim = [float("nan") if p["simulated_output_snr_db"] is None else p["simulated_output_snr_db"] for p in mine]
-            err = [[v - (p["simulated_ci95_db"][0] if p["simulated_ci95_db"][0] is not None else v) for v, p in zip(sim, mine)],
-                   [(p["simulated_ci95_db"][1] if p["simulated_ci95_db"][1] is not None else v) - v
-                    for v, p in zip(sim, mine)]]
-            top.errorbar(x, sim, yerr=err, fmt="o" if i == 0 else "s", ms=4, color=colour[mode], capsize=3,
-                         label=f"{mode}, {mine[0]['fidelity']} (95 % CI)")
+            ci_errorbar(top, x, mine, "simulated_output_snr_db", "simulated_ci95_db", fmt="o" if i == 0 else "s", ms=4,
+                        color=colour[mode], capsize=3, label=f"{mode}, {mine[0]['fidelity']} (95 % CI)")
         rows = summary[f"{lo:g}"]
         x = [p["input_power_dbm"] for p in points if p["lo_power_w"] == lo and p["mode"] == "homodyne"]
         bottom.errorbar(x, [float("nan") if v is None else v for v in rows["simulated_difference_db"]],
@@ -123,13 +120,12 @@ def _figure(cfg, los, points, summary, out_dir) -> str:
         bottom.axhline(rows["derived_ratio_db"], color="tab:green", ls=style[i % 4], lw=0.9,
                        label=f"P_LO {lo * 1e3:g} mW: S/(2 S_h) = {rows['derived_ratio_db']:+.2f} dB")
     s = cfg.system
-    top.set_ylabel("output SNR [dB]")
-    top.set_title(f"homodyne (90-degree hybrid) and heterodyne I/Q, {cfg.sim.pulses} pulse(s); resp "
-                  f"{s.responsivity_a_w:g} A/W, NEP {s.nep_w_rthz:g} W/sqrt(Hz)", fontsize=9)
-    bottom.set_ylabel("homodyne - heterodyne [dB]")
-    bottom.set_title("the SNR ratio: simulated, budget level, and derived S/(2 S_h)", fontsize=9)
-    for ax in (top, bottom):
-        ax.set_xlabel("received power [dBm]")
+    titles = ((top, "output SNR [dB]", f"homodyne (90-degree hybrid) and heterodyne I/Q, {cfg.sim.pulses} pulse(s); "
+               f"resp {s.responsivity_a_w:g} A/W, NEP {s.nep_w_rthz:g} W/sqrt(Hz)"),
+              (bottom, "homodyne - heterodyne [dB]", "the SNR ratio: simulated, budget level, and derived S/(2 S_h)"))
+    for ax, ylabel, title in titles:
+        ax.set(xlabel="received power [dBm]", ylabel=ylabel)
+        ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     return save_figure(fig, out_dir, NAME)

@@ -30,7 +30,8 @@ import torch
 from torchladar import budget as lb
 from torchladar.config import ConfigError
 from torchladar.constants import ELECTRON_CHARGE_C
-from torchladar.experiments._common import Timer, derived, figure_wanted, finite, machine, pyplot, save_figure, write_csv
+from torchladar.experiments._common import (Timer, ci_errorbar, derived, figure_wanted, finite, machine, pyplot,
+                                           save_figure, write_csv)
 from torchladar.units import dbm_to_watts, ratio_to_db, watts_to_dbm
 
 NAME = "lo_rin"
@@ -138,11 +139,8 @@ def _figure(s, pr_w, pr_dbm, rin, cmrr, numbers, points, out_dir) -> str:
         mine = [p for p in points if p["case"] == case]
         x = [p["lo_power_dbm"] for p in mine]
         bottom.plot(x, [p["budget_output_snr_db"] for p in mine], color=colour[case], lw=1.2)
-        sim = [p["simulated_output_snr_db"] for p in mine]
-        err = [[v - (p["simulated_ci95_db"][0] if p["simulated_ci95_db"][0] is not None else v) for v, p in zip(sim, mine)],
-               [(p["simulated_ci95_db"][1] or v) - v for v, p in zip(sim, mine)]]
-        bottom.errorbar(x, sim, yerr=err, fmt="o", ms=4, color=colour[case], capsize=3,
-                        label=f"{LABELS[case]}: {mine[0]['fidelity']} (95 % CI)")
+        ci_errorbar(bottom, x, mine, "simulated_output_snr_db", "simulated_ci95_db", fmt="o", ms=4, color=colour[case],
+                    capsize=3, label=f"{LABELS[case]}: {mine[0]['fidelity']} (95 % CI)")
     top.axhline(numbers["shot_noise_limit_db"], color="k", ls=":", lw=0.8, label="shot-noise limit")
     top.set_ylabel("photodiode CNR in B_rec [dB]")
     top.set_title(f"LO RIN {rin:g} dB/Hz, P_r = {pr_dbm:g} dBm, B_rec = {s.receiver_bandwidth_hz / 1e6:g} MHz "
