@@ -75,7 +75,8 @@ from torchladar.budget import beat_frequency_hz, stretch_output_snr
 from torchladar.validation import check_taps, validate
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m
-from torchladar.photodetector import lo_noise_options, photodiode_noise_psd_a2_hz
+from torchladar.photodetector import (HYBRID_SPLIT, is_homodyne, lo_noise_options, photodiode_noise_psd_a2_hz,
+                                      quadrature_noise)
 from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db
 from torchladar.waveform import chirp_rate_hz_s
 
@@ -146,9 +147,13 @@ def _stretch_terms(cfg: Any) -> tuple[float, float, float]:
     # A0**2/2 per W of P_in; an RF amplifier's gain multiplies the noise as well, so it cancels
     if_power_per_w = 2 * s.responsivity_a_w**2 * pol**2 * s.lo_power_w
     nf = s.rf_amplifier_noise_figure_db if s.rf_amplifier else None
+    homodyne = is_homodyne(s)  # I + jQ: A0/2 and one quadrature's noise referred to the complex envelope
+    model = quadrature_noise(photodiode_noise_psd_a2_hz) if homodyne else photodiode_noise_psd_a2_hz
+    if homodyne:
+        if_power_per_w = if_power_per_w * HYBRID_SPLIT**2
 
     def psd(p):
-        return float(photodiode_noise_psd_a2_hz(
+        return float(model(
             s.responsivity_a_w, s.nep_w_rthz, s.lo_power_w, torch.tensor(p, dtype=torch.float64), s.dark_current_a,
             thermal=sim.thermal_noise, shot=sim.shot_noise, amplifier_noise_figure_db=nf,
             load_resistance_ohm=s.load_resistance_ohm, **lo_noise_options(s, cfg.receiver)))
