@@ -31,9 +31,9 @@ from omegaconf import OmegaConf
 
 from torchladar.levels import COST_ORDER
 from torchladar.levels.common import scene_cnr_db  # noqa: F401 - auto's CNR axis
-from torchladar.photodetector import is_homodyne
 from torchladar.levels.exact_mean import (LEVELS_WITH_EXACT_MEAN, direct_detection_db, exact_mean_on,
                                          expected_output_snr_db)
+from torchladar.photodetector import is_homodyne
 
 CALIBRATION_FILE = "calibration.csv"
 #: the ``snr_error_sigma_db`` of a calibration row whose error could not be measured (either run

@@ -17,7 +17,8 @@ form at IF, then the whole receiver at 10 GS/s; exact to the carrier's double-fr
 81 dB below the peak) run once per scene, noise-free, in float64
 (:meth:`~torchladar.levels.passband.IFLevel.exact_window_mean`):
 the I/Q receiver's window is then this mean plus the beat level's noise, exact in distribution
-because the chain after the photodiode is linear; the envelope receiver's mean is the Rician mean
+because the chain after the photodiode is linear (homodyne, ``system.if_offset_hz = 0``, has no IF: the
+mean is the ``baseband`` level's, whose complex envelope is then the hybrid's ``I + jQ`` exactly); the envelope receiver's mean is the Rician mean
 plus the difference between this mean and the ideal detector's noise-free one.
 
 When: ``sim.exact_mean`` true (always), false (never) or null, the default (:func:`exact_mean_on`):
