@@ -57,6 +57,9 @@ class SystemConfig:
     # the LO laser's relative intensity noise, one-sided, white over the IF band [dB/Hz]; null: none
     lo_rin_db_hz: Optional[float] = None
     polarization_angle_rad: float = 0.0  # angle gamma between the return's and the LO's polarisations [rad]
+    # a multimode (large-core) receiver (docs/physics.md, section 8): the spatial modes of the return it collects
+    receiver_modes: int = 1  # M, an integer 1..64 (1: single-mode fibre, the thesis's receiver)
+    mode_combining: str = "single_lo"  # single_lo (one LO mode: the heterodyne signal is one mode's) | incoherent (each mode against its own LO, powers summed)
     responsivity_a_w: float = 0.7  # photodiode responsivity [A/W]
     nep_w_rthz: float = 2.4e-11  # photoreceiver noise-equivalent power (eq. 3-12) [W/sqrt(Hz)]
     dark_current_a: float = 1e-9  # photodiode dark current [A]

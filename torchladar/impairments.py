@@ -431,3 +431,113 @@ def mixing_efficiency(system: Any, scene: Any) -> float:
     if r0 is None:
         return 1.0
     return float(turbulence_efficiency(system.aperture_diameter_m / r0))
+
+
+# ------------------------------------------------------------------- a multimode (large-core) receiver
+
+#: ``system.mode_combining``: how an M-mode receiver detects its modes (docs/physics.md, section 8)
+MODE_COMBINING = ("single_lo", "incoherent")
+#: the most spatial modes ``system.receiver_modes`` accepts
+MAX_RECEIVER_MODES = 64
+#: mode ``m`` of a run seeded ``s`` draws its random numbers with the seed ``s + m*MODE_SEED_STRIDE``:
+#: mode 0 is the single-mode run's streams, and modes 1.. are independent of every run seeded below 2**64
+MODE_SEED_STRIDE = 2**64
+
+
+def receiver_modes(system: Any) -> int:
+    """``system.receiver_modes`` (M; 1 for a config without the key)."""
+    return int(getattr(system, "receiver_modes", 1))
+
+
+def incoherent_modes(system: Any) -> int:
+    """The modes detected each against its own LO and summed in power: M for ``incoherent``, else 1
+    (``single_lo`` detects one mode; M = 1 is the single-mode receiver)."""
+    m = receiver_modes(system)
+    return m if m > 1 and getattr(system, "mode_combining", "single_lo") == "incoherent" else 1
+
+
+def collected_modes(system: Any) -> int:
+    """The modes whose power reaches the photodiode without mixing: M for ``single_lo`` (the
+    photodiode sees ``M*P_in``, of which one mode mixes), else 1 (each photodiode sees its own mode)."""
+    m = receiver_modes(system)
+    return m if m > 1 and getattr(system, "mode_combining", "single_lo") == "single_lo" else 1
+
+
+def mode_mixing_efficiency(modes: int, combining: str) -> float:
+    """The heterodyne mixing efficiency of an M-mode receiver against the power it collects.
+
+    A diffuse target that fills the M modes puts an independent speckle field of mean power ``P_r``
+    in each (``P_r``: what a single-mode receiver collects, the link budget's received power), so
+    ``M*P_r`` is collected. A single-mode LO overlaps one mode (the modes are orthonormal):
+    ``single_lo`` mixes ``P_r`` of the ``M*P_r``, an efficiency ``1/M`` (Siegman's antenna theorem:
+    a heterodyne receiver is one spatial mode, ``A*Omega = lambda**2``). ``incoherent`` detects each
+    mode against its own LO mode: every mode mixes, efficiency 1 (M channels, each ``P_r``).
+
+    >>> mode_mixing_efficiency(4, "single_lo"), mode_mixing_efficiency(4, "incoherent")
+    (0.25, 1.0)
+    """
+    if combining not in MODE_COMBINING:
+        raise ValueError(f"combining = {combining!r} is invalid: use one of {', '.join(MODE_COMBINING)}")
+    return 1.0 / int(modes) if combining == "single_lo" else 1.0
+
+
+def mode_targets(target: str, modes: int, rician_k: float = 1.0) -> list[tuple[str, float]]:
+    """Each mode's target model and mean power (over the single-mode receiver's), modes ``0..M-1``.
+
+    The glint (specular) part of a return is one plane wave, matched to the LO's mode (mode 0),
+    so it couples into mode 0 only; the diffuse (speckle) part fills every mode with an independent
+    circular Gaussian field of the same mean power. ``none`` and ``glint``: mode 0 as the
+    single-mode receiver, the others nothing (noise only); ``speckle``: every mode speckle of unit
+    power; ``mixture``: mode 0 the Rician mixture, the others its speckle part, ``1/(K + 1)``."""
+    rest = {"none": ("none", 0.0), "glint": ("none", 0.0), "speckle": ("speckle", 1.0),
+            "mixture": ("speckle", 1.0 / (float(rician_k) + 1.0))}[target]
+    return [(target, 1.0)] + [rest] * (int(modes) - 1)
+
+
+def mode_signal_parts(target: str, modes: int, pulses: int, rician_k: float = 1.0, rho: float = 0.0
+                      ) -> tuple[float, float]:
+    """``(steady, diffuse)``: after coherent integration of ``pulses`` pulses, the steady (glint)
+    power of mode 0 and the speckle power of every mode (the same in each, :func:`mode_targets`),
+    over a deterministic return's; their mean over the modes ``(steady + M*diffuse)/M`` is the
+    combined spectrum's signal (:func:`coherent_gain` for one mode)."""
+    k = float(rician_k)
+    steady = {"none": 1.0, "glint": 1.0, "speckle": 0.0, "mixture": k / (k + 1.0)}[target]
+    diffuse = 0.0 if target in ("none", "glint") else coherent_gain("speckle", pulses, 1.0, rho)
+    return steady, diffuse / (k + 1.0) if target == "mixture" else diffuse
+
+
+def pd_looks(steady_snr, diffuse_snr, pfa: float, looks: int) -> torch.Tensor:
+    """Pd of the mean of ``looks`` cells' powers against the threshold of ``looks`` noise-only cells
+    (:func:`noncoherent_threshold_factor`): cell 0 holds a steady tone of SNR ``steady_snr`` (over the
+    noise per cell), every cell a circular Gaussian part of SNR ``diffuse_snr``. Each cell's power over
+    ``v/2``, ``v = 1 + diffuse_snr``, is chi-square with 2 degrees of freedom, so the sum is
+    ``v/2 * chi2'(2L, 2*steady/v)`` (non-central) and ``Pd = Q_L(sqrt(2*steady/v), sqrt(2*L*eta/v))``
+    (generalised Marcum Q; ``scipy.stats.ncx2``). Speckle (``steady = 0``, Swerling II over the looks):
+    ``Pd = Q(L, L*eta/(1 + SNR))``, the regularised upper incomplete gamma; L = 1: Swerling I."""
+    from scipy.stats import chi2, ncx2  # noqa: PLC0415
+
+    eta = noncoherent_threshold_factor(pfa, looks)
+    a = torch.as_tensor(steady_snr, dtype=torch.float64)
+    v = 1.0 + torch.as_tensor(diffuse_snr, dtype=torch.float64)
+    a, v = torch.broadcast_tensors(a, v)
+    x = (2 * looks * eta / v).numpy()
+    nc = (2 * a / v).numpy()
+    pd = ncx2.sf(x, 2 * looks, nc.clip(min=1e-300)) if float(a.max()) > 0 else chi2.sf(x, 2 * looks)
+    return torch.as_tensor(pd, dtype=torch.float64).clamp(0.0, 1.0)
+
+
+def mode_config(cfg: Any, mode: int, target: str) -> Any:
+    """The configuration of mode ``mode`` of an M-mode receiver: the run's, with the mode's target
+    model (:func:`mode_targets`) and its own random streams, seed ``sim.seed + mode*MODE_SEED_STRIDE``
+    (a typed config, :func:`torchladar.config.read_once`, or a DictConfig)."""
+    import dataclasses  # noqa: PLC0415
+
+    from omegaconf import OmegaConf  # noqa: PLC0415
+
+    seed = int(cfg.sim.seed) + int(mode) * MODE_SEED_STRIDE
+    if dataclasses.is_dataclass(cfg):
+        return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, seed=seed),
+                                   impairments=dataclasses.replace(cfg.impairments, target=target))
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    out.sim.seed, out.impairments.target = seed, target
+    return out

@@ -79,6 +79,14 @@ class LinkBudget:
     """The LO's relative intensity noise in the receiver bandwidth, ``S_RIN*B`` [A^2]
     (:func:`torchladar.budget.lo_rin_noise_psd_a2_hz`; suppressed by the CMRR of a balanced pair;
     0 with ``system.lo_rin_db_hz`` null), in the coherent SNR's noise."""
+    receiver_modes: int = 1
+    """The spatial modes the receiver collects, ``system.receiver_modes`` (docs/physics.md, section 8):
+    each carries the mean power ``received_power_w`` of a diffuse target that fills them."""
+    mode_mixing_efficiency: float = 1.0
+    """The heterodyne mixing efficiency against the collected ``M*P_r``
+    (:func:`torchladar.impairments.mode_mixing_efficiency`): ``1/M`` with one LO (``single_lo``; the
+    coherent signal is one mode's, the shot noise all M modes'), 1 for modes detected each against its
+    own LO (``incoherent``; the coherent SNR is each channel's). The turbulence efficiency multiplies it."""
 
     @classmethod
     def from_config(cls, system: Any, scene: Any, budget: Any, pulses: int, receiver: Any = None) -> "LinkBudget":
@@ -110,10 +118,15 @@ class LinkBudget:
         shot_inc = lb.shot_noise_power_a2(i_inc, bw, q)
         sig_inc = lb.direct_signal_power_a2(resp, p_r)
 
-        shot_coh, rin = _coherent_noise_a2(s, b, lo_noise, p_r, q)
+        from torchladar.impairments import (collected_modes, mixing_efficiency, mode_mixing_efficiency,  # noqa: PLC0415
+                                            receiver_modes)
+
+        # an M-mode receiver with one LO (system.mode_combining = single_lo): M*P_r reaches the photodiode
+        # (its shot noise), and a mixing efficiency 1/M of it, one mode's P_r, mixes (docs/physics.md, section 8)
+        modes = collected_modes(s)
+        shot_coh, rin = _coherent_noise_a2(s, b, lo_noise, p_r if modes == 1 else p_r * modes, q)
         sig_coh = lb.coherent_signal_power_a2(resp, p_r, s.lo_power_w, s.polarization_angle_rad,
                                               b.coherent_factor)
-        from torchladar.impairments import mixing_efficiency  # noqa: PLC0415
 
         eta = mixing_efficiency(s, scene)
         if eta != 1.0:  # turbulence: only the mode-matched part of the field mixes with the LO
@@ -139,7 +152,8 @@ class LinkBudget:
             range_resolution_m=f(lb.range_resolution_m(s.chirp_bandwidth_hz)),
             near_field=near, snr_stretch_db=f(ratio_to_db(stretch)), turbulence_efficiency=f(eta),
             link_received_power_w=f(link_p_r), power_source="link equation" if given is None else "scene.input_power_dbm",
-            lo_rin_noise_power_a2=f(rin),
+            lo_rin_noise_power_a2=f(rin), receiver_modes=receiver_modes(s),
+            mode_mixing_efficiency=mode_mixing_efficiency(receiver_modes(s), getattr(s, "mode_combining", "single_lo")),
         )
 
     @classmethod
@@ -189,6 +203,10 @@ class LinkBudget:
         if self.power_source != "link equation":
             rows.insert(5, ("power of the SNR chain below", f"{self.received_power_w:.4g} W",
                             f"{watts_to_dbm(self.received_power_w):.2f} dBm ({self.power_source})"))
+        if self.receiver_modes != 1:
+            rows.insert(11, ("receiver modes M, mixing efficiency", f"{self.receiver_modes}, "
+                             f"{ratio_to_db(self.mode_mixing_efficiency):.2f} dB",
+                             "of the collected M*P_r (1/M: one LO mode)"))
         if self.turbulence_efficiency != 1.0:
             rows.insert(11, ("turbulence mixing efficiency", f"{ratio_to_db(self.turbulence_efficiency):.2f} dB",
                              "[1 + (D/r0)^(5/3)]^(-6/5), on the coherent signal"))

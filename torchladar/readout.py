@@ -18,7 +18,7 @@ from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import wilson_interval
 from torchladar.directions import Direction, combined_estimate, up_down_results
 from torchladar.estimation import detected, estimate_range_m, power_spectrum, snr_of_moments, trial_levels
-from torchladar.impairments import noncoherent_threshold_factor
+from torchladar.impairments import incoherent_modes, noncoherent_threshold_factor
 from torchladar.levels.common import Setup
 from torchladar.moments import RunningMoments
 from torchladar.report import report_text
@@ -116,11 +116,16 @@ def _finite_db(ratio: float) -> float | None:
 
 
 def detection_threshold(setup: Setup, pulses: int | None = None) -> float:
-    """The detector's threshold over a trial's noise level: ``-ln(Pfa)``, or for non-coherent
-    integration of ``pulses`` (default: the direction's) :func:`~torchladar.impairments.noncoherent_threshold_factor`."""
+    """The detector's threshold over a trial's noise level: ``-ln(Pfa)``, or for the mean of L
+    exponential noise powers :func:`~torchladar.impairments.noncoherent_threshold_factor` of L looks:
+    the ``pulses`` (default: the direction's) of non-coherent integration, times the M modes combined
+    in power (``system.mode_combining = incoherent``, docs/physics.md, section 8)."""
     pfa = setup.cfg.receiver.detection_pfa
+    modes = incoherent_modes(setup.system)
     if setup.impairments.noncoherent:
-        return noncoherent_threshold_factor(pfa, len(setup.direction_pulses) if pulses is None else pulses)
+        return noncoherent_threshold_factor(pfa, modes * (len(setup.direction_pulses) if pulses is None else pulses))
+    if modes > 1:
+        return noncoherent_threshold_factor(pfa, modes)
     return -math.log(pfa)
 
 

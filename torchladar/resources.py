@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from torchladar.config import ConfigError
+from torchladar.impairments import incoherent_modes
 
 log = logging.getLogger("torchladar")
 
@@ -157,7 +158,7 @@ def runtime_s(sim: Any) -> float:
     n = getattr(level, "n_beat", None) or level.n
     pulses = 1 if sim.noise_free else cfg.sim.pulses
     trials = 1 if sim.noise_free and not sim.scene.per_trial and not sim.taps else cfg.sim.trials
-    total = trials * pulses * n * SECONDS_PER_SAMPLE[sim.fidelity]
+    total = trials * pulses * n * SECONDS_PER_SAMPLE[sim.fidelity] * incoherent_modes(cfg.system)  # a level per mode
     if sim.fidelity == "rician":  # the pilot: single pulses of the baseband chain (pairs with its control variate)
         pairs = 2 if getattr(level, "controlled", False) else 1
         total += pairs * level.pilot_pulses * level.baseband.n * SECONDS_PER_SAMPLE["baseband"]

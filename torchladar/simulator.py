@@ -37,6 +37,7 @@ from torchladar.checkpoints import Checkpoints
 from torchladar.config import read_once
 from torchladar.device import DTYPES, resolve_device
 from torchladar.directions import make_directions, plan_row
+from torchladar.impairments import incoherent_modes, mode_config, mode_targets
 from torchladar.levels import LEVELS, BeatLevel, Setup
 from torchladar.levels.auto import resolve_fidelity, validity
 from torchladar.chunking import chunk_shape
@@ -83,6 +84,7 @@ class Simulator:
         self._chunking: tuple[int, int] | None = None
         self.directions = make_directions(self.level, lambda: LEVELS[self.fidelity](
             Setup(cfg, scene, self.device, self.dtype, direction="down")))
+        self.mode_levels = self._mode_levels()
         self._held_gb = 0.0
         self.resources = self._plan_resources()
 
@@ -133,6 +135,27 @@ class Simulator:
     def up_down(self) -> bool:
         return len(self.directions) == 2
 
+    def _mode_levels(self) -> list[list]:
+        """Per chirp direction, the levels of modes ``1..M-1`` of a receiver that detects its M modes
+        each against its own LO (``system.mode_combining = incoherent``; empty otherwise, and for the
+        budget, whose closed form combines them itself): the direction's level on the mode's target
+        model and power (:func:`~torchladar.impairments.mode_targets`) and its own random streams
+        (seed ``sim.seed + m*MODE_SEED_STRIDE``), so every mode has its own receiver noise and speckle."""
+        cfg, imp = self.cfg, self.setup.impairments
+        modes = incoherent_modes(cfg.system)
+        if modes == 1 or self.fidelity == "budget":
+            return [[] for _ in self.directions]
+        out = []
+        for d in self.directions:
+            levels = []
+            for m, (target, power) in enumerate(mode_targets(imp.target, modes, imp.rician_k)[1:], start=1):
+                scene = Scene(self.scene.range_m, self.scene.gate_m, self.scene.input_power_w * power,
+                              self.scene.phase_rad, self.scene.params)
+                setup = Setup(mode_config(cfg, m, target), scene, self.device, self.dtype, direction=d.level.setup.direction)
+                levels.append(LEVELS[self.fidelity](setup))
+            out.append(levels)
+        return out
+
     def run_chunk(self, trials: range, want=(), pulses: int | range | None = None, on_pulses=None,
                   direction: int = 0):
         """Integrated range spectra ``(len(trials), K)`` (``(1, K)`` when noise-free) and taps.
@@ -142,10 +165,23 @@ class Simulator:
         the direction's pulses (``direction`` 1: up_down's down chirps, the odd pulses), in pulse
         chunks when one trial's pulses exceed ``sim.max_memory_gb`` (:meth:`chunking`),
         integrated as if at once. ``on_pulses(n)`` is called as each chunk of ``n`` pulses per
-        trial finishes (progress).
+        trial finishes (progress). An incoherent M-mode receiver (:meth:`_mode_levels`) runs each
+        mode's level and keeps ``sqrt(mean_m |Y_m|^2)`` (the taps: mode 0's), as non-coherent
+        integration keeps ``sqrt(mean_p |Y_p|^2)``.
         """
+        subset = self.directions[direction].pulses
+        y, taps = self._level_chunk(self.directions[direction].level, subset, trials, want, pulses, on_pulses)
+        modes = self.mode_levels[direction]
+        if not modes:
+            return y, taps
+        power = y.abs().double() ** 2
+        for level in modes:
+            power = power + self._level_chunk(level, subset, trials, (), pulses, None)[0].abs().double() ** 2
+        return (power / (len(modes) + 1)).sqrt().to(self.setup.cdtype), taps
+
+    def _level_chunk(self, level, subset: range, trials: range, want, pulses, on_pulses):
+        """One level's integrated spectra and taps of a trial chunk (:meth:`run_chunk`)."""
         done = on_pulses or (lambda n: None)
-        level, subset = self.directions[direction].level, self.directions[direction].pulses
         if pulses is not None:
             out = level.run_chunk(trials, want, pulses)
             done(pulses if isinstance(pulses, int) else len(pulses))
@@ -221,6 +257,11 @@ class Simulator:
             return [dict(stage="closed_form", domain="-", rate_hz=0.0, shape=[len(self.setup.window_bins)],
                          dtype="float64", note="beat-level expectations; no random numbers")]
         rows = self.level.plan()
+        if self.mode_levels[0]:
+            m = len(self.mode_levels[0]) + 1
+            rows = [dict(stage="modes", domain="-", rate_hz=0.0, shape=[m], dtype="-",
+                         note=f"{m} spatial modes, each against its own LO: the stages below run once per mode (its own "
+                              "noise and speckle; glint in mode 0 only), combined as sqrt(mean_m |Y_m|^2)")] + rows
         return [plan_row(self.directions)] + rows if self.up_down else rows
 
     def plan_text(self) -> str:

@@ -81,6 +81,7 @@ def validate_system(s: Any) -> None:
     _check(rin is None or (isinstance(rin, (int, float)) and not isinstance(rin, bool) and RIN_DB_HZ[0] <= rin <= RIN_DB_HZ[1]),
            "system.lo_rin_db_hz", rin, f"must be null (no LO intensity noise) or a RIN in [{RIN_DB_HZ[0]:g}, "
            f"{RIN_DB_HZ[1]:g}] dB/Hz (a good laser: -150 to -165 dB/Hz)")
+    validate_modes(s)
     _check(s.pri_s >= s.pulse_length_s, "system.pri_s", s.pri_s,
            f"must be >= system.pulse_length_s = {s.pulse_length_s}")
     _check(s.bpf1_low_hz < s.bpf1_high_hz, "system.bpf1_low_hz", s.bpf1_low_hz,
@@ -122,6 +123,51 @@ def validate_nonlinearity(s: Any) -> None:
         _check(s.chirp_start_hz - peak > s.lpf2_hz, "system.chirp_nonlinearity_hz", peak,
                f"the chirp's lowest frequency system.chirp_start_hz - system.chirp_nonlinearity_hz must stay above "
                f"system.lpf2_hz = {s.lpf2_hz:g} Hz (LPF2 must reject the dechirp's sum terms)")
+
+
+def validate_modes(s: Any) -> None:
+    """``system.receiver_modes`` and ``system.mode_combining`` (docs/physics.md, section 8)."""
+    from torchladar.impairments import MAX_RECEIVER_MODES, MODE_COMBINING  # noqa: PLC0415
+
+    if not hasattr(s, "receiver_modes"):
+        return
+    m = s.receiver_modes
+    _check(isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= MAX_RECEIVER_MODES, "system.receiver_modes", m,
+           f"must be an integer in [1, {MAX_RECEIVER_MODES}] (the spatial modes the receiver collects; 1: "
+           "single-mode fibre)")
+    _choice(s, "system", "mode_combining", MODE_COMBINING)
+
+
+#: the levels that model an M-mode receiver with one LO (``system.mode_combining = single_lo``): they
+#: leave out the direct-detection term, so the M modes' power enters only the shot noise
+SINGLE_LO_LEVELS = ("beat", "budget")
+#: the levels that model M modes detected each against its own LO and combined in power
+#: (``system.mode_combining = incoherent``): one run of the level per mode (torchladar.simulator)
+INCOHERENT_MODE_LEVELS = ("passband", "if", "baseband", "beat", "budget")
+
+
+def _modes(cfg: Any, fidelity: str) -> None:
+    """Which levels model an M-mode receiver (docs/physics.md, section 8): ``single_lo`` beat and budget
+    (the sampled chains would need the unmatched modes' direct-detection current), ``incoherent`` every
+    level but rician (its noise profile is one photodiode's), budget for the I/Q receiver only."""
+    from torchladar.impairments import receiver_modes  # noqa: PLC0415
+
+    s = cfg.system
+    m = receiver_modes(s)
+    if m == 1:
+        return
+    combining = s.mode_combining
+    levels = SINGLE_LO_LEVELS if combining == "single_lo" else INCOHERENT_MODE_LEVELS
+    if fidelity not in levels:
+        what = {"single_lo": "the M - 1 unmatched modes' direct-detection current and its speckle are not in its "
+                             "photocurrent",
+                "incoherent": "its noise profile and pilot are one photodiode's"}[combining]
+        raise ConfigError(f"system.receiver_modes = {m} is invalid for sim.fidelity = {fidelity!r} with "
+                          f"system.mode_combining = {combining!r}: {what}; use {', '.join(levels)}")
+    if fidelity == "budget" and combining == "incoherent" and cfg.receiver.detector != "iq":
+        raise ConfigError(f"system.receiver_modes = {m} is invalid for sim.fidelity = 'budget' with "
+                          "receiver.detector = 'envelope': the closed form combines the modes' powers for the I/Q "
+                          "receiver only; use beat or a sampled level")
 
 
 #: the levels that model a nonlinear chirp (``system.chirp_nonlinearity_model``): the sampled chains
@@ -688,6 +734,7 @@ def _validate(cfg: Any) -> None:
     validate_sim(cfg.sim, cfg.system)
     validate_chain(cfg.system, cfg.receiver.detector)
     validate_adc(cfg.receiver, cfg.system)
+    _mode_estimator(cfg)
     if cfg.experiment.name == "chirp_nonlinearity" and chirp_nonlinearity(cfg.system) is None:
         raise ConfigError(f"system.chirp_nonlinearity_model = {cfg.system.chirp_nonlinearity_model!r} (with "
                           f"system.chirp_nonlinearity_hz = {cfg.system.chirp_nonlinearity_hz!r}) is invalid for "
@@ -703,6 +750,16 @@ def _validate(cfg: Any) -> None:
     validate_budget(cfg.budget)
     if getattr(cfg, "impairments", None) is not None:
         validate_impairments(cfg.impairments, cfg)
+
+
+def _mode_estimator(cfg: Any) -> None:
+    """Modes combined in power keep only ``|Y|``, as non-coherent integration does."""
+    from torchladar.impairments import incoherent_modes  # noqa: PLC0415
+
+    m, est = incoherent_modes(cfg.system), cfg.receiver.estimator
+    _check(m == 1 or est == "parabolic", "system.mode_combining", cfg.system.mode_combining,
+           f"with system.receiver_modes = {m} the modes' powers are summed and only |Y| is kept, so it needs "
+           f"receiver.estimator = parabolic (got {est!r}: candan, quinn and zoom interpolate the complex bins)")
 
 
 def validate_run(cfg: Any, fidelity: str) -> None:
@@ -722,6 +779,7 @@ def validate_run(cfg: Any, fidelity: str) -> None:
                           f"{sim.pulses} must be at least 2")
     _nonlinear_chirp(cfg, fidelity)
     _adc(cfg, fidelity)
+    _modes(cfg, fidelity)
     stages = custom_stages(cfg)
     if stages and fidelity in ("beat", "budget"):
         raise ConfigError(f"receiver.chain.stages = {stages} is invalid for sim.fidelity = {fidelity!r}: it "
@@ -750,7 +808,7 @@ def check_taps(taps, fidelity: str, detector: str) -> None:
 
 def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
     """What the rician level does not model in this configuration (empty: it runs)."""
-    from torchladar.impairments import ImpairmentModel  # noqa: PLC0415
+    from torchladar.impairments import ImpairmentModel, receiver_modes  # noqa: PLC0415
 
     imp = ImpairmentModel.from_config(cfg)
     why = [w for w, on in (
@@ -762,6 +820,7 @@ def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
         ("custom receiver stages (receiver.chain.stages)", bool(custom_stages(cfg))),
         ("a nonlinear chirp (system.chirp_nonlinearity_model)", chirp_nonlinearity(cfg.system) is not None),
         ("an ADC (receiver.adc_bits)", getattr(cfg.receiver, "adc_bits", None) is not None),
+        ("a multimode receiver (system.receiver_modes > 1)", receiver_modes(cfg.system) > 1),
         ("a per-trial scene (the noise profile is measured per scene)", per_trial_scene)) if on]
     return why
 

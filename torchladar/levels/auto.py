@@ -29,6 +29,7 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 
+from torchladar.impairments import incoherent_modes
 from torchladar.levels import COST_ORDER
 from torchladar.levels.common import scene_cnr_db  # noqa: F401 - auto's CNR axis
 from torchladar.levels.exact_mean import (LEVELS_WITH_EXACT_MEAN, direct_detection_db, exact_mean_on,
@@ -90,6 +91,9 @@ INERT_UNLESS = (("receiver", "cmrr_db", "balanced"),
                 ("system", "reference_correction", "chirp_nonlinearity_model"),
                 ("receiver", "adc_full_scale_a", "adc_bits"),
                 ("receiver", "adc_rate_hz", "adc_bits"))
+#: ``system.mode_combining`` is inert with ``system.receiver_modes = 1``; a multimode receiver is not free
+#: (the calibration grid is single-mode): rician refuses it, and the sampled chains and beat run one level
+#: per mode (``validation._modes``), so :func:`exact_domain` keeps them exact.
 #: a switch of :data:`INERT_UNLESS` is off at these values (``system.chirp_nonlinearity_model = none``).
 #: A nonlinear chirp is not free (the calibration grid's chirp is linear); the levels that assume a
 #: linear chirp (beat, rician, budget) refuse it (``validation.validate_run``), so :func:`exact_domain`
@@ -144,6 +148,8 @@ def uncovered_options(cfg: Any) -> list[str]:
             if key not in free and ref.get(group, {}).get(key) != value:
                 out.append(f"{group}.{key}")
     inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if (mine.get(g) or {}).get(needs, False) in _OFF}
+    if (mine.get("system") or {}).get("receiver_modes", 1) == 1:
+        inert.add("system.mode_combining")  # one mode: single_lo and incoherent are the same receiver
     return [k for k in out if k not in inert]
 
 
@@ -221,6 +227,9 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
             if snr + dd_db > VERIFIED_DIRECT_DETECTION_DB:
                 return (f"the direct-detection term (P_in/P_LO = {p / cfg.system.lo_power_w:.2g}), which {level} "
                         "leaves out, is stronger than where it was verified")
+    if level == "budget" and incoherent_modes(cfg.system) > 1:
+        return (f"{incoherent_modes(cfg.system)} modes combined in power (system.receiver_modes): the closed form's "
+                "range error is the single-mode one")
     impairments = getattr(cfg, "impairments", None)
     if level == "budget" and impairments is not None and impairments.target in ("speckle", "mixture"):
         return "a fading target: the closed form's range error assumes a steady tone"

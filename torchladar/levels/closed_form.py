@@ -24,6 +24,13 @@ and ``v`` the noise plus the speckle part's power (speckle: Swerling I, ``Pfa**(
 The range spread is eq. 3-1 at the mean SNR: a lower bound for a fading target, whose fades
 give large errors. Not in closed form (refused by validation or here): laser phase noise,
 non-coherent integration, and a fading target with the envelope receiver.
+
+An M-mode receiver (``system.receiver_modes``, docs/physics.md, section 8): with one LO
+(``single_lo``) the model is the single mode's, its shot noise of ``M*P_in`` (:meth:`Setup.collected_power_w`);
+with the modes combined in power (``incoherent``, I/Q) the spectrum is ``mean_m |Y_m|**2``, whose
+expectation is the noise plus the signal times ``(steady + M*diffuse)/M``
+(:func:`~torchladar.impairments.mode_signal_parts`: glint in mode 0 only, speckle in every mode), and
+Pd that of the M looks against the Gamma(M) threshold (:func:`detection_of_modes`).
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ import torch
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import marcum_q1
 from torchladar.estimation import GUARD_BINS, estimate_range_m
-from torchladar.impairments import coherent_gain, pulse_doppler_phase
+from torchladar.impairments import coherent_gain, incoherent_modes, mode_signal_parts, pd_looks, pulse_doppler_phase
 from torchladar.units import finite_db
 
 
@@ -49,6 +56,10 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     if imp.doppler_hz != 0.0 and pulses > 1 and not level.envelope:
         tone = tone * pulse_doppler_phase(imp.doppler_hz, pulses, imp.pri_s).mean()
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
+    looks = incoherent_modes(s)  # M modes combined in power (I/Q only: validation._modes)
+    if looks > 1:
+        steady, diffuse = mode_signal_parts(imp.target, looks, pulses, imp.rician_k, imp.rho)
+        gain = (steady + looks * diffuse) / looks  # E[mean_m |Y_m|^2] over a deterministic return's |Y|^2
     n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse
     if getattr(cfg.receiver, "adc_bits", None) is not None:
         n_bin = n_bin + adc_noise_per_bin(level, tone, n_bin)
@@ -78,7 +89,9 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
                           torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
     rmse, spread = range_error_m(tone, n_bin, snr_bin, bias, kt, level)
     eta = -math.log(cfg.receiver.detection_pfa)
-    if imp.target in ("speckle", "mixture") and not level.envelope:
+    if looks > 1:
+        pd = detection_of_modes(p / gain, n_bin, kt, steady, diffuse, cfg.receiver.detection_pfa, looks)
+    elif imp.target in ("speckle", "mixture") and not level.envelope:
         k = 0.0 if imp.target == "speckle" else imp.rician_k
         steady = snr_bin * (k / (k + 1.0)) / gain  # the glint part's power over N_bin
         v = 1.0 + (snr_bin - snr_bin * (k / (k + 1.0)) / gain)  # noise + the speckle part, over N_bin
@@ -172,6 +185,42 @@ def detection_within_one_bin(p: torch.Tensor, n_bin: torch.Tensor, kt: torch.Ten
         snr = torch.where(n_bin > 0, p.gather(-1, cell).squeeze(-1) / safe, torch.full_like(n_bin, 1e6))
         miss = miss * (1 - marcum_q1(torch.sqrt(2 * snr.clamp_max(1e6)), math.sqrt(2 * eta)))
     return 1 - miss
+
+
+def detection_of_modes(tone_power: torch.Tensor, n_bin: torch.Tensor, kt: torch.Tensor, steady: float, diffuse: float,
+                       pfa: float, looks: int, points: int = 2001) -> torch.Tensor:
+    """Pd of M modes combined in power, per scene row (docs/physics.md, section 8): the simulated rule,
+    a cell within one of the true beat's whose mean of the M modes' powers exceeds the Gamma(M)
+    threshold ``eta`` (:func:`~torchladar.impairments.noncoherent_threshold_factor`) times ``N_bin``.
+
+    The modes' complex target factors ``c_m`` are common to the three cells (mode 0's steady part
+    ``sqrt(steady)`` plus speckle of power ``diffuse`` in every mode, :func:`~torchladar.impairments.mode_signal_parts`),
+    and cell ``j`` holds ``c_m*t_j`` plus independent noise. Given ``W = sum_m |c_m|**2``, distributed as
+    ``(diffuse/2)*chi2'(2M, 2*steady/diffuse)`` (a constant for a steady target), each cell's
+    ``2*sum_m |Y_m|**2/N_bin`` is ``chi2'(2M, 2*W*s_j)`` (``s_j = |t_j|**2/N_bin``) and the cells are
+    independent, so ``Pd = 1 - E_W[prod_j F(2*M*eta; 2M, 2*W*s_j)]``, ``F`` the non-central chi-square
+    CDF (``scipy.stats.ncx2``), ``E_W`` on ``points`` midpoint quantiles of ``W``. At bin centre
+    (``s_{+-1} = 0``) it is :func:`~torchladar.impairments.pd_looks`."""
+    from scipy.stats import chi2, ncx2  # noqa: PLC0415
+
+    from torchladar.impairments import noncoherent_threshold_factor  # noqa: PLC0415
+
+    K, dof = tone_power.shape[-1], 2 * looks
+    x = 2 * looks * noncoherent_threshold_factor(pfa, looks)
+    u = (torch.arange(points, dtype=torch.float64) + 0.5) / points
+    if diffuse > 0:
+        q = ncx2.ppf(u.numpy(), dof, 2 * steady / diffuse) if steady > 0 else chi2.ppf(u.numpy(), dof)
+        w = torch.as_tensor(q, dtype=torch.float64) * (diffuse / 2)
+    else:
+        w = torch.full((1,), float(steady), dtype=torch.float64)
+    safe = torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin))
+    miss = torch.ones((tone_power.shape[0], w.numel()), dtype=torch.float64)
+    for j in (-1, 0, 1):
+        snr = tone_power.gather(-1, (kt + j).clamp(0, K - 1)).squeeze(-1) / safe
+        snr = torch.where(n_bin > 0, snr, torch.full_like(snr, 1e6)).clamp_max(1e6)
+        nc = (2 * snr.reshape(-1, 1) * w.reshape(1, -1)).clamp_min(1e-300)
+        miss = miss * torch.as_tensor(ncx2.cdf(x, dof, nc.numpy()), dtype=torch.float64)
+    return (1 - miss.mean(-1)).clamp(0.0, 1.0)
 
 
 def outlier_probability(snr_bin: torch.Tensor, cells: int, points: int = 20001) -> torch.Tensor:

@@ -135,8 +135,17 @@ class Setup:
         scene's photodiode (or balanced pair), LO and its RIN, powers, enabled sources and RF amplifier."""
         s, sim = self.system, self.cfg.sim
         return noise_model(
-            s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.scene.power_w(), s.dark_current_a,
+            s.responsivity_a_w, self.nep(self.scene), self.lo_power(self.scene), self.collected_power_w(), s.dark_current_a,
             **self.noise_options)
+
+    def collected_power_w(self) -> torch.Tensor:
+        """The optical power on the photodiode [W], ``(trials or 1, 1, 1)``: the scene's, or with one LO
+        on an M-mode receiver (``system.mode_combining = single_lo``) all M modes', ``M*P_in``, of which one
+        mode mixes (:func:`~torchladar.impairments.mode_mixing_efficiency`): its shot noise is M times."""
+        from torchladar.impairments import collected_modes
+
+        m = collected_modes(self.system)
+        return self.scene.power_w() if m == 1 else self.scene.power_w() * m
 
     @cached_property
     def noise_options(self) -> dict:
