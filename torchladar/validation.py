@@ -753,13 +753,19 @@ def _validate(cfg: Any) -> None:
 
 
 def _mode_estimator(cfg: Any) -> None:
-    """Modes combined in power keep only ``|Y|``, as non-coherent integration does."""
-    from torchladar.impairments import incoherent_modes  # noqa: PLC0415
+    """Modes combined in power keep only ``|Y|``, as non-coherent integration does; with one LO on an
+    M-mode receiver only beat and budget run (:func:`_modes`), which are exact for the I/Q receiver only,
+    so ``auto`` has no level for the envelope receiver there."""
+    from torchladar.impairments import collected_modes, incoherent_modes  # noqa: PLC0415
 
     m, est = incoherent_modes(cfg.system), cfg.receiver.estimator
     _check(m == 1 or est == "parabolic", "system.mode_combining", cfg.system.mode_combining,
            f"with system.receiver_modes = {m} the modes' powers are summed and only |Y| is kept, so it needs "
            f"receiver.estimator = parabolic (got {est!r}: candan, quinn and zoom interpolate the complex bins)")
+    _check(not (cfg.sim.fidelity == "auto" and collected_modes(cfg.system) > 1 and cfg.receiver.detector == "envelope"),
+           "sim.fidelity", cfg.sim.fidelity, f"system.receiver_modes = {cfg.system.receiver_modes} with "
+           "system.mode_combining = 'single_lo' runs on beat and budget only, which are not exact for the envelope "
+           "receiver: choose one of them (or receiver.detector = iq, or system.mode_combining = incoherent)")
 
 
 def validate_run(cfg: Any, fidelity: str) -> None:
