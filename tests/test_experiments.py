@@ -29,7 +29,7 @@ from torchladar.estimation import detect
 from torchladar.experiments import lo_snr, mdp, noise_tables
 from torchladar.simulator import Simulator
 
-NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin", "chirp_nonlinearity", "adc")
+NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin", "chirp_nonlinearity", "adc", "multimode")
 
 #: tiny sizes: a few trials, one or two list values, the beat level
 TINY = {
@@ -51,6 +51,7 @@ TINY = {
     "adc": ["experiment.adc_bits=[4,8]", "experiment.adc_loadings=[2.0]", "experiment.trials_per_point=4",
             "system.pulse_length_s=4e-6", "system.pri_s=1e-5", "scene.gate_m=0.001", "scene.range_m=15.13",
             "scene.input_power_dbm=-95"],
+    "multimode": ["experiment.receiver_modes=[1,2]", "experiment.snrs_db=[5.0]", "experiment.trials_per_point=8"],
 }
 
 # A bin-centred target: the beat on bin 173 of the range window (the default scene's is 173.45).

@@ -254,6 +254,7 @@ class ExperimentConfig:
     adc_bits: list[int] = field(default_factory=list)  # adc: the resolutions swept at FS = adc_loading*rms
     adc_loadings: list[float] = field(default_factory=list)  # adc: full scales swept, over the rms at the ADC (at receiver.adc_bits)
     adc_loading: float = 5.0  # adc: the full scale of the bits sweep, over the rms at the ADC
+    receiver_modes: list[int] = field(default_factory=list)  # multimode: the mode counts M compared (incoherent)
 
 
 @dataclass

@@ -484,7 +484,7 @@ def validate_keys(cfg: Any) -> None:
 
 EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
                     "range_accuracy", "impairments", "roc", "range_doppler", "lo_rin", "chirp_nonlinearity",
-                    "adc")
+                    "adc", "multimode")
 IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 
 
@@ -517,6 +517,9 @@ def validate_experiment(e: Any) -> None:
         _check(v >= 1, "experiment.pulses_list", v, "each must be an integer >= 1")
     for t in getattr(e, "targets", []):
         _check(t in ("none", "speckle"), "experiment.targets", t, "each must be none (steady) or speckle")
+    for m in getattr(e, "receiver_modes", []):
+        _check(isinstance(m, int) and not isinstance(m, bool) and 1 <= m <= 64, "experiment.receiver_modes", m,
+               "each must be an integer in [1, 64], as system.receiver_modes")
     for b in getattr(e, "adc_bits", []):
         _check(isinstance(b, int) and not isinstance(b, bool) and ADC_BITS[0] <= b <= ADC_BITS[1], "experiment.adc_bits",
                b, f"each must be an integer in [{ADC_BITS[0]}, {ADC_BITS[1]}] bits")

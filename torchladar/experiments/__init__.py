@@ -20,6 +20,7 @@ range_doppler      range-Doppler maps: Doppler estimate, resolution, aliasing  (
 lo_rin             SNR against LO power with LO RIN: one photodiode, balanced  (beyond fig. 5-5)
 chirp_nonlinearity range sidelobes, width: nonlinear chirp, reference correction (beyond)
 adc                output SNR against ADC bits and full scale after LPF2          (beyond)
+multimode          Pd of M speckle modes combined in power, against SNR and M     (section 6.2)
 =================  ==========================================================  ===============
 """
 

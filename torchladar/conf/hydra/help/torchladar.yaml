@@ -34,11 +34,12 @@ template: |
     experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
                   impairment_speckle, impairment_turbulence, integration, lo_rin, lo_snr, mdp_lo,
                   mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
-                roc, chirp_nonlinearity, adc
+                roc, chirp_nonlinearity, adc, multimode
                   the thesis's chapter-5 tables and figures, the impairment studies, the
                   LO's intensity noise with one photodiode or a balanced pair (lo_rin), a
                   nonlinear chirp with and without the reference correction (chirp_nonlinearity),
-                  and an ADC after LPF2: output SNR against bits and full scale (adc)
+                  an ADC after LPF2: output SNR against bits and full scale (adc), and a
+                  multimode receiver: Pd of M speckle modes against SNR (multimode)
     hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
 
   Every key is typed and checked before anything runs; python -m torchladar --cfg job prints
@@ -67,6 +68,10 @@ template: |
     python -m torchladar experiment=chirp_nonlinearity
     # an ADC after LPF2: output SNR against its bits and its full scale, beside the closed form
     python -m torchladar experiment=adc
+    # a multimode receiver: Pd of a speckle target for M = 1, 2, 4, 8 modes, simulated and closed form
+    python -m torchladar experiment=multimode
+    # one scene through a 4-mode receiver, each mode against its own LO, powers summed
+    python -m torchladar receiver=iq sim.fidelity=beat impairments.target=speckle system.receiver_modes=4 system.mode_combining=incoherent receiver.estimator=parabolic
     # one scene through a 6-bit ADC of full scale 0.5 uA (I and Q each)
     python -m torchladar receiver=iq sim.fidelity=baseband receiver.adc_bits=6 receiver.adc_full_scale_a=5e-7
     # one scene with a sinusoidal chirp error and the reference-chirp correction
