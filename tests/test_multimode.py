@@ -85,7 +85,7 @@ def test_the_combined_peak_power_of_m_speckle_modes_is_gamma_m(modes):
 def test_the_simulated_pd_of_four_modes_is_the_closed_form(target):
     """Pd of 4 modes combined in power, beat level (exact for I/Q), 4000 trials, against the budget
     level's closed form (the M looks' non-central chi-square, the speckle common to the neighbouring
-    cells) within 3.3 binomial standard errors; the default scene's beat is 0.33 bin off centre."""
+    cells) within 3.3 binomial standard errors; the default scene's beat is 0.45 bin off centre."""
     n = 4000
     common = INCOHERENT + ["system.receiver_modes=4", f"impairments.target={target}", "scene.input_power_dbm=-90"]
     sim = run(*common, "sim.fidelity=beat", f"sim.trials={n}").results
