@@ -30,10 +30,15 @@ from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db, watts_to_db
 
 def _coherent_noise_a2(s: Any, b: Any, lo_noise: dict, p_r: float, q: float) -> tuple[Any, float]:
     """The coherent receiver's shot noise (eq. 3-13, of ``resp*(P_lo + P_r) + I_dark``, or
-    ``budget.coherent_shot_current_a``; a balanced pair: two dark currents) and the LO's RIN in the
-    bandwidth (0 without it) [A^2]."""
+    ``budget.coherent_shot_current_a``; a balanced pair: two dark currents; ``M*P_r`` for one LO on an
+    M-mode receiver) and the LO's RIN in the bandwidth (0 without it) [A^2]."""
+    from torchladar.impairments import collected_modes  # noqa: PLC0415
+
     resp, bw = s.responsivity_a_w, s.receiver_bandwidth_hz
     i_coh = b.coherent_shot_current_a
+    modes = collected_modes(s)  # one LO on an M-mode receiver: M*P_r reaches the photodiode (docs/physics.md, section 8)
+    if modes != 1:
+        p_r = p_r * modes
     if i_coh is None:
         dark = s.dark_current_a if lo_noise["cmrr_db"] is None else 2.0 * s.dark_current_a
         i_coh = lb.photocurrent_a(resp, s.lo_power_w + p_r) + dark
@@ -41,6 +46,15 @@ def _coherent_noise_a2(s: Any, b: Any, lo_noise: dict, p_r: float, q: float) -> 
     if lo_noise["lo_rin_db_hz"] is not None:
         rin = lb.lo_rin_noise_psd_a2_hz(resp, s.lo_power_w, lo_noise["lo_rin_db_hz"], lo_noise["cmrr_db"]) * bw
     return lb.shot_noise_power_a2(i_coh, bw, q), rin
+
+
+def _mode_fields(s: Any) -> dict[str, Any]:
+    """``receiver_modes`` and ``mode_mixing_efficiency`` of :class:`LinkBudget` (docs/physics.md, section 8)."""
+    from torchladar.impairments import mode_mixing_efficiency, receiver_modes  # noqa: PLC0415
+
+    m = receiver_modes(s)
+    return {"receiver_modes": m,
+            "mode_mixing_efficiency": mode_mixing_efficiency(m, getattr(s, "mode_combining", "single_lo"))}
 
 
 @dataclass(frozen=True)
@@ -118,15 +132,10 @@ class LinkBudget:
         shot_inc = lb.shot_noise_power_a2(i_inc, bw, q)
         sig_inc = lb.direct_signal_power_a2(resp, p_r)
 
-        from torchladar.impairments import (collected_modes, mixing_efficiency, mode_mixing_efficiency,  # noqa: PLC0415
-                                            receiver_modes)
-
-        # an M-mode receiver with one LO (system.mode_combining = single_lo): M*P_r reaches the photodiode
-        # (its shot noise), and a mixing efficiency 1/M of it, one mode's P_r, mixes (docs/physics.md, section 8)
-        modes = collected_modes(s)
-        shot_coh, rin = _coherent_noise_a2(s, b, lo_noise, p_r if modes == 1 else p_r * modes, q)
+        shot_coh, rin = _coherent_noise_a2(s, b, lo_noise, p_r, q)
         sig_coh = lb.coherent_signal_power_a2(resp, p_r, s.lo_power_w, s.polarization_angle_rad,
-                                              b.coherent_factor)
+                                              b.coherent_factor)  # one mode's P_r mixes (docs/physics.md, section 8)
+        from torchladar.impairments import mixing_efficiency  # noqa: PLC0415
 
         eta = mixing_efficiency(s, scene)
         if eta != 1.0:  # turbulence: only the mode-matched part of the field mixes with the LO
@@ -152,8 +161,7 @@ class LinkBudget:
             range_resolution_m=f(lb.range_resolution_m(s.chirp_bandwidth_hz)),
             near_field=near, snr_stretch_db=f(ratio_to_db(stretch)), turbulence_efficiency=f(eta),
             link_received_power_w=f(link_p_r), power_source="link equation" if given is None else "scene.input_power_dbm",
-            lo_rin_noise_power_a2=f(rin), receiver_modes=receiver_modes(s),
-            mode_mixing_efficiency=mode_mixing_efficiency(receiver_modes(s), getattr(s, "mode_combining", "single_lo")),
+            lo_rin_noise_power_a2=f(rin), **_mode_fields(s),
         )
 
     @classmethod

@@ -57,9 +57,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         tone = tone * pulse_doppler_phase(imp.doppler_hz, pulses, imp.pri_s).mean()
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
     looks = incoherent_modes(s)  # M modes combined in power (I/Q only: validation._modes)
-    if looks > 1:
-        steady, diffuse = mode_signal_parts(imp.target, looks, pulses, imp.rician_k, imp.rho)
-        gain = (steady + looks * diffuse) / looks  # E[mean_m |Y_m|^2] over a deterministic return's |Y|^2
+    gain, steady, diffuse = _modes_gain(imp, looks, pulses) if looks > 1 else (gain, 0.0, 0.0)
     n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse
     if getattr(cfg.receiver, "adc_bits", None) is not None:
         n_bin = n_bin + adc_noise_per_bin(level, tone, n_bin)
@@ -185,6 +183,13 @@ def detection_within_one_bin(p: torch.Tensor, n_bin: torch.Tensor, kt: torch.Ten
         snr = torch.where(n_bin > 0, p.gather(-1, cell).squeeze(-1) / safe, torch.full_like(n_bin, 1e6))
         miss = miss * (1 - marcum_q1(torch.sqrt(2 * snr.clamp_max(1e6)), math.sqrt(2 * eta)))
     return 1 - miss
+
+
+def _modes_gain(imp, looks: int, pulses: int) -> tuple[float, float, float]:
+    """``E[mean_m |Y_m|^2]`` over a deterministic return's ``|Y|^2``, ``(steady + M*diffuse)/M``, with
+    ``steady`` and ``diffuse`` (:func:`~torchladar.impairments.mode_signal_parts`)."""
+    steady, diffuse = mode_signal_parts(imp.target, looks, pulses, imp.rician_k, imp.rho)
+    return (steady + looks * diffuse) / looks, steady, diffuse
 
 
 def detection_of_modes(tone_power: torch.Tensor, n_bin: torch.Tensor, kt: torch.Tensor, steady: float, diffuse: float,
