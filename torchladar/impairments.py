@@ -36,6 +36,13 @@ Where each enters (every level; :mod:`torchladar.levels`):
   link budget's coherent SNR and the simulation's ``A0`` (as ``sqrt(eta)``). The direct-detection
   power and the shot noise are unchanged (the power arrives; it just does not mix).
 
+* **a multimode receiver** (docs/physics.md, section 8; ``system.receiver_modes`` = M,
+  ``system.mode_combining``): one LO mixes one mode of the M collected, a mixing efficiency ``1/M``
+  (:func:`mode_mixing_efficiency`; the photodiode's shot noise is all M modes', :func:`collected_modes`);
+  M modes each against its own LO are M independent channels (:func:`mode_targets`: speckle in every
+  mode, a glint in mode 0) combined in power, whose Pd is :func:`pd_looks` (the simulator runs a level
+  per mode on :func:`mode_config`'s streams).
+
 Random numbers: per trial from :func:`torchladar.rng.randn_per_trial`, one stream per
 impairment (the noise uses stream 0, the ``z`` tap stream 1), so results do not depend on the
 chunking. An impairment switched off draws nothing and leaves the result bitwise unchanged.
