@@ -30,7 +30,7 @@ from torchladar.experiments import lo_snr, mdp, noise_tables
 from torchladar.simulator import Simulator
 
 NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin", "chirp_nonlinearity", "adc",
-         "scan", "homodyne")
+         "scan", "homodyne", "multimode")
 
 #: tiny sizes: a few trials, one or two list values, the beat level
 TINY = {
@@ -55,6 +55,7 @@ TINY = {
     "scan": ["experiment.scan_pixels=4", "experiment.footprint_samples=4"],
     "homodyne": ["experiment.trials_per_point=4", "experiment.input_powers_dbm=[-90.0]", "experiment.lo_powers_w=[5.0e-4]",
                  "sim.fidelity=beat"],
+    "multimode": ["experiment.receiver_modes=[1,2]", "experiment.snrs_db=[5.0]", "experiment.trials_per_point=8"],
 }
 
 # A bin-centred target: the beat on bin 173 of the range window (the default scene's is 173.45).

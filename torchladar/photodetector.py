@@ -144,7 +144,7 @@ HYBRID_SPLIT = 0.5
 
 def is_homodyne(system: Any) -> bool:
     """``system.if_offset_hz = 0``: homodyne detection with a 90-degree optical hybrid (the LO at the
-    optical carrier, I and Q each on its own photodiode or balanced pair; docs/physics.md, section 8)."""
+    optical carrier, I and Q each on its own photodiode or balanced pair; docs/physics.md, section 9)."""
     return float(system.if_offset_hz) == 0.0
 
 
