@@ -167,17 +167,20 @@ def errors_cells(found: pd.DataFrame, truth: torch.Tensor, target: int) -> pd.Se
 
 @pytest.mark.slow
 def test_two_targets_one_and_a_half_cells_apart_are_resolved(short_cfg, tmp_path):
-    """The resolution target, rect window: at 1.5 cells both are detected in >= 99 % of 2000
-    trials (measured 99.55 %, Wilson interval 99.15-99.76 %), each with a range bias and RMS error
-    within 0.1 cell (measured: 0.006 and 0.048 cells); at 0.5 cell they are one peak (both
-    detected in at most 1 % of 1000 trials; measured 0)."""
+    """The resolution target, rect window, 2000 trials (``python -m tools.targets_numbers``): at 1.5
+    cells both targets are detected in >= 99 % of the trials (measured 99.10 %, Wilson interval
+    98.58-99.43 %), each with a range bias and RMS error within 0.1 cell (measured -0.006/+0.004 and
+    0.058 cells). At 0.5 cell they are one peak, or (opposite phases) two lobes 0.65 cell either side
+    of their middle, 0.4 cell off each target: resolved, both within 0.25 cell, in at most 1 % of
+    the trials (measured 0.50 %)."""
     res, found, truth = resolution_run(short_cfg, 1.5, 2000, tmp_path)
     assert res["cfar_all_targets_probability"] >= 0.99, res["cfar_all_targets_probability_ci95"]
     for target in (0, 1):
         e = errors_cells(found, truth, target)
         assert abs(e.mean()) < 0.1 and math.sqrt((e**2).mean()) < 0.1, (target, e.mean(), (e**2).mean() ** 0.5)
-    res, _, _ = resolution_run(short_cfg, 0.5, 1000, tmp_path)
-    assert res["cfar_all_targets_probability"] <= 0.01
+    _, found, truth = resolution_run(short_cfg, 0.5, 2000, tmp_path)
+    close = [set(e.index[e.abs() <= 0.25]) for e in (errors_cells(found, truth, t) for t in (0, 1))]
+    assert len(close[0] & close[1]) <= 0.01 * 2000
 
 
 def test_the_oversampled_cfar_keeps_its_design_pfa(cfg):

@@ -146,7 +146,7 @@ def oversampled_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, fir
         k = torch.floor(centre)
         at = k + _zoom(spectrum[row].to(torch.complex128), k.long(), centre - k, dft_length)
     p, n = fine_power[row, j], noise[row, nearest[j]]
-    return {"row": row, "bin": torch.round(at).long(), "range_m": to_range_m(at + first_bin),
+    return {"row": row, "bin": torch.round(at).long(), "position": at, "range_m": to_range_m(at + first_bin),
             "power_db": 10 * torch.log10(p), "snr_db": 10 * torch.log10(p / n), "hit": hit, "oversample": F}
 
 
@@ -172,21 +172,24 @@ def bin_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, 
         delta = torch.zeros(0, dtype=torch.float64)
     at = (k.double() + delta + first_bin)
     p, n = power[row, k], noise[row, k]
-    return {"row": row, "bin": k, "range_m": to_range_m(at),
+    return {"row": row, "bin": k, "position": at - first_bin, "range_m": to_range_m(at),
             "power_db": 10 * torch.log10(p), "snr_db": 10 * torch.log10(p / n), "hit": hit}
 
 
 def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: float) -> dict[str, torch.Tensor]:
-    """Match the detections to the trials' true bins ``true_idx`` (``(trials,)``, or ``(trials,
-    targets)`` for several targets): ``target`` per detection (the nearest target within
-    ``match_bins``, or -1 for none), ``matched`` per trial (bool; ``(trials, targets)`` for several
+    """Match the detections to the truth: one target's bin ``true_idx`` per trial (``(trials,)``, a
+    detection's cell within ``match_bins`` of it), or several targets' fractional window positions
+    ``(trials or 1, targets)`` (a detection's interpolated position within ``match_bins`` of the
+    nearest target's: two targets in adjacent bins are told apart). Returns ``target`` per detection
+    (its target, or -1 for none), ``matched`` per trial (bool; ``(trials, targets)`` for several
     targets), and the false alarms: exceeding cells more than :data:`~torchladar.estimation.GUARD_BINS`
-    bins from every target's true bin, and the count of such cells."""
+    bins from every target's, and the count of such cells."""
     hit = found["hit"]
     trials, K = hit.shape
     several = true_idx.ndim == 2
     kt = (true_idx if several else true_idx.reshape(-1, 1)).expand(trials, -1)  # (trials, targets)
-    distance = (found["bin"].unsqueeze(-1) - kt[found["row"]]).abs()  # (detections, targets)
+    at = found["position"] if several else found["bin"]
+    distance = (at.unsqueeze(-1) - kt[found["row"]]).abs()  # (detections, targets)
     nearest = distance.argmin(-1) if distance.shape[0] else torch.zeros(0, dtype=torch.long, device=hit.device)
     near = distance.gather(-1, nearest.unsqueeze(-1)).squeeze(-1) <= match_bins
     matched = torch.zeros(kt.shape, dtype=torch.bool, device=hit.device)

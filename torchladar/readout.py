@@ -84,12 +84,12 @@ def truth(setup: Setup, trials: int) -> tuple[torch.Tensor, torch.Tensor, torch.
     return true_range, true_beat, true_idx
 
 
-def target_bins(setup: Setup) -> torch.Tensor:
-    """The window index of every target's beat, ``(trials or 1, targets)`` (:func:`truth`'s
-    ``true_idx`` for each target of a scene with several)."""
+def target_positions(setup: Setup) -> torch.Tensor:
+    """The fractional window index of every target's beat, ``(trials or 1, targets)`` float64
+    (rounded, :func:`truth`'s ``true_idx`` for each target of a scene with several)."""
     scene, bins = setup.scene, setup.window_bins
     beat = beat_frequency_hz(scene.ranges_m, setup.chirp_rate_hz_s, scene.gate_m) + setup.beat_doppler_hz
-    return (torch.round(beat * setup.system.pulse_length_s).long() - bins.start).clamp(0, len(bins) - 1)
+    return beat * setup.system.pulse_length_s - bins.start
 
 
 def run_facts(setup: Setup, fidelity: str, reason: str, device, runtime_s: float, true_beat,
@@ -173,7 +173,7 @@ class RunReadout:
         self.true_range, _, _ = truth(self.setup, trials)
         self.true_idx = [truth(d.level.setup, trials)[2] for d in directions]
         several = self.setup.scene.targets > 1  # the targets' bins, each direction's: (trials or 1, targets)
-        self.target_idx = [target_bins(d.level.setup) for d in directions] if several else None
+        self.target_idx = [target_positions(d.level.setup) for d in directions] if several else None
         self.thresholds = [detection_threshold(d.level.setup, len(d.pulses)) for d in directions]
         n = len(directions)
         self.signal = [RunningMoments() for _ in range(n)]
@@ -201,7 +201,7 @@ class RunReadout:
                                    setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length)
             power = power_spectrum(Y[d])  # once per chunk and direction: levels, mean power, CFAR
             others = None if self.target_idx is None else self._rows(self.target_idx[d], trials)
-            levels = trial_levels(None, kt, power, None if others is None else others[:, 1:])
+            levels = trial_levels(None, kt, power, None if others is None else torch.round(others[:, 1:]).long())
             hit = detected(levels, kt, self.thresholds[d])
             self.signal[d].add(levels["signal_power"])
             self.far_sum[d] += float(levels["far_sum"].sum())
@@ -236,7 +236,7 @@ class RunReadout:
     def _cfar(self, d: int, Y: torch.Tensor, power: torch.Tensor, kt: torch.Tensor, trials: range
               ) -> dict[str, torch.Tensor]:
         """One direction's CFAR detections of the chunk (:mod:`torchladar.cfar`), scored against
-        the true bins ``kt`` (``(trials,)``, or ``(trials or 1, targets)``)."""
+        the true bins ``kt`` (``(trials,)``, or the fractional positions ``(trials or 1, targets)`` of several targets)."""
         setup, cfg = self.directions[d].level.setup, self.setup.cfg
         T = setup.system.pulse_length_s
         to_range = lambda at: range_from_beat_m(at / T, setup.chirp_rate_hz_s, setup.scene.gate_m)  # noqa: E731

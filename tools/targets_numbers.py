@@ -1,0 +1,90 @@
+"""The numbers of docs/imaging.md's sections 1 and 2: two point targets at every level against
+passband, superposition, and the resolution of two equal targets by the oversampled CA-CFAR.
+
+    python -m tools.targets_numbers            # ~1 min on one CPU core
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import torch
+
+from torchladar.app import compose
+from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.scene import Scene
+from torchladar.simulator import Simulator
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from conftest import SHORT  # noqa: E402 - the tests' short-pulse system (4 us chirp, 42 bins)
+from test_chain import on_bin_range_m, power_for_snr_w  # noqa: E402
+
+QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
+TARGETS = ((12.3, -80.0, 0.0), (19.7, -86.0, 1.0))  # window bins, power [dBm], phase [rad]
+CELL_M = SPEED_OF_LIGHT_M_S / (2 * 260e6)
+RESOLVED_CELLS = 0.25  # two targets are resolved when each has a detection this close to it
+
+
+def cfg(*overrides):
+    return compose(SHORT + list(overrides))
+
+
+def spectrum(*overrides, targets=TARGETS):
+    base = cfg(*overrides)
+    items = ",".join(f"{{range_m:{on_bin_range_m(base, b)!r},input_power_dbm:{p},phase_rad:{ph}}}" for b, p, ph in targets)
+    return Simulator.from_config(cfg(*overrides, f"scene.targets=[{items}]")).run(progress=False).spectrum
+
+
+def rel(a, b) -> float:
+    return float((a - b).abs().max() / b.abs().max())
+
+
+def levels() -> None:
+    print("two targets, noise-free: max |Y - Y_passband| / max |Y_passband|")
+    for det, names in (("iq", ("if", "baseband", "beat")), ("envelope", ("if", "baseband"))):
+        pb = spectrum(*QUIET, f"receiver.detector={det}")
+        for level in names:
+            print(f"  {det:8s} {level:9s} {rel(spectrum(*QUIET, f'receiver.detector={det}', f'sim.fidelity={level}'), pb):.2g}")
+    print("superposition: max |Y_1 + Y_2 - Y_both| / max |Y_both|")
+    for det, level in (("iq", "beat"), ("iq", "if"), ("envelope", "if")):
+        base = (*QUIET, f"receiver.detector={det}", f"sim.fidelity={level}")
+        both = spectrum(*base)
+        each = sum(spectrum(*base, targets=(t,)) for t in TARGETS)
+        print(f"  {det:8s} {level:9s} {rel(each, both):.2g}")
+
+
+def resolution(separation_cells: float, trials: int = 2000) -> None:
+    c = cfg("receiver.detector=iq", "sim.fidelity=beat", "sim.pulses=1", f"sim.trials={trials}",
+            "receiver.cfar.method=ca", "receiver.cfar.oversample=2")
+    first = on_bin_range_m(c, 17.64)
+    truth = torch.tensor([first, first + separation_cells * CELL_M], dtype=torch.float64)
+    phases = torch.rand(trials, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64) * 2 * math.pi
+    scene = Scene(truth.expand(trials, 2), c.scene.gate_m, power_for_snr_w(c, 20.0), phases)
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "detections.parquet"
+        r = Simulator(c, scene).run(progress=False, detections_file=path).results
+        found = pq.read_table(path).to_pandas()
+    lo, hi = r["cfar_all_targets_probability_ci95"]
+    line = (f"  {separation_cells:.1f} cells: both detected {100 * r['cfar_all_targets_probability']:.2f} % "
+            f"[{100 * lo:.2f}, {100 * hi:.2f}], per target {[round(100 * p, 2) for p in r['cfar_detection_probability_per_target']]} %")
+    close = []
+    for i in (0, 1):
+        mine = found[found.target == i]
+        if len(mine):
+            e = ((mine.range_m - float(truth[i])) / CELL_M).groupby(mine.trial).agg(lambda v: v.loc[v.abs().idxmin()])
+            line += f"; target {i}: bias {e.mean():+.4f}, RMS {math.sqrt((e**2).mean()):.4f} cells"
+            close.append(set(e.index[e.abs() <= RESOLVED_CELLS]))
+    both = len(close[0] & close[1]) if len(close) == 2 else 0
+    print(line + f"; resolved (both within {RESOLVED_CELLS} cell) {100 * both / trials:.2f} %")
+
+
+if __name__ == "__main__":
+    torch.set_num_threads(1)
+    levels()
+    print("resolution: two equal targets, 20 dB each, I/Q, beat level, CA-CFAR oversampled x2, 2000 trials")
+    for sep in (0.5, 1.0, 1.5, 2.0):
+        resolution(sep)
