@@ -99,13 +99,13 @@ def cfar(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def detection_list(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, first_bin: int, to_range_m,
-                   dft_length: int | None) -> dict[str, torch.Tensor]:
+                   dft_length: int | None, window=None) -> dict[str, torch.Tensor]:
     """The detections of each trial of ``spectrum`` (trials, K), of powers ``power`` (float64,
     :func:`~torchladar.estimation.power_spectrum`): columns ``row`` (the trial's
     row in the chunk), ``bin``, ``range_m``, ``power_db``, ``snr_db`` (one entry per detection),
     and per cell the exceedances ``hit`` (trials, K). ``first_bin``: the window's first DFT bin;
     ``to_range_m``: fractional DFT bin -> range; ``dft_length``: the DFT's length (the
-    estimators' bias correction)."""
+    estimators' bias correction); ``window``: the range window of the bins (the estimators' form for it)."""
     hit, noise = cfar(power, cfg)
     K = power.shape[-1]
     left = torch.nn.functional.pad(power[..., :-1], (1, 0), value=-math.inf)
@@ -117,7 +117,7 @@ def detection_list(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, 
     three = spectrum[row.unsqueeze(-1), lo.unsqueeze(-1) + torch.arange(3, device=k.device)]
     method = "candan" if estimator == "zoom" else estimator
     if len(k):
-        centre, delta = interpolate_peak(three, method, dft_length)
+        centre, delta = interpolate_peak(three, method, dft_length, window)
         delta = torch.where(centre == (k - lo), delta.double(), torch.zeros_like(delta, dtype=torch.float64))
     else:
         delta = torch.zeros(0, dtype=torch.float64)

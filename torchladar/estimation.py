@@ -6,8 +6,11 @@
 
   - ``parabolic``: a parabola through the magnitudes of the peak and its neighbours;
   - ``candan``: Candan (2011), the bias-corrected form of Jacobsen's complex estimator,
-    ``delta = tan(pi/N)/(pi/N) * Re[(Y[k-1] - Y[k+1]) / (2*Y[k] - Y[k-1] - Y[k+1])]``;
-  - ``quinn``: Quinn's second estimator (Quinn 1997), from ``Re(Y[k -/+ 1]/Y[k])``;
+    ``delta = tan(pi/N)/(pi/N) * Re[(Y[k-1] - Y[k+1]) / (2*Y[k] - Y[k-1] - Y[k+1])]``; with a
+    range window (``receiver.window``) Jacobsen's ratio is inverted for that window instead, from
+    a table of the noise-free windowed tone's ratio against its offset (:func:`window_jacobsen_table`);
+  - ``quinn``: Quinn's second estimator (Quinn 1997), from ``Re(Y[k -/+ 1]/Y[k])`` (the
+    rectangular window only: refused with another);
   - ``zoom``: Candan's estimate refined on the periodogram itself: the range window holds every
     non-zero DFT bin of the LPF2 output, so its DTFT at any frequency is exact by Dirichlet-kernel
     interpolation; |Y(nu)|^2 is evaluated on a fine grid around the peak and a parabola through
@@ -31,6 +34,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, Callable
 
@@ -95,8 +99,8 @@ def _neighbours(spectrum: torch.Tensor):
     return k, take(k), take(km), take(kp)
 
 
-def _parabolic(spectrum: torch.Tensor, dft_length: int | None) -> tuple[torch.Tensor, torch.Tensor]:
-    """A parabola through the magnitudes of the peak and its neighbours (biased)."""
+def _parabolic(spectrum: torch.Tensor, dft_length: int | None, window=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """A parabola through the magnitudes of the peak and its neighbours (biased; any window)."""
     k, y0, ym, yp = _neighbours(spectrum)
     a0, am, ap = y0.abs(), ym.abs(), yp.abs()
     den = am - 2 * a0 + ap
@@ -110,21 +114,70 @@ def _candan_delta(spectrum: torch.Tensor, dft_length: int | None, k, y0, ym, yp)
     return math.tan(math.pi / n) / (math.pi / n) * ratio.real
 
 
-def _candan(spectrum: torch.Tensor, dft_length: int | None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Candan (2011): Jacobsen's complex estimator with its bias correction."""
+def _jacobsen_ratio(ym, y0, yp) -> torch.Tensor:
+    """Jacobsen's ratio ``Re[(Y[k-1] - Y[k+1]) / (2*Y[k] - Y[k-1] - Y[k+1])]`` (0 where it is undefined)."""
+    den = 2 * y0 - ym - yp
+    return torch.where(den != 0, (ym - yp) / torch.where(den != 0, den, torch.ones_like(den)), torch.zeros_like(den)).real
+
+
+@functools.lru_cache(maxsize=32)
+def window_jacobsen_table(kernel: tuple[float, ...], n: int, points: int = 4097) -> tuple[torch.Tensor, torch.Tensor]:
+    """Jacobsen's ratio of a windowed tone against its offset: ``(ratio, delta)`` float64 on
+    ``delta`` in [-1/2, 1/2] (``ratio`` increasing). A tone at ``k + delta`` has the DFT bins
+    ``Y[k + i] = D(delta - i)`` (the Dirichlet kernel of :func:`dtft_from_bins`, exact for the DFT
+    length ``n``), and the window's taps ``c_m`` (:attr:`RangeWindow.kernel`) make them
+    ``Y_w[k + j] = sum_m c_m*D(delta - j + m)``: the noise-free ratio is exact, without a
+    large-N approximation."""
+    delta = torch.linspace(-0.5, 0.5, points, dtype=torch.float64)
+    M = (len(kernel) - 1) // 2
+    c = torch.tensor(kernel, dtype=torch.complex128)
+    m = torch.arange(-M, M + 1, dtype=torch.float64)
+
+    def bin_at(j: int) -> torch.Tensor:
+        x = delta.unsqueeze(-1) - j + m  # (points, 2M + 1)
+        return (dtft_from_bins(torch.ones(1, dtype=torch.complex128), x.reshape(-1), n)
+                .reshape(x.shape) * c).sum(-1)
+
+    ratio = _jacobsen_ratio(bin_at(-1), bin_at(0), bin_at(1)).contiguous()
+    if not bool((ratio.diff() > 0).all()):
+        raise ValueError(f"Jacobsen's ratio is not monotonic in the offset for the window taps {kernel}")
+    return ratio, delta
+
+
+def _window_delta(ratio: torch.Tensor, window, n: int) -> torch.Tensor:
+    """The offset whose noise-free Jacobsen ratio is ``ratio`` (:func:`window_jacobsen_table`,
+    linear interpolation, clamped to the table's ends; differentiable in ``ratio``)."""
+    table, delta = (t.to(ratio.device) for t in window_jacobsen_table(window.kernel, n))
+    r = ratio.to(torch.float64)
+    i = (torch.searchsorted(table, r.detach().contiguous()) - 1).clamp(0, len(table) - 2)
+    lo, hi = table[i], table[i + 1]
+    frac = ((r - lo) / (hi - lo)).clamp(0.0, 1.0)
+    return (delta[i] + frac * (delta[i + 1] - delta[i])).to(ratio.dtype)
+
+
+def _candan(spectrum: torch.Tensor, dft_length: int | None, window=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Candan (2011): Jacobsen's complex estimator with its bias correction; with a range window,
+    Jacobsen's ratio inverted for that window (:func:`window_jacobsen_table`)."""
     k, y0, ym, yp = _neighbours(spectrum)
+    if window is not None:
+        return k, _window_delta(_jacobsen_ratio(ym, y0, yp), window, dft_length or spectrum.shape[-1])
     return k, _candan_delta(spectrum, dft_length, k, y0, ym, yp)
 
 
-def _zoom_peak(spectrum: torch.Tensor, dft_length: int | None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Candan's estimate refined on the periodogram (:func:`_zoom`)."""
-    k, y0, ym, yp = _neighbours(spectrum)
-    delta = _candan_delta(spectrum, dft_length, k, y0, ym, yp)
+def _zoom_peak(spectrum: torch.Tensor, dft_length: int | None, window=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Candan's estimate (for the window, :func:`_candan`) refined on the periodogram (:func:`_zoom`):
+    the Dirichlet interpolation of the windowed bins is the DTFT of the windowed pulse, whose peak
+    is the tone's (the bins the window spreads beyond the range window are left out: their
+    tails at the peak are ~1/(pi*distance)**2 of it)."""
+    k, delta = _candan(spectrum, dft_length, window)
     return k, _zoom(spectrum, k, delta.clamp(-0.5, 0.5), dft_length or spectrum.shape[-1])
 
 
-def _quinn(spectrum: torch.Tensor, dft_length: int | None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Quinn's second estimator (Quinn 1997), from ``Re(Y[k -/+ 1]/Y[k])``."""
+def _quinn(spectrum: torch.Tensor, dft_length: int | None, window=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Quinn's second estimator (Quinn 1997), from ``Re(Y[k -/+ 1]/Y[k])``; the rectangular window's only."""
+    if window is not None:
+        raise ValueError(f"estimator 'quinn' assumes the rectangular window (got the {window.name} window): "
+                         "use candan, parabolic or zoom")
     k, y0, ym, yp = _neighbours(spectrum)
     safe = torch.where(y0 != 0, y0, torch.ones_like(y0))
     a1, a2 = (ym / safe).real, (yp / safe).real
@@ -155,14 +208,20 @@ def resolve_estimator(method: Any) -> Callable[[torch.Tensor, int | None], tuple
     return instantiate(method)
 
 
-def interpolate_peak(spectrum: torch.Tensor, method: Any = "candan", dft_length: int | None = None
-                     ) -> tuple[torch.Tensor, torch.Tensor]:
+def interpolate_peak(spectrum: torch.Tensor, method: Any = "candan", dft_length: int | None = None,
+                     window=None) -> tuple[torch.Tensor, torch.Tensor]:
     """Peak index (within the given bins) and sub-bin offset ``delta`` in [-0.5, 0.5].
 
-    ``spectrum``: ``(..., K)`` complex; ``method``: see :func:`resolve_estimator`. Returns
+    ``spectrum``: ``(..., K)`` complex; ``method``: see :func:`resolve_estimator`; ``window``: the
+    range window the bins were taken with (:class:`~torchladar.windows.RangeWindow`; None: rect),
+    given to the built-in estimators (a user's own gets the windowed bins alone). Returns
     ``(k, delta)``; the peak is at ``k + delta`` (0 at the window's edge bins).
     """
-    k, delta = resolve_estimator(method)(spectrum, dft_length)
+    estimator = resolve_estimator(method)
+    if window is not None and isinstance(method, str):
+        k, delta = estimator(spectrum, dft_length, window=window)
+    else:
+        k, delta = estimator(spectrum, dft_length)
     K = spectrum.shape[-1]
     edge = (k == 0) | (k == K - 1)
     delta = torch.where(edge, torch.zeros_like(delta), delta.clamp(-0.5, 0.5))
@@ -170,10 +229,11 @@ def interpolate_peak(spectrum: torch.Tensor, method: Any = "candan", dft_length:
 
 
 def estimate_range_m(spectrum: torch.Tensor, first_bin: int, bin_hz: float, chirp_rate_hz_s: float,
-                     gate_m: float, method: Any = "candan", dft_length: int | None = None
+                     gate_m: float, method: Any = "candan", dft_length: int | None = None, window=None
                      ) -> torch.Tensor:
-    """Range estimate per trial [m] (float64) from the range-window spectrum."""
-    k, delta = interpolate_peak(spectrum, method, dft_length)
+    """Range estimate per trial [m] (float64) from the range-window spectrum (taken with ``window``,
+    :func:`interpolate_peak`)."""
+    k, delta = interpolate_peak(spectrum, method, dft_length, window)
     beat_hz = (k.to(torch.float64) + first_bin + delta.to(torch.float64)) * bin_hz
     return range_from_beat_m(beat_hz, chirp_rate_hz_s, gate_m)
 

@@ -173,7 +173,8 @@ class RunReadout:
             setup = direction.level.setup
             kt = self.true_idx[d][trials.start:trials.stop]
             est = estimate_range_m(Y[d], setup.window_bins.start, 1 / s.pulse_length_s, setup.chirp_rate_hz_s,
-                                   setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length)
+                                   setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length,
+                                   setup.range_window)
             power = power_spectrum(Y[d])  # once per chunk and direction: levels, mean power, CFAR
             levels = trial_levels(None, kt, power)
             hit = detected(levels, kt, self.thresholds[d])
@@ -209,7 +210,7 @@ class RunReadout:
         T = setup.system.pulse_length_s
         to_range = lambda at: range_from_beat_m(at / T, setup.chirp_rate_hz_s, setup.scene.gate_m)  # noqa: E731
         det = detection_list(Y, power, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
-                             self.directions[d].level.dft_length)
+                             self.directions[d].level.dft_length, setup.range_window)
         sc = score(det, kt, self.cfar.match_bins)
         self.cfar_matched[d] += int(sc["matched"].sum())
         self.cfar_false[d] += int(sc["false_alarms"])
@@ -278,7 +279,7 @@ def closed_form_outcome(level, facts: dict[str, Any]) -> Outcome:
     true_range, _, true_idx = truth(setup, setup.cfg.sim.trials)
     cf = closed_form(level, true_idx)
     est = cf.pop("range_estimates_m")
-    Y = level.tone_bins(setup.scene)
+    Y = setup.windowed(level.tone_bins(setup.scene))
     Y = Y.expand(setup.cfg.sim.trials, -1) if Y.shape[0] == 1 else Y
     results = dict(facts)
     results.update(cf)

@@ -4,16 +4,18 @@ Envelope (``detector="envelope"``, thesis sections 4.2-2 and 5.3)::
 
     z --photoreceiver--> [rf_amplifier] --bpf1--> z_filt --upconverter--> z3gig --bpf2--> z3g_filt
       --detector |.|--> rect_z3gbp --lpf1--> rect_z3gfilt --[resample]--> --mean_removal-->
-      --dechirp x m(t)--> mult --lpf2--> [adc] --range_spectrum--> presum_fft --integration--> Y
+      --dechirp x m(t)--> mult --lpf2--> [adc] --range_spectrum--> presum_fft --[window]--> --integration--> Y
 
 I/Q (``detector="iq"``)::
 
     z --photoreceiver--> [rf_amplifier] --bpf1--> z_filt --iq_demodulator--> iq
       --dechirp x exp(+j*2*pi*phase(t))--> mult --lpf2--> [adc] --range_spectrum--> presum_fft
-      --integration--> Y
+      --[window]--> --integration--> Y
 
 ``[adc]``: with ``receiver.adc_bits`` set, an :class:`~torchladar.stages.ADC` after LPF2 (resample to
 its rate, quantise; docs/physics.md, section 7), appended by :func:`build_receiver`; none by default.
+``[window]``: with ``receiver.window`` other than ``rect``, the range window on each pulse's bins
+(:class:`~torchladar.windows.RangeWindow`, a short convolution of the bins); none by default.
 
 The front end (photoreceiver, amplifier, BPF1) is linear, so the simulator runs it once on the
 deterministic float64 photocurrent and adds the noise after it (:meth:`Receiver.front_end`);
@@ -41,6 +43,7 @@ from torchladar.stages import (
     RangeSpectrum, Resampler,
 )
 from torchladar.waveform import ChirpNonlinearity, chirp_rate_hz_s, chirp_stop_hz, reference_nonlinearity
+from torchladar.windows import RangeWindow, range_window
 
 #: taps of the scene/photodetector (``y_ret``, ``y_LO``, ``za``) and of the receiver
 TAP_NAMES = ("y_ret", "y_LO", "za", "z", "z_filt", "z3gig", "z3g_filt", "rect_z3gbp",
@@ -107,6 +110,7 @@ def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = T
     if getattr(rcv, "adc_bits", None) is not None:  # off: nothing is added (the chain is bitwise unchanged)
         receiver.add_adc(rcv.adc_bits, rcv.adc_full_scale_a,
                          adc_rate_hz(cfg.system.pulse_length_s, cfg.system.lpf2_hz, rcv.adc_rate_hz))
+    receiver.window = range_window(rcv)  # None for rect: the bins are untouched
     return receiver
 
 
@@ -235,6 +239,9 @@ class Receiver(nn.Module):
         self.stage_taps = {k: v for k, v in STAGE_TAPS.items() if k in front or k in back}
         self.range_spectrum = RangeSpectrum(lpf2_hz)
         self.integration = PulseIntegration(integration)
+        #: the range window on each pulse's bins before the integration (``receiver.window``,
+        #: :class:`~torchladar.windows.RangeWindow`; None: rect, none); the ``presum_fft`` tap is before it
+        self.window: RangeWindow | None = None
 
     @classmethod
     def build(cls, *, system: Any, detector: str, input_rate_hz: float, n: int, decimate: bool = True,
@@ -355,8 +362,9 @@ class Receiver(nn.Module):
         return run_stages(self.back, names[names.index(stage) + 1:], self.stage_taps, self.range_spectrum, sig, set(), {})
 
     def _finish(self, sig: Signal, stages: list[str], want: set, taps: dict) -> torch.Tensor:
-        """The back-end stages ``stages`` (in order), the range spectrum and the integration."""
-        return self.integration(run_stages(self.back, stages, self.stage_taps, self.range_spectrum, sig, want, taps))
+        """The back-end stages ``stages`` (in order), the range spectrum, the range window and the integration."""
+        per_pulse = run_stages(self.back, stages, self.stage_taps, self.range_spectrum, sig, want, taps)
+        return self.integration(per_pulse if self.window is None else self.window(per_pulse))
 
     def stage_rows(self, pulses: int, n: int, sample_rate_hz: float, dtype: str) -> tuple[list[dict], float]:
         """Plan rows (:meth:`Level.plan <torchladar.levels.base.Level.plan>`) of the back-end

@@ -250,11 +250,31 @@ def validate_receiver(r: Any) -> None:
            "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")
     if getattr(r, "cfar", None) is not None:
         validate_cfar(r.cfar)
+    validate_window(r)
     if hasattr(r, "integration"):
         _choice(r, "receiver", "integration", ("coherent", "noncoherent"))
         _check(r.integration == "coherent" or r.estimator == "parabolic", "receiver.integration", r.integration,
                f"noncoherent integration keeps only |Y|, so it needs receiver.estimator = parabolic (got "
                f"{r.estimator!r}: candan, quinn and zoom interpolate the complex bins)")
+
+
+def validate_window(r: Any) -> None:
+    """``receiver.window`` (:mod:`torchladar.windows`), the Taylor window's ``taylor_nbar`` and
+    ``taylor_sll_db``, and the estimator it needs: ``quinn``'s correction is the rectangular
+    window's, so it is refused with any other."""
+    from torchladar.windows import WINDOWS  # noqa: PLC0415
+
+    if not hasattr(r, "window"):
+        return
+    _choice(r, "receiver", "window", WINDOWS)
+    nbar, sll = getattr(r, "taylor_nbar", 4), getattr(r, "taylor_sll_db", 30.0)
+    _check(isinstance(nbar, int) and not isinstance(nbar, bool) and 2 <= nbar <= 64, "receiver.taylor_nbar", nbar,
+           "must be an integer in [2, 64] (the Taylor window's nearly equal sidelobes)")
+    _check(isinstance(sll, (int, float)) and not isinstance(sll, bool) and 13.0 <= sll <= 120.0,
+           "receiver.taylor_sll_db", sll, "must be a sidelobe level in [13, 120] dB below the peak")
+    _check(r.window == "rect" or r.estimator != "quinn", "receiver.estimator", r.estimator,
+           f"quinn's correction assumes the rectangular window, and receiver.window = {r.window!r}: use candan "
+           "(inverted for the window), parabolic or zoom")
 
 
 #: the ADC resolutions ``receiver.adc_bits`` accepts

@@ -56,7 +56,7 @@ from torchladar.filters import band_mask
 from torchladar.impairments import STREAM_FOLDED_DOWN
 from torchladar.levels.base import Level
 from torchladar.levels.common import Setup
-from torchladar.levels.passband import IFLevel
+from torchladar.levels.passband import IFLevel, window_row
 from torchladar.receiver import dechirp_content_hz, dechirp_rate_hz
 from torchladar.rng import randn_per_pulse, randn_per_trial
 from torchladar.stages import integrate
@@ -237,6 +237,7 @@ class BeatLevel(Level):
             taps["presum_fft"] = y.expand(len(trials), pulses, -1)
         if "mult" in want:
             taps["mult"] = self._beat_samples(y.expand(len(trials), pulses, -1))
+        y = su.windowed(y)  # the range window (receiver.window) after the taps, as the sampled chains
         if imp.noncoherent:
             return integrate(y, "noncoherent"), taps
         return y.mean(-2) if y.shape[-2] > 1 else y[..., 0, :], taps
@@ -263,10 +264,19 @@ class BeatLevel(Level):
     def tap_rate_hz(self, tap: str) -> float:
         return 1.0 / self.setup.system.pulse_length_s if tap == "presum_fft" else self.sample_rate_hz
 
-    def expected_noise_per_bin(self) -> torch.Tensor:
-        """``E|N_k|^2`` of one pulse in the range window (the mean of the PSD profile over T)."""
-        profile = (self.noise_std.cpu() ** 2).mean() / self.sample_rate_hz  # mean two-sided PSD per unit S
+    def expected_noise_per_bin(self, windowed: bool = True) -> torch.Tensor:
+        """``E|N_k|^2`` of one pulse in the range window (the mean of the PSD profile over T; with a
+        range window and ``windowed``, of the profile times ``w(t)**2``: its bins away from the edges)."""
+        profile = self.windowed_mean(self.noise_std.cpu() ** 2, windowed) / self.sample_rate_hz  # mean two-sided PSD per unit S
         return self.setup.amplified_noise_psd_a2_hz.reshape(-1).cpu() * profile / self.setup.system.pulse_length_s
+
+    def windowed_mean(self, variance: torch.Tensor, windowed: bool = True) -> torch.Tensor:
+        """The mean over the pulse of a per-sample noise variance ``(n_beat,)`` at the beat rate,
+        weighted by the range window's ``w**2`` (:meth:`RangeWindow.power`; rect: the plain mean)."""
+        window = self.setup.range_window
+        if window is None or not windowed:
+            return variance.mean()
+        return (variance * window.power(variance.shape[-1]).to(variance.dtype)).mean()
 
     def plan(self) -> list[dict[str, Any]]:
         su, sim = self.setup, self.setup.sim
@@ -293,6 +303,7 @@ class BeatLevel(Level):
                  ("" if draws == pulses or pulses == 1 else f"; {pulses} pulses drawn as one (variance/{pulses})")),
             dict(stage="range_spectrum", domain="spectrum", rate_hz=self.sample_rate_hz, shape=[draws, K],
                  dtype=sim.dtype, note=f"bins 1..{K}"),
+        ] + window_row(su, draws, self.sample_rate_hz) + [
             dict(stage="integration", domain="spectrum", rate_hz=self.sample_rate_hz, shape=[K], dtype=sim.dtype,
                  note="skipped: one pulse" if pulses == 1 else
                  ("mean of |Y|^2 over pulses" if imp.noncoherent else

@@ -49,10 +49,14 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     if imp.doppler_hz != 0.0 and pulses > 1 and not level.envelope:
         tone = tone * pulse_doppler_phase(imp.doppler_hz, pulses, imp.pri_s).mean()
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
-    n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse
+    n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse, after the range window
+    window = su.range_window
+    n_raw = n_bin if window is None else level.expected_noise_per_bin(windowed=False)  # before it
     if getattr(cfg.receiver, "adc_bits", None) is not None:
-        n_bin = n_bin + adc_noise_per_bin(level, tone, n_bin)
-    n_bin = n_bin / pulses
+        q = adc_noise_per_bin(level, tone, n_raw)  # white: the window keeps its noise gain of it
+        n_bin, n_raw = (n_bin + q, n_raw + q) if window is None else (n_bin + q * window.noise_gain, n_raw + q)
+    n_bin, n_raw = n_bin / pulses, n_raw / pulses
+    tone = su.windowed(tone)
     trials = cfg.sim.trials
     # one row per distinct scene: a fixed scene is computed once (its trials are all the same)
     rows = max(tone.shape[0], n_bin.numel())
@@ -70,13 +74,13 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     snr = (S - N) / N if N > 0 else math.inf
     bins = su.window_bins
     est = estimate_range_m(tone, bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, su.scene.gate_m,
-                           cfg.receiver.estimator, level.dft_length)
+                           cfg.receiver.estimator, level.dft_length, window)
     truth = su.scene.range_m.expand(rows) if su.scene.range_m.numel() == 1 else su.scene.range_m
     bias = est - truth
     sig_bin = p.gather(-1, kt).squeeze(-1)
     snr_bin = torch.where(n_bin > 0, sig_bin / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)),
                           torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
-    rmse, spread = range_error_m(tone, n_bin, snr_bin, bias, kt, level)
+    rmse, spread = range_error_m(tone, n_raw, snr_bin, bias, kt, level)
     eta = -math.log(cfg.receiver.detection_pfa)
     if imp.target in ("speckle", "mixture") and not level.envelope:
         k = 0.0 if imp.target == "speckle" else imp.rician_k
@@ -195,19 +199,22 @@ def linearised_std_m(tone: torch.Tensor, n_bin: torch.Tensor, level) -> torch.Te
     """The configured estimator's range spread [m] above threshold, by error propagation: the
     estimate's gradient with respect to the noise-free window bins ``g`` (autograd through
     :func:`~torchladar.estimation.estimate_range_m`) and circular noise of ``E|N_k|**2 = N_bin``
-    give ``var = sum_k |g_k|**2 * N_bin/2``. None for an estimator autograd cannot follow."""
+    give ``var = sum_k |g_k|**2 * N_bin/2``; with a range window W (``receiver.window``) the
+    bins' noise is ``W n`` (``N_bin`` that of ``n``, before the window), so ``var = |W^T g|**2 * N_bin/2``. None for an estimator autograd cannot follow."""
     su = level.setup
     s = su.system
     y = tone.detach().to(torch.complex128).clone().requires_grad_(True)
     try:
         with torch.enable_grad():
             est = estimate_range_m(y, su.window_bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, su.scene.gate_m,
-                                   su.cfg.receiver.estimator, level.dft_length)
+                                   su.cfg.receiver.estimator, level.dft_length, su.range_window)
             (grad,) = torch.autograd.grad(est.sum(), y, allow_unused=True)
     except RuntimeError:
         return None
     if grad is None:
         return None
+    if su.range_window is not None:  # windowed noise W*n: var = |W^T g|**2 * N_bin/2 (W's kernel is symmetric)
+        grad = su.range_window(grad)
     return torch.sqrt((grad.abs() ** 2).sum(-1) * n_bin / 2)
 
 

@@ -124,6 +124,17 @@ class Setup:
             return 0.0
         return -self.doppler_hz if self.mirror else self.doppler_hz
 
+    @cached_property
+    def range_window(self):
+        """``receiver.window`` as a :class:`~torchladar.windows.RangeWindow`; None for ``rect``."""
+        from torchladar.windows import range_window
+
+        return range_window(self.cfg.receiver)
+
+    def windowed(self, bins: torch.Tensor) -> torch.Tensor:
+        """Range-window bins ``(..., K)`` with the range window applied (as they are for ``rect``)."""
+        return bins if self.range_window is None else self.range_window(bins)
+
     @property
     def window_bins(self) -> range:
         """DFT bins 1..K of the range window (0, f_LPF2], at 1/T Hz."""

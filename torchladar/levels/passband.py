@@ -274,11 +274,13 @@ class IFLevel(PassbandLevel):
         run noise-free for one pulse in float64, ``(1, K)`` complex128: the exact mean of a steady
         scene (:mod:`~torchladar.levels.exact_mean`). Without the ADC (``receiver.adc_bits``): the
         noise dithers the quantiser, whose mean output is then the input's; quantising the noise-free
-        signal would add distortion the noisy run does not have."""
+        signal would add distortion the noisy run does not have. Without the range window
+        (``receiver.window``): the levels apply it to their mean and noise together."""
         with torch.no_grad():
             level = cls(setup.noiseless_copy())
             if level.receiver.adc is not None:
                 level.receiver.back.pop("adc")
+            level.receiver.window = None  # the fast levels window their bins themselves
             y, _ = level.run_chunk(range(0, 1), pulses=1)
         return y.to(torch.complex128)
 
@@ -304,9 +306,18 @@ def window_rows(setup: Setup, pulses: int, rate_hz: float) -> list[dict]:
     dt = setup.sim.dtype
     what = "mean of |Y|^2 over" if setup.impairments.noncoherent else "mean of"
     return [dict(stage="range_spectrum", domain="spectrum", rate_hz=rate_hz, shape=[pulses, K], dtype=dt,
-                 note=f"bins 1..{K} of the range window only"),
+                 note=f"bins 1..{K} of the range window only")] + window_row(setup, pulses, rate_hz) + [
             dict(stage="integration", domain="spectrum", rate_hz=rate_hz, shape=[K], dtype=dt,
                  note="skipped: one pulse" if pulses == 1 else f"{what} {pulses} pulses")]
+
+
+def window_row(setup: Setup, pulses: int, rate_hz: float) -> list[dict]:
+    """The plan's row for the range window (``receiver.window``; none for rect)."""
+    window = setup.range_window
+    if window is None:
+        return []
+    return [dict(stage="window", domain="spectrum", rate_hz=rate_hz, shape=[pulses, len(setup.window_bins)],
+                 dtype=setup.sim.dtype, note=window.describe())]
 
 
 def impairment_rows(setup: Setup, pulses: int, rate_hz: float, bins: int) -> list[dict]:

@@ -287,10 +287,11 @@ class RicianLevel(BeatLevel):
         s_at = spectrum[lo] * (1 - w) + spectrum[lo + 1] * w
         return 0.5 * s_at * self._lpf1(f_i) ** 2 * self.n_beat / bb.n
 
-    def expected_noise_per_bin(self) -> torch.Tensor:
-        """``E|N_k|**2`` of one pulse in the range window (the pilot's mean level over n_beat)."""
-        std = self.noise_scale(range(0, 1), self.setup.scene).double().reshape(-1)
-        return (std.square().mean() / self.n_beat).reshape(1).cpu()
+    def expected_noise_per_bin(self, windowed: bool = True) -> torch.Tensor:
+        """``E|N_k|**2`` of one pulse in the range window (the pilot's mean level over n_beat; with
+        ``windowed``, weighted by the range window's ``w**2``, :meth:`BeatLevel.windowed_mean`)."""
+        std = self.noise_scale(range(0, 1), self.setup.scene).double().reshape(-1).cpu()
+        return (self.windowed_mean(std.square(), windowed) / self.n_beat).reshape(1)
 
     def plan(self) -> list[dict[str, Any]]:
         rows = super().plan()
