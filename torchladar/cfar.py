@@ -13,6 +13,11 @@ and its score against the truth afterwards.
   ``alpha`` solves ``Pfa = prod_{i=0}^{rank-1} (M - i)/(M - i + alpha)`` (Rohling 1983), by bisection;
 * ``none``: no CFAR (the default).
 
+With a range window (``receiver.window``) neighbouring cells' noise is correlated: cell averaging's
+factor is then computed for the window's correlation (:func:`windowed_ca_alpha`, exact for noise
+white before the window, the guard cells spanning the window's reach), and ``os``, whose factor
+assumes independent cells, is refused.
+
 The design ``receiver.cfar.pfa`` is the per-cell probability that a noise cell exceeds its
 threshold. The cells that exceed it are grouped into detections: a detection is an exceeding
 cell that is a local maximum (at least both neighbours' power), its range interpolated by the
@@ -29,6 +34,7 @@ Pfa), and a detection that matches no target is listed with ``target = -1``.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -87,10 +93,55 @@ def os_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2, ra
     return power.to(torch.float64) > threshold, threshold
 
 
-def cfar(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
-    """``receiver.cfar`` on ``power`` (..., K): the exceeding cells and the noise level of each."""
+@functools.lru_cache(maxsize=16)
+def windowed_ca_alpha(bins: int, kernel: tuple[float, ...], train: int, guard: int, pfa: float) -> torch.Tensor:
+    """The CA-CFAR factor of each of ``bins`` cells for noise that was white before a range window
+    of taps ``kernel`` (:attr:`~torchladar.windows.RangeWindow.kernel`), ``(bins,)`` float64.
+
+    The windowed noise is ``z = W n`` (W the bins' convolution, zero outside the window: the edges
+    included), of covariance ``C = W W^T``. With ``guard`` at least the window's reach (2M bins)
+    the cell under test is independent of its training cells ``T``, whose mean power ``N`` is a
+    quadratic form of a Gaussian vector, so (the Laplace transform of a quadratic form)::
+
+        P(|z_i|**2 > alpha*N) = E[exp(-alpha*N/C_ii)] = prod_j 1/(1 + alpha*mu_j/(m*C_ii)),
+
+    ``mu_j`` the eigenvalues of ``C[T, T]``, ``m = |T|``; solved for ``alpha`` by bisection. For
+    independent cells (``C = I``) it is ``m*(Pfa**(-1/m) - 1)``: cell averaging's own factor."""
+    M = (len(kernel) - 1) // 2
+    c = torch.tensor(kernel, dtype=torch.float64)
+    idx = torch.arange(bins)
+    w = torch.zeros(bins, bins, dtype=torch.float64)
+    for j in range(-M, M + 1):  # W[k, k - j] = c_j
+        rows = idx[(idx - j >= 0) & (idx - j < bins)]
+        w[rows, rows - j] = c[j + M]
+    cov = w @ w.T
+    cells = torch.cat([idx.unsqueeze(-1) - guard - train + torch.arange(train),
+                       idx.unsqueeze(-1) + guard + 1 + torch.arange(train)], dim=-1)  # (bins, 2*train)
+    inside = (cells >= 0) & (cells < bins)
+    safe = cells.clamp(0, bins - 1)
+    sub = cov[safe.unsqueeze(-1), safe.unsqueeze(-2)] * (inside.unsqueeze(-1) & inside.unsqueeze(-2))
+    mu = torch.linalg.eigvalsh(sub).clamp_min(0.0)  # (bins, 2*train); the cells off the edge give 0
+    scale = mu / (inside.sum(-1, keepdim=True) * cov.diagonal().unsqueeze(-1))
+    log_pfa = math.log(pfa)
+    lo, hi = torch.zeros(bins, dtype=torch.float64), torch.ones(bins, dtype=torch.float64)
+    while bool((-(torch.log1p(hi.unsqueeze(-1) * scale)).sum(-1) > log_pfa).any()):
+        hi = hi * 2
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        above = -(torch.log1p(mid.unsqueeze(-1) * scale)).sum(-1) > log_pfa  # Pfa(mid) still above the design
+        lo, hi = torch.where(above, mid, lo), torch.where(above, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def cfar(power: torch.Tensor, cfg, window=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``receiver.cfar`` on ``power`` (..., K): the exceeding cells and the noise level of each;
+    ``window``: the range window of the bins (cell averaging's factor for its correlated cells,
+    :func:`windowed_ca_alpha`; validation refuses ``os`` with a window)."""
     if cfg.method == "ca":
         noise, m = ca_noise(power, cfg.train, cfg.guard)
+        if window is not None:
+            alpha = windowed_ca_alpha(power.shape[-1], window.kernel, cfg.train, cfg.guard, float(cfg.pfa))
+            return power > alpha.to(power.device) * noise, noise
         alpha = m * (cfg.pfa ** (-1 / m) - 1)
     else:
         noise = os_noise(power, cfg.train, cfg.guard, cfg.rank)
@@ -106,7 +157,7 @@ def detection_list(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, 
     and per cell the exceedances ``hit`` (trials, K). ``first_bin``: the window's first DFT bin;
     ``to_range_m``: fractional DFT bin -> range; ``dft_length``: the DFT's length (the
     estimators' bias correction); ``window``: the range window of the bins (the estimators' form for it)."""
-    hit, noise = cfar(power, cfg)
+    hit, noise = cfar(power, cfg, window)
     K = power.shape[-1]
     left = torch.nn.functional.pad(power[..., :-1], (1, 0), value=-math.inf)
     right = torch.nn.functional.pad(power[..., 1:], (0, 1), value=-math.inf)

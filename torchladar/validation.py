@@ -275,6 +275,18 @@ def validate_window(r: Any) -> None:
     _check(r.window == "rect" or r.estimator != "quinn", "receiver.estimator", r.estimator,
            f"quinn's correction assumes the rectangular window, and receiver.window = {r.window!r}: use candan "
            "(inverted for the window), parabolic or zoom")
+    c = getattr(r, "cfar", None)
+    if r.window == "rect" or c is None or c.method == "none":
+        return
+    from torchladar.windows import range_window  # noqa: PLC0415
+
+    reach = 2 * range_window(r).half_width
+    _check(c.method == "ca", "receiver.cfar.method", c.method,
+           f"the ordered statistic's factor assumes independent cells, and receiver.window = {r.window!r} "
+           "correlates neighbouring bins: use ca (its factor is computed for the window)")
+    _check(c.guard >= reach, "receiver.cfar.guard", c.guard,
+           f"must be at least {reach} with receiver.window = {r.window!r}: the window correlates bins up to {reach} "
+           "apart, and the cell under test must be independent of its training cells")
 
 
 #: the ADC resolutions ``receiver.adc_bits`` accepts
