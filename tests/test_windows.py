@@ -247,19 +247,32 @@ def test_windowed_estimators_on_a_noise_free_tone(name):
         interpolate_peak(y, "quinn", n, window)
 
 
+def _half_width_db(results: dict) -> float:
+    lo, hi = results["output_snr_db_ci95"]
+    return (hi - lo) / 2
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("detector,levels", [("iq", ["if", "baseband", "beat", "budget"]),
-                                             ("envelope", ["if", "baseband", "rician"])])
-def test_every_level_agrees_with_passband_with_hann(short_cfg, detector, levels):
-    """Hann on, 15 dB, 256 trials of the 4 us pulse: each level's output SNR and noise level
-    against passband's (the SNR estimate's standard error is ~0.15 dB per run), and the range
-    RMSE within its spread."""
-    base = [f"receiver.detector={detector}", "sim.trials=256", "sim.pulses=1", "receiver.window=hann"]
-    cfg = short_cfg(*base)
-    r, p = on_bin_range_m(cfg, 11.4), power_for_snr_w(cfg, 15.0)
-    ref = Simulator.from_config(cfg, range_m=r, input_power_w=p).run(progress=False).results
+@pytest.mark.parametrize("detector,levels,snr_db", [("iq", ["if", "baseband", "beat", "budget"], 15.0),
+                                                    ("envelope", ["if", "baseband", "rician"], 25.0)])
+def test_every_level_agrees_with_passband_with_hann(short_cfg, detector, levels, snr_db):
+    """Hann on, 1024 trials of the 4 us pulse (the envelope receiver above its threshold): each
+    level's output SNR against passband's within their 95 % intervals combined, plus the level's own
+    offset from passband without the window (measured here on the same streams: the window adds no
+    disagreement of its own), and its noise level within 4 % (1 % standard error) plus that offset."""
+    def run(window: str, level: str | None) -> dict:
+        extra = [f"sim.fidelity={level}"] if level else []
+        c = short_cfg(f"receiver.detector={detector}", "sim.trials=1024", "sim.pulses=1", f"receiver.window={window}",
+                      *extra)
+        return Simulator.from_config(c, range_m=r, input_power_w=p).run(progress=False).results
+
+    cfg = short_cfg(f"receiver.detector={detector}")
+    r, p = on_bin_range_m(cfg, 11.4), power_for_snr_w(cfg, snr_db)
+    ref, ref_rect = run("hann", None), run("rect", None)
     for level in levels:
-        got = Simulator.from_config(short_cfg(*base, f"sim.fidelity={level}"), range_m=r, input_power_w=p).run(
-            progress=False).results
-        assert got["output_snr_db"] == pytest.approx(ref["output_snr_db"], abs=0.5), level
-        assert got["noise_power"] == pytest.approx(ref["noise_power"], rel=0.05), level
+        got, got_rect = run("hann", level), run("rect", level)
+        offset = abs(got_rect["output_snr_db"] - ref_rect["output_snr_db"])
+        assert abs(got["output_snr_db"] - ref["output_snr_db"]) <= math.hypot(_half_width_db(got), _half_width_db(ref)) \
+            + offset, (level, got["output_snr_db"], ref["output_snr_db"], offset)
+        noise_offset = abs(got_rect["noise_power"] / ref_rect["noise_power"] - 1)
+        assert got["noise_power"] == pytest.approx(ref["noise_power"], rel=0.04 + noise_offset), level

@@ -89,7 +89,9 @@ INERT_UNLESS = (("receiver", "cmrr_db", "balanced"),
                 ("system", "chirp_nonlinearity_period_s", "chirp_nonlinearity_model"),
                 ("system", "reference_correction", "chirp_nonlinearity_model"),
                 ("receiver", "adc_full_scale_a", "adc_bits"),
-                ("receiver", "adc_rate_hz", "adc_bits"))
+                ("receiver", "adc_rate_hz", "adc_bits"),
+                ("receiver", "taylor_nbar", "window"),
+                ("receiver", "taylor_sll_db", "window"))
 #: a switch of :data:`INERT_UNLESS` is off at these values (``system.chirp_nonlinearity_model = none``).
 #: A nonlinear chirp is not free (the calibration grid's chirp is linear); the levels that assume a
 #: linear chirp (beat, rician, budget) refuse it (``validation.validate_run``), so :func:`exact_domain`
@@ -98,6 +100,11 @@ INERT_UNLESS = (("receiver", "cmrr_db", "balanced"),
 #: q^2/12 is a model (white, uniform error), not exact: :func:`exact_domain` takes only the sampled
 #: chains (:data:`ADC_EXACT`) as exact with an ADC
 _OFF = (False, None, "none")
+#: a switch of :data:`INERT_UNLESS` that is on only at these values (the Taylor window's keys
+#: change nothing unless ``receiver.window = taylor``). A range window itself (``receiver.window``)
+#: is not free: the calibration grid's window is rect; the exact levels apply it to their bins
+#: exactly as passband does, so :func:`exact_domain` keeps them
+_ONLY_ON = {("receiver", "window"): ("taylor",)}
 #: the levels that quantise the ADC's samples themselves (``receiver.adc_bits``)
 ADC_EXACT = ("passband", "if", "baseband")
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
@@ -143,8 +150,14 @@ def uncovered_options(cfg: Any) -> list[str]:
         for key, value in (mine.get(group) or {}).items():
             if key not in free and ref.get(group, {}).get(key) != value:
                 out.append(f"{group}.{key}")
-    inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if (mine.get(g) or {}).get(needs, False) in _OFF}
+    inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if _switch_off(mine, g, needs)}
     return [k for k in out if k not in inert]
+
+
+def _switch_off(mine: dict, group: str, switch: str) -> bool:
+    value = (mine.get(group) or {}).get(switch, False)
+    only = _ONLY_ON.get((group, switch))
+    return value not in only if only is not None else value in _OFF
 
 
 def bracket(rows: list[dict], cnr: float) -> tuple[float, float] | None:
