@@ -14,7 +14,8 @@ from scipy import signal as sps
 from scipy import stats
 
 from torchladar.config import ConfigError
-from torchladar.estimation import dtft_from_bins, estimate_range_m, interpolate_peak
+from torchladar.estimation import dtft_from_bins, interpolate_peak, trial_levels
+from torchladar.readout import detection_threshold
 from torchladar.simulator import Simulator
 from torchladar.windows import BLACKMAN_HARRIS, WINDOWS, RangeWindow, range_window, taylor_coefficients, window_samples
 from test_chain import on_bin_range_m, power_for_snr_w
@@ -191,19 +192,28 @@ def test_noise_bin_power_and_peak_loss_against_cg_and_enbw(short_cfg, name):
 
 @pytest.mark.parametrize("name", ["hann", "blackman_harris"])
 def test_false_alarm_rate_with_a_window(cfg, name):
-    """Noise only with the window (I/Q beat, 2000 trials, ~8.5e5 noise cells): the simple threshold
-    -ln(Pfa) over the pooled noise level, and cell averaging with its factor for the window's
-    correlated cells, both within the 99 % binomial interval of the design Pfa."""
+    """Noise only with the window (I/Q beat, 2000 trials, ~8.5e5 noise cells), within the 99 %
+    binomial interval of the design Pfa: cell averaging with its factor for the window's correlated
+    cells; -ln(Pfa) over the pooled noise level (a known level: each cell's own Pfa, the edge bins'
+    lower noise allowed for); and the detector's own rule, its factor for the window over each
+    trial's floor (-ln(Pfa) there gives 1.14 Pfa for Blackman-Harris, outside the interval:
+    ``python -m tools.window_numbers``)."""
     pfa = 1e-3
     guard = 2 * RangeWindow(name).half_width
-    out = Simulator.from_config(cfg("receiver.detector=iq", "sim.fidelity=beat", "sim.pulses=1", "sim.trials=2000",
+    sim = Simulator.from_config(cfg("receiver.detector=iq", "sim.fidelity=beat", "sim.pulses=1", "sim.trials=2000",
                                     f"receiver.window={name}", "receiver.cfar.method=ca", f"receiver.cfar.pfa={pfa}",
-                                    f"receiver.cfar.guard={guard}"), input_power_w=0.0).run(progress=False)
+                                    f"receiver.cfar.guard={guard}", f"receiver.detection_pfa={pfa}"), input_power_w=0.0)
+    out = sim.run(progress=False)
     r = out.results
     assert _within_binomial(r["cfar_false_alarms"], r["cfar_noise_cells"], pfa), r["cfar_false_alarm_rate"]
     power = out.spectrum.abs().square().double()
     noise = float(power.mean())
     assert _within_binomial(int((power > -math.log(pfa) * noise).sum()), power.numel(), pfa * _edge_share(name, power))
+    # the detector's rule: each trial's own floor (its bins far from the peak), the factor for the window
+    floor = trial_levels(None, 0, power)["noise_floor"].unsqueeze(-1)
+    factor = detection_threshold(sim.setup)
+    assert factor > -math.log(pfa)
+    assert _within_binomial(int((power > factor * floor).sum()), power.numel(), pfa)
 
 
 def _edge_share(name: str, power: torch.Tensor) -> float:

@@ -153,7 +153,7 @@ def _findings(rows, diag, scene) -> str:
         f"* Far above threshold both saturate (noise-free: envelope {_f(d[(800e6, 'envelope')]['snr_db'])} dB, "
         f"iq {_f(d[(800e6, 'iq')]['snr_db'])} dB): the dechirped tone lasts only `T - dtau` of the window, and "
         "the missing part leaves a deterministic sidelobe floor in the bins that the output SNR counts "
-        "as noise (docs/conventions.md). A window on the dechirped signal would lower it; none is applied, as in the thesis.",
+        "as noise (docs/conventions.md). A range window on the dechirped signal would lower it (`receiver.window`, docs/conventions.md, \"Range windows\"); the default, rect, applies none, as in the thesis.",
         f"* The thesis's 800 MHz photoreceiver clips the upper chirp sideband (700-960 MHz; 62 % of it). "
         f"For the envelope receiver that costs "
         f"{_f(d[(1.2e9, 'envelope')]['snr_db'] - d[(800e6, 'envelope')]['snr_db'])} dB of saturated SNR and "

@@ -12,7 +12,11 @@
 3. two equal targets 1.5 bins, 1.5 of the window's resolution cells (its -3 dB width over the
    rect window's) and 0.5 bins apart, 20 dB each (a rect bin centre's SNR), in synthetic I/Q
    range-window bins (complex white noise, 2000 trials): how often cell-averaging CFAR (Pfa 1e-4)
-   lists both, and both within 0.1 bin of their truth (the default estimator, candan).
+   lists both, and both within 0.1 bin of their truth (the default estimator, candan);
+4. noise only (I/Q beat, the thesis's 40 us pulse, 2000 trials, Pfa 1e-3): the share of cells above
+   -ln(Pfa) times each trial's noise floor, above the simple threshold's factor for the window
+   (torchladar.readout.detection_threshold) times it, and above cell averaging's threshold
+   (``receiver.cfar``), with the design's 99 % binomial interval.
 """
 
 from __future__ import annotations
@@ -88,6 +92,30 @@ def two_targets(name: str, spacing: float, trials: int = 2000, K: int = 200, n: 
     return resolved / trials, within / trials
 
 
+def false_alarms(name: str, pfa: float = 1e-3, trials: int = 2000) -> dict:
+    from scipy import stats
+
+    from torchladar.estimation import trial_levels
+    from torchladar.readout import detection_threshold
+
+    guard = max(2, 2 * RangeWindow(name).half_width) if name != "rect" else 2
+    cfg = compose(["receiver.detector=iq", "sim.fidelity=beat", "sim.pulses=1", f"sim.trials={trials}", "sim.plots=false",
+                   f"receiver.window={name}", "receiver.cfar.method=ca", f"receiver.cfar.pfa={pfa}",
+                   f"receiver.detection_pfa={pfa}",
+                   f"receiver.cfar.guard={guard}"])
+    sim = Simulator.from_config(cfg, input_power_w=0.0)
+    out = sim.run(progress=False)
+    power = out.spectrum.abs().square().double()
+    floor = trial_levels(None, 0, power)["noise_floor"]
+    factor = detection_threshold(sim.setup)
+    counts = [int((power > eta * floor.unsqueeze(-1)).sum()) for eta in (-math.log(pfa), factor)]
+    r = out.results
+    ci = lambda cells: [float(v) / cells for v in stats.binom.interval(0.99, cells, pfa)]  # noqa: E731
+    return {"known_floor": counts[0] / power.numel(), "threshold": counts[1] / power.numel(), "factor": factor,
+            "threshold_ci": ci(power.numel()),
+            "cfar": r["cfar_false_alarm_rate"], "cfar_ci": ci(r["cfar_noise_cells"]), "guard": guard}
+
+
 def main() -> None:
     print("| window | taps | CG | mean(w^2) | ENBW [bins] | processing loss [dB] | scalloping loss [dB] | "
           "peak sidelobe [dB] | -3 dB width [bins] | neighbour noise correlation | first bin's noise | CA-CFAR alpha |")
@@ -114,6 +142,18 @@ def main() -> None:
         cells = [two_targets(name, d) for d in (1.5, 1.5 * cell, 0.5)]
         print(f"| {name} | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in cells[:1]) +
               f" | {1.5 * cell:.2f} bins: {cells[1][0]:.3f} / {cells[1][1]:.3f} | {cells[2][0]:.3f} / {cells[2][1]:.3f} |")
+    print_false_alarms()
+
+
+def print_false_alarms() -> None:
+    print("\nnoise only, Pfa 1e-3: the share of cells above the threshold, and the design's 99 % binomial interval")
+    print("| window | -ln(Pfa) x trial floor | the detector's factor x trial floor | CA-CFAR (guard) | 99 % interval |")
+    print("| --- | ---: | ---: | ---: | --- |")
+    for name in ("rect", "hann", "blackman_harris", "taylor"):
+        f = false_alarms(name)
+        lo, hi = f["threshold_ci"]
+        print(f"| {name} | {f['known_floor']:.3e} | {f['threshold']:.3e} ({f['factor']:.3f}) | {f['cfar']:.3e} "
+              f"({f['guard']}) | [{lo:.3e}, {hi:.3e}] |")
 
 
 if __name__ == "__main__":

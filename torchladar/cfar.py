@@ -107,6 +107,20 @@ def windowed_ca_alpha(bins: int, kernel: tuple[float, ...], train: int, guard: i
 
     ``mu_j`` the eigenvalues of ``C[T, T]``, ``m = |T|``; solved for ``alpha`` by bisection. For
     independent cells (``C = I``) it is ``m*(Pfa**(-1/m) - 1)``: cell averaging's own factor."""
+    cov = window_covariance(bins, kernel)
+    idx = torch.arange(bins)
+    cells = torch.cat([idx.unsqueeze(-1) - guard - train + torch.arange(train),
+                       idx.unsqueeze(-1) + guard + 1 + torch.arange(train)], dim=-1)  # (bins, 2*train)
+    inside = (cells >= 0) & (cells < bins)
+    safe = cells.clamp(0, bins - 1)
+    sub = cov[safe.unsqueeze(-1), safe.unsqueeze(-2)] * (inside.unsqueeze(-1) & inside.unsqueeze(-2))
+    mu = torch.linalg.eigvalsh(sub).clamp_min(0.0)  # (bins, 2*train); the cells off the edge give 0
+    return quadratic_form_factor(mu / (inside.sum(-1, keepdim=True) * cov.diagonal().unsqueeze(-1)), pfa)
+
+
+def window_covariance(bins: int, kernel: tuple[float, ...]) -> torch.Tensor:
+    """``C = W W^T`` (float64, ``(bins, bins)``): the covariance of white noise of unit power per
+    bin after the range window's convolution ``W`` (taps ``kernel``, zero outside the bins)."""
     M = (len(kernel) - 1) // 2
     c = torch.tensor(kernel, dtype=torch.float64)
     idx = torch.arange(bins)
@@ -114,16 +128,16 @@ def windowed_ca_alpha(bins: int, kernel: tuple[float, ...], train: int, guard: i
     for j in range(-M, M + 1):  # W[k, k - j] = c_j
         rows = idx[(idx - j >= 0) & (idx - j < bins)]
         w[rows, rows - j] = c[j + M]
-    cov = w @ w.T
-    cells = torch.cat([idx.unsqueeze(-1) - guard - train + torch.arange(train),
-                       idx.unsqueeze(-1) + guard + 1 + torch.arange(train)], dim=-1)  # (bins, 2*train)
-    inside = (cells >= 0) & (cells < bins)
-    safe = cells.clamp(0, bins - 1)
-    sub = cov[safe.unsqueeze(-1), safe.unsqueeze(-2)] * (inside.unsqueeze(-1) & inside.unsqueeze(-2))
-    mu = torch.linalg.eigvalsh(sub).clamp_min(0.0)  # (bins, 2*train); the cells off the edge give 0
-    scale = mu / (inside.sum(-1, keepdim=True) * cov.diagonal().unsqueeze(-1))
+    return w @ w.T
+
+
+def quadratic_form_factor(scale: torch.Tensor, pfa: float) -> torch.Tensor:
+    """``alpha`` per row of ``scale`` (..., m) with ``prod_j 1/(1 + alpha*scale_j) = pfa`` (bisection):
+    the probability that an exponential cell of unit mean exceeds ``alpha`` times an independent
+    Gaussian quadratic form whose normalised eigenvalues are ``scale``."""
     log_pfa = math.log(pfa)
-    lo, hi = torch.zeros(bins, dtype=torch.float64), torch.ones(bins, dtype=torch.float64)
+    shape = scale.shape[:-1]
+    lo, hi = torch.zeros(shape, dtype=torch.float64), torch.ones(shape, dtype=torch.float64)
     while bool((-(torch.log1p(hi.unsqueeze(-1) * scale)).sum(-1) > log_pfa).any()):
         hi = hi * 2
     for _ in range(100):
@@ -131,6 +145,21 @@ def windowed_ca_alpha(bins: int, kernel: tuple[float, ...], train: int, guard: i
         above = -(torch.log1p(mid.unsqueeze(-1) * scale)).sum(-1) > log_pfa  # Pfa(mid) still above the design
         lo, hi = torch.where(above, mid, lo), torch.where(above, hi, mid)
     return 0.5 * (lo + hi)
+
+
+@functools.lru_cache(maxsize=16)
+def windowed_threshold_factor(far_bins: int, kernel: tuple[float, ...], pfa: float) -> float:
+    """The simple threshold's factor over a trial's noise floor (the mean of its ``far_bins`` bins
+    far from the peak, :func:`~torchladar.estimation.trial_levels`) with a range window of taps
+    ``kernel``: :func:`quadratic_form_factor` of that mean's eigenvalues (the interior covariance of
+    ``far_bins`` contiguous bins: the floor's bins are far from the cell, and from the range window's
+    edges but for a few), so that a noise cell exceeds it with probability ``pfa``. The window's
+    correlated bins make the floor spread more than ``far_bins`` independent ones would (-ln(Pfa),
+    which treats it as known, would give 1.14 Pfa for Blackman-Harris at Pfa 1e-3)."""
+    M = (len(kernel) - 1) // 2
+    cov = window_covariance(far_bins + 2 * M, kernel)[M:M + far_bins, M:M + far_bins]  # interior: no edge taper
+    mu = torch.linalg.eigvalsh(cov).clamp_min(0.0)
+    return float(quadratic_form_factor((mu / (far_bins * cov.diagonal().mean())).unsqueeze(0), pfa)[0])
 
 
 def cfar(power: torch.Tensor, cfg, window=None) -> tuple[torch.Tensor, torch.Tensor]:

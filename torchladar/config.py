@@ -133,7 +133,7 @@ class ReceiverConfig:
     adc_bits: Optional[int] = None  # null: ideal (no ADC) | its resolution b, an integer 1..24
     adc_full_scale_a: float = 1e-6  # full scale FS [A, the dechirped signal's units]: codes -2^(b-1)..2^(b-1)-1 of q = 2*FS/2^b
     adc_rate_hz: Optional[float] = None  # null: the beat rate (2K+2)/T; else >= (2K+1)/T (just above 2*system.lpf2_hz)
-    # a range window on the dechirped pulse (torchladar/windows.py; docs/receivers.md, "Range windows")
+    # a range window on the dechirped pulse (torchladar/windows.py; docs/conventions.md, "Range windows")
     window: str = "rect"  # rect (none) | hann | hamming | blackman_harris | taylor
     taylor_nbar: int = 4  # taylor: the nearly equal sidelobes nbar (an integer >= 2)
     taylor_sll_db: float = 30.0  # taylor: their level below the peak [dB]

@@ -24,7 +24,7 @@ bin centre keeps ``CG`` of its amplitude), the noise gain ``mean(w**2) = a_0**2 
 ``docs/conventions.md`` (the signal bin's power over the far bins' mean) falls by the processing
 loss ``10*log10(ENBW)`` for a tone on a bin centre; off a centre the loss is the window's
 scalloping loss ``|W(1/2)|**2/|W(0)|**2`` instead of the rectangular window's 3.92 dB (the
-estimators read the interpolated peak). ``docs/receivers.md`` ("Range windows") tabulates them.
+estimators read the interpolated peak). ``docs/conventions.md`` ("Range windows") tabulates them.
 
 Edges: the levels hold only the bins ``1..K`` of the range window, so the convolution takes the
 bins outside it (DC, the negative frequencies, beyond LPF2) as zero: the window acts on the range

@@ -9,7 +9,9 @@ by N for N pulses. Then, as ``docs/conventions.md`` defines them,
 * range: the estimator applied to the noise-free spectrum gives the bias; the spread is eq.
   3-1, ``sigma_R = c/(2*B*sqrt(2*SNR))``; RMSE = sqrt(bias**2 + sigma_R**2);
 * detection: a known tone of SNR ``s`` in circular Gaussian noise exceeds ``eta = -ln(Pfa)``
-  times the noise power with probability ``Q1(sqrt(2*s), sqrt(2*eta))`` (Marcum Q).
+  times the noise power with probability ``Q1(sqrt(2*s), sqrt(2*eta))`` (Marcum Q); with a range
+  window (``receiver.window``) ``eta`` is the simulated detector's factor for it and the three
+  cells' noise, correlated by the window, is still taken as independent (an approximation).
 
 Exact in expectation for the linear receiver; for the envelope receiver only above threshold.
 
@@ -82,6 +84,10 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
                           torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
     rmse, spread = range_error_m(tone, n_raw, snr_bin, bias, kt, level)
     eta = -math.log(cfg.receiver.detection_pfa)
+    if window is not None:  # the simulated detector's factor for the window (torchladar.readout.detection_threshold)
+        from torchladar.readout import detection_threshold
+
+        eta = detection_threshold(su)
     if imp.target in ("speckle", "mixture") and not level.envelope:
         k = 0.0 if imp.target == "speckle" else imp.rician_k
         steady = snr_bin * (k / (k + 1.0)) / gain  # the glint part's power over N_bin

@@ -11,6 +11,6 @@ detection_pfa: 1.0e-4
 adc_bits: null  # an ADC after LPF2 (docs/physics.md, section 7); null: ideal, no ADC
 adc_full_scale_a: 1.0e-06  # its full scale FS [A] (only used with adc_bits)
 adc_rate_hz: null  # its rate; null: the beat rate (2K+2)/T (only used with adc_bits)
-window: rect  # the range window (docs/receivers.md, "Range windows"): rect | hann | hamming | blackman_harris | taylor
+window: rect  # the range window (docs/conventions.md, "Range windows"): rect | hann | hamming | blackman_harris | taylor
 taylor_nbar: 4  # taylor: nbar (only used with window: taylor)
 taylor_sll_db: 30.0  # taylor: the sidelobe level [dB] (only used with window: taylor)
