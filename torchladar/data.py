@@ -74,7 +74,7 @@ from torch.utils.data import Dataset, IterableDataset, get_worker_info
 from torchladar.budget import beat_frequency_hz, stretch_output_snr
 from torchladar.validation import check_taps, validate
 from torchladar.constants import SPEED_OF_LIGHT_M_S
-from torchladar.estimation import detect, estimate_range_m
+from torchladar.estimation import detect, detected, estimate_range_m, trial_levels
 from torchladar.photodetector import lo_noise_options, photodiode_noise_psd_a2_hz
 from torchladar.units import db_to_ratio, dbm_to_watts, ratio_to_db
 from torchladar.waveform import chirp_rate_hz_s
@@ -313,10 +313,16 @@ class RangeDataset(IterableDataset):
                "input_power_w": truth["input_power_w"].to(dev), "output_snr_db": truth["output_snr_db"].to(dev),
                "present": truth["present"].to(dev)}
         true_idx = torch.round(beat_bin).long().clamp(0, self.window_bins - 1).to(Y.device)
-        out["detected"] = detect(Y, true_idx, cfg.receiver.detection_pfa).to(dev)
+        su = sim.level.setup
+        if su.range_window is None:
+            out["detected"] = detect(Y, true_idx, cfg.receiver.detection_pfa).to(dev)
+        else:  # the detector's factor for the window's correlated bins (torchladar.readout.detection_threshold)
+            from torchladar.readout import detection_threshold
+
+            out["detected"] = detected(trial_levels(Y, true_idx), true_idx, detection_threshold(su)).to(dev)
         if d.estimate:
             out["estimate_m"] = estimate_range_m(Y, self.window_first_bin, 1 / s.pulse_length_s, k, cfg.scene.gate_m,
-                                                 cfg.receiver.estimator, sim.level.dft_length).to(dev)
+                                                 cfg.receiver.estimator, sim.level.dft_length, su.range_window).to(dev)
         if d.spectrum:
             out["spectrum"] = Y
         out["index"] = torch.arange(index * B, (index + 1) * B, device=dev)

@@ -725,6 +725,10 @@ def _validate(cfg: Any) -> None:
                           f"system.chirp_nonlinearity_hz = {cfg.system.chirp_nonlinearity_hz!r}) is invalid for "
                           "experiment=chirp_nonlinearity: it compares a nonlinear chirp with the linear one; use "
                           "polynomial or sinusoidal with a peak error > 0")
+    if getattr(cfg.receiver, "window", "rect") != "rect" and "quinn" in getattr(cfg.experiment, "estimators", ()):
+        _check(False, "experiment.estimators", list(cfg.experiment.estimators),
+               f"quinn's correction assumes the rectangular window, and receiver.window = {cfg.receiver.window!r}: "
+               "leave quinn out (candan, parabolic, zoom take the window)")
     if cfg.experiment.name == "adc":
         _check(cfg.sim.fidelity in ("passband", "if", "baseband"), "sim.fidelity", cfg.sim.fidelity,
                "experiment=adc needs a level that quantises its samples: passband, if or baseband")

@@ -101,7 +101,7 @@ def run_receiver(cfg: Any, detector: str, estimators: list[str], trials: int, ec
     points = []
     # per power group: the zoom estimator's Dirichlet interpolation holds (trials, 33, K) complex128
     est = {m: torch.cat([estimate_range_m(Y[i * trials:(i + 1) * trials], su.window_bins.start, 1 / s.pulse_length_s,
-                                          su.chirp_rate_hz_s, c.scene.gate_m, m, sim.level.dft_length)
+                                          su.chirp_rate_hz_s, c.scene.gate_m, m, sim.level.dft_length, su.range_window)
                          for i in range(n_pts)]) for m in estimators}
     errors = {m: v - out.true_range_m for m, v in est.items()}
     for i in range(n_pts):
@@ -171,7 +171,7 @@ def _deterministic_error(c: Any, centre: float, resolution: float, estimators: l
     result = {}
     for m in estimators:
         err = estimate_range_m(out.spectrum, su.window_bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s,
-                               c.scene.gate_m, m, sim.level.dft_length) - out.true_range_m
+                               c.scene.gate_m, m, sim.level.dft_length, su.range_window) - out.true_range_m
         result[m] = {"rms_m": float(err.pow(2).mean().sqrt()), "max_m": float(err.abs().max())}
     return result
 
