@@ -286,3 +286,33 @@ def test_every_level_agrees_with_passband_with_hann(short_cfg, detector, levels,
             + offset, (level, got["output_snr_db"], ref["output_snr_db"], offset)
         noise_offset = abs(got_rect["noise_power"] / ref_rect["noise_power"] - 1)
         assert got["noise_power"] == pytest.approx(ref["noise_power"], rel=0.04 + noise_offset), level
+
+
+@pytest.mark.parametrize("name", ["hann", "blackman_harris"])
+def test_budget_range_spread_with_a_window_against_the_beat_level(short_cfg, name):
+    """The budget's linearised spread with the window's correlated noise (``|W^T g|**2*N_bin/2``)
+    against the beat level's RMSE over 2000 trials at 20 dB (its standard error
+    ``rmse/sqrt(2*trials)``; within 3 of them), and the budget's noise-free bias near zero."""
+    base = ["receiver.detector=iq", "sim.trials=2000", "sim.pulses=1", f"receiver.window={name}"]
+    cfg = short_cfg(*base)
+    r, p = on_bin_range_m(cfg, 17.3), power_for_snr_w(cfg, 20.0)
+    budget = Simulator.from_config(short_cfg(*base, "sim.fidelity=budget"), range_m=r, input_power_w=p).run(
+        progress=False).results
+    beat = Simulator.from_config(short_cfg(*base, "sim.fidelity=beat"), range_m=r, input_power_w=p).run(
+        progress=False).results
+    se = beat["range_rmse_m"] / math.sqrt(2 * 2000)
+    assert abs(budget["range_rmse_m"] - beat["range_rmse_m"]) < 3 * se, (budget["range_rmse_m"], beat["range_rmse_m"])
+    assert abs(budget["range_bias_m"]) < 1e-4
+
+
+def test_auto_with_a_window(cfg):
+    """A range window leaves the calibration (rect) but not the exact levels; the Taylor keys count
+    only with the Taylor window."""
+    from torchladar.levels.auto import uncovered_options
+
+    assert uncovered_options(cfg("receiver.window=hann")) == ["receiver.window"]
+    assert uncovered_options(cfg("receiver.window=hann", "receiver.taylor_nbar=6")) == ["receiver.window"]
+    assert set(uncovered_options(cfg("receiver.window=taylor", "receiver.taylor_nbar=6"))) == {
+        "receiver.window", "receiver.taylor_nbar"}
+    sim = Simulator.from_config(cfg("sim.fidelity=auto", "receiver.detector=iq", "receiver.window=hann"))
+    assert sim.fidelity == "budget" and "exact by construction" in sim.fidelity_reason
