@@ -162,6 +162,17 @@ def windowed_threshold_factor(far_bins: int, kernel: tuple[float, ...], pfa: flo
     return float(quadratic_form_factor((mu / (far_bins * cov.diagonal().mean())).unsqueeze(0), pfa)[0])
 
 
+def threshold_factor(su) -> float:
+    """The simple threshold's factor over a trial's noise floor for a setup ``su`` (coherent
+    integration; :func:`torchladar.readout.detection_threshold`): ``-ln(Pfa)``, or with a range
+    window :func:`windowed_threshold_factor` for the noise floor of correlated bins."""
+    pfa = float(su.cfg.receiver.detection_pfa)
+    window = su.range_window
+    if window is None:
+        return -math.log(pfa)
+    return windowed_threshold_factor(len(su.window_bins) - (2 * GUARD_BINS + 1), window.kernel, pfa)
+
+
 def cfar(power: torch.Tensor, cfg, window=None) -> tuple[torch.Tensor, torch.Tensor]:
     """``receiver.cfar`` on ``power`` (..., K): the exceeding cells and the noise level of each;
     ``window``: the range window of the bins (cell averaging's factor for its correlated cells,

@@ -13,11 +13,11 @@ from typing import Any
 import torch
 
 from torchladar.budget import beat_frequency_hz, range_from_beat_m
-from torchladar.cfar import detection_list, score, windowed_threshold_factor
+from torchladar.cfar import detection_list, score, threshold_factor
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import wilson_interval
 from torchladar.directions import Direction, combined_estimate, up_down_results
-from torchladar.estimation import GUARD_BINS, detected, estimate_range_m, power_spectrum, snr_of_moments, trial_levels
+from torchladar.estimation import detected, estimate_range_m, power_spectrum, snr_of_moments, trial_levels
 from torchladar.impairments import noncoherent_threshold_factor
 from torchladar.levels.common import Setup
 from torchladar.moments import RunningMoments
@@ -123,10 +123,7 @@ def detection_threshold(setup: Setup, pulses: int | None = None) -> float:
     pfa = setup.cfg.receiver.detection_pfa
     if setup.impairments.noncoherent:
         return noncoherent_threshold_factor(pfa, len(setup.direction_pulses) if pulses is None else pulses)
-    if setup.range_window is not None:  # the floor of correlated bins spreads more (torchladar.cfar)
-        far = len(setup.window_bins) - (2 * GUARD_BINS + 1)
-        return windowed_threshold_factor(far, setup.range_window.kernel, float(pfa))
-    return -math.log(pfa)
+    return threshold_factor(setup)  # -ln(Pfa); with a range window, the factor for its correlated bins
 
 
 def axes(setup: Setup) -> tuple[torch.Tensor, torch.Tensor]:

@@ -34,6 +34,7 @@ import math
 
 import torch
 
+from torchladar.cfar import threshold_factor
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import marcum_q1
 from torchladar.estimation import GUARD_BINS, estimate_range_m
@@ -51,13 +52,8 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     if imp.doppler_hz != 0.0 and pulses > 1 and not level.envelope:
         tone = tone * pulse_doppler_phase(imp.doppler_hz, pulses, imp.pri_s).mean()
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
-    n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse, after the range window
+    n_bin, n_raw = noise_per_bin(level, tone)
     window = su.range_window
-    n_raw = n_bin if window is None else level.expected_noise_per_bin(windowed=False)  # before it
-    if getattr(cfg.receiver, "adc_bits", None) is not None:
-        q = adc_noise_per_bin(level, tone, n_raw)  # white: the window keeps its noise gain of it
-        n_bin, n_raw = (n_bin + q, n_raw + q) if window is None else (n_bin + q * window.noise_gain, n_raw + q)
-    n_bin, n_raw = n_bin / pulses, n_raw / pulses
     tone = su.windowed(tone)
     trials = cfg.sim.trials
     # one row per distinct scene: a fixed scene is computed once (its trials are all the same)
@@ -83,11 +79,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     snr_bin = torch.where(n_bin > 0, sig_bin / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)),
                           torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
     rmse, spread = range_error_m(tone, n_raw, snr_bin, bias, kt, level)
-    eta = -math.log(cfg.receiver.detection_pfa)
-    if window is not None:  # the simulated detector's factor for the window (torchladar.readout.detection_threshold)
-        from torchladar.readout import detection_threshold
-
-        eta = detection_threshold(su)
+    eta = threshold_factor(su)
     if imp.target in ("speckle", "mixture") and not level.envelope:
         k = 0.0 if imp.target == "speckle" else imp.rician_k
         steady = snr_bin * (k / (k + 1.0)) / gain  # the glint part's power over N_bin
@@ -105,6 +97,21 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         "detection_probability_ci95": [float(pd.mean())] * 2,  # an expectation: no Monte Carlo spread
         "range_estimates_m": est.expand(trials) if rows == 1 else est,
     }
+
+
+def noise_per_bin(level, tone: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``E|N_k|**2`` per bin of the integrated spectrum, ``(scenes,)``, after the range window
+    (``receiver.window``) and before it (the same without one): the level's noise model (with a
+    window, its profile weighted by ``w**2``) plus the ADC's white ``q**2/12`` (times ``mean(w**2)``),
+    over the pulses. ``tone``: the unwindowed noise-free bins (the ADC's model rebuilds the beat)."""
+    su = level.setup
+    window, pulses = su.range_window, su.cfg.sim.pulses
+    n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse, after the range window
+    n_raw = n_bin if window is None else level.expected_noise_per_bin(windowed=False)
+    if getattr(su.cfg.receiver, "adc_bits", None) is not None:
+        q = adc_noise_per_bin(level, tone, n_raw)
+        n_bin, n_raw = (n_bin + q, n_raw + q) if window is None else (n_bin + q * window.noise_gain, n_raw + q)
+    return n_bin / pulses, n_raw / pulses
 
 
 #: the budget's ADC model holds while the expected peak (the noise-free beat's plus this many sigma)
