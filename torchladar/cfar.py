@@ -13,6 +13,11 @@ and its score against the truth afterwards.
   ``alpha`` solves ``Pfa = prod_{i=0}^{rank-1} (M - i)/(M - i + alpha)`` (Rohling 1983), by bisection;
 * ``none``: no CFAR (the default).
 
+With a range window (``receiver.window``) neighbouring cells' noise is correlated: cell averaging's
+factor is then computed for the window's correlation (:func:`windowed_ca_alpha`, exact for noise
+white before the window, the guard cells spanning the window's reach), and ``os``, whose factor
+assumes independent cells, is refused.
+
 The design ``receiver.cfar.pfa`` is the per-cell probability that a noise cell exceeds its
 threshold. The cells that exceed it are grouped into detections: a detection is an exceeding
 cell that is a local maximum (at least both neighbours' power), its range interpolated by the
@@ -29,6 +34,7 @@ Pfa), and a detection that matches no target is listed with ``target = -1``.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -87,10 +93,95 @@ def os_cfar(power: torch.Tensor, pfa: float, train: int = 16, guard: int = 2, ra
     return power.to(torch.float64) > threshold, threshold
 
 
-def cfar_threshold(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
-    """``receiver.cfar``'s threshold ``alpha*N`` and noise level ``N`` of each cell of ``power`` (..., K)."""
+@functools.lru_cache(maxsize=16)
+def windowed_ca_alpha(bins: int, kernel: tuple[float, ...], train: int, guard: int, pfa: float) -> torch.Tensor:
+    """The CA-CFAR factor of each of ``bins`` cells for noise that was white before a range window
+    of taps ``kernel`` (:attr:`~torchladar.windows.RangeWindow.kernel`), ``(bins,)`` float64.
+
+    The windowed noise is ``z = W n`` (W the bins' convolution, zero outside the window: the edges
+    included), of covariance ``C = W W^T``. With ``guard`` at least the window's reach (2M bins)
+    the cell under test is independent of its training cells ``T``, whose mean power ``N`` is a
+    quadratic form of a Gaussian vector, so (the Laplace transform of a quadratic form)::
+
+        P(|z_i|**2 > alpha*N) = E[exp(-alpha*N/C_ii)] = prod_j 1/(1 + alpha*mu_j/(m*C_ii)),
+
+    ``mu_j`` the eigenvalues of ``C[T, T]``, ``m = |T|``; solved for ``alpha`` by bisection. For
+    independent cells (``C = I``) it is ``m*(Pfa**(-1/m) - 1)``: cell averaging's own factor."""
+    cov = window_covariance(bins, kernel)
+    idx = torch.arange(bins)
+    cells = torch.cat([idx.unsqueeze(-1) - guard - train + torch.arange(train),
+                       idx.unsqueeze(-1) + guard + 1 + torch.arange(train)], dim=-1)  # (bins, 2*train)
+    inside = (cells >= 0) & (cells < bins)
+    safe = cells.clamp(0, bins - 1)
+    sub = cov[safe.unsqueeze(-1), safe.unsqueeze(-2)] * (inside.unsqueeze(-1) & inside.unsqueeze(-2))
+    mu = torch.linalg.eigvalsh(sub).clamp_min(0.0)  # (bins, 2*train); the cells off the edge give 0
+    return quadratic_form_factor(mu / (inside.sum(-1, keepdim=True) * cov.diagonal().unsqueeze(-1)), pfa)
+
+
+def window_covariance(bins: int, kernel: tuple[float, ...]) -> torch.Tensor:
+    """``C = W W^T`` (float64, ``(bins, bins)``): the covariance of white noise of unit power per
+    bin after the range window's convolution ``W`` (taps ``kernel``, zero outside the bins)."""
+    M = (len(kernel) - 1) // 2
+    c = torch.tensor(kernel, dtype=torch.float64)
+    idx = torch.arange(bins)
+    w = torch.zeros(bins, bins, dtype=torch.float64)
+    for j in range(-M, M + 1):  # W[k, k - j] = c_j
+        rows = idx[(idx - j >= 0) & (idx - j < bins)]
+        w[rows, rows - j] = c[j + M]
+    return w @ w.T
+
+
+def quadratic_form_factor(scale: torch.Tensor, pfa: float) -> torch.Tensor:
+    """``alpha`` per row of ``scale`` (..., m) with ``prod_j 1/(1 + alpha*scale_j) = pfa`` (bisection):
+    the probability that an exponential cell of unit mean exceeds ``alpha`` times an independent
+    Gaussian quadratic form whose normalised eigenvalues are ``scale``."""
+    log_pfa = math.log(pfa)
+    shape = scale.shape[:-1]
+    lo, hi = torch.zeros(shape, dtype=torch.float64), torch.ones(shape, dtype=torch.float64)
+    while bool((-(torch.log1p(hi.unsqueeze(-1) * scale)).sum(-1) > log_pfa).any()):
+        hi = hi * 2
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        above = -(torch.log1p(mid.unsqueeze(-1) * scale)).sum(-1) > log_pfa  # Pfa(mid) still above the design
+        lo, hi = torch.where(above, mid, lo), torch.where(above, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+@functools.lru_cache(maxsize=16)
+def windowed_threshold_factor(far_bins: int, kernel: tuple[float, ...], pfa: float) -> float:
+    """The simple threshold's factor over a trial's noise floor (the mean of its ``far_bins`` bins
+    far from the peak, :func:`~torchladar.estimation.trial_levels`) with a range window of taps
+    ``kernel``: :func:`quadratic_form_factor` of that mean's eigenvalues (the interior covariance of
+    ``far_bins`` contiguous bins: the floor's bins are far from the cell, and from the range window's
+    edges but for a few), so that a noise cell exceeds it with probability ``pfa``. The window's
+    correlated bins make the floor spread more than ``far_bins`` independent ones would (-ln(Pfa),
+    which treats it as known, would give 1.14 Pfa for Blackman-Harris at Pfa 1e-3)."""
+    M = (len(kernel) - 1) // 2
+    cov = window_covariance(far_bins + 2 * M, kernel)[M:M + far_bins, M:M + far_bins]  # interior: no edge taper
+    mu = torch.linalg.eigvalsh(cov).clamp_min(0.0)
+    return float(quadratic_form_factor((mu / (far_bins * cov.diagonal().mean())).unsqueeze(0), pfa)[0])
+
+
+def threshold_factor(su) -> float:
+    """The simple threshold's factor over a trial's noise floor for a setup ``su`` (coherent
+    integration; :func:`torchladar.readout.detection_threshold`): ``-ln(Pfa)``, or with a range
+    window :func:`windowed_threshold_factor` for the noise floor of correlated bins."""
+    pfa = float(su.cfg.receiver.detection_pfa)
+    window = su.range_window
+    if window is None:
+        return -math.log(pfa)
+    return windowed_threshold_factor(len(su.window_bins) - (2 * GUARD_BINS + 1), window.kernel, pfa)
+
+
+def cfar_threshold(power: torch.Tensor, cfg, window=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``receiver.cfar``'s threshold ``alpha*N`` and noise level ``N`` of each cell of ``power`` (..., K);
+    ``window``: the range window of the bins (cell averaging's factor for its correlated cells,
+    :func:`windowed_ca_alpha`; validation refuses ``os`` with a window)."""
     if cfg.method == "ca":
         noise, m = ca_noise(power, cfg.train, cfg.guard)
+        if window is not None:
+            alpha = windowed_ca_alpha(power.shape[-1], window.kernel, cfg.train, cfg.guard, float(cfg.pfa))
+            return alpha.to(power.device) * noise, noise
         alpha = m * (cfg.pfa ** (-1 / m) - 1)
     else:
         noise = os_noise(power, cfg.train, cfg.guard, cfg.rank)
@@ -98,19 +189,19 @@ def cfar_threshold(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor
     return alpha * noise, noise
 
 
-def cfar(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
+def cfar(power: torch.Tensor, cfg, window=None) -> tuple[torch.Tensor, torch.Tensor]:
     """``receiver.cfar`` on ``power`` (..., K): the exceeding cells and the noise level of each."""
-    threshold, noise = cfar_threshold(power, cfg)
+    threshold, noise = cfar_threshold(power, cfg, window)
     return power > threshold, noise
 
 
 def detection_list(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, first_bin: int, to_range_m,
-                   dft_length: int | None) -> dict[str, torch.Tensor]:
+                   dft_length: int | None, window=None) -> dict[str, torch.Tensor]:
     """:func:`bin_detections` on the DFT's bins, or with ``receiver.cfar.oversample`` > 1
-    :func:`oversampled_detections`."""
+    :func:`oversampled_detections`; ``window``: the range window of the bins."""
     if getattr(cfg, "oversample", 1) > 1:
-        return oversampled_detections(spectrum, power, cfg, first_bin, to_range_m, dft_length)
-    return bin_detections(spectrum, power, cfg, estimator, first_bin, to_range_m, dft_length)
+        return oversampled_detections(spectrum, power, cfg, first_bin, to_range_m, dft_length, window)
+    return bin_detections(spectrum, power, cfg, estimator, first_bin, to_range_m, dft_length, window)
 
 
 def local_peaks(hit: torch.Tensor, power: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -121,7 +212,7 @@ def local_peaks(hit: torch.Tensor, power: torch.Tensor) -> tuple[torch.Tensor, t
 
 
 def oversampled_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, first_bin: int, to_range_m,
-                           dft_length: int) -> dict[str, torch.Tensor]:
+                           dft_length: int, window=None) -> dict[str, torch.Tensor]:
     """Detections on the spectrum interpolated ``F = receiver.cfar.oversample`` times finer than the
     bins (:func:`~torchladar.estimation.oversampled_spectrum`: zero padding), which tells apart two
     targets whose peaks fall in adjacent bins. Each interpolated cell is tested against the CFAR
@@ -129,12 +220,13 @@ def oversampled_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, fir
     assumes; an interpolated noise cell has the bins' exponential distribution, so the per-cell
     Pfa holds for each interpolated cell). A detection's range is the maximiser of ``|Y(nu)|**2``
     near its cell (the ``zoom`` refinement, whatever ``receiver.estimator``: the three-bin
-    estimators assume bins one apart). ``bin``: the detection's nearest bin; ``hit`` is per
+    estimators assume bins one apart; a windowed spectrum is a time-limited signal's too, so its
+    DTFT interpolates the same way). ``bin``: the detection's nearest bin; ``hit`` is per
     interpolated cell, ``oversample`` says how many per bin."""
     from torchladar.estimation import _zoom  # noqa: PLC0415
 
     F = cfg.oversample
-    threshold, noise = cfar_threshold(power, cfg)
+    threshold, noise = cfar_threshold(power, cfg, window)
     fine = oversampled_spectrum(spectrum, F, dft_length)
     fine_power = fine.real.square() + fine.imag.square()
     nearest = (torch.arange(fine.shape[-1], device=power.device) + F // 2) // F  # each cell's nearest bin
@@ -151,14 +243,14 @@ def oversampled_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, fir
 
 
 def bin_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, first_bin: int, to_range_m,
-                   dft_length: int | None) -> dict[str, torch.Tensor]:
+                   dft_length: int | None, window=None) -> dict[str, torch.Tensor]:
     """The detections of each trial of ``spectrum`` (trials, K), of powers ``power`` (float64,
     :func:`~torchladar.estimation.power_spectrum`): columns ``row`` (the trial's
     row in the chunk), ``bin``, ``range_m``, ``power_db``, ``snr_db`` (one entry per detection),
     and per cell the exceedances ``hit`` (trials, K). ``first_bin``: the window's first DFT bin;
     ``to_range_m``: fractional DFT bin -> range; ``dft_length``: the DFT's length (the
-    estimators' bias correction)."""
-    hit, noise = cfar(power, cfg)
+    estimators' bias correction); ``window``: the range window of the bins (the estimators' form for it)."""
+    hit, noise = cfar(power, cfg, window)
     K = power.shape[-1]
     row, k = local_peaks(hit, power)
     # the estimator on each detection's cell and neighbours (edges: the cell alone)
@@ -166,7 +258,7 @@ def bin_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, 
     three = spectrum[row.unsqueeze(-1), lo.unsqueeze(-1) + torch.arange(3, device=k.device)]
     method = "candan" if estimator == "zoom" else estimator
     if len(k):
-        centre, delta = interpolate_peak(three, method, dft_length)
+        centre, delta = interpolate_peak(three, method, dft_length, window)
         delta = torch.where(centre == (k - lo), delta.double(), torch.zeros_like(delta, dtype=torch.float64))
     else:
         delta = torch.zeros(0, dtype=torch.float64)

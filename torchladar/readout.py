@@ -13,7 +13,7 @@ from typing import Any
 import torch
 
 from torchladar.budget import beat_frequency_hz, range_from_beat_m
-from torchladar.cfar import detection_list, score
+from torchladar.cfar import detection_list, score, threshold_factor
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import wilson_interval
 from torchladar.directions import Direction, combined_estimate, up_down_results
@@ -136,14 +136,16 @@ def detection_threshold(setup: Setup, pulses: int | None = None) -> float:
     """The detector's threshold over a trial's noise level: ``-ln(Pfa)``, or for the mean of L
     exponential noise powers :func:`~torchladar.impairments.noncoherent_threshold_factor` of L looks:
     the ``pulses`` (default: the direction's) of non-coherent integration, times the M modes combined
-    in power (``system.mode_combining = incoherent``, docs/physics.md, section 9)."""
+    in power (``system.mode_combining = incoherent``, docs/physics.md, section 9); or with a range
+    window (``receiver.window``) :func:`~torchladar.cfar.windowed_threshold_factor` (the noise floor of
+    correlated bins)."""
     pfa = setup.cfg.receiver.detection_pfa
     modes = incoherent_modes(setup.system)
     if setup.impairments.noncoherent:
         return noncoherent_threshold_factor(pfa, modes * (len(setup.direction_pulses) if pulses is None else pulses))
     if modes > 1:
         return noncoherent_threshold_factor(pfa, modes)
-    return -math.log(pfa)
+    return threshold_factor(setup)  # -ln(Pfa); with a range window, the factor for its correlated bins
 
 
 def axes(setup: Setup) -> tuple[torch.Tensor, torch.Tensor]:
@@ -198,7 +200,8 @@ class RunReadout:
             setup = direction.level.setup
             kt = self.true_idx[d][trials.start:trials.stop]
             est = estimate_range_m(Y[d], setup.window_bins.start, 1 / s.pulse_length_s, setup.chirp_rate_hz_s,
-                                   setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length)
+                                   setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length,
+                                   setup.range_window)
             power = power_spectrum(Y[d])  # once per chunk and direction: levels, mean power, CFAR
             others = None if self.target_idx is None else self._rows(self.target_idx[d], trials)
             levels = trial_levels(None, kt, power, None if others is None else torch.round(others[:, 1:]).long())
@@ -241,7 +244,7 @@ class RunReadout:
         T = setup.system.pulse_length_s
         to_range = lambda at: range_from_beat_m(at / T, setup.chirp_rate_hz_s, setup.scene.gate_m)  # noqa: E731
         det = detection_list(Y, power, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
-                             self.directions[d].level.dft_length)
+                             self.directions[d].level.dft_length, setup.range_window)
         sc = score(det, kt, self.cfar.match_bins)
         matched = sc["matched"]
         if matched.ndim == 2:  # several targets: each one's count, the first's as the scalar figure
@@ -319,7 +322,7 @@ def closed_form_outcome(level, facts: dict[str, Any]) -> Outcome:
     true_range, _, true_idx = truth(setup, setup.cfg.sim.trials)
     cf = closed_form(level, true_idx)
     est = cf.pop("range_estimates_m")
-    Y = level.tone_bins(setup.scene)
+    Y = setup.windowed(level.tone_bins(setup.scene))
     Y = Y.expand(setup.cfg.sim.trials, -1) if Y.shape[0] == 1 else Y
     results = dict(facts)
     results.update(cf)

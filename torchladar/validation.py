@@ -377,11 +377,43 @@ def validate_receiver(r: Any) -> None:
            "receiver.detection_pfa", r.detection_pfa, "must be in (0, 1)")
     if getattr(r, "cfar", None) is not None:
         validate_cfar(r.cfar)
+    validate_window(r)
     if hasattr(r, "integration"):
         _choice(r, "receiver", "integration", ("coherent", "noncoherent"))
         _check(r.integration == "coherent" or r.estimator == "parabolic", "receiver.integration", r.integration,
                f"noncoherent integration keeps only |Y|, so it needs receiver.estimator = parabolic (got "
                f"{r.estimator!r}: candan, quinn and zoom interpolate the complex bins)")
+
+
+def validate_window(r: Any) -> None:
+    """``receiver.window`` (:mod:`torchladar.windows`), the Taylor window's ``taylor_nbar`` and
+    ``taylor_sll_db``, and the estimator it needs: ``quinn``'s correction is the rectangular
+    window's, so it is refused with any other."""
+    from torchladar.windows import WINDOWS  # noqa: PLC0415
+
+    if not hasattr(r, "window"):
+        return
+    _choice(r, "receiver", "window", WINDOWS)
+    nbar, sll = getattr(r, "taylor_nbar", 4), getattr(r, "taylor_sll_db", 30.0)
+    _check(isinstance(nbar, int) and not isinstance(nbar, bool) and 2 <= nbar <= 64, "receiver.taylor_nbar", nbar,
+           "must be an integer in [2, 64] (the Taylor window's nearly equal sidelobes)")
+    _check(isinstance(sll, (int, float)) and not isinstance(sll, bool) and 13.0 <= sll <= 120.0,
+           "receiver.taylor_sll_db", sll, "must be a sidelobe level in [13, 120] dB below the peak")
+    _check(r.window == "rect" or r.estimator != "quinn", "receiver.estimator", r.estimator,
+           f"quinn's correction assumes the rectangular window, and receiver.window = {r.window!r}: use candan "
+           "(inverted for the window), parabolic or zoom")
+    c = getattr(r, "cfar", None)
+    if r.window == "rect" or c is None or c.method == "none":
+        return
+    from torchladar.windows import range_window  # noqa: PLC0415
+
+    reach = 2 * range_window(r).half_width
+    _check(c.method == "ca", "receiver.cfar.method", c.method,
+           f"the ordered statistic's factor assumes independent cells, and receiver.window = {r.window!r} "
+           "correlates neighbouring bins: use ca (its factor is computed for the window)")
+    _check(c.guard >= reach, "receiver.cfar.guard", c.guard,
+           f"must be at least {reach} with receiver.window = {r.window!r}: the window correlates bins up to {reach} "
+           "apart, and the cell under test must be independent of its training cells")
 
 
 #: the ADC resolutions ``receiver.adc_bits`` accepts
@@ -845,6 +877,10 @@ def _validate(cfg: Any) -> None:
                           f"system.chirp_nonlinearity_hz = {cfg.system.chirp_nonlinearity_hz!r}) is invalid for "
                           "experiment=chirp_nonlinearity: it compares a nonlinear chirp with the linear one; use "
                           "polynomial or sinusoidal with a peak error > 0")
+    if getattr(cfg.receiver, "window", "rect") != "rect" and "quinn" in getattr(cfg.experiment, "estimators", ()):
+        _check(False, "experiment.estimators", list(cfg.experiment.estimators),
+               f"quinn's correction assumes the rectangular window, and receiver.window = {cfg.receiver.window!r}: "
+               "leave quinn out (candan, parabolic, zoom take the window)")
     if cfg.experiment.name == "adc":
         _check(cfg.sim.fidelity in ("passband", "if", "baseband"), "sim.fidelity", cfg.sim.fidelity,
                "experiment=adc needs a level that quantises its samples: passband, if or baseband")

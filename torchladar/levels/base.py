@@ -114,11 +114,13 @@ class SampledLevel(Level):
         run noise-free for one pulse in float64, ``(1, K)`` complex128: the exact mean of a steady
         scene (:mod:`~torchladar.levels.exact_mean`). Without the ADC (``receiver.adc_bits``): the
         noise dithers the quantiser, whose mean output is then the input's; quantising the noise-free
-        signal would add distortion the noisy run does not have."""
+        signal would add distortion the noisy run does not have. Without the range window
+        (``receiver.window``): the levels apply it to their mean and noise together."""
         with torch.no_grad():
             level = cls(setup.noiseless_copy())
             if level.receiver.adc is not None:
                 level.receiver.back.pop("adc")
+            level.receiver.window = None  # the fast levels window their bins themselves
             y, _ = level.run_chunk(range(0, 1), pulses=1)
         return y.to(torch.complex128)
 

@@ -9,7 +9,9 @@ by N for N pulses. Then, as ``docs/conventions.md`` defines them,
 * range: the estimator applied to the noise-free spectrum gives the bias; the spread is eq.
   3-1, ``sigma_R = c/(2*B*sqrt(2*SNR))``; RMSE = sqrt(bias**2 + sigma_R**2);
 * detection: a known tone of SNR ``s`` in circular Gaussian noise exceeds ``eta = -ln(Pfa)``
-  times the noise power with probability ``Q1(sqrt(2*s), sqrt(2*eta))`` (Marcum Q).
+  times the noise power with probability ``Q1(sqrt(2*s), sqrt(2*eta))`` (Marcum Q); with a range
+  window (``receiver.window``) ``eta`` is the simulated detector's factor for it and the three
+  cells' noise, correlated by the window, is still taken as independent (an approximation).
 
 Exact in expectation for the linear receiver; for the envelope receiver only above threshold.
 
@@ -39,6 +41,7 @@ import math
 
 import torch
 
+from torchladar.cfar import threshold_factor
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.detection import marcum_q1
 from torchladar.estimation import GUARD_BINS, estimate_range_m
@@ -58,10 +61,9 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     gain = coherent_gain(imp.target, pulses, imp.rician_k, imp.rho) if not level.envelope else 1.0
     looks = incoherent_modes(s)  # M modes combined in power (I/Q only: validation._modes)
     gain, steady, diffuse = _modes_gain(imp, looks, pulses) if looks > 1 else (gain, 0.0, 0.0)
-    n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse
-    if getattr(cfg.receiver, "adc_bits", None) is not None:
-        n_bin = n_bin + adc_noise_per_bin(level, tone, n_bin)
-    n_bin = n_bin / pulses
+    n_bin, n_raw = noise_per_bin(level, tone)
+    window = su.range_window
+    tone = su.windowed(tone)
     trials = cfg.sim.trials
     # one row per distinct scene: a fixed scene is computed once (its trials are all the same)
     rows = max(tone.shape[0], n_bin.numel())
@@ -79,14 +81,14 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     snr = (S - N) / N if N > 0 else math.inf
     bins = su.window_bins
     est = estimate_range_m(tone, bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, su.scene.gate_m,
-                           cfg.receiver.estimator, level.dft_length)
+                           cfg.receiver.estimator, level.dft_length, window)
     truth = su.scene.range_m.expand(rows) if su.scene.range_m.numel() == 1 else su.scene.range_m
     bias = est - truth
     sig_bin = p.gather(-1, kt).squeeze(-1)
     snr_bin = torch.where(n_bin > 0, sig_bin / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)),
                           torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
-    rmse, spread = range_error_m(tone, n_bin, snr_bin, bias, kt, level)
-    eta = -math.log(cfg.receiver.detection_pfa)
+    rmse, spread = range_error_m(tone, n_raw, snr_bin, bias, kt, level)
+    eta = threshold_factor(su)
     if looks > 1:
         pd = detection_of_modes(p / gain, n_bin, kt, steady, diffuse, cfg.receiver.detection_pfa, looks)
     elif imp.target in ("speckle", "mixture") and not level.envelope:
@@ -106,6 +108,21 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         "detection_probability_ci95": [float(pd.mean())] * 2,  # an expectation: no Monte Carlo spread
         "range_estimates_m": est.expand(trials) if rows == 1 else est,
     }
+
+
+def noise_per_bin(level, tone: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``E|N_k|**2`` per bin of the integrated spectrum, ``(scenes,)``, after the range window
+    (``receiver.window``) and before it (the same without one): the level's noise model (with a
+    window, its profile weighted by ``w**2``) plus the ADC's white ``q**2/12`` (times ``mean(w**2)``),
+    over the pulses. ``tone``: the unwindowed noise-free bins (the ADC's model rebuilds the beat)."""
+    su = level.setup
+    window, pulses = su.range_window, su.cfg.sim.pulses
+    n_bin = level.expected_noise_per_bin()  # (scenes,) one pulse, after the range window
+    n_raw = n_bin if window is None else level.expected_noise_per_bin(windowed=False)
+    if getattr(su.cfg.receiver, "adc_bits", None) is not None:
+        q = adc_noise_per_bin(level, tone, n_raw)
+        n_bin, n_raw = (n_bin + q, n_raw + q) if window is None else (n_bin + q * window.noise_gain, n_raw + q)
+    return n_bin / pulses, n_raw / pulses
 
 
 #: the budget's ADC model holds while the expected peak (the noise-free beat's plus this many sigma)
@@ -249,19 +266,22 @@ def linearised_std_m(tone: torch.Tensor, n_bin: torch.Tensor, level) -> torch.Te
     """The configured estimator's range spread [m] above threshold, by error propagation: the
     estimate's gradient with respect to the noise-free window bins ``g`` (autograd through
     :func:`~torchladar.estimation.estimate_range_m`) and circular noise of ``E|N_k|**2 = N_bin``
-    give ``var = sum_k |g_k|**2 * N_bin/2``. None for an estimator autograd cannot follow."""
+    give ``var = sum_k |g_k|**2 * N_bin/2``; with a range window W (``receiver.window``) the
+    bins' noise is ``W n`` (``N_bin`` that of ``n``, before the window), so ``var = |W^T g|**2 * N_bin/2``. None for an estimator autograd cannot follow."""
     su = level.setup
     s = su.system
     y = tone.detach().to(torch.complex128).clone().requires_grad_(True)
     try:
         with torch.enable_grad():
             est = estimate_range_m(y, su.window_bins.start, 1 / s.pulse_length_s, su.chirp_rate_hz_s, su.scene.gate_m,
-                                   su.cfg.receiver.estimator, level.dft_length)
+                                   su.cfg.receiver.estimator, level.dft_length, su.range_window)
             (grad,) = torch.autograd.grad(est.sum(), y, allow_unused=True)
     except RuntimeError:
         return None
     if grad is None:
         return None
+    if su.range_window is not None:  # windowed noise W*n: var = |W^T g|**2 * N_bin/2 (W's kernel is symmetric)
+        grad = su.range_window(grad)
     return torch.sqrt((grad.abs() ** 2).sum(-1) * n_bin / 2)
 
 

@@ -299,9 +299,18 @@ def window_rows(setup: Setup, pulses: int, rate_hz: float) -> list[dict]:
     dt = setup.sim.dtype
     what = "mean of |Y|^2 over" if setup.impairments.noncoherent else "mean of"
     return [dict(stage="range_spectrum", domain="spectrum", rate_hz=rate_hz, shape=[pulses, K], dtype=dt,
-                 note=f"bins 1..{K} of the range window only"),
+                 note=f"bins 1..{K} of the range window only")] + window_row(setup, pulses, rate_hz) + [
             dict(stage="integration", domain="spectrum", rate_hz=rate_hz, shape=[K], dtype=dt,
                  note="skipped: one pulse" if pulses == 1 else f"{what} {pulses} pulses")]
+
+
+def window_row(setup: Setup, pulses: int, rate_hz: float) -> list[dict]:
+    """The plan's row for the range window (``receiver.window``; none for rect)."""
+    window = setup.range_window
+    if window is None:
+        return []
+    return [dict(stage="window", domain="spectrum", rate_hz=rate_hz, shape=[pulses, len(setup.window_bins)],
+                 dtype=setup.sim.dtype, note=window.describe())]
 
 
 def impairment_rows(setup: Setup, pulses: int, rate_hz: float, bins: int) -> list[dict]:
