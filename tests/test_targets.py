@@ -145,13 +145,15 @@ def test_results_name_the_targets(short_cfg):
     assert [t["phase_rad"] for t in targets] == pytest.approx([0.0, 1.0])
 
 
-def resolution_run(short_cfg, separation_cells: float, trials: int, tmp_path, *overrides):
-    """Two equal targets ``separation_cells`` apart at 20 dB output SNR each (I/Q, beat level),
-    random relative phases per trial, searched by CA-CFAR on a spectrum oversampled twice."""
+def resolution_run(short_cfg, separation_bins: float, trials: int, tmp_path, window: str = "rect"):
+    """Two equal targets ``separation_bins`` apart at 20 dB output SNR each (I/Q, beat level),
+    random relative phases per trial, searched by CA-CFAR on a spectrum oversampled twice, its guard
+    cells (4) wide enough to keep the neighbour's main lobe out of the training cells."""
     cfg = short_cfg("receiver.detector=iq", "sim.fidelity=beat", "sim.pulses=1", f"sim.trials={trials}",
-                    "receiver.cfar.method=ca", "receiver.cfar.oversample=2", *overrides)
+                    "receiver.cfar.method=ca", "receiver.cfar.oversample=2", "receiver.cfar.guard=4",
+                    f"receiver.window={window}", f"receiver.estimator={'candan' if window == 'rect' else 'zoom'}")
     first = on_bin_range_m(cfg, 17.64)
-    truth = torch.tensor([first, first + separation_cells * CELL_M], dtype=torch.float64)
+    truth = torch.tensor([first, first + separation_bins * CELL_M], dtype=torch.float64)
     phases = torch.rand(trials, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64) * 2 * math.pi
     scene = Scene(truth.expand(trials, 2), cfg.scene.gate_m, power_for_snr_w(cfg, 20.0), phases)
     out = Simulator(cfg, scene).run(progress=False, detections_file=tmp_path / "detections.parquet")
@@ -165,21 +167,27 @@ def errors_cells(found: pd.DataFrame, truth: torch.Tensor, target: int) -> pd.Se
     return error.groupby(mine.trial).agg(lambda e: e.loc[e.abs().idxmin()])
 
 
+#: a window's resolution cell in bins: its -3 dB main-lobe width over rect's (python -m tools.window_numbers)
+CELL_BINS = {"rect": 1.0, "hann": 1.44 / 0.886}
+
+
 @pytest.mark.slow
-def test_two_targets_one_and_a_half_cells_apart_are_resolved(short_cfg, tmp_path):
-    """The resolution target, rect window, 2000 trials (``python -m tools.targets_numbers``): at 1.5
-    cells both targets are detected in >= 99 % of the trials (measured 99.10 %, Wilson interval
-    98.58-99.43 %), each with a range bias and RMS error within 0.1 cell (measured -0.006/+0.004 and
-    0.058 cells). At 0.5 cell they are one peak, or (opposite phases) two lobes 0.65 cell either side
-    of their middle, 0.4 cell off each target: resolved, both within 0.25 cell, in at most 1 % of
-    the trials (measured 0.50 %)."""
-    res, found, truth = resolution_run(short_cfg, 1.5, 2000, tmp_path)
+@pytest.mark.parametrize("window", ["rect", "hann"])
+def test_two_targets_one_and_a_half_cells_apart_are_resolved(short_cfg, tmp_path, window):
+    """The resolution target, 2000 trials (``python -m tools.targets_numbers``): at 1.5 resolution
+    cells both targets are detected in >= 99 % of the trials (measured rect 99.10 %, Hann 100 %),
+    each with a range bias and RMS error within 0.1 cell (measured at most 0.006 and 0.059 cells rect,
+    0.001 and 0.038 Hann cells). At 0.5 cell they are one peak, or (opposite phases) two lobes either
+    side of their middle, well off each target: resolved, both within a quarter of their separation
+    (0.125 cell), in at most 1 % of the trials (measured 0 rect, 0.55 % Hann)."""
+    cell = CELL_BINS[window]
+    res, found, truth = resolution_run(short_cfg, 1.5 * cell, 2000, tmp_path, window)
     assert res["cfar_all_targets_probability"] >= 0.99, res["cfar_all_targets_probability_ci95"]
     for target in (0, 1):
-        e = errors_cells(found, truth, target)
+        e = errors_cells(found, truth, target) / cell
         assert abs(e.mean()) < 0.1 and math.sqrt((e**2).mean()) < 0.1, (target, e.mean(), (e**2).mean() ** 0.5)
-    _, found, truth = resolution_run(short_cfg, 0.5, 2000, tmp_path)
-    close = [set(e.index[e.abs() <= 0.25]) for e in (errors_cells(found, truth, t) for t in (0, 1))]
+    _, found, truth = resolution_run(short_cfg, 0.5 * cell, 2000, tmp_path, window)
+    close = [set(e.index[e.abs() <= 0.125 * cell]) for e in (errors_cells(found, truth, t) for t in (0, 1))]
     assert len(close[0] & close[1]) <= 0.01 * 2000
 
 

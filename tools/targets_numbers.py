@@ -26,7 +26,11 @@ from test_chain import on_bin_range_m, power_for_snr_w  # noqa: E402
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
 TARGETS = ((12.3, -80.0, 0.0), (19.7, -86.0, 1.0))  # window bins, power [dBm], phase [rad]
 CELL_M = SPEED_OF_LIGHT_M_S / (2 * 260e6)
-RESOLVED_CELLS = 0.25  # two targets are resolved when each has a detection this close to it
+RESOLVED_FRACTION = 0.25  # two targets are resolved when each has a detection within this fraction of their separation
+GUARD_CELLS = 4  # CA-CFAR's guard cells: the neighbour's main lobe stays out of the training cells
+#: the Hann window's resolution cell in bins: its -3 dB main-lobe width over rect's (1.44/0.886,
+#: python -m tools.window_numbers)
+HANN_CELL_BINS = 1.44 / 0.886
 
 
 def cfg(*overrides):
@@ -57,11 +61,15 @@ def levels() -> None:
         print(f"  {det:8s} {level:9s} {rel(each, both):.2g}")
 
 
-def resolution(separation_cells: float, trials: int = 2000) -> None:
+def resolution(separation_cells: float, trials: int = 2000, window: str = "rect") -> None:
+    """Two equal targets ``separation_cells`` of the window's resolution cells apart (rect: one bin,
+    c/(2B); Hann: :data:`HANN_CELL_BINS`); errors in those cells."""
+    cell = HANN_CELL_BINS if window == "hann" else 1.0
     c = cfg("receiver.detector=iq", "sim.fidelity=beat", "sim.pulses=1", f"sim.trials={trials}",
-            "receiver.cfar.method=ca", "receiver.cfar.oversample=2")
+            "receiver.cfar.method=ca", "receiver.cfar.oversample=2", f"receiver.cfar.guard={GUARD_CELLS}",
+            f"receiver.window={window}", f"receiver.estimator={'candan' if window == 'rect' else 'zoom'}")
     first = on_bin_range_m(c, 17.64)
-    truth = torch.tensor([first, first + separation_cells * CELL_M], dtype=torch.float64)
+    truth = torch.tensor([first, first + separation_cells * cell * CELL_M], dtype=torch.float64)
     phases = torch.rand(trials, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64) * 2 * math.pi
     scene = Scene(truth.expand(trials, 2), c.scene.gate_m, power_for_snr_w(c, 20.0), phases)
     with tempfile.TemporaryDirectory() as d:
@@ -69,22 +77,25 @@ def resolution(separation_cells: float, trials: int = 2000) -> None:
         r = Simulator(c, scene).run(progress=False, detections_file=path).results
         found = pq.read_table(path).to_pandas()
     lo, hi = r["cfar_all_targets_probability_ci95"]
-    line = (f"  {separation_cells:.1f} cells: both detected {100 * r['cfar_all_targets_probability']:.2f} % "
+    line = (f"  {window:5s} {separation_cells:.1f} cells ({separation_cells * cell:.2f} bins): both detected {100 * r['cfar_all_targets_probability']:.2f} % "
             f"[{100 * lo:.2f}, {100 * hi:.2f}], per target {[round(100 * p, 2) for p in r['cfar_detection_probability_per_target']]} %")
     close = []
     for i in (0, 1):
         mine = found[found.target == i]
         if len(mine):
-            e = ((mine.range_m - float(truth[i])) / CELL_M).groupby(mine.trial).agg(lambda v: v.loc[v.abs().idxmin()])
+            e = ((mine.range_m - float(truth[i])) / (cell * CELL_M)).groupby(mine.trial).agg(lambda v: v.loc[v.abs().idxmin()])
             line += f"; target {i}: bias {e.mean():+.4f}, RMS {math.sqrt((e**2).mean()):.4f} cells"
-            close.append(set(e.index[e.abs() <= RESOLVED_CELLS]))
+            close.append(set(e.index[e.abs() <= RESOLVED_FRACTION * separation_cells]))
     both = len(close[0] & close[1]) if len(close) == 2 else 0
-    print(line + f"; resolved (both within {RESOLVED_CELLS} cell) {100 * both / trials:.2f} %")
+    print(line + f"; resolved (both within {RESOLVED_FRACTION * separation_cells:.3g} cell) {100 * both / trials:.2f} %")
 
 
 if __name__ == "__main__":
     torch.set_num_threads(1)
     levels()
-    print("resolution: two equal targets, 20 dB each, I/Q, beat level, CA-CFAR oversampled x2, 2000 trials")
-    for sep in (0.5, 1.0, 1.5, 2.0):
+    print(f"resolution: two equal targets, 20 dB each, I/Q, beat level, CA-CFAR (guard {GUARD_CELLS}) oversampled x2, "
+          f"2000 trials; a Hann cell is {HANN_CELL_BINS:.3f} bins")
+    for sep in (0.5, 1.0, 1.5, 2.0, 3.0):
         resolution(sep)
+    for sep in (0.5, 1.0, 1.5, 2.0):
+        resolution(sep, window="hann")

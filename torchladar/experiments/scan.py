@@ -49,9 +49,14 @@ GATE_MARGIN_CELLS = 3.0  # the gate opens this far short of the nearest scattere
 SIDELOBE_GUARD_CELLS = 8.0  # a detection this close to a stronger one may be its range sidelobe
 
 
+#: each range window's peak sidelobe level [dB] (``python -m tools.window_numbers``); taylor's is its design level
+PEAK_SIDELOBE_DB = {"rect": -13.26, "hann": -31.47, "hamming": -42.68, "blackman_harris": -92.0}
+
+
 def peak_sidelobe_db(cfg: Any) -> float:
-    """The range window's peak sidelobe level [dB]: the rect window's -13.26 dB."""
-    return -13.26
+    """The range window's (``receiver.window``) peak sidelobe level [dB]."""
+    window = getattr(cfg.receiver, "window", "rect")
+    return -float(cfg.receiver.taylor_sll_db) if window == "taylor" else PEAK_SIDELOBE_DB[window]
 
 
 def footprint_radius_m(cfg: Any) -> float:
