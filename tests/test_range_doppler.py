@@ -7,6 +7,8 @@ import math
 import pytest
 import torch
 
+from torchladar.simulator import Simulator
+
 from torchladar.range_doppler import (coherence_time_s, peak, range_doppler_map, unambiguous_velocity_m_s,
                                       velocity_m_s)
 
@@ -45,3 +47,103 @@ def test_the_experiment_reads_the_doppler_and_names_the_aliases(tmp_path):
         assert abs(row["doppler_estimate_hz"] - row["doppler_folded_hz"]) <= row["doppler_resolution_hz"]
     assert slow["velocity_estimate_m_s"] == pytest.approx(0.001, abs=res["velocity_resolution_m_s"])
     assert (tmp_path / "range_doppler.csv").is_file()
+
+
+# ------------------------------------------------------------------------ the 2-D CFAR on the map
+
+MOVING = ["receiver.detector=iq", "sim.fidelity=beat", "system=thesis_simulation", "sim.pulses=32",
+          "receiver.cfar.method=ca", "receiver.cfar.doppler=true"]
+
+
+def _within_binomial(count: int, cells: int, pfa: float) -> bool:
+    from scipy import stats
+
+    lo, hi = stats.binom.interval(0.99, cells, pfa)
+    return lo <= count <= hi
+
+
+def test_the_map_cfar_keeps_its_design_pfa_on_noise_maps():
+    """Maps of white complex Gaussian per-pulse spectra (40 maps of 16 x 300 = 1.9e5 cells,
+    the range edges included): the 2-D CA-CFAR's exceedances per cell lie in the 99 % binomial
+    interval of the design Pfa, and its training rectangle holds (2*(1+3)+1)*(2*(2+8)+1) - 3*5 cells."""
+    import types
+
+    from torchladar.range_doppler import rd_cfar, rd_noise
+
+    c = types.SimpleNamespace(train=8, guard=2, doppler_train=3, doppler_guard=1, pfa=1e-3)
+    g = torch.Generator().manual_seed(7)
+    per_pulse = torch.randn(40, 16, 300, dtype=torch.complex128, generator=g)
+    rd, _ = range_doppler_map(per_pulse, 1e-4)
+    hit, _ = rd_cfar(rd, c)
+    assert hit.numel() >= 1e5 and _within_binomial(int(hit.sum()), hit.numel(), c.pfa)
+    _, m = rd_noise(rd, c.train, c.guard, c.doppler_train, c.doppler_guard)
+    assert float(m[150]) == 9 * 21 - 3 * 5 and float(m[0]) == 9 * 11 - 3 * 3  # the range edge cuts it
+
+
+def test_the_simulated_maps_false_alarms_are_the_design_pfa(cfg):
+    """No target (beat level, I/Q, 32 pulses): the run's 2-D CFAR false-alarm rate over
+    >= 1e5 map cells is within the 99 % binomial interval of receiver.cfar.pfa."""
+    pfa = 1e-3
+    r = Simulator.from_config(cfg(*MOVING, "scene.input_power_dbm=-200", "sim.trials=16",
+                                  f"receiver.cfar.pfa={pfa}")).run(progress=False).results
+    cells, count = r["cfar_noise_cells"], r["cfar_false_alarms"]
+    assert cells >= 1e5 and _within_binomial(count, cells, pfa), r["cfar_false_alarm_rate"]
+
+
+@pytest.mark.parametrize("fidelity, chirp, velocity", [("beat", "up", 0.001), ("beat", "up", -0.0023), ("beat", "down", 0.0017),
+                                                     ("beat", "up_down", 0.0007), ("baseband", "down", 0.0017)])
+def test_a_moving_targets_detection_has_its_velocity(cfg, tmp_path, fidelity, chirp, velocity):
+    """A target moving at ``velocity`` (impairments.target_velocity_m_s, inside the unambiguous
+    +-lambda/(4*PRI) of each direction's map): each trial's strongest detection matched to the
+    target has the range rate within a tenth of the velocity resolution lambda/(2*N*PRI) (the
+    estimator on the Doppler cells), and Doppler and velocity obey f_D = -2*Rdot/lambda."""
+    out = Simulator.from_config(cfg(*MOVING, "scene.input_power_dbm=-90", "sim.trials=16",
+                                    f"system.chirp_direction={chirp}", f"sim.fidelity={fidelity}",
+                                    f"impairments.target_velocity_m_s={velocity}")).run(
+        progress=False, detections_file=tmp_path / "d.parquet")
+    import pandas as pd
+
+    s = out.results
+    assert s["cfar_detection_probability"] == 1.0
+    d = pd.read_parquet(tmp_path / "d.parquet")
+    assert {"doppler_hz", "velocity_m_s"} <= set(d.columns)
+    wavelength, pri = 1.319e-6, 10e-6
+    step = 2 if chirp == "up_down" else 1
+    n = 32 // step
+    resolution = wavelength / (2 * n * step * pri)
+    for _, one in d[d.target == 0].groupby(["trial", "chirp"]):
+        best = one.loc[one.power_db.idxmax()]
+        assert abs(best.velocity_m_s - velocity) < 0.1 * resolution, (best.velocity_m_s, velocity, resolution)
+    assert d.velocity_m_s.to_numpy() == pytest.approx(-wavelength * d.doppler_hz.to_numpy() / 2)
+    assert len(d[d.target == 0].groupby(["trial", "chirp"])) == 16 * (2 if chirp == "up_down" else 1)
+
+
+def test_without_the_map_the_detections_have_no_velocity(cfg, tmp_path):
+    Simulator.from_config(cfg(*MOVING[:-1], "scene.input_power_dbm=-95", "sim.trials=4")).run(
+        progress=False, detections_file=tmp_path / "d.parquet")
+    import pandas as pd
+
+    assert list(pd.read_parquet(tmp_path / "d.parquet").columns) == ["trial", "chirp", "range_m", "power_db",
+                                                                     "snr_db", "target"]
+
+
+@pytest.mark.parametrize("overrides, key", [
+    (["receiver.detector=envelope"], "receiver.detector"),
+    (["sim.fidelity=rician", "receiver.detector=envelope"], "receiver.detector"),
+    (["sim.fidelity=budget"], "sim.fidelity"),
+    (["sim.pulses=8"], "sim.pulses"),
+    (["receiver.cfar.method=os"], "receiver.cfar.method"),
+    (["receiver.cfar.oversample=2"], "receiver.cfar.oversample"),
+])
+def test_the_map_cfar_refuses_what_has_no_map_by_name(cfg, overrides, key):
+    from torchladar.config import ConfigError
+
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        Simulator.from_config(cfg(*MOVING, "scene.input_power_dbm=-95", "sim.trials=2", *overrides))
+
+
+def test_auto_runs_a_level_with_per_pulse_spectra(cfg):
+    from torchladar.validation import DOPPLER_CFAR_LEVELS
+
+    sim = Simulator.from_config(cfg(*MOVING, "sim.fidelity=auto", "scene.input_power_dbm=-95", "sim.trials=2"))
+    assert sim.fidelity in DOPPLER_CFAR_LEVELS and sim.doppler

@@ -181,8 +181,12 @@ def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: fl
     targets)`` for several targets): ``target`` per detection (the nearest target within
     ``match_bins``, or -1 for none), ``matched`` per trial (bool; ``(trials, targets)`` for several
     targets), and the false alarms: exceeding cells more than :data:`~torchladar.estimation.GUARD_BINS`
-    bins from every target's true bin, and the count of such cells."""
+    bins from every target's true bin, and the count of such cells (a range-Doppler ``hit``
+    ``(trials, N, K)``: every Doppler cell of such a range bin)."""
     hit = found["hit"]
+    doppler_cells = hit.shape[1] if hit.ndim == 3 else 1
+    if hit.ndim == 3:  # the map's exceedances per range bin (the false alarms below count its cells)
+        cells_hit, hit = hit.sum(1), hit.any(1)
     trials, K = hit.shape
     several = true_idx.ndim == 2
     kt = (true_idx if several else true_idx.reshape(-1, 1)).expand(trials, -1)  # (trials, targets)
@@ -193,5 +197,6 @@ def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: fl
     matched[found["row"][near], nearest[near]] = True
     cells = (torch.arange(K, device=hit.device) / found.get("oversample", 1)).reshape(1, K, 1)  # in bins
     far = ((cells - kt.unsqueeze(1)).abs() > GUARD_BINS).all(-1)
+    false_alarms = (hit & far).sum() if doppler_cells == 1 else (cells_hit * far).sum()
     return {"target": torch.where(near, nearest, -1), "matched": matched if several else matched[:, 0],
-            "false_alarms": (hit & far).sum(), "noise_cells": far.sum()}
+            "false_alarms": false_alarms, "noise_cells": far.sum() * doppler_cells}

@@ -131,6 +131,11 @@ class CfarConfig:
     # search a spectrum interpolated this many times finer than the bins (zero padding; 2 tells apart
     # targets in adjacent bins; ranges then by the zoom refinement); 1: the DFT's bins
     oversample: int = 1
+    # detect on the range-Doppler map (torchladar.range_doppler: 2-D CA-CFAR, the I/Q receiver and
+    # >= 2 pulses; the detections get doppler_hz and velocity_m_s); false: the integrated range spectrum
+    doppler: bool = False
+    doppler_train: int = 4  # doppler: training cells each side of the cell under test along Doppler
+    doppler_guard: int = 1  # doppler: guard cells each side along Doppler
 
 
 @dataclass
@@ -330,6 +335,12 @@ def register_configs() -> None:
 
 class ConfigError(ValueError):
     """A configuration value is out of range or inconsistent; the message names the key."""
+
+
+def doppler_cfar(cfg: Any) -> bool:
+    """Whether the run detects on the range-Doppler map (``receiver.cfar.doppler`` with a CFAR on)."""
+    c = getattr(getattr(cfg, "receiver", None), "cfar", None)
+    return c is not None and c.method != "none" and bool(getattr(c, "doppler", False))
 
 
 def custom_stages(cfg: Any) -> list[str]:

@@ -89,14 +89,18 @@ def per_trial_writer(path: Path | str, chirps: list[str]) -> TableWriter:
     return TableWriter(path, [(c, types.get(c, pa.float64())) for c in COLUMNS], chirps)
 
 
-def detection_writer(path: Path | str, chirps: list[str]) -> TableWriter:
+def detection_writer(path: Path | str, chirps: list[str], doppler: bool = False) -> TableWriter:
     """The CFAR detections (:mod:`torchladar.cfar`), a row per detection: ``trial``, ``chirp``,
     ``range_m``, ``power_db`` (``|Y|^2`` in dB re 1 A^2), ``snr_db`` (over the CFAR's noise
-    level) and ``target`` (the matched target's index, or -1)."""
+    level) and ``target`` (the matched target's index, or -1); ``doppler``
+    (``receiver.cfar.doppler``, the range-Doppler map's detections): ``doppler_hz`` and
+    ``velocity_m_s`` (positive receding) before ``target``."""
     import pyarrow as pa  # noqa: PLC0415
 
+    extra = [("doppler_hz", pa.float64()), ("velocity_m_s", pa.float64())] if doppler else []
     return TableWriter(path, [("trial", pa.int64()), ("chirp", pa.string()), ("range_m", pa.float64()),
-                              ("power_db", pa.float64()), ("snr_db", pa.float64()), ("target", pa.int64())], chirps)
+                              ("power_db", pa.float64()), ("snr_db", pa.float64()), *extra, ("target", pa.int64())],
+                       chirps)
 
 
 def _numpy(t: torch.Tensor) -> np.ndarray:

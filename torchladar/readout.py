@@ -21,6 +21,7 @@ from torchladar.estimation import detected, estimate_range_m, power_spectrum, sn
 from torchladar.impairments import noncoherent_threshold_factor
 from torchladar.levels.common import Setup
 from torchladar.moments import RunningMoments
+from torchladar.range_doppler import rd_detections, velocity_m_s
 from torchladar.report import report_text
 from torchladar.units import watts_to_dbm
 
@@ -181,11 +182,14 @@ class RunReadout:
         self.cfar_matched, self.cfar_false, self.cfar_cells, self.cfar_found = [0] * n, [0] * n, [0] * n, [0] * n
         self.cfar_each, self.cfar_all = [None] * n, [0] * n  # several targets: per target, and all at once
 
-    def add(self, Y: torch.Tensor, trials: range) -> tuple[list[dict], torch.Tensor, list[dict]]:
+    def add(self, Y: torch.Tensor, trials: range, per_pulse: list[torch.Tensor] | None = None
+            ) -> tuple[list[dict], torch.Tensor, list[dict]]:
         """Read out one trial chunk's spectra ``Y`` ``(directions, len(trials), K)``: the chunk's
         rows (one dict of ``(len(trials),)`` columns per direction, in :mod:`torchladar.per_trial`'s
         columns), its combined range estimates, and its CFAR detections (a dict of columns per
-        direction; empty without ``receiver.cfar``)."""
+        direction; empty without ``receiver.cfar``). ``per_pulse``: each direction's per-pulse
+        spectra ``(len(trials), pulses, K)`` (``receiver.cfar.doppler``: the CFAR searches their
+        range-Doppler maps)."""
         cfg, s = self.setup.cfg, self.setup.system
         truth_range = self.true_range[trials.start:trials.stop]
         rows, estimates, found = [], [], []
@@ -212,7 +216,8 @@ class RunReadout:
                          "noise_power_a2": levels["far_sum"] / levels["far_bins"], "detected": hit})
             estimates.append(est)
             if self.cfar is not None:
-                found.append(self._cfar(d, Y[d], power, kt if others is None else others, trials))
+                found.append(self._cfar(d, Y[d], power, kt if others is None else others, trials,
+                                        None if per_pulse is None else per_pulse[d]))
         est = combined_estimate(estimates)
         err = est - truth_range
         self.error.add(err)
@@ -228,15 +233,20 @@ class RunReadout:
         """A chunk's rows of a per-trial ``(trials or 1, ...)`` table (the one row of a single scene)."""
         return table[trials.start:trials.stop] if table.shape[0] > 1 else table
 
-    def _cfar(self, d: int, Y: torch.Tensor, power: torch.Tensor, kt: torch.Tensor, trials: range
-              ) -> dict[str, torch.Tensor]:
-        """One direction's CFAR detections of the chunk (:mod:`torchladar.cfar`), scored against
-        the true bins ``kt`` (``(trials,)``, or ``(trials or 1, targets)``)."""
+    def _cfar(self, d: int, Y: torch.Tensor, power: torch.Tensor, kt: torch.Tensor, trials: range,
+              per_pulse: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """One direction's CFAR detections of the chunk (:mod:`torchladar.cfar`; with
+        ``per_pulse`` on the range-Doppler maps, :func:`~torchladar.range_doppler.rd_detections`),
+        scored against the true bins ``kt`` (``(trials,)``, or ``(trials or 1, targets)``)."""
         setup, cfg = self.directions[d].level.setup, self.setup.cfg
         T = setup.system.pulse_length_s
         to_range = lambda at: range_from_beat_m(at / T, setup.chirp_rate_hz_s, setup.scene.gate_m)  # noqa: E731
-        det = detection_list(Y, power, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
-                             self.directions[d].level.dft_length)
+        if per_pulse is None:
+            det = detection_list(Y, power, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
+                                 self.directions[d].level.dft_length)
+            doppler = {}
+        else:
+            det, doppler = self._map_detections(d, per_pulse, to_range)
         sc = score(det, kt, self.cfar.match_bins)
         matched = sc["matched"]
         if matched.ndim == 2:  # several targets: each one's count, the first's as the scalar figure
@@ -248,7 +258,22 @@ class RunReadout:
         self.cfar_cells[d] += int(sc["noise_cells"])
         self.cfar_found[d] += len(det["row"])
         return {"trial": det["row"] + trials.start, "range_m": det["range_m"], "power_db": det["power_db"],
-                "snr_db": det["snr_db"], "target": sc["target"]}
+                "snr_db": det["snr_db"], **doppler, "target": sc["target"]}
+
+    def _map_detections(self, d: int, per_pulse: torch.Tensor, to_range) -> tuple[dict, dict]:
+        """One direction's 2-D CFAR detections on the chunk's range-Doppler maps: the columns
+        :func:`~torchladar.cfar.score` reads, and ``doppler_hz``, ``velocity_m_s`` (the range
+        rate of the Doppler, :func:`~torchladar.range_doppler.velocity_m_s`)."""
+        direction = self.directions[d]
+        setup = direction.level.setup
+        pri = setup.system.pri_s * (direction.pulses.step if len(direction.pulses) > 1 else 1)
+        det = rd_detections(per_pulse, pri, self.cfar, self.setup.cfg.receiver.estimator,
+                            direction.level.dft_length, setup.mirror and direction.level.mirrors_pulse_phase)
+        found = {"row": det["row"], "bin": det["bin"], "range_m": to_range(det["at"] + setup.window_bins.start),
+                 "power_db": 10 * torch.log10(det["power"]), "snr_db": 10 * torch.log10(det["power"] / det["noise"]),
+                 "hit": det["hit"]}
+        return found, {"doppler_hz": det["doppler_hz"],
+                       "velocity_m_s": velocity_m_s(det["doppler_hz"], setup.system.wavelength_m)}
 
     def cfar_results(self, d: int) -> dict[str, Any]:
         """One direction's CFAR figures: its detection probability and per-cell false-alarm rate,

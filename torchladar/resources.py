@@ -141,6 +141,18 @@ def taps_bytes(sim: Any) -> float:
     return float(sim.cfg.sim.trials * sim.cfg.sim.pulses * per_pulse)
 
 
+#: bytes per cell of the range-Doppler read-out (``receiver.cfar.doppler``): the per-pulse spectra
+#: (complex128), the complex map, and about six float64 maps (power, box sums, noise, threshold)
+MAP_BYTES_PER_CELL = 16 + 16 + 6 * 8
+
+
+def map_bytes_per_trial(sim: Any) -> float:
+    """``receiver.cfar.doppler``: one trial's per-pulse spectra and range-Doppler maps, every
+    direction's (:data:`MAP_BYTES_PER_CELL` per pulse and range bin) [bytes]."""
+    K = len(sim.setup.window_bins)
+    return float(sum(len(d.pulses) for d in sim.directions) * K * MAP_BYTES_PER_CELL)
+
+
 def readout_bytes(sim: Any, chunk_trials: int) -> float:
     """One chunk's read-out (see the module docstring) [bytes]; the budget level's is its whole
     closed form (:data:`READOUT_VECTORS` per trial and :data:`READOUT_SPECTRA` window arrays)."""

@@ -44,10 +44,11 @@ from torchladar.memory import release_freed_memory
 from torchladar.per_trial import TableWriter, detection_writer, per_trial_writer
 from torchladar.readout import Outcome, RunReadout, closed_form_outcome, run_facts, simulated_outcome, truth
 from torchladar.report import plan_text
-from torchladar.resources import (Resources, check_held, check_runtime, device_memory_bytes, held_bytes, readout_bytes,
-                                  runtime_s, spectra_kept, taps_bytes)
+from torchladar.resources import (Resources, check_held, check_runtime, device_memory_bytes, held_bytes,
+                                  map_bytes_per_trial, readout_bytes, runtime_s, spectra_kept, taps_bytes)
 from torchladar.scene import Scene
 from torchladar.units import dbm_to_watts
+from torchladar.config import doppler_cfar
 from torchladar.validation import validate, validate_cfar, validate_run
 
 __all__ = ["Simulator", "Outcome"]
@@ -97,6 +98,9 @@ class Simulator:
         # budget: the beat level's model in closed form
         self.level = (BeatLevel if self.fidelity == "budget" else LEVELS[self.fidelity])(self.setup)
         self.taps = tuple(cfg.sim.taps)
+        # receiver.cfar.doppler: each chunk's per-pulse spectra for the range-Doppler map (read out, not kept)
+        self.doppler = doppler_cfar(cfg) and self.fidelity != "budget"
+        self.chunk_taps = self.taps + (("presum_fft",) if self.doppler and "presum_fft" not in self.taps else ())
         self._chunking: tuple[int, int] | None = None
         self.directions = make_directions(self.level, lambda: LEVELS[self.fidelity](
             Setup(cfg, scene, self.device, self.dtype, direction="down")))
@@ -230,7 +234,9 @@ class Simulator:
             if self.fidelity == "budget":
                 self._chunking = (sim.trials, sim.pulses)
             else:
-                self._chunking = chunk_shape(sim.trials, self._largest_direction(), self.level.bytes_per_trial,
+                extra = map_bytes_per_trial(self) if self.doppler else 0.0
+                self._chunking = chunk_shape(sim.trials, self._largest_direction(),
+                                             lambda p: self.level.bytes_per_trial(p) + extra,
                                              sim.max_memory_gb, self.level.splittable_pulses,
                                              f"sim.fidelity = {self.fidelity!r}", held_gb=self._held_gb)
         return self._chunking
@@ -280,7 +286,7 @@ class Simulator:
         cfar = self.cfg.receiver.cfar.method != "none"
         writers = {"rows": None if per_trial_file is None else per_trial_writer(per_trial_file, self._chirps()),
                    "detections": None if detections_file is None or not cfar else
-                   detection_writer(detections_file, self._chirps())}
+                   detection_writer(detections_file, self._chirps(), self.doppler)}
         try:
             readout, Y, estimates, taps, store = self._all_chunks(progress, checkpoint_dir, writers)
             paths = {k: w.close() if w else None for k, w in writers.items()}
@@ -323,7 +329,7 @@ class Simulator:
         show = (sys.stderr.isatty() and len(starts) * pulse_chunks > 1 and not os.environ.get("CI")
                 ) if progress is None else progress
         readout = RunReadout(self.directions, sim.trials)
-        same = self.noise_free and not self.scene.per_trial and not self.taps  # every trial is the same
+        same = self.noise_free and not self.scene.per_trial and not self.chunk_taps  # every trial is the same
         Y, estimates, first, tap_parts = None, None, None, {}
         bar = tqdm(total=sim.trials * sim.pulses, desc="pulses", unit="pulse", unit_scale=True, disable=not show)
         with torch.no_grad(), bar:
@@ -335,8 +341,14 @@ class Simulator:
                 else:
                     y, taps = self._trial_chunk(trials, store, bar)
                     first = y
+                per_pulse = None
+                if self.doppler:  # each direction's (trials, pulses, K); the internal tap is not kept
+                    per_pulse = [taps["presum_fft" if d == 0 else "presum_fft_down"].expand(len(trials), -1, -1)
+                                 for d in range(len(self.directions))]
+                    if "presum_fft" not in self.taps:
+                        taps = {k: v for k, v in taps.items() if not k.startswith("presum_fft")}
                 rows, est, found = readout.add(y.expand(-1, len(trials), -1) if y.shape[1] < len(trials) else y,
-                                               trials)
+                                               trials, per_pulse)
                 if writers["rows"]:
                     writers["rows"].write(rows)
                 if writers["detections"]:
@@ -364,7 +376,7 @@ class Simulator:
             return saved
         ys, taps = [], {}
         for d in range(len(self.directions)):
-            y, t = self.run_chunk(trials, self.taps, on_pulses=lambda p: bar.update(len(trials) * p), direction=d)
+            y, t = self.run_chunk(trials, self.chunk_taps, on_pulses=lambda p: bar.update(len(trials) * p), direction=d)
             ys.append(y)
             taps.update({k if d == 0 else f"{k}_down": v for k, v in t.items()})
         y = torch.stack(ys)

@@ -18,7 +18,7 @@ from typing import Any, get_type_hints
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchladar.config import Config, ConfigError, custom_stages
+from torchladar.config import Config, ConfigError, custom_stages, doppler_cfar
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
 from torchladar.waveform import (NONLINEARITY_MODELS, NONLINEARITY_ORDERS, chirp_nonlinearity, chirp_rate_hz_s,
@@ -346,6 +346,28 @@ def _adc(cfg: Any, fidelity: str) -> None:
                           f"{', '.join(ADC_LEVELS[:-1])} (the samples quantised) or budget (q^2/12 added)")
 
 
+#: the levels with per-pulse range spectra (the ``presum_fft`` tap) for ``receiver.cfar.doppler``
+DOPPLER_CFAR_LEVELS = ("passband", "if", "baseband", "beat")
+
+
+def _doppler_cfar(cfg: Any, fidelity: str) -> None:
+    """``receiver.cfar.doppler``: the I/Q receiver (the envelope's ``|.|`` discards the carrier
+    phase across the pulses), a level with per-pulse spectra, and enough pulses per direction for
+    the Doppler training rectangle."""
+    if not doppler_cfar(cfg):
+        return
+    c, det = cfg.receiver.cfar, cfg.receiver.detector
+    _check(det == "iq", "receiver.detector", det, "receiver.cfar.doppler = true needs the I/Q receiver: the "
+           "envelope detector discards the carrier phase from pulse to pulse, so its map has no Doppler")
+    _check(fidelity in DOPPLER_CFAR_LEVELS, "sim.fidelity", fidelity, "receiver.cfar.doppler = true needs "
+           f"per-pulse range spectra: use {', '.join(DOPPLER_CFAR_LEVELS)}")
+    pulses = cfg.sim.pulses // (2 if cfg.system.chirp_direction == "up_down" else 1)
+    need = max(2, 2 * (c.doppler_train + c.doppler_guard) + 1)
+    _check(pulses >= need, "sim.pulses", cfg.sim.pulses, f"receiver.cfar.doppler = true maps each chirp "
+           f"direction's pulses ({pulses}): it needs at least max(2, 2*(doppler_train + doppler_guard) + 1) = "
+           f"{need} (or lower receiver.cfar.doppler_train)")
+
+
 def validate_cfar(c: Any, window_bins: int | None = None) -> None:
     """``receiver.cfar``: the method, the design Pfa, the cells, and (given the range window's
     bins) that the window holds the training and guard cells."""
@@ -361,6 +383,17 @@ def validate_cfar(c: Any, window_bins: int | None = None) -> None:
            c.match_bins, "must be in [0, 8] bins")
     ov = getattr(c, "oversample", 1)
     _check(isinstance(ov, int) and 1 <= ov <= 16, "receiver.cfar.oversample", ov, "must be an integer in 1..16")
+    dop = getattr(c, "doppler", False)
+    _check(isinstance(dop, bool), "receiver.cfar.doppler", dop, "must be true or false")
+    for key in ("doppler_train", "doppler_guard"):
+        v = getattr(c, key, 0)
+        _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0, f"receiver.cfar.{key}", v,
+               "must be an integer >= 0")
+    if dop and c.method != "none":
+        _check(c.method == "ca", "receiver.cfar.method", c.method,
+               "receiver.cfar.doppler = true has the cell-averaging CFAR on the range-Doppler map only: use ca")
+        _check(ov == 1, "receiver.cfar.oversample", ov, "receiver.cfar.doppler = true searches the map's "
+               "range bins: use 1")
     if window_bins is not None and c.method != "none":
         need = 2 * (c.train + c.guard) + 1
         _check(window_bins >= need, "receiver.cfar.train", c.train,
@@ -769,6 +802,7 @@ def validate_run(cfg: Any, fidelity: str, targets: int | None = None) -> None:
                           f"{sim.pulses} must be at least 2")
     _nonlinear_chirp(cfg, fidelity)
     _adc(cfg, fidelity)
+    _doppler_cfar(cfg, fidelity)
     validate_targets(cfg, fidelity, scene_targets(cfg) if targets is None else targets)
     stages = custom_stages(cfg)
     if stages and fidelity in ("beat", "budget"):

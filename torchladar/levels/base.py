@@ -37,6 +37,9 @@ class Level(nn.Module, ABC):
 
     name: ClassVar[str]
     tap_names: tuple[str, ...] = ()
+    #: the down chirp's conjugated I/Q signal (stages.Dechirp) conjugates the pulse-to-pulse
+    #: carrier phase too, so its range-Doppler map is mirrored in Doppler (the sampled chains)
+    mirrors_pulse_phase: ClassVar[bool] = True
     dft_length: int
     receiver: nn.Module | None
 

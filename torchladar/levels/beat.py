@@ -55,6 +55,7 @@ import torch
 from torchladar.filters import band_mask
 from torchladar.impairments import STREAM_FOLDED_DOWN
 from torchladar.levels.base import Level
+from torchladar.config import doppler_cfar
 from torchladar.levels.common import Setup
 from torchladar.levels.passband import IFLevel
 from torchladar.receiver import dechirp_content_hz, dechirp_rate_hz
@@ -66,6 +67,9 @@ from torchladar.waveform import chirp_gate, chirp_stop_hz
 class BeatLevel(Level):
     name = "beat"
     tap_names = ("mult", "presum_fft")
+    #: the down chirp's tone is conjugated but its per-pulse factors (Doppler, phase noise) are not
+    #: (:meth:`impaired_tones`), so its map is not mirrored in Doppler, unlike the sampled chains'
+    mirrors_pulse_phase = False
 
     def __init__(self, setup: Setup):
         super().__init__(setup)
@@ -155,9 +159,9 @@ class BeatLevel(Level):
 
     @property
     def per_pulse_noise(self) -> bool:
-        """Noise drawn per pulse (taps, non-coherent integration); otherwise the mean of the pulses'
+        """Noise drawn per pulse (taps, non-coherent integration, the range-Doppler map's CFAR); otherwise the mean of the pulses'
         noise is drawn at once (variance / pulses), and a trial's pulses cannot be split."""
-        return bool(self.setup.sim.taps) or self.setup.impairments.noncoherent
+        return bool(self.setup.sim.taps) or self.setup.impairments.noncoherent or doppler_cfar(self.setup.cfg)
 
     @property
     def splittable_pulses(self) -> bool:
