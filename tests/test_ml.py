@@ -176,3 +176,78 @@ def test_example_runs_tiny_and_its_loss_goes_down(tmp_path):
     rows = summary["rows"]
     assert rows and all(math.isfinite(r["rmse_cnn_m"]) and r["crlb_m"] > 0 for r in rows)
     assert summary["rows"][-1]["rmse_zoom_m"] < 0.1  # the classical read-out at ~30 dB
+
+
+# ---------------------------------------------------------------------------- multi-echo labels
+
+ECHOES = ["data.targets=3", "data.present_probability=0.6", "data.input=spectrum", "data.low=20", "data.high=30",
+          "data.batch_size=64"]
+
+
+def test_multi_echo_labels_shapes_and_nan_padding():
+    ds = dataset(*ECHOES, "data.echo_map=true")
+    b = ds.batch(0)
+    B, n, K = 64, 3, ds.window_bins
+    for key in ("ranges_m", "beat_bins", "present", "input_power_w", "output_snr_db"):
+        assert b[key].shape == (B, n), key
+    assert "range_m" not in b and "detected" not in b and b["echo_map"].shape == (B, K)
+    absent = ~b["present"]
+    assert 0 < int(absent.sum()) < B * n  # 40 % absent of 192
+    assert torch.isnan(b["ranges_m"][absent]).all() and torch.isnan(b["beat_bins"][absent]).all()
+    assert not torch.isnan(b["ranges_m"][~absent]).any()
+    assert torch.all(b["input_power_w"][absent] == 0) and torch.all(torch.isneginf(b["output_snr_db"][absent]))
+    lo, hi = beat_window_m(ds.cfg, 2.0)
+    r = b["ranges_m"][~absent]
+    assert torch.all((r >= lo) & (r <= hi))
+    # the echo map marks each present target's nearest bin, nothing else
+    marks = b["echo_map"].sum(-1)
+    nearest = torch.round(b["beat_bins"])
+    distinct = torch.tensor([len({int(v) for v in row[~torch.isnan(row)]}) for row in nearest], dtype=torch.float32)
+    assert torch.equal(marks, distinct)
+
+
+def test_the_multi_echo_scene_is_the_labels():
+    """Strong echoes (20-30 dB each): the integrated spectrum's power at each present target's
+    nearest bin is more than 5 times the median bin (3.5 times the noise's mean: a noise bin
+    exceeds it with probability exp(-3.5) = 3 %, so mislabelled bins would fail), however the
+    targets' phases interfere; and the labels' powers are the scene's."""
+    ds = dataset(*ECHOES)
+    b = ds.batch(1)
+    p = b["x"].abs().double() ** 2
+    floor = p.median(-1, keepdim=True).values
+    k = torch.round(torch.nan_to_num(b["beat_bins"], nan=0.0)).long().clamp(0, ds.window_bins - 1)
+    at = p.gather(-1, k) / floor
+    assert float(at[b["present"]].min()) > 5
+    # the labels' strengths map back to their drawn output SNR (each alone, the shot noise of all)
+    snr = output_snr_for_power(ds.cfg, b["input_power_w"], b["input_power_w"].sum(-1, keepdim=True))
+    present = b["present"]
+    assert torch.allclose(10 * torch.log10(snr[present]), b["output_snr_db"][present])
+
+
+def test_multi_echo_batches_are_reproducible_and_seeded_per_epoch():
+    a, c = dataset(*ECHOES).batch(2, epoch=1), dataset(*ECHOES).batch(2, epoch=1)
+    assert a.keys() == c.keys() and all(torch.equal(a[k], c[k]) for k in a if k not in ("ranges_m", "beat_bins"))
+    assert torch.equal(torch.isnan(a["ranges_m"]), torch.isnan(c["ranges_m"]))
+    assert torch.equal(torch.nan_to_num(a["ranges_m"]), torch.nan_to_num(c["ranges_m"]))
+    assert not torch.equal(torch.nan_to_num(a["ranges_m"]), torch.nan_to_num(dataset(*ECHOES).batch(2, epoch=2)["ranges_m"]))
+
+
+def test_the_gaussian_echo_map():
+    from torchladar.data import echo_map
+
+    m = echo_map(torch.tensor([[3.25, math.nan], [1.0, 7.5]], dtype=torch.float64), 10, 1.5)
+    k = torch.arange(10, dtype=torch.float64)
+    g = lambda b: torch.exp(-(k - b) ** 2 / (2 * 1.5**2))  # noqa: E731
+    assert torch.allclose(m[0].double(), g(3.25), atol=1e-7)
+    assert torch.allclose(m[1].double(), torch.maximum(g(1.0), g(7.5)), atol=1e-7)
+
+
+def test_one_target_default_is_unchanged_and_refusals():
+    """data.targets = 1 draws exactly as before (the same batch as without the key); levels
+    that do not sum several targets are refused by name."""
+    assert same(dataset().batch(1), dataset("data.targets=1").batch(1))
+    with pytest.raises(Exception, match="scene.targets"):
+        RangeDataset.from_overrides(SHORT + ["sim.fidelity=beat", "receiver.detector=envelope", "sim.pulses=1",
+                                             "data.targets=2", "data.batch_size=2"])
+    with pytest.raises(ValueError, match="data.echo_map"):
+        dataset("data.echo_map=true")

@@ -40,6 +40,20 @@ target (input power 0). The batch is a dict:
 ``index``           the sample's global index in the epoch (``batch * batch_size + row``)
 ==================  ==========================================================================
 
+Multi-echo labels. With ``data.targets`` = n > 1 each sample holds up to n point targets, each
+present with ``data.present_probability``, its range uniform over the window, its strength drawn
+as one target's above and its phase uniform in ``[0, 2*pi)``: a multi-target
+:class:`~torchladar.scene.Scene` ``(B, n)`` per batch, their fields added at the photodiode
+(the levels of :data:`torchladar.validation.MULTI_TARGET_LEVELS`, and beat for the I/Q receiver;
+the others are refused by name). ``range_m``, ``beat_bin`` and ``detected`` give way to
+``(B, n)`` columns: ``ranges_m`` and ``beat_bins`` (NaN where the target is absent),
+``present``, ``input_power_w`` and ``output_snr_db`` (each target's stretch-formula SNR with the
+shot noise of all the sample's targets; -inf where absent); ``data.echo_map`` adds ``echo_map``
+``(B, K)``, 1 at each present target's nearest window bin, or with ``data.label_sigma_bins`` = s > 0
+the largest of the targets' Gaussians ``exp(-(k - b)**2 / (2*s**2))`` (:func:`echo_map`), for
+detection as segmentation. ``estimate_m`` stays the classical single-peak estimate. With
+``data.targets`` = 1 (the default) the batches are bitwise those of one target.
+
 Reproducibility. Batch ``b`` of epoch ``e`` is a pure function of ``(data.seed, e, b)``: its
 scene draws come from ``numpy.random.SeedSequence(data.seed, spawn_key=(e, b))`` and its noise
 from ``sim.seed`` set to a 63-bit value derived from the same sequence (the simulator seeds
@@ -72,7 +86,8 @@ from omegaconf import OmegaConf
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
 from torchladar.budget import beat_frequency_hz, stretch_output_snr
-from torchladar.validation import check_taps, validate
+from torchladar.scene import Scene
+from torchladar.validation import check_taps, validate, validate_targets
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, estimate_range_m
 from torchladar.photodetector import lo_noise_options, photodiode_noise_psd_a2_hz
@@ -100,6 +115,11 @@ class DataConfig:
     estimate: bool = True  # add the classical FFT-peak estimate (receiver.estimator)
     spectrum: bool = False  # add the integrated range spectrum as "spectrum" (B, K) beside x
     max_chunk_trials: int = 256  # trials per level call (memory)
+    # up to this many point targets per sample (each present with present_probability); > 1: the
+    # multi-echo labels ranges_m, beat_bins, present, output_snr_db (B, targets) (see the module docstring)
+    targets: int = 1
+    echo_map: bool = False  # targets > 1: add a per-bin label map "echo_map" (B, K)
+    label_sigma_bins: float = 0.0  # echo_map: 0 marks each target's nearest bin; > 0 a Gaussian this wide [bins]
 
     def check(self) -> None:
         def bad(key, value, allowed):
@@ -123,6 +143,12 @@ class DataConfig:
             bad("range_margin_bins", self.range_margin_bins, "must be >= 0")
         if self.max_chunk_trials < 1:
             bad("max_chunk_trials", self.max_chunk_trials, "must be >= 1")
+        if self.targets < 1:
+            bad("targets", self.targets, "must be >= 1")
+        if self.label_sigma_bins < 0:
+            bad("label_sigma_bins", self.label_sigma_bins, "must be >= 0")
+        if self.echo_map and self.targets < 2:
+            bad("echo_map", self.echo_map, "is the multi-echo label map: set data.targets >= 2")
 
 
 def data_config(overrides: Sequence[str] = (), **values) -> DataConfig:
@@ -159,11 +185,13 @@ def _stretch_terms(cfg: Any) -> tuple[float, float, float]:
     return kappa, s0, s1
 
 
-def output_snr_for_power(cfg: Any, power_w) -> torch.Tensor:
-    """The stretch-formula output SNR (ratio) of input powers ``power_w`` [W] (float64 tensor)."""
+def output_snr_for_power(cfg: Any, power_w, total_w=None) -> torch.Tensor:
+    """The stretch-formula output SNR (ratio) of input powers ``power_w`` [W] (float64 tensor);
+    ``total_w``: the received power whose shot noise adds (several targets: all of theirs;
+    default ``power_w``)."""
     kappa, s0, s1 = _stretch_terms(cfg)
     p = torch.as_tensor(power_w, dtype=torch.float64)
-    den = s0 + s1 * p
+    den = s0 + s1 * (p if total_w is None else torch.as_tensor(total_w, dtype=torch.float64))
     return torch.where(den > 0, kappa * p / torch.where(den > 0, den, torch.ones_like(den)),
                        torch.full_like(p, math.inf))
 
@@ -235,6 +263,7 @@ class RangeDataset(IterableDataset):
         self.window_bins = len(probe.setup.window_bins)
         if self.data.input != "spectrum":
             check_taps((self.data.input,), probe.fidelity, self.cfg.receiver.detector)
+        validate_targets(self.cfg, probe.fidelity, self.data.targets)  # several: the levels that sum them
         self.input_rate_hz = (1.0 / self.cfg.system.pulse_length_s if self.data.input == "spectrum"
                               else probe.level.tap_rate_hz(self.data.input))
         self.device = probe.device
@@ -281,16 +310,41 @@ class RangeDataset(IterableDataset):
                              torch.full_like(snr, -math.inf))
         return {"range_m": range_m, "input_power_w": power, "output_snr_db": snr_db, "present": present}
 
+    def draw_echoes(self, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """``data.targets`` = n > 1: ranges, powers, presence and phases of one batch's n targets
+        per sample, ``(B, n)`` float64 CPU tensors (draw order fixed: ranges, strengths,
+        presence, phases). Each target's range is uniform over the window and its strength as
+        :meth:`draw_scene`'s (drawn as if alone); an absent target has power 0. The output SNR
+        label of each target counts the shot noise of all of the sample's targets."""
+        d, B, n = self.data, self.data.batch_size, self.data.targets
+        lo, hi = self.range_window_m
+        u_range, u_strength, u_present, u_phase = (rng.random((B, n)) for _ in range(4))
+        range_m = torch.from_numpy(lo + (hi - lo) * u_range)
+        value = torch.from_numpy(d.low + (d.high - d.low) * u_strength)
+        present = torch.from_numpy(u_present < d.present_probability)
+        power = (power_for_output_snr(self.cfg, db_to_ratio(value)) if d.strength == "output_snr_db"
+                 else dbm_to_watts(value).to(torch.float64))
+        power = torch.where(present, power, torch.zeros_like(power))
+        snr = output_snr_for_power(self.cfg, power, power.sum(-1, keepdim=True))
+        snr_db = torch.where(snr > 0, ratio_to_db(torch.where(snr > 0, snr, torch.ones_like(snr))),
+                             torch.full_like(snr, -math.inf))
+        return {"range_m": range_m, "input_power_w": power, "output_snr_db": snr_db, "present": present,
+                "phase_rad": torch.from_numpy(2 * math.pi * u_phase)}
+
     def batch(self, index: int, epoch: int = 0) -> dict[str, torch.Tensor]:
         """Batch ``index`` of ``epoch`` (a pure function of ``(data.seed, epoch, index)``)."""
         from torchladar.simulator import Simulator  # noqa: PLC0415
 
         d, B = self.data, self.data.batch_size
         rng, sim_seed = batch_seeds(d.seed, epoch, index)
-        truth = self.draw_scene(rng)
+        several = d.targets > 1
+        truth = self.draw_echoes(rng) if several else self.draw_scene(rng)
         cfg = self.cfg
         cfg.sim.seed = sim_seed  # the private copy: every batch sets its own
-        sim = Simulator.from_config(cfg, range_m=truth["range_m"], input_power_w=truth["input_power_w"])
+        if several:  # a scene of (B, n) targets, each trial its own phases
+            sim = Simulator(cfg, Scene(truth["range_m"], cfg.scene.gate_m, truth["input_power_w"], truth["phase_rad"]))
+        else:
+            sim = Simulator.from_config(cfg, range_m=truth["range_m"], input_power_w=truth["input_power_w"])
         want = () if d.input == "spectrum" else (d.input,)
         spectra, parts = [], []
         with torch.no_grad():
@@ -309,11 +363,15 @@ class RangeDataset(IterableDataset):
         k = chirp_rate_hz_s(s)
         beat_bin = beat_frequency_hz(truth["range_m"], k, cfg.scene.gate_m) * s.pulse_length_s - self.window_first_bin
         dev = self.device
-        out = {"x": x, "range_m": truth["range_m"].to(dev), "beat_bin": beat_bin.to(dev),
-               "input_power_w": truth["input_power_w"].to(dev), "output_snr_db": truth["output_snr_db"].to(dev),
-               "present": truth["present"].to(dev)}
-        true_idx = torch.round(beat_bin).long().clamp(0, self.window_bins - 1).to(Y.device)
-        out["detected"] = detect(Y, true_idx, cfg.receiver.detection_pfa).to(dev)
+        if several:
+            # no "detected": the classical detector's noise floor would hold the other targets' powers
+            out = {"x": x, **{key: v.to(dev) for key, v in self.echo_labels(truth, beat_bin).items()}}
+        else:
+            out = {"x": x, "range_m": truth["range_m"].to(dev), "beat_bin": beat_bin.to(dev),
+                   "input_power_w": truth["input_power_w"].to(dev), "output_snr_db": truth["output_snr_db"].to(dev),
+                   "present": truth["present"].to(dev)}
+            true_idx = torch.round(beat_bin).long().clamp(0, self.window_bins - 1).to(Y.device)
+            out["detected"] = detect(Y, true_idx, cfg.receiver.detection_pfa).to(dev)
         if d.estimate:
             out["estimate_m"] = estimate_range_m(Y, self.window_first_bin, 1 / s.pulse_length_s, k, cfg.scene.gate_m,
                                                  cfg.receiver.estimator, sim.level.dft_length).to(dev)
@@ -321,6 +379,34 @@ class RangeDataset(IterableDataset):
             out["spectrum"] = Y
         out["index"] = torch.arange(index * B, (index + 1) * B, device=dev)
         return out
+
+
+    def echo_labels(self, truth: dict[str, torch.Tensor], beat_bin: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The multi-echo labels of a batch (``data.targets`` > 1), ``(B, n)`` each: ``ranges_m`` and
+        ``beat_bins`` (NaN where a target is absent), ``present``, ``input_power_w``,
+        ``output_snr_db`` (-inf where absent); with ``data.echo_map`` the per-bin map ``echo_map``
+        ``(B, K)`` (:func:`echo_map`)."""
+        present = truth["present"]
+        nan = torch.full_like(beat_bin, math.nan)
+        out = {"ranges_m": torch.where(present, truth["range_m"], nan), "beat_bins": torch.where(present, beat_bin, nan),
+               "present": present, "input_power_w": truth["input_power_w"], "output_snr_db": truth["output_snr_db"]}
+        if self.data.echo_map:
+            out["echo_map"] = echo_map(out["beat_bins"], self.window_bins, self.data.label_sigma_bins)
+        return out
+
+
+def echo_map(beat_bins: torch.Tensor, bins: int, sigma_bins: float = 0.0) -> torch.Tensor:
+    """A per-bin label map ``(B, bins)`` float32 of targets at fractional window bins
+    ``beat_bins`` ``(B, n)`` (NaN: absent): 1 at each target's nearest bin (``sigma_bins`` 0), or
+    the largest of the targets' Gaussians ``exp(-(k - b)**2 / (2*sigma**2))`` over the bins ``k``."""
+    k = torch.arange(bins, dtype=torch.float64)
+    there = ~torch.isnan(beat_bins)
+    b = torch.where(there, beat_bins, torch.zeros_like(beat_bins)).unsqueeze(-1)  # (B, n, 1)
+    if sigma_bins > 0:
+        each = torch.exp(-(k - b).square() / (2 * sigma_bins**2))
+    else:
+        each = (k == torch.round(b).clamp(0, bins - 1)).double()
+    return (each * there.unsqueeze(-1)).amax(-2).float()
 
 
 # --------------------------------------------------------------------------- fixed test sets
@@ -375,7 +461,7 @@ class SavedRangeDataset(Dataset):
         saved = payload["data"]
         self.data = DataConfig(**{f.name: saved[f.name] for f in fields(DataConfig) if f.name in saved})
         self.meta = {k: payload[k] for k in ("epoch", "batches", "input_rate_hz", "torch")}
-        self._n = len(self.tensors["range_m"])
+        self._n = len(self.tensors["index"])
 
     def __len__(self) -> int:
         return self._n
