@@ -47,6 +47,12 @@ def test_the_experiment_reads_the_doppler_and_names_the_aliases(tmp_path):
         assert abs(row["doppler_estimate_hz"] - row["doppler_folded_hz"]) <= row["doppler_resolution_hz"]
     assert slow["velocity_estimate_m_s"] == pytest.approx(0.001, abs=res["velocity_resolution_m_s"])
     assert (tmp_path / "range_doppler.csv").is_file()
+    # the map's CFAR finds the target in every trial and reads its (folded) velocity to a
+    # fraction of the resolution, no better than the Cramer-Rao bound allows
+    for row in (slow, fast):
+        assert row["cfar_detection_probability"] == 1.0
+        assert row["velocity_crb_m_s"] <= 1.5 * row["cfar_velocity_rmse_m_s"] < 0.2 * res["velocity_resolution_m_s"]
+    assert fast["velocity_folded_m_s"] == pytest.approx(-1.319e-6 * fast["doppler_folded_hz"] / 2)
 
 
 # ------------------------------------------------------------------------ the 2-D CFAR on the map
