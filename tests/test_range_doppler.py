@@ -153,3 +153,48 @@ def test_auto_runs_a_level_with_per_pulse_spectra(cfg):
 
     sim = Simulator.from_config(cfg(*MOVING, "sim.fidelity=auto", "scene.input_power_dbm=-95", "sim.trials=2"))
     assert sim.fidelity in DOPPLER_CFAR_LEVELS and sim.doppler
+
+
+def test_two_targets_at_rest_are_each_found_on_the_map(cfg, tmp_path):
+    """Two targets 10 range cells apart (beat level, I/Q: their tones add; at rest, as several
+    targets refuse the impairments' Doppler): the map's CFAR finds each in every trial, at
+    0 m/s within a tenth of the velocity resolution."""
+    import pandas as pd
+
+    from torchladar.scene import Scene
+
+    from torchladar.readout import axes
+
+    c = cfg(*MOVING, "sim.trials=8")
+    _, range_axis = axes(Simulator.from_config(c, input_power_w=1e-12).setup)
+    first = float(c.scene.range_m)
+    ranges = torch.tensor([[first, first + 10 * float(range_axis[1] - range_axis[0])]], dtype=torch.float64)
+    power = torch.full((1, 2), 10 ** (-9.5 - 3), dtype=torch.float64)  # -95 dBm each
+    out = Simulator(c, Scene(ranges, c.scene.gate_m, power, torch.tensor([0.0, 1.0], dtype=torch.float64))).run(
+        progress=False, detections_file=tmp_path / "d.parquet")
+    r = out.results
+    assert r["cfar_detection_probability_per_target"] == [1.0, 1.0]
+    d = pd.read_parquet(tmp_path / "d.parquet")
+    resolution = 1.319e-6 / (2 * 32 * 10e-6)
+    for target in (0, 1):
+        mine = d[d.target == target]
+        best = mine.loc[mine.groupby("trial").power_db.idxmax()]
+        assert len(best) == 8 and (best.velocity_m_s.abs() < 0.1 * resolution).all()
+
+
+def test_the_plan_counts_the_maps_memory(cfg):
+    """The per-pulse spectra and map work arrays enter each chunk's memory: under the same
+    sim.max_memory_gb a run with the map's CFAR takes fewer trials per chunk, and its chunk with
+    them fits the budget."""
+    from torchladar.resources import MAP_BYTES_PER_CELL, map_bytes_per_trial
+
+    # non-coherent integration (|Y| only: the parabolic estimator): the beat level draws per pulse either way
+    base = [*MOVING[:-1], "receiver.integration=noncoherent", "receiver.estimator=parabolic",
+            "scene.input_power_dbm=-95", "sim.trials=4096", "sim.max_memory_gb=0.5"]
+    plain = Simulator.from_config(cfg(*base, "receiver.cfar.doppler=false"))
+    mapped = Simulator.from_config(cfg(*base, "receiver.cfar.doppler=true"))
+    extra = map_bytes_per_trial(mapped)
+    assert extra == 32 * len(mapped.setup.window_bins) * MAP_BYTES_PER_CELL
+    trials, pulses = mapped.chunking()
+    assert pulses == 32 and trials < plain.chunk_trials()
+    assert trials * (mapped.level.bytes_per_trial(pulses) + extra) <= 0.5 * 2**30
