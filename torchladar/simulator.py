@@ -34,7 +34,7 @@ import torch
 from tqdm.auto import tqdm
 
 from torchladar.checkpoints import Checkpoints
-from torchladar.config import read_once
+from torchladar.config import doppler_cfar, read_once
 from torchladar.device import DTYPES, resolve_device
 from torchladar.directions import make_directions, plan_row
 from torchladar.levels import LEVELS, BeatLevel, Setup
@@ -48,7 +48,6 @@ from torchladar.resources import (Resources, check_held, check_runtime, device_m
                                   map_bytes_per_trial, readout_bytes, runtime_s, spectra_kept, taps_bytes)
 from torchladar.scene import Scene
 from torchladar.units import dbm_to_watts
-from torchladar.config import doppler_cfar
 from torchladar.validation import validate, validate_cfar, validate_run
 
 __all__ = ["Simulator", "Outcome"]
