@@ -68,43 +68,65 @@ def _within_binomial(count: int, cells: int, pfa: float) -> bool:
     return lo <= count <= hi
 
 
-def test_the_map_cfar_keeps_its_design_pfa_on_noise_maps():
+@pytest.mark.parametrize("method, rank", [("ca", None), ("os", None), ("os", 40)])
+def test_the_map_cfar_keeps_its_design_pfa_on_noise_maps(method, rank):
     """Maps of white complex Gaussian per-pulse spectra (40 maps of 16 x 300 = 1.9e5 cells,
-    the range edges included): the 2-D CA-CFAR's exceedances per cell lie in the 99 % binomial
-    interval of the design Pfa, and its training rectangle holds (2*(1+3)+1)*(2*(2+8)+1) - 3*5 cells."""
+    the range edges included): the 2-D CFAR's exceedances per cell lie in the 99 % binomial
+    interval of the design Pfa."""
     import types
 
-    from torchladar.range_doppler import rd_cfar, rd_noise
+    from torchladar.range_doppler import rd_cfar
 
-    c = types.SimpleNamespace(train=8, guard=2, doppler_train=3, doppler_guard=1, pfa=1e-3)
+    c = types.SimpleNamespace(method=method, train=8, guard=2, doppler_train=3, doppler_guard=1, pfa=1e-3, rank=rank)
     g = torch.Generator().manual_seed(7)
     per_pulse = torch.randn(40, 16, 300, dtype=torch.complex128, generator=g)
     rd, _ = range_doppler_map(per_pulse, 1e-4)
     hit, _ = rd_cfar(rd, c)
     assert hit.numel() >= 1e5 and _within_binomial(int(hit.sum()), hit.numel(), c.pfa)
-    _, m = rd_noise(rd, c.train, c.guard, c.doppler_train, c.doppler_guard)
-    assert float(m[150]) == 9 * 21 - 3 * 5 and float(m[0]) == 9 * 11 - 3 * 3  # the range edge cuts it
 
 
-def test_the_simulated_maps_false_alarms_are_the_design_pfa(cfg):
+def test_the_training_cells():
+    """CA: the rectangle (2*(1+3)+1) x (2*(2+8)+1) less the 3 x 5 guard cells, cut by the range
+    edge. OS: as many cells everywhere, none of them the cell under test or a guard cell, none twice."""
+    from torchladar.range_doppler import rd_noise, rd_os_cells
+
+    _, m = rd_noise(torch.ones(1, 16, 300, dtype=torch.float64), 8, 2, 3, 1)
+    assert float(m[150]) == 9 * 21 - 3 * 5 and float(m[0]) == 9 * 11 - 3 * 3
+    n, K = 16, 300
+    cells = rd_os_cells(n, K, 8, 2, 3, 1)
+    assert cells.shape == (n, K, 3 * 16 + 6 * 21)
+    for dm, k in [(5, 150), (0, 0), (15, 299), (3, 1), (8, 297)]:
+        mine = cells[dm, k]
+        assert len(set(mine.tolist())) == len(mine)
+        rows, bins = mine // K, mine % K
+        offset = (rows - dm + n // 2) % n - n // 2  # circular Doppler offset
+        guard = (offset.abs() <= 1) & ((bins - k).abs() <= 2)
+        assert not guard.any() and (offset.abs() <= 4).all()
+
+
+@pytest.mark.parametrize("method", ["ca", "os"])
+def test_the_simulated_maps_false_alarms_are_the_design_pfa(cfg, method):
     """No target (beat level, I/Q, 32 pulses): the run's 2-D CFAR false-alarm rate over
     >= 1e5 map cells is within the 99 % binomial interval of receiver.cfar.pfa."""
     pfa = 1e-3
     r = Simulator.from_config(cfg(*MOVING, "scene.input_power_dbm=-200", "sim.trials=16",
-                                  f"receiver.cfar.pfa={pfa}")).run(progress=False).results
+                                  f"receiver.cfar.pfa={pfa}", f"receiver.cfar.method={method}")).run(
+        progress=False).results
     cells, count = r["cfar_noise_cells"], r["cfar_false_alarms"]
     assert cells >= 1e5 and _within_binomial(count, cells, pfa), r["cfar_false_alarm_rate"]
 
 
-@pytest.mark.parametrize("fidelity, chirp, velocity", [("beat", "up", 0.001), ("beat", "up", -0.0023), ("beat", "down", 0.0017),
-                                                     ("beat", "up_down", 0.0007), ("baseband", "down", 0.0017)])
-def test_a_moving_targets_detection_has_its_velocity(cfg, tmp_path, fidelity, chirp, velocity):
+@pytest.mark.parametrize("fidelity, chirp, velocity, method", [
+    ("beat", "up", 0.001, "ca"), ("beat", "up", -0.0023, "ca"), ("beat", "down", 0.0017, "ca"),
+    ("beat", "up_down", 0.0007, "ca"), ("baseband", "down", 0.0017, "ca"), ("beat", "up", 0.0013, "os")])
+def test_a_moving_targets_detection_has_its_velocity(cfg, tmp_path, fidelity, chirp, velocity, method):
     """A target moving at ``velocity`` (impairments.target_velocity_m_s, inside the unambiguous
     +-lambda/(4*PRI) of each direction's map): each trial's strongest detection matched to the
     target has the range rate within a tenth of the velocity resolution lambda/(2*N*PRI) (the
     estimator on the Doppler cells), and Doppler and velocity obey f_D = -2*Rdot/lambda."""
     out = Simulator.from_config(cfg(*MOVING, "scene.input_power_dbm=-90", "sim.trials=16",
                                     f"system.chirp_direction={chirp}", f"sim.fidelity={fidelity}",
+                                    f"receiver.cfar.method={method}",
                                     f"impairments.target_velocity_m_s={velocity}")).run(
         progress=False, detections_file=tmp_path / "d.parquet")
     import pandas as pd
@@ -138,7 +160,6 @@ def test_without_the_map_the_detections_have_no_velocity(cfg, tmp_path):
     (["sim.fidelity=rician", "receiver.detector=envelope"], "receiver.detector"),
     (["sim.fidelity=budget"], "sim.fidelity"),
     (["sim.pulses=8"], "sim.pulses"),
-    (["receiver.cfar.method=os"], "receiver.cfar.method"),
     (["receiver.cfar.oversample=2"], "receiver.cfar.oversample"),
 ])
 def test_the_map_cfar_refuses_what_has_no_map_by_name(cfg, overrides, key):

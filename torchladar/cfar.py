@@ -59,19 +59,24 @@ def os_noise(power: torch.Tensor, train: int = 16, guard: int = 2, rank: int | N
 
     A cell nearer an edge than ``guard + train`` takes the training cells its side lacks from the
     other side (beyond its guard cells there), so every cell has ``2*train`` of them."""
-    K = power.shape[-1]
+    p = power.to(torch.float64)
+    cells = os_cells(p.shape[-1], train, guard, p.device)
+    return p[..., cells].kthvalue(os_rank(train, rank), dim=-1).values
+
+
+def os_cells(K: int, train: int, guard: int, device=None) -> torch.Tensor:
+    """The ordered statistic's ``2*train`` training cells of each of ``K`` cells, ``(K, 2*train)``
+    indices: ``train`` each side beyond ``guard``, those an edge cuts taken from the other side."""
     M = 2 * train
     if K < M + 2 * guard + 1:
         raise ValueError(f"os-CFAR needs at least {M + 2 * guard + 1} bins (2*train + 2*guard + 1): the window has {K}")
-    p = power.to(torch.float64)
-    idx = torch.arange(K, device=p.device).unsqueeze(-1)
+    idx = torch.arange(K, device=device).unsqueeze(-1)
     # nl cells left of the guard, M - nl right of it: train each side, fewer on a side the edge cuts
     left_room, right_room = (idx - guard).clamp_min(0), (K - 1 - idx - guard).clamp_min(0)
     nl = torch.minimum(left_room, torch.full_like(idx, train))
     nl = M - torch.minimum(M - nl, right_room)
-    j = torch.arange(M, device=p.device)
-    cells = torch.where(j < nl, idx - guard - nl + j, idx + guard + 1 + (j - nl))  # (K, M), never the cell under test
-    return p[..., cells].kthvalue(os_rank(train, rank), dim=-1).values
+    j = torch.arange(M, device=device)
+    return torch.where(j < nl, idx - guard - nl + j, idx + guard + 1 + (j - nl))  # never the cell under test
 
 
 def os_rank(train: int, rank: int | None) -> int:

@@ -126,12 +126,13 @@ class CfarConfig:
     pfa: float = 1.0e-4  # design per-cell false-alarm probability
     train: int = 16  # training cells on each side of the cell under test
     guard: int = 2  # guard cells on each side, left out of the training
-    rank: Optional[int] = None  # os: the rank of the noise estimate among the 2*train cells (null: 3/4 of them)
+    # os: the rank of the noise estimate among the 2*train cells (doppler: the map's M training cells); null: 3/4 of them
+    rank: Optional[int] = None
     match_bins: float = 1.0  # scoring: a detection within this many bins of the true beat is the target's
     # search a spectrum interpolated this many times finer than the bins (zero padding; 2 tells apart
     # targets in adjacent bins; ranges then by the zoom refinement); 1: the DFT's bins
     oversample: int = 1
-    # detect on the range-Doppler map (torchladar.range_doppler: 2-D CA-CFAR, the I/Q receiver and
+    # detect on the range-Doppler map (torchladar.range_doppler: 2-D CFAR of `method`, the I/Q receiver and
     # >= 2 pulses; the detections get doppler_hz and velocity_m_s); false: the integrated range spectrum
     doppler: bool = False
     doppler_train: int = 4  # doppler: training cells each side of the cell under test along Doppler

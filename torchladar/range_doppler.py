@@ -15,7 +15,7 @@ spreads the target over Doppler (``coherence_time_s``). Only the I/Q receiver ke
 phase; the envelope detector's ``|.|`` discards it, so its map has no Doppler.
 
 Detection on the map (``receiver.cfar.doppler``: true; :func:`rd_cfar`, :func:`rd_detections`):
-cell-averaging CFAR over a rectangle of ``(2*(gd + td) + 1) x (2*(gr + tr) + 1)`` cells around the
+cell-averaging (``ca``) CFAR over a rectangle of ``(2*(gd + td) + 1) x (2*(gr + tr) + 1)`` cells around the
 cell under test less its guard rectangle ``(2*gd + 1) x (2*gr + 1)`` (``gr, tr``:
 ``receiver.cfar.guard``, ``train`` in range bins; ``gd, td``: ``doppler_guard``,
 ``doppler_train`` in Doppler cells). The Doppler axis is circular (the DFT across pulses is
@@ -23,7 +23,11 @@ periodic), so every cell has its full Doppler extent; the range edges cut the re
 cell uses the ``M`` cells it has. With noise alone the map's cells are independent and
 exponentially distributed (the DFT of white complex Gaussian noise along both axes, a
 rectangular window), so the threshold ``alpha*N``, ``alpha = M*(Pfa**(-1/M) - 1)``, gives the
-design per-cell false-alarm probability ``receiver.cfar.pfa`` exactly (as the 1-D CA-CFAR).
+design per-cell false-alarm probability ``receiver.cfar.pfa`` exactly (as the 1-D CA-CFAR). The
+ordered statistic (``os``, :func:`rd_os_cells`) takes the same rectangle's cells, moved inward at
+the range edges so that each cell has the same ``M``, and the ``rank``-th smallest of them, with
+``alpha`` from ``Pfa = prod_{i<rank} (M - i)/(M - i + alpha)`` (Rohling 1983), exact for
+independent exponential cells too.
 A detection is an exceeding cell that is a local maximum of its 3 x 3 neighbourhood; its range
 is interpolated by the configured estimator on its Doppler row's complex range bins, its
 Doppler by the same estimator on its range bin's complex Doppler cells (a tone across the pulses
@@ -37,6 +41,7 @@ import math
 
 import torch
 
+from torchladar.cfar import os_alpha, os_cells
 from torchladar.estimation import interpolate_peak, power_spectrum
 
 
@@ -114,9 +119,48 @@ def rd_noise(power: torch.Tensor, train: int, guard: int, doppler_train: int, do
     return (s_out - s_in) / m, m
 
 
+def rd_os_cells(n: int, K: int, train: int, guard: int, doppler_train: int, doppler_guard: int,
+                device=None) -> torch.Tensor:
+    """The ordered statistic's training cells on an ``(n, K)`` map, as flat indices ``m*K + k``
+    ``(n, K, M)``: in the ``2*doppler_guard + 1`` guard rows (Doppler offsets ``|dm| <= gd``) the
+    1-D ordered statistic's ``2*train`` range cells (:func:`~torchladar.cfar.os_cells`), in the
+    ``2*doppler_train`` rows beyond them ``2*(guard + train) + 1`` range bins around the cell;
+    near a range edge both are moved inward, so every cell has the same
+    ``M = (2*gd + 1)*2*train + 2*td*(2*(guard + train) + 1)`` cells (the rectangle of
+    :func:`rd_noise` less its guard rectangle, inside the window)."""
+    width = 2 * (guard + train) + 1
+    near = os_cells(K, train, guard, device)  # (K, 2*train)
+    k = torch.arange(K, device=device)
+    span = (k - guard - train).clamp(0, K - width).unsqueeze(-1) + torch.arange(width, device=device)  # (K, width)
+    m = torch.arange(n, device=device).reshape(n, 1, 1)
+    parts = [((m + dm) % n) * K + near for dm in range(-doppler_guard, doppler_guard + 1)]
+    parts += [((m + sign * dm) % n) * K + span for dm in range(doppler_guard + 1, doppler_guard + doppler_train + 1)
+              for sign in (-1, 1)]
+    return torch.cat([p.expand(n, K, -1) for p in parts], -1)
+
+
+def rd_os_noise(power: torch.Tensor, cfg) -> tuple[torch.Tensor, int, int]:
+    """The ordered statistic's noise level of each cell of the maps ``power`` (trials, N, K): the
+    ``rank``-th smallest of its :func:`rd_os_cells` (``receiver.cfar.rank``, null: ``3M/4``
+    rounded), one Doppler row at a time (a row's ``(trials, K, M)`` cells at once); and ``M``, ``rank``."""
+    trials, n, K = power.shape
+    cells = rd_os_cells(n, K, cfg.train, cfg.guard, cfg.doppler_train, cfg.doppler_guard, power.device)
+    M = cells.shape[-1]
+    rank = cfg.rank if cfg.rank is not None else max(1, round(0.75 * M))
+    flat = power.to(torch.float64).reshape(trials, n * K)
+    noise = torch.empty((trials, n, K), dtype=torch.float64, device=power.device)
+    for row in range(n):
+        noise[:, row] = flat[:, cells[row]].kthvalue(rank, dim=-1).values
+    return noise, M, rank
+
+
 def rd_cfar(power: torch.Tensor, cfg) -> tuple[torch.Tensor, torch.Tensor]:
-    """2-D CA-CFAR on the maps ``power`` (..., N, K) with ``receiver.cfar``'s cells and design
-    Pfa: the exceeding cells (bool) and the noise level of each cell (float64), both (..., N, K)."""
+    """2-D CFAR on the maps ``power`` (trials, N, K) with ``receiver.cfar``'s cells, method (``ca``
+    or ``os``) and design Pfa: the exceeding cells (bool) and the noise level of each cell
+    (float64), both (trials, N, K)."""
+    if getattr(cfg, "method", "ca") == "os":
+        noise, M, rank = rd_os_noise(power, cfg)
+        return power.to(torch.float64) > os_alpha(cfg.pfa, M, rank) * noise, noise
     noise, m = rd_noise(power, cfg.train, cfg.guard, cfg.doppler_train, cfg.doppler_guard)
     alpha = m * (cfg.pfa ** (-1 / m) - 1)
     return power.to(torch.float64) > alpha * noise, noise

@@ -377,8 +377,13 @@ def validate_cfar(c: Any, window_bins: int | None = None) -> None:
     _check(isinstance(c.pfa, (int, float)) and 0 < c.pfa < 1, "receiver.cfar.pfa", c.pfa, "must be in (0, 1)")
     _check(isinstance(c.train, int) and c.train >= 1, "receiver.cfar.train", c.train, "must be an integer >= 1")
     _check(isinstance(c.guard, int) and c.guard >= 0, "receiver.cfar.guard", c.guard, "must be an integer >= 0")
-    _check(c.rank is None or (isinstance(c.rank, int) and 1 <= c.rank <= 2 * c.train), "receiver.cfar.rank", c.rank,
-           f"must be null or an integer in [1, 2*train = {2 * c.train}]")
+    if getattr(c, "doppler", False) is True:  # the map's training cells (torchladar.range_doppler.rd_os_cells)
+        gd, td = getattr(c, "doppler_guard", 1), getattr(c, "doppler_train", 4)
+        cells, what = (2 * gd + 1) * 2 * c.train + 2 * td * (2 * (c.guard + c.train) + 1), "the map's training cells"
+    else:
+        cells, what = 2 * c.train, "2*train"
+    _check(c.rank is None or (isinstance(c.rank, int) and 1 <= c.rank <= cells), "receiver.cfar.rank", c.rank,
+           f"must be null or an integer in [1, {what} = {cells}]")
     _check(isinstance(c.match_bins, (int, float)) and 0 <= c.match_bins <= 8, "receiver.cfar.match_bins",
            c.match_bins, "must be in [0, 8] bins")
     ov = getattr(c, "oversample", 1)
@@ -390,8 +395,6 @@ def validate_cfar(c: Any, window_bins: int | None = None) -> None:
         _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0, f"receiver.cfar.{key}", v,
                "must be an integer >= 0")
     if dop and c.method != "none":
-        _check(c.method == "ca", "receiver.cfar.method", c.method,
-               "receiver.cfar.doppler = true has the cell-averaging CFAR on the range-Doppler map only: use ca")
         _check(ov == 1, "receiver.cfar.oversample", ov, "receiver.cfar.doppler = true searches the map's "
                "range bins: use 1")
     if window_bins is not None and c.method != "none":
