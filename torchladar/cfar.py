@@ -65,19 +65,24 @@ def os_noise(power: torch.Tensor, train: int = 16, guard: int = 2, rank: int | N
 
     A cell nearer an edge than ``guard + train`` takes the training cells its side lacks from the
     other side (beyond its guard cells there), so every cell has ``2*train`` of them."""
-    K = power.shape[-1]
+    p = power.to(torch.float64)
+    cells = os_cells(p.shape[-1], train, guard, p.device)
+    return p[..., cells].kthvalue(os_rank(train, rank), dim=-1).values
+
+
+def os_cells(K: int, train: int, guard: int, device=None) -> torch.Tensor:
+    """The ordered statistic's ``2*train`` training cells of each of ``K`` cells, ``(K, 2*train)``
+    indices: ``train`` each side beyond ``guard``, those an edge cuts taken from the other side."""
     M = 2 * train
     if K < M + 2 * guard + 1:
         raise ValueError(f"os-CFAR needs at least {M + 2 * guard + 1} bins (2*train + 2*guard + 1): the window has {K}")
-    p = power.to(torch.float64)
-    idx = torch.arange(K, device=p.device).unsqueeze(-1)
+    idx = torch.arange(K, device=device).unsqueeze(-1)
     # nl cells left of the guard, M - nl right of it: train each side, fewer on a side the edge cuts
     left_room, right_room = (idx - guard).clamp_min(0), (K - 1 - idx - guard).clamp_min(0)
     nl = torch.minimum(left_room, torch.full_like(idx, train))
     nl = M - torch.minimum(M - nl, right_room)
-    j = torch.arange(M, device=p.device)
-    cells = torch.where(j < nl, idx - guard - nl + j, idx + guard + 1 + (j - nl))  # (K, M), never the cell under test
-    return p[..., cells].kthvalue(os_rank(train, rank), dim=-1).values
+    j = torch.arange(M, device=device)
+    return torch.where(j < nl, idx - guard - nl + j, idx + guard + 1 + (j - nl))  # never the cell under test
 
 
 def os_rank(train: int, rank: int | None) -> int:
@@ -275,8 +280,12 @@ def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: fl
     nearest target's: two targets in adjacent bins are told apart). Returns ``target`` per detection
     (its target, or -1 for none), ``matched`` per trial (bool; ``(trials, targets)`` for several
     targets), and the false alarms: exceeding cells more than :data:`~torchladar.estimation.GUARD_BINS`
-    bins from every target's, and the count of such cells."""
+    bins from every target's, and the count of such cells (a range-Doppler ``hit``
+    ``(trials, N, K)``: every Doppler cell of such a range bin)."""
     hit = found["hit"]
+    doppler_cells = hit.shape[1] if hit.ndim == 3 else 1
+    if hit.ndim == 3:  # the map's exceedances per range bin (the false alarms below count its cells)
+        cells_hit, hit = hit.sum(1), hit.any(1)
     trials, K = hit.shape
     several = true_idx.ndim == 2
     kt = (true_idx if several else true_idx.reshape(-1, 1)).expand(trials, -1)  # (trials, targets)
@@ -288,5 +297,6 @@ def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: fl
     matched[found["row"][near], nearest[near]] = True
     cells = (torch.arange(K, device=hit.device) / found.get("oversample", 1)).reshape(1, K, 1)  # in bins
     far = ((cells - kt.unsqueeze(1)).abs() > GUARD_BINS).all(-1)
+    false_alarms = (hit & far).sum() if doppler_cells == 1 else (cells_hit * far).sum()
     return {"target": torch.where(near, nearest, -1), "matched": matched if several else matched[:, 0],
-            "false_alarms": (hit & far).sum(), "noise_cells": far.sum()}
+            "false_alarms": false_alarms, "noise_cells": far.sum() * doppler_cells}

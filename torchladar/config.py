@@ -132,11 +132,17 @@ class CfarConfig:
     pfa: float = 1.0e-4  # design per-cell false-alarm probability
     train: int = 16  # training cells on each side of the cell under test
     guard: int = 2  # guard cells on each side, left out of the training
-    rank: Optional[int] = None  # os: the rank of the noise estimate among the 2*train cells (null: 3/4 of them)
+    # os: the rank of the noise estimate among the 2*train cells (doppler: the map's M training cells); null: 3/4 of them
+    rank: Optional[int] = None
     match_bins: float = 1.0  # scoring: a detection within this many bins of the true beat is the target's
     # search a spectrum interpolated this many times finer than the bins (zero padding; 2 tells apart
     # targets in adjacent bins; ranges then by the zoom refinement); 1: the DFT's bins
     oversample: int = 1
+    # detect on the range-Doppler map (torchladar.range_doppler: 2-D CFAR of `method`, the I/Q receiver and
+    # >= 2 pulses; the detections get doppler_hz and velocity_m_s); false: the integrated range spectrum
+    doppler: bool = False
+    doppler_train: int = 4  # doppler: training cells each side of the cell under test along Doppler
+    doppler_guard: int = 1  # doppler: guard cells each side along Doppler
 
 
 @dataclass
@@ -346,6 +352,12 @@ def register_configs() -> None:
 
 class ConfigError(ValueError):
     """A configuration value is out of range or inconsistent; the message names the key."""
+
+
+def doppler_cfar(cfg: Any) -> bool:
+    """Whether the run detects on the range-Doppler map (``receiver.cfar.doppler`` with a CFAR on)."""
+    c = getattr(getattr(cfg, "receiver", None), "cfar", None)
+    return c is not None and c.method != "none" and bool(getattr(c, "doppler", False))
 
 
 def custom_stages(cfg: Any) -> list[str]:

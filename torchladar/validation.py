@@ -19,7 +19,7 @@ from typing import Any, get_type_hints
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchladar.config import Config, ConfigError, custom_stages
+from torchladar.config import Config, ConfigError, custom_stages, doppler_cfar
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
 from torchladar.photodetector import is_homodyne
@@ -460,6 +460,34 @@ def _adc(cfg: Any, fidelity: str) -> None:
                           f"{', '.join(ADC_LEVELS[:-1])} (the samples quantised) or budget (q^2/12 added)")
 
 
+#: the levels with per-pulse range spectra (the ``presum_fft`` tap) for ``receiver.cfar.doppler``
+DOPPLER_CFAR_LEVELS = ("passband", "if", "baseband", "beat")
+
+
+def _doppler_cfar(cfg: Any, fidelity: str) -> None:
+    """``receiver.cfar.doppler``: the I/Q receiver (the envelope's ``|.|`` discards the carrier
+    phase across the pulses), a level with per-pulse spectra, and enough pulses per direction for
+    the Doppler training rectangle."""
+    if not doppler_cfar(cfg):
+        return
+    c, det = cfg.receiver.cfar, cfg.receiver.detector
+    _check(det == "iq", "receiver.detector", det, "receiver.cfar.doppler = true needs the I/Q receiver: the "
+           "envelope detector discards the carrier phase from pulse to pulse, so its map has no Doppler")
+    _check(fidelity in DOPPLER_CFAR_LEVELS, "sim.fidelity", fidelity, "receiver.cfar.doppler = true needs "
+           f"per-pulse range spectra: use {', '.join(DOPPLER_CFAR_LEVELS)}")
+    window = getattr(cfg.receiver, "window", "rect")
+    _check(window == "rect", "receiver.window", window, "receiver.cfar.doppler = true maps the per-pulse spectra, "
+           "which are taken before the range window (the presum_fft tap): use receiver.window = rect with it")
+    modes = getattr(cfg.system, "receiver_modes", 1)
+    _check(modes == 1, "system.receiver_modes", modes, "receiver.cfar.doppler = true maps one mode's per-pulse "
+           "spectra: use system.receiver_modes = 1 with it")
+    pulses = cfg.sim.pulses // (2 if cfg.system.chirp_direction == "up_down" else 1)
+    need = max(2, 2 * (c.doppler_train + c.doppler_guard) + 1)
+    _check(pulses >= need, "sim.pulses", cfg.sim.pulses, f"receiver.cfar.doppler = true maps each chirp "
+           f"direction's pulses ({pulses}): it needs at least max(2, 2*(doppler_train + doppler_guard) + 1) = "
+           f"{need} (or lower receiver.cfar.doppler_train)")
+
+
 def validate_cfar(c: Any, window_bins: int | None = None) -> None:
     """``receiver.cfar``: the method, the design Pfa, the cells, and (given the range window's
     bins) that the window holds the training and guard cells."""
@@ -469,12 +497,26 @@ def validate_cfar(c: Any, window_bins: int | None = None) -> None:
     _check(isinstance(c.pfa, (int, float)) and 0 < c.pfa < 1, "receiver.cfar.pfa", c.pfa, "must be in (0, 1)")
     _check(isinstance(c.train, int) and c.train >= 1, "receiver.cfar.train", c.train, "must be an integer >= 1")
     _check(isinstance(c.guard, int) and c.guard >= 0, "receiver.cfar.guard", c.guard, "must be an integer >= 0")
-    _check(c.rank is None or (isinstance(c.rank, int) and 1 <= c.rank <= 2 * c.train), "receiver.cfar.rank", c.rank,
-           f"must be null or an integer in [1, 2*train = {2 * c.train}]")
+    if getattr(c, "doppler", False) is True:  # the map's training cells (torchladar.range_doppler.rd_os_cells)
+        gd, td = getattr(c, "doppler_guard", 1), getattr(c, "doppler_train", 4)
+        cells, what = (2 * gd + 1) * 2 * c.train + 2 * td * (2 * (c.guard + c.train) + 1), "the map's training cells"
+    else:
+        cells, what = 2 * c.train, "2*train"
+    _check(c.rank is None or (isinstance(c.rank, int) and 1 <= c.rank <= cells), "receiver.cfar.rank", c.rank,
+           f"must be null or an integer in [1, {what} = {cells}]")
     _check(isinstance(c.match_bins, (int, float)) and 0 <= c.match_bins <= 8, "receiver.cfar.match_bins",
            c.match_bins, "must be in [0, 8] bins")
     ov = getattr(c, "oversample", 1)
     _check(isinstance(ov, int) and 1 <= ov <= 16, "receiver.cfar.oversample", ov, "must be an integer in 1..16")
+    dop = getattr(c, "doppler", False)
+    _check(isinstance(dop, bool), "receiver.cfar.doppler", dop, "must be true or false")
+    for key in ("doppler_train", "doppler_guard"):
+        v = getattr(c, key, 0)
+        _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0, f"receiver.cfar.{key}", v,
+               "must be an integer >= 0")
+    if dop and c.method != "none":
+        _check(ov == 1, "receiver.cfar.oversample", ov, "receiver.cfar.doppler = true searches the map's "
+               "range bins: use 1")
     if window_bins is not None and c.method != "none":
         need = 2 * (c.train + c.guard) + 1
         _check(window_bins >= need, "receiver.cfar.train", c.train,
@@ -928,6 +970,7 @@ def validate_run(cfg: Any, fidelity: str, targets: int | None = None) -> None:
     _homodyne(cfg, fidelity)
     _adc(cfg, fidelity)
     _modes(cfg, fidelity)
+    _doppler_cfar(cfg, fidelity)
     validate_targets(cfg, fidelity, scene_targets(cfg) if targets is None else targets)
     stages = custom_stages(cfg)
     if stages and fidelity in ("beat", "budget"):
