@@ -96,3 +96,19 @@ def test_the_app_writes_the_detections_and_names_them(tmp_path):
     df = pd.read_parquet(sim["detections_file"])
     assert list(df.columns) == ["trial", "chirp", "range_m", "power_db", "snr_db", "target"]
     assert (df.target == 0).sum() == round(sim["cfar_detection_probability"] * 8)
+
+
+def test_the_os_cfar_noise_level_is_the_mean_noise_power():
+    """The ordered statistic over :func:`os_mean_factor` estimates the mean noise power without
+    bias (the detections' SNR column): 2e5 cells of unit-mean exponential noise, its mean within 1 %
+    (the estimate's standard error is about 0.2 %; without the factor it is 1.34)."""
+    from types import SimpleNamespace
+
+    from torchladar.cfar import cfar_threshold, os_mean_factor
+
+    g = torch.Generator().manual_seed(3)
+    power = torch.empty(2000, 100, dtype=torch.float64).exponential_(generator=g)
+    cfg = SimpleNamespace(method="os", train=16, guard=2, rank=None, pfa=1e-4)
+    _, noise = cfar_threshold(power, cfg)
+    assert float(noise.mean()) == pytest.approx(1.0, abs=0.01)
+    assert os_mean_factor(32, 24) == pytest.approx(sum(1 / i for i in range(9, 33)))

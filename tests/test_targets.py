@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch
@@ -207,3 +208,31 @@ def test_the_oversampled_cfar_keeps_its_design_pfa(cfg):
     assert cells >= 1e5
     lo, hi = stats.binom.interval(0.999, cells // 2, pfa)
     assert 2 * lo <= count <= 2 * hi, (count / cells, pfa)
+
+
+@pytest.mark.slow
+def test_a_scan_images_the_scene_to_its_cramer_rao_bound(tmp_path):
+    """experiment=scan, 32 x 32 pixels of the built-in scene: the flat pixels' first-return RMSE is
+    within 20 % of their RMS Cramer-Rao bound (the 64 x 64 scan of docs/imaging.md measures 1.01);
+    the sloped ground's is above it by its footprint's range spread in quadrature; most canopy
+    pixels show the ground as a second return; the LAS and PLY files hold every return."""
+    import json
+
+    import laspy
+
+    from torchladar.app import compose, run
+
+    run(compose(["experiment=scan", "experiment.scan_pixels=32", "sim.plots=false"]), tmp_path, echo=lambda *a: None)
+    r = json.loads((tmp_path / "results.json").read_text())["experiment"]
+    assert r["flat_pixels"] >= 40 and 0.8 <= r["flat_rmse_over_crlb"] <= 1.2, r["flat_rmse_over_crlb"]
+    excess = math.sqrt(max(r["sloped_rmse_m"] ** 2 - r["sloped_crlb_rms_m"] ** 2, 0.0))
+    assert r["sloped_rmse_over_crlb"] > 1 and excess == pytest.approx(r["sloped_spread_rms_m"], rel=0.5)
+    assert r["canopy_two_returns_fraction"] > 0.6 and abs(r["canopy_height_bias_m"]) < 0.3
+    rows = pd.read_csv(tmp_path / "scan.csv")
+    assert len(rows) == 32 * 32
+    points = laspy.read(tmp_path / "scan_returns.las")
+    assert len(points) == int(rows.returns.sum())
+    number, of = np.asarray(points.return_number), np.asarray(points.number_of_returns)
+    assert (number <= of).all() and int(number.min()) == 1
+    header = (tmp_path / "scan_returns.ply").read_text().split("end_header")[0]
+    assert f"element vertex {len(points)}" in header

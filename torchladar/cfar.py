@@ -23,7 +23,8 @@ threshold. The cells that exceed it are grouped into detections: a detection is 
 cell that is a local maximum (at least both neighbours' power), its range interpolated by the
 configured estimator from the cell and its neighbours (``zoom``, which refines one global peak,
 uses ``candan`` here), its power ``|Y|^2`` in dB (re 1 A^2) and its SNR estimate, the power over
-the CFAR's noise level.
+the CFAR's noise level (for ``os``, the ordered statistic over :func:`os_mean_factor`: an unbiased
+estimate of the mean noise power).
 
 Scoring matches detections to the truth within ``receiver.cfar.match_bins`` bins of the true
 beat: a trial whose target has a detection that close is a CFAR detection
@@ -188,10 +189,19 @@ def cfar_threshold(power: torch.Tensor, cfg, window=None) -> tuple[torch.Tensor,
             alpha = windowed_ca_alpha(power.shape[-1], window.kernel, cfg.train, cfg.guard, float(cfg.pfa))
             return alpha.to(power.device) * noise, noise
         alpha = m * (cfg.pfa ** (-1 / m) - 1)
-    else:
-        noise = os_noise(power, cfg.train, cfg.guard, cfg.rank)
-        alpha = os_alpha(cfg.pfa, 2 * cfg.train, os_rank(cfg.train, cfg.rank))
+    else:  # the threshold from the ordered statistic; the noise level its mean-unbiased scaling
+        statistic = os_noise(power, cfg.train, cfg.guard, cfg.rank)
+        rank = os_rank(cfg.train, cfg.rank)
+        threshold = os_alpha(cfg.pfa, 2 * cfg.train, rank) * statistic
+        return threshold, statistic / os_mean_factor(2 * cfg.train, rank)
     return alpha * noise, noise
+
+
+def os_mean_factor(train_cells: int, rank: int) -> float:
+    """``E[x_(rank)]/mu`` for the ``rank``-th smallest of ``M = train_cells`` exponential powers of
+    mean ``mu``: ``sum_{i=M-rank+1}^{M} 1/i`` (the OS-CFAR's statistic over the mean noise power;
+    3/4 of 32 cells: 1.34)."""
+    return sum(1.0 / i for i in range(train_cells - rank + 1, train_cells + 1))
 
 
 def cfar(power: torch.Tensor, cfg, window=None) -> tuple[torch.Tensor, torch.Tensor]:

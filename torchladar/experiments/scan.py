@@ -9,7 +9,8 @@ phases (speckle). ``scene.input_power_dbm`` is the power a whole footprint of re
 ``scene.reflectivity`` returns (null: the link budget's at ``scene.range_m``). The range gate opens
 three cells short of the nearest scatterer.
 
-The batch runs once (``sim.fidelity``: auto picks beat for the I/Q receiver) with CA-CFAR on a
+The batch runs once (``sim.fidelity``: auto picks beat for the I/Q receiver) with OS-CFAR (a strong
+canopy return among the ground's training cells does not mask it, as cell averaging's mean would) on a
 twice-oversampled spectrum (``receiver.cfar``): each pixel's detections are its returns, first to
 last in range. Outputs: the first-return height and intensity images, the last-return height, the
 error map against the truth (the footprint's power-weighted mean range of its first surface), the
