@@ -43,6 +43,9 @@ class SystemConfig:
     pri_s: float = 100e-6  # pulse repetition interval [s]
     chirp_phase_rad: float = 0.0  # chirp start phase phi [rad]
     chirp_direction: str = "up"  # up | down (from the stop frequency) | up_down (alternate pulses: up, down, ...)
+    # FMCW (docs/physics.md, section 10): the sweeps back to back at 100 % duty (system.pri_s = system.pulse_length_s)
+    waveform: str = "chirped_am"  # chirped_am (the thesis's chirp pulses, every system.pri_s) | fmcw (a continuous sweep, system.pri_s = system.pulse_length_s)
+    sweep: str = "sawtooth"  # fmcw: sawtooth (every sweep in system.chirp_direction, up or down) | triangle (up, down, ...: system.chirp_direction = up_down)
     # chirp nonlinearity (docs/physics.md, section 6): the transmitted chirp's instantaneous-frequency error df(t)
     chirp_nonlinearity_model: str = "none"  # none (a linear chirp) | polynomial (A*P_n(2t/T - 1), Legendre) | sinusoidal (A*sin(2*pi*t/P))
     chirp_nonlinearity_hz: float = 1e6  # its peak frequency error A [Hz] (0: none)

@@ -23,8 +23,8 @@ from torchladar.config import Config, ConfigError, custom_stages
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
 from torchladar.photodetector import is_homodyne
-from torchladar.waveform import (NONLINEARITY_MODELS, NONLINEARITY_ORDERS, chirp_nonlinearity, chirp_rate_hz_s,
-                                 chirp_stop_hz)
+from torchladar.waveform import (NONLINEARITY_MODELS, NONLINEARITY_ORDERS, SWEEPS, WAVEFORMS, chirp_nonlinearity,
+                                 chirp_rate_hz_s, chirp_stop_hz, is_fmcw)
 
 __all__ = ["ConfigError", "validate", "validate_run", "check_memory"]
 
@@ -86,6 +86,7 @@ def validate_system(s: Any) -> None:
     validate_modes(s)
     _check(s.pri_s >= s.pulse_length_s, "system.pri_s", s.pri_s,
            f"must be >= system.pulse_length_s = {s.pulse_length_s}")
+    validate_fmcw(s)
     _check(s.bpf1_low_hz < s.bpf1_high_hz, "system.bpf1_low_hz", s.bpf1_low_hz,
            f"must be below system.bpf1_high_hz = {s.bpf1_high_hz}")
     _check(s.bpf2_low_hz < s.bpf2_high_hz, "system.bpf2_low_hz", s.bpf2_low_hz,
@@ -105,6 +106,26 @@ def validate_system(s: Any) -> None:
            "terms of the dechirp)")
     _check(s.lpf2_hz * s.pulse_length_s >= 16, "system.lpf2_hz", s.lpf2_hz,
            f"the range window must hold at least 16 bins of 1/T = {1 / s.pulse_length_s:g} Hz")
+
+
+def validate_fmcw(s: Any) -> None:
+    """``system.waveform`` and ``system.sweep`` (docs/physics.md, section 10): FMCW's sweeps run back to
+    back, so its repetition interval is the sweep, and a triangle is the up/down chirp pair."""
+    _choice(s, "system", "waveform", WAVEFORMS)
+    _choice(s, "system", "sweep", SWEEPS)
+    if not is_fmcw(s):
+        _check(s.sweep == "sawtooth", "system.sweep", s.sweep,
+               "a triangle is a continuous sweep: it needs system.waveform = 'fmcw' (the thesis's chirp pulses are "
+               "apart; alternate their directions with system.chirp_direction = 'up_down')")
+        return
+    _check(s.pri_s == s.pulse_length_s, "system.pri_s", s.pri_s,
+           f"system.waveform = 'fmcw' sweeps at 100 % duty: set system.pri_s = system.pulse_length_s = "
+           f"{s.pulse_length_s!r} (the sweeps back to back)")
+    triangle = s.sweep == "triangle"
+    _check(triangle == (s.chirp_direction == "up_down"), "system.chirp_direction", s.chirp_direction,
+           "system.sweep = 'triangle' sweeps up and down in turn: it needs system.chirp_direction = 'up_down'"
+           if triangle else "system.waveform = 'fmcw' with system.chirp_direction = 'up_down' is a triangle: set "
+           "system.sweep = 'triangle' (a sawtooth sweeps up or down)")
 
 
 def validate_homodyne_filter(s: Any) -> None:
@@ -889,6 +910,7 @@ def validate_run(cfg: Any, fidelity: str, targets: int | None = None) -> None:
         raise ConfigError(f"system.chirp_direction = 'up_down' alternates up and down chirps: sim.pulses = "
                           f"{sim.pulses} must be at least 2")
     _nonlinear_chirp(cfg, fidelity)
+    _fmcw(cfg, fidelity)
     _homodyne(cfg, fidelity)
     _adc(cfg, fidelity)
     _modes(cfg, fidelity)
@@ -906,6 +928,30 @@ def validate_run(cfg: Any, fidelity: str, targets: int | None = None) -> None:
         _closed_form_models(cfg)
         return
     check_taps(sim.taps, fidelity, rcv.detector)
+
+
+#: the levels that model FMCW (``system.waveform = fmcw``, docs/physics.md, section 10): the sampled chains
+#: with the previous sweep's tail in the window, and for a sawtooth beat and budget, whose in-window tone
+#: is the same (the tail beats at ``B - |k|*dtau``, outside LPF2)
+FMCW_LEVELS = ("passband", "if", "baseband", "beat", "budget")
+#: a triangle's levels: the previous sweep runs the other way, and its tail beats inside the window
+FMCW_TRIANGLE_LEVELS = ("passband", "if", "baseband")
+
+
+def _fmcw(cfg: Any, fidelity: str) -> None:
+    """rician's noise profile and draws are the thesis's pulse's; a triangle's turnaround (the previous,
+    opposite sweep's tail, a burst that sweeps through the window) is in the sampled chains only."""
+    s = cfg.system
+    if not is_fmcw(s):
+        return
+    triangle = s.sweep == "triangle"
+    levels = FMCW_TRIANGLE_LEVELS if triangle else FMCW_LEVELS
+    if fidelity not in levels:
+        what = ("its closed-form beat has no turnaround burst (the previous, opposite sweep's tail beats inside "
+                "the window)" if triangle and fidelity in ("beat", "budget") else
+                "its noise profile and beat-domain draws are the thesis's chirp pulse's")
+        raise ConfigError(f"system.waveform = 'fmcw' (system.sweep = {s.sweep!r}) is invalid for sim.fidelity = "
+                          f"{fidelity!r}: {what}; use {', '.join(levels)}")
 
 
 #: the levels that model homodyne detection (``system.if_offset_hz = 0``, docs/physics.md, section 8)
@@ -948,6 +994,7 @@ def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
         ("custom receiver stages (receiver.chain.stages)", bool(custom_stages(cfg))),
         ("a nonlinear chirp (system.chirp_nonlinearity_model)", chirp_nonlinearity(cfg.system) is not None),
         ("an ADC (receiver.adc_bits)", getattr(cfg.receiver, "adc_bits", None) is not None),
+        ("FMCW (system.waveform = 'fmcw')", is_fmcw(cfg.system)),
         ("a multimode receiver (system.receiver_modes > 1)", receiver_modes(cfg.system) > 1),
         ("a per-trial scene (the noise profile is measured per scene)", per_trial_scene)) if on]
     return why

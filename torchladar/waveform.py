@@ -116,6 +116,37 @@ def chirp_phase_cycles(t_s: torch.Tensor, start_hz: float, rate_hz_s: float, pha
     return cycles - torch.floor(cycles)
 
 
+#: ``system.waveform``'s options: the thesis's chirp pulses, or a continuous sweep (docs/physics.md, section 10)
+WAVEFORMS = ("chirped_am", "fmcw")
+#: ``system.sweep``'s options (FMCW): every sweep in one direction, or up and down in turn
+SWEEPS = ("sawtooth", "triangle")
+
+
+def is_fmcw(system) -> bool:
+    """``system.waveform = fmcw``: the sweeps back to back at 100 % duty (docs/physics.md, section 10)."""
+    return getattr(system, "waveform", "chirped_am") == "fmcw"
+
+
+def periodic_sweep_phase_cycles(t_s: torch.Tensor, sweeps: tuple, duration_s: float, phase_rad: float = 0.0,
+                                error: ChirpNonlinearity | None = None) -> torch.Tensor:
+    """FMCW's wrapped phase [cycles], float64: the sweeps of length ``T = duration_s`` back to back.
+
+    A time ``t`` lies in sweep ``j = floor(t/T)`` at ``u = t - j*T``; sweep 0 (``0 <= t < T``) is
+    ``sweeps[0] = (start_hz, rate_hz_s)``, and the others alternate through ``sweeps``: one entry
+    (a sawtooth, every sweep the same) or two (a triangle: ``sweeps[1]`` is the other direction, on
+    the odd sweeps, so that ``t < 0`` is the previous sweep, the other way). Each sweep starts at
+    ``phi_c`` (:func:`chirp_phase_cycles` of ``u``: continuous across sweeps when
+    ``f0*T + k*T**2/2`` is a whole number of cycles, as for the thesis's chirp, 9200)."""
+    t = t_s.to(torch.float64)
+    j = torch.floor(t / duration_s)
+    u = t - j * duration_s
+    cycles = chirp_phase_cycles(u, *sweeps[0], phase_rad, error)
+    if len(sweeps) > 1:
+        odd = torch.remainder(j, 2) == 1
+        cycles = torch.where(odd, chirp_phase_cycles(u, *sweeps[1], phase_rad, error), cycles)
+    return cycles
+
+
 def chirp_gate(t_s: torch.Tensor, duration_s: float) -> torch.Tensor:
     """1 inside the pulse ``0 <= t <= T``, 0 outside (float64)."""
     return ((t_s >= 0) & (t_s <= duration_s)).to(torch.float64)

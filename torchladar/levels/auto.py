@@ -107,6 +107,9 @@ _OFF = (False, None, "none")
 #: is heterodyne). Homodyne's exact levels are baseband (the hybrid's I + jQ itself, at any strength),
 #: beat and budget; passband and if refuse it (``validation.validate_run``)
 HOMODYNE_ONLY = ("homodyne_filter_low_hz", "homodyne_filter_high_hz")
+#: FMCW (``system.waveform = fmcw``, its ``system.sweep`` inert otherwise) is not free either (the calibration
+#: grid is the thesis's chirp pulse): rician refuses it, and ``validation.validate_run`` keeps the levels that
+#: model it (the sampled chains; a sawtooth's beat and budget too), so :func:`exact_domain` takes only those
 #: the levels that quantise the ADC's samples themselves (``receiver.adc_bits``)
 ADC_EXACT = ("passband", "if", "baseband")
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
@@ -155,6 +158,8 @@ def uncovered_options(cfg: Any) -> list[str]:
     inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if (mine.get(g) or {}).get(needs, False) in _OFF}
     if (mine.get("system") or {}).get("if_offset_hz") != 0:  # heterodyne: the homodyne band-pass is inert
         inert |= {f"system.{k}" for k in HOMODYNE_ONLY}
+    if (mine.get("system") or {}).get("waveform", "chirped_am") != "fmcw":
+        inert.add("system.sweep")  # the thesis's chirp pulses: no sweep shape
     if (mine.get("system") or {}).get("receiver_modes", 1) == 1:
         inert.add("system.mode_combining")  # one mode: single_lo and incoherent are the same receiver
     return [k for k in out if k not in inert]

@@ -49,7 +49,7 @@ from torchladar.photodetector import HYBRID_SPLIT
 from torchladar.receiver import build_receiver
 from torchladar.rng import randn_per_pulse
 from torchladar.signal import Signal
-from torchladar.waveform import chirp, chirp_gate, chirp_phase_cycles, modulation_envelope
+from torchladar.waveform import modulation_envelope
 
 
 class BasebandLevel(SampledLevel):
@@ -106,7 +106,7 @@ class BasebandLevel(SampledLevel):
         dev = su.device
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
-        m = chirp(tr, *su.sweep, s.pulse_length_s, s.chirp_phase_rad, error=su.chirp_error)
+        m = su.transmitted_chirp(tr)  # FMCW: with the previous sweep's tail
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         theta = su.if_phase_rad(scene).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
@@ -158,8 +158,8 @@ class BasebandLevel(SampledLevel):
         pair, its common-mode rejection ``10**(-CMRR/20)``), complex128."""
         su, s = self.setup, self.setup.system
         a = su.modulation_index(scene)
-        gate = chirp_gate(tr, s.pulse_length_s)
-        phase = 2 * math.pi * chirp_phase_cycles(tr, *su.sweep, s.chirp_phase_rad, su.chirp_error)
+        cycles, gate = su.transmitted_phase(tr)
+        phase = 2 * math.pi * cycles
         one = torch.exp(1j * phase) * gate
         if s.modulation == "field":  # (1 + a*m)^2/(1 + a^2/2), analytic: DC + 2a e^{j psi} + a^2/2 e^{j 2 psi}
             two = torch.exp(2j * phase) * gate

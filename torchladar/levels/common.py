@@ -33,7 +33,8 @@ from torchladar.photodetector import (HYBRID_SPLIT, common_mode_gain, is_homodyn
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
-from torchladar.waveform import ChirpNonlinearity, chirp_nonlinearity, chirp_rate_hz_s, envelope_harmonics
+from torchladar.waveform import (ChirpNonlinearity, chirp, chirp_gate, chirp_nonlinearity, chirp_phase_cycles,
+                                 chirp_rate_hz_s, envelope_harmonics, is_fmcw, periodic_sweep_phase_cycles)
 
 
 def _typed(node):
@@ -97,10 +98,42 @@ class Setup:
     def sweep(self) -> tuple[float, float]:
         """``(start_hz, rate_hz_s)`` of the transmitted chirp, the rate signed: up from
         ``chirp_start_hz`` at ``+B/T``, or down from the stop frequency at ``-B/T`` (same band)."""
+        return self.sweep_of(self.sweep_direction)
+
+    def sweep_of(self, direction: str) -> tuple[float, float]:
+        """``(start_hz, rate_hz_s)`` of an ``up`` or a ``down`` chirp (:attr:`sweep`)."""
         s = self.system
-        if self.sweep_direction == "down":
+        if direction == "down":
             return s.chirp_start_hz + s.chirp_bandwidth_hz, -self.chirp_rate_hz_s
         return s.chirp_start_hz, self.chirp_rate_hz_s
+
+    @property
+    def fmcw(self) -> bool:
+        """``system.waveform = fmcw``: the sweeps back to back (docs/physics.md, section 10)."""
+        return is_fmcw(self.system)
+
+    def transmitted_phase(self, tr: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The transmitted chirp's wrapped phase [cycles] and its gate (1 where it is on) at the times
+        ``tr = t - dtau`` since this level's pulse began, float64. The thesis's pulse: the chirp on
+        ``0 <= tr <= T`` and off elsewhere. FMCW: on everywhere, ``tr < 0`` the previous sweep's tail
+        (a triangle's the other direction, :func:`~torchladar.waveform.periodic_sweep_phase_cycles`)."""
+        s = self.system
+        if not self.fmcw:
+            return (chirp_phase_cycles(tr, *self.sweep, s.chirp_phase_rad, self.chirp_error),
+                    chirp_gate(tr, s.pulse_length_s))
+        sweeps = (self.sweep,)
+        if s.sweep == "triangle":
+            sweeps = (self.sweep, self.sweep_of("up" if self.sweep_direction == "down" else "down"))
+        cycles = periodic_sweep_phase_cycles(tr, sweeps, s.pulse_length_s, s.chirp_phase_rad, self.chirp_error)
+        return cycles, torch.ones_like(cycles)
+
+    def transmitted_chirp(self, tr: torch.Tensor) -> torch.Tensor:
+        """The transmitted chirp ``m(tr)`` (:meth:`transmitted_phase`), float64: the thesis's pulse is
+        :func:`~torchladar.waveform.chirp` itself (bitwise), FMCW the sweeps back to back."""
+        s = self.system
+        if not self.fmcw:
+            return chirp(tr, *self.sweep, s.pulse_length_s, s.chirp_phase_rad, error=self.chirp_error)
+        return torch.cos(2 * math.pi * self.transmitted_phase(tr)[0])
 
     @property
     def direction_pulses(self) -> range:

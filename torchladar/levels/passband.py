@@ -38,7 +38,7 @@ from torchladar.levels.common import Setup
 from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
 from torchladar.receiver import ENVELOPE_TAPS, IQ_TAPS, build_receiver
 from torchladar.signal import Signal
-from torchladar.waveform import chirp, modulation_envelope
+from torchladar.waveform import modulation_envelope
 
 
 class PassbandLevel(SampledLevel):
@@ -115,8 +115,7 @@ class PassbandLevel(SampledLevel):
     def envelope(self, t: torch.Tensor, scene) -> torch.Tensor:
         """One target's modulation envelope ``e(m(t - dtau))``, float64, ``(scenes, 1, n)``."""
         su, s = self.setup, self.setup.system
-        m = chirp(t - scene.delay_offset_s().to(su.device), *su.sweep, s.pulse_length_s, s.chirp_phase_rad,
-                  error=su.chirp_error)
+        m = su.transmitted_chirp(t - scene.delay_offset_s().to(su.device))  # FMCW: with the previous sweep's tail
         return modulation_envelope(m, su.modulation_index(scene), s.modulation)
 
     def deterministic(self, scene, want=()) -> tuple[torch.Tensor, torch.Tensor | None, dict]:
