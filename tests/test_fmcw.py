@@ -190,3 +190,16 @@ def test_auto_knows_fmcw():
     assert choose(make(*FMCW, "receiver=iq"), p)[0] == "budget"
     assert choose(make(*FMCW, "receiver=envelope"), p)[0] == "baseband"
     assert choose(make(*TRIANGLE, "receiver=iq", "sim.pulses=2"), p)[0] == "baseband"
+
+
+def test_triangle_turnaround():
+    """A triangle's previous sweep runs the other way: its tail beats at |k|*(dtau - 2t), a burst chirped at
+    2|k| through the window below the beat, each bin at 1/(sqrt(2|k|)*(T - dtau)) of the beat's peak by
+    stationary phase (-43.0 dB for the experiment's 40 us sweep and 150 m); within 1 dB (the Fresnel ripple)."""
+    from torchladar.experiments import fmcw
+
+    cfg = compose(["experiment=fmcw"])
+    tri = fmcw.triangle(cfg, 0.0)
+    assert tri["doppler_estimate_hz"] == pytest.approx(0.0, abs=1e3)
+    for level in tri["turnaround_db"]:
+        assert abs(level - tri["turnaround_derived_db"]) < 1.0

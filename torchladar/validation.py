@@ -591,7 +591,7 @@ def validate_keys(cfg: Any) -> None:
 
 EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
                     "range_accuracy", "impairments", "roc", "range_doppler", "lo_rin", "chirp_nonlinearity",
-                    "adc", "homodyne", "multimode", "scan")
+                    "adc", "homodyne", "multimode", "scan", "fmcw")
 IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 
 

@@ -196,3 +196,23 @@ def envelope_harmonics(modulation_index, modulation: str) -> tuple[torch.Tensor,
     th = torch.arange(4096, dtype=torch.float64) * (2 * math.pi / 4096)
     spec = torch.fft.rfft(modulation_envelope(torch.cos(th), a, modulation), dim=-1) / 4096
     return spec[:, 0].real, 2 * spec[:, 1].abs()
+
+
+def mean_transmitted_power(modulation_index: float, modulation: str, duty: float) -> tuple[float, float]:
+    """``(optical, sideband)``: the transmitted field's mean power and the part of it in the modulation's
+    sidebands (all but the carrier), over a repetition interval whose chirp is on a fraction ``duty`` of
+    it, each as a fraction of the mean power during the chirp (the envelope's unit mean power,
+    :func:`modulation_envelope`). The laser is CW either way: off the chirp the field is ``e(0)``, its
+    carrier alone; on it the carrier carries ``c0**2`` (:func:`envelope_harmonics`) and the sidebands the
+    rest, ``1 - c0**2``, which is what the heterodyne beat is made of::
+
+        optical  = duty + (1 - duty)*e(0)**2,    sideband = duty*(1 - c0**2)
+
+    (FMCW: ``duty = 1``). Field modulation, ``a = 1``: ``e(0)**2 = c0**2 = 2/3``.
+
+    >>> [round(v, 6) for v in mean_transmitted_power(1.0, "field", 0.4)]
+    [0.8, 0.133333]
+    """
+    off = float(modulation_envelope(torch.zeros(1, dtype=torch.float64), modulation_index, modulation)[0]) ** 2
+    c0, _ = envelope_harmonics(modulation_index, modulation)
+    return duty + (1 - duty) * off, duty * (1 - float(c0[0]) ** 2)
