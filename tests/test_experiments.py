@@ -30,7 +30,7 @@ from torchladar.experiments import lo_snr, mdp, noise_tables
 from torchladar.simulator import Simulator
 
 NAMES = ("noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy", "lo_rin", "chirp_nonlinearity", "adc",
-         "scan", "homodyne", "multimode", "fmcw")
+         "scan", "homodyne", "multimode", "fmcw", "excess_pulse")
 
 #: tiny sizes: a few trials, one or two list values, the beat level
 TINY = {
@@ -58,6 +58,8 @@ TINY = {
     "multimode": ["experiment.receiver_modes=[1,2]", "experiment.snrs_db=[5.0]", "experiment.trials_per_point=8"],
     "fmcw": ["experiment.trials_per_point=4", "experiment.input_powers_dbm=[-95.0]", "system.pulse_length_s=4e-6",
              "system.pri_s=1e-5", "sim.pulses=2", "scene.range_m=15.13"],
+    "excess_pulse": ["experiment.trials_per_point=4", "experiment.windows_s=[4e-6,2e-6]", "experiment.ranges_m=[5.0,20.0]",
+                     "system.pulse_length_s=4e-6", "system.pri_s=1e-5", "scene.range_m=20.0"],
 }
 
 # A bin-centred target: the beat on bin 173 of the range window (the default scene's is 173.45).

@@ -45,6 +45,8 @@ class SystemConfig:
     chirp_direction: str = "up"  # up | down (from the stop frequency) | up_down (alternate pulses: up, down, ...)
     # FMCW (docs/physics.md, section 10): the sweeps back to back at 100 % duty (system.pri_s = system.pulse_length_s)
     waveform: str = "chirped_am"  # chirped_am (the thesis's chirp pulses, every system.pri_s) | fmcw (a continuous sweep, system.pri_s = system.pulse_length_s)
+    # a pulse longer than the processed window (docs/physics.md, section 11): the receiver processes T_w of the pulse
+    processing_window_s: Optional[float] = None  # the processed window T_w [s] after the gate (null: the pulse, T_w = T); below system.pulse_length_s: a longer pulse
     sweep: str = "sawtooth"  # fmcw: sawtooth (every sweep in system.chirp_direction, up or down) | triangle (up, down, ...: system.chirp_direction = up_down)
     # chirp nonlinearity (docs/physics.md, section 6): the transmitted chirp's instantaneous-frequency error df(t)
     chirp_nonlinearity_model: str = "none"  # none (a linear chirp) | polynomial (A*P_n(2t/T - 1), Legendre) | sinusoidal (A*sin(2*pi*t/P))
@@ -275,6 +277,7 @@ class ExperimentConfig:
     d_over_r0: list[float] = field(default_factory=list)  # aperture over Fried parameter (impairment_turbulence)
     targets: list[str] = field(default_factory=list)  # roc: target models (none: steady, speckle)
     pfas: list[float] = field(default_factory=list)  # roc: design false-alarm probabilities
+    windows_s: list[float] = field(default_factory=list)  # excess_pulse: processed windows T_w [s] (system.pulse_length_s: the whole pulse)
     adc_bits: list[int] = field(default_factory=list)  # adc: the resolutions swept at FS = adc_loading*rms
     adc_loadings: list[float] = field(default_factory=list)  # adc: full scales swept, over the rms at the ADC (at receiver.adc_bits)
     # scan: a pixels x pixels raster over a 3-D scene (torchladar/terrain.py), each pixel a trial

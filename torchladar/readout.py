@@ -78,7 +78,7 @@ def truth(setup: Setup, trials: int) -> tuple[torch.Tensor, torch.Tensor, torch.
     scene, bins = setup.scene, setup.window_bins
     true_range = scene.range_m
     true_beat = beat_frequency_hz(true_range, setup.chirp_rate_hz_s, scene.gate_m) + setup.beat_doppler_hz
-    true_idx = (torch.round(true_beat * setup.system.pulse_length_s).long() - bins.start).clamp(0, len(bins) - 1)
+    true_idx = (torch.round(true_beat * setup.window_s).long() - bins.start).clamp(0, len(bins) - 1)
     if true_range.numel() == 1:  # one scene for every trial: views, however many trials
         true_range, true_beat, true_idx = (t.reshape(-1).expand(trials) for t in (true_range, true_beat, true_idx))
     return true_range, true_beat, true_idx
@@ -89,7 +89,7 @@ def target_bins(setup: Setup) -> torch.Tensor:
     ``true_idx`` for each target of a scene with several)."""
     scene, bins = setup.scene, setup.window_bins
     beat = beat_frequency_hz(scene.ranges_m, setup.chirp_rate_hz_s, scene.gate_m) + setup.beat_doppler_hz
-    return (torch.round(beat * setup.system.pulse_length_s).long() - bins.start).clamp(0, len(bins) - 1)
+    return (torch.round(beat * setup.window_s).long() - bins.start).clamp(0, len(bins) - 1)
 
 
 def run_facts(setup: Setup, fidelity: str, reason: str, device, runtime_s: float, true_beat,
@@ -149,7 +149,7 @@ def detection_threshold(setup: Setup, pulses: int | None = None) -> float:
 def axes(setup: Setup) -> tuple[torch.Tensor, torch.Tensor]:
     """The range window's beat frequencies [Hz] and ranges [m] (eq. 3-22), float64."""
     bins = setup.window_bins
-    beat_axis = torch.arange(bins.start, bins.stop, dtype=torch.float64) / setup.system.pulse_length_s
+    beat_axis = torch.arange(bins.start, bins.stop, dtype=torch.float64) / setup.window_s
     return beat_axis, setup.scene.gate_m + SPEED_OF_LIGHT_M_S * beat_axis / (2 * setup.chirp_rate_hz_s)
 
 
@@ -197,7 +197,7 @@ class RunReadout:
         for d, direction in enumerate(self.directions):
             setup = direction.level.setup
             kt = self.true_idx[d][trials.start:trials.stop]
-            est = estimate_range_m(Y[d], setup.window_bins.start, 1 / s.pulse_length_s, setup.chirp_rate_hz_s,
+            est = estimate_range_m(Y[d], setup.window_bins.start, 1 / setup.window_s, setup.chirp_rate_hz_s,
                                    setup.scene.gate_m, cfg.receiver.estimator, direction.level.dft_length)
             power = power_spectrum(Y[d])  # once per chunk and direction: levels, mean power, CFAR
             others = None if self.target_idx is None else self._rows(self.target_idx[d], trials)
@@ -238,7 +238,7 @@ class RunReadout:
         """One direction's CFAR detections of the chunk (:mod:`torchladar.cfar`), scored against
         the true bins ``kt`` (``(trials,)``, or ``(trials or 1, targets)``)."""
         setup, cfg = self.directions[d].level.setup, self.setup.cfg
-        T = setup.system.pulse_length_s
+        T = setup.window_s  # the bins are 1/T_w apart
         to_range = lambda at: range_from_beat_m(at / T, setup.chirp_rate_hz_s, setup.scene.gate_m)  # noqa: E731
         det = detection_list(Y, power, self.cfar, cfg.receiver.estimator, setup.window_bins.start, to_range,
                              self.directions[d].level.dft_length)

@@ -41,7 +41,8 @@ from torchladar.stages import (
     ADC, BandFilter, Dechirp, Gain, IQDemodulator, LinearDetector, MeanRemoval, Mixer, PulseIntegration,
     RangeSpectrum, Resampler,
 )
-from torchladar.waveform import ChirpNonlinearity, chirp_rate_hz_s, chirp_stop_hz, reference_nonlinearity
+from torchladar.waveform import (ChirpNonlinearity, chirp_rate_hz_s, chirp_stop_hz, reference_nonlinearity,
+                                 window_start_s)
 
 #: taps of the scene/photodetector (``y_ret``, ``y_LO``, ``za``) and of the receiver
 TAP_NAMES = ("y_ret", "y_LO", "za", "z", "z_filt", "z3gig", "z3g_filt", "rect_z3gbp",
@@ -193,7 +194,8 @@ class Receiver(nn.Module):
                  pulse_length_s: float, chirp_phase_rad: float = 0.0, filter_shape: str = "brickwall",
                  filter_order: int = 8, rf_amplifier_gain_db: float | None = None,
                  dechirp_rate_hz: float | None = None, domain: str = "if", integration: str = "coherent",
-                 stages: Mapping[str, nn.Module] | None = None, reference_error: ChirpNonlinearity | None = None):
+                 stages: Mapping[str, nn.Module] | None = None, reference_error: ChirpNonlinearity | None = None,
+                 window_offset_s: float = 0.0):
         super().__init__()
         if detector not in ("envelope", "iq"):
             raise ValueError(f"detector = {detector!r} is invalid: use 'envelope' or 'iq'")
@@ -209,7 +211,7 @@ class Receiver(nn.Module):
                 front["rf_amplifier"] = Gain(rf_amplifier_gain_db)
             front["bpf1"] = BandFilter(*bpf1_hz, **shape)
         chirp = dict(start_hz=chirp_start_hz, rate_hz_s=chirp_rate_hz_s, duration_s=pulse_length_s,
-                     phase_rad=chirp_phase_rad, error=reference_error)
+                     phase_rad=chirp_phase_rad, error=reference_error, offset_s=window_offset_s)
         back: dict[str, nn.Module] = {}
         if detector == "envelope":
             if domain == "if":
@@ -267,7 +269,7 @@ class Receiver(nn.Module):
             chirp_phase_rad=s.chirp_phase_rad, filter_shape=s.filter_shape, filter_order=s.filter_order,
             rf_amplifier_gain_db=s.rf_amplifier_gain_db if s.rf_amplifier else None,
             dechirp_rate_hz=dechirp_rate, domain=domain, integration=integration, stages=stages,
-            reference_error=reference_nonlinearity(s),
+            reference_error=reference_nonlinearity(s), window_offset_s=window_start_s(s),
         )
 
     @classmethod

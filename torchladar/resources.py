@@ -137,7 +137,7 @@ def taps_bytes(sim: Any) -> float:
         return 0.0
     setup = sim.setup
     item = 16 if "128" in str(setup.cdtype) else 8
-    K, T = len(setup.window_bins), setup.system.pulse_length_s
+    K, T = len(setup.window_bins), setup.window_s
     per_pulse = sum(K if t == "presum_fft" else round(sim.level.tap_rate_hz(t) * T) for t in sim.taps) * item
     return float(sim.cfg.sim.trials * sim.cfg.sim.pulses * per_pulse)
 

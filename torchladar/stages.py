@@ -262,8 +262,9 @@ class Dechirp(nn.Module):
     """
 
     def __init__(self, start_hz: float, rate_hz_s: float, duration_s: float, phase_rad: float = 0.0,
-                 analytic: bool = False, error: ChirpNonlinearity | None = None):
+                 analytic: bool = False, error: ChirpNonlinearity | None = None, offset_s: float = 0.0):
         super().__init__()
+        self.offset_s = float(offset_s)  # the window's first sample after the gate (a pulse longer than the window)
         self.start_hz, self.rate_hz_s, self.duration_s = start_hz, rate_hz_s, duration_s
         self.error = error  # the reference's frequency error (a reference-chirp correction); None: linear
         self.phase_rad, self.analytic = phase_rad, analytic
@@ -278,6 +279,8 @@ class Dechirp(nn.Module):
         device = torch.device(device)
         if self._ref_key != key or self.ref is None or self.ref.device != device:
             t = torch.arange(n, dtype=torch.float64, device=device) / sample_rate_hz
+            if self.offset_s != 0.0:
+                t = t + self.offset_s
             if self.analytic:
                 self.ref = analytic_chirp(t, self.start_hz, self.rate_hz_s, self.duration_s, self.phase_rad,
                                           dtype=dtype, error=self.error)

@@ -24,7 +24,7 @@ from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
 from torchladar.photodetector import is_homodyne
 from torchladar.waveform import (NONLINEARITY_MODELS, NONLINEARITY_ORDERS, SWEEPS, WAVEFORMS, chirp_nonlinearity,
-                                 chirp_rate_hz_s, chirp_stop_hz, is_fmcw)
+                                 chirp_rate_hz_s, chirp_stop_hz, is_fmcw, window_length_s)
 
 __all__ = ["ConfigError", "validate", "validate_run", "check_memory"]
 
@@ -104,8 +104,23 @@ def validate_system(s: Any) -> None:
     _check(s.lpf2_hz < s.chirp_start_hz, "system.lpf2_hz", s.lpf2_hz,
            f"must be below system.chirp_start_hz = {s.chirp_start_hz:g} (it must reject the sum "
            "terms of the dechirp)")
-    _check(s.lpf2_hz * s.pulse_length_s >= 16, "system.lpf2_hz", s.lpf2_hz,
-           f"the range window must hold at least 16 bins of 1/T = {1 / s.pulse_length_s:g} Hz")
+    validate_window(s)
+    w = window_length_s(s)
+    _check(s.lpf2_hz * w >= 16, "system.lpf2_hz", s.lpf2_hz,
+           f"the range window must hold at least 16 bins of 1/T = {1 / w:g} Hz")
+
+
+def validate_window(s: Any) -> None:
+    """``system.processing_window_s`` (docs/physics.md, section 11): null (the pulse), or a window ``T_w``
+    of at most the pulse after the gate; FMCW processes each whole sweep."""
+    w = getattr(s, "processing_window_s", None)
+    if w is None:
+        return
+    _check(isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and 0 < w <= s.pulse_length_s,
+           "system.processing_window_s", w, f"must be null (the pulse) or a window in (0, system.pulse_length_s = "
+           f"{s.pulse_length_s!r}] s")
+    _check(not is_fmcw(s), "system.processing_window_s", w, "system.waveform = 'fmcw' processes each whole sweep: "
+           "leave it null")
 
 
 def validate_fmcw(s: Any) -> None:
@@ -347,7 +362,7 @@ def _in_beat_window(range_m: float, key: str, gate_m: float, s: Any) -> None:
 
     k = chirp_rate_hz_s(s)
     beat = 2 * k * (range_m - gate_m) / c
-    lo, hi = 2.0 / s.pulse_length_s, s.lpf2_hz - 2.0 / s.pulse_length_s
+    lo, hi = 2.0 / window_length_s(s), s.lpf2_hz - 2.0 / window_length_s(s)
     window = (gate_m + c * lo / (2 * k), gate_m + c * hi / (2 * k))
     _check(lo <= beat <= hi, key, range_m,
            f"must lie inside the gate's beat window: with scene.gate_m = {gate_m:g} the beat "
@@ -528,7 +543,7 @@ def validate_sim(m: Any, s: Any) -> None:
         _check(t in TAP_NAMES, "sim.taps", t, f"each tap must be one of {', '.join(TAP_NAMES)}")
     if s is not None and m.fidelity in ("baseband", "rician", "auto"):
         fs = m.baseband_sample_rate_hz
-        n = s.pulse_length_s * fs
+        n = window_length_s(s) * fs
         _check(abs(n - round(n)) < 1e-6 * n, "sim.baseband_sample_rate_hz", fs,
                f"must give a whole number of samples per pulse (T*fs = {n:g})")
         need = s.lpf1_hz + s.chirp_start_hz + s.chirp_bandwidth_hz + s.lpf2_hz
@@ -557,7 +572,7 @@ def validate_sim(m: Any, s: Any) -> None:
             v = getattr(s, key)
             _check(v < nyq, f"system.{key}", v,
                    f"must be below the Nyquist frequency sim.passband_sample_rate_hz/2 = {nyq:g} Hz")
-        n = round(s.pulse_length_s * fs)
+        n = round(window_length_s(s) * fs)
         one_pulse_gb = 24 * n / 2**30  # a few float64/complex64 copies of one pulse
         _check(m.max_memory_gb >= one_pulse_gb, "sim.max_memory_gb", m.max_memory_gb,
                f"too small for one pulse of {n} samples: need at least {one_pulse_gb:.3f} GB")
@@ -591,7 +606,7 @@ def validate_keys(cfg: Any) -> None:
 
 EXPERIMENT_NAMES = ("none", "batch_sweep", "noise_tables", "lo_snr", "integration", "mdp_modulation", "mdp_nep", "mdp_lo",
                     "range_accuracy", "impairments", "roc", "range_doppler", "lo_rin", "chirp_nonlinearity",
-                    "adc", "homodyne", "multimode", "scan", "fmcw")
+                    "adc", "homodyne", "multimode", "scan", "fmcw", "excess_pulse")
 IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 
 
@@ -911,6 +926,7 @@ def validate_run(cfg: Any, fidelity: str, targets: int | None = None) -> None:
                           f"{sim.pulses} must be at least 2")
     _nonlinear_chirp(cfg, fidelity)
     _fmcw(cfg, fidelity)
+    _excess_pulse(cfg, fidelity)
     _homodyne(cfg, fidelity)
     _adc(cfg, fidelity)
     _modes(cfg, fidelity)
@@ -928,6 +944,31 @@ def validate_run(cfg: Any, fidelity: str, targets: int | None = None) -> None:
         _closed_form_models(cfg)
         return
     check_taps(sim.taps, fidelity, rcv.detector)
+
+
+#: the levels that model a pulse longer than the processed window (``system.processing_window_s``,
+#: docs/physics.md, section 11): the sampled chains, whose pulse of samples is the window
+EXCESS_PULSE_LEVELS = ("passband", "if", "baseband")
+
+
+def _excess_pulse(cfg: Any, fidelity: str) -> None:
+    """beat, rician and budget synthesise (or sum up) a window that is the whole pulse; laser phase noise is
+    drawn per pulse and an ADC's rate is the pulse's: neither is carried to a shorter window."""
+    s = cfg.system
+    w = getattr(s, "processing_window_s", None)
+    if w is None or w == s.pulse_length_s:
+        return
+    key = f"system.processing_window_s = {w!r} (below system.pulse_length_s = {s.pulse_length_s!r})"
+    if fidelity not in EXCESS_PULSE_LEVELS:
+        raise ConfigError(f"{key} is invalid for sim.fidelity = {fidelity!r}: it synthesises a window that is the "
+                          f"whole pulse; use {', '.join(EXCESS_PULSE_LEVELS)}")
+    imp = getattr(cfg, "impairments", None)
+    if imp is not None and imp.laser_linewidth_hz > 0:
+        raise ConfigError(f"{key} is invalid with impairments.laser_linewidth_hz = {imp.laser_linewidth_hz!r}: "
+                          "the laser's phase is drawn on the pulse's grid, not the window's")
+    if getattr(cfg.receiver, "adc_bits", None) is not None:
+        raise ConfigError(f"{key} is invalid with receiver.adc_bits = {cfg.receiver.adc_bits!r}: the ADC's rate "
+                          "and samples are the pulse's")
 
 
 #: the levels that model FMCW (``system.waveform = fmcw``, docs/physics.md, section 10): the sampled chains
@@ -995,6 +1036,8 @@ def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
         ("a nonlinear chirp (system.chirp_nonlinearity_model)", chirp_nonlinearity(cfg.system) is not None),
         ("an ADC (receiver.adc_bits)", getattr(cfg.receiver, "adc_bits", None) is not None),
         ("FMCW (system.waveform = 'fmcw')", is_fmcw(cfg.system)),
+        ("a window shorter than the pulse (system.processing_window_s)",
+         window_length_s(cfg.system) != cfg.system.pulse_length_s),
         ("a multimode receiver (system.receiver_modes > 1)", receiver_modes(cfg.system) > 1),
         ("a per-trial scene (the noise profile is measured per scene)", per_trial_scene)) if on]
     return why

@@ -122,6 +122,21 @@ WAVEFORMS = ("chirped_am", "fmcw")
 SWEEPS = ("sawtooth", "triangle")
 
 
+def window_length_s(system) -> float:
+    """The receiver's processed window ``T_w`` [s] after the gate: ``system.processing_window_s``, or
+    the pulse ``T`` (null, the thesis's receiver; docs/physics.md, section 11)."""
+    w = getattr(system, "processing_window_s", None)
+    return system.pulse_length_s if w is None else w
+
+
+def window_start_s(system) -> float:
+    """Where the processed window starts after the gate [s]: ``T - T_w`` (0 for the thesis's window, the
+    whole pulse): the last ``T_w`` of the reference chirp, which every return delayed by ``0 <= dtau <= T - T_w``
+    covers (docs/physics.md, section 11)."""
+    w = window_length_s(system)
+    return system.pulse_length_s - w if w != system.pulse_length_s else 0.0
+
+
 def is_fmcw(system) -> bool:
     """``system.waveform = fmcw``: the sweeps back to back at 100 % duty (docs/physics.md, section 10)."""
     return getattr(system, "waveform", "chirped_am") == "fmcw"

@@ -24,6 +24,7 @@ multimode          Pd of M speckle modes combined in power, against SNR and M   
 homodyne           output SNR against power: homodyne (90-degree hybrid) vs I/Q  (section 6.2)
 scan               a range imager over a 3-D scene: images, point clouds, canopy  (section 6.2)
 fmcw               FMCW vs the pulsed stretch mode at equal average power         (beyond)
+excess_pulse       a pulse longer than the window: straddle, SNR, resolution      (beyond)
 =================  ==========================================================  ===============
 """
 

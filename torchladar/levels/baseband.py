@@ -60,7 +60,7 @@ class BasebandLevel(SampledLevel):
         s, sim, rcv = setup.system, setup.sim, setup.cfg.receiver
         self.envelope = rcv.detector == "envelope"
         self.sample_rate_hz = float(sim.baseband_sample_rate_hz)
-        self.n = round(s.pulse_length_s * self.sample_rate_hz)
+        self.n = round(setup.window_s * self.sample_rate_hz)  # the processed window (T, or T_w of a longer pulse)
         self.dft_length = self.n
         nu = torch.fft.fftfreq(self.n, d=1.0 / self.sample_rate_hz, dtype=torch.float64)
         self.register_buffer("response", setup.baseband_response(nu, with_bpf2=self.envelope).to(setup.device),
@@ -93,7 +93,7 @@ class BasebandLevel(SampledLevel):
         ``2*resp*sqrt(P_i*P_j)*e_i*e_j*cos(theta_i - theta_j)`` (the if and passband levels keep
         them). Those are at most the size of the direct-detection term itself, ``sqrt(P_in/P_lo)/2``
         of the IF term: only a return near the LO's power sees them."""
-        t = torch.arange(self.n, dtype=torch.float64, device=self.setup.device) / self.sample_rate_hz
+        t = self.setup.window_times(self.n, self.sample_rate_hz)
         parts = [self.target_parts(target, t) for target in scene.each_target()]
         x, dd = parts[0]
         for more_x, more_dd in parts[1:]:
@@ -211,7 +211,7 @@ class BasebandLevel(SampledLevel):
         return self.receiver.back_end(sig, want, taps), taps
 
     def tap_rate_hz(self, tap: str) -> float:
-        return 1.0 / self.setup.system.pulse_length_s if tap == "presum_fft" else self.sample_rate_hz
+        return 1.0 / self.setup.window_s if tap == "presum_fft" else self.sample_rate_hz
 
     def plan(self) -> list[dict[str, Any]]:
         su, sim, n, fs = self.setup, self.setup.sim, self.n, self.sample_rate_hz

@@ -34,7 +34,8 @@ from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
 from torchladar.waveform import (ChirpNonlinearity, chirp, chirp_gate, chirp_nonlinearity, chirp_phase_cycles,
-                                 chirp_rate_hz_s, envelope_harmonics, is_fmcw, periodic_sweep_phase_cycles)
+                                 chirp_rate_hz_s, envelope_harmonics, is_fmcw, periodic_sweep_phase_cycles,
+                                 window_length_s, window_start_s)
 
 
 def _typed(node):
@@ -158,10 +159,29 @@ class Setup:
         return -self.doppler_hz if self.mirror else self.doppler_hz
 
     @property
+    def window_s(self) -> float:
+        """The processed window ``T_w`` [s] (:func:`~torchladar.waveform.window_length_s`): the pulse ``T``,
+        or ``system.processing_window_s`` of a longer pulse; the sampled levels' pulse of samples."""
+        return window_length_s(self.system)
+
+    @property
+    def window_start_s(self) -> float:
+        """Where the processed window starts after the gate [s]: 0 (the thesis's), or ``T - T_w`` for a pulse
+        longer than the window (its last ``T_w`` of the reference: a return delayed by up to ``T - T_w``
+        covers it, :func:`~torchladar.waveform.window_start_s`)."""
+        return window_start_s(self.system)
+
+    def window_times(self, n: int, sample_rate_hz: float) -> torch.Tensor:
+        """The window's sample times after the gate [s], float64 on the device: ``window_start_s + i/fs``."""
+        t = torch.arange(n, dtype=torch.float64, device=self.device) / sample_rate_hz
+        start = self.window_start_s
+        return t + start if start != 0.0 else t
+
+    @property
     def window_bins(self) -> range:
-        """DFT bins 1..K of the range window (0, f_LPF2], at 1/T Hz."""
+        """DFT bins 1..K of the range window (0, f_LPF2], at 1/T_w Hz (T_w = T: the thesis's)."""
         s = self.system
-        return range(1, int(math.floor(s.lpf2_hz * s.pulse_length_s + 1e-9)) + 1)
+        return range(1, int(math.floor(s.lpf2_hz * self.window_s + 1e-9)) + 1)
 
     @property
     def homodyne(self) -> bool:

@@ -50,7 +50,7 @@ class PassbandLevel(SampledLevel):
         cfg = setup.cfg
         s, sim = cfg.system, cfg.sim
         self.sample_rate_hz = float(sim.passband_sample_rate_hz)
-        self.n = round(s.pulse_length_s * self.sample_rate_hz)
+        self.n = round(setup.window_s * self.sample_rate_hz)  # the processed window (T, or T_w of a longer pulse)
         self.receiver = build_receiver(cfg, input_rate_hz=self.sample_rate_hz, n=self.n, decimate=sim.decimate_dechirp,
                                        sweep=setup.sweep).to(setup.device)
         self.tap_names = self.available_taps(cfg.receiver.detector)
@@ -83,7 +83,7 @@ class PassbandLevel(SampledLevel):
         """The noise-free photocurrent (float64, ``(scenes, 1, n)``) and the field taps;
         ``split``: its IF (cross) term and the rest, as a pair, instead."""
         su, s, sim = self.setup, self.setup.system, self.setup.sim
-        t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
+        t = su.window_times(self.n, self.sample_rate_hz)
         carrier = sim.passband_carrier_hz + su.doppler_hz if su.doppler_hz != 0.0 else sim.passband_carrier_hz
         targets = scene.each_target()
         e_r = self.received_field(t, targets[0], carrier)
@@ -227,7 +227,7 @@ class PassbandLevel(SampledLevel):
         if tap in ("mult", "iq"):
             return self.dechirp_rate_hz
         if tap == "presum_fft":
-            return 1.0 / self.setup.system.pulse_length_s
+            return 1.0 / self.setup.window_s
         return self.sample_rate_hz
 
     def plan(self) -> list[dict[str, Any]]:
@@ -262,7 +262,7 @@ class IFLevel(PassbandLevel):
 
     def photocurrent(self, scene, want=(), split: bool = False) -> tuple[torch.Tensor, dict]:
         su, s = self.setup, self.setup.system
-        t = torch.arange(self.n, dtype=torch.float64, device=su.device) / self.sample_rate_hz
+        t = su.window_times(self.n, self.sample_rate_hz)
         f_if = s.if_offset_hz + su.doppler_hz if su.doppler_hz != 0.0 else s.if_offset_hz
         cycles = f_if * t
         wt = 2 * math.pi * (cycles - torch.floor(cycles))

@@ -34,7 +34,7 @@ template: |
     experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
                   impairment_speckle, impairment_turbulence, integration, lo_rin, lo_snr, mdp_lo,
                   mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
-                roc, chirp_nonlinearity, adc, homodyne, multimode, scan, fmcw
+                roc, chirp_nonlinearity, adc, homodyne, multimode, scan, fmcw, excess_pulse
                   the thesis's chapter-5 tables and figures, the impairment studies, the
                   LO's intensity noise with one photodiode or a balanced pair (lo_rin), a
                   nonlinear chirp with and without the reference correction (chirp_nonlinearity),
@@ -42,7 +42,8 @@ template: |
                   homodyne I/Q with a 90-degree optical hybrid against heterodyne (homodyne),
                   a multimode receiver: Pd of M speckle modes against SNR (multimode),
                   a scanning range imager over a 3-D scene: images, point clouds (scan),
-                  and FMCW against the pulsed stretch mode at equal average power (fmcw)
+                  FMCW against the pulsed stretch mode at equal average power (fmcw),
+                  and a pulse longer than the processed window: straddle, SNR, resolution (excess_pulse)
     hydra/launcher  local, slurm (submitit), joblib (pip install "torchladar[sweep]")
 
   Every key is typed and checked before anything runs; python -m torchladar --cfg job prints
@@ -83,6 +84,10 @@ template: |
     python -m torchladar experiment=fmcw
     # one FMCW scene: a sawtooth at 100 % duty, dechirped against the transmitted sweep (a gate at 0)
     python -m torchladar receiver=iq sim.fidelity=baseband system.waveform=fmcw system.pri_s=40e-6 scene.gate_m=0 scene.range_m=150
+    # a pulse longer than the processed window: the straddle it buys back, the SNR and resolution it costs
+    python -m torchladar experiment=excess_pulse
+    # one scene: the 40 us chirp processed over its last 38 us (full overlap over 300 m beyond the gate)
+    python -m torchladar receiver=iq sim.fidelity=baseband system.processing_window_s=38e-6 scene.gate_m=0 scene.range_m=150
     # one scene through a 6-bit ADC of full scale 0.5 uA (I and Q each)
     python -m torchladar receiver=iq sim.fidelity=baseband receiver.adc_bits=6 receiver.adc_full_scale_a=5e-7
     # one scene with a sinusoidal chirp error and the reference-chirp correction
