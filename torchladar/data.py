@@ -87,6 +87,7 @@ from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
 from torchladar.budget import beat_frequency_hz, stretch_output_snr
 from torchladar.scene import Scene
+from torchladar.config import ConfigError
 from torchladar.validation import check_taps, validate, validate_targets
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, detected, estimate_range_m, trial_levels
@@ -269,6 +270,10 @@ class RangeDataset(IterableDataset):
         if self.data.input != "spectrum":
             check_taps((self.data.input,), probe.fidelity, self.cfg.receiver.detector)
         validate_targets(self.cfg, probe.fidelity, self.data.targets)  # several: the levels that sum them
+        window = getattr(self.cfg.system, "processing_window_s", None)
+        if window is not None:  # the labels' bins and the strength mapping take the whole pulse as the window
+            raise ConfigError(f"system.processing_window_s = {window!r} is not supported by torchladar.data: its "
+                              "labels and SNR mapping take the whole pulse as the processed window (use null)")
         self.input_rate_hz = (1.0 / self.cfg.system.pulse_length_s if self.data.input == "spectrum"
                               else probe.level.tap_rate_hz(self.data.input))
         self.device = probe.device

@@ -116,6 +116,52 @@ def chirp_phase_cycles(t_s: torch.Tensor, start_hz: float, rate_hz_s: float, pha
     return cycles - torch.floor(cycles)
 
 
+#: ``system.waveform``'s options: the thesis's chirp pulses, or a continuous sweep (docs/physics.md, section 10)
+WAVEFORMS = ("chirped_am", "fmcw")
+#: ``system.sweep``'s options (FMCW): every sweep in one direction, or up and down in turn
+SWEEPS = ("sawtooth", "triangle")
+
+
+def window_length_s(system) -> float:
+    """The receiver's processed window ``T_w`` [s] after the gate: ``system.processing_window_s``, or
+    the pulse ``T`` (null, the thesis's receiver; docs/physics.md, section 11)."""
+    w = getattr(system, "processing_window_s", None)
+    return system.pulse_length_s if w is None else w
+
+
+def window_start_s(system) -> float:
+    """Where the processed window starts after the gate [s]: ``T - T_w`` (0 for the thesis's window, the
+    whole pulse): the last ``T_w`` of the reference chirp, which every return delayed by ``0 <= dtau <= T - T_w``
+    covers (docs/physics.md, section 11)."""
+    w = window_length_s(system)
+    return system.pulse_length_s - w if w != system.pulse_length_s else 0.0
+
+
+def is_fmcw(system) -> bool:
+    """``system.waveform = fmcw``: the sweeps back to back at 100 % duty (docs/physics.md, section 10)."""
+    return getattr(system, "waveform", "chirped_am") == "fmcw"
+
+
+def periodic_sweep_phase_cycles(t_s: torch.Tensor, sweeps: tuple, duration_s: float, phase_rad: float = 0.0,
+                                error: ChirpNonlinearity | None = None) -> torch.Tensor:
+    """FMCW's wrapped phase [cycles], float64: the sweeps of length ``T = duration_s`` back to back.
+
+    A time ``t`` lies in sweep ``j = floor(t/T)`` at ``u = t - j*T``; sweep 0 (``0 <= t < T``) is
+    ``sweeps[0] = (start_hz, rate_hz_s)``, and the others alternate through ``sweeps``: one entry
+    (a sawtooth, every sweep the same) or two (a triangle: ``sweeps[1]`` is the other direction, on
+    the odd sweeps, so that ``t < 0`` is the previous sweep, the other way). Each sweep starts at
+    ``phi_c`` (:func:`chirp_phase_cycles` of ``u``: continuous across sweeps when
+    ``f0*T + k*T**2/2`` is a whole number of cycles, as for the thesis's chirp, 9200)."""
+    t = t_s.to(torch.float64)
+    j = torch.floor(t / duration_s)
+    u = t - j * duration_s
+    cycles = chirp_phase_cycles(u, *sweeps[0], phase_rad, error)
+    if len(sweeps) > 1:
+        odd = torch.remainder(j, 2) == 1
+        cycles = torch.where(odd, chirp_phase_cycles(u, *sweeps[1], phase_rad, error), cycles)
+    return cycles
+
+
 def chirp_gate(t_s: torch.Tensor, duration_s: float) -> torch.Tensor:
     """1 inside the pulse ``0 <= t <= T``, 0 outside (float64)."""
     return ((t_s >= 0) & (t_s <= duration_s)).to(torch.float64)
@@ -165,3 +211,23 @@ def envelope_harmonics(modulation_index, modulation: str) -> tuple[torch.Tensor,
     th = torch.arange(4096, dtype=torch.float64) * (2 * math.pi / 4096)
     spec = torch.fft.rfft(modulation_envelope(torch.cos(th), a, modulation), dim=-1) / 4096
     return spec[:, 0].real, 2 * spec[:, 1].abs()
+
+
+def mean_transmitted_power(modulation_index: float, modulation: str, duty: float) -> tuple[float, float]:
+    """``(optical, sideband)``: the transmitted field's mean power and the part of it in the modulation's
+    sidebands (all but the carrier), over a repetition interval whose chirp is on a fraction ``duty`` of
+    it, each as a fraction of the mean power during the chirp (the envelope's unit mean power,
+    :func:`modulation_envelope`). The laser is CW either way: off the chirp the field is ``e(0)``, its
+    carrier alone; on it the carrier carries ``c0**2`` (:func:`envelope_harmonics`) and the sidebands the
+    rest, ``1 - c0**2``, which is what the heterodyne beat is made of::
+
+        optical  = duty + (1 - duty)*e(0)**2,    sideband = duty*(1 - c0**2)
+
+    (FMCW: ``duty = 1``). Field modulation, ``a = 1``: ``e(0)**2 = c0**2 = 2/3``.
+
+    >>> [round(v, 6) for v in mean_transmitted_power(1.0, "field", 0.4)]
+    [0.8, 0.133333]
+    """
+    off = float(modulation_envelope(torch.zeros(1, dtype=torch.float64), modulation_index, modulation)[0]) ** 2
+    c0, _ = envelope_harmonics(modulation_index, modulation)
+    return duty + (1 - duty) * off, duty * (1 - float(c0[0]) ** 2)

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from torchladar import budget as lb
+from torchladar.config import ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import crlb_range_m
 from torchladar.experiments._common import (Timer, derived, figure_wanted, finite, machine, pyplot, save_figure,
@@ -85,6 +86,11 @@ def terrain_of(cfg: Any, extent_m: float) -> Terrain:
 def scan_scene(cfg: Any) -> tuple[Scene, Any, dict[str, float]]:
     """The batch's scene (one trial per pixel), the pixels' truth and the scan's geometry."""
     e, s = cfg.experiment, cfg.system
+    for key, value, off in (("system.processing_window_s", getattr(s, "processing_window_s", None), None),
+                            ("system.waveform", getattr(s, "waveform", "chirped_am"), "chirped_am")):
+        if value != off:
+            raise ConfigError(f"{key} = {value!r} is not supported by experiment=scan (its gate and range window "
+                              f"take the whole chirp pulse): use {off!r}")
     radius = footprint_radius_m(cfg)
     pixels = int(e.scan_pixels)
     extent = float(e.extent_m) if e.extent_m is not None else pixels * 2 * radius

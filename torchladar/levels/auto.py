@@ -114,6 +114,9 @@ HOMODYNE_ONLY = ("homodyne_filter_low_hz", "homodyne_filter_high_hz")
 #: is not free: the calibration grid's window is rect; the exact levels apply it to their bins
 #: exactly as passband does, so :func:`exact_domain` keeps them
 _ONLY_ON = {("receiver", "window"): ("taylor",)}
+#: FMCW (``system.waveform = fmcw``, its ``system.sweep`` inert otherwise) is not free either (the calibration
+#: grid is the thesis's chirp pulse): rician refuses it, and ``validation.validate_run`` keeps the levels that
+#: model it (the sampled chains; a sawtooth's beat and budget too), so :func:`exact_domain` takes only those
 #: the levels that quantise the ADC's samples themselves (``receiver.adc_bits``)
 ADC_EXACT = ("passband", "if", "baseband")
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
@@ -162,6 +165,8 @@ def uncovered_options(cfg: Any) -> list[str]:
     inert = {f"{g}.{k}" for g, k, needs in INERT_UNLESS if _switch_off(mine, g, needs)}
     if (mine.get("system") or {}).get("if_offset_hz") != 0:  # heterodyne: the homodyne band-pass is inert
         inert |= {f"system.{k}" for k in HOMODYNE_ONLY}
+    if (mine.get("system") or {}).get("waveform", "chirped_am") != "fmcw":
+        inert.add("system.sweep")  # the thesis's chirp pulses: no sweep shape
     if (mine.get("system") or {}).get("receiver_modes", 1) == 1:
         inert.add("system.mode_combining")  # one mode: single_lo and incoherent are the same receiver
     return [k for k in out if k not in inert]

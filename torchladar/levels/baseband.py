@@ -49,7 +49,7 @@ from torchladar.photodetector import HYBRID_SPLIT
 from torchladar.receiver import build_receiver
 from torchladar.rng import randn_per_pulse
 from torchladar.signal import Signal
-from torchladar.waveform import chirp, chirp_gate, chirp_phase_cycles, modulation_envelope
+from torchladar.waveform import modulation_envelope
 
 
 class BasebandLevel(SampledLevel):
@@ -60,7 +60,7 @@ class BasebandLevel(SampledLevel):
         s, sim, rcv = setup.system, setup.sim, setup.cfg.receiver
         self.envelope = rcv.detector == "envelope"
         self.sample_rate_hz = float(sim.baseband_sample_rate_hz)
-        self.n = round(s.pulse_length_s * self.sample_rate_hz)
+        self.n = round(setup.window_s * self.sample_rate_hz)  # the processed window (T, or T_w of a longer pulse)
         self.dft_length = self.n
         nu = torch.fft.fftfreq(self.n, d=1.0 / self.sample_rate_hz, dtype=torch.float64)
         self.register_buffer("response", setup.baseband_response(nu, with_bpf2=self.envelope).to(setup.device),
@@ -93,7 +93,7 @@ class BasebandLevel(SampledLevel):
         ``2*resp*sqrt(P_i*P_j)*e_i*e_j*cos(theta_i - theta_j)`` (the if and passband levels keep
         them). Those are at most the size of the direct-detection term itself, ``sqrt(P_in/P_lo)/2``
         of the IF term: only a return near the LO's power sees them."""
-        t = torch.arange(self.n, dtype=torch.float64, device=self.setup.device) / self.sample_rate_hz
+        t = self.setup.window_times(self.n, self.sample_rate_hz)
         parts = [self.target_parts(target, t) for target in scene.each_target()]
         x, dd = parts[0]
         for more_x, more_dd in parts[1:]:
@@ -106,7 +106,7 @@ class BasebandLevel(SampledLevel):
         dev = su.device
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
-        m = chirp(tr, *su.sweep, s.pulse_length_s, s.chirp_phase_rad, error=su.chirp_error)
+        m = su.transmitted_chirp(tr)  # FMCW: with the previous sweep's tail
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         theta = su.if_phase_rad(scene).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
@@ -158,8 +158,8 @@ class BasebandLevel(SampledLevel):
         pair, its common-mode rejection ``10**(-CMRR/20)``), complex128."""
         su, s = self.setup, self.setup.system
         a = su.modulation_index(scene)
-        gate = chirp_gate(tr, s.pulse_length_s)
-        phase = 2 * math.pi * chirp_phase_cycles(tr, *su.sweep, s.chirp_phase_rad, su.chirp_error)
+        cycles, gate = su.transmitted_phase(tr)
+        phase = 2 * math.pi * cycles
         one = torch.exp(1j * phase) * gate
         if s.modulation == "field":  # (1 + a*m)^2/(1 + a^2/2), analytic: DC + 2a e^{j psi} + a^2/2 e^{j 2 psi}
             two = torch.exp(2j * phase) * gate
@@ -211,7 +211,7 @@ class BasebandLevel(SampledLevel):
         return self.receiver.back_end(sig, want, taps), taps
 
     def tap_rate_hz(self, tap: str) -> float:
-        return 1.0 / self.setup.system.pulse_length_s if tap == "presum_fft" else self.sample_rate_hz
+        return 1.0 / self.setup.window_s if tap == "presum_fft" else self.sample_rate_hz
 
     def plan(self) -> list[dict[str, Any]]:
         su, sim, n, fs = self.setup, self.setup.sim, self.n, self.sample_rate_hz

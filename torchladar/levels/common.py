@@ -33,7 +33,9 @@ from torchladar.photodetector import (HYBRID_SPLIT, common_mode_gain, is_homodyn
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
-from torchladar.waveform import ChirpNonlinearity, chirp_nonlinearity, chirp_rate_hz_s, envelope_harmonics
+from torchladar.waveform import (ChirpNonlinearity, chirp, chirp_gate, chirp_nonlinearity, chirp_phase_cycles,
+                                 chirp_rate_hz_s, envelope_harmonics, is_fmcw, periodic_sweep_phase_cycles,
+                                 window_length_s, window_start_s)
 
 
 def _typed(node):
@@ -97,10 +99,42 @@ class Setup:
     def sweep(self) -> tuple[float, float]:
         """``(start_hz, rate_hz_s)`` of the transmitted chirp, the rate signed: up from
         ``chirp_start_hz`` at ``+B/T``, or down from the stop frequency at ``-B/T`` (same band)."""
+        return self.sweep_of(self.sweep_direction)
+
+    def sweep_of(self, direction: str) -> tuple[float, float]:
+        """``(start_hz, rate_hz_s)`` of an ``up`` or a ``down`` chirp (:attr:`sweep`)."""
         s = self.system
-        if self.sweep_direction == "down":
+        if direction == "down":
             return s.chirp_start_hz + s.chirp_bandwidth_hz, -self.chirp_rate_hz_s
         return s.chirp_start_hz, self.chirp_rate_hz_s
+
+    @property
+    def fmcw(self) -> bool:
+        """``system.waveform = fmcw``: the sweeps back to back (docs/physics.md, section 10)."""
+        return is_fmcw(self.system)
+
+    def transmitted_phase(self, tr: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The transmitted chirp's wrapped phase [cycles] and its gate (1 where it is on) at the times
+        ``tr = t - dtau`` since this level's pulse began, float64. The thesis's pulse: the chirp on
+        ``0 <= tr <= T`` and off elsewhere. FMCW: on everywhere, ``tr < 0`` the previous sweep's tail
+        (a triangle's the other direction, :func:`~torchladar.waveform.periodic_sweep_phase_cycles`)."""
+        s = self.system
+        if not self.fmcw:
+            return (chirp_phase_cycles(tr, *self.sweep, s.chirp_phase_rad, self.chirp_error),
+                    chirp_gate(tr, s.pulse_length_s))
+        sweeps = (self.sweep,)
+        if s.sweep == "triangle":
+            sweeps = (self.sweep, self.sweep_of("up" if self.sweep_direction == "down" else "down"))
+        cycles = periodic_sweep_phase_cycles(tr, sweeps, s.pulse_length_s, s.chirp_phase_rad, self.chirp_error)
+        return cycles, torch.ones_like(cycles)
+
+    def transmitted_chirp(self, tr: torch.Tensor) -> torch.Tensor:
+        """The transmitted chirp ``m(tr)`` (:meth:`transmitted_phase`), float64: the thesis's pulse is
+        :func:`~torchladar.waveform.chirp` itself (bitwise), FMCW the sweeps back to back."""
+        s = self.system
+        if not self.fmcw:
+            return chirp(tr, *self.sweep, s.pulse_length_s, s.chirp_phase_rad, error=self.chirp_error)
+        return torch.cos(2 * math.pi * self.transmitted_phase(tr)[0])
 
     @property
     def direction_pulses(self) -> range:
@@ -136,10 +170,29 @@ class Setup:
         return bins if self.range_window is None else self.range_window(bins)
 
     @property
+    def window_s(self) -> float:
+        """The processed window ``T_w`` [s] (:func:`~torchladar.waveform.window_length_s`): the pulse ``T``,
+        or ``system.processing_window_s`` of a longer pulse; the sampled levels' pulse of samples."""
+        return window_length_s(self.system)
+
+    @property
+    def window_start_s(self) -> float:
+        """Where the processed window starts after the gate [s]: 0 (the thesis's), or ``T - T_w`` for a pulse
+        longer than the window (its last ``T_w`` of the reference: a return delayed by up to ``T - T_w``
+        covers it, :func:`~torchladar.waveform.window_start_s`)."""
+        return window_start_s(self.system)
+
+    def window_times(self, n: int, sample_rate_hz: float) -> torch.Tensor:
+        """The window's sample times after the gate [s], float64 on the device: ``window_start_s + i/fs``."""
+        t = torch.arange(n, dtype=torch.float64, device=self.device) / sample_rate_hz
+        start = self.window_start_s
+        return t + start if start != 0.0 else t
+
+    @property
     def window_bins(self) -> range:
-        """DFT bins 1..K of the range window (0, f_LPF2], at 1/T Hz."""
+        """DFT bins 1..K of the range window (0, f_LPF2], at 1/T_w Hz (T_w = T: the thesis's)."""
         s = self.system
-        return range(1, int(math.floor(s.lpf2_hz * s.pulse_length_s + 1e-9)) + 1)
+        return range(1, int(math.floor(s.lpf2_hz * self.window_s + 1e-9)) + 1)
 
     @property
     def homodyne(self) -> bool:
