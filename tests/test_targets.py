@@ -14,7 +14,8 @@ from torchladar.config import ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.scene import Scene
 from torchladar.simulator import Simulator
-from test_chain import on_bin_range_m, power_for_snr_w
+from torchladar.data import power_for_output_snr
+from test_chain import on_bin_range_m
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
 CELL_M = SPEED_OF_LIGHT_M_S / (2 * 260e6)  # the range resolution c/(2B): one DFT bin of the window
@@ -156,7 +157,7 @@ def resolution_run(short_cfg, separation_bins: float, trials: int, tmp_path, win
     first = on_bin_range_m(cfg, 17.64)
     truth = torch.tensor([first, first + separation_bins * CELL_M], dtype=torch.float64)
     phases = torch.rand(trials, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64) * 2 * math.pi
-    scene = Scene(truth.expand(trials, 2), cfg.scene.gate_m, power_for_snr_w(cfg, 20.0), phases)
+    scene = Scene(truth.expand(trials, 2), cfg.scene.gate_m, float(power_for_output_snr(cfg, 100.0)), phases)  # 20 dB
     out = Simulator(cfg, scene).run(progress=False, detections_file=tmp_path / "detections.parquet")
     return out.results, pd.read_parquet(tmp_path / "detections.parquet"), truth
 

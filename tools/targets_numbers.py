@@ -7,7 +7,6 @@ passband, superposition, and the resolution of two equal targets by the oversamp
 from __future__ import annotations
 
 import math
-import sys
 import tempfile
 from pathlib import Path
 
@@ -15,13 +14,21 @@ import pyarrow.parquet as pq
 import torch
 
 from torchladar.app import compose
+from torchladar.budget import range_from_beat_m
 from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.data import power_for_output_snr
 from torchladar.scene import Scene
 from torchladar.simulator import Simulator
+from torchladar.waveform import chirp_rate_hz_s
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from conftest import SHORT  # noqa: E402 - the tests' short-pulse system (4 us chirp, 42 bins)
-from test_chain import on_bin_range_m, power_for_snr_w  # noqa: E402
+#: the tests' short-pulse system (tests/conftest.py): a 4 us chirp of 260 MHz, 42 bins of 250 kHz
+SHORT = ["system.pulse_length_s=4e-6", "system.pri_s=10e-6", "scene.gate_m=599990", "sim.plots=false"]
+
+
+def on_bin_range_m(cfg, beat_bins: float) -> float:
+    """The range whose beat is ``beat_bins`` bins of 1/T beyond the gate (eq. 3-22)."""
+    s = cfg.system
+    return float(range_from_beat_m(beat_bins / s.pulse_length_s, chirp_rate_hz_s(s), cfg.scene.gate_m))
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
 TARGETS = ((12.3, -80.0, 0.0), (19.7, -86.0, 1.0))  # window bins, power [dBm], phase [rad]
@@ -71,7 +78,7 @@ def resolution(separation_cells: float, trials: int = 2000, window: str = "rect"
     first = on_bin_range_m(c, 17.64)
     truth = torch.tensor([first, first + separation_cells * cell * CELL_M], dtype=torch.float64)
     phases = torch.rand(trials, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64) * 2 * math.pi
-    scene = Scene(truth.expand(trials, 2), c.scene.gate_m, power_for_snr_w(c, 20.0), phases)
+    scene = Scene(truth.expand(trials, 2), c.scene.gate_m, float(power_for_output_snr(c, 100.0)), phases)  # 20 dB
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "detections.parquet"
         r = Simulator(c, scene).run(progress=False, detections_file=path).results
