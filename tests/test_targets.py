@@ -116,12 +116,44 @@ def test_the_linear_receiver_superposes_and_the_envelope_detector_mixes(short_cf
 
 
 @pytest.mark.parametrize("overrides,level", [
-    (("sim.fidelity=rician",), "rician"), (("sim.fidelity=budget",), "budget"),
-    (("sim.fidelity=beat",), "beat"),  # the envelope receiver's linearised beat
+    (("sim.fidelity=budget",), "budget"), (("sim.fidelity=beat",), "beat"),  # the envelope receiver's linearised beat
+    (("sim.fidelity=budget", "receiver.detector=iq"), "budget"),  # the closed form is one tone's
 ])
 def test_levels_that_cannot_hold_several_targets_refuse_them_by_name(short_cfg, overrides, level):
     with pytest.raises(ConfigError, match=rf"scene.targets .*sim.fidelity = '{level}'"):
         Simulator.from_config(two_targets(short_cfg, *overrides))
+
+
+@pytest.mark.parametrize("bins,powers_dbm", [((12.3, 19.7), (-80.0, -86.0)), ((15.0, 15.6), (-80.0, -80.0))])
+def test_the_rician_mean_of_two_targets_is_the_baseband_chains(short_cfg, bins, powers_dbm):
+    """rician's mean is the Rician mean of the summed envelope: noise-free, the two targets'
+    mixing by the rectifier, also of two in one cell (0.6 cells apart), is the baseband chain's."""
+    bb = spectrum(two_targets(short_cfg, *QUIET, "sim.fidelity=baseband", bins=bins, powers_dbm=powers_dbm))
+    ri = spectrum(two_targets(short_cfg, *QUIET, "sim.fidelity=rician", bins=bins, powers_dbm=powers_dbm))
+    assert rel_diff(ri, bb) < 1e-10
+
+
+@pytest.mark.parametrize("powers_dbm", [(-95.0, -98.0), (-70.0, -72.0)])  # the noise-only closed form, the pilot
+def test_two_targets_at_the_rician_level_match_the_baseband_chain(short_cfg, powers_dbm):
+    """400 baseband trials against 4000 rician ones, two targets through the envelope detector:
+    the far-bin noise level, and each target bin's mean power, within 3 standard errors. Its
+    noise profile is chosen by the two targets' CNR together (-29.4 and -4.0 dB here)."""
+    runs = {}
+    for level, trials in (("baseband", 400), ("rician", 4000)):
+        sim = Simulator.from_config(two_targets(short_cfg, "sim.pulses=1", f"sim.trials={trials}",
+                                                f"sim.fidelity={level}", powers_dbm=powers_dbm))
+        runs[level] = (sim, sim.run(progress=False))
+    level = runs["rician"][0].level
+    assert level.noise_only == (powers_dbm[0] < -90)
+    ref, fast = runs["baseband"][1], runs["rician"][1]
+    far_bins = 42 - 17 - 4
+    ratio = fast.results["noise_power"] / ref.results["noise_power"]
+    assert abs(ratio - 1) < 3 * math.sqrt(1 / (400 * far_bins) + 1 / (4000 * far_bins)) * 1.5
+    bins = runs["rician"][0].level.setup.window_bins
+    for beat_bin in (12, 20):  # the targets' nearest bins (12.3 and 19.7)
+        s_ref, s_fast = (out.spectrum[:, bins.index(beat_bin)].abs().double() ** 2 for out in (ref, fast))
+        se = math.hypot(float(s_ref.std()) / math.sqrt(400), float(s_fast.std()) / math.sqrt(4000))
+        assert abs(float(s_fast.mean() - s_ref.mean())) < 3 * se
 
 
 def test_several_targets_with_impairments_are_refused(short_cfg):
@@ -134,7 +166,7 @@ def test_a_target_outside_the_window_is_refused_by_its_index(short_cfg):
         Simulator.from_config(two_targets(short_cfg, bins=(12.3, 60.0)))
 
 
-@pytest.mark.parametrize("detector,level", [("iq", "beat"), ("envelope", "baseband")])
+@pytest.mark.parametrize("detector,level", [("iq", "beat"), ("envelope", "rician")])
 def test_auto_runs_the_cheapest_level_that_holds_several_targets(short_cfg, detector, level):
     sim = Simulator.from_config(two_targets(short_cfg, f"receiver.detector={detector}", "sim.fidelity=auto"))
     assert sim.fidelity == level, sim.fidelity_reason

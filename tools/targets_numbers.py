@@ -1,5 +1,5 @@
 """The numbers of docs/imaging.md's sections 1 and 2: two point targets at every level against
-passband, superposition, and the resolution of two equal targets by the oversampled CA-CFAR.
+passband, superposition, rician against the baseband chain, and the resolution of two equal targets by the oversampled CA-CFAR.
 
     python -m tools.targets_numbers            # ~1 min on one CPU core
 """
@@ -56,7 +56,7 @@ def rel(a, b) -> float:
 
 def levels() -> None:
     print("two targets, noise-free: max |Y - Y_passband| / max |Y_passband|")
-    for det, names in (("iq", ("if", "baseband", "beat")), ("envelope", ("if", "baseband"))):
+    for det, names in (("iq", ("if", "baseband", "beat")), ("envelope", ("if", "baseband", "rician"))):
         pb = spectrum(*QUIET, f"receiver.detector={det}")
         for level in names:
             print(f"  {det:8s} {level:9s} {rel(spectrum(*QUIET, f'receiver.detector={det}', f'sim.fidelity={level}'), pb):.2g}")
@@ -66,6 +66,39 @@ def levels() -> None:
         both = spectrum(*base)
         each = sum(spectrum(*base, targets=(t,)) for t in TARGETS)
         print(f"  {det:8s} {level:9s} {rel(each, both):.2g}")
+
+
+def rician_statistics(trials: tuple[int, int] = (400, 4000)) -> None:
+    """Two targets through the envelope detector, rician against the baseband chain: the mean
+    without noise (also of two targets 0.6 bins apart, in one cell), and with noise the far-bin
+    noise level and each target bin's mean power (ratio, and the difference in standard errors)."""
+    print("rician against baseband, two targets, envelope receiver")
+    close = ((15.0, -80.0, 0.0), (15.6, -80.0, 1.0))
+    for name, targets in (("7.4 bins apart", TARGETS), ("0.6 bins apart", close)):
+        bb = spectrum(*QUIET, "sim.fidelity=baseband", targets=targets)
+        print(f"  noise-free, {name}: max |Y - Y_baseband| / max |Y_baseband| "
+              f"{rel(spectrum(*QUIET, 'sim.fidelity=rician', targets=targets), bb):.2g}")
+    for powers in ((-95.0, -98.0), (-70.0, -72.0)):
+        targets = tuple((b, p, ph) for (b, _, ph), p in zip(TARGETS, powers))
+        runs = {}
+        for level, n in zip(("baseband", "rician"), trials):
+            base = cfg("sim.pulses=1", f"sim.trials={n}", f"sim.fidelity={level}")
+            items = ",".join(f"{{range_m:{on_bin_range_m(base, b)!r},input_power_dbm:{p},phase_rad:{ph}}}"
+                             for b, p, ph in targets)
+            sim = Simulator.from_config(cfg("sim.pulses=1", f"sim.trials={n}", f"sim.fidelity={level}",
+                                            f"scene.targets=[{items}]"))
+            runs[level] = (sim, sim.run(progress=False))
+        level = runs["rician"][0].level
+        ref, fast = runs["baseband"][1], runs["rician"][1]
+        line = (f"  {powers[0]:g} and {powers[1]:g} dBm (CNR together {level.cnr_db:.1f} dB, noise profile "
+                f"{'closed form' if level.noise_only else 'pilot'}): noise level ratio "
+                f"{fast.results['noise_power'] / ref.results['noise_power']:.4f}")
+        for beat_bin in (12, 20):
+            k = level.setup.window_bins.index(beat_bin)
+            a, b = (out.spectrum[:, k].abs().double() ** 2 for out in (ref, fast))
+            se = math.hypot(float(a.std()) / math.sqrt(len(a)), float(b.std()) / math.sqrt(len(b)))
+            line += f"; bin {beat_bin}: power ratio {float(b.mean() / a.mean()):.3f} ({float(b.mean() - a.mean()) / se:+.1f} se)"
+        print(line)
 
 
 def resolution(separation_cells: float, trials: int = 2000, window: str = "rect") -> None:
@@ -100,6 +133,7 @@ def resolution(separation_cells: float, trials: int = 2000, window: str = "rect"
 if __name__ == "__main__":
     torch.set_num_threads(1)
     levels()
+    rician_statistics()
     print(f"resolution: two equal targets, 20 dB each, I/Q, beat level, CA-CFAR (guard {GUARD_CELLS}) oversampled x2, "
           f"2000 trials; a Hann cell is {HANN_CELL_BINS:.3f} bins")
     for sep in (0.5, 1.0, 1.5, 2.0, 3.0):

@@ -370,10 +370,11 @@ def _in_beat_window(range_m: float, key: str, gate_m: float, s: Any) -> None:
            f"[{window[0]:.6g}, {window[1]:.6g}] m")
 
 
-#: the levels that model several targets (their fields add): the sampled chains, and beat for the
-#: linear I/Q receiver (a sum of tones); the envelope detector mixes targets with each other, which
-#: beat's linearised envelope, rician's one-target noise profile and the budget's closed form do not
-MULTI_TARGET_LEVELS = ("passband", "if", "baseband", "auto")
+#: the levels that model several targets (their fields add): the sampled chains, rician (the
+#: Rician mean of the summed envelope, the pilot of the exact chain with every target), and beat
+#: for the linear I/Q receiver (a sum of tones); the envelope detector mixes targets with each
+#: other, which beat's linearised envelope and the budget's one-tone closed form do not
+MULTI_TARGET_LEVELS = ("passband", "if", "baseband", "rician", "auto")
 
 
 def scene_targets(cfg: Any) -> int:
@@ -388,9 +389,11 @@ def validate_targets(cfg: Any, fidelity: str, targets: int) -> None:
     det = cfg.receiver.detector
     if fidelity not in MULTI_TARGET_LEVELS and not (fidelity == "beat" and det == "iq"):
         raise ConfigError(f"scene.targets ({targets} targets) is invalid for sim.fidelity = {fidelity!r} with "
-                          f"receiver.detector = {det!r}: use passband, if or baseband"
-                          + (" (or beat: the I/Q receiver is linear, its targets' tones add)" if det == "iq" else
-                             " (the envelope detector mixes the targets with each other)"))
+                          f"receiver.detector = {det!r}: "
+                          + ("use passband, if, baseband or beat (the I/Q receiver is linear, its targets' tones add)"
+                             if det == "iq" else "use passband, if, baseband or rician (the envelope detector mixes "
+                             "the targets with each other, which the linearised beat level and the closed form do not "
+                             "model)"))
     imp = getattr(cfg, "impairments", None)
     if imp is not None and (imp.target != "none" or imp.laser_linewidth_hz > 0 or imp.target_velocity_m_s != 0
                             or imp.platform_velocity_m_s != 0):

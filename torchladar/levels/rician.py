@@ -41,6 +41,11 @@ expectation plus zero-mean noise, and this level draws exactly that, in the beat
   The closed form is 0.6 % above the pilot for a 4 us chirp (0.03 dB; within 0.2 % at 10 and 40 us),
   an error the controlled pilot keeps.
 
+Several point targets (``scene.targets``): ``s`` is their summed envelope, so the mean holds the
+rectifier's products of the targets exactly; the pilot runs the chain with every target, and the
+CNR that picks the noise profile is the targets' together (the signal x noise products grow with
+the mean ``|s|**2``).
+
 What it takes from the baseband level, it keeps: the ideal envelope detector (the rectifier's
 harmonics and their aliasing are left out; ``docs/benchmarks.md`` measures baseband against
 passband). Coherent integration of N pulses is drawn as one pulse of noise with 1/N of the
@@ -149,7 +154,8 @@ class RicianLevel(BeatLevel):
         self.pilot_pulses = int(setup.sim.pilot_pulses or max(auto, 4))
         self.pilot_pulses_taken: int | None = None  # the pulses the pilot took (it sizes itself with the control variate)
         self.pilot_error_db: float | None = None
-        self.cnr_db = scene_cnr_db(setup.cfg, float(setup.scene.input_power_w.reshape(-1)[0]))
+        # the photodiode CNR of all the targets together: the signal x noise products grow with the mean |s|**2
+        self.cnr_db = scene_cnr_db(setup.cfg, float(setup.scene.total_power_w().reshape(-1)[0]))
         self.noise_only = self.cnr_db <= NOISE_ONLY_BELOW_CNR_DB
         self.controlled = not self.noise_only and self.cnr_db <= CONTROL_BELOW_CNR_DB
 
