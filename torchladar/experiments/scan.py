@@ -83,8 +83,9 @@ def terrain_of(cfg: Any, extent_m: float) -> Terrain:
     return builtin_terrain(extent_m) if e.height_map is None else Terrain.from_height_map(e.height_map, extent_m)
 
 
-def scan_scene(cfg: Any) -> tuple[Scene, Any, dict[str, float]]:
-    """The batch's scene (one trial per pixel), the pixels' truth and the scan's geometry."""
+def scan_scene(cfg: Any, terrain: Terrain | None = None) -> tuple[Scene, Any, dict[str, float]]:
+    """The batch's scene (one trial per pixel), the pixels' truth and the scan's geometry, of
+    ``terrain`` (None: the configured one, :func:`terrain_of`), whose side is then the scan's."""
     e, s = cfg.experiment, cfg.system
     for key, value, off in (("system.processing_window_s", getattr(s, "processing_window_s", None), None),
                             ("system.waveform", getattr(s, "waveform", "chirped_am"), "chirped_am")):
@@ -94,8 +95,10 @@ def scan_scene(cfg: Any) -> tuple[Scene, Any, dict[str, float]]:
     radius = footprint_radius_m(cfg)
     pixels = int(e.scan_pixels)
     extent = float(e.extent_m) if e.extent_m is not None else pixels * 2 * radius
+    if terrain is not None:
+        extent = float(terrain.extent_m)
     altitude = float(cfg.scene.range_m)
-    px = scan_scatterers(terrain_of(cfg, extent), pixels, altitude, radius, int(e.footprint_samples),
+    px = scan_scatterers(terrain if terrain is not None else terrain_of(cfg, extent), pixels, altitude, radius, int(e.footprint_samples),
                          reference_power_w(cfg), float(cfg.scene.reflectivity), int(cfg.sim.seed))
     cell = SPEED_OF_LIGHT_M_S / (2 * s.chirp_bandwidth_hz)
     gate = float(px.ranges_m.min()) - GATE_MARGIN_CELLS * cell
