@@ -107,3 +107,18 @@ def test_auto_runs_a_sampled_level():
     assert "system.processing_window_s" not in uncovered_options(make())
     assert choose(make(*WINDOW), [1e-10])[0] == "baseband"
     assert choose(make(*WINDOW, "receiver=envelope"), [1e-10])[0] == "baseband"
+
+
+@pytest.mark.parametrize("bins", [9.3, 27.6])
+def test_the_soft_range_reads_the_windows_bins(bins):
+    """torchladar.differentiable.soft_range_m reads the processed window's bins of 1/T_w, not the
+    pulse's 1/T (which would put a target 27.6 bins out at half its range offset)."""
+    import torch
+
+    from torchladar.differentiable import build_level, soft_range_m
+
+    r = on_bin_m(bins, TW)
+    level = build_level(make(*QUIET, *WINDOW, "sim.fidelity=baseband"), torch.tensor([r], dtype=torch.float64),
+                        1e-10)
+    y, _ = level.run_chunk(range(0, 1))
+    assert float(soft_range_m(y, level, temperature=0.05)) == pytest.approx(r, abs=0.01 * C / (2 * 260e6))

@@ -53,6 +53,7 @@ from torchladar.estimation import dtft_from_bins
 from torchladar.levels import LEVELS
 from torchladar.levels.common import Setup
 from torchladar.scene import SWEEPABLE, Scene
+from torchladar.waveform import window_length_s
 
 _FILTER_EDGES = ("receiver_bandwidth_hz", "bpf1_low_hz", "bpf1_high_hz", "bpf2_low_hz", "bpf2_high_hz",
                  "lpf1_hz", "lpf2_hz")
@@ -226,7 +227,7 @@ def soft_range_m(spectrum: torch.Tensor, level, temperature: float = 1.0, refine
     range-window spectrum; ``(...,)`` float64."""
     su = level.setup
     pos = soft_peak_bins(spectrum, temperature, refine, level.dft_length)
-    bin_hz = 1.0 / float(su.system.pulse_length_s)
+    bin_hz = 1.0 / window_length_s(su.system)  # the bins of the processed window, 1/T_w (docs/physics.md, section 11)
     return range_from_beat_m((pos + su.window_bins.start) * bin_hz, float(su.chirp_rate_hz_s), float(su.scene.gate_m))
 
 
