@@ -283,7 +283,8 @@ def bin_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, estimator, 
             "power_db": 10 * torch.log10(p), "snr_db": 10 * torch.log10(p / n), "hit": hit}
 
 
-def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: float) -> dict[str, torch.Tensor]:
+def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: float,
+          true_doppler: torch.Tensor | None = None, doppler_cells: int = 0) -> dict[str, torch.Tensor]:
     """Match the detections to the truth: one target's bin ``true_idx`` per trial (``(trials,)``, a
     detection's cell within ``match_bins`` of it), or several targets' fractional window positions
     ``(trials or 1, targets)`` (a detection's interpolated position within ``match_bins`` of the
@@ -291,7 +292,11 @@ def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: fl
     (its target, or -1 for none), ``matched`` per trial (bool; ``(trials, targets)`` for several
     targets), and the false alarms: exceeding cells more than :data:`~torchladar.estimation.GUARD_BINS`
     bins from every target's, and the count of such cells (a range-Doppler ``hit``
-    ``(trials, N, K)``: every Doppler cell of such a range bin)."""
+    ``(trials, N, K)``: every Doppler cell of such a range bin). ``true_doppler``: several targets'
+    fractional Doppler cells ``f_D,k*N*PRI`` ``(trials or 1, targets)`` on a map of ``doppler_cells``
+    cells; a detection's distance to a target is then the larger of its range distance and its
+    Doppler distance ``|found["doppler_position"] - true_doppler|`` (modulo N), so two targets in one
+    range cell are told apart by their Dopplers."""
     hit = found["hit"]
     doppler_cells = hit.shape[1] if hit.ndim == 3 else 1
     if hit.ndim == 3:  # the map's exceedances per range bin (the false alarms below count its cells)
@@ -301,6 +306,10 @@ def score(found: dict[str, torch.Tensor], true_idx: torch.Tensor, match_bins: fl
     kt = (true_idx if several else true_idx.reshape(-1, 1)).expand(trials, -1)  # (trials, targets)
     at = found["position"] if several else found["bin"]
     distance = (at.unsqueeze(-1) - kt[found["row"]]).abs()  # (detections, targets)
+    if true_doppler is not None:
+        gap = (found["doppler_position"].unsqueeze(-1) - true_doppler.to(hit.device).expand(trials, -1)[found["row"]])
+        gap = torch.remainder(gap + doppler_cells / 2, doppler_cells) - doppler_cells / 2  # the Doppler axis wraps
+        distance = torch.maximum(distance, gap.abs())
     nearest = distance.argmin(-1) if distance.shape[0] else torch.zeros(0, dtype=torch.long, device=hit.device)
     near = distance.gather(-1, nearest.unsqueeze(-1)).squeeze(-1) <= match_bins
     matched = torch.zeros(kt.shape, dtype=torch.bool, device=hit.device)

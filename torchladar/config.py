@@ -91,12 +91,18 @@ class SystemConfig:
 
 @dataclass
 class TargetConfig:
-    """One point target of ``scene.targets``."""
+    """One point target of ``scene.targets``: its range, power, phase, and its own motion and target
+    model (docs/physics.md, sections 1 and 3). Its Doppler is ``f_D,k = -2*(v_k - v_platform)/lambda``
+    with ``v_k`` = ``velocity_m_s`` and the platform's ``impairments.platform_velocity_m_s`` (common to
+    every target); its target factor ``g_k`` is drawn from random streams of its own, with the
+    ``impairments`` group's Rician K and speckle correlation."""
 
     range_m: float = MISSING  # its range R [m]
     input_power_dbm: Optional[float] = None  # its received power [dBm]; null: the link budget's at its range and reflectivity
     reflectivity: float = 0.5  # Lambertian reflectivity (eq. 3-6), for the link budget's power
     phase_rad: float = 0.0  # optical phase of its return relative to the LO (sets how returns in one cell interfere)
+    velocity_m_s: float = 0.0  # its line-of-sight velocity [m/s], positive away from the transceiver (its own Doppler)
+    model: str = "none"  # its target model: none | glint | speckle | mixture (K and rho from impairments)
 
 
 @dataclass

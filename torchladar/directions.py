@@ -58,7 +58,7 @@ def up_down_results(down: dict[str, Any], bias_up_m: float, bias_down_m: float, 
                                                  "detection_probability", "detection_probability_ci95")}
     res["range_bias_up_m"] = bias_up_m
     res["range_bias_down_m"] = bias_down_m
-    res["doppler_true_hz"] = setup.doppler_hz
+    res["doppler_true_hz"] = setup.target_doppler_hz(0)  # the first target's (the run's for one target)
     if doppler.count:
         res["doppler_estimate_hz"] = doppler.mean
         res["doppler_rmse_hz"] = math.sqrt(doppler_sq.mean)

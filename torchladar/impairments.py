@@ -66,6 +66,10 @@ STREAM_GLINT_PHASE = 3
 STREAM_PHASE_NOISE = 4
 STREAM_FOLDED_DOWN = 5  # the beat level's one noise draw for up_down's down chirps
 STREAM_PILOT = 6  # the rician level's pilot of the baseband chain
+#: target ``k >= 1`` of ``scene.targets`` draws its speckle from stream ``STREAM_TARGET_BASE + 2*k`` and its
+#: glint phase from ``STREAM_TARGET_BASE + 2*k + 1`` (target 0 draws from STREAM_SPECKLE, STREAM_GLINT_PHASE:
+#: a scene of one target is the run it always was); above every other stream
+STREAM_TARGET_BASE = 16
 
 TARGET_MODELS = ("none", "glint", "speckle", "mixture")
 INTEGRATIONS = ("coherent", "noncoherent")
@@ -103,6 +107,19 @@ def doppler_shift_hz(range_rate: float, wavelength_m: float) -> float:
     return -2.0 * float(range_rate) / float(wavelength_m)
 
 
+def doppler_of(velocity_m_s: float, platform_velocity_m_s: float, wavelength_m: float) -> float:
+    """A return's Doppler shift [Hz]: :func:`doppler_shift_hz` of the range rate
+    :func:`range_rate_m_s` ``(velocity, platform)``; exactly 0.0 when the range rate is 0."""
+    rate = range_rate_m_s(velocity_m_s, platform_velocity_m_s)
+    return doppler_shift_hz(rate, wavelength_m) if rate != 0.0 else 0.0
+
+
+def target_motions(scene: Any) -> list[tuple[float, str]]:
+    """``(velocity_m_s, model)`` of each target of ``scene.targets`` (empty without them)."""
+    return [(float(getattr(t, "velocity_m_s", 0.0)), str(getattr(t, "model", "none")))
+            for t in (getattr(scene, "targets", None) or [])]
+
+
 def pulse_doppler_phase(doppler_hz: float, pulses: int | range, pri_s: float, device=None) -> torch.Tensor:
     """``exp(j*2*pi*f_D*p*PRI)`` for ``p = 0..pulses-1`` (or ``p`` in a range), complex128."""
     span = range(pulses) if isinstance(pulses, int) else pulses
@@ -135,10 +152,25 @@ def ar1(w: torch.Tensor, rho: float) -> torch.Tensor:
     return out
 
 
+def target_streams(k: int) -> tuple[int, int]:
+    """``(speckle, glint phase)``: the random streams of target ``k``'s factor ``g_k`` (target 0: the
+    one-target streams :data:`STREAM_SPECKLE`, :data:`STREAM_GLINT_PHASE`; target ``k >= 1``:
+    ``STREAM_TARGET_BASE + 2*k`` and ``+ 1``, so no two targets and no other draw share a stream).
+
+    >>> target_streams(0), target_streams(1), target_streams(2)
+    ((2, 3), (18, 19), (20, 21))
+    """
+    if k == 0:
+        return STREAM_SPECKLE, STREAM_GLINT_PHASE
+    return STREAM_TARGET_BASE + 2 * int(k), STREAM_TARGET_BASE + 2 * int(k) + 1
+
+
 def target_factor(model: str, trials: Iterable[int], pulses: int, seed: int, rician_k: float = 1.0,
-                  rho: float = 0.0, device=None) -> torch.Tensor | None:
+                  rho: float = 0.0, device=None, streams: tuple[int, int] = (STREAM_SPECKLE, STREAM_GLINT_PHASE)
+                  ) -> torch.Tensor | None:
     """The target's complex field factor ``g`` ``(len(trials), pulses)`` complex128, unit mean
-    power; ``None`` for ``model="none"`` (the deterministic return of the unimpaired scene)."""
+    power; ``None`` for ``model="none"`` (the deterministic return of the unimpaired scene).
+    ``streams``: the ``(speckle, glint phase)`` random streams (:func:`target_streams`)."""
     trials = list(trials)
     if model == "none":
         return None
@@ -146,10 +178,10 @@ def target_factor(model: str, trials: Iterable[int], pulses: int, seed: int, ric
         raise ValueError(f"model = {model!r} is invalid: use one of {', '.join(TARGET_MODELS)}")
     glint = speckle = None
     if model in ("glint", "mixture"):
-        z = complex_normal(trials, (1,), seed, STREAM_GLINT_PHASE, device)
+        z = complex_normal(trials, (1,), seed, streams[1], device)
         glint = (z / z.abs()).expand(len(trials), pulses)  # uniform phase, |g| = 1, fixed over pulses
     if model in ("speckle", "mixture"):
-        speckle = ar1(complex_normal(trials, (pulses,), seed, STREAM_SPECKLE, device), rho)
+        speckle = ar1(complex_normal(trials, (pulses,), seed, streams[0], device), rho)
     if model == "glint":
         return glint.clone()
     if model == "speckle":
@@ -324,12 +356,18 @@ class ImpairmentModel:
     mixing_efficiency: float = 1.0
     integration: str = "coherent"
     seed: int = 0
+    # several targets with their own motion or models (scene.targets[k].velocity_m_s, .model): each
+    # target's Doppler f_D,k [Hz] and model; empty for one target (folded into doppler_hz and target)
+    target_dopplers_hz: tuple = ()
+    target_models: tuple = ()
+    # one target's own model (scene.targets[0].model), in place of impairments.target
+    own_model: str | None = None
     # the last trial chunk's draws over all its pulses, so that its pulse chunks slice them
     # instead of drawing them again (one entry per kind: a trial chunk at a time)
     _last: dict = field(default_factory=dict, repr=False, compare=False)
 
     # the configured values the levels read, under the names of the equations
-    target = property(lambda self: self.config.target)
+    target = property(lambda self: self.own_model or self.config.target)
     rician_k = property(lambda self: float(self.config.rician_k))
     rho = property(lambda self: float(self.config.speckle_correlation))
     linewidth_hz = property(lambda self: float(self.config.laser_linewidth_hz))
@@ -341,10 +379,23 @@ class ImpairmentModel:
         imp = getattr(cfg, "impairments", None)
         common = dict(pri_s=s.pri_s, pulse_length_s=s.pulse_length_s, mixing_efficiency=mixing_efficiency(s, cfg.scene),
                       integration=getattr(cfg.receiver, "integration", "coherent"), seed=cfg.sim.seed)
-        if imp is None:
+        own = target_motions(cfg.scene)
+        if imp is None and not own:
             return cls(**common)
-        rate = range_rate_m_s(imp.target_velocity_m_s, imp.platform_velocity_m_s)
-        return cls(config=imp, doppler_hz=doppler_shift_hz(rate, s.wavelength_m) if rate != 0.0 else 0.0, **common)
+        imp = ImpairmentConfig() if imp is None else imp
+        if len(own) > 1 and (imp.platform_velocity_m_s != 0 or any(m != (0.0, "none") for m in own)):
+            dopplers = tuple(doppler_of(v + imp.target_velocity_m_s, imp.platform_velocity_m_s, s.wavelength_m)
+                             for v, _ in own)
+            return cls(config=imp, target_dopplers_hz=dopplers, target_models=tuple(m for _, m in own), **common)
+        velocity, model = own[0] if len(own) == 1 else (0.0, "none")
+        return cls(config=imp, doppler_hz=doppler_of(velocity + imp.target_velocity_m_s, imp.platform_velocity_m_s,
+                                                     s.wavelength_m),
+                   own_model=None if model == "none" else model, **common)
+
+    @property
+    def per_target(self) -> bool:
+        """Several targets, each with its own Doppler and target factor (:meth:`target_factors`)."""
+        return bool(self.target_models)
 
     def phase_rotations(self, trials: range, span: range, range_m, t: torch.Tensor, dtype: torch.dtype,
                         total_pulses: int):
@@ -363,7 +414,7 @@ class ImpairmentModel:
     @property
     def random(self) -> bool:
         """Draws random numbers (trials differ even without receiver noise)."""
-        return self.target != "none" or self.phase_noise
+        return self.target != "none" or self.phase_noise or any(m != "none" for m in self.target_models)
 
     @property
     def noncoherent(self) -> bool:
@@ -371,7 +422,8 @@ class ImpairmentModel:
 
     def per_pulse(self, pulses: int) -> bool:
         """The IF term differs between the trials or pulses of a scene."""
-        return self.random or (self.doppler_hz != 0.0 and pulses > 1)
+        moving = self.doppler_hz != 0.0 or any(f != 0.0 for f in self.target_dopplers_hz)
+        return self.random or (moving and pulses > 1)
 
     def factors(self, trials: range, pulses: int | range, device=None, total_pulses: int | None = None
                 ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
@@ -389,6 +441,26 @@ class ImpairmentModel:
             d = pulse_doppler_phase(self.doppler_hz, span, self.pri_s, device)
             g = d.expand(len(trials), len(span)) if g is None else g * d
         return g, power
+
+    def target_factors(self, trials: range, pulses: int | range, device=None, total_pulses: int | None = None
+                       ) -> list[tuple[torch.Tensor | None, torch.Tensor | None]]:
+        """Per target ``k`` of a scene of several (:attr:`per_target`), :meth:`factors`' pair of its own:
+        ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` ``(trials, pulses)`` complex128 for its IF term and
+        ``|g_k|**2`` for its direct-detection term (``None`` where all ones), ``g_k`` from
+        :func:`target_streams` ``(k)`` (drawn over the run's pulses and sliced, as :meth:`factors`)."""
+        span, total = pulse_span(pulses, total_pulses)
+        out = []
+        for k, (model, f_d) in enumerate(zip(self.target_models, self.target_dopplers_hz)):
+            g = self._whole_trial(("target", k), trials, total, device, lambda m=model, k=k: target_factor(
+                m, trials, total, self.seed, self.rician_k, self.rho, device, target_streams(k)))
+            if g is not None and len(span) != total:
+                g = g[:, span.start:span.stop:span.step]
+            power = None if g is None else g.abs() ** 2
+            if f_d != 0.0 and total > 1:
+                d = pulse_doppler_phase(f_d, span, self.pri_s, device)
+                g = d.expand(len(trials), len(span)) if g is None else g * d
+            out.append((g, power))
+        return out
 
     def phase_grid(self, trials: range, pulses: int | range, range_m, device=None,
                    total_pulses: int | None = None) -> torch.Tensor:
@@ -418,6 +490,9 @@ class ImpairmentModel:
 
     def describe(self) -> str:
         parts = []
+        if self.per_target:
+            parts.append("per target: " + ", ".join(f"{m} at Doppler {f:+.4g} Hz" for m, f in
+                                                    zip(self.target_models, self.target_dopplers_hz)))
         if self.target != "none":
             extra = {"mixture": f", K = {self.rician_k:g}"}.get(self.target, "")
             if self.target in ("speckle", "mixture"):

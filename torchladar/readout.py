@@ -78,7 +78,8 @@ def truth(setup: Setup, trials: int) -> tuple[torch.Tensor, torch.Tensor, torch.
     the beat, per trial, for one chirp direction's level setup."""
     scene, bins = setup.scene, setup.window_bins
     true_range = scene.range_m
-    true_beat = beat_frequency_hz(true_range, setup.chirp_rate_hz_s, scene.gate_m) + setup.beat_doppler_hz
+    shift = float(setup.target_beat_doppler_hz()[0]) if setup.impairments.per_target else setup.beat_doppler_hz
+    true_beat = beat_frequency_hz(true_range, setup.chirp_rate_hz_s, scene.gate_m) + shift
     true_idx = (torch.round(true_beat * setup.window_s).long() - bins.start).clamp(0, len(bins) - 1)
     if true_range.numel() == 1:  # one scene for every trial: views, however many trials
         true_range, true_beat, true_idx = (t.reshape(-1).expand(trials) for t in (true_range, true_beat, true_idx))
@@ -89,7 +90,8 @@ def target_positions(setup: Setup) -> torch.Tensor:
     """The fractional window index of every target's beat, ``(trials or 1, targets)`` float64
     (rounded, :func:`truth`'s ``true_idx`` for each target of a scene with several)."""
     scene, bins = setup.scene, setup.window_bins
-    beat = beat_frequency_hz(scene.ranges_m, setup.chirp_rate_hz_s, scene.gate_m) + setup.beat_doppler_hz
+    shift = setup.target_beat_doppler_hz() if setup.impairments.per_target else setup.beat_doppler_hz
+    beat = beat_frequency_hz(scene.ranges_m, setup.chirp_rate_hz_s, scene.gate_m) + shift
     return beat * setup.window_s - bins.start
 
 
@@ -233,7 +235,7 @@ class RunReadout:
         if len(estimates) == 2 and cfg.receiver.detector == "iq":
             f_est = self.setup.chirp_rate_hz_s * (estimates[0] - estimates[1]) / SPEED_OF_LIGHT_M_S
             self.doppler.add(f_est)
-            self.doppler_sq.add((f_est - self.setup.doppler_hz).square())
+            self.doppler_sq.add((f_est - self.setup.target_doppler_hz(0)).square())
         return rows, est, found
 
     @staticmethod
@@ -255,7 +257,7 @@ class RunReadout:
             doppler = {}
         else:
             det, doppler = self._map_detections(d, per_pulse, to_range)
-        sc = score(det, kt, self.cfar.match_bins)
+        sc = score(det, kt, self.cfar.match_bins, **self._doppler_truth(d, det, per_pulse))
         matched = sc["matched"]
         if matched.ndim == 2:  # several targets: each one's count, the first's as the scalar figure
             self.cfar_each[d] = matched.sum(0) + (0 if self.cfar_each[d] is None else self.cfar_each[d])
@@ -267,6 +269,20 @@ class RunReadout:
         self.cfar_found[d] += len(det["row"])
         return {"trial": det["row"] + trials.start, "range_m": det["range_m"], "power_db": det["power_db"],
                 "snr_db": det["snr_db"], **doppler, "target": sc["target"]}
+
+    def _doppler_truth(self, d: int, det: dict, per_pulse: torch.Tensor | None) -> dict:
+        """:func:`~torchladar.cfar.score`'s Doppler arguments for several targets with their own motion on
+        the range-Doppler map: each target's Doppler cell ``f_D,k*N*PRI`` and the detections' (``det``
+        gains ``doppler_position``), and the map's ``N`` cells; empty otherwise (matched by range alone)."""
+        setup = self.directions[d].level.setup
+        if per_pulse is None or not setup.impairments.per_target or self.target_idx is None:
+            return {}
+        direction = self.directions[d]
+        pri = setup.system.pri_s * (direction.pulses.step if len(direction.pulses) > 1 else 1)
+        cells = per_pulse.shape[-2]
+        det["doppler_position"] = det["doppler_hz"] * (cells * pri)
+        truth = torch.tensor(setup.impairments.target_dopplers_hz, dtype=torch.float64) * (cells * pri)
+        return {"true_doppler": truth.reshape(1, -1), "doppler_cells": cells}
 
     def _map_detections(self, d: int, per_pulse: torch.Tensor, to_range) -> tuple[dict, dict]:
         """One direction's 2-D CFAR detections on the chunk's range-Doppler maps: the columns
@@ -280,7 +296,7 @@ class RunReadout:
         found = {"row": det["row"], "bin": det["bin"], "position": det["at"],
                  "range_m": to_range(det["at"] + setup.window_bins.start),
                  "power_db": 10 * torch.log10(det["power"]), "snr_db": 10 * torch.log10(det["power"] / det["noise"]),
-                 "hit": det["hit"]}
+                 "hit": det["hit"], "doppler_hz": det["doppler_hz"]}
         return found, {"doppler_hz": det["doppler_hz"],
                        "velocity_m_s": velocity_m_s(det["doppler_hz"], setup.system.wavelength_m)}
 

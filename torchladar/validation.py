@@ -352,8 +352,22 @@ def validate_scene(sc: Any, s: Any) -> None:
                v, "must be a finite power in dBm (<= 60 dBm), or null for the link budget's value")
         _check(0 <= target.reflectivity <= 1, f"{key}.reflectivity", target.reflectivity, "must be in [0, 1]")
         _check(math.isfinite(target.phase_rad), f"{key}.phase_rad", target.phase_rad, "must be finite")
+        _target_motion(target, key)
         if s is not None:
             _in_beat_window(r, f"{key}.range_m", sc.gate_m, s)
+
+
+def _target_motion(target: Any, key: str) -> None:
+    """A point target's own ``velocity_m_s`` (finite, ``|v| < c/100``) and ``model`` (one of
+    :data:`~torchladar.impairments.TARGET_MODELS`)."""
+    from torchladar.impairments import TARGET_MODELS  # noqa: PLC0415
+
+    v = getattr(target, "velocity_m_s", 0.0)
+    _check(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+           and abs(v) < SPEED_OF_LIGHT_M_S / 100, f"{key}.velocity_m_s", v,
+           "must be a finite line-of-sight velocity [m/s], |v| < c/100 (positive away from the transceiver)")
+    m = getattr(target, "model", "none")
+    _check(m in TARGET_MODELS, f"{key}.model", m, f"must be one of {', '.join(TARGET_MODELS)}")
 
 
 def _in_beat_window(range_m: float, key: str, gate_m: float, s: Any) -> None:
@@ -381,8 +395,58 @@ def scene_targets(cfg: Any) -> int:
     return len(getattr(cfg.scene, "targets", None) or []) or 1
 
 
+def per_target_keys(cfg: Any) -> list[str]:
+    """The per-target motion and model keys set in ``scene.targets`` (``scene.targets[k].velocity_m_s``
+    non-zero, ``scene.targets[k].model`` not none)."""
+    keys = []
+    for k, t in enumerate(getattr(cfg.scene, "targets", None) or []):
+        if getattr(t, "velocity_m_s", 0.0) != 0:
+            keys.append(f"scene.targets[{k}].velocity_m_s")
+        if getattr(t, "model", "none") != "none":
+            keys.append(f"scene.targets[{k}].model")
+    return keys
+
+
+#: the levels that cannot give a target its own Doppler or target model: the rician level's one-target
+#: noise profile, the budget's closed form, and beat's linearised envelope (it keeps only |g|)
+PER_TARGET_REFUSED = ("rician", "budget")
+
+
+def validate_target_motion(cfg: Any, fidelity: str, targets: int) -> None:
+    """What the per-target keys (``scene.targets[k].velocity_m_s``, ``.model``) need: a level that
+    models them (passband, if, baseband; beat with the I/Q receiver), a single-mode receiver for a
+    target model, and no global key of the same kind beside them."""
+    keys = per_target_keys(cfg)
+    if not keys:
+        return
+    det = cfg.receiver.detector
+    if fidelity in PER_TARGET_REFUSED or (fidelity == "beat" and det == "envelope"):
+        raise ConfigError(f"{', '.join(keys[:3])} (a target's own Doppler or target model) is invalid for "
+                          f"sim.fidelity = {fidelity!r} with receiver.detector = {det!r}: use passband, if or baseband"
+                          + (" (or beat)" if det == "iq" else ""))
+    from torchladar.impairments import receiver_modes  # noqa: PLC0415
+
+    models = [k for k in keys if k.endswith(".model")]
+    if models and receiver_modes(cfg.system) > 1:
+        raise ConfigError(f"{models[0]} with system.receiver_modes = {receiver_modes(cfg.system)} is not supported: "
+                          "the modes' target models follow impairments.target (docs/physics.md, section 9)")
+    imp = getattr(cfg, "impairments", None)
+    if imp is None:
+        return
+    velocities = [k for k in keys if k.endswith(".velocity_m_s")]
+    if models and imp.target != "none":
+        raise ConfigError(f"{models[0]} and impairments.target = {imp.target!r} are both set: give each target its "
+                          "own model in scene.targets (impairments.target = none)")
+    if velocities and imp.target_velocity_m_s != 0:
+        raise ConfigError(f"{velocities[0]} and impairments.target_velocity_m_s = {imp.target_velocity_m_s:g} are "
+                          "both set: give each target its own velocity in scene.targets "
+                          "(impairments.target_velocity_m_s = 0; the platform's velocity is common to all)")
+
+
 def validate_targets(cfg: Any, fidelity: str, targets: int) -> None:
-    """What several point targets need of the level and the options."""
+    """What several point targets need of the level and the options; the per-target keys
+    (:func:`validate_target_motion`) at any count."""
+    validate_target_motion(cfg, fidelity, targets)
     if targets < 2:
         return
     det = cfg.receiver.detector
@@ -392,11 +456,24 @@ def validate_targets(cfg: Any, fidelity: str, targets: int) -> None:
                           + (" (or beat: the I/Q receiver is linear, its targets' tones add)" if det == "iq" else
                              " (the envelope detector mixes the targets with each other)"))
     imp = getattr(cfg, "impairments", None)
-    if imp is not None and (imp.target != "none" or imp.laser_linewidth_hz > 0 or imp.target_velocity_m_s != 0
-                            or imp.platform_velocity_m_s != 0):
-        raise ConfigError(f"scene.targets ({targets} targets) with impairments.name = {imp.name!r} is not supported: "
-                          "the target models, phase noise and Doppler are drawn for one target (use impairments=none; "
-                          "for a diffuse target, give its scatterers their own targets' phases)")
+    if imp is None:
+        return
+    if imp.target != "none":
+        raise ConfigError(f"scene.targets ({targets} targets) with impairments.target = {imp.target!r} is not "
+                          "supported: give each target its own model, scene.targets[k].model (its Rician K and "
+                          "speckle correlation from impairments.rician_k, impairments.speckle_correlation)")
+    if imp.target_velocity_m_s != 0:
+        raise ConfigError(f"scene.targets ({targets} targets) with impairments.target_velocity_m_s = "
+                          f"{imp.target_velocity_m_s:g} is not supported: give each target its own velocity, "
+                          "scene.targets[k].velocity_m_s (impairments.platform_velocity_m_s is common to all)")
+    if imp.laser_linewidth_hz > 0:
+        raise ConfigError(f"scene.targets ({targets} targets) with impairments.laser_linewidth_hz = "
+                          f"{imp.laser_linewidth_hz:g} is not supported: the laser phase noise is drawn for one "
+                          "target's delay (use one target, or impairments.laser_linewidth_hz = 0)")
+    own = len(getattr(cfg.scene, "targets", None) or []) == targets  # the targets of scene.targets
+    if imp.platform_velocity_m_s != 0 and not own:
+        raise ConfigError(f"{targets} targets drawn outside scene.targets with impairments.platform_velocity_m_s = "
+                          f"{imp.platform_velocity_m_s:g} are not supported: the per-target Doppler is scene.targets'")
 
 
 def validate_receiver(r: Any) -> None:
@@ -743,6 +820,34 @@ def validate_experiment(e: Any) -> None:
                        "each must be > 0" if key == "ranges_m" else "each must be >= 0")
 
 
+def _doppler_in_band(cfg: Any, key: str, velocity_m_s: float, platform_velocity_m_s: float, range_m: float) -> None:
+    """A return's Doppler ``f_D = -2*(v - v_platform)/lambda`` keeps its IF inside the photoreceiver x
+    BPF1 band (homodyne: its sidebands inside the homodyne band-pass) and, for the I/Q receiver, its beat
+    at ``range_m`` inside the range window (``key``: the velocity named in the error)."""
+    s, rcv = cfg.system, cfg.receiver
+    rate = velocity_m_s - platform_velocity_m_s
+    if rate == 0:
+        return
+    f_d = -2 * rate / s.wavelength_m
+    if is_homodyne(s):  # the sidebands f_D -+ [f_low, f_stop], either sign of f_D
+        f_low, f_stop = chirp_band_hz(s)
+        room = min(f_low - s.homodyne_filter_low_hz, min(s.homodyne_filter_high_hz, s.receiver_bandwidth_hz) - f_stop)
+        _check(abs(f_d) <= room, key, velocity_m_s,
+               f"the range rate {rate:g} m/s shifts I + jQ by f_D = {f_d:.4g} Hz: the chirp band's sidebands "
+               f"leave the homodyne band-pass (room {room:.4g} Hz)")
+    else:
+        lo, hi = s.bpf1_low_hz, min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
+        _check(lo < s.if_offset_hz + f_d < hi, key, velocity_m_s,
+               f"the range rate {rate:g} m/s shifts the IF by f_D = {f_d:.4g} Hz to {s.if_offset_hz + f_d:.4g} Hz, "
+               f"outside the photoreceiver x BPF1 band ({lo:g}, {hi:g}) Hz")
+    if rcv.detector == "iq":
+        k = chirp_rate_hz_s(s)
+        beat = 2 * k * (range_m - cfg.scene.gate_m) / SPEED_OF_LIGHT_M_S + f_d
+        _check(0 < beat < s.lpf2_hz, key, velocity_m_s,
+               f"the I/Q receiver's beat moves by f_D = {f_d:.4g} Hz to {beat:.4g} Hz, outside the range "
+               f"window (0, {s.lpf2_hz:g}] Hz (range-Doppler coupling; move scene.gate_m)")
+
+
 def validate_impairments(i: Any, cfg: Any) -> None:
     """The impairments group, and what each needs of the rest of the configuration."""
     p = "impairments"
@@ -760,30 +865,19 @@ def validate_impairments(i: Any, cfg: Any) -> None:
         _check(isinstance(v, (int, float)) and math.isfinite(v) and abs(v) < SPEED_OF_LIGHT_M_S / 100, f"{p}.{n}", v,
                "must be a finite line-of-sight velocity, |v| < c/100")
     s, sim, rcv = cfg.system, cfg.sim, cfg.receiver
-    rate = i.target_velocity_m_s - i.platform_velocity_m_s
-    if rate != 0:
-        f_d = -2 * rate / s.wavelength_m
-        if is_homodyne(s):  # the sidebands f_D -+ [f_low, f_stop], either sign of f_D
-            f_low, f_stop = chirp_band_hz(s)
-            room = min(f_low - s.homodyne_filter_low_hz, min(s.homodyne_filter_high_hz, s.receiver_bandwidth_hz) - f_stop)
-            _check(abs(f_d) <= room, "impairments.target_velocity_m_s", i.target_velocity_m_s,
-                   f"the range rate {rate:g} m/s shifts I + jQ by f_D = {f_d:.4g} Hz: the chirp band's sidebands "
-                   f"leave the homodyne band-pass (room {room:.4g} Hz)")
-        else:
-            lo, hi = s.bpf1_low_hz, min(s.bpf1_high_hz, s.receiver_bandwidth_hz)
-            _check(lo < s.if_offset_hz + f_d < hi, "impairments.target_velocity_m_s", i.target_velocity_m_s,
-                   f"the range rate {rate:g} m/s shifts the IF by f_D = {f_d:.4g} Hz to {s.if_offset_hz + f_d:.4g} Hz, "
-                   f"outside the photoreceiver x BPF1 band ({lo:g}, {hi:g}) Hz")
-        if rcv.detector == "iq":
-            k = chirp_rate_hz_s(s)
-            beat = 2 * k * (cfg.scene.range_m - cfg.scene.gate_m) / SPEED_OF_LIGHT_M_S + f_d
-            _check(0 < beat < s.lpf2_hz, "impairments.target_velocity_m_s", i.target_velocity_m_s,
-                   f"the I/Q receiver's beat moves by f_D = {f_d:.4g} Hz to {beat:.4g} Hz, outside the range "
-                   f"window (0, {s.lpf2_hz:g}] Hz (range-Doppler coupling; move scene.gate_m)")
-    fading = i.target in ("speckle", "mixture")
+    targets = list(getattr(cfg.scene, "targets", None) or [])
+    if not targets:
+        _doppler_in_band(cfg, "impairments.target_velocity_m_s", i.target_velocity_m_s, i.platform_velocity_m_s,
+                         cfg.scene.range_m)
+    for k, target in enumerate(targets):  # each target's own Doppler (the global velocity on every one)
+        velocity = getattr(target, "velocity_m_s", 0.0) + i.target_velocity_m_s
+        key = f"scene.targets[{k}].velocity_m_s" if getattr(target, "velocity_m_s", 0.0) else "impairments.target_velocity_m_s"
+        _doppler_in_band(cfg, key, velocity, i.platform_velocity_m_s, target.range_m)
+    fading = i.target in ("speckle", "mixture") or any(getattr(t, "model", "none") in ("speckle", "mixture")
+                                                       for t in targets)
     noncoherent = getattr(rcv, "integration", "coherent") == "noncoherent"
     if sim.fidelity == "auto":
-        why = [w for w, on in (("a fading target (impairments.target)", fading),
+        why = [w for w, on in (("a fading target (impairments.target or scene.targets[*].model)", fading),
                                ("laser phase noise (impairments.laser_linewidth_hz)", i.laser_linewidth_hz > 0),
                                ("non-coherent integration (receiver.integration)", noncoherent)) if on]
         _check(not why, "sim.fidelity", sim.fidelity,

@@ -44,7 +44,7 @@ import torch
 
 from torchladar.levels.base import SampledLevel
 from torchladar.levels.common import Setup
-from torchladar.levels.passband import impairment_rows, window_rows
+from torchladar.levels.passband import impairment_rows, weighted_sum, window_rows
 from torchladar.photodetector import HYBRID_SPLIT
 from torchladar.receiver import build_receiver
 from torchladar.rng import randn_per_pulse
@@ -94,24 +94,33 @@ class BasebandLevel(SampledLevel):
         them). Those are at most the size of the direct-detection term itself, ``sqrt(P_in/P_lo)/2``
         of the IF term: only a return near the LO's power sees them."""
         t = self.setup.window_times(self.n, self.sample_rate_hz)
-        parts = [self.target_parts(target, t) for target in scene.each_target()]
+        parts = self.each_target_parts(scene, t)
         x, dd = parts[0]
         for more_x, more_dd in parts[1:]:
             x, dd = x + more_x, dd + more_dd
         return x, dd, t
 
-    def target_parts(self, scene, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """One target's IF term and direct-detection term (:meth:`envelope_parts`)."""
+    def each_target_parts(self, scene, t: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """:meth:`target_parts` of every target, each at its own Doppler (:meth:`Setup.target_doppler_hz`)."""
+        su = self.setup
+        if not su.impairments.per_target:
+            return [self.target_parts(target, t) for target in scene.each_target()]
+        return [self.target_parts(target, t, su.target_doppler_hz(k)) for k, target in enumerate(scene.each_target())]
+
+    def target_parts(self, scene, t: torch.Tensor, doppler_hz: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """One target's IF term and direct-detection term (:meth:`envelope_parts`); ``doppler_hz``: its
+        own Doppler (default: the run's), the IF term times ``exp(j*2*pi*f_D*t)``."""
         su, s = self.setup, self.setup.system
+        f_d = su.doppler_hz if doppler_hz is None else doppler_hz
         dev = su.device
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
         m = su.transmitted_chirp(tr)  # FMCW: with the previous sweep's tail
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
-        theta = su.if_phase_rad(scene).to(dev)
+        theta = su.if_phase_rad(scene, f_d).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
-        if su.doppler_hz != 0.0:  # the IF at f_IF + f_D
-            x = x * torch.exp(2j * math.pi * torch.frac(su.doppler_hz * t))
+        if f_d != 0.0:  # the IF at f_IF + f_D
+            x = x * torch.exp(2j * math.pi * torch.frac(f_d * t))
         dd = self._direct_detection(tr, scene)
         if su.homodyne:  # I and Q each get half of the real term (the LO's DC is outside the homodyne band-pass)
             dd = dd.real * ((1 + 1j) * HYBRID_SPLIT)
@@ -136,6 +145,8 @@ class BasebandLevel(SampledLevel):
         run, ``(trials, len(span), n)``."""
         su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
+        if imp.per_target:
+            return self.impaired_targets(scene, trials, span)
         def parts():
             x, dd, t = self.envelope_parts(scene)
             return ((torch.fft.fft(x) * self.response).to(cd), (torch.fft.fft(dd) * self.response).to(cd),
@@ -152,6 +163,23 @@ class BasebandLevel(SampledLevel):
         spec = x_spec if c is None else x_spec * col(c)
         spec = spec + (dd_spec if power is None else dd_spec * col(power))
         return spec.expand(len(trials), pulses, -1).clone()
+
+    def impaired_targets(self, scene, trials: range, span: range) -> torch.Tensor:
+        """:meth:`impaired_spectrum` for several targets with their own motion or models: target ``k``'s
+        IF term times ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` and its direct-detection term times
+        ``|g_k|**2`` (:meth:`~torchladar.impairments.ImpairmentModel.target_factors`), summed."""
+        su = self.setup
+        cd = su.cdtype
+
+        def parts():
+            t = su.window_times(self.n, self.sample_rate_hz)
+            fe = lambda x: (torch.fft.fft(x) * self.response).to(cd)  # noqa: E731
+            each = [(fe(x), fe(dd)) for x, dd in self.each_target_parts(scene, t)]
+            return each, torch.zeros_like(each[0][0])
+
+        each, zero = self.cached("targets_cache", parts)
+        factors = su.impairments.target_factors(trials, span, su.device, su.sim.pulses)
+        return weighted_sum(each, zero, factors, cd).expand(len(trials), len(span), -1).clone()
 
     def _direct_detection(self, tr: torch.Tensor, scene) -> torch.Tensor:
         """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain and, for a balanced

@@ -127,20 +127,26 @@ class BeatLevel(Level):
     def tone_samples(self, scene, bins: bool = False) -> torch.Tensor:
         """The noise-free beat at the tone rate, ``(scenes, dft_length)`` (complex for I/Q, real for
         the envelope), or with ``bins`` its range-window bins (:meth:`tone_bins`)."""
-        n = self.dft_length
-        t = torch.arange(n, dtype=torch.float64) / self.tone_rate_hz
+        t = torch.arange(self.dft_length, dtype=torch.float64) / self.tone_rate_hz
         targets = scene.each_target()
-        x = self.target_tone(targets[0], t)
-        for target in targets[1:]:  # the I/Q receiver is linear: the targets' tones add
-            x = x + self.target_tone(target, t)
-        if not bins:
-            return x
+        if self.setup.impairments.per_target:  # each target at its own Doppler
+            x = sum(self.target_tone(target, t, self.setup.target_doppler_hz(k)) for k, target in enumerate(targets))
+        else:
+            x = self.target_tone(targets[0], t)
+            for target in targets[1:]:  # the I/Q receiver is linear: the targets' tones add
+                x = x + self.target_tone(target, t)
+        return self.window_bins_of(x) if bins else x
+
+    def window_bins_of(self, x: torch.Tensor) -> torch.Tensor:
+        """The range-window DFT bins (normalised by the length, through LPF2) of a beat ``x`` at the
+        tone rate, ``(scenes, K)``."""
         spec = torch.fft.rfft(x) if self.envelope else torch.fft.fft(x)
         b = self.setup.window_bins
-        return spec[:, b.start:b.stop] / n * self.lpf2.cpu()
+        return spec[:, b.start:b.stop] / self.dft_length * self.lpf2.cpu()
 
-    def target_tone(self, scene, t: torch.Tensor) -> torch.Tensor:
-        """One target's noise-free beat at the tone rate, ``(scenes, dft_length)`` (:meth:`tone_samples`)."""
+    def target_tone(self, scene, t: torch.Tensor, doppler_hz: float | None = None) -> torch.Tensor:
+        """One target's noise-free beat at the tone rate, ``(scenes, dft_length)`` (:meth:`tone_samples`);
+        ``doppler_hz``: its own Doppler (default: the run's)."""
         su, s = self.setup, self.setup.system
         dtau = scene.delay_offset_s().reshape(-1, 1)
         start, k = su.sweep  # k signed: a down chirp's beat is at -|k|*dtau (mirrored below for I/Q)
@@ -149,7 +155,7 @@ class BeatLevel(Level):
         c0, c1 = (c.reshape(-1, 1) for c in su.envelope_harmonics(scene))
         a0 = su.if_amplitude_a(scene).reshape(-1, 1)
         cycles = k * dtau * t + start * dtau - 0.5 * k * dtau**2
-        f_d = su.doppler_hz
+        f_d = su.doppler_hz if doppler_hz is None else doppler_hz
         if f_d != 0.0 and not self.envelope:  # the I/Q beat moves by f_D
             cycles = cycles + f_d * t
         phase = 2 * math.pi * (cycles - torch.floor(cycles))
@@ -159,7 +165,7 @@ class BeatLevel(Level):
             else:
                 amp = a0 * c1 / (4 * math.pi) * (self._h(-f_r) + self._h(f_r)) * self._lpf1(f_r) * gate
             return amp * torch.cos(phase)
-        theta = su.if_phase_rad(scene).reshape(-1, 1)
+        theta = su.if_phase_rad(scene, f_d).reshape(-1, 1)
         amp = a0 * c1 / 2 * self._h(f_d - f_r if f_d != 0.0 else -f_r) * gate
         x = amp * torch.exp(1j * (phase + theta))
         return x.conj() if su.mirror else x  # the down chirp's dechirped I/Q signal, conjugated (stages.Dechirp)
@@ -194,6 +200,8 @@ class BeatLevel(Level):
     def impaired_tones(self, scene, tone: torch.Tensor, trials: range, span: range) -> torch.Tensor:
         """The noise-free range-window bins for the pulses ``span`` of the run, ``(trials, len(span), K)``."""
         su, imp = self.setup, self.setup.impairments
+        if imp.per_target:
+            return self.impaired_target_tones(scene, trials, span)
         cd = su.cdtype
         pulses, total = len(span), su.sim.pulses
         c, _ = imp.factors(trials, span, su.device, total)
@@ -212,6 +220,21 @@ class BeatLevel(Level):
         if c is not None:
             y = y * c.to(cd).unsqueeze(-1)
         return y.expand(len(trials), pulses, -1)
+
+    def impaired_target_tones(self, scene, trials: range, span: range) -> torch.Tensor:
+        """:meth:`impaired_tones` for several targets with their own motion or models (the I/Q receiver):
+        ``sum_k Y_k*c_k``, target ``k``'s tone bins ``Y_k`` (at its Doppler ``f_D,k``) times its
+        ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` (:meth:`~torchladar.impairments.ImpairmentModel.target_factors`)."""
+        su = self.setup
+        cd = su.cdtype
+        t = torch.arange(self.dft_length, dtype=torch.float64) / self.tone_rate_hz
+        tones = self.cached("target_tones_cache", lambda: [
+            self.window_bins_of(self.target_tone(target, t, su.target_doppler_hz(k))).to(su.device, cd).unsqueeze(-2)
+            for k, target in enumerate(scene.each_target())])
+        y = 0.0
+        for tone, (c, _) in zip(tones, su.impairments.target_factors(trials, span, su.device, su.sim.pulses)):
+            y = y + (tone if c is None else tone * c.to(cd).unsqueeze(-1))
+        return y.expand(len(trials), len(span), -1)
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup

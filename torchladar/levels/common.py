@@ -320,6 +320,21 @@ class Setup:
     def doppler_hz(self) -> float:
         return self.impairments.doppler_hz
 
+    def target_doppler_hz(self, k: int) -> float:
+        """Target ``k``'s Doppler shift ``f_D,k`` [Hz]: its own (several targets with their own motion,
+        :attr:`~torchladar.impairments.ImpairmentModel.per_target`), else the run's :attr:`doppler_hz`."""
+        imp = self.impairments
+        return imp.target_dopplers_hz[k] if imp.per_target else self.doppler_hz
+
+    def target_beat_doppler_hz(self) -> torch.Tensor:
+        """How far Doppler moves each target's beat [Hz], ``(targets,)`` float64 (:attr:`beat_doppler_hz`
+        per target: ``+-f_D,k`` for the I/Q receiver, 0 for the envelope's)."""
+        imp = self.impairments
+        if not imp.per_target or self.detector != "iq":
+            return torch.full((self.scene.targets,), self.beat_doppler_hz, dtype=torch.float64)
+        f = torch.tensor(imp.target_dopplers_hz, dtype=torch.float64)
+        return -f if self.mirror else f
+
     @property
     def voltage_gain(self) -> float:
         s = self.system
@@ -347,11 +362,13 @@ class Setup:
     def modulation_index(self, scene: Scene):
         return scene.value("modulation_index", self.system.modulation_index)
 
-    def if_phase_rad(self, scene: Scene) -> torch.Tensor:
-        """``theta = phi - 2*pi*f_c*dtau`` [rad], ``(trials or 1, 1, 1)``, float64."""
+    def if_phase_rad(self, scene: Scene, doppler_hz: float | None = None) -> torch.Tensor:
+        """``theta = phi - 2*pi*(f_c + f_D)*dtau`` [rad], ``(trials or 1, 1, 1)``, float64; ``f_D`` the run's
+        :attr:`doppler_hz`, or ``doppler_hz`` (a target's own, :meth:`target_doppler_hz`)."""
         carrier = self.sim.passband_carrier_hz
-        if self.doppler_hz != 0.0:
-            carrier = carrier + self.doppler_hz
+        f_d = self.doppler_hz if doppler_hz is None else doppler_hz
+        if f_d != 0.0:
+            carrier = carrier + f_d
         cycles = carrier * scene.delay_offset_s()
         return scene.phase_rad - 2 * math.pi * (cycles - torch.floor(cycles))
 

@@ -62,6 +62,8 @@ def steady_scene(cfg: Any, per_trial: bool) -> str | None:
     imp = ImpairmentModel.from_config(cfg)
     if imp.target != "none":
         return f"the target model {imp.target!r}"
+    if any(m != "none" for m in imp.target_models):
+        return "the targets' own models (scene.targets[k].model)"
     if imp.phase_noise:
         return "laser phase noise"
     if cfg.receiver.detector == "iq" and imp.per_pulse(cfg.sim.pulses):

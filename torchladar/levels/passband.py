@@ -86,9 +86,13 @@ class PassbandLevel(SampledLevel):
         t = su.window_times(self.n, self.sample_rate_hz)
         carrier = sim.passband_carrier_hz + su.doppler_hz if su.doppler_hz != 0.0 else sim.passband_carrier_hz
         targets = scene.each_target()
-        e_r = self.received_field(t, targets[0], carrier)
-        for target in targets[1:]:  # the fields add
-            e_r = e_r + self.received_field(t, target, carrier)
+        if su.impairments.per_target:  # each target on its own carrier f_c + f_D,k
+            e_r = sum(self.received_field(t, target, sim.passband_carrier_hz + su.target_doppler_hz(k))
+                      for k, target in enumerate(targets))
+        else:
+            e_r = self.received_field(t, targets[0], carrier)
+            for target in targets[1:]:  # the fields add
+                e_r = e_r + self.received_field(t, target, carrier)
         lo = su.lo_power(scene)
         e_lo = lo_field(t, lo if isinstance(lo, float) else lo.to(su.device), sim.passband_carrier_hz, s.if_offset_hz)
         eta, cm = su.impairments.mixing_efficiency, su.common_mode_gain
@@ -105,6 +109,52 @@ class PassbandLevel(SampledLevel):
             za = square_law(e_r, e_lo, s.responsivity_a_w, s.polarization_angle_rad)
         taps = {k: v for k, v in (("y_ret", e_r), ("y_LO", e_lo.expand_as(za)), ("za", za)) if k in want}
         return za, taps
+
+    def target_split(self, scene) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
+        """Each target's photocurrent apart (several targets with their own motion or models): per
+        target ``k`` its IF (cross) term ``2*resp*cos(gamma/2)*sqrt(eta)*E_r,k*E_lo`` and its
+        direct-detection term ``resp*E_r,k**2``, ``E_r,k`` on the carrier ``f_c + f_D,k``, and the LO's
+        ``resp*E_lo**2`` (the common-mode terms times a balanced pair's rejection), float64 ``(scenes, 1, n)``.
+        The beat between two targets' direct-detection fields, ``2*resp*E_r,k*E_r,l``, is left out
+        (as the baseband level leaves it out: at most ``sqrt(P_in/P_lo)/2`` of the IF term)."""
+        su, s, sim = self.setup, self.setup.system, self.setup.sim
+        t = su.window_times(self.n, self.sample_rate_hz)
+        lo = su.lo_power(scene)
+        e_lo = lo_field(t, lo if isinstance(lo, float) else lo.to(su.device), sim.passband_carrier_hz, s.if_offset_hz)
+        pol = math.cos(s.polarization_angle_rad / 2.0) * math.sqrt(su.impairments.mixing_efficiency)
+        cm, resp = su.common_mode_gain, s.responsivity_a_w
+        split = []
+        for k, target in enumerate(scene.each_target()):
+            e_r = self.received_field(t, target, sim.passband_carrier_hz + su.target_doppler_hz(k))
+            split.append((resp * 2.0 * pol * e_r * e_lo, resp * (e_r * e_r) * cm))
+        return split, resp * (e_lo * e_lo) * cm
+
+    def target_spectra(self, scene, stop_before: str | None = None
+                       ) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
+        """:meth:`target_split` through the front end (up to ``stop_before``: ``"bpf1"``, the ``z`` tap),
+        rfft bins in the simulation's complex dtype, cached per scene as :meth:`parts`."""
+        su = self.setup
+        cache = {} if su.scene.per_trial or torch.is_grad_enabled() else self._parts
+        key = ("targets", stop_before)
+        if key not in cache:
+            split, lo = self.target_split(scene)
+            fe = lambda x: self.receiver.front_end(  # noqa: E731
+                Signal.from_samples(x, self.sample_rate_hz), stop_before).spectrum().to(su.cdtype)
+            cache[key] = ([(fe(c), fe(d)) for c, d in split], fe(lo))
+        return cache[key]
+
+    def impaired_targets(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """:meth:`impaired` for several targets with their own motion or models: target ``k``'s IF term
+        times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``, its direct-detection term times ``|g_k|**2``
+        (:meth:`~torchladar.impairments.ImpairmentModel.target_factors`), and the LO's term, summed."""
+        su = self.setup
+        factors = su.impairments.target_factors(trials, span, su.device, su.sim.pulses)
+        k0, k1 = self.noise_bins
+        band = lambda x: x[..., k0:k1]  # noqa: E731
+        spec = weighted_sum(*self.target_spectra(scene), factors, su.cdtype, band)
+        z = weighted_sum(*self.target_spectra(scene, "bpf1"), factors, su.cdtype) if "z" in want else None
+        shape = (len(trials), len(span), -1)
+        return spec.expand(*shape), None if z is None else z.expand(*shape)
 
     def received_field(self, t: torch.Tensor, scene, carrier_hz: float) -> torch.Tensor:
         """One target's return field on the stand-in carrier [sqrt(W)], float64, ``(scenes, 1, n)``."""
@@ -153,6 +203,8 @@ class PassbandLevel(SampledLevel):
         for the pulses ``span`` of the run: its band (rfft bins ``noise_bins``), ``(trials,
         len(span), k1 - k0)``, and the photoreceiver output (``z`` tap, all bins) or None."""
         su, imp = self.setup, self.setup.impairments
+        if imp.per_target:
+            return self.impaired_targets(scene, trials, span, want)
         cd, fs, n = su.cdtype, self.sample_rate_hz, self.n
         tap_z = "z" in want
         names = ("if_filt", "dd_filt") + (("if_pr", "dd_pr") if tap_z else ())
@@ -266,7 +318,13 @@ class IFLevel(PassbandLevel):
         f_if = s.if_offset_hz + su.doppler_hz if su.doppler_hz != 0.0 else s.if_offset_hz
         cycles = f_if * t
         wt = 2 * math.pi * (cycles - torch.floor(cycles))
-        if scene.targets == 1:
+        if su.impairments.per_target:  # each target at its own IF f_IF + f_D,k (the targets' direct detection exact)
+            cross, field = 0.0, 0.0
+            for k, target in enumerate(scene.each_target()):
+                x, e = self.target_terms(t, target, su.target_doppler_hz(k))
+                cross, field = cross + x, field + e
+            direct = field.abs().square()
+        elif scene.targets == 1:
             env, theta = self.envelope(t, scene), su.if_phase_rad(scene).to(su.device)
             a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here
             cross = a0 * env * torch.cos(wt + theta)
@@ -286,10 +344,49 @@ class IFLevel(PassbandLevel):
         za = rest + cross
         return za, ({"za": za} if "za" in want else {})
 
+    def target_terms(self, t: torch.Tensor, target, doppler_hz: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """One target's IF term ``A0*e(t - dtau)*cos(2*pi*(f_IF + f_D)*t + theta)`` [A] (without the
+        amplifier, a stage here) and its field's complex envelope ``sqrt(P_in)*e*exp(j*(2*pi*f_D*t + theta))``
+        [sqrt(W)] (whose ``|sum|**2`` over the targets is their direct detection), float64/complex128."""
+        su, s = self.setup, self.setup.system
+        env, theta = self.envelope(t, target), su.if_phase_rad(target, doppler_hz).to(su.device)
+        cycles = (s.if_offset_hz + doppler_hz) * t
+        wt = 2 * math.pi * (cycles - torch.floor(cycles))
+        a0 = su.if_amplitude_a(target).to(su.device) / su.voltage_gain
+        doppler = 2 * math.pi * torch.frac(doppler_hz * t)
+        field = torch.sqrt(target.power_w().to(su.device)) * env * torch.exp(1j * (doppler + theta))
+        return a0 * env * torch.cos(wt + theta), field
+
+    def target_split(self, scene) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
+        """:meth:`PassbandLevel.target_split` at IF: per target its IF term and direct detection
+        ``resp*P_in,k*e_k**2`` (the targets' beat with each other left out), and the LO's ``resp*P_lo``."""
+        su, s = self.setup, self.setup.system
+        t = su.window_times(self.n, self.sample_rate_hz)
+        cm, resp = su.common_mode_gain, s.responsivity_a_w
+        split = []
+        for k, target in enumerate(scene.each_target()):
+            x, field = self.target_terms(t, target, su.target_doppler_hz(k))
+            split.append((x, resp * field.abs().square() * cm))
+        lo = su.lo_power(scene)
+        return split, torch.zeros_like(split[0][0]) + resp * (lo if isinstance(lo, float) else lo.to(su.device)) * cm
+
     def source_rows(self, scenes: int) -> list[dict]:
         fs, n = self.sample_rate_hz, self.n
         return [dict(stage="if_photocurrent", domain="samples", rate_hz=fs, shape=[scenes, 1, n], dtype="float64",
                      note="closed form at IF, no optical carrier; once per scene")]
+
+
+def weighted_sum(parts: list[tuple[torch.Tensor, torch.Tensor]], common: torch.Tensor,
+                 factors: list[tuple[torch.Tensor | None, torch.Tensor | None]], cdtype: torch.dtype,
+                 band=lambda x: x) -> torch.Tensor:
+    """``sum_k (X_k*c_k + D_k*|g_k|**2) + C``: each target's IF-term spectrum ``X_k`` times its factor
+    ``c_k`` ``(trials, pulses)``, its direct-detection spectrum ``D_k`` times ``|g_k|**2`` (``None``: ones),
+    and the common term ``C``, each cut to ``band``; ``(trials, pulses, bins)``."""
+    col = lambda v: v.to(cdtype).unsqueeze(-1)  # noqa: E731
+    total = band(common)
+    for (x, d), (c, power) in zip(parts, factors):
+        total = total + (band(x) if c is None else band(x) * col(c)) + (band(d) if power is None else band(d) * col(power))
+    return total
 
 
 def window_rows(setup: Setup, pulses: int, rate_hz: float) -> list[dict]:
