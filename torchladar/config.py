@@ -118,8 +118,9 @@ class SceneConfig:
     input_power_dbm: Optional[float] = None  # null: the link budget's received power
     phase_rad: float = 0.0  # optical phase of the return relative to the LO
     fried_parameter_m: Optional[float] = None  # turbulence coherence length r0 at the receiver; null: none
-    # several point targets, each {range_m, input_power_dbm, reflectivity, phase_rad}: they replace the one
-    # target above (range_m, input_power_dbm, reflectivity and phase_rad are then not used); their fields add.
+    # several point targets, each {range_m, input_power_dbm, reflectivity, phase_rad, velocity_m_s, model}: they
+    # replace the one target above (range_m, input_power_dbm, reflectivity and phase_rad are then not used); their
+    # fields add, each with its own Doppler and target factor (docs/physics.md, sections 1 and 3).
     # The scalar figures of merit (output SNR, range error) are the first target's; the CFAR scores each
     targets: List[TargetConfig] = field(default_factory=list)
 

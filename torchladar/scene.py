@@ -17,6 +17,12 @@ range cell interfere). ``range_m``, ``input_power_w`` and ``phase_rad`` then rea
 target's (the one the scalar figures of merit refer to); :attr:`Scene.ranges_m`,
 :attr:`Scene.powers_w` and :attr:`Scene.phases_rad` hold every target's, and :meth:`Scene.target`
 gives one target as a scene of its own (the levels that are linear in the return field sum them).
+
+Each target's own motion and target model (``scene.targets[k].velocity_m_s``, ``.model``) are not
+held here: they are the run's :class:`~torchladar.impairments.ImpairmentModel`'s
+(``target_dopplers_hz``, ``target_models``, :meth:`~torchladar.impairments.ImpairmentModel.target_factors`),
+indexed as :meth:`Scene.each_target` lists the targets; target ``k`` of ``each_target()`` gets
+``f_D,k = -2*(v_k - v_platform)/lambda`` and its own factor ``g_k``.
 """
 
 from __future__ import annotations
