@@ -91,8 +91,8 @@ def test_two_targets_in_one_range_cell_are_told_apart_by_their_doppler(cfg, tmp_
 def test_each_targets_beat_moves_by_its_own_doppler_within_the_pulse(short_cfg):
     """Noise-free, one pulse, I/Q: the dechirped beat (the ``mult`` tap) of two targets 20 bins apart,
     moving at +0.1 and -0.06 m/s, against the same targets at rest: each target's spectral peak (Hann
-    window, zero-padded 64x) moves by its own f_D,k = -2*v_k/lambda (-151.6 and +91.0 kHz), to 1 % of
-    a bin (1/T = 250 kHz). The platform's velocity is common: at 0.02 m/s toward the targets both
+    window, zero-padded 64x, a parabola through the peak's samples) moves by its own f_D,k = -2*v_k/lambda
+    (-151.6 and +91.0 kHz), to 1e-3 of a bin (1/T = 250 kHz; 4e-5 measured, 9 Hz). The platform's velocity is common: at 0.02 m/s toward the targets both
     shift by -2*(v_k - v_p)/lambda."""
     base = ["receiver.detector=iq", "sim.fidelity=baseband", "sim.trials=1", "sim.pulses=1", "sim.taps=[mult]", *QUIET]
     c = short_cfg(*base)
@@ -112,19 +112,21 @@ def test_each_targets_beat_moves_by_its_own_doppler_within_the_pulse(short_cfg):
         found = []
         for r in ranges:  # the peak within 2 bins of each target's beat at rest
             beat = 2 * sim.setup.chirp_rate_hz_s * (r - float(c.scene.gate_m)) / 299792458.0
-            near = (f - beat).abs() < 2 * bin_hz
-            found.append(float(f[near][spec[near].argmax()]))
+            near = torch.nonzero((f - beat).abs() < 2 * bin_hz).flatten()
+            j = int(near[spec[near].argmax()])
+            y0, y1, y2 = (float(v) for v in spec[j - 1:j + 2])  # a parabola through the peak's three samples
+            found.append(float(f[j]) + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * rate / pad)
         return torch.tensor(found, dtype=torch.float64)
 
     rest = peaks((0.0, 0.0))
     moving = (0.1, -0.06)
     shift = peaks(moving) - rest
     expected = torch.tensor([doppler_hz(v) for v in moving], dtype=torch.float64)
-    assert (shift - expected).abs().max() < 0.01 * bin_hz, (shift.tolist(), expected.tolist())
+    assert (shift - expected).abs().max() < 1e-3 * bin_hz, (shift.tolist(), expected.tolist())
     platform = 0.02
     shift = peaks(moving, platform) - rest
     expected = torch.tensor([doppler_hz(v - platform) for v in moving], dtype=torch.float64)
-    assert (shift - expected).abs().max() < 0.01 * bin_hz, (shift.tolist(), expected.tolist())
+    assert (shift - expected).abs().max() < 1e-3 * bin_hz, (shift.tolist(), expected.tolist())
 
 
 # ------------------------------------------------------------------------------ per-target target models
