@@ -1,12 +1,14 @@
 """Dataset generation throughput per fidelity level, and eager against ``torch.compile``.
 
-    python -m benchmarks.data_throughput [throughput|compile] [--threads N] [--batches N] [--device D]
+    python -m benchmarks.data_throughput [throughput|compile|images] [--threads N] [--batches N] [--device D]
 
 ``throughput`` (the default): samples per second of :meth:`torchladar.data.RangeDataset.batch`
 per fidelity level (I/Q receiver, one pulse, input ``mult`` as real/imag channels), for the
 short-pulse test system (4 us) and the thesis's chirp (40 us). ``compile``: eager against
 ``torch.compile`` (default inductor backend) on the CPU for the parts of the simulator a
-training loop calls. Both print markdown tables for docs/ml.md.
+training loop calls. ``images``: seconds per range image of
+:class:`torchladar.range_images.RangeImageDataset` (8 x 8 and 16 x 16 pixels, 16 footprint samples).
+Each prints a markdown table for docs/ml.md.
 """
 
 from __future__ import annotations
@@ -161,11 +163,34 @@ def print_throughput_table(device: str, batches: int) -> None:
         print(f"| {level} | {pulse} | {r['batch_size']} | {r['input_shape']} | {r['samples_per_s']:.0f} |", flush=True)
 
 
+def image_seconds(pixels: int, images: int = 3, device: str = "cpu") -> list[float]:
+    """Seconds per image of :class:`RangeImageDataset` (``pixels`` squared, after one warm-up image)."""
+    from torchladar.range_images import RangeImageDataset
+
+    ds = RangeImageDataset.from_overrides([f"experiment.scan_pixels={pixels}", f"sim.device={device}"],
+                                          images=images + 1)
+    ds.image(images)  # warm-up: imports, the first composition
+    out = []
+    for i in range(images):
+        t0 = time.perf_counter()
+        ds.image(i)
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def print_image_table(device: str, images: int) -> None:
+    print("| pixels | scatterers per pixel | seconds per image (each of the images) |")
+    print("| --- | --- | --- |")
+    for pixels in (8, 16):
+        times = image_seconds(pixels, images, device)
+        print(f"| {pixels} x {pixels} | 32 | {', '.join(f'{t:.2f}' for t in times)} |", flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """``python -m benchmarks.data_throughput [throughput|compile]``: generation throughput per
     fidelity level, or eager against torch.compile; markdown tables for docs/ml.md."""
     p = argparse.ArgumentParser(description=main.__doc__)
-    p.add_argument("what", nargs="?", default="throughput", choices=("throughput", "compile"))
+    p.add_argument("what", nargs="?", default="throughput", choices=("throughput", "compile", "images"))
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--batches", type=int, default=3)
     p.add_argument("--device", default="cpu")
@@ -175,6 +200,8 @@ def main(argv: Sequence[str] | None = None) -> None:
           f"CPUs; torch {torch.__version__}; device {args.device}; load average {' '.join(loadavg()) or '?'}")
     if args.what == "compile":
         print_compile_table(compile_check())
+    elif args.what == "images":
+        print_image_table(args.device, args.batches)
     else:
         print_throughput_table(args.device, args.batches)
 
