@@ -7,9 +7,12 @@
   the level has them) noise-free on both devices (the same numbers to float32 precision: the
   spectra's largest difference over the peak), and with noise (the devices' generators differ,
   so the output SNR must agree within Monte Carlo uncertainty).
+  Also two point targets, one moving and one fading on its own (``scene.targets``), noise-free at
+  baseband and beat (I/Q).
 * **speed** (float32): 10^4 passband pulses (100 trials x 100), and the beat and rician levels at
   10^7 pulses (10^5 trials x 100), as pulses per second; the targets on an H100 are 10^4 passband
-  pulses in under 2 s and >= 10^7 pulses/s for beat and rician.
+  pulses in under 2 s and >= 10^7 pulses/s for beat and rician. And the 64 x 64 scan
+  (``experiment=scan``, 4096 pixels of 32 scatterers; issue 16's "a GPU in seconds"), end to end.
 
 It prints a Markdown table for ``docs/benchmarks.md`` ("GPU") and writes the numbers as JSON.
 """
@@ -59,8 +62,52 @@ def correctness(device: str) -> list[dict]:
     return rows
 
 
+def memory_gb(device: str) -> int:
+    """The runs' memory limit: 40 GB of an H100's 80 on CUDA; 8 GB for a dry run on a CPU."""
+    return 40 if device == "cuda" else 8
+
+
+def two_targets(device: str) -> list[dict]:
+    """Two targets, the second moving and a glint (its own Doppler and factor), noise-free on both devices."""
+    targets = ("scene.targets=[{range_m:599995.0,input_power_dbm:-80},"
+               "{range_m:599997.3,input_power_dbm:-83,velocity_m_s:0.002,model:glint}]")
+    rows = []
+    for level in ("baseband", "beat"):
+        quiet = SHORT + [f"sim.fidelity={level}", "receiver.detector=iq", targets, "sim.thermal_noise=false",
+                         "sim.shot_noise=false", "sim.trials=2", "sim.pulses=4"]
+        cpu = Simulator.from_config(compose(quiet + ["sim.device=cpu"])).run(progress=False).spectrum
+        dev = Simulator.from_config(compose(quiet + [f"sim.device={device}"])).run(progress=False).spectrum.cpu()
+        rel = float((dev - cpu).abs().max() / cpu.abs().max())
+        rows.append({"level": f"{level} (two targets)", "detector": "iq", "noise_free_rel_error": rel, "ok": rel < 1e-4})
+        print(f"{level:<9} two targets noise-free max |diff|/peak {rel:.1e}: {'ok' if rel < 1e-4 else 'MISMATCH'}",
+              flush=True)
+    return rows
+
+
+def scan_seconds(device: str, quick: bool) -> dict:
+    """The scan experiment end to end (scene, simulation, CFAR, images; no files) on ``device``."""
+    from torchladar.experiments import scan
+
+    pixels = 8 if quick else 64
+    cfg = compose(["experiment=scan", f"experiment.scan_pixels={pixels}", f"sim.device={device}", "sim.plots=false",
+                   f"sim.max_memory_gb={memory_gb(device)}"])
+    scan.run(compose(["experiment=scan", "experiment.scan_pixels=4", f"sim.device={device}", "sim.plots=false"]),
+             None, echo=lambda *a: None)  # warm-up
+    if device == "cuda":
+        torch.cuda.synchronize()
+    start = time.perf_counter()
+    out = scan.run(cfg, None, echo=lambda *a: None)
+    if device == "cuda":
+        torch.cuda.synchronize()
+    seconds = time.perf_counter() - start
+    print(f"scan {pixels} x {pixels}: {seconds:.2f} s (flat pixels' RMSE/CRLB {out['flat_rmse_over_crlb']:.2f})",
+          flush=True)
+    return {"level": f"scan {pixels} x {pixels} ({out['fidelity']})", "trials": pixels**2, "pulses": 1,
+            "seconds": seconds, "pulses_per_s": pixels**2 / seconds}
+
+
 def timed(overrides: list[str], device: str) -> float:
-    cfg = compose(overrides + [f"sim.device={device}", "sim.plots=false", "sim.max_memory_gb=40"])
+    cfg = compose(overrides + [f"sim.device={device}", "sim.plots=false", f"sim.max_memory_gb={memory_gb(device)}"])
     Simulator.from_config(compose(overrides[:-2] + ["sim.trials=2", "sim.pulses=2", f"sim.device={device}",
                                                     "sim.plots=false"])).run(progress=False)  # warm-up
     if device == "cuda":
@@ -98,7 +145,8 @@ def main(argv=None) -> None:
         raise SystemExit("no CUDA device: run it where one is, or use --device cpu for a dry run")
     name = torch.cuda.get_device_name(0) if a.device == "cuda" else "cpu"
     result = {"device": name, "machine": machine(), "date": time.strftime("%Y-%m-%d"),
-              "correctness": correctness(a.device), "speed": speed(a.device, a.quick)}
+              "correctness": correctness(a.device) + two_targets(a.device),
+              "speed": speed(a.device, a.quick) + [scan_seconds(a.device, a.quick)]}
     Path(a.json).write_text(json.dumps(result, indent=1, default=str))
     print(f"\n| level | trials x pulses | seconds | pulses/s ({name}) |\n| --- | --- | ---: | ---: |")
     for r in result["speed"]:
