@@ -46,7 +46,7 @@ import numpy as np
 import torch
 from torch.utils.data import IterableDataset, get_worker_info
 
-from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.budget import beat_frequency_hz
 from torchladar.terrain import Crown, Terrain
 from torchladar.waveform import chirp_rate_hz_s
 
@@ -85,10 +85,10 @@ def random_terrain(rng: np.random.Generator, extent_m: float) -> Terrain:
 
 
 def beat_bin(cfg: Any, range_m: torch.Tensor, gate_m: float, first_bin: int) -> torch.Tensor:
-    """A range as a fractional range-window bin: its beat ``2*k*(R - gate)/c`` times the pulse
-    length ``T`` (eq. 3-22), less the window's first bin."""
-    s = cfg.system
-    return 2 * chirp_rate_hz_s(s) * (range_m - gate_m) / SPEED_OF_LIGHT_M_S * s.pulse_length_s - first_bin
+    """A range as a fractional range-window bin: its beat ``2*k*(R - gate)/c``
+    (:func:`torchladar.budget.beat_frequency_hz`, eq. 3-22) times the pulse length ``T``, less the
+    window's first bin (as :mod:`torchladar.data` labels its samples)."""
+    return beat_frequency_hz(range_m, chirp_rate_hz_s(cfg.system), gate_m) * cfg.system.pulse_length_s - first_bin
 
 
 class RangeImageDataset(IterableDataset):

@@ -84,15 +84,14 @@ class PassbandLevel(SampledLevel):
         ``split``: its IF (cross) term and the rest, as a pair, instead."""
         su, s, sim = self.setup, self.setup.system, self.setup.sim
         t = su.window_times(self.n, self.sample_rate_hz)
-        carrier = sim.passband_carrier_hz + su.doppler_hz if su.doppler_hz != 0.0 else sim.passband_carrier_hz
+        def carrier(k: int) -> float:  # target k's carrier f_c + f_D,k (its own Doppler, or the run's)
+            f_d = su.target_doppler_hz(k)
+            return sim.passband_carrier_hz + f_d if f_d != 0.0 else sim.passband_carrier_hz
+
         targets = scene.each_target()
-        if su.impairments.per_target:  # each target on its own carrier f_c + f_D,k
-            e_r = sum(self.received_field(t, target, sim.passband_carrier_hz + su.target_doppler_hz(k))
-                      for k, target in enumerate(targets))
-        else:
-            e_r = self.received_field(t, targets[0], carrier)
-            for target in targets[1:]:  # the fields add
-                e_r = e_r + self.received_field(t, target, carrier)
+        e_r = self.received_field(t, targets[0], carrier(0))
+        for k, target in enumerate(targets[1:], start=1):  # the fields add
+            e_r = e_r + self.received_field(t, target, carrier(k))
         lo = su.lo_power(scene)
         e_lo = lo_field(t, lo if isinstance(lo, float) else lo.to(su.device), sim.passband_carrier_hz, s.if_offset_hz)
         eta, cm = su.impairments.mixing_efficiency, su.common_mode_gain
