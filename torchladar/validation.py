@@ -408,8 +408,9 @@ def per_target_keys(cfg: Any) -> list[str]:
     return keys
 
 
-#: the levels that cannot give a target its own Doppler or target model: the rician level's one-target
-#: noise profile, the budget's closed form, and beat's linearised envelope (it keeps only |g|)
+#: the levels that cannot give a target its own Doppler or target model at either receiver: the rician
+#: level's one-target noise profile and the budget's closed form (beat refuses them for the envelope
+#: receiver only, in :func:`validate_target_motion`: its linearised envelope keeps only |g|)
 PER_TARGET_REFUSED = ("rician", "budget")
 
 
