@@ -314,26 +314,14 @@ class IFLevel(PassbandLevel):
     def photocurrent(self, scene, want=(), split: bool = False) -> tuple[torch.Tensor, dict]:
         su, s = self.setup, self.setup.system
         t = su.window_times(self.n, self.sample_rate_hz)
-        f_if = s.if_offset_hz + su.doppler_hz if su.doppler_hz != 0.0 else s.if_offset_hz
-        cycles = f_if * t
-        wt = 2 * math.pi * (cycles - torch.floor(cycles))
-        if su.impairments.per_target:  # each target at its own IF f_IF + f_D,k (the targets' direct detection exact)
-            cross, field = 0.0, 0.0
-            for k, target in enumerate(scene.each_target()):
+        targets = scene.each_target()  # target k at its IF f_IF + f_D,k (its own Doppler, or the run's)
+        if len(targets) == 1:
+            cross, direct = self.target_terms(t, targets[0], su.target_doppler_hz(0), field=False)
+        else:  # the fields add: IF terms sum; the direct detection is |sum_k sqrt(P_k) e_k exp(j theta_k)|^2
+            cross, field = self.target_terms(t, targets[0], su.target_doppler_hz(0))
+            for k, target in enumerate(targets[1:], start=1):
                 x, e = self.target_terms(t, target, su.target_doppler_hz(k))
                 cross, field = cross + x, field + e
-            direct = field.abs().square()
-        elif scene.targets == 1:
-            env, theta = self.envelope(t, scene), su.if_phase_rad(scene).to(su.device)
-            a0 = su.if_amplitude_a(scene).to(su.device) / su.voltage_gain  # the amplifier is a stage here
-            cross = a0 * env * torch.cos(wt + theta)
-            direct = scene.power_w().to(su.device) * env * env
-        else:  # the fields add: IF terms sum; the direct detection is |sum_i sqrt(P_i) e_i exp(j theta_i)|^2
-            cross, field = 0.0, 0.0
-            for target in scene.each_target():
-                env, theta = self.envelope(t, target), su.if_phase_rad(target).to(su.device)
-                cross = cross + su.if_amplitude_a(target).to(su.device) / su.voltage_gain * env * torch.cos(wt + theta)
-                field = field + torch.sqrt(target.power_w().to(su.device)) * env * torch.exp(1j * theta)
             direct = field.abs().square()
         rest = s.responsivity_a_w * (direct + su.lo_power(scene))
         if su.common_mode_gain != 1.0:  # a balanced pair: the common-mode current x 10^(-CMRR/20)
@@ -343,18 +331,22 @@ class IFLevel(PassbandLevel):
         za = rest + cross
         return za, ({"za": za} if "za" in want else {})
 
-    def target_terms(self, t: torch.Tensor, target, doppler_hz: float) -> tuple[torch.Tensor, torch.Tensor]:
+    def target_terms(self, t: torch.Tensor, target, doppler_hz: float,
+                     field: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
         """One target's IF term ``A0*e(t - dtau)*cos(2*pi*(f_IF + f_D)*t + theta)`` [A] (without the
         amplifier, a stage here) and its field's complex envelope ``sqrt(P_in)*e*exp(j*(2*pi*f_D*t + theta))``
-        [sqrt(W)] (whose ``|sum|**2`` over the targets is their direct detection), float64/complex128."""
+        [sqrt(W)] (whose ``|sum|**2`` over the targets is their direct detection), float64/complex128;
+        ``field=False``: its own direct detection ``P_in*e**2`` [W] instead (a scene of one target)."""
         su, s = self.setup, self.setup.system
         env, theta = self.envelope(t, target), su.if_phase_rad(target, doppler_hz).to(su.device)
         cycles = (s.if_offset_hz + doppler_hz) * t
         wt = 2 * math.pi * (cycles - torch.floor(cycles))
         a0 = su.if_amplitude_a(target).to(su.device) / su.voltage_gain
+        cross = a0 * env * torch.cos(wt + theta)
+        if not field:
+            return cross, target.power_w().to(su.device) * env * env
         doppler = 2 * math.pi * torch.frac(doppler_hz * t)
-        field = torch.sqrt(target.power_w().to(su.device)) * env * torch.exp(1j * (doppler + theta))
-        return a0 * env * torch.cos(wt + theta), field
+        return cross, torch.sqrt(target.power_w().to(su.device)) * env * torch.exp(1j * (doppler + theta))
 
     def target_split(self, scene) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
         """:meth:`PassbandLevel.target_split` at IF: per target its IF term and direct detection
