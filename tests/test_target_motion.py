@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 
-import pandas as pd
 import pytest
 import torch
 
@@ -15,20 +14,9 @@ from torchladar.config import ConfigError
 from torchladar.impairments import ImpairmentModel, target_streams
 from torchladar.simulator import Simulator
 from test_chain import on_bin_range_m
+from tools.doppler_numbers import SHIFT_PLATFORM_M_S, beat_peaks, beat_shifts, doppler_map, targets
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.dtype=float64"]
-WAVELENGTH_M = 1319e-9
-
-
-def targets(*items: dict) -> str:
-    """A ``scene.targets`` override of the targets ``items`` (dicts of their keys)."""
-    return "scene.targets=[" + ",".join("{" + ",".join(f"{k}:{v!r}" if not isinstance(v, str) else f"{k}:{v}"
-                                                       for k, v in t.items()) + "}" for t in items) + "]"
-
-
-def doppler_hz(velocity_m_s: float) -> float:
-    """Eq. 2-5 with the platform at rest: ``f_D = -2*v/lambda`` [Hz]."""
-    return -2.0 * velocity_m_s / WAVELENGTH_M
 
 
 def spectrum(cfg):
@@ -62,71 +50,33 @@ def test_target_zero_uses_the_one_target_streams_and_the_others_their_own():
 
 # --------------------------------------------------------------------------- two targets' own Doppler
 
-MAP = ["receiver.detector=iq", "sim.fidelity=beat", "system=thesis_simulation", "sim.pulses=32", "sim.trials=8",
-       "receiver.cfar.method=ca", "receiver.cfar.doppler=true"]
-
-
 @pytest.mark.parametrize("fidelity", ["beat", "baseband"])
-def test_two_targets_in_one_range_cell_are_told_apart_by_their_doppler(cfg, tmp_path, fidelity):
+def test_two_targets_in_one_range_cell_are_told_apart_by_their_doppler(tmp_path, fidelity):
     """Two targets at the same range, receding at 1.2 mm/s and approaching at 1.7 mm/s (f_D = -1.82 and
     +2.58 kHz, inside the +-1/(2*PRI) = 5 kHz of the map; 5.8 and 8.2 Doppler cells of 1/(N*PRI) = 312.5 Hz
     from 0): the range-Doppler map's CFAR finds each in every trial, matched to its own target, its
-    strongest detection within half a Doppler cell of its own -2*Rdot/lambda."""
-    base = cfg(*MAP)
-    r = float(base.scene.range_m)
-    velocities = (0.0012, -0.0017)
-    c = cfg(*MAP, f"sim.fidelity={fidelity}", targets(*(dict(range_m=r, input_power_dbm=-92.0, velocity_m_s=v,
-                                                             phase_rad=float(i)) for i, v in enumerate(velocities))))
-    out = Simulator.from_config(c).run(progress=False, detections_file=tmp_path / "d.parquet")
-    assert out.results["cfar_detection_probability_per_target"] == [1.0, 1.0]
-    d = pd.read_parquet(tmp_path / "d.parquet")
-    cell_hz = 1.0 / (32 * 100e-6)  # thesis_simulation's PRI: 100 us
-    for k, v in enumerate(velocities):
-        mine = d[d.target == k]
-        best = mine.loc[mine.groupby("trial").power_db.idxmax()]
-        assert len(best) == 8
-        assert (best.doppler_hz - doppler_hz(v)).abs().max() < 0.5 * cell_hz, (k, best.doppler_hz.tolist())
+    strongest detection within half a Doppler cell of its own -2*Rdot/lambda (the scene and the measured
+    distances, 21 Hz at beat and 33 Hz at baseband: python -m tools.doppler_numbers)."""
+    m = doppler_map(fidelity, tmp_path / "d.parquet")
+    assert m["results"]["cfar_detection_probability_per_target"] == [1.0, 1.0]
+    assert m["cell_hz"] == pytest.approx(1.0 / (32 * 100e-6))  # thesis_simulation's PRI: 100 us
+    for k, errors in enumerate(m["errors_hz"]):
+        assert len(errors) == m["trials"] == 8
+        assert errors.abs().max() < 0.5 * m["cell_hz"], (k, errors.tolist())
 
 
-def test_each_targets_beat_moves_by_its_own_doppler_within_the_pulse(short_cfg):
+def test_each_targets_beat_moves_by_its_own_doppler_within_the_pulse():
     """Noise-free, one pulse, I/Q: the dechirped beat (the ``mult`` tap) of two targets 20 bins apart,
     moving at +0.1 and -0.06 m/s, against the same targets at rest: each target's spectral peak (Hann
     window, zero-padded 64x, a parabola through the peak's samples) moves by its own f_D,k = -2*v_k/lambda
-    (-151.6 and +91.0 kHz), to 1e-3 of a bin (1/T = 250 kHz; 4e-5 measured, 9 Hz). The platform's velocity is common: at 0.02 m/s toward the targets both
+    (-151.6 and +91.0 kHz), to 1e-3 of a bin (1/T = 250 kHz; 3.6e-5 measured, 9 Hz: python -m
+    tools.doppler_numbers). The platform's velocity is common: at 0.02 m/s toward the targets both
     shift by -2*(v_k - v_p)/lambda."""
-    base = ["receiver.detector=iq", "sim.fidelity=baseband", "sim.trials=1", "sim.pulses=1", "sim.taps=[mult]", *QUIET]
-    c = short_cfg(*base)
-    ranges = (on_bin_range_m(c, 12.0), on_bin_range_m(c, 32.0))
-    bin_hz = 1.0 / 4e-6
-
-    def peaks(velocities, platform=0.0):
-        items = [dict(range_m=r, input_power_dbm=-80.0, velocity_m_s=v) for r, v in zip(ranges, velocities)]
-        sim = Simulator.from_config(short_cfg(*base, targets(*items), f"impairments.platform_velocity_m_s={platform}"))
-        out = sim.run(progress=False)
-        x = out.taps["mult"].reshape(-1).to(torch.complex128)
-        rate = out.tap_rates_hz["mult"]
-        n = x.numel()
-        pad = 64 * n
-        spec = torch.fft.fft(x * torch.hann_window(n, periodic=False, dtype=torch.float64), pad).abs()
-        f = torch.fft.fftfreq(pad, 1.0 / rate, dtype=torch.float64)
-        found = []
-        for r in ranges:  # the peak within 2 bins of each target's beat at rest
-            beat = 2 * sim.setup.chirp_rate_hz_s * (r - float(c.scene.gate_m)) / 299792458.0
-            near = torch.nonzero((f - beat).abs() < 2 * bin_hz).flatten()
-            j = int(near[spec[near].argmax()])
-            y0, y1, y2 = (float(v) for v in spec[j - 1:j + 2])  # a parabola through the peak's three samples
-            found.append(float(f[j]) + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) * rate / pad)
-        return torch.tensor(found, dtype=torch.float64)
-
-    rest = peaks((0.0, 0.0))
-    moving = (0.1, -0.06)
-    shift = peaks(moving) - rest
-    expected = torch.tensor([doppler_hz(v) for v in moving], dtype=torch.float64)
-    assert (shift - expected).abs().max() < 1e-3 * bin_hz, (shift.tolist(), expected.tolist())
-    platform = 0.02
-    shift = peaks(moving, platform) - rest
-    expected = torch.tensor([doppler_hz(v - platform) for v in moving], dtype=torch.float64)
-    assert (shift - expected).abs().max() < 1e-3 * bin_hz, (shift.tolist(), expected.tolist())
+    rest = beat_peaks((0.0, 0.0))
+    for platform in (0.0, SHIFT_PLATFORM_M_S):
+        shift, expected, bin_hz = beat_shifts(platform, rest=rest)
+        assert bin_hz == 250e3
+        assert (shift - expected).abs().max() < 1e-3 * bin_hz, (platform, shift.tolist(), expected.tolist())
 
 
 # ------------------------------------------------------------------------------ per-target target models
