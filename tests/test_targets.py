@@ -247,7 +247,7 @@ def test_the_oversampled_cfar_keeps_its_design_pfa(cfg):
 def test_a_scan_images_the_scene_to_its_cramer_rao_bound(tmp_path):
     """experiment=scan, 32 x 32 pixels of the built-in scene: the flat pixels' first-return RMSE is
     within 20 % of their RMS Cramer-Rao bound (the 64 x 64 scan of docs/imaging.md measures 1.01);
-    the sloped ground's is above it by its footprint's range spread in quadrature; most canopy
+    the sloped ground's is within 20 % of the bound with each pixel's speckle shift; most canopy
     pixels show the ground as a second return; the LAS and PLY files hold every return."""
     import json
 
@@ -258,8 +258,12 @@ def test_a_scan_images_the_scene_to_its_cramer_rao_bound(tmp_path):
     run(compose(["experiment=scan", "experiment.scan_pixels=32", "sim.plots=false"]), tmp_path, echo=lambda *a: None)
     r = json.loads((tmp_path / "results.json").read_text())["experiment"]
     assert r["flat_pixels"] >= 40 and 0.8 <= r["flat_rmse_over_crlb"] <= 1.2, r["flat_rmse_over_crlb"]
-    excess = math.sqrt(max(r["sloped_rmse_m"] ** 2 - r["sloped_crlb_rms_m"] ** 2, 0.0))
-    assert r["sloped_rmse_over_crlb"] > 1 and excess == pytest.approx(r["sloped_spread_rms_m"], rel=0.5)
+    # the sloped ground: above the point target's bound by its speckle shift, and within 20 % of the
+    # per-pixel bound that includes it (torchladar/speckle.py); the noise's part meets the CRLB
+    assert r["sloped_rmse_over_crlb"] > 1.2 and r["sloped_pixels"] >= 200
+    assert 0.8 <= r["sloped_rmse_over_bound"] <= 1.2, r["sloped_rmse_over_bound"]
+    assert 0.8 <= r["sloped_noise_rmse_over_crlb"] <= 1.2, r["sloped_noise_rmse_over_crlb"]
+    assert r["sloped_speckle_rms_m"] == pytest.approx(r["sloped_spread_rms_m"], rel=0.5)
     assert r["canopy_two_returns_fraction"] > 0.6 and abs(r["canopy_height_bias_m"]) < 0.3
     rows = pd.read_csv(tmp_path / "scan.csv")
     assert len(rows) == 32 * 32

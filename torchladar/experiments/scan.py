@@ -17,7 +17,9 @@ error map against the truth (the footprint's power-weighted mean range of its fi
 canopy height (first minus last return where the truth has foliage over ground), and the point
 cloud of first, last and all returns as LAS (laspy) and PLY. Accuracy: the first return's RMSE over
 the pixels whose SNR exceeds 15 dB and whose first surface spreads less than a tenth of a cell in
-range, against the root-mean-square of those pixels' Cramer-Rao bounds (each from its own SNR).
+range, against the root-mean-square of those pixels' Cramer-Rao bounds (each from its own SNR),
+and against the per-pixel bound ``sqrt(CRLB**2 + shift**2)`` with each pixel's speckle shift
+(:mod:`torchladar.speckle`: where the noise-free return of its scatterers puts the range).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from torchladar.experiments._common import (Timer, derived, figure_wanted, finit
 from torchladar.pointcloud import write_las, write_ply
 from torchladar.scene import Scene
 from torchladar.simulator import Simulator
+from torchladar.speckle import speckle_shift_m as speckle_of
 from torchladar.terrain import Terrain, builtin_terrain, scan_scatterers
 from torchladar.units import dbm_to_watts
 
@@ -115,14 +118,34 @@ def rms(v: np.ndarray) -> float:
     return float(np.sqrt(np.mean(v**2))) if v.size else math.nan
 
 
-def accuracy(name: str, error: np.ndarray, crlb: np.ndarray, pick: np.ndarray, spread: np.ndarray) -> dict[str, float]:
-    """The first return's RMSE, bias and RMS Cramer-Rao bound over the pixels ``pick``, their
-    ratio, and the rms of their first surfaces' range spread."""
+def accuracy(name: str, error: np.ndarray, crlb: np.ndarray, pick: np.ndarray, spread: np.ndarray,
+             speckle: np.ndarray | None = None) -> dict[str, float]:
+    """Over the pixels ``pick``: the first return's RMSE, bias and RMS Cramer-Rao bound and their
+    ratio; the rms of the first surfaces' range spread and of their speckle shifts (the apparent
+    range's offset from the truth, :mod:`torchladar.speckle`); the RMSE of the error less the shift
+    over the RMS bound (the noise's part); and the per-pixel bound ``sqrt(CRLB**2 + shift**2)``,
+    its RMS and the RMSE over it (without ``speckle``, for pixels of several surfaces: the first four)."""
     out = {f"{name}_pixels": int(pick.sum()), f"{name}_rmse_m": rms(error[pick]), f"{name}_crlb_rms_m": rms(crlb[pick]),
            f"{name}_bias_m": float(np.mean(error[pick])) if pick.any() else math.nan,
            f"{name}_spread_rms_m": rms(spread[pick])}
     out[f"{name}_rmse_over_crlb"] = out[f"{name}_rmse_m"] / out[f"{name}_crlb_rms_m"]
+    if speckle is None:
+        return out
+    out[f"{name}_speckle_rms_m"] = rms(speckle[pick])
+    out[f"{name}_bound_rms_m"] = rms(np.sqrt(crlb**2 + speckle**2)[pick])
+    out[f"{name}_noise_rmse_over_crlb"] = rms((error - speckle)[pick]) / out[f"{name}_crlb_rms_m"]
+    out[f"{name}_rmse_over_bound"] = out[f"{name}_rmse_m"] / out[f"{name}_bound_rms_m"]
     return out
+
+
+def speckle_shift_m(sim: Simulator, scene: Scene, pixels: int, echo=print) -> np.ndarray:
+    """Each pixel's speckle shift [m] (:func:`~torchladar.speckle.speckle_shift_m`; meaningful for
+    one surface). The I/Q receiver's only: the envelope detector mixes the scatterers' tones, which
+    the model does not (NaN then)."""
+    if sim.setup.detector != "iq":
+        echo("scan: no speckle shift for the envelope receiver (the model is the linear I/Q receiver's)")
+        return np.full(pixels, np.nan)
+    return speckle_of(sim.setup, scene, sim.level.dft_length).numpy()
 
 
 def sidelobes(found: dict[str, np.ndarray], peak_sidelobe_db: float, guard_m: float) -> np.ndarray:
@@ -208,19 +231,24 @@ def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     flat = single & (spread < FLAT_SPREAD_CELLS * geo["cell_m"])
     sloped = single & ~flat & (spread < SLOPED_SPREAD_CELLS * geo["cell_m"])
     crlb = crlb_range_m(torch.as_tensor(np.where(bright, snr, 1.0)), geo["cell_m"]).numpy()
+    speckle = speckle_shift_m(sim, scene, n, echo)
     interior = px.canopy.numpy() > CANOPY_INTERIOR
     two = interior & (count >= 2)
     canopy_error = (last - first) - (truth_last - truth_first)
     stats = {"sidelobes_removed": int(side.sum()), "detected_fraction": float(np.mean(count > 0)),
              "pixels_above_snr_floor": int(bright.sum()),
-             **accuracy("flat", error, crlb, flat, spread), **accuracy("sloped", error, crlb, sloped, spread),
+             **accuracy("flat", error, crlb, flat, spread, speckle),
+             **accuracy("sloped", error, crlb, sloped, spread, speckle),
              **accuracy("bright", error, crlb, bright, spread),
              "canopy_pixels": int(interior.sum()), "canopy_two_returns_fraction": float(two.sum() / max(interior.sum(), 1)),
              "canopy_height_rmse_m": rms(canopy_error[two]),
              "canopy_height_bias_m": float(np.mean(canopy_error[two])) if two.any() else math.nan}
     echo(f"scan: first-return RMSE over CRLB (SNR > {SNR_FLOOR_DB:g} dB): {stats['flat_rmse_over_crlb']:.2f} on "
          f"{stats['flat_pixels']} flat pixels, {stats['sloped_rmse_over_crlb']:.2f} on {stats['sloped_pixels']} sloped "
-         f"ones (their surface spread {1e3 * stats['sloped_spread_rms_m']:.0f} mm rms), "
+         f"ones (their surface spread {1e3 * stats['sloped_spread_rms_m']:.0f} mm rms, speckle shift "
+         f"{1e3 * stats['sloped_speckle_rms_m']:.0f} mm rms; over the bound with it "
+         f"{stats['sloped_rmse_over_bound']:.2f}, the noise's part over the CRLB "
+         f"{stats['sloped_noise_rmse_over_crlb']:.2f}), "
          f"{stats['bright_rmse_over_crlb']:.2f} on all {stats['bright_pixels']}; canopy height error "
          f"{stats['canopy_height_bias_m']:+.2f} m bias, {stats['canopy_height_rmse_m']:.2f} m RMS over "
          f"{int(two.sum())} of {stats['canopy_pixels']} canopy pixels with two returns")
@@ -228,9 +256,10 @@ def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
                                                             ("first", first), ("last", last))}
     csv_name = write_csv(out_dir, NAME, ["pixel", "x_m", "y_m", "true_first_height_m", "true_last_height_m",
                                          "first_height_m", "last_height_m", "first_error_m", "first_snr_db",
-                                         "first_power_db", "returns", "canopy_share", "surface_spread_m"],
+                                         "first_power_db", "returns", "canopy_share", "surface_spread_m",
+                                         "speckle_shift_m"],
                          zip(range(n), x, y, heights["true_first"], heights["true_last"], heights["first"],
-                             heights["last"], error, first_snr, first_db, count, px.canopy.numpy(), spread))
+                             heights["last"], error, first_snr, first_db, count, px.canopy.numpy(), spread, speckle))
     files = [csv_name, detections.name] if out_dir is not None else []
     if out_dir is not None:
         files += _point_clouds(found, x, y, H, Path(out_dir))
