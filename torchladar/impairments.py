@@ -222,22 +222,43 @@ def laser_phase_difference(trials: Iterable[int], pulses: int, grid: int, durati
     (``tau > PRI``) and the partial cancellation at short delays (``Var dphi = 2*pi*linewidth*tau``
     for ``tau < T``) are both exact. ``delay_s``: float or ``(trials,)``. Returns
     ``(len(trials), pulses, grid + 1)`` float64. Draws ``2*pulses*(grid + 1)`` normals per trial
-    from stream :data:`STREAM_PHASE_NOISE`.
+    from stream :data:`STREAM_PHASE_NOISE` (:func:`laser_phase_differences` of one target).
+    """
+    tau = torch.as_tensor(delay_s, dtype=torch.float64).reshape(-1, 1)
+    return laser_phase_differences(trials, pulses, grid, duration_s, tau, pri_s, linewidth_hz, seed, device)[:, 0]
+
+
+def laser_phase_differences(trials: Iterable[int], pulses: int, grid: int, duration_s: float, delays_s,
+                            pri_s: float, linewidth_hz: float, seed: int, device=None) -> torch.Tensor:
+    """Every target's IF laser phase ``dphi_k,p(t_i) = phi(p*PRI + t_i - tau_k) - phi(p*PRI + t_i)`` [rad]
+    for one laser: the same Wiener process ``phi`` for the LO and every target's transmit times.
+
+    ``phi`` is drawn exactly (in distribution) at the union of the LO times ``p*PRI + t_i`` and the
+    transmit times ``p*PRI + t_i - tau_k`` of every target ``k`` and pulse ``p`` (``K + 1`` sets of
+    ``m = pulses*(grid + 1)`` points, sorted, one walk), so the targets' phase differences are
+    correlated as they are physically: ``dphi_j - dphi_k = phi(t - tau_j) - phi(t - tau_k)`` has
+    variance ``2*pi*linewidth*|tau_j - tau_k|`` (two targets at one range see the same ``dphi``).
+    ``delays_s``: ``(targets,)`` or ``(trials or 1, targets)``. Returns ``(len(trials), targets,
+    pulses, grid + 1)`` float64. Draws ``(targets + 1)*m`` normals per trial from stream
+    :data:`STREAM_PHASE_NOISE`; for one target, the draws and the walk of :func:`laser_phase_difference`.
     """
     trials = list(trials)
     dev = device or "cpu"
     t = phase_grid_times(duration_s, grid).to(dev)
     lo_times = (torch.arange(pulses, dtype=torch.float64, device=dev) * pri_s).unsqueeze(-1) + t  # (P, G+1)
-    tau = torch.as_tensor(delay_s, dtype=torch.float64, device=dev).reshape(-1, 1, 1)  # (rows, 1, 1)
-    tx_times = lo_times - tau  # (rows, P, G+1)
+    tau = torch.as_tensor(delays_s, dtype=torch.float64, device=dev)
+    tau = tau.reshape(1, -1) if tau.ndim < 2 else tau  # (rows, K)
+    rows, targets = tau.shape
+    tx_times = lo_times - tau.reshape(rows, targets, 1, 1)  # (rows, K, P, G+1)
     m = lo_times.numel()
-    times = torch.cat([lo_times.expand_as(tx_times).reshape(tau.shape[0], m), tx_times.reshape(-1, m)], -1)
+    times = torch.cat([lo_times.reshape(1, m).expand(rows, m), tx_times.reshape(rows, targets * m)], -1)
     order = torch.sort(times, dim=-1)
     steps = torch.diff(order.values, dim=-1, prepend=order.values[..., :1])  # first step 0: phi(start) = 0
-    draws = randn_per_trial(trials, (2 * m,), seed, STREAM_PHASE_NOISE, torch.float64, dev)
+    draws = randn_per_trial(trials, ((targets + 1) * m,), seed, STREAM_PHASE_NOISE, torch.float64, dev)
     walk = torch.cumsum(draws * torch.sqrt(2 * math.pi * linewidth_hz * steps), dim=-1)
     phi = torch.empty_like(walk).scatter_(-1, order.indices.expand_as(walk), walk)
-    return (phi[..., m:] - phi[..., :m]).reshape(len(trials), pulses, grid + 1)
+    dphi = phi[..., m:].reshape(len(trials), targets, m) - phi[..., :m].unsqueeze(-2)
+    return dphi.reshape(len(trials), targets, pulses, grid + 1)
 
 
 def interpolate_phase(phase_grid: torch.Tensor, duration_s: float, t_s: torch.Tensor) -> torch.Tensor:
@@ -474,6 +495,41 @@ class ImpairmentModel:
                                                                 self.pri_s, self.linewidth_hz, self.seed, device))
         return grid if len(span) == total else grid[:, span.start:span.stop:span.step]
 
+    def phase_grids(self, trials: range, pulses: int | range, ranges_m, device=None,
+                    total_pulses: int | None = None) -> torch.Tensor:
+        """:func:`laser_phase_differences` of every target's delay for a chunk of pulses, ``(trials,
+        targets, pulses, grid + 1)`` float64 (drawn over the run's pulses and sliced). ``ranges_m``:
+        the targets' absolute ranges ``(trials or 1, targets)`` (:attr:`~torchladar.scene.Scene.ranges_m`)."""
+        span, total = pulse_span(pulses, total_pulses)
+        tau = 2.0 * torch.as_tensor(ranges_m, dtype=torch.float64) / SPEED_OF_LIGHT_M_S
+        tau = tau.reshape(1, -1) if tau.ndim < 2 else tau
+        grid = self._whole_trial(("phases", tuple(tau.shape), tuple(tau.reshape(-1).tolist())), trials, total, device,
+                                 lambda: laser_phase_differences(trials, total, self.grid, self.pulse_length_s, tau,
+                                                                 self.pri_s, self.linewidth_hz, self.seed, device))
+        return grid if len(span) == total else grid[:, :, span.start:span.stop:span.step]
+
+    def target_phase_rotations(self, trials: range, span: range, ranges_m, t: torch.Tensor, dtype: torch.dtype,
+                               total_pulses: int):
+        """:meth:`phase_rotations` of several targets, one laser: yields ``(k, rotations (trials,
+        targets, len(t)))``, target ``j``'s ``exp(j*dphi_j(t))`` of pulse ``k`` of ``span`` (:meth:`phase_grids`)."""
+        grid = self.phase_grids(trials, span, ranges_m, t.device, total_pulses)
+        for k in range(len(span)):
+            ph = interpolate_phase(grid[:, :, k], self.pulse_length_s, t)
+            yield k, torch.polar(torch.ones_like(ph), ph).to(dtype)
+
+    def each_target(self, targets: int) -> bool:
+        """The levels compute each of the scene's ``targets`` apart, each with its own factor: several targets
+        with their own motion or models (:attr:`per_target`), or several targets under laser phase noise
+        (each target's IF term its own rotation ``exp(j*dphi_k)``, :meth:`target_phase_rotations`)."""
+        return self.per_target or (self.phase_noise and targets > 1)
+
+    def each_target_factors(self, trials: range, pulses: int | range, targets: int, device=None,
+                            total_pulses: int | None = None) -> list[tuple[torch.Tensor | None, torch.Tensor | None]]:
+        """:meth:`target_factors` (:attr:`per_target`), else :meth:`factors`' one pair for each of ``targets``."""
+        if self.per_target:
+            return self.target_factors(trials, pulses, device, total_pulses)
+        return [self.factors(trials, pulses, device, total_pulses)] * targets
+
     def _whole_trial(self, kind, trials: range, total: int, device, draw):
         """``draw()`` (a trial chunk's draws over all ``total`` pulses), reused while the pulse
         chunks of the same trial chunk ask for it."""
@@ -483,10 +539,11 @@ class ImpairmentModel:
             hit = self._last[kind] = (key, draw())
         return hit[1]
 
-    def phase_bytes_per_trial(self, total_pulses: int) -> float:
-        """Working set of :meth:`phase_grid` per trial [bytes]: times, sort order, steps, draws,
-        walk and phase of ``2*P*(grid + 1)`` points (float64/int64), for every chunk of a trial."""
-        return 6 * 8 * 2 * total_pulses * (self.grid + 1) if self.phase_noise else 0.0
+    def phase_bytes_per_trial(self, total_pulses: int, targets: int = 1) -> float:
+        """Working set of :meth:`phase_grid` (:meth:`phase_grids` of ``targets``) per trial [bytes]: times,
+        sort order, steps, draws, walk and phase of ``(targets + 1)*P*(grid + 1)`` points (float64/int64),
+        for every chunk of a trial."""
+        return 6 * 8 * (targets + 1) * total_pulses * (self.grid + 1) if self.phase_noise else 0.0
 
     def describe(self) -> str:
         parts = []

@@ -470,10 +470,6 @@ def validate_targets(cfg: Any, fidelity: str, targets: int) -> None:
         raise ConfigError(f"scene.targets ({targets} targets) with impairments.target_velocity_m_s = "
                           f"{imp.target_velocity_m_s:g} is not supported: give each target its own velocity, "
                           "scene.targets[k].velocity_m_s (impairments.platform_velocity_m_s is common to all)")
-    if imp.laser_linewidth_hz > 0:
-        raise ConfigError(f"scene.targets ({targets} targets) with impairments.laser_linewidth_hz = "
-                          f"{imp.laser_linewidth_hz:g} is not supported: the laser phase noise is drawn for one "
-                          "target's delay (use one target, or impairments.laser_linewidth_hz = 0)")
     own = len(getattr(cfg.scene, "targets", None) or []) == targets  # the targets of scene.targets
     if imp.platform_velocity_m_s != 0 and not own:
         raise ConfigError(f"{targets} targets drawn outside scene.targets with impairments.platform_velocity_m_s = "

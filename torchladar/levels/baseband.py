@@ -145,7 +145,7 @@ class BasebandLevel(SampledLevel):
         run, ``(trials, len(span), n)``."""
         su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
-        if imp.per_target:
+        if imp.each_target(scene.targets):
             return self.impaired_targets(scene, trials, span)
         def parts():
             x, dd, t = self.envelope_parts(scene)
@@ -165,20 +165,31 @@ class BasebandLevel(SampledLevel):
         return spec.expand(len(trials), pulses, -1).clone()
 
     def impaired_targets(self, scene, trials: range, span: range) -> torch.Tensor:
-        """:meth:`impaired_spectrum` for several targets with their own motion or models: target ``k``'s
-        IF term times ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` and its direct-detection term times
-        ``|g_k|**2`` (:meth:`~torchladar.impairments.ImpairmentModel.target_factors`), summed."""
-        su = self.setup
+        """:meth:`impaired_spectrum` for several targets computed apart
+        (:meth:`~torchladar.impairments.ImpairmentModel.each_target`): target ``k``'s IF term times
+        ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` and its direct-detection term times ``|g_k|**2``
+        (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`), summed; with laser phase
+        noise each IF term's complex envelope times its own ``exp(j*dphi_k(t))`` before the response
+        (:meth:`~torchladar.impairments.ImpairmentModel.target_phase_rotations`: one laser, every target's delay)."""
+        su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
 
         def parts():
             t = su.window_times(self.n, self.sample_rate_hz)
             fe = lambda x: (torch.fft.fft(x) * self.response).to(cd)  # noqa: E731
-            each = [(fe(x), fe(dd)) for x, dd in self.each_target_parts(scene, t)]
-            return each, torch.zeros_like(each[0][0])
+            raw = self.each_target_parts(scene, t)
+            each = [(fe(x), fe(dd)) for x, dd in raw]
+            xs = [x.to(cd).reshape(-1, self.n) for x, _ in raw] if imp.phase_noise else None
+            return each, torch.zeros_like(each[0][0]), xs, t
 
-        each, zero = self.cached("targets_cache", parts)
-        factors = su.impairments.target_factors(trials, span, su.device, su.sim.pulses)
+        each, zero, xs, t = self.cached("targets_cache", parts)
+        if imp.phase_noise:
+            rotated = [torch.empty((len(trials), len(span), self.n), dtype=cd, device=su.device) for _ in xs]
+            for p, rot in imp.target_phase_rotations(trials, span, scene.ranges_m, t, cd, su.sim.pulses):
+                for k, x in enumerate(xs):
+                    rotated[k][:, p] = torch.fft.fft(x * rot[:, k]) * self.response.to(su.dtype)
+            each = [(r, dd) for r, (_, dd) in zip(rotated, each)]
+        factors = imp.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)
         return weighted_sum(each, zero, factors, cd).expand(len(trials), len(span), -1).clone()
 
     def _direct_detection(self, tr: torch.Tensor, scene) -> torch.Tensor:

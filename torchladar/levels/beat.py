@@ -187,8 +187,10 @@ class BeatLevel(Level):
         item = torch.empty((), dtype=su.cdtype).element_size()
         draws = pulses if self.per_pulse_noise else 1
         tones = 4 * pulses * len(su.window_bins) * 16 if self.impaired(su.impairments, pulses) else 0
-        tone = 4 * self.dft_length * 16 if su.scene.per_trial or su.impairments.phase_noise else 0
-        return 8 * draws * self.n_beat * item + tones + tone + su.impairments.phase_bytes_per_trial(su.sim.pulses)
+        k = su.scene.targets if su.impairments.each_target(su.scene.targets) else 1  # each target's tones apart
+        tone = 4 * self.dft_length * 16 * k if su.scene.per_trial or su.impairments.phase_noise else 0
+        return (8 * draws * self.n_beat * item + k * tones + tone
+                + su.impairments.phase_bytes_per_trial(su.sim.pulses, su.scene.targets))
 
     def impaired(self, imp, pulses: int) -> bool:
         """The tone varies per (trial, pulse): a target model, or (I/Q only) laser phase noise or
@@ -200,7 +202,7 @@ class BeatLevel(Level):
     def impaired_tones(self, scene, tone: torch.Tensor, trials: range, span: range) -> torch.Tensor:
         """The noise-free range-window bins for the pulses ``span`` of the run, ``(trials, len(span), K)``."""
         su, imp = self.setup, self.setup.impairments
-        if imp.per_target:
+        if imp.each_target(scene.targets):
             return self.impaired_target_tones(scene, trials, span)
         cd = su.cdtype
         pulses, total = len(span), su.sim.pulses
@@ -222,19 +224,42 @@ class BeatLevel(Level):
         return y.expand(len(trials), pulses, -1)
 
     def impaired_target_tones(self, scene, trials: range, span: range) -> torch.Tensor:
-        """:meth:`impaired_tones` for several targets with their own motion or models (the I/Q receiver):
-        ``sum_k Y_k*c_k``, target ``k``'s tone bins ``Y_k`` (at its Doppler ``f_D,k``) times its
-        ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` (:meth:`~torchladar.impairments.ImpairmentModel.target_factors`)."""
-        su = self.setup
+        """:meth:`impaired_tones` for several targets computed apart (the I/Q receiver;
+        :meth:`~torchladar.impairments.ImpairmentModel.each_target`): ``sum_k Y_k*c_k``, target ``k``'s tone
+        bins ``Y_k`` (at its Doppler ``f_D,k``) times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``
+        (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`); with laser phase noise ``Y_k``
+        per (trial, pulse), its tone times its own ``exp(j*dphi_k(t))`` (:meth:`rotated_target_tones`)."""
+        su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
         t = torch.arange(self.dft_length, dtype=torch.float64) / self.tone_rate_hz
-        tones = self.cached("target_tones_cache", lambda: [
-            self.window_bins_of(self.target_tone(target, t, su.target_doppler_hz(k))).to(su.device, cd).unsqueeze(-2)
-            for k, target in enumerate(scene.each_target())])
+        if imp.phase_noise:
+            tones = self.rotated_target_tones(scene, trials, span, t)
+        else:
+            tones = self.cached("target_tones_cache", lambda: [
+                self.window_bins_of(self.target_tone(target, t, su.target_doppler_hz(k))).to(su.device, cd)
+                .unsqueeze(-2) for k, target in enumerate(scene.each_target())])
         y = 0.0
-        for tone, (c, _) in zip(tones, su.impairments.target_factors(trials, span, su.device, su.sim.pulses)):
+        for tone, (c, _) in zip(tones, imp.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)):
             y = y + (tone if c is None else tone * c.to(cd).unsqueeze(-1))
         return y.expand(len(trials), len(span), -1)
+
+    def rotated_target_tones(self, scene, trials: range, span: range, t: torch.Tensor) -> list[torch.Tensor]:
+        """Each target's range-window bins under the laser phase noise, ``(trials, len(span), K)``: its
+        dechirped tone at the tone rate times ``exp(j*dphi_k(t))`` per (trial, pulse), one laser and every
+        target's delay (:meth:`~torchladar.impairments.ImpairmentModel.target_phase_rotations`), as
+        :meth:`impaired_tones` does for one target."""
+        su = self.setup
+        cd, n, b = su.cdtype, self.dft_length, su.window_bins
+        xs = self.cached("target_samples_cache", lambda: [
+            self.target_tone(target, t, su.target_doppler_hz(k)).to(su.device, cd)
+            for k, target in enumerate(scene.each_target())])
+        tones = [torch.empty((len(trials), len(span), len(b)), dtype=cd, device=su.device) for _ in xs]
+        rotations = su.impairments.target_phase_rotations(trials, span, scene.ranges_m, t.to(su.device), cd,
+                                                          su.sim.pulses)
+        for p, rot in rotations:
+            for k, x in enumerate(xs):
+                tones[k][:, p] = torch.fft.fft(x * rot[:, k])[:, b.start:b.stop] / n * self.lpf2.to(su.dtype)
+        return tones
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
         su = self.setup

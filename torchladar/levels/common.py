@@ -403,10 +403,14 @@ class Setup:
 def sampled_bytes_per_trial(setup: Setup, n: int, pulses: int) -> float:
     """Working set of a sampled level (passband, if, baseband) per trial [bytes]: about 8 complex
     copies of its ``pulses`` pulses of ``n`` samples and, with laser phase noise, a few
-    complex128 copies of one pulse plus the phase process (:meth:`ImpairmentModel.phase_bytes_per_trial`)."""
-    imp = setup.impairments
-    extra = 6 * n * 16 + imp.phase_bytes_per_trial(setup.sim.pulses) if imp.phase_noise else 0
-    return 8 * pulses * n * torch.empty((), dtype=setup.cdtype).element_size() + extra
+    complex128 copies of one pulse plus the phase process (:meth:`ImpairmentModel.phase_bytes_per_trial`);
+    several targets under phase noise: those per target, and each target's rotated pulses (two copies)."""
+    imp, k = setup.impairments, setup.scene.targets
+    item = torch.empty((), dtype=setup.cdtype).element_size()
+    extra = 0
+    if imp.phase_noise:
+        extra = 6 * n * 16 * k + imp.phase_bytes_per_trial(setup.sim.pulses, k) + (2 * k * pulses * n * item if k > 1 else 0)
+    return 8 * pulses * n * item + extra
 
 
 def scene_cnr_db(cfg: Any, input_power_w: float) -> float:

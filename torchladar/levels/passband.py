@@ -143,17 +143,55 @@ class PassbandLevel(SampledLevel):
         return cache[key]
 
     def impaired_targets(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """:meth:`impaired` for several targets with their own motion or models: target ``k``'s IF term
-        times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``, its direct-detection term times ``|g_k|**2``
-        (:meth:`~torchladar.impairments.ImpairmentModel.target_factors`), and the LO's term, summed."""
+        """:meth:`impaired` for several targets computed apart (:meth:`~torchladar.impairments.ImpairmentModel.each_target`):
+        target ``k``'s IF term times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``, its direct-detection term times
+        ``|g_k|**2`` (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`), and the LO's term, summed;
+        with laser phase noise each IF term rotated by its own ``exp(j*dphi_k(t))`` (:meth:`rotated_targets`)."""
         su = self.setup
-        factors = su.impairments.target_factors(trials, span, su.device, su.sim.pulses)
+        factors = su.impairments.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)
         k0, k1 = self.noise_bins
         band = lambda x: x[..., k0:k1]  # noqa: E731
-        spec = weighted_sum(*self.target_spectra(scene), factors, su.cdtype, band)
-        z = weighted_sum(*self.target_spectra(scene, "bpf1"), factors, su.cdtype) if "z" in want else None
+        parts, common = self.target_spectra(scene)
+        parts_z, common_z = self.target_spectra(scene, "bpf1") if "z" in want else (None, None)
+        if su.impairments.phase_noise:
+            parts, parts_z = self.rotated_targets(scene, trials, span, parts, parts_z)
+        spec = weighted_sum(parts, common, factors, su.cdtype, band)
+        z = weighted_sum(parts_z, common_z, factors, su.cdtype) if "z" in want else None
         shape = (len(trials), len(span), -1)
         return spec.expand(*shape), None if z is None else z.expand(*shape)
+
+    def rotated_targets(self, scene, trials: range, span: range, parts: list, parts_z: list | None
+                        ) -> tuple[list, list | None]:
+        """:meth:`target_spectra`'s ``parts`` (and ``parts_z``, the ``z`` tap's) with each target's IF term
+        replaced by its laser phase noise's: the IF term's analytic signal times ``exp(j*dphi_k(t))`` per
+        (trial, pulse) (:meth:`~torchladar.impairments.ImpairmentModel.target_phase_rotations`: one laser,
+        every target's delay), back to rfft bins, through the front end; ``(trials, len(span), n//2 + 1)``."""
+        su = self.setup
+        cd, fs, n = su.cdtype, self.sample_rate_hz, self.n
+        analytic = self.target_analytic(scene)
+        t = torch.arange(n, dtype=torch.float64, device=su.device) / fs
+        x = [torch.empty((len(trials), len(span), n // 2 + 1), dtype=cd, device=su.device) for _ in analytic]
+        xz = None if parts_z is None else [torch.empty_like(v) for v in x]
+        for p, rot in su.impairments.target_phase_rotations(trials, span, scene.ranges_m, t, cd, su.sim.pulses):
+            for k, a in enumerate(analytic):
+                raw = Signal.from_spectrum(real_part_rfft(a * rot[:, k]), n, fs, False)
+                x[k][:, p] = self.receiver.front_end(raw).spectrum()
+                if xz is not None:
+                    xz[k][:, p] = self.receiver.front_end(raw, "bpf1").spectrum()
+        parts = [(v, d) for v, (_, d) in zip(x, parts)]
+        return parts, None if parts_z is None else [(v, d) for v, (_, d) in zip(xz, parts_z)]
+
+    def target_analytic(self, scene) -> list[torch.Tensor]:
+        """Each target's IF term's analytic signal (:meth:`target_split`, before the front end), ``(scenes, n)``
+        in the simulation's complex dtype, cached per scene as :meth:`parts`."""
+        su = self.setup
+        cache = {} if su.scene.per_trial or torch.is_grad_enabled() else self._parts
+        if "targets_analytic" not in cache:
+            split, _ = self.target_split(scene)
+            cache["targets_analytic"] = [
+                rfft_to_analytic(Signal.from_samples(c, self.sample_rate_hz).spectrum(), self.n).to(su.cdtype)
+                .reshape(-1, self.n) for c, _ in split]
+        return cache["targets_analytic"]
 
     def received_field(self, t: torch.Tensor, scene, carrier_hz: float) -> torch.Tensor:
         """One target's return field on the stand-in carrier [sqrt(W)], float64, ``(scenes, 1, n)``."""
@@ -202,7 +240,7 @@ class PassbandLevel(SampledLevel):
         for the pulses ``span`` of the run: its band (rfft bins ``noise_bins``), ``(trials,
         len(span), k1 - k0)``, and the photoreceiver output (``z`` tap, all bins) or None."""
         su, imp = self.setup, self.setup.impairments
-        if imp.per_target:
+        if imp.each_target(scene.targets):
             return self.impaired_targets(scene, trials, span, want)
         cd, fs, n = su.cdtype, self.sample_rate_hz, self.n
         tap_z = "z" in want
