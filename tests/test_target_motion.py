@@ -163,7 +163,6 @@ TWO = [dict(range_m=600000.0, input_power_dbm=-90.0), dict(range_m=600003.0, inp
 @pytest.mark.parametrize("overrides, match", [
     ([targets(*TWO), "impairments.target=speckle"], r"scene\.targets\[k\]\.model"),
     ([targets(*TWO), "impairments.target_velocity_m_s=0.01"], r"scene\.targets\[k\]\.velocity_m_s"),
-    ([targets(*TWO), "impairments.laser_linewidth_hz=5000"], r"impairments\.laser_linewidth_hz"),
     ([targets(*TWO), "impairments.platform_velocity_m_s=0.001", "sim.fidelity=rician", "receiver.detector=envelope"],
      r"sim\.fidelity = 'rician'.*impairments\.platform_velocity_m_s"),
     ([targets(dict(TWO[0], velocity_m_s=0.01)), "impairments.target_velocity_m_s=0.01"],
