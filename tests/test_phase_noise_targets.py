@@ -13,10 +13,10 @@ import torch
 
 from torchladar import impairments as imp
 from torchladar.config import ConfigError
-from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.simulator import Simulator
 from test_chain import on_bin_range_m
 from tools.doppler_numbers import targets
+from tools.targets_numbers import coherence, phase_lines
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.dtype=float64"]
 IQ = ["receiver.detector=iq"]
@@ -83,21 +83,12 @@ def test_targets_at_one_range_share_their_phase_and_apart_decorrelate():
         assert float(d[:, k, 0, 4].var()) == pytest.approx(2 * math.pi * dnu * float(tau[k]), rel=0.08)
 
 
-def test_a_runs_targets_draw_one_laser(short_cfg):
+def test_a_runs_targets_draw_one_laser():
     """The draws a run uses (its ImpairmentModel.phase_grids of the scene's ranges): two targets 20 window
-    bins apart (11.5 m, |tau_2 - tau_1| = 77 ns) at 2 MHz decorrelate as exp(-pi*dnu*|dtau|) within Monte-Carlo
-    error over 2000 trials."""
-    base = [*IQ, "sim.fidelity=beat", "sim.trials=2000", "sim.pulses=1", "impairments.laser_linewidth_hz=2e6"]
-    c = short_cfg(*base)
-    r = [on_bin_range_m(c, 12.0), on_bin_range_m(c, 32.0)]
-    sim = Simulator.from_config(short_cfg(*base, targets(*(dict(range_m=x, input_power_dbm=-90.0) for x in r))))
-    scene = sim.setup.scene
-    d = sim.setup.impairments.phase_grids(range(2000), 1, scene.ranges_m, total_pulses=1)
-    diff = d[:, 1] - d[:, 0]
-    dtau = 2 * (r[1] - r[0]) / C
-    per_trial = torch.cos(diff).mean((-1, -2))
-    se = float(per_trial.std()) / math.sqrt(2000)
-    assert abs(float(per_trial.mean()) - math.exp(-math.pi * 2e6 * dtau)) < 4 * se
+    bins apart (11.5 m, |tau_2 - tau_1| = 77 ns) at 2 MHz decorrelate as exp(-pi*dnu*|dtau|) within 4 standard
+    errors over 2000 trials (the numbers: python -m tools.targets_numbers --phase-noise)."""
+    measured, se, closed = coherence(2000)
+    assert 0.5 < closed < 0.7 and abs(measured - closed) < 4 * se
 
 
 def test_each_target_is_rotated_by_its_own_delays_phase(short_cfg):
@@ -158,34 +149,18 @@ def test_two_targets_with_phase_noise_at_every_iq_level_match_passband(short_cfg
     assert float((other - pb).abs().max() / pb.abs().max()) < bound
 
 
-def line_powers(cfg, bins: tuple[float, ...]) -> torch.Tensor:
-    """Per trial and target, the power of the window spectrum within 3 bins of the target's beat, ``(trials, K)``."""
-    sim = Simulator.from_config(cfg)
-    y = sim.run(progress=False).spectrum.abs().double() ** 2
-    first = sim.setup.window_bins.start
-    cols = [y[:, max(0, round(b) - first - 3):round(b) - first + 4].sum(-1) for b in bins]
-    return torch.stack(cols, -1)
-
-
-def test_two_targets_with_phase_noise_if_and_beat_agree_in_distribution(short_cfg):
-    """Two targets 20 bins apart, 1e5 Hz (each line broadened to about 0.8 of a bin, its peak lowered), 2 pulses,
-    noise-free: the if level (sim.seed=1) and the beat level (sim.seed=2, other draws) give each target the same
-    mean line power within Monte-Carlo error (300 trials), and each target's the same as that target alone
-    (beat, one target: the one-target draws), and coherent integration loses power against the clean lines."""
-    bins = (12.0, 32.0)
-    base = [*IQ, *QUIET, "sim.trials=300", "sim.pulses=2", "impairments.laser_linewidth_hz=1e5"]
-    c = short_cfg(*base)
-    items = [dict(range_m=on_bin_range_m(c, bins[0]), input_power_dbm=-80.0),
-             dict(range_m=on_bin_range_m(c, bins[1]), input_power_dbm=-83.0, phase_rad=2.0)]
-    a = line_powers(short_cfg(*base, targets(*items), "sim.fidelity=if", "sim.seed=1"), bins)
-    b = line_powers(short_cfg(*base, targets(*items), "sim.fidelity=beat", "sim.seed=2"), bins)
-    clean = line_powers(short_cfg(*base[:-1], "sim.trials=1", targets(*items), "sim.fidelity=beat"), bins)[0]
+def test_two_targets_with_phase_noise_if_and_beat_agree_in_distribution():
+    """Two targets 20 bins apart, 1e5 Hz (each line broadened to about 0.8 of a bin), 2 pulses, noise-free,
+    300 trials: the if level (sim.seed=1) and the beat level (sim.seed=2, other draws) give each target the same
+    mean line power within 4 standard errors, and each target the same as that target alone (beat, the
+    one-target draws); coherent integration loses power against the clean lines (the numbers: python -m
+    tools.targets_numbers --phase-noise)."""
+    lines = phase_lines(300)
     for k in range(2):
-        alone = line_powers(short_cfg(*base, targets(items[k]), "sim.fidelity=beat", "sim.seed=3"), bins)[:, k]
-        for x, y in ((a[:, k], b[:, k]), (b[:, k], alone)):
+        for x, y in ((lines["if"][:, k], lines["beat"][:, k]), (lines["beat"][:, k], lines["alone"][:, k])):
             se = math.hypot(float(x.std()), float(y.std())) / math.sqrt(300)
             assert abs(float(x.mean() - y.mean())) < 4 * se, k
-        assert float(b[:, k].mean()) < 0.9 * float(clean[k])
+        assert float(lines["beat"][:, k].mean()) < 0.9 * float(lines["clean"][k])
 
 
 def test_the_envelope_beat_still_refuses_several_targets(short_cfg):

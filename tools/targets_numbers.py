@@ -1,11 +1,15 @@
 """The numbers of docs/imaging.md's sections 1 and 2: two point targets at every level against
-passband, superposition, rician against the baseband chain, and the resolution of two equal targets by the oversampled CA-CFAR.
+passband, superposition, rician against the baseband chain, and the resolution of two equal targets by the oversampled CA-CFAR;
+and those of two targets under laser phase noise (docs/physics.md, section 2; the scenes of
+tests/test_phase_noise_targets.py, which imports them from here).
 
-    python -m tools.targets_numbers            # ~1 min on one CPU core
+    python -m tools.targets_numbers                  # ~2 min on one CPU core
+    python -m tools.targets_numbers --phase-noise    # the phase-noise numbers only, ~30 s
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import tempfile
 from pathlib import Path
@@ -130,13 +134,84 @@ def resolution(separation_cells: float, trials: int = 2000, window: str = "rect"
     print(line + f"; resolved (both within {RESOLVED_FRACTION * separation_cells:.3g} cell) {100 * both / trials:.2f} %")
 
 
+#: two targets under laser phase noise: window bins, power [dBm], phase [rad] (20 bins, 11.5 m, apart)
+PHASE_TARGETS = ((12.0, -80.0, 0.0), (32.0, -83.0, 2.0))
+PHASE_COHERENCE_HZ = 2e6  # the joint draw's coherence: exp(-pi*dnu*|dtau|) = 0.62 at the 77 ns between them
+PHASE_LINE_HZ = 1e5  # the line powers: each line about 0.8 of a bin wide
+PHASE_LINE_PULSES = 2
+PHASE_LINE_HALF_WIDTH = 3  # a target's line power: |Y|**2 summed within this many bins of its beat
+I_Q = ["receiver.detector=iq"]
+
+
+def targets_override(base, targets) -> str:
+    """The ``scene.targets`` override of ``targets`` ((window bin, power [dBm], phase [rad]) each) on ``base``'s system."""
+    items = ",".join(f"{{range_m:{on_bin_range_m(base, b)!r},input_power_dbm:{p},phase_rad:{ph}}}" for b, p, ph in targets)
+    return f"scene.targets=[{items}]"
+
+
+def coherence(trials: int = 2000) -> tuple[float, float, float]:
+    """The two targets' ``E[exp(j*(dphi_2 - dphi_1))]`` over ``trials`` of a run's own draws
+    (``ImpairmentModel.phase_grids`` of its scene, every grid point of the pulse): ``(measured, its
+    standard error, exp(-pi*dnu*|tau_2 - tau_1|))``."""
+    base = [*I_Q, "sim.fidelity=beat", f"sim.trials={trials}", "sim.pulses=1",
+            f"impairments.laser_linewidth_hz={PHASE_COHERENCE_HZ!r}"]
+    sim = Simulator.from_config(cfg(*base, targets_override(cfg(*base), PHASE_TARGETS)))
+    ranges = sim.setup.scene.ranges_m
+    d = sim.setup.impairments.phase_grids(range(trials), 1, ranges, total_pulses=1)
+    per_trial = torch.cos(d[:, 1] - d[:, 0]).mean((-1, -2))  # the real part (the imaginary part's mean is 0)
+    dtau = 2 * float(ranges[0, 1] - ranges[0, 0]) / SPEED_OF_LIGHT_M_S
+    return float(per_trial.mean()), float(per_trial.std()) / math.sqrt(trials), math.exp(-math.pi * PHASE_COHERENCE_HZ * dtau)
+
+
+def line_powers(*overrides, targets=PHASE_TARGETS) -> torch.Tensor:
+    """Per trial and target of :data:`PHASE_TARGETS`, its line power: the window's ``|Y|**2`` within
+    :data:`PHASE_LINE_HALF_WIDTH` bins of its beat, ``(trials, 2)`` (a run of ``targets``, noise-free)."""
+    base = cfg(*QUIET, *overrides)
+    sim = Simulator.from_config(cfg(*QUIET, *overrides, targets_override(base, targets)))
+    y = sim.run(progress=False).spectrum.abs().double() ** 2
+    first, w = sim.setup.window_bins.start, PHASE_LINE_HALF_WIDTH
+    return torch.stack([y[:, round(b) - first - w:round(b) - first + w + 1].sum(-1) for b, _, _ in PHASE_TARGETS], -1)
+
+
+def phase_lines(trials: int = 300) -> dict[str, torch.Tensor]:
+    """The line powers of the two targets with phase noise, :data:`PHASE_LINE_PULSES` pulses: the if level
+    (``sim.seed=1``), the beat level (``sim.seed=2``), each target alone at beat (``sim.seed=3``, the
+    one-target draws; column k its own), and the clean lines (no phase noise, one trial)."""
+    base = [*I_Q, f"sim.pulses={PHASE_LINE_PULSES}"]
+    noisy = [*base, f"sim.trials={trials}", f"impairments.laser_linewidth_hz={PHASE_LINE_HZ!r}"]
+    alone = [line_powers(*noisy, "sim.fidelity=beat", "sim.seed=3", targets=(t,))[:, k]
+             for k, t in enumerate(PHASE_TARGETS)]
+    return {"if": line_powers(*noisy, "sim.fidelity=if", "sim.seed=1"),
+            "beat": line_powers(*noisy, "sim.fidelity=beat", "sim.seed=2"),
+            "alone": torch.stack(alone, -1), "clean": line_powers(*base, "sim.fidelity=beat")[0]}
+
+
+def phase_noise() -> None:
+    m, se, closed = coherence()
+    print(f"laser phase noise, two targets 20 bins apart: coherence E[exp(j*(dphi_2 - dphi_1))] at "
+          f"{PHASE_COHERENCE_HZ:g} Hz over 2000 trials {m:.4f} +- {se:.4f} (exp(-pi*dnu*|dtau|) = {closed:.4f})")
+    lines = phase_lines()
+    print(f"  line power (within {PHASE_LINE_HALF_WIDTH} bins) over the clean line's, {PHASE_LINE_HZ:g} Hz, "
+          f"{PHASE_LINE_PULSES} pulses, 300 trials, mean +- standard error:")
+    for k in range(2):
+        parts = [f"{name} {float(v[:, k].mean() / lines['clean'][k]):.3f} +- "
+                 f"{float(v[:, k].std() / lines['clean'][k]) / math.sqrt(v.shape[0]):.3f}"
+                 for name, v in lines.items() if name != "clean"]
+        print(f"    target {k}: " + ", ".join(parts))
+
+
 if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--phase-noise", action="store_true", help="only the numbers of two targets under phase noise")
+    only_phase = parser.parse_args().phase_noise
     torch.set_num_threads(1)
-    levels()
-    rician_statistics()
-    print(f"resolution: two equal targets, 20 dB each, I/Q, beat level, CA-CFAR (guard {GUARD_CELLS}) oversampled x2, "
-          f"2000 trials; a Hann cell is {HANN_CELL_BINS:.3f} bins")
-    for sep in (0.5, 1.0, 1.5, 2.0, 3.0):
-        resolution(sep)
-    for sep in (0.5, 1.0, 1.5, 2.0):
-        resolution(sep, window="hann")
+    if not only_phase:
+        levels()
+        rician_statistics()
+        print(f"resolution: two equal targets, 20 dB each, I/Q, beat level, CA-CFAR (guard {GUARD_CELLS}) oversampled x2, "
+              f"2000 trials; a Hann cell is {HANN_CELL_BINS:.3f} bins")
+        for sep in (0.5, 1.0, 1.5, 2.0, 3.0):
+            resolution(sep)
+        for sep in (0.5, 1.0, 1.5, 2.0):
+            resolution(sep, window="hann")
+    phase_noise()
