@@ -22,7 +22,10 @@ Where each enters (every level; :mod:`torchladar.levels`):
   phi(t)``, ``tau = 2R/c``. :func:`laser_phase_difference` samples it exactly (in distribution)
   on a grid of the pulse, jointly over the pulses of a trial (pulse ``p`` at ``p*PRI``); the
   levels interpolate it linearly to their sample times and multiply the IF term's analytic
-  signal (complex envelope, dechirped tone) by ``exp(j*dphi)``.
+  signal (complex envelope, dechirped tone) by ``exp(j*dphi)``. Several targets, one laser:
+  :func:`laser_phase_differences` draws the same ``phi`` at the LO times and every target's transmit
+  times, ``dphi_k = phi(t - tau_k) - phi(t)``, and the levels rotate each target's IF term by its own
+  (:meth:`ImpairmentModel.target_phase_rotations`).
 * **Doppler** (eq. 2-5): ``f_D = -2*Rdot/lambda``, ``Rdot`` the range rate (positive receding),
   so an approaching target raises the return's frequency (the thesis's convention). The LO sits
   below the carrier (:mod:`torchladar.photodetector`), so the IF rises by ``f_D``: the IF

@@ -32,7 +32,7 @@ term by ``exp(j*2*pi*f_D*t)`` (and moves ``theta``) before the front end's respo
 term varies per (trial, pulse), its DFT and the direct-detection term's are kept apart: the IF
 term is multiplied by ``c = g*exp(j*2*pi*f_D*p*PRI)``, the direct-detection term by ``|g|**2``;
 laser phase noise multiplies the IF term's complex envelope by ``exp(j*dphi(t))`` before the
-response.
+response (several targets: each target's by its own ``exp(j*dphi_k(t))``, one laser).
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ by ``|g|`` (the phase cancels in the envelope). The linearised envelope model ne
 ``|g|*A0*c0`` far above the noise: a speckle fade takes a pulse below the envelope detector's
 threshold, where this model is wrong (``sim.fidelity=auto`` is refused for fading targets).
 Laser phase noise, I/Q: the dechirped tone (at the tone rate) times ``exp(j*dphi(t))`` per
-(trial, pulse), exact; envelope: none (``|x*exp(j*dphi)| = |x|``: the phase noise cancels in
+(trial, pulse), exact (several targets: each target's tone by its own ``exp(j*dphi_k(t))``, one laser); envelope: none (``|x*exp(j*dphi)| = |x|``: the phase noise cancels in
 the envelope, up to the filters' effect on a line kHz wide). Noise is still folded into one draw
 for coherent integration (the signal is averaged over the pulses first); non-coherent
 integration draws every pulse.

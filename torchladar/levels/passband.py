@@ -21,7 +21,8 @@ its IF (cross) term and the rest (direct detection and LO); after the front end 
 are multiplied by ``c = g*exp(j*2*pi*f_D*p*PRI)`` per (trial, pulse) -- on positive-frequency rfft
 bins this is the rotation and scaling of the IF complex envelope -- and the rest by ``|g|**2``.
 Laser phase noise: the IF term's analytic signal (a complex ifft of its positive bins) times
-``exp(j*dphi(t))`` per (trial, pulse), back to rfft bins, then the front end. The field taps
+``exp(j*dphi(t))`` per (trial, pulse), back to rfft bins, then the front end; several targets: each
+target's IF term apart, by its own ``exp(j*dphi_k(t))`` (one laser, :meth:`PassbandLevel.rotated_targets`). The field taps
 (``y_ret``, ``y_LO``, ``za``) show the deterministic return, without ``g`` or ``dphi``.
 """
 
