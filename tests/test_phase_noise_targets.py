@@ -163,6 +163,29 @@ def test_two_targets_with_phase_noise_if_and_beat_agree_in_distribution():
         assert float(lines["beat"][:, k].mean()) < 0.9 * float(lines["clean"][k])
 
 
+@pytest.mark.parametrize("level,memory_gb", [("if", 0.05), ("beat", 0.008)])
+def test_chunks_of_trials_and_pulses_draw_the_run_s_phases(short_cfg, level, memory_gb):
+    """Two targets under phase noise, receiver noise on, 4 pulses: trials run one at a time, the run's pulses
+    run in chunks, and a memory limit that splits the trials give the one-chunk run's spectra (the phases are
+    drawn per trial over the run's pulses and sliced)."""
+    base = [*IQ, f"sim.fidelity={level}", "sim.trials=4", "sim.pulses=4", "impairments.laser_linewidth_hz=5e4",
+            "receiver.integration=noncoherent", "receiver.estimator=parabolic"]
+    c = short_cfg(*base)
+    two = targets(dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-90.0),
+                  dict(range_m=on_bin_range_m(c, 25.0), input_power_dbm=-93.0, phase_rad=1.0))
+    one = Simulator.from_config(short_cfg(*base, two))
+    batched = one.run(progress=False).spectrum
+    looped = torch.cat([one.run_chunk(range(i, i + 1))[0] for i in range(4)])
+    torch.testing.assert_close(looped, batched, rtol=1e-6, atol=1e-6 * float(batched.abs().max()))
+    halves = [one.run_chunk(range(4), pulses=span)[0].abs() for span in (range(0, 2), range(2, 4))]
+    both = ((halves[0] ** 2 + halves[1] ** 2) / 2).sqrt()  # non-coherent integration keeps sqrt(mean_p |Y_p|**2)
+    torch.testing.assert_close(both, batched.abs(), rtol=1e-6, atol=1e-6 * float(batched.abs().max()))
+    chunked = Simulator.from_config(short_cfg(*base, two, f"sim.max_memory_gb={memory_gb}"))
+    assert chunked.chunk_trials() < 4
+    torch.testing.assert_close(chunked.run(progress=False).spectrum, batched, rtol=1e-6,
+                               atol=1e-6 * float(batched.abs().max()))
+
+
 def test_the_envelope_beat_still_refuses_several_targets(short_cfg):
     """The envelope detector mixes the targets (the rectifier), which the linearised beat level does not
     model, with or without phase noise."""
