@@ -136,11 +136,14 @@ def test_two_targets_at_one_range_are_one_target_of_their_summed_field(short_cfg
 # ---------------------------------------------------------------------------------- the levels agree
 
 
-@pytest.mark.parametrize("level,bound", [("if", 1e-3), ("baseband", 5e-3), ("beat", 3e-3)])
-def test_two_targets_with_phase_noise_at_every_iq_level_match_passband(short_cfg, level, bound):
+@pytest.mark.parametrize("detector,level,bound", [("iq", "if", 1e-3), ("iq", "baseband", 5e-3), ("iq", "beat", 3e-3),
+                                                   ("envelope", "if", 1e-3), ("envelope", "baseband", 5e-3)])
+def test_two_targets_with_phase_noise_at_every_level_match_passband(short_cfg, detector, level, bound):
     """Same draws in every level: two targets with phase noise (2e4 Hz), noise-free, 3 pulses, each level's
-    window spectrum against passband's, to the bounds of one target with impairments (tests/test_impairments.py)."""
-    base = [*IQ, *QUIET, "sim.trials=2", "sim.pulses=3", "impairments.laser_linewidth_hz=2e4"]
+    window spectrum against passband's, to the bounds of one target with impairments (tests/test_impairments.py).
+    The envelope receiver too: with several targets the phase noise no longer cancels in the envelope (the
+    rectifier mixes the targets, whose phases differ by dphi_j - dphi_k)."""
+    base = [f"receiver.detector={detector}", *QUIET, "sim.trials=2", "sim.pulses=3", "impairments.laser_linewidth_hz=2e4"]
     c = short_cfg(*base)
     items = [dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-80.0),
              dict(range_m=on_bin_range_m(c, 19.7), input_power_dbm=-86.0, phase_rad=1.0, velocity_m_s=0.01)]
@@ -184,6 +187,21 @@ def test_chunks_of_trials_and_pulses_draw_the_run_s_phases(short_cfg, level, mem
     assert chunked.chunk_trials() < 4
     torch.testing.assert_close(chunked.run(progress=False).spectrum, batched, rtol=1e-6,
                                atol=1e-6 * float(batched.abs().max()))
+
+
+def test_in_the_envelope_two_targets_phase_noise_does_not_cancel(short_cfg):
+    """One target's phase noise cancels in the envelope (|x*exp(j*dphi)| = |x|, up to the filters on a broad
+    line); two targets' do not: the rectifier mixes them, and their mixing product carries dphi_1 - dphi_2
+    (baseband, envelope, noise-free, one pulse, 4 trials, 2 MHz against 1e-3 Hz on the same draws' path)."""
+    base = ["receiver.detector=envelope", *QUIET, "sim.fidelity=baseband", "sim.trials=4", "sim.pulses=1"]
+    c = short_cfg(*base)
+    items = [dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-80.0),
+             dict(range_m=on_bin_range_m(c, 19.7), input_power_dbm=-80.0, phase_rad=1.0)]
+    change = []
+    for scene in (items[:1], items):
+        y = {lw: spectrum(short_cfg(*base, targets(*scene), f"impairments.laser_linewidth_hz={lw}")) for lw in ("1e-3", "2e6")}
+        change.append(float((y["2e6"] - y["1e-3"]).abs().max() / y["1e-3"].abs().max()))
+    assert change[1] > 2 * change[0]
 
 
 def test_the_envelope_beat_still_refuses_several_targets(short_cfg):
