@@ -899,25 +899,47 @@ def validate_impairments(i: Any, cfg: Any) -> None:
 def validate(cfg: Any) -> None:
     """Check a composed :class:`~torchladar.config.Config` (or a DictConfig or namespace of one);
     raise :class:`ConfigError`. A DictConfig already found valid is not checked again (a run
-    validates once, however many of its parts ask)."""
-    key = _fingerprint(cfg)
+    validates once, however many of its parts ask). A DictConfig's values are checked on its
+    resolved content (:class:`_Resolved`): a DictConfig lookup costs tens of microseconds, and the
+    checks read several hundred keys."""
+    resolved = _resolved(cfg)
+    key = None if resolved is None else json.dumps(resolved, sort_keys=True, default=repr)
     if key is not None and key in _VALID:
         return
-    _validate(cfg)
+    _validate(cfg, resolved)
     if key is not None:
         _VALID[key] = None
         while len(_VALID) > 64:
             _VALID.pop(next(iter(_VALID)))
 
 
-def _fingerprint(cfg: Any) -> str | None:
-    """The resolved content of a DictConfig, as text (None for other config objects)."""
+class _Resolved(dict):
+    """A resolved config node (a plain dict of plain values) whose keys read as attributes, as a
+    DictConfig's do (a missing one raises AttributeError, so ``getattr(node, key, default)`` works)."""
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+def _resolved(cfg: Any) -> "_Resolved | None":
+    """The resolved content of a DictConfig as :class:`_Resolved` nodes (None for other config
+    objects, and for one that does not resolve: it is then validated, and fails, in full)."""
     if not isinstance(cfg, DictConfig):
         return None
     try:
-        return json.dumps(OmegaConf.to_container(cfg, resolve=True), sort_keys=True, default=repr)
+        content = OmegaConf.to_container(cfg, resolve=True)
     except Exception:  # noqa: BLE001 - an unresolvable config is validated (and fails) in full
         return None
+
+    def node(v: Any) -> Any:
+        if isinstance(v, dict):
+            return _Resolved((k, node(x)) for k, x in v.items())
+        return [node(x) for x in v] if isinstance(v, list) else v
+
+    return node(content)
 
 
 _VALID: dict[str, None] = {}  # fingerprints of configs found valid, oldest first
@@ -983,12 +1005,13 @@ def validate_device(m: Any) -> None:
                "no CUDA device is available here: use cpu, or auto (CUDA when there is one)")
 
 
-def validate_complete(cfg: Any) -> None:
+def validate_complete(cfg: Any, raw: Any = None) -> None:
     """No mandatory value left unset: choosing a group's schema node (``system=schema``) leaves
-    its ``name`` and every key without a default missing."""
+    its ``name`` and every key without a default missing. ``raw``: the DictConfig's unresolved
+    content, when the caller has it (:func:`_missing_keys`)."""
     if not isinstance(cfg, DictConfig):
         return
-    missing = sorted(OmegaConf.missing_keys(cfg))
+    missing = sorted(_missing_keys(OmegaConf.to_container(cfg, resolve=False) if raw is None else raw))
     if missing:
         group = missing[0].split(".")[0]
         options = group_options(group)
@@ -996,17 +1019,32 @@ def validate_complete(cfg: Any) -> None:
                           f"'schema' is the group's type, not an option; choose one of {', '.join(options) or '(none)'}")
 
 
+def _missing_keys(raw: Any, key: str = "") -> set[str]:
+    """The keys of an unresolved DictConfig's content (``OmegaConf.to_container(cfg, resolve=False)``)
+    whose value is missing (``???``), named as :meth:`OmegaConf.missing_keys` names them (``a.b``,
+    ``a.b[0]``): the same set for a config without interpolations to a node, walked on plain
+    containers (OmegaConf's own walk reads every node through the DictConfig, ten times slower)."""
+    if isinstance(raw, dict):
+        items = ((f"{key}.{k}" if key else str(k), v) for k, v in raw.items())
+    elif isinstance(raw, list):
+        items = ((f"{key}[{i}]", v) for i, v in enumerate(raw))
+    else:
+        return {key} if raw == "???" else set()
+    return set().union(*(_missing_keys(v, k) for k, v in items))
+
+
 #: an interpolation that reads the environment (``${oc.env:NAME}``, also nested in another one)
 _ENV_INTERPOLATION = re.compile(r"(?<!\\)\$\{\s*oc\.env\s*:\s*([^,}]*)")
 
 
-def validate_resolvers(cfg: Any) -> None:
+def validate_resolvers(cfg: Any, raw: Any = None) -> None:
     """No value reads the environment unless the user opts in with ``sim.allow_env=true``: an
     ``${oc.env:NAME}`` interpolation would write the variable's value into results.json (the
-    resolved configuration) and into the collected tables (docs/sweeps.md, "Resolvers")."""
+    resolved configuration) and into the collected tables (docs/sweeps.md, "Resolvers"). ``raw``:
+    the DictConfig's unresolved content, when the caller has it."""
     if not isinstance(cfg, DictConfig) or OmegaConf.select(cfg, "sim.allow_env", default=False) is True:
         return
-    raw = OmegaConf.to_container(cfg, resolve=False)
+    raw = OmegaConf.to_container(cfg, resolve=False) if raw is None else raw
 
     def walk(node: Any, key: str) -> None:
         if isinstance(node, dict):
@@ -1034,9 +1072,13 @@ def group_options(group: str) -> list[str]:
         return []
 
 
-def _validate(cfg: Any) -> None:
-    validate_resolvers(cfg)  # first: it reads the raw text, before anything resolves an interpolation
-    validate_complete(cfg)
+def _validate(cfg: Any, resolved: Any = None) -> None:
+    """Every check of :func:`validate`; ``resolved``: a DictConfig's resolved content
+    (:func:`_resolved`), which the checks after the first two read instead of it."""
+    raw = OmegaConf.to_container(cfg, resolve=False) if isinstance(cfg, DictConfig) else None
+    validate_resolvers(cfg, raw)  # first: it reads the raw text, before anything resolves an interpolation
+    validate_complete(cfg, raw)
+    cfg = cfg if resolved is None else resolved
     validate_keys(cfg)
     validate_numbers(cfg)
     validate_device(cfg.sim)
