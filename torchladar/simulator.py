@@ -78,9 +78,9 @@ class Simulator:
     :attr:`config` is the configuration as given (the checkpoints' identity).
     """
 
-    def __init__(self, cfg: Any, scene: Scene):
+    def __init__(self, cfg: Any, scene: Scene, typed: Any = None):
         self.config = cfg
-        cfg = read_once(cfg)
+        cfg = read_once(cfg) if typed is None else typed  # typed: read_once(cfg) already (from_config reads it)
         self.cfg, self.scene = cfg, scene
         self.device = resolve_device(cfg.sim.device)
         self.dtype = DTYPES[cfg.sim.dtype]
@@ -130,8 +130,11 @@ class Simulator:
     @classmethod
     def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None, params=None) -> "Simulator":
         """Build from a composed config; ``range_m``/``input_power_w`` tensors override the scene,
-        ``params`` gives per-trial LO power, NEP or modulation index (:data:`torchladar.scene.SWEEPABLE`)."""
+        ``params`` gives per-trial LO power, NEP or modulation index (:data:`torchladar.scene.SWEEPABLE`).
+        The configuration is read once (:func:`~torchladar.config.read_once`), here: the link budget
+        and the scene read it too."""
         validate(cfg)
+        typed = read_once(cfg)
         targets = list(getattr(cfg.scene, "targets", None) or [])
         if targets:  # the point targets of scene.targets: (1, targets) each
             if range_m is None:
@@ -140,19 +143,20 @@ class Simulator:
                 input_power_w = torch.tensor([[_target_power_w(cfg, t) for t in targets]], dtype=torch.float64)
             phase = torch.tensor([float(t.phase_rad) for t in targets], dtype=torch.float64)
         else:
-            phase = cfg.scene.phase_rad
+            phase = typed.scene.phase_rad
         if input_power_w is None:
-            if cfg.scene.input_power_dbm is None:
+            if typed.scene.input_power_dbm is None:
                 if budget is None:
                     from torchladar.link_budget import LinkBudget
 
-                    budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses, cfg.receiver)
+                    budget = LinkBudget.from_config(typed.system, typed.scene, typed.budget, typed.sim.pulses,
+                                                    typed.receiver)
                 input_power_w = budget.received_power_w
             else:
-                input_power_w = float(dbm_to_watts(cfg.scene.input_power_dbm))
-        scene = Scene(cfg.scene.range_m if range_m is None else range_m, cfg.scene.gate_m,
+                input_power_w = float(dbm_to_watts(typed.scene.input_power_dbm))
+        scene = Scene(typed.scene.range_m if range_m is None else range_m, typed.scene.gate_m,
                       input_power_w, phase, dict(params or {}))
-        return cls(cfg, scene)
+        return cls(cfg, scene, typed)
 
     # conveniences that reach into the setup and the level
     chirp_rate_hz_s = property(lambda self: self.setup.chirp_rate_hz_s)
