@@ -48,7 +48,7 @@ integration draws every pulse.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 
@@ -77,6 +77,9 @@ class BeatLevel(Level):
     #: the down chirp's tone is conjugated but its per-pulse factors (Doppler, phase noise) are not
     #: (:meth:`impaired_tones`), so its map is not mirrored in Doppler, unlike the sampled chains'
     mirrors_pulse_phase = False
+    #: the noise is drawn with the model's profile, ``noise_std`` (:meth:`_noise_profile`); a subclass
+    #: that draws its own (the rician level) sets it False and builds none
+    linearised_noise: ClassVar[bool] = True
 
     def __init__(self, setup: Setup):
         super().__init__(setup)
@@ -94,9 +97,10 @@ class BeatLevel(Level):
         shape = dict(shape=s.filter_shape, order=s.filter_order)
         f_bins = torch.tensor(list(setup.window_bins), dtype=torch.float64) / s.pulse_length_s
         self.register_buffer("lpf2", band_mask(f_bins, 0.0, s.lpf2_hz, **shape).to(setup.device), persistent=False)
-        t = torch.arange(self.n_beat, dtype=torch.float64) / self.sample_rate_hz
-        self.register_buffer("noise_std", torch.sqrt(self._noise_profile(t) * self.sample_rate_hz).to(setup.device),
-                             persistent=False)  # per unit S
+        if self.linearised_noise:
+            t = torch.arange(self.n_beat, dtype=torch.float64) / self.sample_rate_hz
+            self.register_buffer("noise_std", torch.sqrt(self._noise_profile(t) * self.sample_rate_hz).to(setup.device),
+                                 persistent=False)  # per unit S
 
     @classmethod
     def available_taps(cls, detector: str) -> tuple[str, ...]:

@@ -137,6 +137,7 @@ class RicianLevel(BeatLevel):
     """The envelope receiver's range window: exact mean, Gaussian noise of measured profile."""
 
     name = "rician"
+    linearised_noise = False  # its noise profile: the closed form or the pilot (noise_scale)
 
     def __init__(self, setup: Setup):
         if setup.scene.per_trial:
