@@ -115,13 +115,14 @@ class BasebandLevel(SampledLevel):
         dev = su.device
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
-        m = su.transmitted_chirp(tr)  # FMCW: with the previous sweep's tail
+        phase = su.transmitted_phase(tr)  # the chirp's, and its direct-detection term's
+        m = su.transmitted_chirp(tr, phase)  # FMCW: with the previous sweep's tail
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         theta = su.if_phase_rad(scene, f_d).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
         if f_d != 0.0:  # the IF at f_IF + f_D
             x = x * torch.exp(2j * math.pi * torch.frac(f_d * t))
-        dd = self._direct_detection(tr, scene)
+        dd = self._direct_detection(tr, scene, phase)
         if su.homodyne:  # I and Q each get half of the real term (the LO's DC is outside the homodyne band-pass)
             dd = dd.real * ((1 + 1j) * HYBRID_SPLIT)
         else:
@@ -181,12 +182,14 @@ class BasebandLevel(SampledLevel):
         factors = su.impairments.target_factors(trials, span, su.device, su.sim.pulses)
         return weighted_sum(each, zero, factors, cd).expand(len(trials), len(span), -1).clone()
 
-    def _direct_detection(self, tr: torch.Tensor, scene) -> torch.Tensor:
+    def _direct_detection(self, tr: torch.Tensor, scene, phase: tuple[torch.Tensor, torch.Tensor] | None = None
+                          ) -> torch.Tensor:
         """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain and, for a balanced
-        pair, its common-mode rejection ``10**(-CMRR/20)``), complex128."""
+        pair, its common-mode rejection ``10**(-CMRR/20)``), complex128. ``phase``: the chirp's
+        :meth:`Setup.transmitted_phase` of ``tr``, when the caller has it."""
         su, s = self.setup, self.setup.system
         a = su.modulation_index(scene)
-        cycles, gate = su.transmitted_phase(tr)
+        cycles, gate = su.transmitted_phase(tr) if phase is None else phase
         phase = 2 * math.pi * cycles
         one = torch.exp(1j * phase) * gate
         if s.modulation == "field":  # (1 + a*m)^2/(1 + a^2/2), analytic: DC + 2a e^{j psi} + a^2/2 e^{j 2 psi}

@@ -33,7 +33,7 @@ from torchladar.photodetector import (HYBRID_SPLIT, common_mode_gain, is_homodyn
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
-from torchladar.waveform import (ChirpNonlinearity, chirp, chirp_gate, chirp_nonlinearity, chirp_phase_cycles,
+from torchladar.waveform import (ChirpNonlinearity, chirp_gate, chirp_nonlinearity, chirp_phase_cycles,
                                  chirp_rate_hz_s, envelope_harmonics, is_fmcw, periodic_sweep_phase_cycles,
                                  window_length_s, window_start_s)
 
@@ -128,13 +128,13 @@ class Setup:
         cycles = periodic_sweep_phase_cycles(tr, sweeps, s.pulse_length_s, s.chirp_phase_rad, self.chirp_error)
         return cycles, torch.ones_like(cycles)
 
-    def transmitted_chirp(self, tr: torch.Tensor) -> torch.Tensor:
-        """The transmitted chirp ``m(tr)`` (:meth:`transmitted_phase`), float64: the thesis's pulse is
-        :func:`~torchladar.waveform.chirp` itself (bitwise), FMCW the sweeps back to back."""
-        s = self.system
-        if not self.fmcw:
-            return chirp(tr, *self.sweep, s.pulse_length_s, s.chirp_phase_rad, error=self.chirp_error)
-        return torch.cos(2 * math.pi * self.transmitted_phase(tr)[0])
+    def transmitted_chirp(self, tr: torch.Tensor, phase: tuple[torch.Tensor, torch.Tensor] | None = None
+                          ) -> torch.Tensor:
+        """The transmitted chirp ``m(tr) = cos(2*pi*cycles)*gate`` (:meth:`transmitted_phase`), float64:
+        the thesis's pulse is :func:`~torchladar.waveform.chirp` itself (bitwise), FMCW the sweeps back
+        to back (its gate is 1). ``phase``: :meth:`transmitted_phase` of ``tr``, when the caller has it."""
+        cycles, gate = self.transmitted_phase(tr) if phase is None else phase
+        return torch.cos(2 * math.pi * cycles) * gate
 
     @property
     def direction_pulses(self) -> range:
