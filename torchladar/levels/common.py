@@ -393,8 +393,9 @@ class Setup:
             return band_mask(f, 0.0, s.receiver_bandwidth_hz, **shape) * band_mask(
                 f, s.homodyne_filter_low_hz, s.homodyne_filter_high_hz, **shape)
         f = s.if_offset_hz + nu_hz.to(torch.float64)
-        h = band_mask(f.abs(), 0.0, s.receiver_bandwidth_hz, **shape) * band_mask(
-            f.abs(), s.bpf1_low_hz, s.bpf1_high_hz, **shape)
+        f_abs = f.abs()
+        h = band_mask(f_abs, 0.0, s.receiver_bandwidth_hz, **shape) * band_mask(
+            f_abs, s.bpf1_low_hz, s.bpf1_high_hz, **shape)
         if with_bpf2:
             h = h * band_mask((f + s.upconversion_hz).abs(), s.bpf2_low_hz, s.bpf2_high_hz, **shape)
         return torch.where(f > 0, h, torch.zeros_like(h))
