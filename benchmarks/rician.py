@@ -286,10 +286,20 @@ def measured_on(result: dict) -> str:
     return "; ".join(f"{name}: {dates[name]}" for name in SECTIONS if name in dates)
 
 
+def produced_on(result: dict) -> str:
+    """The machine and the date(s) of the run, or of each section where the sections were measured
+    on different machines (``--sections`` reruns some of them)."""
+    machines = result.get("machines") or {}
+    if len({machine_line(m) for m in machines.values()}) <= 1:
+        return f"on {machine_line(result['machine'])} ({measured_on(result)})"
+    dates = result.get("dates") or {}
+    return "; ".join(f"{name} on {machine_line(machines[name])} ({dates.get(name, result['date'])})"
+                     for name in SECTIONS if name in machines)
+
+
 def markdown(result: dict) -> str:
     lines = ["# The rician level: the envelope receiver, fast and exact", "",
-             f"Produced by `python -m benchmarks.rician` on {machine_line(result['machine'])} "
-             f"({measured_on(result)}).", "", *MODEL, "",
+             f"Produced by `python -m benchmarks.rician` {produced_on(result)}.", "", *MODEL, "",
              "## The noise-only closed form against the pilot", "",
              "Default system at three pulse lengths, one pulse (`noise_profile_check`): the plain pilot's mean "
              "noise level over the closed form's (64, 256 and 640 baseband pulses for 40, 10 and 4 us), the two "
@@ -327,19 +337,36 @@ def markdown(result: dict) -> str:
     for r in result["gaussianity"]:
         lines.append(f"| {r['scene']} | {r['level']} | {r['trials']} | {r['bins']} | {r['pfa_0.0001']:.2e} | "
                      f"{r['pfa_1e-06']:.2e} |")
-    lines += ["", "## Speed (one torch thread)", "",
-              "The whole run (building the simulator and the level, the pilot included; composing the config "
-              "not) over trials x pulses, best of 3, against the NumPy/SciPy float64 chain's time per pulse measured "
-              "in the same process (its first 2 pulses, the deterministic part included). *mean*: where the "
-              "level's mean comes from: its model, or for a return strong enough that the model's deterministic "
-              "error could reach 1 % of the noise floor (256 pulses at -72 dBm) the exact chain (the if level once "
-              "without noise, a 400 000-sample pulse: most of that scene's time).", "",
-              "| scene | trials x pulses | mean | per pulse | NumPy per pulse | speed-up |",
-              "| --- | --- | --- | ---: | ---: | ---: |"]
-    for r in result["speed"]:
+    lines += ["", *speed_lines(result["speed"])]
+    return "\n".join(lines) + "\n"
+
+
+def speed_lines(rows: list[dict]) -> list[str]:
+    """The speed section: what is timed, the fixed cost per scene (the whole run of the smallest and
+    of the largest ensemble, measured) and the table."""
+    by_scene: dict[str, list[dict]] = {}
+    for r in rows:
+        by_scene.setdefault(r["scene"], []).append(r)
+    fixed = "; ".join(f"{scene}: {rs[0]['seconds'] * 1e3:.1f} ms at {rs[0]['trials']} x {rs[0]['pulses']}, "
+                      f"{rs[-1]['seconds'] * 1e3:.1f} ms at {rs[-1]['trials']} x {rs[-1]['pulses']}"
+                      for scene, rs in by_scene.items())
+    lines = ["## Speed (one torch thread)", "",
+             "The whole run (building the simulator and the level, the pilot included; composing the config "
+             "not) over trials x pulses, best of 3, against the NumPy/SciPy float64 chain's time per pulse measured "
+             "in the same process (its first 2 pulses, the deterministic part included). *mean*: where the "
+             "level's mean comes from: its model, or for a return strong enough that the model's deterministic "
+             "error could reach 1 % of the noise floor (256 pulses at -72 dBm) the exact chain (the if level once "
+             "without noise, a 400 000-sample pulse: most of that scene's time).", "",
+             "The cost is fixed per scene; the pulses' draws add little to it. The whole run, measured: "
+             f"{fixed}. It is validating and reading the configuration, building the level, the mean (one "
+             "50 000-sample float64 pulse of the complex envelope, its Rician mean through the stages) and the noise "
+             "profile (the closed form, or the pilot), each once per scene; a run caches nothing for the next.", "",
+             "| scene | trials x pulses | mean | per pulse | NumPy per pulse | speed-up |",
+             "| --- | --- | --- | ---: | ---: | ---: |"]
+    for r in rows:
         lines.append(f"| {r['scene']} | {r['trials']} x {r['pulses']} | {r.get('mean', '-')} | "
                      f"{r['per_pulse_s'] * 1e6:.1f} us | {r['numpy_per_pulse_s'] * 1e3:.1f} ms | {r['speedup']:.0f}x |")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 #: the benchmark's sections, in the order it runs them
@@ -359,12 +386,13 @@ def main(argv=None) -> None:
         ap.error(f"unknown sections {unknown}: choose from {', '.join(SECTIONS)}")
     result = json.loads(Path(a.json).read_text()) if set(wanted) != set(SECTIONS) else {}
     dates = result.get("dates") or {k: result.get("date") for k in SECTIONS}
+    machines = result.get("machines") or {k: result.get("machine") for k in SECTIONS if result.get("machine")}
     runs = {"noise_profile": lambda: noise_profile_check(), "accuracy": lambda: accuracy(a.quick),
             "gaussianity": lambda: gaussianity(a.quick), "speed": lambda: speed(a.quick)}
     for name in SECTIONS:
         if name in wanted:
-            result[name], dates[name] = runs[name](), time.strftime("%Y-%m-%d")
-    result.update(machine=machine(), date=time.strftime("%Y-%m-%d"), dates=dates)
+            result[name], dates[name], machines[name] = runs[name](), time.strftime("%Y-%m-%d"), machine()
+    result.update(machine=machine(), date=time.strftime("%Y-%m-%d"), dates=dates, machines=machines)
     Path(a.json).write_text(json.dumps(result, indent=1, default=str))
     Path(a.out).write_text(markdown(result))
     print(f"wrote {a.out} and {a.json}")
