@@ -16,7 +16,8 @@ was measured on, which the document prints).
   (threshold ``-ln(Pfa)`` times the trial's noise level), rician against baseband (passband is too
   slow for 1e6 bins), near and below threshold.
 * **speed**: time per pulse at one torch thread for ensembles of 256, 1024 and 4096 pulses against
-  the NumPy/SciPy float64 chain (``benchmarks/numpy_baseline.py``) in the same process.
+  the NumPy/SciPy float64 chain (``benchmarks/numpy_baseline.py``) in the same process, each the best
+  of 3 runs.
 """
 
 from __future__ import annotations
@@ -201,13 +202,16 @@ def gaussianity(quick: bool) -> list[dict]:
 def speed(quick: bool) -> list[dict]:
     torch.set_num_threads(1)
     cfg = compose(["sim.plots=false", "sim.device=cpu"])
-    _, seconds = run_baseline(cfg, trials=1, pulses=2, seed=0)
-    numpy_per_pulse = seconds / 2
+    # the chain's first 2 pulses, best of 3 as the level's runs below (one run is as noisy as theirs)
+    numpy_per_pulse = min(run_baseline(cfg, trials=1, pulses=2, seed=rep)[1] for rep in range(3)) / 2
     rows = []
-    run([], "rician", 1, 1)  # warm-up: imports, the reference configuration auto compares with
     cases = [(scene, overrides, trials, pulses) for scene, overrides in SPEED_SCENES
              for trials, pulses in ((1, 256), (4, 256), (16, 256))]
+    warm = set()
     for scene, overrides, trials, pulses in cases[:1] if quick else cases:
+        if scene not in warm:  # one untimed run of the scene's first case: imports, the reference configuration
+            run(overrides, "rician", trials, pulses)  # auto compares with, the first full-size run's allocations
+            warm.add(scene)
         best = math.inf
         for rep in range(3):
             cfg = configure(overrides, "rician", trials, pulses, seed=rep)  # composing the config is not timed
@@ -292,9 +296,10 @@ def produced_on(result: dict) -> str:
     machines = result.get("machines") or {}
     if len({machine_line(m) for m in machines.values()}) <= 1:
         return f"on {machine_line(result['machine'])} ({measured_on(result)})"
-    dates = result.get("dates") or {}
-    return "; ".join(f"{name} on {machine_line(machines[name])} ({dates.get(name, result['date'])})"
-                     for name in SECTIONS if name in machines)
+    dates, groups = result.get("dates") or {}, {}
+    for name in (n for n in SECTIONS if n in machines):  # the sections measured on one machine on one day
+        groups.setdefault((machine_line(machines[name]), dates.get(name, result["date"])), []).append(name)
+    return "; ".join(f"{', '.join(names)} on {line} ({date})" for (line, date), names in groups.items())
 
 
 def markdown(result: dict) -> str:
@@ -352,8 +357,9 @@ def speed_lines(rows: list[dict]) -> list[str]:
                       for scene, rs in by_scene.items())
     lines = ["## Speed (one torch thread)", "",
              "The whole run (building the simulator and the level, the pilot included; composing the config "
-             "not) over trials x pulses, best of 3, against the NumPy/SciPy float64 chain's time per pulse measured "
-             "in the same process (its first 2 pulses, the deterministic part included). *mean*: where the "
+             "not) over trials x pulses, best of 3 after one untimed run of each scene, against the NumPy/SciPy "
+             "float64 chain's time per pulse measured "
+             "in the same process (its first 2 pulses, the deterministic part included, best of 3). *mean*: where the "
              "level's mean comes from: its model, or for a return strong enough that the model's deterministic "
              "error could reach 1 % of the noise floor (256 pulses at -72 dBm) the exact chain (the if level once "
              "without noise, a 400 000-sample pulse: most of that scene's time).", "",
