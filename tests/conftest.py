@@ -2,10 +2,59 @@
 
 from __future__ import annotations
 
+import copy
+import os
+
 import pytest
 import torch
+from hydra._internal.config_loader_impl import ConfigLoaderImpl
+from hydra.core.override_parser.overrides_parser import OverridesParser
 
-from torchladar.app import compose
+import torchladar.app
+import torchladar.compose
+from torchladar.compose import CONF_DIR
+
+if os.environ.get("PYTEST_XDIST_WORKER"):  # pytest -n N: N worker processes, one torch thread each
+    torch.set_num_threads(1)
+
+# ------------------------------------------------------------------ compose, once per config-group choice
+# Hydra composes a config in about 0.3 s, most of the suite's time. It builds the defaults list from
+# the overrides that choose config groups (``system=thesis_simulation``, ``experiment=scan``) and
+# then applies the value overrides (``sim.trials=8``) to the composed config, in that order whatever
+# the order given. So the tests compose each choice of groups once and apply the value overrides to a
+# deep copy with Hydra's own function (about 0.02 s). tests/test_config.py checks that this gives
+# what Hydra's compose gives, failures included. The library's compose is untouched.
+_COMPOSED: dict[tuple[str, ...], object] = {}
+_hydra_compose = torchladar.compose.compose
+_PARSER = OverridesParser.create()
+
+
+def _is_value_override(o) -> bool:
+    """Hydra's rule (``defaults_list.Overrides``): a dict, or a key that is no config group, is a value
+    override; ``hydra.*`` (the search path, launchers) and sweeps shape the composition itself."""
+    key = o.key_or_group
+    if o.is_sweep_override() or key.split(".")[0].split("/")[0] == "hydra":
+        return False
+    return isinstance(o.value(), dict) or not (CONF_DIR / key).is_dir()
+
+
+def compose_fast(overrides=()):
+    overrides = list(overrides)
+    try:
+        parsed = _PARSER.parse_overrides(overrides)
+    except Exception:  # noqa: BLE001 - Hydra reports a malformed override itself
+        return _hydra_compose(overrides)
+    values = [o for o in parsed if _is_value_override(o)]
+    key = tuple(line for line, o in zip(overrides, parsed) if not _is_value_override(o))
+    if key not in _COMPOSED:
+        _COMPOSED[key] = _hydra_compose(list(key))
+    cfg = copy.deepcopy(_COMPOSED[key])
+    ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
+    return cfg
+
+
+# the test modules import ``compose`` after this file is loaded: they get compose_fast
+torchladar.compose.compose = torchladar.app.compose = compose = compose_fast
 
 #: A 4 us pulse (the thesis's chirp rate x10): n = 40 000 samples at 10 GS/s, 42 range bins of
 #: 250 kHz. The target sits 10 m beyond the gate: beat 4.336 MHz (bin 17.3).

@@ -195,3 +195,52 @@ def test_cli_runs_and_reports_config_errors_cleanly(tmp_path):
                            capture_output=True, text=True, timeout=600)
     assert sweep.returncode == 0, sweep.stderr
     assert len(list(Path(tmp_path / "sweep").glob("*/results.json"))) == 2
+
+
+# the tests compose through tests/conftest.py's compose_fast: each choice of config groups once, the
+# value overrides applied to a copy. It must give what Hydra's compose gives, failures included.
+FAST_COMPOSE_CASES = [
+    [],
+    ["sim.trials=8", "sim.pulses=4"],
+    ["sim.pulses=4", "system=thesis_simulation", "system.pulse_length_s=4e-6"],  # a value before its group
+    ["experiment=scan", "experiment.scan_pixels=8", "receiver.cfar.guard=3"],
+    ["receiver=iq", "receiver.window=hann", "scene.input_power_dbm=-80"],
+    ["scene.targets=[{range_m:600000.0,input_power_dbm:-80},{range_m:600002.0,input_power_dbm:-83}]"],
+    ["receiver.cfar={method:ca,train:8}"],  # a dict value on a node
+    ["sim.taps=[mult,presum_fft]", "impairments.laser_linewidth_hz=1e3"],
+    ["sim.trials=${sim.pulses}"],  # an interpolation, kept unresolved
+    ["+sim.extra_note=hello"],  # an added key
+    ["experiment=mdp_lo", "experiment.lo_powers_w=[5e-3]", "sim.fidelity=beat"],
+]
+FAST_COMPOSE_FAILURES = [
+    ["sim.no_such_key=1"],  # not in the schema
+    ["sim.trials=many"],  # the wrong type
+    ["system=no_such_system"],  # no such option
+    ["sim.trials="],  # empty value
+    ["sim.trials=[1,2"],  # malformed
+    ["~scene.input_power_dbm"],  # deleting a null value
+]
+
+
+@pytest.mark.parametrize("overrides", FAST_COMPOSE_CASES, ids=lambda o: " ".join(o) or "defaults")
+def test_the_tests_compose_is_hydras(overrides):
+    from omegaconf import OmegaConf
+
+    from tests.conftest import _hydra_compose, compose_fast
+
+    fast, hydra = compose_fast(overrides), _hydra_compose(overrides)
+    assert OmegaConf.to_yaml(fast) == OmegaConf.to_yaml(hydra)
+    assert OmegaConf.is_struct(fast) == OmegaConf.is_struct(hydra) is True
+    assert OmegaConf.to_container(fast, resolve=True) == OmegaConf.to_container(hydra, resolve=True)
+
+
+@pytest.mark.parametrize("overrides", FAST_COMPOSE_FAILURES, ids=" ".join)
+def test_the_tests_compose_fails_as_hydras(overrides):
+    from tests.conftest import _hydra_compose, compose_fast
+
+    errors = []
+    for fn in (compose_fast, _hydra_compose):
+        with pytest.raises(Exception) as err:
+            fn(overrides)
+        errors.append((type(err.value), str(err.value)))
+    assert errors[0] == errors[1]
