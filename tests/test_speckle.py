@@ -38,7 +38,8 @@ def exact_apparent_m(sim: Simulator, scene: Scene) -> np.ndarray:
 def test_the_speckle_shift_is_where_the_exact_noise_free_window_peaks(one_thread):
     """On one-surface pixels spread over 0.01-0.1 cell, the modelled shift (flat front end, tones
     from t = 0) follows the exact chain's noise-free peak less the truth within 5 % rms of the
-    shift itself (the rest: the chain's own sub-millimetre bias, the same on a flat pixel)."""
+    shift itself (4.0 % here, 1.0 mm of 25 mm, of which 0.08 mm is a common offset: the model takes
+    the front end's response across the chirp as flat, which shapes the exact tones' peaks)."""
     sim, scene, px, geo = small_scan()
     assert sim.fidelity == "beat"
     shift = speckle_shift_m(sim.setup, scene, sim.level.dft_length).numpy()
