@@ -44,8 +44,9 @@ def compose_fast(overrides=()):
         parsed = _PARSER.parse_overrides(overrides)
     except Exception:  # noqa: BLE001 - Hydra reports a malformed override itself
         return _hydra_compose(overrides)
-    values = [o for o in parsed if _is_value_override(o)]
-    key = tuple(line for line, o in zip(overrides, parsed) if not _is_value_override(o))
+    value = [_is_value_override(o) for o in parsed]
+    values = [o for o, v in zip(parsed, value) if v]
+    key = tuple(line for line, v in zip(overrides, value) if not v)
     if key not in _COMPOSED:
         _COMPOSED[key] = _hydra_compose(list(key))
     cfg = copy.deepcopy(_COMPOSED[key])

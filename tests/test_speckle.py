@@ -11,6 +11,7 @@ import torch
 
 from torchladar.app import compose
 from torchladar.budget import range_from_beat_m
+from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import _zoom_peak
 from torchladar.experiments._common import derived
 from torchladar.experiments.scan import FLAT_SPREAD_CELLS, SLOPED_SPREAD_CELLS, scan_scene
@@ -60,7 +61,7 @@ def test_a_point_target_has_no_speckle_shift_and_two_equal_ones_split_the_differ
     still peaks at their mean (|Y| symmetric about it), to first order in their separation."""
     sim = Simulator.from_config(short_cfg("receiver.detector=iq", "sim.fidelity=beat"))
     su = sim.setup
-    cell = 3e8 / (2 * su.system.chirp_bandwidth_hz)
+    cell = SPEED_OF_LIGHT_M_S / (2 * su.system.chirp_bandwidth_hz)
     r0 = float(sim.scene.range_m)
     for phases in ([0.3], [0.0, 0.0], [0.0, 1.0]):
         n = len(phases)
@@ -78,7 +79,7 @@ def test_an_unequal_pair_is_shifted_as_the_first_order_says(short_cfg, phase_rad
     within 2 % of the separation (the second-order terms)."""
     sim = Simulator.from_config(short_cfg("receiver.detector=iq", "sim.fidelity=beat"))
     su = sim.setup
-    d = 0.05 * 3e8 / (2 * su.system.chirp_bandwidth_hz)
+    d = 0.05 * SPEED_OF_LIGHT_M_S / (2 * su.system.chirp_bandwidth_hz)
     r0 = float(sim.scene.range_m)
     ranges = torch.tensor([[r0, r0 + d]], dtype=torch.float64)
     scene = Scene(ranges, sim.scene.gate_m, torch.tensor([[1e-9, 4e-9]], dtype=torch.float64),

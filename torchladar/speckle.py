@@ -32,6 +32,7 @@ import torch
 
 from torchladar.budget import range_from_beat_m
 from torchladar.estimation import _zoom_peak, dirichlet_kernel
+from torchladar.levels.beat import beat_cycles
 
 
 def scatterer_tones(setup, scene) -> tuple[torch.Tensor, torch.Tensor]:
@@ -42,7 +43,7 @@ def scatterer_tones(setup, scene) -> tuple[torch.Tensor, torch.Tensor]:
     weights, delays = [], []
     for target in scene.each_target():
         dtau = target.delay_offset_s().reshape(-1)
-        cycles = start * dtau - 0.5 * rate * dtau**2
+        cycles = beat_cycles(start, rate, dtau, 0.0)  # the tone's phase at t = 0
         phase = setup.if_phase_rad(target).reshape(-1) + 2 * math.pi * (cycles - torch.floor(cycles))
         weights.append(setup.if_amplitude_a(target).reshape(-1) * torch.exp(1j * phase))
         delays.append(dtau)

@@ -40,7 +40,7 @@ from torchladar.experiments._common import (Timer, derived, figure_wanted, finit
 from torchladar.pointcloud import write_las, write_ply
 from torchladar.scene import Scene
 from torchladar.simulator import Simulator
-from torchladar.speckle import speckle_shift_m as speckle_of
+from torchladar.speckle import speckle_shift_m
 from torchladar.terrain import Terrain, builtin_terrain, scan_scatterers
 from torchladar.units import dbm_to_watts
 
@@ -138,14 +138,14 @@ def accuracy(name: str, error: np.ndarray, crlb: np.ndarray, pick: np.ndarray, s
     return out
 
 
-def speckle_shift_m(sim: Simulator, scene: Scene, pixels: int, echo=print) -> np.ndarray:
+def pixel_speckle_shifts_m(sim: Simulator, scene: Scene, pixels: int, echo=print) -> np.ndarray:
     """Each pixel's speckle shift [m] (:func:`~torchladar.speckle.speckle_shift_m`; meaningful for
     one surface). The I/Q receiver's only: the envelope detector mixes the scatterers' tones, which
     the model does not (NaN then)."""
     if sim.setup.detector != "iq":
         echo("scan: no speckle shift for the envelope receiver (the model is the linear I/Q receiver's)")
         return np.full(pixels, np.nan)
-    return speckle_of(sim.setup, scene, sim.level.dft_length).numpy()
+    return speckle_shift_m(sim.setup, scene, sim.level.dft_length).numpy()
 
 
 def sidelobes(found: dict[str, np.ndarray], peak_sidelobe_db: float, guard_m: float) -> np.ndarray:
@@ -231,7 +231,7 @@ def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     flat = single & (spread < FLAT_SPREAD_CELLS * geo["cell_m"])
     sloped = single & ~flat & (spread < SLOPED_SPREAD_CELLS * geo["cell_m"])
     crlb = crlb_range_m(torch.as_tensor(np.where(bright, snr, 1.0)), geo["cell_m"]).numpy()
-    speckle = speckle_shift_m(sim, scene, n, echo)
+    speckle = pixel_speckle_shifts_m(sim, scene, n, echo)
     interior = px.canopy.numpy() > CANOPY_INTERIOR
     two = interior & (count >= 2)
     canopy_error = (last - first) - (truth_last - truth_first)

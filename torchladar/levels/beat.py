@@ -71,6 +71,12 @@ def exact_chain(setup: Setup) -> type:
     return BasebandLevel if setup.homodyne else IFLevel
 
 
+def beat_cycles(start_hz: float, rate_hz_s: float, dtau_s, t_s):
+    """The dechirped tone's phase [cycles] at times ``t`` (float64): ``f_b*t + f0*dtau - k*dtau**2/2``,
+    ``f_b = k*dtau`` (the module's docstring; without the carrier's ``theta``)."""
+    return rate_hz_s * dtau_s * t_s + start_hz * dtau_s - 0.5 * rate_hz_s * dtau_s**2
+
+
 class BeatLevel(Level):
     name = "beat"
     tap_names = ("mult", "presum_fft")
@@ -158,7 +164,7 @@ class BeatLevel(Level):
         f_r = start + k * (t - dtau)
         c0, c1 = (c.reshape(-1, 1) for c in su.envelope_harmonics(scene))
         a0 = su.if_amplitude_a(scene).reshape(-1, 1)
-        cycles = k * dtau * t + start * dtau - 0.5 * k * dtau**2
+        cycles = beat_cycles(start, k, dtau, t)
         f_d = su.doppler_hz if doppler_hz is None else doppler_hz
         if f_d != 0.0 and not self.envelope:  # the I/Q beat moves by f_D
             cycles = cycles + f_d * t
