@@ -48,10 +48,14 @@ def cfg(*overrides):
     return compose(SHORT + list(overrides))
 
 
-def spectrum(*overrides, targets=TARGETS):
-    base = cfg(*overrides)
+def targets_override(base, targets) -> str:
+    """The ``scene.targets`` override of ``targets`` ((window bin, power [dBm], phase [rad]) each) on ``base``'s system."""
     items = ",".join(f"{{range_m:{on_bin_range_m(base, b)!r},input_power_dbm:{p},phase_rad:{ph}}}" for b, p, ph in targets)
-    return Simulator.from_config(cfg(*overrides, f"scene.targets=[{items}]")).run(progress=False).spectrum
+    return f"scene.targets=[{items}]"
+
+
+def spectrum(*overrides, targets=TARGETS):
+    return Simulator.from_config(cfg(*overrides, targets_override(cfg(*overrides), targets))).run(progress=False).spectrum
 
 
 def rel(a, b) -> float:
@@ -86,11 +90,8 @@ def rician_statistics(trials: tuple[int, int] = (400, 4000)) -> None:
         targets = tuple((b, p, ph) for (b, _, ph), p in zip(TARGETS, powers))
         runs = {}
         for level, n in zip(("baseband", "rician"), trials):
-            base = cfg("sim.pulses=1", f"sim.trials={n}", f"sim.fidelity={level}")
-            items = ",".join(f"{{range_m:{on_bin_range_m(base, b)!r},input_power_dbm:{p},phase_rad:{ph}}}"
-                             for b, p, ph in targets)
-            sim = Simulator.from_config(cfg("sim.pulses=1", f"sim.trials={n}", f"sim.fidelity={level}",
-                                            f"scene.targets=[{items}]"))
+            run = ("sim.pulses=1", f"sim.trials={n}", f"sim.fidelity={level}")
+            sim = Simulator.from_config(cfg(*run, targets_override(cfg(*run), targets)))
             runs[level] = (sim, sim.run(progress=False))
         level = runs["rician"][0].level
         ref, fast = runs["baseband"][1], runs["rician"][1]
@@ -141,12 +142,6 @@ PHASE_LINE_HZ = 1e5  # the line powers: each line about 0.8 of a bin wide
 PHASE_LINE_PULSES = 2
 PHASE_LINE_HALF_WIDTH = 3  # a target's line power: |Y|**2 summed within this many bins of its beat
 I_Q = ["receiver.detector=iq"]
-
-
-def targets_override(base, targets) -> str:
-    """The ``scene.targets`` override of ``targets`` ((window bin, power [dBm], phase [rad]) each) on ``base``'s system."""
-    items = ",".join(f"{{range_m:{on_bin_range_m(base, b)!r},input_power_dbm:{p},phase_rad:{ph}}}" for b, p, ph in targets)
-    return f"scene.targets=[{items}]"
 
 
 def coherence(trials: int = 2000) -> tuple[float, float, float]:
