@@ -186,9 +186,10 @@ class BasebandLevel(SampledLevel):
         each, zero, xs, t = self.cached("targets_cache", parts)
         if imp.phase_noise:
             rotated = [torch.empty((len(trials), len(span), self.n), dtype=cd, device=su.device) for _ in xs]
+            response = self.response.to(su.dtype)
             for p, rot in imp.target_phase_rotations(trials, span, scene.ranges_m, t, cd, su.sim.pulses):
                 for k, x in enumerate(xs):
-                    rotated[k][:, p] = torch.fft.fft(x * rot[:, k]) * self.response.to(su.dtype)
+                    rotated[k][:, p] = torch.fft.fft(x * rot[:, k]) * response
             each = [(r, dd) for r, (_, dd) in zip(rotated, each)]
         factors = imp.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)
         return weighted_sum(each, zero, factors, cd).expand(len(trials), len(span), -1).clone()

@@ -266,9 +266,10 @@ class BeatLevel(Level):
         tones = [torch.empty((len(trials), len(span), len(b)), dtype=cd, device=su.device) for _ in xs]
         rotations = su.impairments.target_phase_rotations(trials, span, scene.ranges_m, t.to(su.device), cd,
                                                           su.sim.pulses)
+        lpf2 = self.lpf2.to(su.dtype)
         for p, rot in rotations:
             for k, x in enumerate(xs):
-                tones[k][:, p] = torch.fft.fft(x * rot[:, k])[:, b.start:b.stop] / n * self.lpf2.to(su.dtype)
+                tones[k][:, p] = torch.fft.fft(x * rot[:, k])[:, b.start:b.stop] / n * lpf2
         return tones
 
     def run_chunk(self, trials: range, want=(), pulses: int | None = None) -> tuple[torch.Tensor, dict]:
