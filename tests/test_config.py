@@ -10,10 +10,11 @@ from pathlib import Path
 
 import pytest
 from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
 from omegaconf.errors import ValidationError
 
 from torchladar.app import CONF_DIR, compose, run
-from torchladar.config import ConfigError
+from torchladar.config import ConfigError, read_once
 from torchladar.validation import validate
 from torchladar.simulator import Simulator
 
@@ -62,6 +63,26 @@ def test_every_option_composes(group):
                 cfg.experiment.name == "impairments" and option == f"impairment_{cfg.experiment.impairment}")
         else:
             assert cfg[group].name == option
+        # the typed config built from the resolved content is OmegaConf's, to the type of every value
+        assert repr(read_once(cfg, validate(cfg))) == repr(OmegaConf.to_object(cfg))
+
+
+def test_the_typed_config_from_content_holds_lists_of_targets_and_dicts():
+    cfg = compose(["system=thesis_simulation", "scene.gate_m=10",
+                   "scene.targets=[{range_m:100,input_power_dbm:-70},{range_m:101,input_power_dbm:-72}]",
+                   "+receiver.chain.stages={lpf2:{_target_:torchladar.stages.BandPass,low_hz:1.0,high_hz:2.0}}"])
+    typed, reference = read_once(cfg, validate(cfg)), OmegaConf.to_object(cfg)
+    assert typed == reference and repr(typed) == repr(reference)
+    assert type(typed.scene.targets[1]).__name__ == "TargetConfig"
+    assert type(typed.receiver.chain.stages["lpf2"]) is dict
+
+
+def test_a_seed_sweep_is_validated_for_its_seed():
+    validate(compose(["sim.seed=3"]))
+    with pytest.raises(ConfigError, match="sim.seed.*integer >= 0"):  # the other keys were found valid with seed 3
+        validate(compose(["sim.seed=-1"]))
+    with pytest.raises(ConfigError, match="sim.seed.*-1e30"):
+        validate(compose(["sim.seed=10000000000000000000000000000000000"]))
 
 
 def test_a_users_config_directory_adds_options(tmp_path):

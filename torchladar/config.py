@@ -17,6 +17,9 @@ Groups (``torchladar/conf/<group>/<option>.yaml``):
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import typing
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional
 
@@ -380,13 +383,55 @@ def custom_stages(cfg: Any) -> list[str]:
     return sorted(stages or {})
 
 
-def read_once(cfg: Any) -> Any:
+def read_once(cfg: Any, resolved: dict | None = None) -> Any:
     """A composed configuration as the plain dataclasses of its schema (:class:`Config`), its
     interpolations resolved, for the code that reads it throughout a run: a DictConfig lookup
     costs tens of microseconds, a dataclass attribute tens of nanoseconds, and a run's setup reads
     several hundred keys. Anything else (an untyped DictConfig, an already typed config, a
-    namespace of tensors from :mod:`torchladar.differentiable`) is returned as it is."""
+    namespace of tensors from :mod:`torchladar.differentiable`) is returned as it is.
+
+    ``resolved``: the DictConfig's resolved content, when the caller has it (what
+    :func:`~torchladar.validation.validate` returns): the dataclasses are built from it
+    (:func:`from_content`), the same values as ``OmegaConf.to_object`` in a quarter of its time."""
     if OmegaConf.is_config(cfg) and OmegaConf.get_type(cfg) is Config:
-        return OmegaConf.to_object(cfg)
+        return OmegaConf.to_object(cfg) if resolved is None else from_content(Config, resolved)
     return cfg
+
+
+def from_content(schema: type, content: dict) -> Any:
+    """The dataclass ``schema`` from a structured config's resolved content (plain dicts and lists,
+    already converted to the schema's types by OmegaConf): each nested dataclass, and each element
+    of a list of them, built in turn; every other value as it is (``Any`` and ``Dict`` fields stay
+    plain dicts, as ``OmegaConf.to_object`` leaves them)."""
+    hints = _schema_hints(schema)
+    values = {}
+    for name, value in content.items():
+        kind = hints[name]
+        if value is not None and dataclasses.is_dataclass(kind):
+            value = from_content(kind, value)
+        elif value is not None and typing.get_origin(kind) in (list, List) and dataclasses.is_dataclass(
+                (typing.get_args(kind) or (None,))[0]):
+            value = [from_content(typing.get_args(kind)[0], v) for v in value]
+        else:
+            value = _plain(value)
+        values[name] = value
+    return schema(**values)
+
+
+def _plain(value: Any) -> Any:
+    """A resolved value with its dicts and lists as plain ones, all the way down."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return [_plain(v) for v in value] if isinstance(value, list) else value
+
+
+@functools.cache
+def _schema_hints(schema: type) -> dict[str, Any]:
+    """A schema dataclass's field types, ``Optional[X]`` as ``X``."""
+    hints = {}
+    for name, kind in typing.get_type_hints(schema).items():
+        args = [a for a in typing.get_args(kind) if a is not type(None)]
+        optional = typing.get_origin(kind) is typing.Union and len(args) == 1
+        hints[name] = args[0] if optional else kind
+    return hints
 

@@ -133,8 +133,7 @@ class Simulator:
         ``params`` gives per-trial LO power, NEP or modulation index (:data:`torchladar.scene.SWEEPABLE`).
         The configuration is read once (:func:`~torchladar.config.read_once`), here: the link budget
         and the scene read it too."""
-        validate(cfg)
-        typed = read_once(cfg)
+        typed = read_once(cfg, validate(cfg))
         targets = list(getattr(cfg.scene, "targets", None) or [])
         if targets:  # the point targets of scene.targets: (1, targets) each
             if range_m is None:

@@ -686,7 +686,7 @@ def validate_sim(m: Any, s: Any) -> None:
     limit = getattr(m, "max_runtime_s", None)
     _check(limit is None or (isinstance(limit, (int, float)) and not isinstance(limit, bool) and limit > 0),
            "sim.max_runtime_s", limit, "must be null (no limit) or a run time > 0 s")
-    _check(isinstance(m.seed, int) and m.seed >= 0, "sim.seed", m.seed, "must be an integer >= 0")
+    validate_seed(m)
     validate_objective(getattr(m, "objective", None), getattr(m, "objective_target", None))
     from torchladar.receiver import TAP_NAMES  # noqa: PLC0415
 
@@ -892,21 +892,39 @@ def validate_impairments(i: Any, cfg: Any) -> None:
                "the closed form integrates coherently only (receiver.integration = noncoherent): use beat")
 
 
-def validate(cfg: Any) -> None:
+def validate(cfg: Any) -> "_Resolved | None":
     """Check a composed :class:`~torchladar.config.Config` (or a DictConfig or namespace of one);
-    raise :class:`ConfigError`. A DictConfig already found valid is not checked again (a run
-    validates once, however many of its parts ask). A DictConfig's values are checked on its
-    resolved content (:class:`_Resolved`): a DictConfig lookup costs tens of microseconds, and the
-    checks read several hundred keys."""
+    raise :class:`ConfigError`. Returns a DictConfig's resolved content (:class:`_Resolved`; None
+    for other config objects), which :func:`~torchladar.config.read_once` can build the typed
+    config from. A DictConfig's values are checked on that content: a DictConfig lookup costs
+    tens of microseconds, and the checks read several hundred keys. One already found valid up to
+    its ``sim.seed`` (a seed sweep) is not checked again but for the seed (:func:`validate_seed`):
+    no other check reads it."""
     resolved = _resolved(cfg)
-    key = None if resolved is None else json.dumps(resolved, sort_keys=True, default=repr)
+    key = None if resolved is None else _fingerprint(resolved)
     if key is not None and key in _VALID:
-        return
+        validate_seed(resolved.sim)
+        return resolved
     _validate(cfg, resolved)
     if key is not None:
         _VALID[key] = None
         while len(_VALID) > 64:
             _VALID.pop(next(iter(_VALID)))
+    return resolved
+
+
+def _fingerprint(resolved: "_Resolved") -> str:
+    """The resolved content as one string, without ``sim.seed`` (checked on its own, :func:`validate_seed`)."""
+    sim = resolved.get("sim")
+    if isinstance(sim, dict):
+        resolved = {**resolved, "sim": {k: v for k, v in sim.items() if k != "seed"}}
+    return json.dumps(resolved, sort_keys=True, default=repr)
+
+
+def validate_seed(m: Any) -> None:
+    """``sim.seed``: a finite number (:func:`validate_numbers`), an integer >= 0 (:func:`validate_sim`)."""
+    _finite_in_range("sim.seed", m.seed)
+    _check(isinstance(m.seed, int) and m.seed >= 0, "sim.seed", m.seed, "must be an integer >= 0")
 
 
 class _Resolved(dict):
