@@ -13,6 +13,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 import torchladar.app
 import torchladar.compose
 from torchladar.compose import CONF_DIR
+from torchladar.levels import scene_cache
 
 if os.environ.get("PYTEST_XDIST_WORKER"):  # pytest -n N: N worker processes, one torch thread each
     torch.set_num_threads(1)
@@ -76,6 +77,14 @@ def cfg():
         return compose(["sim.plots=false"] + list(overrides))
 
     return make
+
+
+@pytest.fixture(autouse=True)
+def fresh_scene_cache():
+    """Each test computes its scenes' per-scene values itself (torchladar.levels.scene_cache keeps
+    them across runs in a process: a test that patches a model must not get an earlier test's values)."""
+    scene_cache.clear()
+    yield
 
 
 @pytest.fixture

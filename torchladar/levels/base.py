@@ -29,6 +29,7 @@ from typing import Any, ClassVar
 import torch
 from torch import nn
 
+from torchladar.levels.scene_cache import get_or_make, scene_key
 from torchladar.levels.common import Setup, sampled_bytes_per_trial
 
 
@@ -84,16 +85,25 @@ class Level(nn.Module, ABC):
         """What the level's model is and how exact it is for this scene (``simulation.validity``)."""
         return {}
 
-    def cached(self, name: str, make):
+    def cached(self, name: str, make, across_runs: bool = False, seeded: bool = False):
         """``make()`` for a scene that is the same in every trial chunk, computed once and kept (a
         tensor as a non-persistent buffer). Recomputed on every call for a per-trial scene, and
         while autograd records (``Simulator.run`` does not; a differentiable caller gets a fresh
-        graph each call, so nothing needs resetting between backward passes)."""
+        graph each call, so nothing needs resetting between backward passes).
+
+        ``across_runs``: kept for the later runs of the same scene in this process too
+        (:mod:`~torchladar.levels.scene_cache`: any ``sim.seed`` and ``sim.trials``; ``seeded``:
+        this seed only, for a value drawn from a random stream)."""
         if self.setup.scene.per_trial or torch.is_grad_enabled():
             return make()
         value = getattr(self, name, None)
         if value is None:
-            value = make()
+            key = scene_key(self.setup) if across_runs else None
+            if key is not None:
+                seed = self.setup.sim.seed if seeded else None
+                value = get_or_make((type(self).__name__, name, seed, key), make)
+            else:
+                value = make()
             if isinstance(value, torch.Tensor):
                 self.register_buffer(name, value, persistent=False)
             else:
@@ -129,10 +139,7 @@ class SampledLevel(Level):
 
     @classmethod
     def cached_window_mean(cls, level) -> torch.Tensor:
-        """:meth:`exact_window_mean` of a fast level's setup, computed once and kept as the level's
-        non-persistent buffer (the scene is steady and not differentiated: it never goes stale)."""
-        value = getattr(level, "exact_mean_cache", None)
-        if value is None:
-            value = cls.exact_window_mean(level.setup)
-            level.register_buffer("exact_mean_cache", value, persistent=False)
-        return value
+        """:meth:`exact_window_mean` of a fast level's setup, computed once per scene and kept
+        (:meth:`Level.cached`, across runs: the scene is steady and not differentiated)."""
+        return level.cached(f"exact_mean_{cls.__name__}_cache", lambda: cls.exact_window_mean(level.setup),
+                            across_runs=True)

@@ -282,7 +282,7 @@ class BeatLevel(Level):
         if not per_pulse and span != mine and not su.psd_zero:
             raise ValueError(f"the beat level draws the mean noise of its pulses {mine} at once: "
                              f"it cannot compute pulses {span} on their own")
-        tone = self.cached("tone_cache", lambda: self.tone_bins(scene).to(su.device, su.cdtype))
+        tone = self.cached("tone_cache", lambda: self.tone_bins(scene).to(su.device, su.cdtype), across_runs=True)
         y = tone.unsqueeze(-2)  # (scenes, 1, K)
         if self.impaired(imp, total):
             y = self.impaired_tones(scene, tone, trials, span)

@@ -164,14 +164,18 @@ class RicianLevel(BeatLevel):
         """``E[Y]``: the range-window bins (normalised by n) of the detector's expected output,
         ``(scenes, K)`` complex128, computed once per scene (the pilot and the draws share it);
         for a strong return plus what the ideal detector leaves out (:meth:`exact_correction`)."""
-        mean = self.cached("mean_cache", lambda: self._mean_bins(scene))
+        mean = self._cached_mean(scene)
         if not self.setup.exact_mean:
             return mean
-        return mean + self.cached("correction_cache", lambda: self.exact_correction(scene))
+        return mean + self.cached("correction_cache", lambda: self.exact_correction(scene), across_runs=True)
+
+    def _cached_mean(self, scene) -> torch.Tensor:
+        """:meth:`_mean_bins`, once per scene (the draws and the pilot share it, and so do later runs)."""
+        return self.cached("mean_cache", lambda: self._mean_bins(scene), across_runs=True)
 
     def _spectrum(self, scene) -> torch.Tensor:
         """The noise-free envelope's DFT after the front end, ``(scenes, 1, n)`` complex128, once per scene."""
-        return self.cached("envelope_spectrum_cache", lambda: self.baseband.envelope_spectrum(scene))
+        return self.cached("envelope_spectrum_cache", lambda: self.baseband.envelope_spectrum(scene), across_runs=True)
 
     def _envelope(self, scene) -> torch.Tensor:
         return torch.fft.ifft(self._spectrum(scene))  # s(t), (scenes, 1, n) complex128
@@ -195,8 +199,13 @@ class RicianLevel(BeatLevel):
 
     def noise_scale(self, trials: range, scene) -> torch.Tensor:
         su = self.setup
-        profile = self.closed_form_profile if self.noise_only else lambda: self.pilot_profile(scene)
-        std = self.cached("noise_std_cache", lambda: profile().sqrt().to(su.device))
+
+        def measure():  # the pilot's count and error are kept with its profile (a later run reports them)
+            profile = self.closed_form_profile() if self.noise_only else self.pilot_profile(scene)
+            return profile.sqrt().to(su.device), self.pilot_pulses_taken, self.pilot_error_db
+
+        std, self.pilot_pulses_taken, self.pilot_error_db = self.cached(
+            "noise_cache", measure, across_runs=True, seeded=not self.noise_only)  # the pilot: this seed's
         return std.to(su.dtype).reshape(1, 1, -1)
 
     def pilot_profile(self, scene) -> torch.Tensor:
@@ -260,7 +269,7 @@ class RicianLevel(BeatLevel):
         window, alone = window[:len(trials)], window[len(trials):]
         lpf2 = self.lpf2.cpu().double().clamp_min(1e-12)
         scale = self.n_beat / (2 * len(su.window_bins))
-        model_mean = self.cached("mean_cache", lambda: self._mean_bins(scene)).cpu()  # the pilot's own mean
+        model_mean = self._cached_mean(scene).cpu()  # the pilot's own mean
         squares = self._beat_samples((window - model_mean) / lpf2).square() * scale
         if self.controlled:  # its mean is zero: the mean removal takes the constant E|n|/pi away
             squares = squares - self._beat_samples(alone / lpf2).square() * scale
@@ -268,7 +277,7 @@ class RicianLevel(BeatLevel):
 
     def closed_form_profile(self) -> torch.Tensor:
         """:meth:`noise_only_profile`, computed once per level."""
-        return self.cached("closed_form_cache", self.noise_only_profile)
+        return self.cached("closed_form_cache", self.noise_only_profile, across_runs=True)
 
     def noise_only_profile(self) -> torch.Tensor:
         """The per-sample variance profile at the beat rate, ``(n_beat,)`` float64 [A^2], of the
