@@ -10,7 +10,8 @@ import torch
 from scipy import special, stats  # a runtime dependency: the reference for the closed forms
 
 from torchladar.config import ConfigError
-from torchladar.levels.rician import NOISE_ONLY_BELOW_CNR_DB, rayleigh_correlation, rician_mean
+from torchladar.levels.rician import (NOISE_ONLY_BELOW_CNR_DB, SERIES_BELOW_U, laguerre_half, rayleigh_correlation,
+                                     rician_mean)
 from torchladar.simulator import Simulator
 
 
@@ -23,6 +24,16 @@ def test_the_rician_mean_is_scipys():
     big = torch.tensor([50.0, 1e4], dtype=torch.float64)  # far above threshold: |s| + sigma**2/(4|s|)
     assert torch.allclose(rician_mean(big, torch.tensor(sigma, dtype=torch.float64)), big + sigma**2 / (4 * big),
                           rtol=1e-8)
+
+
+def test_the_laguerre_function_is_scipys_on_both_sides_of_its_series():
+    u = torch.cat([torch.linspace(0.0, 2 * SERIES_BELOW_U, 4001, dtype=torch.float64),
+                   torch.logspace(-12, 3, 301, dtype=torch.float64)])
+    ref = torch.tensor(special.hyp1f1(-0.5, 1.0, -u.numpy()), dtype=torch.float64)
+    assert torch.allclose(laguerre_half(u), ref, rtol=4e-15, atol=0)  # a few ulps: the series and the Bessel form
+    below = u < SERIES_BELOW_U
+    bessel = (1 + u) * torch.special.i0e(u / 2) + u * torch.special.i1e(u / 2)  # what the series replaces
+    assert torch.allclose(laguerre_half(u)[below], bessel[below], rtol=4e-15, atol=0)
 
 
 def test_the_rayleigh_correlation_is_the_hypergeometric_function():

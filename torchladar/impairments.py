@@ -62,6 +62,7 @@ import torch
 from torchladar.config import ImpairmentConfig
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.rng import pulse_span, randn_per_trial
+from torchladar.waveform import phasor
 
 #: random streams of :func:`torchladar.rng.randn_per_trial` (0: receiver noise, 1: the z tap's noise)
 STREAM_SPECKLE = 2
@@ -127,7 +128,7 @@ def pulse_doppler_phase(doppler_hz: float, pulses: int | range, pri_s: float, de
     """``exp(j*2*pi*f_D*p*PRI)`` for ``p = 0..pulses-1`` (or ``p`` in a range), complex128."""
     span = range(pulses) if isinstance(pulses, int) else pulses
     cycles = doppler_hz * pri_s * torch.arange(span.start, span.stop, span.step, dtype=torch.float64, device=device)
-    return torch.polar(torch.ones_like(cycles), 2 * math.pi * (cycles - torch.floor(cycles)))
+    return phasor(2 * math.pi * (cycles - torch.floor(cycles)))
 
 
 # ------------------------------------------------------------------------------ target models
@@ -429,7 +430,7 @@ class ImpairmentModel:
         grid = self.phase_grid(trials, span, range_m, t.device, total_pulses)
         for k in range(len(span)):
             ph = interpolate_phase(grid[:, k], self.pulse_length_s, t)
-            yield k, torch.polar(torch.ones_like(ph), ph).to(dtype)
+            yield k, phasor(ph).to(dtype)
 
     @property
     def phase_noise(self) -> bool:
@@ -518,7 +519,7 @@ class ImpairmentModel:
         grid = self.phase_grids(trials, span, ranges_m, t.device, total_pulses)
         for k in range(len(span)):
             ph = interpolate_phase(grid[:, :, k], self.pulse_length_s, t)
-            yield k, torch.polar(torch.ones_like(ph), ph).to(dtype)
+            yield k, phasor(ph).to(dtype)
 
     def each_target(self, targets: int) -> bool:
         """The levels compute each of the scene's ``targets`` apart, each with its own factor: several targets

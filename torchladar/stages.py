@@ -34,7 +34,7 @@ from torch import nn
 from torchladar.filters import MaskFilter
 from torchladar.signal import Signal
 from torchladar.units import db_to_amplitude
-from torchladar.waveform import ChirpNonlinearity, analytic_chirp, chirp
+from torchladar.waveform import ChirpNonlinearity, analytic_chirp, chirp, phasor
 
 
 def _whole_bins(freq_hz: float, sig: Signal) -> int | None:
@@ -228,7 +228,7 @@ class IQDemodulator(nn.Module):
             spec[..., (sig.n + 1) // 2:] = 0  # analytic signal: keep f > 0, doubled
             spec[..., 1:(sig.n + 1) // 2] *= 2
             xa = torch.fft.ifft(spec)
-            e = xa * torch.polar(torch.ones_like(t), -2 * math.pi * torch.frac(self.if_hz * t)).to(xa.dtype)
+            e = xa * phasor(-2 * math.pi * torch.frac(self.if_hz * t)).to(xa.dtype)
             return Signal.from_samples(e, sig.sample_rate_hz).resample(self.sample_rate_hz)
         return self.band(sig.spectrum(), 0, sig.n, sig.sample_rate_hz)  # whole bins: a slice of the spectrum
 

@@ -181,7 +181,25 @@ def analytic_chirp(t_s: torch.Tensor, start_hz: float, rate_hz_s: float, duratio
                    error: ChirpNonlinearity | None = None) -> torch.Tensor:
     """``exp(j*2*pi*phase(t))`` inside the pulse, 0 outside: the I/Q receiver's reference."""
     phase = chirp_phase_cycles(t_s, start_hz, rate_hz_s, phase_rad, error)
-    return (torch.polar(chirp_gate(t_s, duration_s), 2 * math.pi * phase)).to(dtype)
+    return phasor(2 * math.pi * phase, chirp_gate(t_s, duration_s)).to(dtype)
+
+
+def phasor(angle_rad: torch.Tensor, amplitude: torch.Tensor | float | None = None) -> torch.Tensor:
+    """``amplitude*exp(j*angle)`` of a real angle [rad] (amplitude 1 if None), as ``cos + j*sin``.
+
+    torch's cosine and sine are vectorised on CPU (within 1 ulp, as the SLEEF library's ``u10``
+    functions are); ``torch.polar`` and the exponential of a complex tensor call the scalar
+    ``sincos`` per element, three to four times slower on a 50 000-sample pulse (the same values
+    within that ulp). On CUDA both are fast.
+
+    >>> import math, torch
+    >>> phasor(torch.tensor([0.0, math.pi / 2], dtype=torch.float64), 2.0).real.round(decimals=12)
+    tensor([2., 0.], dtype=torch.float64)
+    """
+    cos, sin = torch.cos(angle_rad), torch.sin(angle_rad)
+    if amplitude is not None:
+        cos, sin = amplitude * cos, amplitude * sin
+    return torch.complex(cos, sin)
 
 
 def modulation_envelope(m: torch.Tensor, modulation_index: float, modulation: str) -> torch.Tensor:

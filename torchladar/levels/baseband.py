@@ -49,7 +49,7 @@ from torchladar.photodetector import HYBRID_SPLIT
 from torchladar.receiver import build_receiver
 from torchladar.rng import randn_per_pulse
 from torchladar.signal import Signal
-from torchladar.waveform import modulation_envelope
+from torchladar.waveform import modulation_envelope, phasor
 
 
 class BasebandLevel(SampledLevel):
@@ -121,12 +121,12 @@ class BasebandLevel(SampledLevel):
         theta = su.if_phase_rad(scene, f_d).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
         if f_d != 0.0:  # the IF at f_IF + f_D
-            x = x * torch.exp(2j * math.pi * torch.frac(f_d * t))
+            x = x * phasor(2 * math.pi * torch.frac(f_d * t))
         dd = self._direct_detection(tr, scene, phase)
         if su.homodyne:  # I and Q each get half of the real term (the LO's DC is outside the homodyne band-pass)
             dd = dd.real * ((1 + 1j) * HYBRID_SPLIT)
         else:
-            dd = dd * torch.exp(-2j * math.pi * torch.frac(s.if_offset_hz * t))
+            dd = dd * phasor(-2 * math.pi * torch.frac(s.if_offset_hz * t))
         return x, dd
 
     def noise_variance_a2(self) -> torch.Tensor:
@@ -203,9 +203,9 @@ class BasebandLevel(SampledLevel):
         a = su.modulation_index(scene)
         cycles, gate = su.transmitted_phase(tr) if phase is None else phase
         phase = 2 * math.pi * cycles
-        one = torch.exp(1j * phase) * gate
+        one = phasor(phase, gate)
         if s.modulation == "field":  # (1 + a*m)^2/(1 + a^2/2), analytic: DC + 2a e^{j psi} + a^2/2 e^{j 2 psi}
-            two = torch.exp(2j * phase) * gate
+            two = phasor(2 * phase, gate)
             dc = (1 + a * a / 2 * gate) / (1 + a * a / 2)
             analytic = dc + (2 * a * one + a * a / 2 * two) / (1 + a * a / 2)
         else:  # 1 + a*m

@@ -62,7 +62,7 @@ from torchladar.levels.passband import IFLevel, window_row
 from torchladar.receiver import dechirp_content_hz, dechirp_rate_hz
 from torchladar.rng import randn_per_pulse, randn_per_trial
 from torchladar.stages import integrate
-from torchladar.waveform import chirp_gate, chirp_stop_hz
+from torchladar.waveform import chirp_gate, chirp_stop_hz, phasor
 
 
 def exact_chain(setup: Setup) -> type:
@@ -177,7 +177,7 @@ class BeatLevel(Level):
             return amp * torch.cos(phase)
         theta = su.if_phase_rad(scene, f_d).reshape(-1, 1)
         amp = a0 * c1 / 2 * self._h(f_d - f_r if f_d != 0.0 else -f_r) * gate
-        x = amp * torch.exp(1j * (phase + theta))
+        x = amp * phasor(phase + theta)
         return x.conj() if su.mirror else x  # the down chirp's dechirped I/Q signal, conjugated (stages.Dechirp)
 
     @property

@@ -39,7 +39,7 @@ from torchladar.levels.common import Setup
 from torchladar.photodetector import lo_field, received_field, square_law, white_noise_spectrum
 from torchladar.receiver import ENVELOPE_TAPS, IQ_TAPS, build_receiver
 from torchladar.signal import Signal
-from torchladar.waveform import modulation_envelope
+from torchladar.waveform import modulation_envelope, phasor
 
 
 class PassbandLevel(SampledLevel):
@@ -385,7 +385,7 @@ class IFLevel(PassbandLevel):
         if not field:
             return cross, target.power_w().to(su.device) * env * env
         doppler = 2 * math.pi * torch.frac(doppler_hz * t)
-        return cross, torch.sqrt(target.power_w().to(su.device)) * env * torch.exp(1j * (doppler + theta))
+        return cross, torch.sqrt(target.power_w().to(su.device)) * env * phasor(doppler + theta)
 
     def target_split(self, scene) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
         """:meth:`PassbandLevel.target_split` at IF: per target its IF term and direct detection
