@@ -34,6 +34,7 @@ from benchmarks.machine import machine, machine_line
 from benchmarks.numpy_baseline import run_baseline
 from torchladar.compose import compose
 from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.levels import scene_cache
 from torchladar.simulator import Simulator
 
 PULSE_LENGTHS_S = (4e-6, 10e-6, 40e-6)
@@ -64,11 +65,13 @@ def draw_scene(rng: random.Random) -> list[str]:
 
 def result(overrides: list[str], fidelity: str, trials: int, seed: int, repeats: int = 1) -> tuple[dict, float, str]:
     """One run's results, its time (building the simulator and running it; the fastest of
-    ``repeats`` identical runs, as timings on a shared machine are only ever slowed) and its level."""
+    ``repeats`` identical runs, as timings on a shared machine are only ever slowed, each the scene's
+    first run: nothing kept from the one before, torchladar/levels/scene_cache.py) and its level."""
     cfg = compose(overrides + [f"sim.fidelity={fidelity}", f"sim.trials={trials}", f"sim.seed={seed}",
                                "sim.plots=false", "sim.device=cpu"])
     best = math.inf
     for _ in range(repeats):
+        scene_cache.clear()
         start = time.perf_counter()
         sim = Simulator.from_config(cfg)
         out = sim.run(progress=False)

@@ -28,6 +28,7 @@ import torch
 
 from benchmarks.machine import machine
 from torchladar.compose import compose
+from torchladar.levels import scene_cache
 from torchladar.simulator import Simulator
 
 SHORT = ["system.pulse_length_s=4e-6", "system.pri_s=10e-6", "scene.gate_m=599990", "sim.plots=false"]
@@ -110,6 +111,7 @@ def timed(overrides: list[str], device: str) -> float:
     cfg = compose(overrides + [f"sim.device={device}", "sim.plots=false", f"sim.max_memory_gb={memory_gb(device)}"])
     Simulator.from_config(compose(overrides[:-2] + ["sim.trials=2", "sim.pulses=2", f"sim.device={device}",
                                                     "sim.plots=false"])).run(progress=False)  # warm-up
+    scene_cache.clear()  # the timed run computes its scene's values (torchladar/levels/scene_cache.py)
     if device == "cuda":
         torch.cuda.synchronize()
     start = time.perf_counter()

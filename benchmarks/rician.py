@@ -34,6 +34,7 @@ from benchmarks.machine import machine, machine_line
 from benchmarks.numpy_baseline import run_baseline
 from torchladar.compose import compose
 from torchladar.estimation import GUARD_BINS, power_spectrum
+from torchladar.levels import scene_cache
 from torchladar.simulator import Simulator
 from torchladar.units import dbm_to_watts
 
@@ -212,19 +213,25 @@ def speed(quick: bool) -> list[dict]:
         if scene not in warm:  # one untimed run of the scene's first case: imports, the reference configuration
             run(overrides, "rician", trials, pulses)  # auto compares with, the first full-size run's allocations
             warm.add(scene)
-        best = math.inf
-        for rep in range(3):
-            cfg = configure(overrides, "rician", trials, pulses, seed=rep)  # composing the config is not timed
-            start = time.perf_counter()
-            out = Simulator.from_config(cfg).run(progress=False)
-            best = min(best, time.perf_counter() - start)
-        per = best / (trials * pulses)
-        rows.append({"scene": scene, "trials": trials, "pulses": pulses, "ensemble_pulses": trials * pulses,
-                     "mean": out.results["validity"]["mean"],
-                     "seconds": best, "per_pulse_s": per, "numpy_per_pulse_s": numpy_per_pulse,
-                     "speedup": numpy_per_pulse / per})
-        print(f"rician, {scene}, {trials} x {pulses} pulses: {per * 1e6:.1f} us/pulse, NumPy "
-              f"{numpy_per_pulse * 1e3:.1f} ms/pulse: {numpy_per_pulse / per:.0f}x", flush=True)
+        row = {"scene": scene, "trials": trials, "pulses": pulses, "ensemble_pulses": trials * pulses,
+               "numpy_per_pulse_s": numpy_per_pulse}
+        for start in ("cold", "warm"):
+            best = math.inf
+            for rep in range(3):
+                scene_cache.clear()
+                if start == "warm":  # the scene's values kept by a run of another seed (the pilot is per seed)
+                    run(overrides, "rician", trials, pulses, seed=100 + rep)
+                cfg = configure(overrides, "rician", trials, pulses, seed=rep)  # composing the config is not timed
+                begin = time.perf_counter()
+                out = Simulator.from_config(cfg).run(progress=False)
+                best = min(best, time.perf_counter() - begin)
+            per = best / (trials * pulses)
+            row.update({f"{start}_seconds": best, f"{start}_per_pulse_s": per, f"{start}_speedup": numpy_per_pulse / per})
+            print(f"rician, {scene}, {trials} x {pulses} pulses, {start}: {per * 1e6:.1f} us/pulse, NumPy "
+                  f"{numpy_per_pulse * 1e3:.1f} ms/pulse: {numpy_per_pulse / per:.0f}x", flush=True)
+        row["mean"] = out.results["validity"]["mean"]
+        rows.append(row)
+    scene_cache.clear()
     return rows
 
 
@@ -348,30 +355,40 @@ def markdown(result: dict) -> str:
 
 def speed_lines(rows: list[dict]) -> list[str]:
     """The speed section: what is timed, the fixed cost per scene (the whole run of the smallest and
-    of the largest ensemble, measured) and the table."""
+    of the largest ensemble, measured) and the table, a scene's first run (cold) and a later run of it
+    (warm: its per-scene values kept, torchladar/levels/scene_cache.py)."""
     by_scene: dict[str, list[dict]] = {}
     for r in rows:
         by_scene.setdefault(r["scene"], []).append(r)
-    fixed = "; ".join(f"{scene}: {rs[0]['seconds'] * 1e3:.1f} ms at {rs[0]['trials']} x {rs[0]['pulses']}, "
-                      f"{rs[-1]['seconds'] * 1e3:.1f} ms at {rs[-1]['trials']} x {rs[-1]['pulses']}"
+    fixed = "; ".join(f"{scene}: {rs[0]['cold_seconds'] * 1e3:.1f} ms cold and {rs[0]['warm_seconds'] * 1e3:.1f} ms "
+                      f"warm at {rs[0]['trials']} x {rs[0]['pulses']}, {rs[-1]['cold_seconds'] * 1e3:.1f} and "
+                      f"{rs[-1]['warm_seconds'] * 1e3:.1f} ms at {rs[-1]['trials']} x {rs[-1]['pulses']}"
                       for scene, rs in by_scene.items())
     lines = ["## Speed (one torch thread)", "",
              "The whole run (building the simulator and the level, the pilot included; composing the config "
              "not) over trials x pulses, best of 3 after one untimed run of each scene, against the NumPy/SciPy "
              "float64 chain's time per pulse measured "
-             "in the same process (its first 2 pulses, the deterministic part included, best of 3). *mean*: where the "
-             "level's mean comes from: its model, or for a return strong enough that the model's deterministic "
-             "error could reach 1 % of the noise floor (256 pulses at -72 dBm) the exact chain (the if level once "
-             "without noise, a 400 000-sample pulse: most of that scene's time).", "",
+             "in the same process (its first 2 pulses, the deterministic part included, best of 3). *cold*: the "
+             "scene's first run in the process, computing everything. *warm*: a run of a scene that an earlier run "
+             "with another `sim.seed` computed (a seed sweep, a data loader drawing ensemble after ensemble): its "
+             "per-scene values are kept (`torchladar/levels/scene_cache.py`: the mean, the exact chain's correction, "
+             "the closed-form profile; the pilot is drawn again, it is per seed), bitwise the same results. *mean*: "
+             "where the level's mean comes from: its model, or for a return strong enough that the model's "
+             "deterministic error could reach 1 % of the noise floor (256 pulses at -72 dBm) the exact chain (the if "
+             "level once without noise, a 400 000-sample pulse: most of that scene's cold time).", "",
              "The cost is fixed per scene; the pulses' draws add little to it. The whole run, measured: "
-             f"{fixed}. It is validating and reading the configuration, building the level, the mean (one "
+             f"{fixed}. Cold, it is validating and reading the configuration, building the level, the mean (one "
              "50 000-sample float64 pulse of the complex envelope, its Rician mean through the stages) and the noise "
-             "profile (the closed form, or the pilot), each once per scene; a run caches nothing for the next.", "",
-             "| scene | trials x pulses | mean | per pulse | NumPy per pulse | speed-up |",
-             "| --- | --- | --- | ---: | ---: | ---: |"]
+             "profile (the closed form, or the pilot), each once per scene; warm, the configuration, the level and "
+             "the pilot.", "",
+             "| scene | trials x pulses | mean | cold per pulse | cold speed-up | warm per pulse | warm speed-up | "
+             "NumPy per pulse |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['trials']} x {r['pulses']} | {r.get('mean', '-')} | "
-                     f"{r['per_pulse_s'] * 1e6:.1f} us | {r['numpy_per_pulse_s'] * 1e3:.1f} ms | {r['speedup']:.0f}x |")
+                     f"{r['cold_per_pulse_s'] * 1e6:.1f} us | {r['cold_speedup']:.0f}x | "
+                     f"{r['warm_per_pulse_s'] * 1e6:.1f} us | {r['warm_speedup']:.0f}x | "
+                     f"{r['numpy_per_pulse_s'] * 1e3:.1f} ms |")
     return lines
 
 

@@ -10,6 +10,7 @@ from typing import Any, Callable
 
 import torch
 
+from torchladar.levels import scene_cache
 from torchladar.rng import randn_per_trial
 from torchladar.simulator import Simulator
 
@@ -47,7 +48,9 @@ class Sampler:
         self.wait_left -= spent
 
     def sample(self, fn: Callable[[], Any]) -> tuple[float, float, Any]:
-        """(seconds, other processes' load in cores, fn's return value)."""
+        """(seconds, other processes' load in cores, fn's return value). Each sample is its scene's first
+        run: nothing is kept from the previous one (torchladar/levels/scene_cache.py)."""
+        scene_cache.clear()
         self.wait_quiet()
         self._sync()
         c0 = cpu_snapshot()
