@@ -173,7 +173,7 @@ def runtime_s(sim: Any) -> float:
     total = trials * pulses * n * SECONDS_PER_SAMPLE[sim.fidelity] * incoherent_modes(cfg.system)  # a level per mode
     if sim.fidelity == "rician":  # the pilot: single pulses of the baseband chain (pairs with its control variate)
         pairs = 2 if getattr(level, "controlled", False) else 1
-        total += pairs * level.pilot_pulses * level.baseband.n * SECONDS_PER_SAMPLE["baseband"]
+        total += pairs * level.pilot_pulses * level.pilot_samples * SECONDS_PER_SAMPLE["baseband"]
     return float(total)
 
 

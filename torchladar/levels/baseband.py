@@ -60,7 +60,7 @@ class BasebandLevel(SampledLevel):
         s, sim, rcv = setup.system, setup.sim, setup.cfg.receiver
         self.envelope = rcv.detector == "envelope"
         self.sample_rate_hz = float(sim.baseband_sample_rate_hz)
-        self.n = round(setup.window_s * self.sample_rate_hz)  # the processed window (T, or T_w of a longer pulse)
+        self.n = self.samples_per_pulse(setup)
         self.dft_length = self.n
         nu = torch.fft.fftfreq(self.n, d=1.0 / self.sample_rate_hz, dtype=torch.float64)
         self.register_buffer("response", setup.baseband_response(nu, with_bpf2=self.envelope).to(setup.device),
@@ -77,6 +77,11 @@ class BasebandLevel(SampledLevel):
         self.receiver = build_receiver(setup.cfg, input_rate_hz=self.sample_rate_hz, n=self.n, sweep=setup.sweep,
                                        domain="baseband").to(setup.device)
         self.tap_names = self.available_taps(rcv.detector)
+
+    @staticmethod
+    def samples_per_pulse(setup: Setup) -> int:
+        """The samples of the processed window (T, or T_w of a longer pulse) at ``sim.baseband_sample_rate_hz``."""
+        return round(setup.window_s * float(setup.sim.baseband_sample_rate_hz))
 
     @classmethod
     def available_taps(cls, detector: str) -> tuple[str, ...]:

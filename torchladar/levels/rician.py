@@ -174,10 +174,7 @@ class RicianLevel(BeatLevel):
             raise ConfigError("sim.fidelity = 'rician' is invalid for a per-trial scene (a batch sweep, per-trial "
                               "ranges or powers): its noise profile is one per scene; use baseband")
         super().__init__(setup)
-        # the exact chain (its receiver, its mean and its pilot) for single pulses: the pilot draws
-        # one pulse per pilot trial from its own stream, whatever the run's pulses
-        self.baseband = BasebandLevel(setup)
-        self.baseband.noise_stream = STREAM_PILOT
+        self._baseband: BasebandLevel | None = None  # built when first needed (:attr:`baseband`)
         # P pulses of n_beat samples estimate the mean noise level to sqrt(2/(P*n_beat)) (chi-square)
         auto = math.ceil(2 / (self.n_beat * (PILOT_ERROR_DB / (10 / math.log(10))) ** 2))
         self.pilot_pulses = int(setup.sim.pilot_pulses or max(auto, 4))
@@ -187,6 +184,21 @@ class RicianLevel(BeatLevel):
         self.cnr_db = scene_cnr_db(setup.cfg, float(setup.scene.total_power_w().reshape(-1)[0]))
         self.noise_only = self.cnr_db <= NOISE_ONLY_BELOW_CNR_DB
         self.controlled = not self.noise_only and self.cnr_db <= CONTROL_BELOW_CNR_DB
+
+    @property
+    def baseband(self) -> BasebandLevel:
+        """The exact chain (its receiver, its mean and its pilot) for single pulses: the pilot draws one
+        pulse per pilot trial from its own stream, whatever the run's pulses. Built when first needed:
+        a run that finds its scene's values kept (:mod:`~torchladar.levels.scene_cache`) needs none."""
+        if self._baseband is None:
+            self._baseband = BasebandLevel(self.setup)
+            self._baseband.noise_stream = STREAM_PILOT
+        return self._baseband
+
+    @property
+    def pilot_samples(self) -> int:
+        """The samples of one pilot pulse (the baseband chain's)."""
+        return BasebandLevel.samples_per_pulse(self.setup)
 
     def tone_bins(self, scene) -> torch.Tensor:
         """``E[Y]``: the range-window bins (normalised by n) of the detector's expected output,
@@ -339,12 +351,12 @@ class RicianLevel(BeatLevel):
 
     def plan(self) -> list[dict[str, Any]]:
         rows = super().plan()
-        su, bb = self.setup, self.baseband
+        su = self.setup
         for row in rows:
             if row["stage"] == "beat_tone":
                 extra = (" plus the exact chain's deterministic correction (the if level noise-free)"
                          if su.exact_mean else "")
-                row.update(rate_hz=bb.sample_rate_hz, note="exact mean: the Rician mean E|x|/pi of the baseband "
+                row.update(rate_hz=float(su.sim.baseband_sample_rate_hz), note="exact mean: the Rician mean E|x|/pi of the baseband "
                            f"envelope through LPF1, dechirp, LPF2{extra}; bins of the range window only; once per scene")
             if row["stage"] == "noise" and not su.psd_zero:
                 how = (f"the noise-only closed form (CNR {self.cnr_db:.1f} dB)" if self.noise_only else
