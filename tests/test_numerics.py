@@ -10,7 +10,7 @@ import torch
 from torchladar.signal import Signal
 from torchladar.simulator import Simulator
 from torchladar.stages import CoherentIntegration, MeanRemoval
-from torchladar.waveform import chirp, chirp_phase_cycles
+from torchladar.waveform import chirp, chirp_phase_cycles, phasor
 
 
 def test_chirp_phase_in_float64_cycles_survives_a_millisecond_pulse():
@@ -94,3 +94,11 @@ def test_brickwall_masks_do_not_leak_a_huge_dc_into_the_band():
     tone = 1e-9 * torch.cos(2 * math.pi * 600e6 * t)
     y = MaskFilter(160e6, 1.06e9)(7e-4 + tone, fs)
     assert float((y - tone).abs().max()) < 1e-18
+
+
+def test_the_vectorised_phasor_is_polar_to_an_ulp():
+    """waveform.phasor (cos + j*sin, vectorised) against torch.polar (scalar sincos), float64."""
+    phi = torch.rand(100_000, dtype=torch.float64, generator=torch.Generator().manual_seed(1)) * 2 * math.pi
+    amplitude = torch.rand(100_000, dtype=torch.float64, generator=torch.Generator().manual_seed(2)) * 1e-6
+    assert (phasor(phi) - torch.polar(torch.ones_like(phi), phi)).abs().max() <= 2.3e-16  # one ulp of 1
+    assert ((phasor(phi, amplitude) - torch.polar(amplitude, phi)).abs() <= 2.3e-16 * amplitude).all()
