@@ -10,7 +10,7 @@ import math
 import pytest
 
 from torchladar.app import compose
-from torchladar.config import ConfigError
+from torchladar.config import ConfigError, targets_override
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.levels.auto import choose, uncovered_options
 from torchladar.simulator import Simulator
@@ -63,9 +63,9 @@ def test_resolution_of_the_window(cells, peaks):
     whole pulse's c/(2B) here): two targets 2 such cells apart are two peaks, half a cell one."""
     cell = C / (2 * K_HZ_S * TW)
     r1 = on_bin_m(15, TW)
-    items = f"{{range_m:{r1!r},input_power_dbm:-70}},{{range_m:{r1 + cells * cell!r},input_power_dbm:-70,phase_rad:1.5708}}"
-    out = Simulator.from_config(make(*QUIET, *WINDOW, "sim.fidelity=baseband", f"scene.targets=[{items}]")).run(
-        progress=False)
+    targets = targets_override(dict(range_m=r1, input_power_dbm=-70),
+                               dict(range_m=r1 + cells * cell, input_power_dbm=-70, phase_rad=1.5708))
+    out = Simulator.from_config(make(*QUIET, *WINDOW, "sim.fidelity=baseband", targets)).run(progress=False)
     assert _maxima(out.spectrum) == peaks
     assert cell == pytest.approx(2 * C / (2 * 260e6))
 

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from torchladar.app import compose
-from torchladar.config import ConfigError
+from torchladar.config import ConfigError, targets_override
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.levels.auto import choose, uncovered_options
 from torchladar.levels.common import Setup
@@ -96,8 +96,9 @@ def test_resolution(separation_cells, peaks):
     base = make(*FMCW, *QUIET, "receiver=iq", "sim.fidelity=baseband")
     r1 = on_bin_range_m(base, 15.0)
     r2 = r1 + separation_cells * RESOLUTION_M
-    items = f"{{range_m:{r1!r},input_power_dbm:-70,phase_rad:0.0}},{{range_m:{r2!r},input_power_dbm:-70,phase_rad:1.5708}}"
-    out = run(make(*FMCW, *QUIET, "receiver=iq", "sim.fidelity=baseband", f"scene.targets=[{items}]"))
+    targets = targets_override(dict(range_m=r1, input_power_dbm=-70, phase_rad=0.0),
+                               dict(range_m=r2, input_power_dbm=-70, phase_rad=1.5708))
+    out = run(make(*FMCW, *QUIET, "receiver=iq", "sim.fidelity=baseband", targets))
     assert _maxima(out.spectrum) == peaks
 
 

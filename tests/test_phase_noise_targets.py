@@ -12,10 +12,9 @@ import pytest
 import torch
 
 from torchladar import impairments as imp
-from torchladar.config import ConfigError
+from torchladar.config import ConfigError, targets_override
 from torchladar.simulator import Simulator
 from test_chain import on_bin_range_m
-from tools.doppler_numbers import targets
 from tools.targets_numbers import coherence, phase_lines
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.dtype=float64"]
@@ -54,7 +53,7 @@ def test_one_target_listed_is_the_plain_scene_bitwise(short_cfg, level, detector
     base = [f"receiver.detector={detector}", f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=3",
             "sim.dtype=float64", "impairments.laser_linewidth_hz=2e4"]
     r = on_bin_range_m(short_cfg(*base), 17.3)
-    listed = spectrum(short_cfg(*base, targets(dict(range_m=r, input_power_dbm=-95.0, phase_rad=0.7))))
+    listed = spectrum(short_cfg(*base, targets_override(dict(range_m=r, input_power_dbm=-95.0, phase_rad=0.7))))
     plain = spectrum(short_cfg(*base, f"scene.range_m={r!r}", "scene.input_power_dbm=-95.0", "scene.phase_rad=0.7"))
     assert torch.equal(listed, plain)
 
@@ -101,7 +100,7 @@ def test_each_target_is_rotated_by_its_own_delays_phase(short_cfg):
     c = short_cfg(*base)
     items = [dict(range_m=on_bin_range_m(c, b), input_power_dbm=p, phase_rad=ph)
              for b, p, ph in ((12.0, -80.0, 0.0), (20.0, -83.0, 1.0), (33.0, -81.0, 2.5))]
-    sim = Simulator.from_config(short_cfg(*base, targets(*items)))
+    sim = Simulator.from_config(short_cfg(*base, targets_override(*items)))
     got = sim.run(progress=False).spectrum
     su, level = sim.setup, sim.level
     t = torch.arange(level.dft_length, dtype=torch.float64) / level.tone_rate_hz
@@ -125,9 +124,9 @@ def test_two_targets_at_one_range_are_one_target_of_their_summed_field(short_cfg
     p1, p2, t1, t2 = 1e-11, 4e-12, 0.3, 1.9
     field = math.sqrt(p1) * complex(math.cos(t1), math.sin(t1)) + math.sqrt(p2) * complex(math.cos(t2), math.sin(t2))
     dbm = lambda p: 10 * math.log10(p / 1e-3)  # noqa: E731
-    pair = spectrum(short_cfg(*base, targets(dict(range_m=r, input_power_dbm=dbm(p1), phase_rad=t1),
+    pair = spectrum(short_cfg(*base, targets_override(dict(range_m=r, input_power_dbm=dbm(p1), phase_rad=t1),
                                              dict(range_m=r, input_power_dbm=dbm(p2), phase_rad=t2))))
-    summed = spectrum(short_cfg(*base, targets(
+    summed = spectrum(short_cfg(*base, targets_override(
         dict(range_m=r, input_power_dbm=dbm(abs(field) ** 2), phase_rad=math.atan2(field.imag, field.real)),
         dict(range_m=r, input_power_dbm=-300.0))))
     assert float((pair - summed).abs().max() / summed.abs().max()) < bound
@@ -147,8 +146,8 @@ def test_two_targets_with_phase_noise_at_every_level_match_passband(short_cfg, d
     c = short_cfg(*base)
     items = [dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-80.0),
              dict(range_m=on_bin_range_m(c, 19.7), input_power_dbm=-86.0, phase_rad=1.0, velocity_m_s=0.01)]
-    pb = spectrum(short_cfg(*base, targets(*items), "sim.fidelity=passband"))
-    other = spectrum(short_cfg(*base, targets(*items), f"sim.fidelity={level}"))
+    pb = spectrum(short_cfg(*base, targets_override(*items), "sim.fidelity=passband"))
+    other = spectrum(short_cfg(*base, targets_override(*items), f"sim.fidelity={level}"))
     assert float((other - pb).abs().max() / pb.abs().max()) < bound
 
 
@@ -174,7 +173,7 @@ def test_chunks_of_trials_and_pulses_draw_the_run_s_phases(short_cfg, level, mem
     base = [*IQ, f"sim.fidelity={level}", "sim.trials=4", "sim.pulses=4", "impairments.laser_linewidth_hz=5e4",
             "receiver.integration=noncoherent", "receiver.estimator=parabolic"]
     c = short_cfg(*base)
-    two = targets(dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-90.0),
+    two = targets_override(dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-90.0),
                   dict(range_m=on_bin_range_m(c, 25.0), input_power_dbm=-93.0, phase_rad=1.0))
     one = Simulator.from_config(short_cfg(*base, two))
     batched = one.run(progress=False).spectrum
@@ -199,7 +198,7 @@ def test_in_the_envelope_two_targets_phase_noise_does_not_cancel(short_cfg):
              dict(range_m=on_bin_range_m(c, 19.7), input_power_dbm=-80.0, phase_rad=1.0)]
     change = []
     for scene in (items[:1], items):
-        y = {lw: spectrum(short_cfg(*base, targets(*scene), f"impairments.laser_linewidth_hz={lw}")) for lw in ("1e-3", "2e6")}
+        y = {lw: spectrum(short_cfg(*base, targets_override(*scene), f"impairments.laser_linewidth_hz={lw}")) for lw in ("1e-3", "2e6")}
         change.append(float((y["2e6"] - y["1e-3"]).abs().max() / y["1e-3"].abs().max()))
     assert change[1] > 2 * change[0]
 
@@ -209,7 +208,7 @@ def test_the_envelope_beat_still_refuses_several_targets(short_cfg):
     model, with or without phase noise."""
     base = ["receiver.detector=envelope", "sim.fidelity=beat", "impairments.laser_linewidth_hz=5e3"]
     c = short_cfg(*base)
-    two = targets(dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-80.0),
+    two = targets_override(dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-80.0),
                   dict(range_m=on_bin_range_m(c, 19.7), input_power_dbm=-86.0))
     with pytest.raises(ConfigError, match="scene.targets"):
         Simulator.from_config(short_cfg(*base, two))

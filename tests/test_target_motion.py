@@ -10,11 +10,11 @@ import math
 import pytest
 import torch
 
-from torchladar.config import ConfigError
+from torchladar.config import ConfigError, targets_override
 from torchladar.impairments import ImpairmentModel, target_streams
 from torchladar.simulator import Simulator
 from test_chain import on_bin_range_m
-from tools.doppler_numbers import SHIFT_PLATFORM_M_S, beat_peaks, beat_shifts, doppler_map, targets
+from tools.doppler_numbers import SHIFT_PLATFORM_M_S, beat_peaks, beat_shifts, doppler_map
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.dtype=float64"]
 
@@ -35,8 +35,8 @@ def test_one_targets_own_keys_are_the_impairments_keys_bitwise(short_cfg, level,
     base = ["receiver.detector=iq", f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=4", "sim.dtype=float64",
             "impairments.speckle_correlation=0.5", "impairments.rician_k=2.0"]
     r = on_bin_range_m(short_cfg(*base), 17.3)
-    own = spectrum(short_cfg(*base, targets(dict(range_m=r, input_power_dbm=-95.0, velocity_m_s=0.004, model=model))))
-    common = spectrum(short_cfg(*base, targets(dict(range_m=r, input_power_dbm=-95.0)),
+    own = spectrum(short_cfg(*base, targets_override(dict(range_m=r, input_power_dbm=-95.0, velocity_m_s=0.004, model=model))))
+    common = spectrum(short_cfg(*base, targets_override(dict(range_m=r, input_power_dbm=-95.0)),
                                 "impairments.target_velocity_m_s=0.004", f"impairments.target={model}"))
     assert torch.equal(own, common)
 
@@ -88,7 +88,7 @@ def test_each_targets_speckle_has_unit_power_and_is_independent(short_cfg):
     standard errors of 0); a glint target beside them keeps |g| = 1 in every trial and pulse."""
     items = [dict(range_m=600000.0 + 3 * i, input_power_dbm=-90.0, model=m)
              for i, m in enumerate(("speckle", "speckle", "glint"))]
-    c = short_cfg("receiver.detector=iq", "sim.pulses=4", targets(*items))
+    c = short_cfg("receiver.detector=iq", "sim.pulses=4", targets_override(*items))
     imp = ImpairmentModel.from_config(c)
     assert imp.per_target and imp.target_models == ("speckle", "speckle", "glint")
     trials = 4000
@@ -117,7 +117,7 @@ def test_a_glint_target_beside_a_speckle_target_keeps_a_constant_amplitude(short
     c = short_cfg(*base)
     bins = (12.0, 32.0)
     items = [dict(range_m=on_bin_range_m(c, b), input_power_dbm=-85.0, model=m) for b, m in zip(bins, ("glint", "speckle"))]
-    y = spectrum(short_cfg(*base, targets(*items)))
+    y = spectrum(short_cfg(*base, targets_override(*items)))
     first = Simulator.from_config(c).setup.window_bins.start
     power = y.abs().square()
     glint, speckle = (power[:, int(b) - first] for b in bins)
@@ -131,7 +131,7 @@ def test_several_targets_results_do_not_depend_on_the_chunking(short_cfg):
     as single trials, and with a memory limit that splits them, are the same."""
     items = [dict(range_m=600000.0, input_power_dbm=-90.0, model="speckle", velocity_m_s=0.01),
              dict(range_m=600004.0, input_power_dbm=-92.0, model="mixture", velocity_m_s=-0.02)]
-    base = ["receiver.detector=iq", "sim.fidelity=baseband", "sim.trials=5", "sim.pulses=3", targets(*items)]
+    base = ["receiver.detector=iq", "sim.fidelity=baseband", "sim.trials=5", "sim.pulses=3", targets_override(*items)]
     one = Simulator.from_config(short_cfg(*base))
     batched = one.run(progress=False).spectrum
     looped = torch.cat([one.run_chunk(range(i, i + 1))[0] for i in range(5)])
@@ -150,8 +150,8 @@ def test_two_moving_targets_at_every_iq_level_match_passband(short_cfg, level, b
     c = short_cfg(*base)
     items = [dict(range_m=on_bin_range_m(c, 12.3), input_power_dbm=-80.0, velocity_m_s=0.02, model="glint"),
              dict(range_m=on_bin_range_m(c, 19.7), input_power_dbm=-86.0, velocity_m_s=-0.05, phase_rad=1.0)]
-    pb = spectrum(short_cfg(*base, targets(*items), "sim.fidelity=passband"))
-    other = spectrum(short_cfg(*base, targets(*items), f"sim.fidelity={level}"))
+    pb = spectrum(short_cfg(*base, targets_override(*items), "sim.fidelity=passband"))
+    other = spectrum(short_cfg(*base, targets_override(*items), f"sim.fidelity={level}"))
     assert float((other - pb).abs().max() / pb.abs().max()) < bound
 
 
@@ -161,25 +161,25 @@ TWO = [dict(range_m=600000.0, input_power_dbm=-90.0), dict(range_m=600003.0, inp
 
 
 @pytest.mark.parametrize("overrides, match", [
-    ([targets(*TWO), "impairments.target=speckle"], r"scene\.targets\[k\]\.model"),
-    ([targets(*TWO), "impairments.target_velocity_m_s=0.01"], r"scene\.targets\[k\]\.velocity_m_s"),
-    ([targets(*TWO), "impairments.platform_velocity_m_s=0.001", "sim.fidelity=rician", "receiver.detector=envelope"],
+    ([targets_override(*TWO), "impairments.target=speckle"], r"scene\.targets\[k\]\.model"),
+    ([targets_override(*TWO), "impairments.target_velocity_m_s=0.01"], r"scene\.targets\[k\]\.velocity_m_s"),
+    ([targets_override(*TWO), "impairments.platform_velocity_m_s=0.001", "sim.fidelity=rician", "receiver.detector=envelope"],
      r"sim\.fidelity = 'rician'.*impairments\.platform_velocity_m_s"),
-    ([targets(dict(TWO[0], velocity_m_s=0.01)), "impairments.target_velocity_m_s=0.01"],
+    ([targets_override(dict(TWO[0], velocity_m_s=0.01)), "impairments.target_velocity_m_s=0.01"],
      r"scene\.targets\[0\]\.velocity_m_s and impairments\.target_velocity_m_s"),
-    ([targets(dict(TWO[0], model="glint")), "impairments.target=speckle"], r"scene\.targets\[0\]\.model and"),
-    ([targets(dict(TWO[0], velocity_m_s=0.01)), "sim.fidelity=budget"], r"sim\.fidelity = 'budget'"),
-    ([targets(dict(TWO[0], velocity_m_s=0.01)), "sim.fidelity=rician", "receiver.detector=envelope"],
+    ([targets_override(dict(TWO[0], model="glint")), "impairments.target=speckle"], r"scene\.targets\[0\]\.model and"),
+    ([targets_override(dict(TWO[0], velocity_m_s=0.01)), "sim.fidelity=budget"], r"sim\.fidelity = 'budget'"),
+    ([targets_override(dict(TWO[0], velocity_m_s=0.01)), "sim.fidelity=rician", "receiver.detector=envelope"],
      r"scene\.targets\[0\]\.velocity_m_s"),
-    ([targets(dict(TWO[0], velocity_m_s=0.01)), "sim.fidelity=beat", "receiver.detector=envelope"],
+    ([targets_override(dict(TWO[0], velocity_m_s=0.01)), "sim.fidelity=beat", "receiver.detector=envelope"],
      r"scene\.targets\[0\]\.velocity_m_s .*'beat'"),
-    ([targets(dict(TWO[0], model="speckle")), "system.receiver_modes=4", "system.mode_combining=incoherent",
+    ([targets_override(dict(TWO[0], model="speckle")), "system.receiver_modes=4", "system.mode_combining=incoherent",
       "receiver.estimator=parabolic"],
      r"scene\.targets\[0\]\.model"),
-    ([targets(dict(TWO[0], velocity_m_s=float("nan")))], r"scene\.targets\[0\]\.velocity_m_s"),
-    ([targets(dict(TWO[0], velocity_m_s=1e7))], r"scene\.targets\[0\]\.velocity_m_s"),
-    ([targets(dict(TWO[0], model="rayleigh"))], r"scene\.targets\[0\]\.model"),
-    ([targets(TWO[0], dict(TWO[1], velocity_m_s=1000.0)), "receiver.detector=iq"], r"scene\.targets\[1\]\.velocity_m_s"),
+    ([targets_override(dict(TWO[0], velocity_m_s=float("nan")))], r"scene\.targets\[0\]\.velocity_m_s"),
+    ([targets_override(dict(TWO[0], velocity_m_s=1e7))], r"scene\.targets\[0\]\.velocity_m_s"),
+    ([targets_override(dict(TWO[0], model="rayleigh"))], r"scene\.targets\[0\]\.model"),
+    ([targets_override(TWO[0], dict(TWO[1], velocity_m_s=1000.0)), "receiver.detector=iq"], r"scene\.targets\[1\]\.velocity_m_s"),
 ])
 def test_what_the_per_target_keys_cannot_do_is_refused_by_name(cfg, overrides, match):
     with pytest.raises(ConfigError, match=match):
@@ -189,10 +189,10 @@ def test_what_the_per_target_keys_cannot_do_is_refused_by_name(cfg, overrides, m
 def test_auto_runs_a_level_that_models_each_targets_doppler(cfg):
     """The envelope receiver, one target with its own velocity: auto does not take beat, rician or the
     budget (they refuse the per-target keys); the I/Q receiver may take beat."""
-    one = targets(dict(range_m=600000.0, input_power_dbm=-95.0, velocity_m_s=0.001))
+    one = targets_override(dict(range_m=600000.0, input_power_dbm=-95.0, velocity_m_s=0.001))
     sim = Simulator.from_config(cfg("sim.fidelity=auto", "sim.trials=2", "sim.pulses=2", one))
     assert sim.fidelity in ("baseband", "if", "passband")
-    two = targets(dict(range_m=600000.0, input_power_dbm=-95.0, velocity_m_s=0.001),
+    two = targets_override(dict(range_m=600000.0, input_power_dbm=-95.0, velocity_m_s=0.001),
                   dict(range_m=600003.0, input_power_dbm=-95.0, velocity_m_s=-0.002))
     sim = Simulator.from_config(cfg("sim.fidelity=auto", "receiver.detector=iq", "sim.trials=2", "sim.pulses=2", two))
     assert sim.fidelity in ("beat", "baseband", "if", "passband") and sim.setup.impairments.per_target

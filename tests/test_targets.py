@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 import torch
 
-from torchladar.config import ConfigError
+from torchladar.config import ConfigError, targets_override
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.scene import Scene
 from torchladar.simulator import Simulator
@@ -24,9 +24,8 @@ CELL_M = SPEED_OF_LIGHT_M_S / (2 * 260e6)  # the range resolution c/(2B): one DF
 def two_targets(cfg, *overrides, bins=(12.3, 19.7), powers_dbm=(-80.0, -86.0), phases=(0.0, 1.0)):
     """A config with two point targets ``bins`` window bins beyond the gate (scene.targets)."""
     base = cfg(*overrides)
-    items = ",".join(f"{{range_m:{on_bin_range_m(base, b)!r},input_power_dbm:{p},phase_rad:{ph}}}"
-                     for b, p, ph in zip(bins, powers_dbm, phases))
-    return cfg(*overrides, f"scene.targets=[{items}]")
+    return cfg(*overrides, targets_override(*(dict(range_m=on_bin_range_m(base, b), input_power_dbm=p, phase_rad=ph)
+                                              for b, p, ph in zip(bins, powers_dbm, phases))))
 
 
 def spectrum(cfg):

@@ -26,11 +26,11 @@ import pandas as pd
 import torch
 
 from torchladar.app import compose
+from torchladar.config import targets_override
 from torchladar.constants import SPEED_OF_LIGHT_M_S
+from torchladar.impairments import doppler_of
 from torchladar.simulator import Simulator
 from tools.targets_numbers import SHORT, on_bin_range_m
-
-WAVELENGTH_M = 1319e-9  # the laser's (system.wavelength_m)
 
 #: the range-Doppler map's run: the I/Q receiver, 32 pulses of 100 us, 8 trials, 2-D CA-CFAR
 MAP = ["sim.plots=false", "receiver.detector=iq", "sim.fidelity=beat", "system=thesis_simulation", "sim.pulses=32",
@@ -46,15 +46,10 @@ SHIFT_VELOCITIES_M_S = (0.1, -0.06)
 SHIFT_PLATFORM_M_S = 0.02
 
 
-def targets(*items: dict) -> str:
-    """A ``scene.targets`` override of the targets ``items`` (dicts of their keys)."""
-    return "scene.targets=[" + ",".join("{" + ",".join(f"{k}:{v!r}" if not isinstance(v, str) else f"{k}:{v}"
-                                                       for k, v in t.items()) + "}" for t in items) + "]"
-
-
-def doppler_hz(velocity_m_s: float, platform_m_s: float = 0.0) -> float:
-    """Eq. 2-5: ``f_D = -2*(v - v_p)/lambda`` [Hz] (``v`` positive away from the transceiver)."""
-    return -2.0 * (velocity_m_s - platform_m_s) / WAVELENGTH_M
+def doppler_hz(cfg, velocity_m_s: float, platform_m_s: float = 0.0) -> float:
+    """Eq. 2-5: ``f_D = -2*(v - v_p)/lambda`` [Hz] (``v`` positive away from the transceiver) at ``cfg``'s
+    laser wavelength (``system.wavelength_m``)."""
+    return doppler_of(velocity_m_s, platform_m_s, float(cfg.system.wavelength_m))
 
 
 def map_config(fidelity: str = "beat", velocities: tuple[float, ...] = MAP_VELOCITIES_M_S):
@@ -62,7 +57,7 @@ def map_config(fidelity: str = "beat", velocities: tuple[float, ...] = MAP_VELOC
     r = float(compose(MAP).scene.range_m)
     items = (dict(range_m=r, input_power_dbm=MAP_POWER_DBM, velocity_m_s=v, phase_rad=float(i))
              for i, v in enumerate(velocities))
-    return compose([*MAP, f"sim.fidelity={fidelity}", targets(*items)])
+    return compose([*MAP, f"sim.fidelity={fidelity}", targets_override(*items)])
 
 
 def doppler_map(fidelity: str, detections_file: Path, velocities: tuple[float, ...] = MAP_VELOCITIES_M_S) -> dict:
@@ -75,7 +70,7 @@ def doppler_map(fidelity: str, detections_file: Path, velocities: tuple[float, .
     for k, v in enumerate(velocities):
         mine = d[d.target == k]
         best = mine.loc[mine.groupby("trial").power_db.idxmax()]
-        errors.append((best.doppler_hz - doppler_hz(v)).set_axis(best.trial.to_numpy()))
+        errors.append((best.doppler_hz - doppler_hz(c, v)).set_axis(best.trial.to_numpy()))
     return {"results": out.results, "cell_hz": 1.0 / (c.sim.pulses * c.system.pri_s), "trials": int(c.sim.trials),
             "errors_hz": errors}
 
@@ -87,7 +82,7 @@ def beat_peaks(velocities: tuple[float, ...], platform_m_s: float = 0.0) -> torc
     ranges = [on_bin_range_m(c, b) for b in SHIFT_BINS]
     bin_hz = 1.0 / float(c.system.pulse_length_s)
     items = [dict(range_m=r, input_power_dbm=-80.0, velocity_m_s=v) for r, v in zip(ranges, velocities)]
-    sim = Simulator.from_config(compose([*SHIFT, targets(*items), f"impairments.platform_velocity_m_s={platform_m_s}"]))
+    sim = Simulator.from_config(compose([*SHIFT, targets_override(*items), f"impairments.platform_velocity_m_s={platform_m_s}"]))
     out = sim.run(progress=False)
     x = out.taps["mult"].reshape(-1).to(torch.complex128)
     rate = out.tap_rates_hz["mult"]
@@ -110,14 +105,15 @@ def beat_shifts(platform_m_s: float = 0.0, velocities: tuple[float, ...] = SHIFT
     """Each target's beat shift (moving against at rest, the platform at ``platform_m_s`` [m/s]), its
     own ``f_D,k`` (eq. 2-5), both [Hz], and the bin 1/T [Hz]."""
     rest = beat_peaks(tuple(0.0 for _ in velocities)) if rest is None else rest
-    expected = torch.tensor([doppler_hz(v, platform_m_s) for v in velocities], dtype=torch.float64)
-    return beat_peaks(velocities, platform_m_s) - rest, expected, 1.0 / float(compose(SHIFT).system.pulse_length_s)
+    c = compose(SHIFT)
+    expected = torch.tensor([doppler_hz(c, v, platform_m_s) for v in velocities], dtype=torch.float64)
+    return beat_peaks(velocities, platform_m_s) - rest, expected, 1.0 / float(c.system.pulse_length_s)
 
 
 def print_map(fidelities: tuple[str, ...]) -> None:
     c = map_config()
     cell = 1.0 / (c.sim.pulses * c.system.pri_s)
-    fd = ", ".join(f"{1e3 * v:+.1f} mm/s: f_D {doppler_hz(v):+.1f} Hz ({doppler_hz(v) / cell:+.2f} cells)"
+    fd = ", ".join(f"{1e3 * v:+.1f} mm/s: f_D {doppler_hz(c, v):+.1f} Hz ({doppler_hz(c, v) / cell:+.2f} cells)"
                    for v in MAP_VELOCITIES_M_S)
     print(f"1. two targets at one range on the range-Doppler map ({fd}); I/Q, {c.sim.pulses} pulses of "
           f"PRI {1e6 * c.system.pri_s:g} us: Doppler cell {cell:g} Hz; {c.sim.trials} trials, CA-CFAR, "

@@ -324,6 +324,18 @@ class Config:
 MAX_DIRNAME_BYTES = 200
 
 
+def targets_override(*targets: dict) -> str:
+    """The ``scene.targets`` override (Hydra's override grammar) of point targets given as dicts of
+    :class:`TargetConfig` keys: numbers exactly (their ``repr``), strings as they are.
+
+    >>> targets_override(dict(range_m=100.0, input_power_dbm=-70), dict(range_m=100.5, model="speckle"))
+    'scene.targets=[{range_m:100.0,input_power_dbm:-70},{range_m:100.5,model:speckle}]'
+    """
+    value = lambda v: v if isinstance(v, str) else repr(v)  # noqa: E731
+    return "scene.targets=[" + ",".join("{" + ",".join(f"{k}:{value(v)}" for k, v in t.items()) + "}"
+                                        for t in targets) + "]"
+
+
 def safe_dirname(name: Any) -> str:
     """A job directory name made from Hydra's ``override_dirname`` as one harmless path component:
     path separators become ``_``, a run of dots ``..`` becomes ``__`` (so no value such as
