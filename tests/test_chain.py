@@ -11,12 +11,7 @@ import torch
 from torchladar import budget as lb
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.simulator import Simulator
-
-
-def on_bin_range_m(cfg, beat_bins: float) -> float:
-    """The range whose beat frequency is ``beat_bins`` bins of 1/T beyond the gate."""
-    k = cfg.system.chirp_bandwidth_hz / cfg.system.pulse_length_s
-    return cfg.scene.gate_m + beat_bins / cfg.system.pulse_length_s * C / (2 * k)
+from tools.targets_numbers import on_bin_range_m
 
 
 def power_for_snr_w(cfg, snr_db: float, overlap: float = 1.0) -> float:

@@ -10,7 +10,7 @@ from torchladar import impairments as imp
 from torchladar.config import ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.simulator import Simulator
-from test_chain import on_bin_range_m
+from tools.targets_numbers import on_bin_range_m
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.dtype=float64", "receiver.estimator=zoom"]
 K_HZ_S = 260e6 / 4e-6  # the short system's chirp rate

@@ -20,7 +20,7 @@ from torchladar.simulator import Simulator
 from torchladar.validation import validate, validate_run
 from torchladar.waveform import chirp
 
-from test_chain import on_bin_range_m
+from tools.targets_numbers import on_bin_range_m
 
 T = 4e-6  # a 4 us sweep: k = 6.5e13 Hz/s, 42 window bins, the FMCW window c*f_LPF2/(2k) = 24.7 m deep
 #: a gate at the transmitter (the reference is the transmitted sweep itself)

@@ -17,7 +17,7 @@ from torchladar.config import ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.link_budget import LinkBudget
 from torchladar.simulator import Simulator
-from test_chain import on_bin_range_m
+from tools.targets_numbers import on_bin_range_m
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.dtype=float64"]
 LEVELS = ["passband", "if", "baseband", "beat"]

@@ -9,7 +9,8 @@ import torch
 
 from torchladar.levels.auto import choose
 from torchladar.simulator import Simulator
-from test_chain import on_bin_range_m, power_for_snr_w
+from test_chain import power_for_snr_w
+from tools.targets_numbers import on_bin_range_m
 
 LEVELS = ["passband", "if", "baseband", "beat"]
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]

@@ -101,7 +101,7 @@ def test_snr_mapping_inverts_the_stretch_formula(short_cfg):
 def test_snr_label_matches_the_measured_output_snr(short_cfg):
     """A bin-centred target at the 20 dB label measures 19.8 dB at the beat level (the tone starts
     at the delay offset: 1.6 % of a 4 us pulse is missing, -0.14 dB, and H(-f_r) ripples)."""
-    from test_chain import on_bin_range_m
+    from tools.targets_numbers import on_bin_range_m
 
     from torchladar.simulator import Simulator
 

@@ -14,7 +14,7 @@ import torch
 from torchladar import impairments as imp
 from torchladar.config import ConfigError, targets_override
 from torchladar.simulator import Simulator
-from test_chain import on_bin_range_m
+from tools.targets_numbers import on_bin_range_m
 from tools.targets_numbers import coherence, phase_lines
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.dtype=float64"]

@@ -13,7 +13,7 @@ import torch
 from torchladar.config import ConfigError, targets_override
 from torchladar.impairments import ImpairmentModel, target_streams
 from torchladar.simulator import Simulator
-from test_chain import on_bin_range_m
+from tools.targets_numbers import on_bin_range_m
 from tools.doppler_numbers import SHIFT_PLATFORM_M_S, beat_peaks, beat_shifts, doppler_map
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.dtype=float64"]

@@ -15,7 +15,7 @@ from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.scene import Scene
 from torchladar.simulator import Simulator
 from torchladar.data import power_for_output_snr
-from test_chain import on_bin_range_m
+from tools.targets_numbers import on_bin_range_m
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
 CELL_M = SPEED_OF_LIGHT_M_S / (2 * 260e6)  # the range resolution c/(2B): one DFT bin of the window

@@ -18,7 +18,8 @@ from torchladar.estimation import dtft_from_bins, interpolate_peak, trial_levels
 from torchladar.readout import detection_threshold
 from torchladar.simulator import Simulator
 from torchladar.windows import BLACKMAN_HARRIS, WINDOWS, RangeWindow, range_window, taylor_coefficients, window_samples
-from test_chain import on_bin_range_m, power_for_snr_w
+from test_chain import power_for_snr_w
+from tools.targets_numbers import on_bin_range_m
 
 QUIET = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
 TAPERS = [w for w in WINDOWS if w != "rect"]
