@@ -29,8 +29,8 @@ from typing import Any, ClassVar
 import torch
 from torch import nn
 
-from torchladar.levels.scene_cache import get_or_make, scene_key
 from torchladar.levels.common import Setup, sampled_bytes_per_trial
+from torchladar.levels.scene_cache import get_or_make
 
 
 class Level(nn.Module, ABC):
@@ -98,7 +98,7 @@ class Level(nn.Module, ABC):
             return make()
         value = getattr(self, name, None)
         if value is None:
-            key = scene_key(self.setup) if across_runs else None
+            key = self.setup.scene_key if across_runs else None
             if key is not None:
                 seed = self.setup.sim.seed if seeded else None
                 value = get_or_make((type(self).__name__, name, seed, key), make)

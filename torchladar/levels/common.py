@@ -30,6 +30,7 @@ from omegaconf import OmegaConf
 from torchladar.filters import band_mask
 from torchladar.photodetector import (HYBRID_SPLIT, common_mode_gain, is_homodyne, lo_noise_options, noise_options,
                                       noise_psd_terms_a2_hz, photodiode_noise_psd_a2_hz, quadrature_noise)
+from torchladar.levels.scene_cache import scene_key
 from torchladar.rng import pulse_span
 from torchladar.scene import Scene
 from torchladar.units import db_to_amplitude, ratio_to_db
@@ -67,6 +68,11 @@ class Setup:
     def sim(self):
         """The ``sim`` group, how the scene is computed, as a typed :class:`~torchladar.config.SimConfig`."""
         return _typed(self.cfg.sim)
+
+    @cached_property
+    def scene_key(self) -> str | None:
+        """What this setup's per-scene values depend on (:func:`~torchladar.levels.scene_cache.scene_key`)."""
+        return scene_key(self)
 
     @property
     def detector(self) -> str:

@@ -356,8 +356,9 @@ class RicianLevel(BeatLevel):
             if row["stage"] == "beat_tone":
                 extra = (" plus the exact chain's deterministic correction (the if level noise-free)"
                          if su.exact_mean else "")
-                row.update(rate_hz=float(su.sim.baseband_sample_rate_hz), note="exact mean: the Rician mean E|x|/pi of the baseband "
-                           f"envelope through LPF1, dechirp, LPF2{extra}; bins of the range window only; once per scene")
+                row.update(rate_hz=float(su.sim.baseband_sample_rate_hz),
+                           note="exact mean: the Rician mean E|x|/pi of the baseband envelope through LPF1, dechirp, "
+                           f"LPF2{extra}; bins of the range window only; once per scene")
             if row["stage"] == "noise" and not su.psd_zero:
                 how = (f"the noise-only closed form (CNR {self.cnr_db:.1f} dB)" if self.noise_only else
                        f"measured by a pilot of {CONTROL_FIRST_PULSES} to {self.pilot_pulses} baseband pulse pairs "
