@@ -404,7 +404,7 @@ def read_once(cfg: Any, resolved: dict | None = None) -> Any:
 
     ``resolved``: the DictConfig's resolved content, when the caller has it (what
     :func:`~torchladar.validation.validate` returns): the dataclasses are built from it
-    (:func:`from_content`), the same values as ``OmegaConf.to_object`` in a quarter of its time."""
+    (:func:`from_content`), the same values as ``OmegaConf.to_object`` in a tenth of its time."""
     if OmegaConf.is_config(cfg) and OmegaConf.get_type(cfg) is Config:
         return OmegaConf.to_object(cfg) if resolved is None else from_content(Config, resolved)
     return cfg
