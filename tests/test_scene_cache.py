@@ -72,3 +72,19 @@ def test_a_per_trial_scene_keeps_nothing(cfg):
     c = cfg(*NEAR, "sim.fidelity=beat", "receiver.detector=iq", "sim.trials=2")
     Simulator.from_config(c, range_m=torch.tensor([100.0, 100.0004], dtype=torch.float64)).run(progress=False)
     assert scene_cache.held() == (0, 0)
+
+
+@pytest.mark.parametrize("overrides", [
+    ["receiver.detector=iq", "sim.fidelity=beat", "sim.thermal_noise=false", "sim.shot_noise=false"],
+    ["receiver.detector=iq", "sim.fidelity=beat", "sim.dtype=float64"],
+    ["sim.fidelity=rician", "sim.dtype=float64", "scene.input_power_dbm=-84"],
+])
+def test_a_runs_outputs_do_not_share_memory_with_what_is_kept(cfg, overrides):
+    """A user who changes a run's spectrum or taps in place must not change the next run's scene."""
+    out = run(cfg(*NEAR, *overrides, "sim.trials=2", "sim.taps=[presum_fft]"))
+    values = [part for value in scene_cache._entries.values()
+              for part in (value if isinstance(value, tuple) else (value,))]
+    kept = {v.untyped_storage().data_ptr() for v in values if isinstance(v, torch.Tensor)}
+    assert kept
+    outputs = [out._spectrum, *out.taps.values()]
+    assert not any(t.untyped_storage().data_ptr() in kept for t in outputs)
