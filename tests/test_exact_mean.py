@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from torchladar.levels.base import SampledLevel
 from torchladar.levels.exact_mean import exact_mean_on, model_error_over_noise_db, steady_scene
 from torchladar.simulator import Simulator
 
@@ -45,6 +46,18 @@ def test_the_budget_level_takes_the_exact_mean_too(short_cfg):
     out = Simulator.from_config(short_cfg(*over, "sim.fidelity=budget", "sim.pulses=1")).run().results
     assert out["output_snr_db"] == pytest.approx(ref["output_snr_db"], abs=0.05)
     assert out["range_bias_m"] == pytest.approx(ref["range_bias_m"], rel=0.02)
+
+
+@pytest.mark.parametrize("fidelity", ["budget", "beat"])
+def test_a_run_computes_the_exact_mean_once(short_cfg, monkeypatch, fidelity):
+    """The exact chain runs once per run (the budget level also asks for it outside Simulator.run, with
+    autograd on: it is kept all the same)."""
+    calls = []
+    exact = SampledLevel.exact_window_mean.__func__
+    monkeypatch.setattr(SampledLevel, "exact_window_mean", classmethod(lambda cls, setup: calls.append(cls) or
+                                                                       exact(cls, setup)))
+    Simulator.from_config(short_cfg(*STRONG[0], f"sim.fidelity={fidelity}", "sim.pulses=1")).run()
+    assert len(calls) == 1
 
 
 def test_the_rule_switches_on_for_strong_returns_only(short_cfg):

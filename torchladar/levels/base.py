@@ -140,6 +140,8 @@ class SampledLevel(Level):
     @classmethod
     def cached_window_mean(cls, level) -> torch.Tensor:
         """:meth:`exact_window_mean` of a fast level's setup, computed once per scene and kept
-        (:meth:`Level.cached`, across runs: the scene is steady and not differentiated)."""
-        return level.cached(f"exact_mean_{cls.__name__}_cache", lambda: cls.exact_window_mean(level.setup),
-                            across_runs=True)
+        (:meth:`Level.cached`, across runs), whether autograd records or not: the scene is steady
+        and the mean is not differentiated (the budget level asks for it outside ``Simulator.run``)."""
+        with torch.no_grad():
+            return level.cached(f"exact_mean_{cls.__name__}_cache", lambda: cls.exact_window_mean(level.setup),
+                                across_runs=True)
