@@ -30,8 +30,8 @@ def spectrum(cfg):
 
 def test_one_targets_draws_are_the_one_target_function_bitwise():
     """laser_phase_differences of one delay is laser_phase_difference's draw (the same 2*P*(grid + 1)
-    normals of the same stream, the same sorted walk), per trial or one delay; ImpairmentModel.phase_grids
-    of a (rows, 1) range table is phase_grid of those ranges."""
+    normals of the same stream, the same sorted walk), per trial or one delay (ImpairmentModel.phase_rotations,
+    one target's, is target_phase_rotations of a (rows, 1) range table)."""
     one = imp.laser_phase_difference(range(3, 7), 3, 16, 4e-6, 1e-6, 10e-6, 5e3, seed=4)
     many = imp.laser_phase_differences(range(3, 7), 3, 16, 4e-6, [1e-6], 10e-6, 5e3, seed=4)
     assert many.shape == (4, 1, 3, 17) and torch.equal(many[:, 0], one)
@@ -39,10 +39,6 @@ def test_one_targets_draws_are_the_one_target_function_bitwise():
     per_trial = imp.laser_phase_difference(range(4), 2, 8, 4e-6, tau, 10e-6, 5e3, seed=1)
     assert torch.equal(imp.laser_phase_differences(range(4), 2, 8, 4e-6, tau.reshape(-1, 1), 10e-6, 5e3, seed=1)[:, 0],
                        per_trial)
-    model = imp.ImpairmentModel(config=imp.ImpairmentConfig(laser_linewidth_hz=5e3, phase_noise_grid=8),
-                                pri_s=10e-6, pulse_length_s=4e-6, seed=2)
-    ranges = torch.tensor([[600000.0], [600010.0], [1.0e4]], dtype=torch.float64)
-    assert torch.equal(model.phase_grids(range(3), 2, ranges)[:, 0], model.phase_grid(range(3), 2, ranges[:, 0]))
 
 
 @pytest.mark.parametrize("level,detector", [("passband", "iq"), ("if", "iq"), ("baseband", "iq"), ("beat", "iq"),

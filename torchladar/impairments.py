@@ -424,13 +424,13 @@ class ImpairmentModel:
 
     def phase_rotations(self, trials: range, span: range, range_m, t: torch.Tensor, dtype: torch.dtype,
                         total_pulses: int):
-        """``exp(j*dphi(t))`` of the laser phase noise for each pulse of ``span``, one pulse at a
-        time (the phase at a sampled level's rate is large): yields ``(k, rotation (trials, len(t)))``
-        with ``k`` the pulse's index in ``span`` (:meth:`phase_grid`, :func:`interpolate_phase`)."""
-        grid = self.phase_grid(trials, span, range_m, t.device, total_pulses)
-        for k in range(len(span)):
-            ph = interpolate_phase(grid[:, k], self.pulse_length_s, t)
-            yield k, phasor(ph).to(dtype)
+        """``exp(j*dphi(t))`` of the laser phase noise of one target for each pulse of ``span``, one
+        pulse at a time (the phase at a sampled level's rate is large): yields ``(k, rotation (trials,
+        len(t)))`` with ``k`` the pulse's index in ``span``; ``range_m``: its range, per trial or one
+        (:meth:`target_phase_rotations` of one target: the same draws, :func:`laser_phase_difference`)."""
+        ranges = torch.as_tensor(range_m, dtype=torch.float64).reshape(-1, 1)
+        for k, rot in self.target_phase_rotations(trials, span, ranges, t, dtype, total_pulses):
+            yield k, rot[:, 0]
 
     @property
     def phase_noise(self) -> bool:
@@ -487,18 +487,6 @@ class ImpairmentModel:
             out.append((g, power))
         return out
 
-    def phase_grid(self, trials: range, pulses: int | range, range_m, device=None,
-                   total_pulses: int | None = None) -> torch.Tensor:
-        """:func:`laser_phase_difference` of the scene's delay(s) for a chunk of pulses,
-        ``(trials, pulses, grid + 1)`` float64 (drawn over the run's pulses and sliced).
-        ``range_m``: the scene's absolute range(s) (per trial or one)."""
-        span, total = pulse_span(pulses, total_pulses)
-        tau = 2.0 * torch.as_tensor(range_m, dtype=torch.float64).reshape(-1) / SPEED_OF_LIGHT_M_S
-        grid = self._whole_trial(("phase", tuple(tau.tolist())), trials, total, device,
-                                 lambda: laser_phase_difference(trials, total, self.grid, self.pulse_length_s, tau,
-                                                                self.pri_s, self.linewidth_hz, self.seed, device))
-        return grid if len(span) == total else grid[:, span.start:span.stop:span.step]
-
     def phase_grids(self, trials: range, pulses: int | range, ranges_m, device=None,
                     total_pulses: int | None = None) -> torch.Tensor:
         """:func:`laser_phase_differences` of every target's delay for a chunk of pulses, ``(trials,
@@ -544,9 +532,9 @@ class ImpairmentModel:
         return hit[1]
 
     def phase_bytes_per_trial(self, total_pulses: int, targets: int = 1) -> float:
-        """Working set of :meth:`phase_grid` (:meth:`phase_grids` of ``targets``) per trial [bytes]: times,
-        sort order, steps, draws, walk and phase of ``(targets + 1)*P*(grid + 1)`` points (float64/int64),
-        for every chunk of a trial."""
+        """Working set of :meth:`phase_grids` of ``targets`` per trial [bytes]: times, sort order, steps,
+        draws, walk and phase of ``(targets + 1)*P*(grid + 1)`` points (float64/int64), for every chunk
+        of a trial."""
         return 6 * 8 * (targets + 1) * total_pulses * (self.grid + 1) if self.phase_noise else 0.0
 
     def describe(self) -> str:
