@@ -31,8 +31,9 @@ import math
 import torch
 
 from torchladar.budget import range_from_beat_m
-from torchladar.estimation import _zoom_peak, dirichlet_kernel
+from torchladar.estimation import dirichlet_kernel, interpolate_peak
 from torchladar.levels.beat import beat_cycles
+from torchladar.waveform import phasor
 
 
 def scatterer_tones(setup, scene) -> tuple[torch.Tensor, torch.Tensor]:
@@ -45,7 +46,7 @@ def scatterer_tones(setup, scene) -> tuple[torch.Tensor, torch.Tensor]:
         dtau = target.delay_offset_s().reshape(-1)
         cycles = beat_cycles(start, rate, dtau, 0.0)  # the tone's phase at t = 0
         phase = setup.if_phase_rad(target).reshape(-1) + 2 * math.pi * (cycles - torch.floor(cycles))
-        weights.append(setup.if_amplitude_a(target).reshape(-1) * torch.exp(1j * phase))
+        weights.append(phasor(phase, setup.if_amplitude_a(target).reshape(-1)))
         delays.append(dtau)
     c = torch.stack(weights, -1).to(torch.complex128)
     nu = torch.stack(delays, -1) * (setup.chirp_rate_hz_s * setup.system.pulse_length_s)
@@ -64,9 +65,9 @@ def noise_free_bins(setup, weights: torch.Tensor, nu: torch.Tensor, dft_length: 
 def apparent_bin(setup, weights: torch.Tensor, nu: torch.Tensor, dft_length: int) -> torch.Tensor:
     """The DFT bin (fractional) where the detections would put the noise-free window of tones
     ``weights`` at ``nu`` (:func:`noise_free_bins`, through ``receiver.window``): its global peak
-    refined as the detections' ranges are (``zoom``, :func:`~torchladar.estimation._zoom_peak`)."""
-    k, delta = _zoom_peak(setup.windowed(noise_free_bins(setup, weights, nu, dft_length)), dft_length,
-                          setup.range_window)
+    refined as the detections' ranges are (``zoom``, :func:`~torchladar.estimation.interpolate_peak`)."""
+    k, delta = interpolate_peak(setup.windowed(noise_free_bins(setup, weights, nu, dft_length)), "zoom", dft_length,
+                                setup.range_window)
     return k.double() + delta.double() + setup.window_bins.start
 
 
