@@ -134,12 +134,12 @@ class Simulator:
         The configuration is read once (:func:`~torchladar.config.read_once`), here: the link budget
         and the scene read it too."""
         typed = read_once(cfg, validate(cfg))
-        targets = list(getattr(cfg.scene, "targets", None) or [])
+        targets = list(getattr(typed.scene, "targets", None) or [])
         if targets:  # the point targets of scene.targets: (1, targets) each
             if range_m is None:
                 range_m = torch.tensor([[float(t.range_m) for t in targets]], dtype=torch.float64)
             if input_power_w is None:
-                input_power_w = torch.tensor([[_target_power_w(cfg, t) for t in targets]], dtype=torch.float64)
+                input_power_w = torch.tensor([[_target_power_w(typed, t) for t in targets]], dtype=torch.float64)
             phase = torch.tensor([float(t.phase_rad) for t in targets], dtype=torch.float64)
         else:
             phase = typed.scene.phase_rad
