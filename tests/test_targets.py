@@ -45,6 +45,18 @@ def test_one_target_scene_is_what_it_was():
     assert sc.total_power_w() is not None and float(sc.total_power_w().reshape(-1)[0]) == 1e-9
 
 
+def test_a_target_without_a_power_gets_the_link_budgets_at_its_range_and_reflectivity(cfg):
+    """scene.targets[k].input_power_dbm null: the link budget's received power with that target's range
+    and reflectivity, the scene's other keys as they are; one with a power keeps it."""
+    targets = targets_override(dict(range_m=600000.0, reflectivity=0.5), dict(range_m=600100.0, reflectivity=0.2),
+                               dict(range_m=600001.0, input_power_dbm=-80.0))
+    powers = Simulator.from_config(cfg(targets)).scene.powers_w.reshape(-1)
+    alone = [Simulator.from_config(cfg(f"scene.range_m={r}", f"scene.reflectivity={rho}")).scene.input_power_w
+             for r, rho in ((600000.0, 0.5), (600100.0, 0.2))]
+    assert torch.allclose(powers[:2], torch.cat([a.reshape(1) for a in alone]), rtol=1e-12)
+    assert float(powers[2]) == pytest.approx(1e-11, rel=1e-12)
+
+
 def test_a_scene_of_several_targets_reads_as_its_first_and_splits():
     f64 = dict(dtype=torch.float64)
     sc = Scene(torch.tensor([[10.0, 12.0, 15.0]], **f64), 1.0, torch.tensor([[1e-9, 2e-9, 3e-9]], **f64),
