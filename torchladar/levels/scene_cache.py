@@ -32,7 +32,6 @@ import torch
 MAX_BYTES = 64 * 2**20
 
 _entries: OrderedDict[tuple, Any] = OrderedDict()
-_held = {"bytes": 0}
 
 
 def scene_key(setup: Any) -> str | None:
@@ -60,25 +59,21 @@ def get_or_make(key: tuple, make: Callable[[], Any]) -> Any:
         _entries.move_to_end(key)
         return _entries[key]
     value = make()
-    size = _nbytes(value)
-    if size <= MAX_BYTES:
+    if _nbytes(value) <= MAX_BYTES:
         _entries[key] = value
-        _held["bytes"] += size
-        while _held["bytes"] > MAX_BYTES:
-            _, old = _entries.popitem(last=False)
-            _held["bytes"] -= _nbytes(old)
+        while held()[1] > MAX_BYTES:
+            _entries.popitem(last=False)
     return value
 
 
 def clear() -> None:
     """Forget every kept value (the next run of any scene computes its own)."""
     _entries.clear()
-    _held["bytes"] = 0
 
 
 def held() -> tuple[int, int]:
     """The values kept and their tensors' bytes."""
-    return len(_entries), _held["bytes"]
+    return len(_entries), sum(_nbytes(v) for v in _entries.values())
 
 
 def _nbytes(value: Any) -> int:
