@@ -49,14 +49,16 @@ def cfg(*overrides):
     return compose(SHORT + list(overrides))
 
 
-def on_bins(base, targets) -> str:
-    """The ``scene.targets`` override of ``targets`` ((window bin, power [dBm], phase [rad]) each) on ``base``'s system."""
-    return targets_override(*(dict(range_m=on_bin_range_m(base, b), input_power_dbm=p, phase_rad=ph)
-                              for b, p, ph in targets))
+def with_targets(*overrides, targets=TARGETS):
+    """:func:`cfg` of ``overrides`` with the point targets ``targets`` ((window bin, power [dBm], phase
+    [rad]) each, placed on that configuration's bins) as ``scene.targets``."""
+    base = cfg(*overrides)
+    return cfg(*overrides, targets_override(*(dict(range_m=on_bin_range_m(base, b), input_power_dbm=p, phase_rad=ph)
+                                              for b, p, ph in targets)))
 
 
 def spectrum(*overrides, targets=TARGETS):
-    return Simulator.from_config(cfg(*overrides, on_bins(cfg(*overrides), targets))).run(progress=False).spectrum
+    return Simulator.from_config(with_targets(*overrides, targets=targets)).run(progress=False).spectrum
 
 
 def rel(a, b) -> float:
@@ -92,7 +94,7 @@ def rician_statistics(trials: tuple[int, int] = (400, 4000)) -> None:
         runs = {}
         for level, n in zip(("baseband", "rician"), trials):
             run = ("sim.pulses=1", f"sim.trials={n}", f"sim.fidelity={level}")
-            sim = Simulator.from_config(cfg(*run, on_bins(cfg(*run), targets)))
+            sim = Simulator.from_config(with_targets(*run, targets=targets))
             runs[level] = (sim, sim.run(progress=False))
         level = runs["rician"][0].level
         ref, fast = runs["baseband"][1], runs["rician"][1]
@@ -151,7 +153,7 @@ def coherence(trials: int = 2000) -> tuple[float, float, float]:
     standard error, exp(-pi*dnu*|tau_2 - tau_1|))``."""
     base = [*I_Q, "sim.fidelity=beat", f"sim.trials={trials}", "sim.pulses=1",
             f"impairments.laser_linewidth_hz={PHASE_COHERENCE_HZ!r}"]
-    sim = Simulator.from_config(cfg(*base, on_bins(cfg(*base), PHASE_TARGETS)))
+    sim = Simulator.from_config(with_targets(*base, targets=PHASE_TARGETS))
     ranges = sim.setup.scene.ranges_m
     d = sim.setup.impairments.phase_grids(range(trials), 1, ranges, total_pulses=1)
     per_trial = torch.cos(d[:, 1] - d[:, 0]).mean((-1, -2))  # the real part (the imaginary part's mean is 0)
@@ -162,8 +164,7 @@ def coherence(trials: int = 2000) -> tuple[float, float, float]:
 def line_powers(*overrides, targets=PHASE_TARGETS) -> torch.Tensor:
     """Per trial and target of :data:`PHASE_TARGETS`, its line power: the window's ``|Y|**2`` within
     :data:`PHASE_LINE_HALF_WIDTH` bins of its beat, ``(trials, 2)`` (a run of ``targets``, noise-free)."""
-    base = cfg(*QUIET, *overrides)
-    sim = Simulator.from_config(cfg(*QUIET, *overrides, on_bins(base, targets)))
+    sim = Simulator.from_config(with_targets(*QUIET, *overrides, targets=targets))
     y = sim.run(progress=False).spectrum.abs().double() ** 2
     first, w = sim.setup.window_bins.start, PHASE_LINE_HALF_WIDTH
     return torch.stack([y[:, round(b) - first - w:round(b) - first + w + 1].sum(-1) for b, _, _ in PHASE_TARGETS], -1)
