@@ -189,8 +189,8 @@ def phasor(angle_rad: torch.Tensor, amplitude: torch.Tensor | float | None = Non
 
     torch's cosine and sine are vectorised on CPU (within 1 ulp, as the SLEEF library's ``u10``
     functions are); ``torch.polar`` and the exponential of a complex tensor call the scalar
-    ``sincos`` per element, three to four times slower on a 50 000-sample pulse (the same values
-    within that ulp). On CUDA both are fast.
+    ``sincos`` per element, two to four times slower on a 50 000-sample pulse (``python -m
+    benchmarks.bench_micro``; the same values within that ulp). On CUDA both are fast.
 
     >>> import math, torch
     >>> phasor(torch.tensor([0.0, math.pi / 2], dtype=torch.float64), 2.0).real.round(decimals=12)

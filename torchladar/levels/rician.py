@@ -114,8 +114,9 @@ for _k in range(11):
 def laguerre_half(u: torch.Tensor) -> torch.Tensor:
     """``L_1/2(-u) = exp(-u/2)*[(1 + u)*I0(u/2) + u*I1(u/2)]`` (float64, ``u >= 0``): below
     :data:`SERIES_BELOW_U` its power series by Horner's rule (the thesis's own scene: u of order
-    1e-3 everywhere), above it ``i0e`` and ``i1e``. The series costs a twentieth of the Bessel
-    functions; both are within 1e-15 of scipy's ``hyp1f1`` (``tests/test_rician.py``).
+    1e-3 everywhere), above it ``i0e`` and ``i1e``. The series costs about a ninth of the Bessel
+    functions (``python -m benchmarks.bench_micro``); both are within 4e-15 of scipy's ``hyp1f1``
+    (``tests/test_rician.py``).
 
     >>> import torch
     >>> [round(float(v), 12) for v in laguerre_half(torch.tensor([0.0, 0.2, 0.3], dtype=torch.float64))]
