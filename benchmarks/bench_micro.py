@@ -9,7 +9,9 @@
 3. unit phasors of a 50 000-sample float64 pulse: ``torch.polar`` and ``exp(1j*phi)`` against
    ``waveform.phasor`` (vectorised ``cos + j*sin``);
 4. the Rician mean's ``L_1/2(-u)`` on a 50 000-sample pulse below threshold (u < 2e-3, the thesis's
-   scene): ``i0e``/``i1e`` against ``levels.rician.laguerre_half`` (its power series there).
+   scene): ``i0e``/``i1e`` against ``levels.rician.laguerre_half`` (its power series there);
+5. the Rician mean's ``|s|**2`` from a 50 000-sample complex128 envelope: ``abs()**2`` against
+   ``re**2 + im**2`` (``levels.rician.rician_mean_of_power``).
 
 Medians of 5 runs, one process, so the ratios compare like with like; writes
 ``benchmarks/results/micro.json``.
@@ -60,12 +62,16 @@ def main() -> int:
     u = torch.rand(50_000, dtype=torch.float64, generator=gen) * 2e-3
     bessel = median_s(lambda: (1 + u) * torch.special.i0e(u / 2) + u * torch.special.i1e(u / 2))
     series = median_s(lambda: laguerre_half(u))
+    s = torch.randn(50_000, dtype=torch.complex128, generator=gen)
+    s_abs = median_s(lambda: s.abs().square())
+    s_squares = median_s(lambda: s.real.square() + s.imag.square())
     out = {"machine": f"{cpu_model()}, torch {torch.__version__}, 1 thread",
            "seed_per_trial_us": {"SeedSequence loop": loop * 1e6, "vectorised": vec * 1e6, "ratio": loop / vec},
            "complex_envelope_ms": {"abs": hypot * 1e3, "sqrt(re^2+im^2)": roots * 1e3, "ratio": hypot / roots},
            "unit_phasor_ms": {"polar": polar * 1e3, "exp(1j*phi)": cexp * 1e3, "phasor": vectorised * 1e3,
                               "polar/phasor": polar / vectorised},
-           "laguerre_half_ms": {"i0e/i1e": bessel * 1e3, "series": series * 1e3, "ratio": bessel / series}}
+           "laguerre_half_ms": {"i0e/i1e": bessel * 1e3, "series": series * 1e3, "ratio": bessel / series},
+           "envelope_power_ms": {"abs()**2": s_abs * 1e3, "re^2+im^2": s_squares * 1e3, "ratio": s_abs / s_squares}}
     print(json.dumps(out, indent=1))
     path = ROOT / "benchmarks" / "results" / "micro.json"
     path.write_text(json.dumps(out, indent=2) + "\n")

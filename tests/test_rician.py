@@ -37,9 +37,12 @@ def test_the_laguerre_function_is_scipys_on_both_sides_of_its_series():
 
 
 def test_the_rayleigh_correlation_is_the_hypergeometric_function():
-    z = torch.tensor([0.0, 1e-6, 0.1, 0.5, 0.9, 0.999, 1.0], dtype=torch.float64)
-    ref = torch.tensor([special.hyp2f1(-0.5, -0.5, 1.0, float(v)) for v in z], dtype=torch.float64)
-    assert torch.allclose(rayleigh_correlation(z), ref, rtol=1e-12, atol=1e-12)
+    # the series below 1e-4, the AGM (stopped once converged) above, 4/pi at 1; and 2000 random z
+    edges = [0.0, 1e-6, 9.9999e-5, 1e-4, 0.1, 0.5, 0.9, 0.999, 1 - 1e-9, 1 - 1e-13, 1.0]
+    z = torch.cat([torch.tensor(edges, dtype=torch.float64),
+                   torch.rand(2000, dtype=torch.float64, generator=torch.Generator().manual_seed(0))])
+    ref = torch.tensor(special.hyp2f1(-0.5, -0.5, 1.0, z.numpy()), dtype=torch.float64)
+    assert torch.allclose(rayleigh_correlation(z), ref, rtol=5e-15, atol=0)
 
 
 def test_without_noise_the_mean_is_the_baseband_chain(short_cfg):

@@ -166,7 +166,7 @@ class Mixer(nn.Module):
 class LinearDetector(nn.Module):
     """The thesis's linear (envelope) detector: full-wave rectification ``|x|``.
 
-    On a complex envelope without autograd, ``sqrt(re**2 + im**2)`` (2.2x faster than the
+    On a complex envelope without autograd, ``sqrt(re**2 + im**2)`` (3x faster than the
     ``hypot`` behind ``abs``, ``benchmarks/bench_micro.py``; the squares stay normal floats for ``|x| > 1e-19``, far below the
     chain's noise floor of ~1e-8 A); with autograd, ``abs`` (gradient 0 at x = 0).
     """

@@ -120,14 +120,15 @@ class BasebandLevel(SampledLevel):
         dev = su.device
         dtau = scene.delay_offset_s().to(dev)
         tr = t - dtau
-        phase = su.transmitted_phase(tr)  # the chirp's, and its direct-detection term's
-        m = su.transmitted_chirp(tr, phase)  # FMCW: with the previous sweep's tail
+        cycles, gate = su.transmitted_phase(tr)
+        chirp = phasor(2 * math.pi * cycles, gate)  # gate*exp(j*psi): the chirp's, and its direct-detection term's
+        m = chirp.real  # Setup.transmitted_chirp(tr), bitwise (FMCW: with the previous sweep's tail)
         env = modulation_envelope(m, su.modulation_index(scene), s.modulation)
         theta = su.if_phase_rad(scene, f_d).to(dev)
         x = su.if_amplitude_a(scene).to(dev) * env * torch.exp(1j * theta)
         if f_d != 0.0:  # the IF at f_IF + f_D
             x = x * phasor(2 * math.pi * torch.frac(f_d * t))
-        dd = self._direct_detection(tr, scene, phase)
+        dd = self._direct_detection(scene, chirp, gate)
         if su.homodyne:  # I and Q each get half of the real term (the LO's DC is outside the homodyne band-pass)
             dd = dd.real * ((1 + 1j) * HYBRID_SPLIT)
         else:
@@ -199,23 +200,19 @@ class BasebandLevel(SampledLevel):
         factors = imp.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)
         return weighted_sum(each, zero, factors, cd).expand(len(trials), len(span), -1).clone()
 
-    def _direct_detection(self, tr: torch.Tensor, scene, phase: tuple[torch.Tensor, torch.Tensor] | None = None
-                          ) -> torch.Tensor:
+    def _direct_detection(self, scene, chirp: torch.Tensor, gate: torch.Tensor) -> torch.Tensor:
         """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain and, for a balanced
-        pair, its common-mode rejection ``10**(-CMRR/20)``), complex128. ``phase``: the chirp's
-        :meth:`Setup.transmitted_phase` of ``tr``, when the caller has it."""
+        pair, its common-mode rejection ``10**(-CMRR/20)``), complex128, from the chirp's analytic
+        signal ``chirp = gate*exp(j*psi)`` and its ``gate`` (0 or 1): field modulation's second
+        harmonic ``gate*exp(j*2*psi)`` is ``chirp**2``."""
         su, s = self.setup, self.setup.system
         a = su.modulation_index(scene)
-        cycles, gate = su.transmitted_phase(tr) if phase is None else phase
-        phase = 2 * math.pi * cycles
-        one = phasor(phase, gate)
         if s.modulation == "field":  # (1 + a*m)^2/(1 + a^2/2), analytic: DC + 2a e^{j psi} + a^2/2 e^{j 2 psi}
-            two = phasor(2 * phase, gate)
             dc = (1 + a * a / 2 * gate) / (1 + a * a / 2)
-            analytic = dc + (2 * a * one + a * a / 2 * two) / (1 + a * a / 2)
+            analytic = dc + (2 * a * chirp + a * a / 2 * chirp.square()) / (1 + a * a / 2)
         else:  # 1 + a*m
-            analytic = 1 + a * one
-        p = scene.power_w().to(tr.device)
+            analytic = 1 + a * chirp
+        p = scene.power_w().to(chirp.device)
         dd = s.responsivity_a_w * p * su.voltage_gain * analytic
         return dd * su.common_mode_gain if su.common_mode_gain != 1.0 else dd  # a balanced pair's rejection
 

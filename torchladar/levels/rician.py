@@ -97,9 +97,16 @@ def rician_mean(s_abs: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
     [0.886227, 1.30856, 100.0025]
     """
     sigma = torch.as_tensor(sigma, dtype=torch.float64)
-    if bool(torch.all(sigma == 0)):
-        return s_abs
-    return sigma * math.sqrt(math.pi) / 2 * laguerre_half(((s_abs / sigma) ** 2))
+    return rician_mean_of_power(s_abs.square(), sigma.square())
+
+
+def rician_mean_of_power(s_power: torch.Tensor, sigma2: torch.Tensor) -> torch.Tensor:
+    """:func:`rician_mean` from ``|s|**2`` and ``sigma**2`` (float64): a complex envelope's
+    ``re**2 + im**2`` costs a twelfth of its squared ``|s|`` (torch's complex ``abs``, a ``hypot`` per
+    sample; ``python -m benchmarks.bench_micro``), and the mean needs ``|s|`` only through ``u = |s|**2/sigma**2``."""
+    if bool(torch.all(sigma2 == 0)):
+        return s_power.sqrt()
+    return sigma2.sqrt() * (math.sqrt(math.pi) / 2) * laguerre_half(s_power / sigma2)
 
 
 #: below this ``u`` :func:`laguerre_half` sums its power series (:data:`_SERIES`)
@@ -134,6 +141,13 @@ def laguerre_half(u: torch.Tensor) -> torch.Tensor:
     return series
 
 
+#: the arithmetic-geometric mean's steps at most: it converges quadratically, and 24 steps reach
+#: ``1 - z = 1e-300`` (``z = 1`` itself is ``4/pi``, outside the loop)
+AGM_STEPS = 24
+#: the AGM stops once every ``c_n`` is below this: the next one, ``c_n**2/(4*a)``, adds less than 1e-19
+AGM_DONE = 1e-9
+
+
 def rayleigh_correlation(z: torch.Tensor) -> torch.Tensor:
     """``2F1(-1/2, -1/2; 1; z)``: ``E[|n1|*|n2|] = (pi/4)*sigma**2*2F1(..., |rho|**2)`` for two
     circular complex Gaussians of variance ``sigma**2`` and correlation coefficient ``rho``
@@ -147,18 +161,20 @@ def rayleigh_correlation(z: torch.Tensor) -> torch.Tensor:
     """
     z = torch.as_tensor(z, dtype=torch.float64).clamp(0.0, 1.0)
     out = 1 + z * (1 / 4 + z * (1 / 64 + z / 256))  # the series, exact to 25*z**4/16384 (< 2e-19 for z < 1e-4)
-    big = z >= 1e-4
+    out[z >= 1] = 4 / math.pi
+    big = (z >= 1e-4) & (z < 1)
     if bool(big.any()):
         zb = z[big]
         a, b, c = torch.ones_like(zb), torch.sqrt(1 - zb), torch.sqrt(zb)
         total, power = 0.5 * c**2, 0.5
-        for _ in range(24):  # quadratic convergence; 24 steps reach 1 - z = 1e-300
+        for _ in range(AGM_STEPS):
             a, b, c = (a + b) / 2, torch.sqrt(a * b), (a - b) / 2
             power *= 2
             total = total + power * c**2
+            if float(c.max()) < AGM_DONE:  # the next c is c**2/(4a): below 1e-19 of the sum
+                break
         k_int = math.pi / (2 * a)
-        value = (2 / math.pi) * (2 * k_int * (1 - total) - (1 - zb) * k_int)
-        out[big] = torch.where(zb >= 1, torch.full_like(zb, 4 / math.pi), value)
+        out[big] = (2 / math.pi) * (2 * k_int * (1 - total) - (1 - zb) * k_int)
     return out
 
 
@@ -228,10 +244,10 @@ class RicianLevel(BeatLevel):
         return bb.receiver.spectra_after("detector", sig)[..., 0, :].to(torch.complex128)
 
     def _mean_bins(self, scene) -> torch.Tensor:
-        bb, su = self.baseband, self.setup
         x = self._envelope(scene)
-        sigma = torch.sqrt(bb.noise_variance_a2()) if not su.psd_zero else torch.zeros(())
-        return self._stages(rician_mean(x.abs(), sigma.to(x.device)) / math.pi)  # the detector is |x|/pi
+        power = x.real.square() + x.imag.square()  # |x|**2 (float64: no underflow at any amplitude here)
+        sigma2 = self.baseband.noise_variance_a2().to(x.device) if not self.setup.psd_zero else torch.zeros(())
+        return self._stages(rician_mean_of_power(power, sigma2) / math.pi)  # the detector is |x|/pi
 
     def exact_correction(self, scene) -> torch.Tensor:
         """The exact chain's noise-free window minus the ideal detector's (:mod:`~torchladar.levels.exact_mean`):
