@@ -12,7 +12,7 @@ import torch
 from torchladar.app import compose
 from torchladar.budget import range_from_beat_m
 from torchladar.constants import SPEED_OF_LIGHT_M_S
-from torchladar.estimation import _zoom_peak
+from torchladar.estimation import interpolate_peak
 from torchladar.experiments._common import derived
 from torchladar.experiments.scan import FLAT_SPREAD_CELLS, SLOPED_SPREAD_CELLS, scan_scene
 from torchladar.scene import Scene
@@ -31,7 +31,7 @@ def small_scan(*overrides: str):
 def exact_apparent_m(sim: Simulator, scene: Scene) -> np.ndarray:
     """The range where the zoom refinement puts the peak of the beat level's exact noise-free window."""
     su = sim.setup
-    k, delta = _zoom_peak(su.windowed(sim.level.tone_bins(scene)), sim.level.dft_length, su.range_window)
+    k, delta = interpolate_peak(su.windowed(sim.level.tone_bins(scene)), "zoom", sim.level.dft_length, su.range_window)
     at = k.double() + delta.double() + su.window_bins.start
     return range_from_beat_m(at / su.window_s, su.chirp_rate_hz_s, scene.gate_m).numpy()
 

@@ -41,7 +41,7 @@ import math
 import torch
 
 from torchladar.detection import ca_noise
-from torchladar.estimation import GUARD_BINS, interpolate_peak, oversampled_spectrum
+from torchladar.estimation import GUARD_BINS, interpolate_peak, oversampled_spectrum, zoom_refine
 
 METHODS = ("none", "ca", "os")
 
@@ -238,8 +238,6 @@ def oversampled_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, fir
     estimators assume bins one apart; a windowed spectrum is a time-limited signal's too, so its
     DTFT interpolates the same way). ``bin``: the detection's nearest bin; ``hit`` is per
     interpolated cell, ``oversample`` says how many per bin."""
-    from torchladar.estimation import _zoom  # noqa: PLC0415
-
     F = cfg.oversample
     threshold, noise = cfar_threshold(power, cfg, window)
     fine = oversampled_spectrum(spectrum, F, dft_length)
@@ -251,7 +249,7 @@ def oversampled_detections(spectrum: torch.Tensor, power: torch.Tensor, cfg, fir
     if len(j):
         centre = j.double() / F
         k = torch.floor(centre)
-        at = k + _zoom(spectrum[row].to(torch.complex128), k.long(), centre - k, dft_length)
+        at = k + zoom_refine(spectrum[row].to(torch.complex128), k.long(), centre - k, dft_length)
     p, n = fine_power[row, j], noise[row, nearest[j]]
     return {"row": row, "bin": torch.round(at).long(), "position": at, "range_m": to_range_m(at + first_bin),
             "power_db": 10 * torch.log10(p), "snr_db": 10 * torch.log10(p / n), "hit": hit, "oversample": F}

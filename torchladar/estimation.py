@@ -85,8 +85,10 @@ def oversampled_spectrum(spectrum: torch.Tensor, oversample: int, dft_length: in
     return spectrum.to(torch.complex128) @ kernel.transpose(0, 1)
 
 
-def _zoom(spectrum: torch.Tensor, k: torch.Tensor, delta: torch.Tensor, n: int, points: int = 33) -> torch.Tensor:
-    """Refine ``k + delta`` to the maximiser of |Y(nu)|^2 within +/- 0.25 bin (then parabolic)."""
+def zoom_refine(spectrum: torch.Tensor, k: torch.Tensor, delta: torch.Tensor, n: int, points: int = 33) -> torch.Tensor:
+    """Refine the offset ``delta`` of a peak at ``k + delta`` to the maximiser of ``|Y(nu)|**2`` (the
+    bins' Dirichlet interpolation, :func:`dtft_from_bins`, for an ``n``-point DFT) on ``points`` steps
+    within +/- 0.25 bin, then a parabola through the best three; returns the refined offset."""
     dt = torch.float64
     grid = torch.linspace(-0.25, 0.25, points, dtype=dt, device=spectrum.device)
     centre = k.to(dt) + delta.to(dt)
@@ -182,12 +184,12 @@ def _candan(spectrum: torch.Tensor, dft_length: int | None, window=None) -> tupl
 
 
 def _zoom_peak(spectrum: torch.Tensor, dft_length: int | None, window=None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Candan's estimate (for the window, :func:`_candan`) refined on the periodogram (:func:`_zoom`):
+    """Candan's estimate (for the window, :func:`_candan`) refined on the periodogram (:func:`zoom_refine`):
     the Dirichlet interpolation of the windowed bins is the DTFT of the windowed pulse, whose peak
     is the tone's (the bins the window spreads beyond the range window are left out: their
     tails at the peak are ~1/(pi*distance)**2 of it)."""
     k, delta = _candan(spectrum, dft_length, window)
-    return k, _zoom(spectrum, k, delta.clamp(-0.5, 0.5), dft_length or spectrum.shape[-1])
+    return k, zoom_refine(spectrum, k, delta.clamp(-0.5, 0.5), dft_length or spectrum.shape[-1])
 
 
 def _quinn(spectrum: torch.Tensor, dft_length: int | None, window=None) -> tuple[torch.Tensor, torch.Tensor]:
