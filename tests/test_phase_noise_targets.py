@@ -30,8 +30,8 @@ def spectrum(cfg):
 
 def test_one_targets_draws_are_the_one_target_function_bitwise():
     """laser_phase_differences of one delay is laser_phase_difference's draw (the same 2*P*(grid + 1)
-    normals of the same stream, the same sorted walk), per trial or one delay (ImpairmentModel.phase_rotations,
-    one target's, is target_phase_rotations of a (rows, 1) range table)."""
+    normals of the same stream, the same sorted walk), per trial or one delay (one target's rotations are
+    ImpairmentModel.target_phase_rotations of a (rows, 1) range table)."""
     one = imp.laser_phase_difference(range(3, 7), 3, 16, 4e-6, 1e-6, 10e-6, 5e3, seed=4)
     many = imp.laser_phase_differences(range(3, 7), 3, 16, 4e-6, [1e-6], 10e-6, 5e3, seed=4)
     assert many.shape == (4, 1, 3, 17) and torch.equal(many[:, 0], one)
@@ -45,7 +45,7 @@ def test_one_targets_draws_are_the_one_target_function_bitwise():
                                             ("baseband", "envelope"), ("beat", "envelope")])
 def test_one_target_listed_is_the_plain_scene_bitwise(short_cfg, level, detector):
     """A scene.targets list of one target with laser phase noise (receiver noise on) is bitwise the same
-    target given by the plain scene keys: one target takes the one-target path and its draws."""
+    target given by the plain scene keys: both take the one path that rotates each target's IF term apart."""
     base = [f"receiver.detector={detector}", f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=3",
             "sim.dtype=float64", "impairments.laser_linewidth_hz=2e4"]
     r = on_bin_range_m(short_cfg(*base), 17.3)

@@ -422,16 +422,6 @@ class ImpairmentModel:
         """Several targets, each with its own Doppler and target factor (:meth:`target_factors`)."""
         return bool(self.target_models)
 
-    def phase_rotations(self, trials: range, span: range, range_m, t: torch.Tensor, dtype: torch.dtype,
-                        total_pulses: int):
-        """``exp(j*dphi(t))`` of the laser phase noise of one target for each pulse of ``span``, one
-        pulse at a time (the phase at a sampled level's rate is large): yields ``(k, rotation (trials,
-        len(t)))`` with ``k`` the pulse's index in ``span``; ``range_m``: its range, per trial or one
-        (:meth:`target_phase_rotations` of one target: the same draws, :func:`laser_phase_difference`)."""
-        ranges = torch.as_tensor(range_m, dtype=torch.float64).reshape(-1, 1)
-        for k, rot in self.target_phase_rotations(trials, span, ranges, t, dtype, total_pulses):
-            yield k, rot[:, 0]
-
     @property
     def phase_noise(self) -> bool:
         return self.linewidth_hz > 0
@@ -502,18 +492,21 @@ class ImpairmentModel:
 
     def target_phase_rotations(self, trials: range, span: range, ranges_m, t: torch.Tensor, dtype: torch.dtype,
                                total_pulses: int):
-        """:meth:`phase_rotations` of several targets, one laser: yields ``(k, rotations (trials,
-        targets, len(t)))``, target ``j``'s ``exp(j*dphi_j(t))`` of pulse ``k`` of ``span`` (:meth:`phase_grids`)."""
+        """``exp(j*dphi_j(t))`` of the laser phase noise of each target ``j`` for each pulse of ``span``,
+        one laser and every target's delay (``ranges_m``: ``(trials or 1, targets)``), one pulse at a time
+        (the phase at a sampled level's rate is large): yields ``(k, rotations (trials, targets, len(t)))``
+        with ``k`` the pulse's index in ``span`` (:meth:`phase_grids`)."""
         grid = self.phase_grids(trials, span, ranges_m, t.device, total_pulses)
         for k in range(len(span)):
             ph = interpolate_phase(grid[:, :, k], self.pulse_length_s, t)
             yield k, phasor(ph).to(dtype)
 
-    def each_target(self, targets: int) -> bool:
-        """The levels compute each of the scene's ``targets`` apart, each with its own factor: several targets
-        with their own motion or models (:attr:`per_target`), or several targets under laser phase noise
-        (each target's IF term its own rotation ``exp(j*dphi_k)``, :meth:`target_phase_rotations`)."""
-        return self.per_target or (self.phase_noise and targets > 1)
+    @property
+    def targets_apart(self) -> bool:
+        """The levels compute each of the scene's targets apart, each with its own factor: targets with their
+        own motion or models (:attr:`per_target`), or under laser phase noise (each target's IF term its own
+        rotation ``exp(j*dphi_k)``, :meth:`target_phase_rotations`; one target too: one path holds the rotations)."""
+        return self.per_target or self.phase_noise
 
     def each_target_factors(self, trials: range, pulses: int | range, targets: int, device=None,
                             total_pulses: int | None = None) -> list[tuple[torch.Tensor | None, torch.Tensor | None]]:

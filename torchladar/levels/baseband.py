@@ -152,20 +152,15 @@ class BasebandLevel(SampledLevel):
         run, ``(trials, len(span), n)``."""
         su, imp = self.setup, self.setup.impairments
         cd = su.cdtype
-        if imp.each_target(scene.targets):
+        if imp.targets_apart:
             return self.impaired_targets(scene, trials, span)
         def parts():
-            x, dd, t = self.envelope_parts(scene)
-            return ((torch.fft.fft(x) * self.response).to(cd), (torch.fft.fft(dd) * self.response).to(cd),
-                    x.to(cd) if imp.phase_noise else None, t)
+            x, dd, _ = self.envelope_parts(scene)
+            return (torch.fft.fft(x) * self.response).to(cd), (torch.fft.fft(dd) * self.response).to(cd)
 
-        x_spec, dd_spec, x, t = self.cached("parts_cache", parts)
+        x_spec, dd_spec = self.cached("parts_cache", parts)
         pulses, total = len(span), su.sim.pulses
         c, power = imp.factors(trials, span, su.device, total)
-        if imp.phase_noise:
-            x_spec = torch.empty((len(trials), pulses, self.n), dtype=cd, device=su.device)
-            for k, rot in imp.phase_rotations(trials, span, scene.range_m, t, cd, total):
-                x_spec[:, k] = torch.fft.fft(x.reshape(-1, self.n) * rot) * self.response.to(su.dtype)
         col = lambda v: v.to(cd).unsqueeze(-1)  # noqa: E731
         spec = x_spec if c is None else x_spec * col(c)
         spec = spec + (dd_spec if power is None else dd_spec * col(power))
@@ -173,7 +168,7 @@ class BasebandLevel(SampledLevel):
 
     def impaired_targets(self, scene, trials: range, span: range) -> torch.Tensor:
         """:meth:`impaired_spectrum` for several targets computed apart
-        (:meth:`~torchladar.impairments.ImpairmentModel.each_target`): target ``k``'s IF term times
+        (:attr:`~torchladar.impairments.ImpairmentModel.targets_apart`): target ``k``'s IF term times
         ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` and its direct-detection term times ``|g_k|**2``
         (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`), summed; with laser phase
         noise each IF term's complex envelope times its own ``exp(j*dphi_k(t))`` before the response

@@ -132,11 +132,11 @@ class BeatLevel(Level):
         tone's model, or for a strong return the exact chain's (:mod:`~torchladar.levels.exact_mean`)."""
         if self.setup.exact_mean:
             return exact_chain(self.setup).cached_window_mean(self)
-        return self.tone_samples(scene, bins=True)
+        return self.window_bins_of(self.tone_samples(scene))
 
-    def tone_samples(self, scene, bins: bool = False) -> torch.Tensor:
+    def tone_samples(self, scene) -> torch.Tensor:
         """The noise-free beat at the tone rate, ``(scenes, dft_length)`` (complex for I/Q, real for
-        the envelope), or with ``bins`` its range-window bins (:meth:`tone_bins`)."""
+        the envelope)."""
         t = torch.arange(self.dft_length, dtype=torch.float64) / self.tone_rate_hz
         targets = scene.each_target()
         if self.setup.impairments.per_target:  # each target at its own Doppler
@@ -145,7 +145,7 @@ class BeatLevel(Level):
             x = self.target_tone(targets[0], t)
             for target in targets[1:]:  # the I/Q receiver is linear: the targets' tones add
                 x = x + self.target_tone(target, t)
-        return self.window_bins_of(x) if bins else x
+        return x
 
     def window_bins_of(self, x: torch.Tensor) -> torch.Tensor:
         """The range-window DFT bins (normalised by the length, through LPF2) of a beat ``x`` at the
@@ -197,7 +197,7 @@ class BeatLevel(Level):
         item = torch.empty((), dtype=su.cdtype).element_size()
         draws = pulses if self.per_pulse_noise else 1
         tones = 4 * pulses * len(su.window_bins) * 16 if self.impaired(su.impairments, pulses) else 0
-        k = su.scene.targets if su.impairments.each_target(su.scene.targets) else 1  # each target's tones apart
+        k = su.scene.targets if su.impairments.targets_apart else 1  # each target's tones apart
         tone = 4 * self.dft_length * 16 * k if su.scene.per_trial or su.impairments.phase_noise else 0
         return (8 * draws * self.n_beat * item + k * tones + tone
                 + su.impairments.phase_bytes_per_trial(su.sim.pulses, su.scene.targets))
@@ -212,30 +212,21 @@ class BeatLevel(Level):
     def impaired_tones(self, scene, tone: torch.Tensor, trials: range, span: range) -> torch.Tensor:
         """The noise-free range-window bins for the pulses ``span`` of the run, ``(trials, len(span), K)``."""
         su, imp = self.setup, self.setup.impairments
-        if imp.each_target(scene.targets):
-            return self.impaired_target_tones(scene, trials, span)
-        cd = su.cdtype
         pulses, total = len(span), su.sim.pulses
-        c, _ = imp.factors(trials, span, su.device, total)
-        if self.envelope:
+        if self.envelope:  # one target (validate_run refuses several): its |g|, the laser's phase noise cancels
+            c, _ = imp.factors(trials, span, su.device, total)
             return tone.unsqueeze(-2) * c.abs().to(su.dtype).unsqueeze(-1)
+        if imp.targets_apart:  # laser phase noise, or the targets' own models and motion
+            return self.impaired_target_tones(scene, trials, span)
+        c, _ = imp.factors(trials, span, su.device, total)
         y = tone.unsqueeze(-2)
-        if imp.phase_noise:
-            x = self.cached("samples_cache", lambda: self.tone_samples(scene).to(su.device, cd))
-            n = self.dft_length
-            t = torch.arange(n, dtype=torch.float64, device=su.device) / self.tone_rate_hz
-            b = su.window_bins
-            y = torch.empty((len(trials), pulses, len(b)), dtype=cd, device=su.device)
-            for k, rot in imp.phase_rotations(trials, span, scene.range_m, t, cd, total):
-                spec = torch.fft.fft(x * rot)
-                y[:, k] = spec[:, b.start:b.stop] / n * self.lpf2.to(su.dtype)
         if c is not None:
-            y = y * c.to(cd).unsqueeze(-1)
+            y = y * c.to(su.cdtype).unsqueeze(-1)
         return y.expand(len(trials), pulses, -1)
 
     def impaired_target_tones(self, scene, trials: range, span: range) -> torch.Tensor:
         """:meth:`impaired_tones` for several targets computed apart (the I/Q receiver;
-        :meth:`~torchladar.impairments.ImpairmentModel.each_target`): ``sum_k Y_k*c_k``, target ``k``'s tone
+        :attr:`~torchladar.impairments.ImpairmentModel.targets_apart`): ``sum_k Y_k*c_k``, target ``k``'s tone
         bins ``Y_k`` (at its Doppler ``f_D,k``) times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``
         (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`); with laser phase noise ``Y_k``
         per (trial, pulse), its tone times its own ``exp(j*dphi_k(t))`` (:meth:`rotated_target_tones`)."""

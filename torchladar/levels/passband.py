@@ -144,7 +144,7 @@ class PassbandLevel(SampledLevel):
         return cache[key]
 
     def impaired_targets(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """:meth:`impaired` for several targets computed apart (:meth:`~torchladar.impairments.ImpairmentModel.each_target`):
+        """:meth:`impaired` for several targets computed apart (:attr:`~torchladar.impairments.ImpairmentModel.targets_apart`):
         target ``k``'s IF term times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``, its direct-detection term times
         ``|g_k|**2`` (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`), and the LO's term, summed;
         with laser phase noise each IF term rotated by its own ``exp(j*dphi_k(t))`` (:meth:`rotated_targets`)."""
@@ -219,7 +219,7 @@ class PassbandLevel(SampledLevel):
     def parts(self, scene, names: tuple[str, ...]) -> dict[str, torch.Tensor]:
         """The IF term and the rest apart (for impairments), as the simulation's complex dtype:
         ``if_filt``/``dd_filt`` after BPF1, ``if_pr``/``dd_pr`` after the photoreceiver (the ``z``
-        tap), ``if_analytic`` the IF term's analytic signal before the front end (phase noise)."""
+        tap) (laser phase noise rotates each target's IF term apart: :meth:`impaired_targets`)."""
         su = self.setup
         cache = {} if su.scene.per_trial or torch.is_grad_enabled() else self._parts
         missing = [k for k in names if k not in cache]
@@ -230,8 +230,7 @@ class PassbandLevel(SampledLevel):
             make = {"if_filt": lambda: self.receiver.front_end(cross_sig).spectrum(),
                     "dd_filt": lambda: self.receiver.front_end(rest_sig).spectrum(),
                     "if_pr": lambda: self.receiver.front_end(cross_sig, "bpf1").spectrum(),
-                    "dd_pr": lambda: self.receiver.front_end(rest_sig, "bpf1").spectrum(),
-                    "if_analytic": lambda: rfft_to_analytic(cross_sig.spectrum(), self.n)}
+                    "dd_pr": lambda: self.receiver.front_end(rest_sig, "bpf1").spectrum()}
             for k in missing:
                 cache[k] = make[k]().to(cd)
         return {k: cache[k] for k in names}
@@ -241,27 +240,15 @@ class PassbandLevel(SampledLevel):
         for the pulses ``span`` of the run: its band (rfft bins ``noise_bins``), ``(trials,
         len(span), k1 - k0)``, and the photoreceiver output (``z`` tap, all bins) or None."""
         su, imp = self.setup, self.setup.impairments
-        if imp.each_target(scene.targets):
+        if imp.targets_apart:
             return self.impaired_targets(scene, trials, span, want)
         cd, fs, n = su.cdtype, self.sample_rate_hz, self.n
         tap_z = "z" in want
         names = ("if_filt", "dd_filt") + (("if_pr", "dd_pr") if tap_z else ())
-        if imp.phase_noise:
-            names = names + ("if_analytic",)
         p = self.parts(scene, names)
         pulses, total = len(span), su.sim.pulses
         c, power = imp.factors(trials, span, su.device, total)
         if_filt, if_pr = p["if_filt"], p.get("if_pr")
-        if imp.phase_noise:
-            t = torch.arange(n, dtype=torch.float64, device=su.device) / fs
-            a = p["if_analytic"].reshape(-1, n)  # (scenes, n)
-            if_filt = torch.empty((len(trials), pulses, n // 2 + 1), dtype=cd, device=su.device)
-            if_pr = torch.empty_like(if_filt) if tap_z else None
-            for k, rot in imp.phase_rotations(trials, span, scene.range_m, t, cd, total):
-                raw = Signal.from_spectrum(real_part_rfft(a * rot), n, fs, False)
-                if_filt[:, k] = self.receiver.front_end(raw).spectrum()
-                if tap_z:
-                    if_pr[:, k] = self.receiver.front_end(raw, "bpf1").spectrum()
         ones = lambda x: x.to(cd).unsqueeze(-1)  # noqa: E731
         k0, k1 = self.noise_bins  # only the band the front end passes (zero elsewhere)
         band, dd = if_filt[..., k0:k1], p["dd_filt"][..., k0:k1]
