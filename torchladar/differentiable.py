@@ -30,7 +30,7 @@ Not differentiable (gradient zero or undefined, by construction):
 >>> Y, _ = level.run_chunk(range(0, 1))
 >>> est = soft_range_m(Y, level)
 >>> est.backward()
->>> bool(abs(float(est) - 600e3) < 0.05 and r.grad is not None)
+>>> bool(abs(float(est.detach()) - 600e3) < 0.05 and r.grad is not None)
 True
 """
 
