@@ -64,7 +64,6 @@ class PassbandLevel(SampledLevel):
         self.photoreceiver_bins = self._band_bins(stop_before="bpf1")
         self.dechirp_rate_hz = self.receiver.dechirp_rate_hz or self.sample_rate_hz
         self.dft_length = round(self.n * self.dechirp_rate_hz / self.sample_rate_hz)
-        self._parts: dict[str, torch.Tensor] = {}  # the IF term and the rest apart, per name (parts())
 
     @classmethod
     def available_taps(cls, detector: str) -> tuple[str, ...]:
@@ -132,16 +131,16 @@ class PassbandLevel(SampledLevel):
     def target_spectra(self, scene, stop_before: str | None = None
                        ) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
         """:meth:`target_split` through the front end (up to ``stop_before``: ``"bpf1"``, the ``z`` tap),
-        rfft bins in the simulation's complex dtype, cached per scene as :meth:`parts`."""
+        rfft bins in the simulation's complex dtype, once per scene (:meth:`~torchladar.levels.base.Level.cached`)."""
         su = self.setup
-        cache = {} if su.scene.per_trial or torch.is_grad_enabled() else self._parts
-        key = ("targets", stop_before)
-        if key not in cache:
+
+        def make():
             split, lo = self.target_split(scene)
             fe = lambda x: self.receiver.front_end(  # noqa: E731
                 Signal.from_samples(x, self.sample_rate_hz), stop_before).spectrum().to(su.cdtype)
-            cache[key] = ([(fe(c), fe(d)) for c, d in split], fe(lo))
-        return cache[key]
+            return [(fe(c), fe(d)) for c, d in split], fe(lo)
+
+        return self.cached(f"targets_{stop_before or 'front_end'}_cache", make)
 
     def impaired_targets(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
         """:meth:`impaired` for several targets computed apart (:attr:`~torchladar.impairments.ImpairmentModel.targets_apart`):
@@ -184,15 +183,15 @@ class PassbandLevel(SampledLevel):
 
     def target_analytic(self, scene) -> list[torch.Tensor]:
         """Each target's IF term's analytic signal (:meth:`target_split`, before the front end), ``(scenes, n)``
-        in the simulation's complex dtype, cached per scene as :meth:`parts`."""
+        in the simulation's complex dtype, once per scene."""
         su = self.setup
-        cache = {} if su.scene.per_trial or torch.is_grad_enabled() else self._parts
-        if "targets_analytic" not in cache:
+
+        def make():
             split, _ = self.target_split(scene)
-            cache["targets_analytic"] = [
-                rfft_to_analytic(Signal.from_samples(c, self.sample_rate_hz).spectrum(), self.n).to(su.cdtype)
-                .reshape(-1, self.n) for c, _ in split]
-        return cache["targets_analytic"]
+            return [rfft_to_analytic(Signal.from_samples(c, self.sample_rate_hz).spectrum(), self.n).to(su.cdtype)
+                    .reshape(-1, self.n) for c, _ in split]
+
+        return self.cached("targets_analytic_cache", make)
 
     def received_field(self, t: torch.Tensor, scene, carrier_hz: float) -> torch.Tensor:
         """One target's return field on the stand-in carrier [sqrt(W)], float64, ``(scenes, 1, n)``."""
@@ -219,21 +218,21 @@ class PassbandLevel(SampledLevel):
     def parts(self, scene, names: tuple[str, ...]) -> dict[str, torch.Tensor]:
         """The IF term and the rest apart (for impairments), as the simulation's complex dtype:
         ``if_filt``/``dd_filt`` after BPF1, ``if_pr``/``dd_pr`` after the photoreceiver (the ``z``
-        tap) (laser phase noise rotates each target's IF term apart: :meth:`impaired_targets`)."""
+        tap) (laser phase noise rotates each target's IF term apart: :meth:`impaired_targets`), once per
+        scene and set of ``names``."""
         su = self.setup
-        cache = {} if su.scene.per_trial or torch.is_grad_enabled() else self._parts
-        missing = [k for k in names if k not in cache]
-        if missing:
+
+        def make():
             (cross, rest), _ = self.photocurrent(scene, split=True)
             fs, cd = self.sample_rate_hz, su.cdtype
             cross_sig, rest_sig = Signal.from_samples(cross, fs), Signal.from_samples(rest, fs)
-            make = {"if_filt": lambda: self.receiver.front_end(cross_sig).spectrum(),
-                    "dd_filt": lambda: self.receiver.front_end(rest_sig).spectrum(),
-                    "if_pr": lambda: self.receiver.front_end(cross_sig, "bpf1").spectrum(),
-                    "dd_pr": lambda: self.receiver.front_end(rest_sig, "bpf1").spectrum()}
-            for k in missing:
-                cache[k] = make[k]().to(cd)
-        return {k: cache[k] for k in names}
+            spectra = {"if_filt": lambda: self.receiver.front_end(cross_sig).spectrum(),
+                       "dd_filt": lambda: self.receiver.front_end(rest_sig).spectrum(),
+                       "if_pr": lambda: self.receiver.front_end(cross_sig, "bpf1").spectrum(),
+                       "dd_pr": lambda: self.receiver.front_end(rest_sig, "bpf1").spectrum()}
+            return {k: spectra[k]().to(cd) for k in names}
+
+        return self.cached("parts_" + "_".join(names) + "_cache", make)
 
     def impaired(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The deterministic spectrum after BPF1 with the impairments that vary per (trial, pulse),
