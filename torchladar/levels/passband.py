@@ -42,6 +42,13 @@ from torchladar.signal import Signal
 from torchladar.waveform import modulation_envelope, phasor
 
 
+def band_bins(response: torch.Tensor) -> tuple[int, int]:
+    """The bins ``[first, last + 1)`` where a response passes anything (``!= 0``: the same bins as
+    ``|H| > 0`` without a complex ``abs``, a scalar ``hypot`` per bin)."""
+    nz = torch.nonzero(response != 0).flatten()
+    return (int(nz[0]), int(nz[-1]) + 1) if nz.numel() else (0, 0)
+
+
 class PassbandLevel(SampledLevel):
     name = "passband"
     field_taps = ("y_ret", "y_LO", "za")
@@ -55,13 +62,13 @@ class PassbandLevel(SampledLevel):
         self.receiver = build_receiver(cfg, input_rate_hz=self.sample_rate_hz, n=self.n, decimate=sim.decimate_dechirp,
                                        sweep=setup.sweep).to(setup.device)
         self.tap_names = self.available_taps(cfg.receiver.detector)
-        self.noise_bins = self._band_bins(stop_before=None)
         ones = Signal.from_spectrum(torch.ones(self.n // 2 + 1, dtype=torch.complex128), self.n,
                                     self.sample_rate_hz, False)
+        response = self.receiver.front_end(ones).spectrum()  # the front end's response on the rfft bins
+        self.noise_bins = band_bins(response)
         k0, k1 = self.noise_bins
-        self.register_buffer("noise_response", self.receiver.front_end(ones).spectrum()[k0:k1].real.to(setup.device),
-                             persistent=False)
-        self.photoreceiver_bins = self._band_bins(stop_before="bpf1")
+        self.register_buffer("noise_response", response[k0:k1].real.to(setup.device), persistent=False)
+        self.photoreceiver_bins = band_bins(self.receiver.front_end(ones, "bpf1").spectrum())
         self.dechirp_rate_hz = self.receiver.dechirp_rate_hz or self.sample_rate_hz
         self.dft_length = round(self.n * self.dechirp_rate_hz / self.sample_rate_hz)
 
@@ -69,13 +76,6 @@ class PassbandLevel(SampledLevel):
     def available_taps(cls, detector: str) -> tuple[str, ...]:
         """The fields or photocurrent, then every stage of the receiver chain."""
         return cls.field_taps + (ENVELOPE_TAPS if detector == "envelope" else IQ_TAPS)
-
-    def _band_bins(self, stop_before: str | None) -> tuple[int, int]:
-        """rfft bins where the front end (up to ``stop_before``) passes anything."""
-        ones = Signal.from_spectrum(torch.ones(self.n // 2 + 1, dtype=torch.complex128), self.n,
-                                    self.sample_rate_hz, False)
-        nz = torch.nonzero(self.receiver.front_end(ones, stop_before).spectrum().abs() > 0).flatten()
-        return (int(nz[0]), int(nz[-1]) + 1) if nz.numel() else (0, 0)
 
     # ------------------------------------------------------------------------- deterministic part
 
