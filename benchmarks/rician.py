@@ -17,7 +17,7 @@ was measured on, which the document prints).
   slow for 1e6 bins), near and below threshold.
 * **speed**: time per pulse at one torch thread for ensembles of 256, 1024 and 4096 pulses against
   the NumPy/SciPy float64 chain (``benchmarks/numpy_baseline.py``) in the same process, each the best
-  of 3 runs.
+  of 5 runs (:data:`REPEATS`).
 """
 
 from __future__ import annotations
@@ -200,11 +200,16 @@ def gaussianity(quick: bool) -> list[dict]:
     return rows
 
 
+#: the runs each speed figure is the best of (the NumPy chain's and the level's alike): this shared
+#: machine's other load slows single runs by up to 2x
+REPEATS = 5
+
+
 def speed(quick: bool) -> list[dict]:
     torch.set_num_threads(1)
     cfg = compose(["sim.plots=false", "sim.device=cpu"])
-    # the chain's first 2 pulses, best of 3 as the level's runs below (one run is as noisy as theirs)
-    numpy_per_pulse = min(run_baseline(cfg, trials=1, pulses=2, seed=rep)[1] for rep in range(3)) / 2
+    # the chain's first 2 pulses, the best of REPEATS as the level's runs below (one run is as noisy as theirs)
+    numpy_per_pulse = min(run_baseline(cfg, trials=1, pulses=2, seed=rep)[1] for rep in range(REPEATS)) / 2
     rows = []
     cases = [(scene, overrides, trials, pulses) for scene, overrides in SPEED_SCENES
              for trials, pulses in ((1, 256), (4, 256), (16, 256))]
@@ -217,7 +222,7 @@ def speed(quick: bool) -> list[dict]:
                "numpy_per_pulse_s": numpy_per_pulse}
         for start in ("cold", "warm"):
             best = math.inf
-            for rep in range(3):
+            for rep in range(REPEATS):
                 scene_cache.clear()
                 if start == "warm":  # the scene's values kept by a run of another seed (the pilot is per seed)
                     run(overrides, "rician", trials, pulses, seed=100 + rep)
@@ -366,9 +371,9 @@ def speed_lines(rows: list[dict]) -> list[str]:
                       for scene, rs in by_scene.items())
     lines = ["## Speed (one torch thread)", "",
              "The whole run (building the simulator and the level, the pilot included; composing the config "
-             "not) over trials x pulses, best of 3 after one untimed run of each scene, against the NumPy/SciPy "
+             f"not) over trials x pulses, best of {REPEATS} after one untimed run of each scene, against the NumPy/SciPy "
              "float64 chain's time per pulse measured "
-             "in the same process (its first 2 pulses, the deterministic part included, best of 3). *cold*: the "
+             f"in the same process (its first 2 pulses, the deterministic part included, best of {REPEATS}). *cold*: the "
              "scene's first run in the process, computing everything. *warm*: a run of a scene that an earlier run "
              "with another `sim.seed` computed (a seed sweep, a data loader drawing ensemble after ensemble): its "
              "per-scene values are kept (`torchladar/levels/scene_cache.py`: the mean, the exact chain's correction, "
