@@ -241,7 +241,7 @@ class PassbandLevel(SampledLevel):
         su, imp = self.setup, self.setup.impairments
         if imp.targets_apart:
             return self.impaired_targets(scene, trials, span, want)
-        cd, fs, n = su.cdtype, self.sample_rate_hz, self.n
+        cd = su.cdtype
         tap_z = "z" in want
         names = ("if_filt", "dd_filt") + (("if_pr", "dd_pr") if tap_z else ())
         p = self.parts(scene, names)
