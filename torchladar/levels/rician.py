@@ -10,7 +10,7 @@ expectation plus zero-mean noise, and this level draws exactly that, in the beat
   ``|x|/pi`` has the Rician mean (Rice 1944; the mean of a Rician variable)::
 
       E|x| = sigma*sqrt(pi)/2 * L_1/2(-u),   u = |s|**2/sigma**2,
-      L_1/2(-u) = exp(-u/2)*[(1 + u)*I0(u/2) + u*I1(u/2)]   (evaluated with i0e, i1e)
+      L_1/2(-u) = exp(-u/2)*[(1 + u)*I0(u/2) + u*I1(u/2)]   (:func:`laguerre_half`; i0e, i1e)
 
   computed once per scene in float64 and run through the same receiver stages as the baseband
   level (:meth:`Receiver.spectra_after`): ``E[Y]`` without a random number. Far below threshold
