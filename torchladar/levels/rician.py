@@ -246,7 +246,7 @@ class RicianLevel(BeatLevel):
     def _mean_bins(self, scene) -> torch.Tensor:
         x = self._envelope(scene)
         power = x.real.square() + x.imag.square()  # |x|**2 (float64: no underflow at any amplitude here)
-        sigma2 = self.baseband.noise_variance_a2().to(x.device) if not self.setup.psd_zero else torch.zeros(())
+        sigma2 = self.baseband.noise_variance_a2().to(x.device)  # 0 without receiver noise: then the mean is |x|
         return self._stages(rician_mean_of_power(power, sigma2) / math.pi)  # the detector is |x|/pi
 
     def exact_correction(self, scene) -> torch.Tensor:
