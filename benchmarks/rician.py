@@ -15,9 +15,10 @@ was measured on, which the document prints).
 * **Gaussianity**: the false-alarm rate of far-from-target bins at the design Pfa 1e-4 and 1e-6
   (threshold ``-ln(Pfa)`` times the trial's noise level), rician against baseband (passband is too
   slow for 1e6 bins), near and below threshold.
-* **speed**: time per pulse at one torch thread for ensembles of 256, 1024 and 4096 pulses against
-  the NumPy/SciPy float64 chain (``benchmarks/numpy_baseline.py``) in the same process, each the best
-  of 5 runs (:data:`REPEATS`).
+* **speed**: time per pulse at one torch thread for ensembles of 256, 1024 and 4096 pulses, and
+  for every accuracy scene at 256 pulses, against the NumPy/SciPy float64 chain
+  (``benchmarks/numpy_baseline.py``) in the same process, each the best of 5 runs
+  (:data:`REPEATS`), the chain's run in turn with the level's (:func:`time_case`).
 """
 
 from __future__ import annotations
@@ -203,41 +204,57 @@ def gaussianity(quick: bool) -> list[dict]:
 #: the runs each speed figure is the best of (the NumPy chain's and the level's alike): this shared
 #: machine's other load slows single runs by up to 2x
 REPEATS = 5
+#: the smallest ensemble of the speed target (trials x pulses)
+ENSEMBLE_PULSES = 256
 
 
 def speed(quick: bool) -> list[dict]:
+    """The two speed scenes at three ensemble sizes (``"table": "sizes"``), then every accuracy
+    scene at its smallest ensemble of :data:`ENSEMBLE_PULSES` pulses or more (``"grid"``: its own
+    pulses, ``ceil(256/pulses)`` trials), each timed by :func:`time_case`."""
     torch.set_num_threads(1)
-    cfg = compose(["sim.plots=false", "sim.device=cpu"])
-    # the chain's first 2 pulses, the best of REPEATS as the level's runs below (one run is as noisy as theirs)
-    numpy_per_pulse = min(run_baseline(cfg, trials=1, pulses=2, seed=rep)[1] for rep in range(REPEATS)) / 2
-    rows = []
-    cases = [(scene, overrides, trials, pulses) for scene, overrides in SPEED_SCENES
+    baseline_cfg = compose(["sim.plots=false", "sim.device=cpu"])
+    cases = [("sizes", scene, overrides, trials, pulses) for scene, overrides in SPEED_SCENES
              for trials, pulses in ((1, 256), (4, 256), (16, 256))]
-    warm = set()
-    for scene, overrides, trials, pulses in cases[:1] if quick else cases:
-        if scene not in warm:  # one untimed run of the scene's first case: imports, the reference configuration
+    cases += [("grid", scene, overrides, math.ceil(ENSEMBLE_PULSES / pulses), pulses)
+              for scene, overrides, pulses in SCENES]
+    rows, warm = [], set()
+    for table, scene, overrides, trials, pulses in cases[:1] if quick else cases:
+        if (scene, pulses) not in warm:  # one untimed run of the scene: imports, the reference configuration
             run(overrides, "rician", trials, pulses)  # auto compares with, the first full-size run's allocations
-            warm.add(scene)
-        row = {"scene": scene, "trials": trials, "pulses": pulses, "ensemble_pulses": trials * pulses,
-               "numpy_per_pulse_s": numpy_per_pulse}
+            warm.add((scene, pulses))
+        row = {"table": table, "scene": scene, **time_case(baseline_cfg, overrides, trials, pulses)}
         for start in ("cold", "warm"):
-            best = math.inf
-            for rep in range(REPEATS):
-                scene_cache.clear()
-                if start == "warm":  # the scene's values kept by a run of another seed (the pilot is per seed)
-                    run(overrides, "rician", trials, pulses, seed=100 + rep)
-                cfg = configure(overrides, "rician", trials, pulses, seed=rep)  # composing the config is not timed
-                begin = time.perf_counter()
-                out = Simulator.from_config(cfg).run(progress=False)
-                best = min(best, time.perf_counter() - begin)
-            per = best / (trials * pulses)
-            row.update({f"{start}_seconds": best, f"{start}_per_pulse_s": per, f"{start}_speedup": numpy_per_pulse / per})
-            print(f"rician, {scene}, {trials} x {pulses} pulses, {start}: {per * 1e6:.1f} us/pulse, NumPy "
-                  f"{numpy_per_pulse * 1e3:.1f} ms/pulse: {numpy_per_pulse / per:.0f}x", flush=True)
-        row["mean"] = out.results["validity"]["mean"]
+            print(f"rician, {scene}, {trials} x {pulses} pulses, {start}: {row[f'{start}_per_pulse_s'] * 1e6:.1f} "
+                  f"us/pulse, NumPy {row['numpy_per_pulse_s'] * 1e3:.1f} ms/pulse: {row[f'{start}_speedup']:.0f}x",
+                  flush=True)
         rows.append(row)
     scene_cache.clear()
     return rows
+
+
+def time_case(baseline_cfg, overrides: list[str], trials: int, pulses: int) -> dict:
+    """The level's cold and warm runs of one case, in turn with the NumPy chain's: each of
+    :data:`REPEATS` rounds runs the chain's first 2 pulses, then the cold run, then the warm one, so
+    that a change in the machine's other load reaches both sides of a ratio; the best of each."""
+    best = {"numpy": math.inf, "cold": math.inf, "warm": math.inf}
+    for rep in range(REPEATS):
+        best["numpy"] = min(best["numpy"], run_baseline(baseline_cfg, trials=1, pulses=2, seed=rep)[1] / 2)
+        for start in ("cold", "warm"):
+            scene_cache.clear()
+            if start == "warm":  # the scene's values kept by a run of another seed (the pilot is per seed)
+                run(overrides, "rician", trials, pulses, seed=100 + rep)
+            cfg = configure(overrides, "rician", trials, pulses, seed=rep)  # composing the config is not timed
+            begin = time.perf_counter()
+            out = Simulator.from_config(cfg).run(progress=False)
+            best[start] = min(best[start], time.perf_counter() - begin)
+    row = {"trials": trials, "pulses": pulses, "ensemble_pulses": trials * pulses,
+           "numpy_per_pulse_s": best["numpy"], "mean": out.results["validity"]["mean"]}
+    for start in ("cold", "warm"):
+        per = best[start] / (trials * pulses)
+        row.update({f"{start}_seconds": best[start], f"{start}_per_pulse_s": per,
+                    f"{start}_speedup": best["numpy"] / per})
+    return row
 
 
 #: the speed scenes: the noise profile in closed form (the thesis's scene) and from the pilot
@@ -360,20 +377,31 @@ def markdown(result: dict) -> str:
 
 def speed_lines(rows: list[dict]) -> list[str]:
     """The speed section: what is timed, the fixed cost per scene (the whole run of the smallest and
-    of the largest ensemble, measured) and the table, a scene's first run (cold) and a later run of it
-    (warm: its per-scene values kept, torchladar/levels/scene_cache.py)."""
+    of the largest ensemble, measured), the table of ensemble sizes, a scene's first run (cold) and a
+    later run of it (warm: its per-scene values kept, torchladar/levels/scene_cache.py), and the
+    accuracy scenes' table at 256 pulses with how many reach the 1000x target."""
+    sizes = [r for r in rows if r.get("table", "sizes") == "sizes"]
+    grid = [r for r in rows if r.get("table") == "grid"]
     by_scene: dict[str, list[dict]] = {}
-    for r in rows:
+    for r in sizes:
         by_scene.setdefault(r["scene"], []).append(r)
     fixed = "; ".join(f"{scene}: {rs[0]['cold_seconds'] * 1e3:.1f} ms cold and {rs[0]['warm_seconds'] * 1e3:.1f} ms "
                       f"warm at {rs[0]['trials']} x {rs[0]['pulses']}, {rs[-1]['cold_seconds'] * 1e3:.1f} and "
                       f"{rs[-1]['warm_seconds'] * 1e3:.1f} ms at {rs[-1]['trials']} x {rs[-1]['pulses']}"
                       for scene, rs in by_scene.items())
+    header = ["| scene | trials x pulses | mean | cold per pulse | cold speed-up | warm per pulse | warm speed-up | "
+              "NumPy per pulse |", "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |"]
+    row = lambda r: (f"| {r['scene']} | {r['trials']} x {r['pulses']} | {r.get('mean', '-')} | "  # noqa: E731
+                     f"{r['cold_per_pulse_s'] * 1e6:.1f} us | {r['cold_speedup']:.0f}x | "
+                     f"{r['warm_per_pulse_s'] * 1e6:.1f} us | {r['warm_speedup']:.0f}x | "
+                     f"{r['numpy_per_pulse_s'] * 1e3:.1f} ms |")
     lines = ["## Speed (one torch thread)", "",
              "The whole run (building the simulator and the level, the pilot included; composing the config "
              f"not) over trials x pulses, best of {REPEATS} after one untimed run of each scene, against the NumPy/SciPy "
              "float64 chain's time per pulse measured "
-             f"in the same process (its first 2 pulses, the deterministic part included, best of {REPEATS}). *cold*: the "
+             f"in the same process, in turn with each row's runs (its first 2 pulses, the deterministic part included, "
+             f"best of {REPEATS}: each round runs the chain, then the cold run, then the warm run, so that the "
+             "machine's other load reaches both sides of a ratio). *cold*: the "
              "scene's first run in the process, computing everything. *warm*: a run of a scene that an earlier run "
              "with another `sim.seed` computed (a seed sweep, a data loader drawing ensemble after ensemble): its "
              "per-scene values are kept (`torchladar/levels/scene_cache.py`: the mean, the exact chain's correction, "
@@ -385,15 +413,21 @@ def speed_lines(rows: list[dict]) -> list[str]:
              f"{fixed}. Cold, it is validating and reading the configuration, building the level, the mean (one "
              "50 000-sample float64 pulse of the complex envelope, its Rician mean through the stages) and the noise "
              "profile (the closed form, or the pilot), each once per scene; warm, the configuration, the level and "
-             "the pilot.", "",
-             "| scene | trials x pulses | mean | cold per pulse | cold speed-up | warm per pulse | warm speed-up | "
-             "NumPy per pulse |",
-             "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |"]
-    for r in rows:
-        lines.append(f"| {r['scene']} | {r['trials']} x {r['pulses']} | {r.get('mean', '-')} | "
-                     f"{r['cold_per_pulse_s'] * 1e6:.1f} us | {r['cold_speedup']:.0f}x | "
-                     f"{r['warm_per_pulse_s'] * 1e6:.1f} us | {r['warm_speedup']:.0f}x | "
-                     f"{r['numpy_per_pulse_s'] * 1e3:.1f} ms |")
+             "the pilot.", "", *header, *map(row, sizes)]
+    if grid:
+        target = 1000
+        cold = sum(r["cold_speedup"] >= target for r in grid)
+        warm = sum(r["warm_speedup"] >= target for r in grid)
+        exact = [r for r in grid if r.get("mean", "").startswith("the exact chain")]
+        lines += ["", f"### Every accuracy scene at {ENSEMBLE_PULSES} pulses", "",
+                  f"Each scene of the accuracy table at its own pulses and the fewest trials that make "
+                  f"{ENSEMBLE_PULSES} pulses or more, timed as above. At least {target}x the NumPy chain: cold in "
+                  f"{cold} of {len(grid)} scenes, warm in {warm} of {len(grid)}. The {len(exact)} scenes whose mean "
+                  "comes from the exact chain pay its noise-free 400 000-sample pulse once per scene, cold (exact by "
+                  "definition, it needs the passband rate and float64); a scene above the closed form's CNR pays its "
+                  "pilot in every run, warm too (it is drawn per seed, so that a seed sweep averages its error "
+                  "out); a run of many trials draws each from its own random stream and reads each out.", "",
+                  *header, *map(row, grid)]
     return lines
 
 
