@@ -111,3 +111,16 @@ def test_vectorised_trial_seeds_equal_numpy_seed_sequence():
     for seed in (0, 5, 2**31 + 1, 2**45 + 7, 2**70 + 3):
         for stream, block in ((0, 0), (1, 0), (4, 3), (2, 2**33)):
             assert trial_seeds(seed, keys, stream, block) == [trial_seed(seed, t, stream, block) for t in keys]
+
+
+@pytest.mark.parametrize("shape", [(1,), (7,), (858,), (3, 5)])
+def test_each_trial_draws_torch_randn_from_its_own_seed(shape):
+    """The per-trial stream is torch.randn from a generator seeded with trial_seed (float32), whatever
+    randn_per_trial does to draw it faster: results depend on this definition only."""
+    from torchladar.rng import trial_seed
+
+    trials = [0, 3, 11, 2**20]
+    got = randn_per_trial(trials, shape, seed=42, stream=2, dtype=torch.float64)
+    for row, t in zip(got, trials):
+        gen = torch.Generator().manual_seed(trial_seed(42, t, 2))
+        assert torch.equal(row, torch.randn(shape, generator=gen, dtype=torch.float32).double())

@@ -285,15 +285,22 @@ def trial_levels(spectrum: torch.Tensor | None, true_bin: torch.Tensor | int, po
     trials, K = power.shape
     kt = torch.as_tensor(true_bin, device=power.device).reshape(-1).expand(trials)
     idx = torch.arange(K, device=power.device).unsqueeze(0)
-    far = (idx - kt.unsqueeze(-1)).abs() > GUARD_BINS
+    far = far_from(idx, kt)
     if other_bins is not None:
         far = far & ((idx.unsqueeze(-1) - other_bins.unsqueeze(1)).abs() > GUARD_BINS).all(-1)
     peak_power, peak = power.max(dim=-1)
-    far_peak = (idx - peak.unsqueeze(-1)).abs() > GUARD_BINS
+    far_peak = far_from(idx, peak)
     return {"signal_power": power.gather(-1, kt.unsqueeze(-1)).squeeze(-1),
-            "far_sum": (power * far).sum(-1), "far_bins": far.sum(-1).double(),
+            "far_sum": torch.where(far, power, 0.0).sum(-1), "far_bins": far.sum(-1).double(),
             "peak": peak, "peak_power": peak_power,
-            "noise_floor": (power * far_peak).sum(-1) / far_peak.sum(-1)}
+            "noise_floor": torch.where(far_peak, power, 0.0).sum(-1) / far_peak.sum(-1)}
+
+
+def far_from(idx: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+    """The bins ``idx`` ``(1, K)`` more than :data:`GUARD_BINS` from each row's bin ``k`` ``(rows,)``,
+    ``(rows, K)`` bool (two comparisons: no ``(rows, K)`` integer differences)."""
+    k = k.unsqueeze(-1)
+    return (idx < k - GUARD_BINS) | (idx > k + GUARD_BINS)
 
 
 def snr_figures(s: float, se: float, n: float) -> dict[str, float | None]:

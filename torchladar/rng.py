@@ -108,9 +108,10 @@ def randn_per_trial(trials: Iterable[int], shape: tuple[int, ...], seed: int, st
     trials = list(trials)
     out = torch.empty((len(trials),) + tuple(shape), dtype=torch.float32, device=device)
     gen = torch.Generator(device=device)
-    for row, s in enumerate(trial_seeds(seed, trials, stream)):
+    # normal_ on each row is what randn does into it (bitwise), without randn's per-call dispatch
+    for row, s in zip(out.unbind(0), trial_seeds(seed, trials, stream)):
         gen.manual_seed(s)
-        torch.randn(shape, generator=gen, dtype=torch.float32, device=device, out=out[row])
+        row.normal_(generator=gen)
     return out.to(dtype)
 
 
@@ -140,7 +141,7 @@ def randn_per_pulse(trials: Iterable[int], pulses: range, total_pulses: int, sha
         block = torch.empty((hi - lo,) + shape, dtype=torch.float32, device=device)
         for row, s in enumerate(trial_seeds(seed, trials, stream, b)):
             gen.manual_seed(s)
-            torch.randn(block.shape, generator=gen, dtype=torch.float32, device=device, out=block)
+            block.normal_(generator=gen)
             out[row, rows.to(device)] = block[(index[rows] - lo).to(device)]
     return out.to(dtype)
 
