@@ -142,6 +142,23 @@ def test_coherent_integration_of_speckle(short_cfg):
         assert float((y[:, 11].abs() ** 2).mean()) / ref == pytest.approx(gain, rel=0.08)
 
 
+@pytest.mark.parametrize("level", ["passband", "if"])
+def test_a_fading_target_fades_its_return_and_not_the_lo_photocurrent(short_cfg, level):
+    """The photoreceiver's output (the ``z`` tap) under speckle: its mean over the pulse is the LO's
+    photocurrent resp*P_LO in every trial and pulse (the return's direct detection, resp*P_in*|g|**2,
+    is 1e-6 of it here), while the return's IF term fades. (A former one-target path scaled the
+    LO's term by the target's |g|**2 too: the DC then swung by the speckle's 0.1x to 4x.)"""
+    cfg = short_cfg(*QUIET, f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=4", "impairments.target=speckle",
+                    "sim.taps=[z]")
+    out = run(cfg, input_power_w=1e-9)
+    s = cfg.system
+    lo_a = s.responsivity_a_w * s.lo_power_w
+    z = out.taps["z"]  # (trials, pulses, n)
+    assert torch.allclose(z.mean(-1), torch.full(z.shape[:2], lo_a, dtype=z.dtype), rtol=1e-4, atol=0)
+    peak = out.spectrum.abs().amax(-1)
+    assert float(peak.max() / peak.min()) > 1.5  # the return itself fades from trial to trial
+
+
 # --------------------------------------------------------------------------- laser phase noise
 
 

@@ -17,9 +17,10 @@ Impairments (:mod:`torchladar.impairments`): Doppler puts the return on the carr
 (``if``: the IF carrier at ``f_IF + f_D``) and turbulence scales the cross term by ``sqrt(eta)``,
 both in the deterministic photocurrent. When the IF term varies between trials or pulses (a
 target model, laser phase noise, Doppler's pulse-to-pulse phase) the photocurrent is split into
-its IF (cross) term and the rest (direct detection and LO); after the front end the IF term's bins
-are multiplied by ``c = g*exp(j*2*pi*f_D*p*PRI)`` per (trial, pulse) -- on positive-frequency rfft
-bins this is the rotation and scaling of the IF complex envelope -- and the rest by ``|g|**2``.
+each target's IF (cross) term and direct detection, and the LO's term; after the front end the IF
+term's bins are multiplied by ``c = g*exp(j*2*pi*f_D*p*PRI)`` per (trial, pulse) -- on
+positive-frequency rfft bins this is the rotation and scaling of the IF complex envelope -- the
+direct detection's by ``|g|**2``, and the LO's are left as they are.
 Laser phase noise: the IF term's analytic signal (a complex ifft of its positive bins) times
 ``exp(j*dphi(t))`` per (trial, pulse), back to rfft bins, then the front end; several targets: each
 target's IF term apart, by its own ``exp(j*dphi_k(t))`` (one laser, :meth:`PassbandLevel.rotated_targets`). The field taps
@@ -79,9 +80,8 @@ class PassbandLevel(SampledLevel):
 
     # ------------------------------------------------------------------------- deterministic part
 
-    def photocurrent(self, scene, want=(), split: bool = False) -> tuple[torch.Tensor, dict]:
-        """The noise-free photocurrent (float64, ``(scenes, 1, n)``) and the field taps;
-        ``split``: its IF (cross) term and the rest, as a pair, instead."""
+    def photocurrent(self, scene, want=()) -> tuple[torch.Tensor, dict]:
+        """The noise-free photocurrent (float64, ``(scenes, 1, n)``) and the field taps."""
         su, s, sim = self.setup, self.setup.system, self.setup.sim
         t = su.window_times(self.n, self.sample_rate_hz)
         def carrier(k: int) -> float:  # target k's carrier f_c + f_D,k (its own Doppler, or the run's)
@@ -95,14 +95,12 @@ class PassbandLevel(SampledLevel):
         lo = su.lo_power(scene)
         e_lo = lo_field(t, lo if isinstance(lo, float) else lo.to(su.device), sim.passband_carrier_hz, s.if_offset_hz)
         eta, cm = su.impairments.mixing_efficiency, su.common_mode_gain
-        if split or eta != 1.0 or cm != 1.0:  # the cross term (times sqrt(eta): only the mode-matched field mixes)
+        if eta != 1.0 or cm != 1.0:  # the cross term (times sqrt(eta): only the mode-matched field mixes)
             pol = math.cos(s.polarization_angle_rad / 2.0) * math.sqrt(eta)
             cross = s.responsivity_a_w * 2.0 * pol * e_r * e_lo
             rest = s.responsivity_a_w * (e_r * e_r + e_lo * e_lo)
             if cm != 1.0:  # a balanced pair: the common-mode (direct-detection) current x 10^(-CMRR/20)
                 rest = rest * cm
-            if split:
-                return (cross, rest), {}
             za = rest + cross
         else:
             za = square_law(e_r, e_lo, s.responsivity_a_w, s.polarization_angle_rad)
@@ -110,8 +108,8 @@ class PassbandLevel(SampledLevel):
         return za, taps
 
     def target_split(self, scene) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
-        """Each target's photocurrent apart (several targets with their own motion or models): per
-        target ``k`` its IF (cross) term ``2*resp*cos(gamma/2)*sqrt(eta)*E_r,k*E_lo`` and its
+        """Each target's photocurrent apart (every run whose IF term varies between trials or pulses,
+        :meth:`impaired`): per target ``k`` its IF (cross) term ``2*resp*cos(gamma/2)*sqrt(eta)*E_r,k*E_lo`` and its
         direct-detection term ``resp*E_r,k**2``, ``E_r,k`` on the carrier ``f_c + f_D,k``, and the LO's
         ``resp*E_lo**2`` (the common-mode terms times a balanced pair's rejection), float64 ``(scenes, 1, n)``.
         The beat between two targets' direct-detection fields, ``2*resp*E_r,k*E_r,l``, is left out
@@ -142,11 +140,15 @@ class PassbandLevel(SampledLevel):
 
         return self.cached(f"targets_{stop_before or 'front_end'}_cache", make)
 
-    def impaired_targets(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """:meth:`impaired` for several targets computed apart (:attr:`~torchladar.impairments.ImpairmentModel.targets_apart`):
-        target ``k``'s IF term times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``, its direct-detection term times
-        ``|g_k|**2`` (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`), and the LO's term, summed;
-        with laser phase noise each IF term rotated by its own ``exp(j*dphi_k(t))`` (:meth:`rotated_targets`)."""
+    def impaired(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The deterministic spectrum after BPF1 with the impairments that vary per (trial, pulse),
+        for the pulses ``span`` of the run: its band (rfft bins ``noise_bins``), ``(trials,
+        len(span), k1 - k0)``, and the photoreceiver output (``z`` tap, all bins) or None. Each
+        target's terms apart (:meth:`target_spectra`, one target too): its IF term times its
+        ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``, its direct-detection term times ``|g_k|**2``
+        (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`), and the LO's term as it
+        is, summed; with laser phase noise each IF term rotated by its own ``exp(j*dphi_k(t))``
+        (:meth:`rotated_targets`)."""
         su = self.setup
         factors = su.impairments.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)
         k0, k1 = self.noise_bins
@@ -214,50 +216,6 @@ class PassbandLevel(SampledLevel):
         z_filt = self.receiver.front_end(za_sig).spectrum().to(cd)
         z = self.receiver.front_end(za_sig, "bpf1").spectrum().to(cd) if "z" in want else None
         return z_filt, z, taps
-
-    def parts(self, scene, names: tuple[str, ...]) -> dict[str, torch.Tensor]:
-        """The IF term and the rest apart (for impairments), as the simulation's complex dtype:
-        ``if_filt``/``dd_filt`` after BPF1, ``if_pr``/``dd_pr`` after the photoreceiver (the ``z``
-        tap) (laser phase noise rotates each target's IF term apart: :meth:`impaired_targets`), once per
-        scene and set of ``names``."""
-        su = self.setup
-
-        def make():
-            (cross, rest), _ = self.photocurrent(scene, split=True)
-            fs, cd = self.sample_rate_hz, su.cdtype
-            cross_sig, rest_sig = Signal.from_samples(cross, fs), Signal.from_samples(rest, fs)
-            spectra = {"if_filt": lambda: self.receiver.front_end(cross_sig).spectrum(),
-                       "dd_filt": lambda: self.receiver.front_end(rest_sig).spectrum(),
-                       "if_pr": lambda: self.receiver.front_end(cross_sig, "bpf1").spectrum(),
-                       "dd_pr": lambda: self.receiver.front_end(rest_sig, "bpf1").spectrum()}
-            return {k: spectra[k]().to(cd) for k in names}
-
-        return self.cached("parts_" + "_".join(names) + "_cache", make)
-
-    def impaired(self, scene, trials: range, span: range, want=()) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """The deterministic spectrum after BPF1 with the impairments that vary per (trial, pulse),
-        for the pulses ``span`` of the run: its band (rfft bins ``noise_bins``), ``(trials,
-        len(span), k1 - k0)``, and the photoreceiver output (``z`` tap, all bins) or None."""
-        su, imp = self.setup, self.setup.impairments
-        if imp.targets_apart:
-            return self.impaired_targets(scene, trials, span, want)
-        cd = su.cdtype
-        tap_z = "z" in want
-        names = ("if_filt", "dd_filt") + (("if_pr", "dd_pr") if tap_z else ())
-        p = self.parts(scene, names)
-        pulses, total = len(span), su.sim.pulses
-        c, power = imp.factors(trials, span, su.device, total)
-        if_filt, if_pr = p["if_filt"], p.get("if_pr")
-        ones = lambda x: x.to(cd).unsqueeze(-1)  # noqa: E731
-        k0, k1 = self.noise_bins  # only the band the front end passes (zero elsewhere)
-        band, dd = if_filt[..., k0:k1], p["dd_filt"][..., k0:k1]
-        spec = band if c is None else band * ones(c)
-        spec = (spec + (dd if power is None else dd * ones(power))).expand(len(trials), pulses, -1)
-        z = None
-        if tap_z:
-            z = if_pr if c is None else if_pr * ones(c)
-            z = (z + (p["dd_pr"] if power is None else p["dd_pr"] * ones(power))).expand(len(trials), pulses, -1)
-        return spec, z
 
     def _noise(self, trials: range, span: range, bins: tuple[int, int], stream: int, psd) -> torch.Tensor:
         su = self.setup
@@ -336,7 +294,7 @@ class IFLevel(PassbandLevel):
     name = "if"
     field_taps = ("za",)
 
-    def photocurrent(self, scene, want=(), split: bool = False) -> tuple[torch.Tensor, dict]:
+    def photocurrent(self, scene, want=()) -> tuple[torch.Tensor, dict]:
         su, s = self.setup, self.setup.system
         t = su.window_times(self.n, self.sample_rate_hz)
         targets = scene.each_target()  # target k at its IF f_IF + f_D,k (its own Doppler, or the run's)
@@ -351,8 +309,6 @@ class IFLevel(PassbandLevel):
         rest = s.responsivity_a_w * (direct + su.lo_power(scene))
         if su.common_mode_gain != 1.0:  # a balanced pair: the common-mode current x 10^(-CMRR/20)
             rest = rest * su.common_mode_gain
-        if split:
-            return (cross, rest), {}
         za = rest + cross
         return za, ({"za": za} if "za" in want else {})
 
