@@ -67,7 +67,7 @@ def taps_figure(snapshot: dict[str, torch.Tensor], rates_hz: dict[str, float],
     """One panel per tap: |DFT| in dB re the panel's peak against frequency [MHz] (the range
     window's ``presum_fft`` against range [m] when ``range_axis_m`` matches it), trial 0, pulse 0."""
     names = list(snapshot)
-    cols = 3
+    cols = max(1, min(3, len(names)))  # up to 3 panels a row, no empty columns
     rows = math.ceil(len(names) / cols)
     fig = Figure(figsize=(5 * cols, 3.1 * rows))
     axes = fig.subplots(rows, cols, squeeze=False)

@@ -260,7 +260,8 @@ class Simulator:
             return {}, {}
         with torch.no_grad():
             _, taps = self.level.run_chunk(range(0, 1), self.level.tap_names, pulses=1)
-        return ({k: v[0, 0].cpu() for k, v in taps.items()}, {k: self.level.tap_rate_hz(k) for k in taps})
+        order = [k for k in self.level.tap_names if k in taps] + [k for k in taps if k not in self.level.tap_names]
+        return ({k: taps[k][0, 0].cpu() for k in order}, {k: self.level.tap_rate_hz(k) for k in order})  # chain order
 
     # ------------------------------------------------------------------------------ the plan
 
