@@ -501,15 +501,6 @@ class ImpairmentModel:
             ph = interpolate_phase(grid[:, :, k], self.pulse_length_s, t)
             yield k, phasor(ph).to(dtype)
 
-    @property
-    def targets_apart(self) -> bool:
-        """The baseband and beat levels compute each of the scene's targets apart, each with its own factor:
-        targets with their own motion or models (:attr:`per_target`), or under laser phase noise (each target's
-        IF term its own rotation ``exp(j*dphi_k)``, :meth:`target_phase_rotations`; one target too: one path holds
-        the rotations). Passband and if compute the targets apart in every impaired run (the LO's photocurrent
-        is then a term of its own, which no target factor scales)."""
-        return self.per_target or self.phase_noise
-
     def each_target_factors(self, trials: range, pulses: int | range, targets: int, device=None,
                             total_pulses: int | None = None) -> list[tuple[torch.Tensor | None, torch.Tensor | None]]:
         """:meth:`target_factors` (:attr:`per_target`), else :meth:`factors`' one pair for each of ``targets``."""

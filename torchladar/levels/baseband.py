@@ -149,27 +149,8 @@ class BasebandLevel(SampledLevel):
 
     def impaired_spectrum(self, scene, trials: range, span: range) -> torch.Tensor:
         """The envelope's DFT with the per-(trial, pulse) impairments for the pulses ``span`` of the
-        run, ``(trials, len(span), n)``."""
-        su, imp = self.setup, self.setup.impairments
-        cd = su.cdtype
-        if imp.targets_apart:
-            return self.impaired_targets(scene, trials, span)
-        def parts():
-            x, dd, _ = self.envelope_parts(scene)
-            return (torch.fft.fft(x) * self.response).to(cd), (torch.fft.fft(dd) * self.response).to(cd)
-
-        x_spec, dd_spec = self.cached("parts_cache", parts)
-        pulses, total = len(span), su.sim.pulses
-        c, power = imp.factors(trials, span, su.device, total)
-        col = lambda v: v.to(cd).unsqueeze(-1)  # noqa: E731
-        spec = x_spec if c is None else x_spec * col(c)
-        spec = spec + (dd_spec if power is None else dd_spec * col(power))
-        return spec.expand(len(trials), pulses, -1).clone()
-
-    def impaired_targets(self, scene, trials: range, span: range) -> torch.Tensor:
-        """:meth:`impaired_spectrum` for several targets computed apart
-        (:attr:`~torchladar.impairments.ImpairmentModel.targets_apart`): target ``k``'s IF term times
-        ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` and its direct-detection term times ``|g_k|**2``
+        run, ``(trials, len(span), n)``, each target's terms apart (one target too): target ``k``'s IF
+        term times ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)`` and its direct-detection term times ``|g_k|**2``
         (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`), summed; with laser phase
         noise each IF term's complex envelope times its own ``exp(j*dphi_k(t))`` before the response
         (:meth:`~torchladar.impairments.ImpairmentModel.target_phase_rotations`: one laser, every target's delay)."""

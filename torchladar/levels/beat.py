@@ -197,7 +197,7 @@ class BeatLevel(Level):
         item = torch.empty((), dtype=su.cdtype).element_size()
         draws = pulses if self.per_pulse_noise else 1
         tones = 4 * pulses * len(su.window_bins) * 16 if self.impaired(su.impairments, pulses) else 0
-        k = su.scene.targets if su.impairments.targets_apart else 1  # each target's tones apart
+        k = su.scene.targets  # each target's tones apart
         tone = 4 * self.dft_length * 16 * k if su.scene.per_trial or su.impairments.phase_noise else 0
         return (8 * draws * self.n_beat * item + k * tones + tone
                 + su.impairments.phase_bytes_per_trial(su.sim.pulses, su.scene.targets))
@@ -210,27 +210,16 @@ class BeatLevel(Level):
         return imp.per_pulse(pulses)
 
     def impaired_tones(self, scene, tone: torch.Tensor, trials: range, span: range) -> torch.Tensor:
-        """The noise-free range-window bins for the pulses ``span`` of the run, ``(trials, len(span), K)``."""
-        su, imp = self.setup, self.setup.impairments
-        pulses, total = len(span), su.sim.pulses
-        if self.envelope:  # one target (validate_run refuses several): its |g|, the laser's phase noise cancels
-            c, _ = imp.factors(trials, span, su.device, total)
-            return tone.unsqueeze(-2) * c.abs().to(su.dtype).unsqueeze(-1)
-        if imp.targets_apart:  # laser phase noise, or the targets' own models and motion
-            return self.impaired_target_tones(scene, trials, span)
-        c, _ = imp.factors(trials, span, su.device, total)
-        y = tone.unsqueeze(-2)
-        if c is not None:
-            y = y * c.to(su.cdtype).unsqueeze(-1)
-        return y.expand(len(trials), pulses, -1)
-
-    def impaired_target_tones(self, scene, trials: range, span: range) -> torch.Tensor:
-        """:meth:`impaired_tones` for several targets computed apart (the I/Q receiver;
-        :attr:`~torchladar.impairments.ImpairmentModel.targets_apart`): ``sum_k Y_k*c_k``, target ``k``'s tone
-        bins ``Y_k`` (at its Doppler ``f_D,k``) times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``
+        """The noise-free range-window bins for the pulses ``span`` of the run, ``(trials, len(span), K)``.
+        The envelope receiver (one target: validate_run refuses several): ``tone`` times the target's
+        ``|g|`` (the laser's phase noise cancels). I/Q: each target apart (one target too), ``sum_k Y_k*c_k``,
+        target ``k``'s tone bins ``Y_k`` (at its Doppler ``f_D,k``) times its ``c_k = g_k*exp(j*2*pi*f_D,k*p*PRI)``
         (:meth:`~torchladar.impairments.ImpairmentModel.each_target_factors`); with laser phase noise ``Y_k``
         per (trial, pulse), its tone times its own ``exp(j*dphi_k(t))`` (:meth:`rotated_target_tones`)."""
         su, imp = self.setup, self.setup.impairments
+        if self.envelope:
+            c, _ = imp.factors(trials, span, su.device, su.sim.pulses)
+            return tone.unsqueeze(-2) * c.abs().to(su.dtype).unsqueeze(-1)
         cd = su.cdtype
         t = torch.arange(self.dft_length, dtype=torch.float64) / self.tone_rate_hz
         if imp.phase_noise:
@@ -240,15 +229,14 @@ class BeatLevel(Level):
                 self.window_bins_of(self.target_tone(target, t, su.target_doppler_hz(k))).to(su.device, cd)
                 .unsqueeze(-2) for k, target in enumerate(scene.each_target())])
         y = 0.0
-        for tone, (c, _) in zip(tones, imp.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)):
-            y = y + (tone if c is None else tone * c.to(cd).unsqueeze(-1))
+        for y_k, (c, _) in zip(tones, imp.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)):
+            y = y + (y_k if c is None else y_k * c.to(cd).unsqueeze(-1))
         return y.expand(len(trials), len(span), -1)
 
     def rotated_target_tones(self, scene, trials: range, span: range, t: torch.Tensor) -> list[torch.Tensor]:
         """Each target's range-window bins under the laser phase noise, ``(trials, len(span), K)``: its
         dechirped tone at the tone rate times ``exp(j*dphi_k(t))`` per (trial, pulse), one laser and every
-        target's delay (:meth:`~torchladar.impairments.ImpairmentModel.target_phase_rotations`), as
-        :meth:`impaired_tones` does for one target."""
+        target's delay (:meth:`~torchladar.impairments.ImpairmentModel.target_phase_rotations`)."""
         su = self.setup
         cd, n, b = su.cdtype, self.dft_length, su.window_bins
         xs = self.cached("target_samples_cache", lambda: [
