@@ -16,7 +16,8 @@ was measured on, which the document prints).
   (threshold ``-ln(Pfa)`` times the trial's noise level), rician against baseband (passband is too
   slow for 1e6 bins), near and below threshold.
 * **speed**: time per pulse at one torch thread for ensembles of 256, 1024 and 4096 pulses, and
-  for every accuracy scene at 256 pulses, against the NumPy/SciPy float64 chain
+  for every accuracy scene at 256 and at 4096 pulses (from which the ensemble that reaches 1000x
+  follows, :func:`ensemble_for_speedup`), against the NumPy/SciPy float64 chain
   (``benchmarks/numpy_baseline.py``) in the same process, each the best of 5 runs
   (:data:`REPEATS`), the chain's run in turn with the level's (:func:`time_case`).
 """
@@ -206,18 +207,24 @@ def gaussianity(quick: bool) -> list[dict]:
 REPEATS = 5
 #: the smallest ensemble of the speed target (trials x pulses)
 ENSEMBLE_PULSES = 256
+#: the larger ensemble every accuracy scene is timed at too: with the 256-pulse run it separates a
+#: run's cost per scene from its cost per pulse (:func:`ensemble_for_speedup`)
+LARGE_ENSEMBLE_PULSES = 4096
+#: the speed target against the NumPy chain, per pulse
+TARGET_SPEEDUP = 1000
 
 
 def speed(quick: bool) -> list[dict]:
     """The two speed scenes at three ensemble sizes (``"table": "sizes"``), then every accuracy
     scene at its smallest ensemble of :data:`ENSEMBLE_PULSES` pulses or more (``"grid"``: its own
-    pulses, ``ceil(256/pulses)`` trials), each timed by :func:`time_case`."""
+    pulses, ``ceil(256/pulses)`` trials) and of :data:`LARGE_ENSEMBLE_PULSES` (``"grid_large"``),
+    each timed by :func:`time_case`."""
     torch.set_num_threads(1)
     baseline_cfg = compose(["sim.plots=false", "sim.device=cpu"])
     cases = [("sizes", scene, overrides, trials, pulses) for scene, overrides in SPEED_SCENES
              for trials, pulses in ((1, 256), (4, 256), (16, 256))]
-    cases += [("grid", scene, overrides, math.ceil(ENSEMBLE_PULSES / pulses), pulses)
-              for scene, overrides, pulses in SCENES]
+    cases += [(table, scene, overrides, math.ceil(size / pulses), pulses) for scene, overrides, pulses in SCENES
+              for table, size in (("grid", ENSEMBLE_PULSES), ("grid_large", LARGE_ENSEMBLE_PULSES))]
     rows, warm = [], set()
     for table, scene, overrides, trials, pulses in cases[:1] if quick else cases:
         if (scene, pulses) not in warm:  # one untimed run of the scene: imports, the reference configuration
@@ -255,6 +262,34 @@ def time_case(baseline_cfg, overrides: list[str], trials: int, pulses: int) -> d
         row.update({f"{start}_seconds": best[start], f"{start}_per_pulse_s": per,
                     f"{start}_speedup": best["numpy"] / per})
     return row
+
+
+def ensemble_for_speedup(small: dict, large: dict, target: float = TARGET_SPEEDUP) -> dict:
+    """A scene's cost split from its runs at two ensemble sizes (rows of :func:`time_case`), for
+    ``cold`` and ``warm``: the whole run ``T(N) = F + m*N`` for ``N`` pulses through the two points
+    (``m`` at least 0: the machine's noise can make the larger run look cheaper per pulse than it
+    is), and the smallest ensemble at which ``N*t/T(N)`` reaches ``target``, ``t`` the faster of the
+    NumPy chain's two per-pulse times (the smaller ratio); None when ``t <= target*m``: no ensemble does.
+
+    >>> small = dict(ensemble_pulses=256, numpy_per_pulse_s=0.2, cold_seconds=0.1, warm_seconds=0.03)
+    >>> large = dict(ensemble_pulses=4096, numpy_per_pulse_s=0.25, cold_seconds=0.292, warm_seconds=0.222)
+    >>> out = ensemble_for_speedup(small, large)
+    >>> round(out["cold_fixed_s"], 4), round(out["cold_per_pulse_s"] * 1e6, 1), out["cold_pulses_for_target"]
+    (0.0872, 50.0, 582)
+    >>> out["warm_pulses_for_target"]  # 17.2 ms fixed, 50 us per pulse: 1000 x 17.2 ms / (0.2 - 0.05) s
+    115
+    """
+    n1, n2 = small["ensemble_pulses"], large["ensemble_pulses"]
+    t = min(small["numpy_per_pulse_s"], large["numpy_per_pulse_s"])
+    out = {}
+    for start in ("cold", "warm"):
+        t1, t2 = small[f"{start}_seconds"], large[f"{start}_seconds"]
+        per = max(0.0, (t2 - t1) / (n2 - n1))
+        fixed = t1 - per * n1
+        margin = t - target * per
+        out.update({f"{start}_fixed_s": fixed, f"{start}_per_pulse_s": per,
+                    f"{start}_pulses_for_target": math.ceil(target * fixed / margin) if margin > 0 else None})
+    return out
 
 
 #: the speed scenes: the noise profile in closed form (the thesis's scene) and from the pilot
@@ -382,6 +417,7 @@ def speed_lines(rows: list[dict]) -> list[str]:
     accuracy scenes' table at 256 pulses with how many reach the 1000x target."""
     sizes = [r for r in rows if r.get("table", "sizes") == "sizes"]
     grid = [r for r in rows if r.get("table") == "grid"]
+    large = {r["scene"]: r for r in rows if r.get("table") == "grid_large"}
     by_scene: dict[str, list[dict]] = {}
     for r in sizes:
         by_scene.setdefault(r["scene"], []).append(r)
@@ -415,7 +451,7 @@ def speed_lines(rows: list[dict]) -> list[str]:
              "profile (the closed form, or the pilot), each once per scene; warm, the configuration, the level and "
              "the pilot.", "", *header, *map(row, sizes)]
     if grid:
-        target = 1000
+        target = TARGET_SPEEDUP
         cold = sum(r["cold_speedup"] >= target for r in grid)
         warm = sum(r["warm_speedup"] >= target for r in grid)
         exact = [r for r in grid if r.get("mean", "").startswith("the exact chain")]
@@ -428,6 +464,39 @@ def speed_lines(rows: list[dict]) -> list[str]:
                   "pilot in every run, warm too (it is drawn per seed, so that a seed sweep averages its error "
                   "out); a run of many trials draws each from its own random stream and reads each out.", "",
                   *header, *map(row, grid)]
+    if grid and large:
+        lines += large_ensemble_lines(grid, large)
+    return lines
+
+
+def large_ensemble_lines(grid: list[dict], large: dict[str, dict]) -> list[str]:
+    """Every accuracy scene at :data:`LARGE_ENSEMBLE_PULSES` pulses, and the ensemble at which its
+    run reaches :data:`TARGET_SPEEDUP` (:func:`ensemble_for_speedup` of its two sizes)."""
+    rows = [(r, large[r["scene"]], ensemble_for_speedup(r, large[r["scene"]])) for r in grid if r["scene"] in large]
+    need = lambda n: "never" if n is None else f"{n} pulses"  # noqa: E731
+    reach = {start: sum(big[f"{start}_speedup"] >= TARGET_SPEEDUP for _, big, _ in rows) for start in ("cold", "warm")}
+
+    def most(start: str) -> str:
+        needs = [fit[f"{start}_pulses_for_target"] for _, _, fit in rows]
+        never = sum(n is None for n in needs)
+        return f"no ensemble in {never} of them" if never else f"at most {max(needs)} pulses"
+
+    lines = ["", f"### Every accuracy scene at {LARGE_ENSEMBLE_PULSES} pulses: the ensemble that reaches {TARGET_SPEEDUP}x",
+             "", f"The same scenes at {LARGE_ENSEMBLE_PULSES} pulses or more (about 16 times the trials), timed as above. At "
+             f"least {TARGET_SPEEDUP}x there: cold in {reach['cold']} of {len(rows)} scenes, warm in {reach['warm']} "
+             f"of {len(rows)}. The two sizes split each run into a cost per scene and a cost per pulse, "
+             "`T(N) = F + m*N` through the two points (`ensemble_for_speedup` in `benchmarks/rician.py`), and so give "
+             f"the smallest ensemble at which the run reaches {TARGET_SPEEDUP}x the NumPy chain, "
+             f"`N = {TARGET_SPEEDUP}*F/(t - {TARGET_SPEEDUP}*m)`, `t` the faster of the chain's two times per pulse: "
+             f"cold {most('cold')}, warm {most('warm')}.", "",
+             f"| scene | trials x pulses | cold speed-up | cold: per scene, per pulse | cold: {TARGET_SPEEDUP}x from | "
+             f"warm speed-up | warm: per scene, per pulse | warm: {TARGET_SPEEDUP}x from |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for _, big, fit in rows:
+        cells = [f"{big[f'{start}_speedup']:.0f}x | {fit[f'{start}_fixed_s'] * 1e3:.1f} ms, "
+                 f"{fit[f'{start}_per_pulse_s'] * 1e6:.1f} us | {need(fit[f'{start}_pulses_for_target'])}"
+                 for start in ("cold", "warm")]
+        lines.append(f"| {big['scene']} | {big['trials']} x {big['pulses']} | {cells[0]} | {cells[1]} |")
     return lines
 
 
