@@ -469,6 +469,18 @@ def speed_lines(rows: list[dict]) -> list[str]:
     return lines
 
 
+def per_pulse_costs(rows: list[tuple[dict, dict, dict]]) -> str:
+    """The sentence on the fitted cost per pulse (cold and warm together), for scenes that integrate
+    pulses (a trial's pulses drawn as one) and for one-pulse scenes (each pulse a trial of its own)."""
+    parts = []
+    for label, pick in (("integrated in a trial", lambda big: big["pulses"] > 1),
+                        ("each a trial of its own (its own random stream, its own read-out)", lambda big: big["pulses"] == 1)):
+        costs = [fit[f"{start}_per_pulse_s"] * 1e6 for _, big, fit in rows if pick(big) for start in ("cold", "warm")]
+        if costs:
+            parts.append(f"{min(costs):.1f} to {max(costs):.1f} us for pulses {label}")
+    return f"A pulse costs {' and '.join(parts)}." if parts else ""
+
+
 def large_ensemble_lines(grid: list[dict], large: dict[str, dict]) -> list[str]:
     """Every accuracy scene at :data:`LARGE_ENSEMBLE_PULSES` pulses, and the ensemble at which its
     run reaches :data:`TARGET_SPEEDUP` (:func:`ensemble_for_speedup` of its two sizes)."""
@@ -488,7 +500,7 @@ def large_ensemble_lines(grid: list[dict], large: dict[str, dict]) -> list[str]:
              "`T(N) = F + m*N` through the two points (`ensemble_for_speedup` in `benchmarks/rician.py`), and so give "
              f"the smallest ensemble at which the run reaches {TARGET_SPEEDUP}x the NumPy chain, "
              f"`N = {TARGET_SPEEDUP}*F/(t - {TARGET_SPEEDUP}*m)`, `t` the faster of the chain's two times per pulse: "
-             f"cold {most('cold')}, warm {most('warm')}.", "",
+             f"cold {most('cold')}, warm {most('warm')}. {per_pulse_costs(rows)}", "",
              f"| scene | trials x pulses | cold speed-up | cold: per scene, per pulse | cold: {TARGET_SPEEDUP}x from | "
              f"warm speed-up | warm: per scene, per pulse | warm: {TARGET_SPEEDUP}x from |",
              "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
