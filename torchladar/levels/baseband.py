@@ -163,9 +163,9 @@ class BasebandLevel(SampledLevel):
             raw = self.each_target_parts(scene, t)
             each = [(fe(x), fe(dd)) for x, dd in raw]
             xs = [x.to(cd).reshape(-1, self.n) for x, _ in raw] if imp.phase_noise else None
-            return each, torch.zeros_like(each[0][0]), xs, t
+            return each, xs, t
 
-        each, zero, xs, t = self.cached("targets_cache", parts)
+        each, xs, t = self.cached("targets_cache", parts)
         if imp.phase_noise:
             rotated = [torch.empty((len(trials), len(span), self.n), dtype=cd, device=su.device) for _ in xs]
             response = self.response.to(su.dtype)
@@ -174,7 +174,8 @@ class BasebandLevel(SampledLevel):
                     rotated[k][:, p] = torch.fft.fft(x * rot[:, k]) * response
             each = [(r, dd) for r, (_, dd) in zip(rotated, each)]
         factors = imp.each_target_factors(trials, span, scene.targets, su.device, su.sim.pulses)
-        return weighted_sum(each, zero, factors, cd).expand(len(trials), len(span), -1).clone()
+        # a new tensor (the caller adds the noise into it): copied only where it broadcasts over trials or pulses
+        return weighted_sum(each, None, factors, cd).expand(len(trials), len(span), -1).contiguous()
 
     def _direct_detection(self, scene, chirp: torch.Tensor, gate: torch.Tensor) -> torch.Tensor:
         """Analytic signal of ``resp*P_in*e(t)**2`` (times the amplifier's gain and, for a balanced

@@ -348,16 +348,18 @@ class IFLevel(PassbandLevel):
                      note="closed form at IF, no optical carrier; once per scene")]
 
 
-def weighted_sum(parts: list[tuple[torch.Tensor, torch.Tensor]], common: torch.Tensor,
+def weighted_sum(parts: list[tuple[torch.Tensor, torch.Tensor]], common: torch.Tensor | None,
                  factors: list[tuple[torch.Tensor | None, torch.Tensor | None]], cdtype: torch.dtype,
                  band=lambda x: x) -> torch.Tensor:
     """``sum_k (X_k*c_k + D_k*|g_k|**2) + C``: each target's IF-term spectrum ``X_k`` times its factor
     ``c_k`` ``(trials, pulses)``, its direct-detection spectrum ``D_k`` times ``|g_k|**2`` (``None``: ones),
-    and the common term ``C``, each cut to ``band``; ``(trials, pulses, bins)``."""
+    and the common term ``C`` (``None``: there is none), each cut to ``band``; ``(trials, pulses, bins)``."""
     col = lambda v: v.to(cdtype).unsqueeze(-1)  # noqa: E731
-    total = band(common)
+    total = None if common is None else band(common)
     for (x, d), (c, power) in zip(parts, factors):
-        total = total + (band(x) if c is None else band(x) * col(c)) + (band(d) if power is None else band(d) * col(power))
+        x_k = band(x) if c is None else band(x) * col(c)
+        d_k = band(d) if power is None else band(d) * col(power)
+        total = x_k + d_k if total is None else total + x_k + d_k
     return total
 
 
