@@ -451,13 +451,12 @@ def speed_lines(rows: list[dict]) -> list[str]:
              "profile (the closed form, or the pilot), each once per scene; warm, the configuration, the level and "
              "the pilot.", "", *header, *map(row, sizes)]
     if grid:
-        target = TARGET_SPEEDUP
-        cold = sum(r["cold_speedup"] >= target for r in grid)
-        warm = sum(r["warm_speedup"] >= target for r in grid)
+        cold = sum(r["cold_speedup"] >= TARGET_SPEEDUP for r in grid)
+        warm = sum(r["warm_speedup"] >= TARGET_SPEEDUP for r in grid)
         exact = [r for r in grid if r.get("mean", "").startswith("the exact chain")]
         lines += ["", f"### Every accuracy scene at {ENSEMBLE_PULSES} pulses", "",
                   f"Each scene of the accuracy table at its own pulses and the fewest trials that make "
-                  f"{ENSEMBLE_PULSES} pulses or more, timed as above. At least {target}x the NumPy chain: cold in "
+                  f"{ENSEMBLE_PULSES} pulses or more, timed as above. At least {TARGET_SPEEDUP}x the NumPy chain: cold in "
                   f"{cold} of {len(grid)} scenes, warm in {warm} of {len(grid)}. The {len(exact)} scenes whose mean "
                   "comes from the exact chain pay its noise-free 400 000-sample pulse once per scene, cold (exact by "
                   "definition, it needs the passband rate and float64); a scene above the closed form's CNR pays its "
@@ -469,13 +468,13 @@ def speed_lines(rows: list[dict]) -> list[str]:
     return lines
 
 
-def per_pulse_costs(rows: list[tuple[dict, dict, dict]]) -> str:
+def per_pulse_costs(rows: list[tuple[dict, dict]]) -> str:
     """The sentence on the fitted cost per pulse (cold and warm together), for scenes that integrate
     pulses (a trial's pulses drawn as one) and for one-pulse scenes (each pulse a trial of its own)."""
     parts = []
     for label, pick in (("integrated in a trial", lambda big: big["pulses"] > 1),
                         ("each a trial of its own (its own random stream, its own read-out)", lambda big: big["pulses"] == 1)):
-        costs = [fit[f"{start}_per_pulse_s"] * 1e6 for _, big, fit in rows if pick(big) for start in ("cold", "warm")]
+        costs = [fit[f"{start}_per_pulse_s"] * 1e6 for big, fit in rows if pick(big) for start in ("cold", "warm")]
         if costs:
             parts.append(f"{min(costs):.1f} to {max(costs):.1f} us for pulses {label}")
     return f"A pulse costs {' and '.join(parts)}." if parts else ""
@@ -484,12 +483,12 @@ def per_pulse_costs(rows: list[tuple[dict, dict, dict]]) -> str:
 def large_ensemble_lines(grid: list[dict], large: dict[str, dict]) -> list[str]:
     """Every accuracy scene at :data:`LARGE_ENSEMBLE_PULSES` pulses, and the ensemble at which its
     run reaches :data:`TARGET_SPEEDUP` (:func:`ensemble_for_speedup` of its two sizes)."""
-    rows = [(r, large[r["scene"]], ensemble_for_speedup(r, large[r["scene"]])) for r in grid if r["scene"] in large]
+    rows = [(large[r["scene"]], ensemble_for_speedup(r, large[r["scene"]])) for r in grid if r["scene"] in large]
     need = lambda n: "never" if n is None else f"{n} pulses"  # noqa: E731
-    reach = {start: sum(big[f"{start}_speedup"] >= TARGET_SPEEDUP for _, big, _ in rows) for start in ("cold", "warm")}
+    reach = {start: sum(big[f"{start}_speedup"] >= TARGET_SPEEDUP for big, _ in rows) for start in ("cold", "warm")}
 
     def most(start: str) -> str:
-        needs = [fit[f"{start}_pulses_for_target"] for _, _, fit in rows]
+        needs = [fit[f"{start}_pulses_for_target"] for _, fit in rows]
         never = sum(n is None for n in needs)
         return f"no ensemble in {never} of them" if never else f"at most {max(needs)} pulses"
 
@@ -504,7 +503,7 @@ def large_ensemble_lines(grid: list[dict], large: dict[str, dict]) -> list[str]:
              f"| scene | trials x pulses | cold speed-up | cold: per scene, per pulse | cold: {TARGET_SPEEDUP}x from | "
              f"warm speed-up | warm: per scene, per pulse | warm: {TARGET_SPEEDUP}x from |",
              "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
-    for _, big, fit in rows:
+    for big, fit in rows:
         cells = [f"{big[f'{start}_speedup']:.0f}x | {fit[f'{start}_fixed_s'] * 1e3:.1f} ms, "
                  f"{fit[f'{start}_per_pulse_s'] * 1e6:.1f} us | {need(fit[f'{start}_pulses_for_target'])}"
                  for start in ("cold", "warm")]

@@ -9,7 +9,7 @@ import torch
 from torchladar.config import ConfigError
 from torchladar.chunking import chunk_shape
 from torchladar.memory import resident_memory_mb
-from torchladar.rng import PULSE_BLOCK, randn_per_pulse, randn_per_trial
+from torchladar.rng import PULSE_BLOCK, randn_per_pulse, randn_per_trial, trial_seed, trial_seeds
 from torchladar.simulator import Simulator
 
 
@@ -105,8 +105,6 @@ def test_resident_memory_stays_flat_over_many_chunks(cfg):
 def test_vectorised_trial_seeds_equal_numpy_seed_sequence():
     import numpy as np
 
-    from torchladar.rng import trial_seed, trial_seeds
-
     keys = np.random.default_rng(3).integers(0, 2**32, 30).tolist() + list(range(10))
     for seed in (0, 5, 2**31 + 1, 2**45 + 7, 2**70 + 3):
         for stream, block in ((0, 0), (1, 0), (4, 3), (2, 2**33)):
@@ -117,8 +115,6 @@ def test_vectorised_trial_seeds_equal_numpy_seed_sequence():
 def test_each_trial_draws_torch_randn_from_its_own_seed(shape):
     """The per-trial stream is torch.randn from a generator seeded with trial_seed (float32), whatever
     randn_per_trial does to draw it faster: results depend on this definition only."""
-    from torchladar.rng import trial_seed
-
     trials = [0, 3, 11, 2**20]
     got = randn_per_trial(trials, shape, seed=42, stream=2, dtype=torch.float64)
     for row, t in zip(got, trials):
