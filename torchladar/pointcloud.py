@@ -44,14 +44,16 @@ def write_las(path: str | Path, x, y, z, power_db, return_number, number_of_retu
     return Path(path)
 
 
-def write_ply(path: str | Path, x, y, z, power_db, return_number) -> Path:
-    """Write the points to an ASCII PLY file (vertex x, y, z, intensity [dB], return); returns its path."""
+def write_ply(path: str | Path, x, y, z, power_db, return_number, number_of_returns) -> Path:
+    """Write the points to an ASCII PLY file (vertex x, y, z, intensity [dB], return number, number of
+    returns: the fields of :func:`write_las`); returns its path."""
     columns = np.column_stack([np.asarray(v, dtype=np.float64) for v in (x, y, z, power_db)])
     header = "\n".join(["ply", "format ascii 1.0", "comment torchladar scan returns", f"element vertex {len(columns)}",
                         "property double x", "property double y", "property double z", "property double intensity_db",
-                        "property uchar return_number", "end_header"])
+                        "property uchar return_number", "property uchar number_of_returns", "end_header"])
+    numbers = zip(np.asarray(return_number, dtype=np.int64), np.asarray(number_of_returns, dtype=np.int64))
     with open(path, "w") as f:
         f.write(header + "\n")
-        for row, r in zip(columns, np.asarray(return_number, dtype=np.int64)):
-            f.write(f"{row[0]:.4f} {row[1]:.4f} {row[2]:.4f} {row[3]:.3f} {r}\n")
+        for row, (r, n) in zip(columns, numbers):
+            f.write(f"{row[0]:.4f} {row[1]:.4f} {row[2]:.4f} {row[3]:.3f} {r} {n}\n")
     return Path(path)

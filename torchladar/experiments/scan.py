@@ -286,7 +286,7 @@ def _point_clouds(found: dict[str, np.ndarray], x: np.ndarray, y: np.ndarray, al
     number = np.arange(len(trial)) - starts[trial] + 1
     px, py = x[trial], y[trial]
     pz = height_m(rng, px, py, altitude_m)
-    files = [write_ply(out_dir / "scan_returns.ply", px, py, pz, power, number).name]
+    files = [write_ply(out_dir / "scan_returns.ply", px, py, pz, power, number, counts[trial]).name]
     try:
         files.append(write_las(out_dir / "scan_returns.las", px, py, pz, power, number, counts[trial]).name)
     except ImportError as err:
