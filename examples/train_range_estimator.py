@@ -7,7 +7,8 @@ linear I/Q receiver, one pulse, real/imag channels; ranges uniform over the gate
 output SNR uniform in dB over ``--snr-low .. --snr-high`` (-5 .. 30 dB: from well below the
 FFT estimator's threshold to well above it). The default system is the short-pulse variant of
 the thesis's (4 us chirp, 42 range bins of 0.577 m; positional ``key=value`` arguments override
-any config key, e.g. ``system.pulse_length_s=40e-6 scene.gate_m=599.9e3`` for the 40 us chirp).
+any config key, e.g. ``system.pulse_length_s=40e-6 system.pri_s=100e-6 scene.gate_m=599.9e3`` for the 40 us
+chirp).
 
 The network (:class:`BeatCNN`): a convolution whose kernel spans the pulse, initialised to the
 DFT on a quarter-bin grid over the beat window (frozen unless ``--learn-front-end``), then the

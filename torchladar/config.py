@@ -154,7 +154,8 @@ class CfarConfig:
     # targets in adjacent bins; ranges then by the zoom refinement); 1: the DFT's bins
     oversample: int = 1
     # detect on the range-Doppler map (torchladar.range_doppler: 2-D CFAR of `method`, the I/Q receiver and
-    # >= 2 pulses; the detections get doppler_hz and velocity_m_s); false: the integrated range spectrum
+    # at least max(2, 2*(doppler_train + doppler_guard) + 1) pulses, 11 by default; the detections get
+    # doppler_hz and velocity_m_s); false: the integrated range spectrum
     doppler: bool = False
     doppler_train: int = 4  # doppler: training cells each side of the cell under test along Doppler
     doppler_guard: int = 1  # doppler: guard cells each side along Doppler

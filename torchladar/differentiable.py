@@ -96,8 +96,10 @@ def build_level(cfg: Any, range_m, input_power_w, *, params: Mapping[str, torch.
     :data:`DIFFERENTIABLE_PARAMS` for the level. ``cfg`` is validated as composed; the level sees
     a namespace copy of it with the other ``params`` substituted (``fidelity``/``seed`` override
     ``sim.fidelity``/``sim.seed``). Call ``level.run_chunk(range(0, trials), want)`` with grad
-    enabled: with autograd recording a level recomputes its deterministic part on every call
-    (:meth:`~torchladar.levels.base.Level.cached`), so one level serves any number of backward passes.
+    enabled. A level serves one backward pass: the scene's tensors (delays, amplitudes) are
+    derived from ``range_m``, ``input_power_w`` and ``params`` when it is built, and their graph is
+    freed by the first ``backward()``; build a new level (cheap) for each pass, as a training loop
+    does for each batch.
     """
     validate(cfg)
     params = dict(params or {})
