@@ -144,6 +144,59 @@ def test_auto_picks_the_cheapest_level_within_tolerance_never_extrapolating(cfg)
     assert choose(strong, 1e-3, {"entries": []})[0] == "passband"
 
 
+def test_the_calibrated_error_is_interpolated_between_the_bracketing_cnrs():
+    """The validity record's error comes from the two calibrated CNRs that bracket the scene's, interpolated
+    at it (not the worse of the two quoted as measured here), and never uses the 99 dB placeholder sigma of a
+    row whose error could not be measured: the bound is then unknown, said in words."""
+    from torchladar.levels.auto import calibrated_error, calibration_text
+
+    row = {"detector": "envelope", "fidelity": "beat"}
+    rows = [{**row, "cnr_db": -8.0, "snr_error_db": 6.0, "snr_error_sigma_db": 0.1},
+            {**row, "cnr_db": 4.0, "snr_error_db": -0.3, "snr_error_sigma_db": 0.05},
+            {**row, "cnr_db": 4.0, "snr_error_db": 0.1, "snr_error_sigma_db": 0.05},
+            {**row, "cnr_db": -20.0, "snr_error_db": 21.0, "snr_error_sigma_db": 99.0},
+            {**row, "cnr_db": -20.0, "snr_error_db": 17.0, "snr_error_sigma_db": 0.5}]
+    c = calibrated_error(rows, 1.0)
+    assert c["error"] == pytest.approx(6.0 + 0.75 * (0.3 - 6.0)) and c["bound"] == pytest.approx(6.2)
+    assert "6.0 dB at CNR -8.0 dB and 0.3 dB at CNR 4.0 dB, about 1.7 dB interpolated" in calibration_text(c)
+    assert calibrated_error(rows, 4.0)["error"] == pytest.approx(0.3)
+    low = calibrated_error(rows, -14.0)
+    assert low["bound"] is None and low["error"] == pytest.approx(11.5) and low["unmeasured"] == [-20.0]
+    assert "99" not in calibration_text(low) and "bound is unknown" in calibration_text(low)
+    assert calibrated_error(rows, 5.0) is None and calibrated_error(rows, -21.0) is None  # never extrapolated
+
+
+@pytest.mark.parametrize("level", ["beat", "budget"])
+def test_the_validity_warning_quotes_the_calibration_at_the_scene(cfg, level):
+    """The audit's scenes (envelope receiver): at -60 dBm (CNR 3.8 dB, between the calibrated 4.8 and -8.2 dB)
+    the warning said "measured 6.7 dB off" (the -8.2 dB point's) where the level is 0.4 dB off passband; at
+    -90 dBm it quoted a 219 dB bound (the 99 dB placeholder sigma)."""
+    from torchladar.levels.auto import validity
+
+    mid = validity(cfg(f"sim.fidelity={level}", "sim.pulses=2", "scene.input_power_dbm=-60"), level, 1e-9)
+    assert 0.5 < mid["expected_snr_error_db"] < 1.0 and mid["snr_error_bound_db"] == pytest.approx(6.85, abs=0.01)
+    assert "measured 6.7" not in mid["warning"] and "about 0.8 dB interpolated at the scene's 3.8 dB" in mid["warning"]
+    low = validity(cfg(f"sim.fidelity={level}", "scene.input_power_dbm=-90"), level, 1e-12)
+    assert low["snr_error_bound_db"] is None and "bound is unknown" in low["warning"]
+    assert "219" not in low["warning"] and "99" not in low["warning"]
+
+
+def test_a_noise_free_run_says_what_the_level_leaves_out_and_experiments_are_not_warned(cfg):
+    """No noise: the expected output SNR is infinite, so "a strong return (expected output SNR inf dB)" was
+    no reason; beat leaves out what no noise floor hides. An experiment's noise-free sub-run keeps it as a note."""
+    from torchladar.levels.auto import validity
+
+    quiet = ["receiver.detector=iq", "sim.fidelity=beat", "sim.thermal_noise=false", "sim.shot_noise=false"]
+    plain = validity(cfg(*quiet), "beat", 1e-9)
+    assert "inf dB" not in plain["warning"] and "noise-free, beat leaves out" in plain["warning"]
+    assert "sim.exact_mean=true" in plain["warning"]
+    sub = validity(cfg(*quiet, "experiment=roc"), "beat", 1e-9)
+    assert "warning" not in sub and sub["note"].startswith("sim.fidelity = 'beat' is not exact here: noise-free")
+    assert validity(cfg(*quiet, "sim.exact_mean=true"), "beat", 1e-9)["exact"] is True
+    assert "warning" in validity(cfg("receiver.detector=iq", "experiment=roc", "scene.input_power_dbm=20",
+                                     "sim.exact_mean=false"), "beat", 1e-3)  # a noisy sub-run still warns
+
+
 @pytest.mark.parametrize("overrides, level", [
     (["receiver.detector=iq", "scene.input_power_dbm=-72"], "budget"),   # exact by construction for I/Q
     (["receiver.detector=iq", "scene.input_power_dbm=20", "sim.exact_mean=false"], "passband"),  # the tails would show

@@ -200,6 +200,54 @@ def bracketed_bound(rows: list[dict], cnr: float) -> tuple[float, str, float] | 
     return bound, f"calibrated at CNR {lo:.1f} and {hi:.1f} dB", error
 
 
+def calibrated_error(rows: list[dict], cnr: float) -> dict | None:
+    """The calibration at the scene's ``cnr``, for :func:`validity`'s record and warning: the two
+    bracketing CNRs (``lo``, ``hi``; equal on a calibrated point) and, of each, the largest measured
+    ``|error|`` (``error_lo``, ``error_hi``; None where no row there could be measured); ``error``,
+    the two interpolated linearly in CNR at ``cnr`` (None unless both are measured); ``bound``,
+    :func:`bracketed_bound`'s (the worse of the two, as auto takes it; None where a row there could not
+    be measured: its sigma is the :data:`UNMEASURABLE_SIGMA_DB` placeholder, not an uncertainty); and
+    ``unmeasured``, the bracketing CNRs with such a row. Never a point outside the grid: None there."""
+    pair = bracket(rows, cnr)
+    if pair is None:
+        return None
+    lo, hi = pair
+
+    def worst(point: float) -> float | None:
+        errors = [abs(r["snr_error_db"]) for r in rows
+                  if r["cnr_db"] == point and r["snr_error_sigma_db"] < UNMEASURABLE_SIGMA_DB]
+        return max(errors) if errors else None
+
+    e_lo, e_hi = worst(lo), worst(hi)
+    unmeasured = [p for p in sorted({lo, hi})
+                  if any(r["cnr_db"] == p and r["snr_error_sigma_db"] >= UNMEASURABLE_SIGMA_DB for r in rows)]
+    error = None
+    if e_lo is not None and e_hi is not None:
+        t = min(max((cnr - lo) / (hi - lo), 0.0), 1.0) if hi > lo else 0.0
+        error = e_lo + t * (e_hi - e_lo)
+    bound = None if unmeasured else bracketed_bound(rows, cnr)[0]
+    return {"cnr": cnr, "lo": lo, "hi": hi, "error_lo": e_lo, "error_hi": e_hi, "error": error, "bound": bound,
+            "unmeasured": unmeasured}
+
+
+def calibration_text(c: dict) -> str:
+    """What the calibration says at the scene (:func:`calibrated_error`), in words: the measured error
+    at each bracketing CNR, the interpolated one at the scene's, and the CNRs where it was not measured."""
+    def at(point: float, e: float | None) -> str:
+        return f"{e:.1f} dB at CNR {point:.1f} dB" if e is not None else f"unmeasured at CNR {point:.1f} dB"
+
+    if c["lo"] == c["hi"]:
+        text = f"calibrated at the scene's CNR {c['cnr']:.1f} dB: {at(c['lo'], c['error_lo'])}"
+    else:
+        text = (f"calibrated {at(c['lo'], c['error_lo'])} and {at(c['hi'], c['error_hi'])}"
+                + (f", about {c['error']:.1f} dB interpolated at the scene's {c['cnr']:.1f} dB"
+                   if c["error"] is not None else f" (the scene's: {c['cnr']:.1f} dB)"))
+    if c["unmeasured"]:
+        text += ("; the error could not be measured there for some of the calibrated runs (no significant "
+                 f"signal at CNR {' and '.join(f'{p:.1f}' for p in c['unmeasured'])} dB), so its bound is unknown")
+    return text
+
+
 def refuting_error(rows: list[dict], cnrs: list[float], tolerance_db: float) -> str | None:
     """For a level exact by construction, whether its calibration refutes it: a row at a bracketing
     CNR whose error is both significant (``|error| > 2*sigma``) and beyond the tolerance (None: none
@@ -211,6 +259,24 @@ def refuting_error(rows: list[dict], cnrs: list[float], tolerance_db: float) -> 
                 return (f"its calibration measured {r['snr_error_db']:+.2f} +- {sigma:.2f} dB at CNR "
                         f"{r['cnr_db']:.1f} dB (beyond {tolerance_db:g} dB)")
     return None
+
+
+def noise_free_reason(cfg: Any, level: str, input_power_w: float) -> str:
+    """Why ``level`` is not exact in a noise-free run (the photodiode's thermal and shot noise and the LO's
+    RIN off: no noise floor, its expected output SNR is infinite): what it leaves out is deterministic
+    and is then the far bins' floor with the tone's own sidelobes (``docs/conventions.md``: they cap a
+    noise-free run's output SNR), and a small range bias. ``sim.exact_mean=true`` gives beat, budget and
+    rician the exact chain's window (:mod:`torchladar.levels.exact_mean`)."""
+    left_out = "the carrier and sum-frequency terms' spectral tails (60 to 90 dB below the peak)"
+    if level in WITHOUT_DIRECT_DETECTION:
+        left_out += (f" and the direct-detection term ({direct_detection_db(cfg, input_power_w):.0f} dB re the "
+                     "heterodyne term's)")
+    elif level == "rician":
+        left_out = "the rectifier's harmonics and " + left_out
+    elif level == "if":
+        left_out = "the stand-in carrier's double-frequency terms' tails (about 81 dB below the peak)"
+    return (f"noise-free, {level} leaves out {left_out}, which no noise hides"
+            + ("; sim.exact_mean=true takes the window from the exact chain" if level in LEVELS_WITH_EXACT_MEAN else ""))
 
 
 def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
@@ -246,6 +312,8 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
         return None  # the mean from the exact chain: no strength limit (torchladar/levels/exact_mean.py)
     for p in powers_w:
         snr = expected_output_snr_db(cfg, p)
+        if snr == math.inf:  # no noise: no floor to hide what the level leaves out, at any strength
+            return noise_free_reason(cfg, level, p)
         if snr > VERIFIED_SNR_DB[level]:
             return (f"a strong return (expected output SNR {snr:.0f} dB): {level} is verified against passband up "
                     f"to {VERIFIED_SNR_DB[level]:.0f} dB")
@@ -306,7 +374,8 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
         if math.isfinite(worst) and worst <= tol:
             return level, (f"{level}: calibrated output-SNR error bound {worst:.2f} dB ({bounds[0][1]}; scene CNR "
                            f"{cnrs[0]:.1f} dB) within sim.tolerance_db = {tol:g} dB; cheaper levels were not")
-        notes.append(f"{level}: calibrated error bound {worst:.2f} dB > {tol:g} dB")
+        notes.append(f"{level}: calibrated error bound {worst:.2f} dB > {tol:g} dB" if worst < UNMEASURABLE_SIGMA_DB
+                     else f"{level}: its calibrated error could not be measured at the scene's CNR")
     return "passband", "no cheaper level qualifies (" + "; ".join(notes) + ")"
 
 
@@ -329,10 +398,34 @@ def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
 
 def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
              calibration: dict | None = None, exact_mean: bool | None = None, targets: int = 1) -> dict[str, Any]:
+    """:func:`level_validity`; for the noise-free runs that an experiment makes internally
+    (``experiment.name`` set, every power's expected output SNR infinite: :func:`noise_free`), its text is
+    kept as a ``note``, not a ``warning`` (which the run logs): the experiment's own noisy runs say what
+    matters, and a noise-free sub-run's caveat is no action for its user."""
+    out = level_validity(cfg, fidelity, input_power_w, per_trial, calibration, exact_mean, targets)
+    experiment = getattr(getattr(cfg, "experiment", None), "name", "none")
+    if "warning" in out and experiment not in (None, "none") and noise_free(cfg, input_power_w):
+        out["note"] = out.pop("warning")
+    return out
+
+
+def noise_free(cfg: Any, input_power_w) -> bool:
+    """Whether the run has no noise floor (thermal and shot noise and the LO's RIN off): an infinite
+    expected output SNR (:func:`expected_output_snr_db`) at every power."""
+    powers = {float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)}
+    return bool(powers) and all(expected_output_snr_db(cfg, p) == math.inf for p in powers)
+
+
+def level_validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
+                   calibration: dict | None = None, exact_mean: bool | None = None,
+                   targets: int = 1) -> dict[str, Any]:
     """How exact the level that runs is for this scene (``simulation.validity``): ``exact`` (by
     construction in its domain, or the reference), ``model``, and for an approximate level its
-    calibrated output-SNR error here (``expected_snr_error_db``, bracketed in CNR) and a ``warning``
-    when that exceeds ``sim.tolerance_db`` or is unknown (outside the calibration)."""
+    calibrated output-SNR error here (:func:`calibrated_error`: ``expected_snr_error_db``, the measured
+    errors of the two calibrated CNRs that bracket the scene's interpolated at it; ``snr_error_bound_db``,
+    auto's bound, the worse of the two; either None where the calibration could not measure it) and a
+    ``warning`` when the bound exceeds ``sim.tolerance_db`` or is unknown (outside the calibration, or not
+    measured there)."""
     det, tol = cfg.receiver.detector, cfg.sim.tolerance_db
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
     if fidelity in ("passband", "if", "baseband"):
@@ -346,24 +439,37 @@ def validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
             return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
                     "mean": (f"the exact chain (the {'baseband' if is_homodyne(cfg.system) else 'if'} level, "
                              "noise-free)") if mean else "the level's model"}
+        if why.startswith("noise-free"):  # noise_free_reason: brief, its own remedy
+            return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
+                    "warning": f"sim.fidelity = {fidelity!r} is not exact here: {why}"}
         return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
                 "warning": f"sim.fidelity = {fidelity!r} runs outside the domain where it is exact: {why}; "
                            "compare with sim.fidelity=passband (or auto)"}
     calibration = load_calibration() if calibration is None else calibration
     rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == fidelity]
-    bounds = [bracketed_bound(rows, scene_cnr_db(cfg, p)) for p in powers]
+    here = [calibrated_error(rows, scene_cnr_db(cfg, p)) for p in powers]
     model = {"beat": "the envelope detector linearised above its threshold" if det == "envelope" else "the beat tone",
              "budget": "the beat level's model in closed form", "rician": "rician"}.get(fidelity, fidelity)
-    if uncovered_options(cfg) or not all(bounds):
-        what = (f"options {', '.join(uncovered_options(cfg)[:3])} are not calibrated" if uncovered_options(cfg)
+    uncovered = uncovered_options(cfg)
+    if uncovered or not all(here):
+        what = (f"options {', '.join(uncovered[:3])} are not calibrated" if uncovered
                 else "the scene's CNR is outside the calibrated range")
         return {"exact": False, "model": model, "expected_snr_error_db": None,
                 "warning": f"sim.fidelity = {fidelity!r} ({model}) may be wrong here and its error is unknown: {what}; "
                            "compare with sim.fidelity=passband (or auto)"}
-    worst, error = max(b[0] for b in bounds), max(b[2] for b in bounds)
+    # the scene's power with the worst calibration (an unknown bound first, then the largest)
+    c = max(here, key=lambda c: (c["bound"] is None, math.inf if c["bound"] is None else c["bound"],
+                                 c["error"] or 0.0))
+    errors = [c["error"] for c in here]
+    bounds = [c["bound"] for c in here]
+    error = None if None in errors else max(errors)
+    worst = None if None in bounds else max(bounds)
     out = {"exact": False, "model": model, "expected_snr_error_db": error, "snr_error_bound_db": worst}
-    if worst > tol:
-        out["warning"] = (f"sim.fidelity = {fidelity!r} ({model}) is outside its validity here: its output SNR was "
-                          f"measured {error:.1f} dB off passband's ({bounds[0][1]}; error bound {worst:.1f} dB, "
-                          f"sim.tolerance_db = {tol:g} dB)")
+    if worst is None:
+        out["warning"] = (f"sim.fidelity = {fidelity!r} ({model}) may be outside its validity here: its output-SNR "
+                          f"error against passband was {calibration_text(c)}; compare with sim.fidelity=passband (or auto)")
+    elif worst > tol:
+        out["warning"] = (f"sim.fidelity = {fidelity!r} ({model}) is outside its validity here: its output-SNR error "
+                          f"against passband was {calibration_text(c)}; error bound {worst:.1f} dB (the worse "
+                          f"calibrated CNR, as auto takes it) > sim.tolerance_db = {tol:g} dB")
     return out
