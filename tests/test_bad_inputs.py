@@ -67,6 +67,38 @@ def test_command_line_mistakes_get_torchladars_message_first(argv, message):
         check_overrides(argv)
 
 
+@pytest.mark.parametrize("value, message", [
+    ("[{range_m:600000,input_power_dbm:-95,foo:1}]",
+     r"^scene.targets\[0\].foo is not a key of a target; valid: range_m, input_power_dbm, reflectivity, "),
+    ("[{range_m:600000},{range_m:600001,input_powr_dbm:-95}]",
+     r"^scene.targets\[1\].input_powr_dbm is not a key of a target; did you mean scene.targets\[1\].input_power_dbm\? "
+     r"valid: range_m, "),
+])
+def test_a_targets_unknown_field_is_named_before_hydra(value, message):
+    """A field of a ``scene.targets`` entry (``TargetConfig``, the schema's only list of structured entries) is
+    checked as a key is: one line with the entry's index, the nearest field and the valid ones (Hydra's own
+    message was "Could not override 'scene.targets'", exit 1)."""
+    with pytest.raises(ConfigError, match=message):
+        check_overrides(["receiver=iq", f"scene.targets={value}"])
+    check_overrides(["scene.targets=[]", "scene.targets=[{range_m:600000,input_power_dbm:-95,model:glint}]"])
+    check_overrides(["scene.targets=[{range_m:1,foo:1}],[]"])  # a sweep is Hydra's to expand
+
+
+def test_the_memory_refusal_states_keep_spectra_as_set():
+    """The refusal says what ``sim.keep_spectra`` is, and advises streaming only where the spectra are kept
+    and take memory: budget's 10^12 trials fill its read-out, not kept spectra (it keeps none)."""
+    from torchladar.resources import GB, check_held
+
+    machine = (64 * GB, "RAM")
+    with pytest.raises(ConfigError) as err:  # budget, sim.keep_spectra = null: nothing held, the read-out is all
+        check_held(2, 0.0, 1e7 * GB, machine, True, None, 0.0)
+    assert "keep_spectra" not in str(err.value) and "1e+07 GB at the end with the read-out" in str(err.value)
+    with pytest.raises(ConfigError, match=r"sim.keep_spectra = true\).*or sim.keep_spectra = null or false"):
+        check_held(2, 3 * GB, 3 * GB, machine, True, True, 3 * GB)
+    with pytest.raises(ConfigError, match=r"sim.keep_spectra = null: kept.*or sim.keep_spectra = false \(stream"):
+        check_held(2, 1 * GB, 3 * GB, machine, True, None, 1 * GB)
+
+
 def test_a_users_config_directory_may_add_options():
     check_overrides(["--config-dir", "/somewhere", "system=my_laser"])
     check_overrides(["system=thesis_link_budget,thesis_simulation", "-m"])  # a sweep is Hydra's to expand

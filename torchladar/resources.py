@@ -177,19 +177,30 @@ def runtime_s(sim: Any) -> float:
     return float(total)
 
 
-def check_held(max_memory_gb: float, held: float, end: float, machine: tuple[float, str], kept: bool) -> None:
-    """The budget fits the machine, and what the run holds (during the chunks and at the end) fits the budget."""
+def check_held(max_memory_gb: float, held: float, end: float, machine: tuple[float, str], kept: bool,
+               requested: bool | None = True, spectra: float | None = None) -> None:
+    """The budget fits the machine, and what the run holds (during the chunks and at the end) fits the budget.
+    ``kept``: whether the run keeps the spectra of every trial (:func:`spectra_kept`), as ``requested``
+    (``sim.keep_spectra``: true, or null and they fit); ``spectra``: their bytes, part of ``held`` (None: not
+    known, taken as all of it). Streaming them is advised only where they are kept and take memory."""
     total, what = machine
     if max_memory_gb * GB > total:
         raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is invalid: it exceeds the {what} here "
                           f"({_gb(total)}), and a run that used it would be killed for want of memory: use at most "
                           f"{total / GB:.3g}")
     if max(held, end) >= max_memory_gb * GB:
-        kept_text = "the spectra of every trial (sim.keep_spectra = true), " if kept else ""
+        spectra = held if spectra is None else spectra
+        kept = kept and spectra > 0  # the budget level keeps none: nothing to stream
+        setting = ("sim.keep_spectra = true" if requested else
+                   "sim.keep_spectra = null: kept, as they fit in half of sim.max_memory_gb")
+        kept_text = f"the spectra of every trial ({setting}), " if kept else ""
+        parts = (f"{_gb(held)} held for the whole run ({kept_text}the taps of every pulse)" if held > 0 else "")
+        readout = f"{_gb(end)} at the end with the read-out" if end > held else ""
         raise ConfigError(f"sim.max_memory_gb = {max_memory_gb:g} is too small for the arrays this run keeps: "
-                          f"{_gb(held)} held for the whole run ({kept_text}the taps of every pulse), "
-                          f"{_gb(end)} at the end with the read-out; need sim.max_memory_gb > {max(held, end) / GB:.3g}, "
-                          + ("or sim.keep_spectra = null or false (stream the trials), " if kept else "")
+                          f"{', '.join(t for t in (parts, readout) if t)}; "
+                          f"need sim.max_memory_gb > {max(held, end) / GB:.3g}, "
+                          + (f"or sim.keep_spectra = {'null or false' if requested else 'false'} (stream the trials), "
+                             if kept else "")
                           + "or fewer sim.trials, sim.pulses or sim.taps (or split the run over sim.seed)")
 
 

@@ -115,13 +115,15 @@ class Simulator:
         keeps its spectra (``sim.keep_spectra``)."""
         sim = self.cfg.sim
         machine = device_memory_bytes(self.device)
-        self.keep_spectra = spectra_kept(getattr(sim, "keep_spectra", True), held_bytes(self, True), sim.max_memory_gb)
+        requested = getattr(sim, "keep_spectra", True)
+        self.keep_spectra = spectra_kept(requested, held_bytes(self, True), sim.max_memory_gb)
         held = held_bytes(self, self.keep_spectra)
-        check_held(sim.max_memory_gb, held, held, machine, self.keep_spectra)
+        spectra = held - held_bytes(self, False)  # the kept spectra's share (0 when streamed)
+        check_held(sim.max_memory_gb, held, held, machine, self.keep_spectra, requested, spectra)
         self._held_gb = held / 2**30
         trials, pulses = self.chunking()
         end = held + taps_bytes(self) + readout_bytes(self, trials)
-        check_held(sim.max_memory_gb, held, end, machine, self.keep_spectra)
+        check_held(sim.max_memory_gb, held, end, machine, self.keep_spectra, requested, spectra)
         chunk = 0.0 if self.fidelity == "budget" else trials * self.level.bytes_per_trial(pulses)
         estimate = runtime_s(self)
         check_runtime(estimate, getattr(sim, "max_runtime_s", None))

@@ -1341,8 +1341,50 @@ def check_overrides(argv: list[str]) -> None:
             hint = difflib.get_close_matches(name, list(known), n=1)
             raise ConfigError(f"{key} = {value!r} is invalid: unknown key (not in {schema.__name__})"
                               + (f"; did you mean {group}.{hint[0]}?" if hint else ""))
+        entry = _list_entry_schema(get_type_hints(schema).get(name))
+        if entry is not None and listed and not sweep:
+            _check_entries(arg, key, entry)
         if not sweep and value.strip().lower() not in ("null", "none"):
             _check_value(key, value, str(known[name].type), listed)
+
+
+#: what an entry of a list of structured entries is called in messages (``scene.targets[0].foo is not a key of a target``)
+ENTRY_NAMES = {"TargetConfig": "a target"}
+
+
+def _list_entry_schema(hint: Any) -> type | None:
+    """The dataclass of a list-of-structured-entries key's entries (``scene.targets``: ``TargetConfig``), else None."""
+    import typing  # noqa: PLC0415
+
+    if typing.get_origin(hint) not in (list, typing.List):
+        return None
+    (item,) = typing.get_args(hint) or (None,)
+    return item if hasattr(item, "__dataclass_fields__") else None
+
+
+def _check_entries(arg: str, key: str, schema: type) -> None:
+    """The fields of each entry of a list of structured entries given on the command line
+    (``scene.targets=[{range_m: 6e5, foo: 1}]``) against its dataclass: an unknown field is named with its
+    entry's index, the nearest valid field and every valid one. A value Hydra cannot parse is left to it."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser  # noqa: PLC0415
+
+    try:
+        entries = OverridesParser.create().parse_override(arg).value()
+    except Exception:  # noqa: BLE001 - Hydra's own message says what is wrong with the syntax
+        return
+    if not isinstance(entries, list):
+        return
+    valid = [f.name for f in fields(schema)]
+    what = ENTRY_NAMES.get(schema.__name__, f"an entry ({schema.__name__})")
+    for i, entry in enumerate(entries):
+        if not isinstance(entry, dict):
+            continue
+        for field_name in entry:
+            if field_name not in valid:
+                hint = difflib.get_close_matches(str(field_name), valid, n=1)
+                raise ConfigError(f"{key}[{i}].{field_name} is not a key of {what}"
+                                  + (f"; did you mean {key}[{i}].{hint[0]}?" if hint else ";")
+                                  + f" valid: {', '.join(valid)}")
 
 
 def _check_value(key: str, value: str, kind: str, listed: bool) -> None:
