@@ -345,3 +345,54 @@ def test_an_experiment_says_what_it_wrote_and_not_the_scenes_link_budget(tmp_pat
     assert f"noise_tables: wrote {tmp_path / 'noise_tables.csv'}" in text
     assert f"noise_tables: wrote {tmp_path / 'noise_tables.png'}" in text
     assert "link budget (" not in text  # in results.json and the debug log, not the report
+
+
+# ------------------------------------------------------------------------------ a level without noise
+
+#: the experiments that measure noise statistics (detections, false alarms, output SNR, range errors)
+#: from simulated spectra: budget's spectrum is the noise-free expectation, so each refuses it by name
+MEASURE_NOISE = ("batch_sweep", "roc", "integration", "mdp_modulation", "mdp_nep", "mdp_lo", "range_accuracy",
+                 "homodyne", "lo_rin", "fmcw", "excess_pulse", "multimode", "range_doppler", "scan")
+
+
+@pytest.mark.parametrize("name", MEASURE_NOISE)
+def test_an_experiment_that_measures_noise_refuses_the_budget_level(name):
+    from torchladar.config import ConfigError
+
+    with pytest.raises(ConfigError, match=rf"^sim\.fidelity = 'budget' is invalid for experiment={name}: it measures "
+                                          r"noise in simulated spectra, and budget draws none .*: use beat, rician, "
+                                          r"baseband, if, passband or auto$"):
+        run(compose([f"experiment={name}", "sim.fidelity=budget", "sim.plots=false"]), None, echo=lambda *a: None)
+
+
+def test_adc_refuses_a_level_that_does_not_quantise_through_the_shared_helper():
+    from torchladar.config import ConfigError
+    from torchladar.experiments import adc
+
+    # adc.run directly (the configuration check, torchladar/validation.py, refuses it first from the command line)
+    with pytest.raises(ConfigError, match=r"^sim\.fidelity = 'budget' is invalid for experiment=adc: it needs a level "
+                                          r"that quantises its samples: use passband, if or baseband$"):
+        adc.run(compose(["experiment=adc", "sim.fidelity=budget"]), None, echo=lambda *a: None)
+
+
+@pytest.mark.parametrize("name", ["noise_tables", "lo_snr"])
+def test_the_closed_form_experiments_still_run_at_budget(name):
+    exp = run(compose([f"experiment={name}", "sim.fidelity=budget", "sim.plots=false"]), None,
+              echo=lambda *a: None)["experiment"]
+    assert exp["name"] == name
+
+
+def test_auto_never_runs_budget_where_noise_is_measured():
+    from torchladar.config import ConfigError
+    from torchladar.experiments._common import noisy_simulator
+
+    cfg = _iq_beat("sim.fidelity=auto", "sim.trials=16")
+    assert Simulator.from_config(cfg).fidelity == "budget"  # auto's cheapest exact level for the I/Q receiver
+    sim = noisy_simulator(cfg)
+    assert sim.fidelity == "beat" and sim.fidelity_reason.startswith("beat: exact by construction")
+    assert "warning" not in sim.validity
+    # far below the MDP a noisy level detects (almost) nothing; budget's noise-free spectrum detected every trial
+    pd, _, _ = mdp.detection_curve(cfg, [-150.0], 16)
+    assert pd[0] < 0.2
+    with pytest.raises(ConfigError, match=r"sim\.fidelity = 'budget' is invalid"):
+        mdp.detection_curve(_iq_beat("sim.fidelity=budget"), [-150.0], 16)

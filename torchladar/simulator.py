@@ -38,7 +38,7 @@ from torchladar.config import doppler_cfar, read_once
 from torchladar.device import DTYPES, resolve_device
 from torchladar.directions import make_directions, plan_row
 from torchladar.impairments import incoherent_modes, mode_config, mode_targets
-from torchladar.levels import LEVELS, BeatLevel, Setup
+from torchladar.levels import LEVELS, NOISE_FREE_LEVELS, BeatLevel, Setup
 from torchladar.levels.auto import resolve_fidelity, validity
 from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
@@ -78,7 +78,7 @@ class Simulator:
     :attr:`config` is the configuration as given (the checkpoints' identity).
     """
 
-    def __init__(self, cfg: Any, scene: Scene, typed: Any = None):
+    def __init__(self, cfg: Any, scene: Scene, typed: Any = None, noisy: bool = False):
         self.config = cfg
         cfg = read_once(cfg) if typed is None else typed  # typed: read_once(cfg) already (from_config reads it)
         self.cfg, self.scene = cfg, scene
@@ -88,7 +88,8 @@ class Simulator:
         exact_mean = self.setup.exact_mean
         # several targets: the levels' strength limits see their power together
         power = scene.input_power_w if scene.targets == 1 else scene.powers_w.sum(-1)
-        self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, power, scene.per_trial, exact_mean, scene.targets)
+        self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, power, scene.per_trial, exact_mean, scene.targets,
+                                                               NOISE_FREE_LEVELS if noisy else ())
         validate_run(cfg, self.fidelity, scene.targets)
         validate_cfar(cfg.receiver.cfar, len(self.setup.window_bins))
         self.validity = validity(cfg, self.fidelity, power, scene.per_trial, exact_mean=exact_mean,
@@ -130,9 +131,12 @@ class Simulator:
         return Resources(chunk, held, end, estimate, *machine, kept=self.keep_spectra)
 
     @classmethod
-    def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None, params=None) -> "Simulator":
+    def from_config(cls, cfg: Any, budget=None, range_m=None, input_power_w=None, params=None,
+                    noisy: bool = False) -> "Simulator":
         """Build from a composed config; ``range_m``/``input_power_w`` tensors override the scene,
         ``params`` gives per-trial LO power, NEP or modulation index (:data:`torchladar.scene.SWEEPABLE`).
+        ``noisy``: ``sim.fidelity=auto`` picks no level without noise
+        (:data:`~torchladar.levels.NOISE_FREE_LEVELS`), for a caller that measures noise in the spectra.
         The configuration is read once (:func:`~torchladar.config.read_once`), here: the link budget
         and the scene read it too."""
         typed = read_once(cfg, validate(cfg))
@@ -157,7 +161,7 @@ class Simulator:
                 input_power_w = float(dbm_to_watts(typed.scene.input_power_dbm))
         scene = Scene(typed.scene.range_m if range_m is None else range_m, typed.scene.gate_m,
                       input_power_w, phase, dict(params or {}))
-        return cls(cfg, scene, typed)
+        return cls(cfg, scene, typed, noisy)
 
     # conveniences that reach into the setup and the level
     chirp_rate_hz_s = property(lambda self: self.setup.chirp_rate_hz_s)

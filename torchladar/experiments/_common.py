@@ -14,12 +14,50 @@ from typing import Any, Iterable, Sequence
 
 from omegaconf import OmegaConf
 
+from torchladar.config import ConfigError
+from torchladar.levels import COST_ORDER, NOISE_FREE_LEVELS
 from torchladar.units import finite_db
 
 THESIS_CHARGE_C = 1.6e-19  # the thesis's rounded electron charge (section 3.3, section 5.3)
 #: the changes that make a run noise-free: the photodiode's thermal and shot noise off, and no LO
 #: intensity noise (``system.lo_rin_db_hz`` is its own switch, docs/physics.md section 5)
 NOISE_FREE = {"sim.thermal_noise": False, "sim.shot_noise": False, "system.lo_rin_db_hz": None}
+#: the levels that draw noise, cheapest first
+NOISY_LEVELS = tuple(level for level in COST_ORDER if level not in NOISE_FREE_LEVELS)
+
+
+def _either(names: Sequence[str]) -> str:
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} or {names[-1]}"
+
+
+def require_fidelity(cfg: Any, allowed: Sequence[str], why: str) -> None:
+    """A one-line :class:`~torchladar.config.ConfigError` unless ``sim.fidelity`` is one of ``allowed``:
+    ``sim.fidelity = <value> is invalid for experiment=<name>: <why>: use <allowed>``."""
+    fidelity = cfg.sim.fidelity
+    if fidelity not in allowed:
+        raise ConfigError(f"sim.fidelity = {fidelity!r} is invalid for experiment={cfg.experiment.name}: {why}: "
+                          f"use {_either(list(allowed))}")
+
+
+def require_noise(cfg: Any) -> None:
+    """Refuse a level without noise (:data:`NOISE_FREE_LEVELS`) for an experiment that measures noise
+    statistics (detections, false alarms, output SNR, range errors) from simulated spectra: budget's
+    spectrum is the noise-free expectation, so it would score every point as noise-free. ``auto`` is
+    let through: the experiment's noisy runs build their simulator with :func:`noisy_simulator`."""
+    fidelity = cfg.sim.fidelity
+    require_fidelity(cfg, NOISY_LEVELS + ("auto",),
+                     f"it measures noise in simulated spectra, and {fidelity} draws none (its spectrum is the "
+                     "noise-free expectation)")
+
+
+def noisy_simulator(cfg: Any, **kw: Any):
+    """:meth:`Simulator.from_config(cfg, **kw) <torchladar.simulator.Simulator.from_config>` for a run whose
+    noise is measured: ``sim.fidelity = auto`` then picks no level without noise (budget, exact by
+    construction for the I/Q receiver, is noise-free), but the cheapest one that draws noise and is
+    valid here by auto's own rules. A level configured by name is left to :func:`require_noise`."""
+    from torchladar.simulator import Simulator
+
+    return Simulator.from_config(cfg, noisy=True, **kw)
 
 
 def derived(cfg: Any, changes: dict[str, Any] | None = None, **kw: Any) -> Any:

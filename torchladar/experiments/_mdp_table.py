@@ -32,8 +32,8 @@ from typing import Any, Callable
 
 from torchladar.constants import ELECTRON_CHARGE_C, SPEED_OF_LIGHT_M_S
 from torchladar.detection import detection_probability_known_tone
-from torchladar.experiments._common import (Timer, db, dbm, derived, figure_wanted, finite, machine, pyplot,
-                                             save_figure, write_csv)
+from torchladar.experiments._common import (Timer, db, dbm, derived, figure_wanted, finite, machine, noisy_simulator,
+                                             pyplot, require_noise, save_figure, write_csv)
 from torchladar.experiments.mdp import detection_curve, minimum_detectable_power
 from torchladar.levels.auto import scene_cnr_db
 from torchladar.simulator import Simulator
@@ -81,7 +81,7 @@ def analytic_mdp_dbm(cfg: Any, start_dbm: float, stop_dbm: float, pd_target: flo
 def linear_snr(cfg: Any, power_dbm: float, trials: int) -> dict[str, Any]:
     """Output SNR (ratio, with its 95 % interval) of ``cfg`` at ``power_dbm``."""
     c = derived(cfg, {"sim.trials": trials, "scene.input_power_dbm": power_dbm})
-    r = Simulator.from_config(c).run(progress=False).results
+    r = noisy_simulator(c).run(progress=False).results
     lo_db, hi_db = r["output_snr_db_ci95"]
     return {"power_dbm": power_dbm, "snr": r["output_snr"], "snr_db": r["output_snr_db"],
             "snr_ci95": [None if lo_db is None else db_to_ratio(lo_db), None if hi_db is None else db_to_ratio(hi_db)],
@@ -96,6 +96,7 @@ def run_table(cfg: Any, out_dir: Path | None, echo: Callable, *, name: str, thes
               values: list[float], thesis_pw: dict[float, float], default_value: float, x_label: str,
               x_scale: str = "linear", x_display: Callable[[float], float] = lambda v: v) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e = cfg.experiment
     start, stop = float(e.search_dbm[0]), float(e.search_dbm[1])
     tpp, target = int(e.trials_per_point), float(e.pd_target)

@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from torchladar.config import ConfigError
-from torchladar.experiments._common import Timer, derived, figure_wanted, finite, machine, pyplot, save_figure, write_csv
+from torchladar.experiments._common import (Timer, derived, figure_wanted, finite, machine, pyplot, require_fidelity,
+                                           save_figure, write_csv)
 from torchladar.receiver import adc_samples
 from torchladar.simulator import Simulator
 
@@ -53,9 +54,7 @@ def _loss(a: float | None, b: float | None) -> float | None:
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
     e, s, rcv = cfg.experiment, cfg.system, cfg.receiver
-    if cfg.sim.fidelity not in SAMPLED:
-        raise ConfigError(f"sim.fidelity = {cfg.sim.fidelity!r} is invalid for experiment=adc: it needs a level that "
-                          f"quantises its samples, one of {', '.join(SAMPLED)}")
+    require_fidelity(cfg, SAMPLED, "it needs a level that quantises its samples")
     off = {"receiver.adc_bits": None}
     sim = _results(cfg, {**off, "sim.trials": e.trials_per_point})
     budget = _results(cfg, {**off, "sim.fidelity": "budget", "sim.trials": 1})

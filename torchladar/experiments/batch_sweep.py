@@ -23,6 +23,7 @@ from pathlib import Path
 import torch
 
 from torchladar.estimation import detect, output_snr
+from torchladar.experiments._common import noisy_simulator, require_noise
 from torchladar.units import dbm_to_watts
 
 
@@ -32,8 +33,7 @@ def grid(batch: dict) -> list[dict]:
 
 
 def run(cfg, out_dir: Path | None, echo=print) -> dict:
-    from torchladar.simulator import Simulator
-
+    require_noise(cfg)
     e = cfg.experiment
     batch = {k: list(v) for k, v in e.batch.items() if len(v)}
     points = grid(batch)
@@ -49,7 +49,7 @@ def run(cfg, out_dir: Path | None, echo=print) -> dict:
     else:
         power = None  # the scene's (or the link budget's) power for every point
     params = {k: rep(k, 0.0) for k in ("lo_power_w", "nep_w_rthz", "modulation_index") if k in batch}
-    sim = Simulator.from_config(run_cfg, input_power_w=power, params=params)
+    sim = noisy_simulator(run_cfg, input_power_w=power, params=params)
     echo(sim.plan_text())
     out = sim.run()
     _, _, true_idx = sim.truth()

@@ -21,7 +21,7 @@ from typing import Any
 
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.experiments._common import (NOISE_FREE, Timer, ci_errorbar, derived, figure_wanted, finite, machine,
-                                           pyplot, save_figure, write_csv)
+                                           noisy_simulator, pyplot, require_noise, save_figure, write_csv)
 from torchladar.waveform import chirp_rate_hz_s
 
 NAME = "excess_pulse"
@@ -41,17 +41,16 @@ def _peak(cfg: Any, window_s: float, range_m: float) -> float:
 
 
 def _snr(cfg: Any, window_s: float, range_m: float) -> dict[str, Any]:
-    from torchladar.simulator import Simulator
-
     c = derived(cfg, {"system.processing_window_s": window_s, "scene.range_m": range_m,
                       "sim.trials": cfg.experiment.trials_per_point, "sim.plots": False})
-    r = Simulator.from_config(c).run(progress=False).results
+    r = noisy_simulator(c).run(progress=False).results
     return {"output_snr_db": r["output_snr_db"], "output_snr_ci95_db": list(r["output_snr_db_ci95"]),
             "fidelity": r["fidelity"]}
 
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e, s = cfg.experiment, cfg.system
     T, k = s.pulse_length_s, chirp_rate_hz_s(s)
     windows = [float(w) for w in (e.windows_s or [T])]

@@ -29,7 +29,7 @@ import torch
 
 from torchladar.constants import SPEED_OF_LIGHT_M_S as C
 from torchladar.experiments._common import (NOISE_FREE, Timer, ci_errorbar, derived, figure_wanted, finite, machine,
-                                           pyplot, save_figure, write_csv)
+                                           noisy_simulator, pyplot, require_noise, save_figure, write_csv)
 from torchladar.units import ratio_to_db
 from torchladar.waveform import chirp_rate_hz_s, is_fmcw, mean_transmitted_power
 
@@ -75,14 +75,12 @@ def _fmcw(cfg: Any, extra: dict | None = None) -> Any:
 
 
 def _point(cfg: Any, case: str, pr_dbm: float, table: dict) -> dict[str, Any]:
-    from torchladar.simulator import Simulator
-
     e = cfg.experiment
     p_dbm = pr_dbm + 10 * math.log10(table["power_factor"][case])
     base = {"scene.input_power_dbm": p_dbm, "sim.pulses": table["pulses"][case], "sim.trials": e.trials_per_point,
             "sim.plots": False}
     c = derived(cfg, base) if case == "pulsed" else _fmcw(cfg, base)
-    r = Simulator.from_config(c).run(progress=False).results
+    r = noisy_simulator(c).run(progress=False).results
     return {"case": case, "input_power_dbm": pr_dbm, "case_power_dbm": p_dbm, "pulses": table["pulses"][case],
             "output_snr_db": r["output_snr_db"], "output_snr_ci95_db": list(r["output_snr_db_ci95"]),
             "range_rmse_m": r["range_rmse_m"], "fidelity": r["fidelity"]}
@@ -151,6 +149,7 @@ def triangle(cfg: Any, velocity_m_s: float) -> dict[str, Any]:
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e = cfg.experiment
     table = comparison(cfg)
     powers = [float(v) for v in (e.input_powers_dbm or DEFAULT_INPUT_DBM)]

@@ -20,8 +20,8 @@ from typing import Any
 
 import torch
 
-from torchladar.experiments._common import (Timer, ci_errorbar, derived, figure_wanted, finite, machine, pyplot,
-                                           save_figure, write_csv)
+from torchladar.experiments._common import (Timer, ci_errorbar, derived, figure_wanted, finite, machine,
+                                           noisy_simulator, pyplot, require_noise, save_figure, write_csv)
 from torchladar.photodetector import noise_options, photodiode_noise_psd_a2_hz, quadrature_noise
 from torchladar.units import dbm_to_watts, ratio_to_db
 
@@ -54,7 +54,7 @@ def _point(cfg: Any, mode: str, lo_w: float, pr_dbm: float) -> dict[str, Any]:
         base["system.if_offset_hz"] = MODES[mode]
     closed = Simulator.from_config(derived(cfg, {**base, "sim.fidelity": "budget", "sim.trials": 1})).run(
         progress=False).results
-    r = Simulator.from_config(derived(cfg, {**base, "sim.trials": e.trials_per_point})).run(progress=False).results
+    r = noisy_simulator(derived(cfg, {**base, "sim.trials": e.trials_per_point})).run(progress=False).results
     return {"mode": mode, "lo_power_w": lo_w, "input_power_dbm": pr_dbm, "budget_output_snr_db": closed["output_snr_db"],
             "simulated_output_snr_db": r["output_snr_db"], "simulated_ci95_db": list(r["output_snr_db_ci95"]),
             "photodiode_cnr_db": r["photodiode_cnr_db"], "fidelity": r["fidelity"]}
@@ -62,6 +62,7 @@ def _point(cfg: Any, mode: str, lo_w: float, pr_dbm: float) -> dict[str, Any]:
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e = cfg.experiment
     powers = [float(v) for v in (e.input_powers_dbm or DEFAULT_INPUT_DBM)]
     los = [float(v) for v in (e.lo_powers_w or DEFAULT_LO_W)]

@@ -22,8 +22,8 @@ from typing import Any
 import torch
 
 from torchladar.estimation import GUARD_BINS
-from torchladar.experiments._common import (NOISE_FREE, Timer, db, derived, figure_wanted, finite, machine, pyplot,
-                                             save_figure, write_csv)
+from torchladar.experiments._common import (NOISE_FREE, Timer, db, derived, figure_wanted, finite, machine,
+                                             noisy_simulator, pyplot, require_noise, save_figure, write_csv)
 from torchladar.levels.auto import scene_cnr_db
 from torchladar.simulator import Simulator
 from torchladar.units import dbm_to_watts, ratio_to_db
@@ -54,7 +54,7 @@ def _quantiles_db(x: torch.Tensor) -> dict[str, float]:
 def one_run(cfg: Any, detector: str, pulses: int, power_dbm: float, trials: int) -> dict[str, Any]:
     c = derived(cfg, {"receiver.detector": detector, "sim.pulses": pulses, "sim.trials": trials,
                       "scene.input_power_dbm": power_dbm})
-    sim = Simulator.from_config(c)
+    sim = noisy_simulator(c)
     out = sim.run(progress=False)
     r = out.results
     _, _, true_idx = sim.truth()
@@ -93,6 +93,7 @@ def slope_db_per_decade(ns: list[int], values: list[float | None]) -> float | No
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e = cfg.experiment
     powers = [float(p) for p in (e.input_powers_dbm or [THESIS_INPUT_DBM])]
     pulses = [int(n) for n in (e.pulses_list or [1, 10, 100])]

@@ -30,8 +30,8 @@ import torch
 from torchladar import budget as lb
 from torchladar.config import ConfigError
 from torchladar.constants import ELECTRON_CHARGE_C
-from torchladar.experiments._common import (Timer, ci_errorbar, derived, figure_wanted, finite, machine, pyplot,
-                                           save_figure, write_csv)
+from torchladar.experiments._common import (Timer, ci_errorbar, derived, figure_wanted, finite, machine,
+                                           noisy_simulator, pyplot, require_noise, save_figure, write_csv)
 from torchladar.units import dbm_to_watts, ratio_to_db, watts_to_dbm
 
 NAME = "lo_rin"
@@ -78,7 +78,7 @@ def _point(cfg: Any, case: str, lo_w: float, pr_dbm: float, rin_db_hz: float) ->
             "sim.plots": False}
     closed = Simulator.from_config(derived(cfg, {**base, "sim.fidelity": "budget", "sim.trials": 1})).run(
         progress=False).results
-    sim = Simulator.from_config(derived(cfg, {**base, "sim.trials": e.trials_per_point}))
+    sim = noisy_simulator(derived(cfg, {**base, "sim.trials": e.trials_per_point}))
     r = sim.run(progress=False).results
     lo, hi = r["output_snr_db_ci95"]
     terms = r["noise_psd_terms_a2_hz"]
@@ -90,6 +90,7 @@ def _point(cfg: Any, case: str, lo_w: float, pr_dbm: float, rin_db_hz: float) ->
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e, s = cfg.experiment, cfg.system
     rin = s.lo_rin_db_hz
     if rin is None:

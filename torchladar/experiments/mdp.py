@@ -54,17 +54,18 @@ def detection_curve(cfg, powers_dbm: list[float], trials_per_power: int) -> tupl
     once per *trial* when the power is a per-trial tensor, which costs 2-4x the whole run at
     baseband. Same noise, same detections, a fraction of the time.
     """
-    from torchladar.simulator import Simulator
+    from torchladar.experiments._common import noisy_simulator, require_noise
 
+    require_noise(cfg)  # a detection count of budget's noise-free spectrum is always 1
     n = trials_per_power
     run_cfg = cfg.copy()
     run_cfg.sim.trials = n * len(powers_dbm)
     pfa = run_cfg.receiver.detection_pfa
     counts = []
     for i, p in enumerate(powers_dbm):
-        sim = Simulator.from_config(run_cfg, input_power_w=float(dbm_to_watts(p)))
+        sim = noisy_simulator(run_cfg, input_power_w=float(dbm_to_watts(p)))
         _, _, true_idx = sim.truth()
-        if sim.fidelity == "budget" or sim.noise_free:  # no noise streams to share: run it whole
+        if sim.noise_free:  # no noise streams to share: run it whole
             hits = detect(sim.run(progress=False).spectrum[:n], true_idx[:n], pfa)
             counts.append(int(hits.sum()))
             continue

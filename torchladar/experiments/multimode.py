@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from torchladar.config import ConfigError
-from torchladar.experiments._common import Timer, derived, figure_wanted, finite, machine, pyplot, save_figure, write_csv
+from torchladar.experiments._common import (Timer, derived, figure_wanted, finite, machine, pyplot, require_noise,
+                                           save_figure, write_csv)
 from torchladar.impairments import pd_looks
 from torchladar.simulator import Simulator
 
@@ -63,6 +64,7 @@ def _point(cfg: Any, modes: int, combining: str, snr_db: float, power_dbm: float
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e, rcv = cfg.experiment, cfg.receiver
     if cfg.impairments.target != "speckle" or cfg.system.mode_combining != "incoherent":
         raise ConfigError(f"impairments.target = {cfg.impairments.target!r} is invalid for experiment=multimode: it "

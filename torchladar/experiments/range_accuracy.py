@@ -35,8 +35,8 @@ import torch
 from torchladar.budget import range_accuracy_m
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, crlb_range_m, estimate_range_m
-from torchladar.experiments._common import (NOISE_FREE, Timer, db, derived, figure_wanted, finite, machine, pyplot,
-                                             save_figure, write_csv)
+from torchladar.experiments._common import (NOISE_FREE, Timer, db, derived, figure_wanted, finite, machine,
+                                             noisy_simulator, pyplot, require_noise, save_figure, write_csv)
 from torchladar.rng import trial_seed
 from torchladar.simulator import Simulator
 from torchladar.units import db_to_ratio, dbm_to_watts, watts_to_dbm
@@ -66,7 +66,7 @@ def _energy_and_noise(c: Any, centre: float, p_ref_w: float, trials: int) -> tup
     y = Simulator.from_config(quiet, range_m=centre, input_power_w=p_ref_w).run(progress=False).spectrum
     energy = float((y[0].abs() ** 2).sum())
     noisy = derived(c, {"sim.trials": trials})
-    yn = Simulator.from_config(noisy, range_m=centre, input_power_w=0.0).run(progress=False).spectrum
+    yn = noisy_simulator(noisy, range_m=centre, input_power_w=0.0).run(progress=False).spectrum
     return energy, float((yn.abs() ** 2).mean())
 
 
@@ -87,7 +87,7 @@ def run_receiver(cfg: Any, detector: str, estimators: list[str], trials: int, ec
     ranges = centre + offsets * resolution
     p = torch.tensor(powers_w, dtype=torch.float64).repeat_interleave(trials)
     run_cfg = derived(c, {"sim.trials": n_pts * trials})
-    sim = Simulator.from_config(run_cfg, range_m=ranges, input_power_w=p)
+    sim = noisy_simulator(run_cfg, range_m=ranges, input_power_w=p)
     out = sim.run(progress=False)
     Y = out.spectrum
     su = sim.setup
@@ -178,6 +178,7 @@ def _deterministic_error(c: Any, centre: float, resolution: float, estimators: l
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e = cfg.experiment
     estimators = list(e.estimators or ESTIMATORS)
     trials = int(e.trials_per_point)

@@ -32,10 +32,10 @@ from typing import Any
 import pandas as pd
 import torch
 
-from torchladar.experiments._common import Timer, derived, figure_wanted, finite, machine, pyplot, save_figure, write_csv
+from torchladar.experiments._common import (Timer, derived, figure_wanted, finite, machine, noisy_simulator, pyplot,
+                                           require_noise, save_figure, write_csv)
 from torchladar.impairments import doppler_shift_hz
 from torchladar.range_doppler import coherence_time_s, peak, range_doppler_map, unambiguous_velocity_m_s, velocity_m_s
-from torchladar.simulator import Simulator
 from torchladar.units import ratio_to_db
 
 NAME = "range_doppler"
@@ -58,7 +58,7 @@ def velocity_crb_m_s(output_snr: float, pulses: int, pri_s: float, wavelength_m:
 def one_velocity(cfg: Any, v_m_s: float, trials: int) -> tuple[dict[str, Any], torch.Tensor, torch.Tensor, Any]:
     c = derived(cfg, {"sim.trials": trials, "sim.taps": ["presum_fft"], "impairments.target_velocity_m_s": v_m_s,
                       "receiver.cfar.method": "ca", "receiver.cfar.doppler": True})
-    sim = Simulator.from_config(c)
+    sim = noisy_simulator(c)
     with tempfile.TemporaryDirectory() as tmp:
         out = sim.run(progress=False, detections_file=Path(tmp) / "detections.parquet")
         found = pd.read_parquet(Path(tmp) / "detections.parquet")
@@ -93,6 +93,7 @@ def one_velocity(cfg: Any, v_m_s: float, trials: int) -> tuple[dict[str, Any], t
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e, s = cfg.experiment, cfg.system
     velocities = [float(v) for v in (e.velocities_m_s or [0.0, 0.01, 0.05])]
     pulses = int(cfg.sim.pulses)

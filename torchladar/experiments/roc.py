@@ -30,8 +30,8 @@ import torch
 
 from torchladar.detection import marcum_q1, wilson_interval
 from torchladar.estimation import GUARD_BINS, power_spectrum
-from torchladar.experiments._common import (NOISE_FREE, Timer, derived, figure_wanted, finite, machine, pyplot, save_figure,
-                                             write_csv)
+from torchladar.experiments._common import (NOISE_FREE, Timer, derived, figure_wanted, finite, machine, noisy_simulator,
+                                             pyplot, require_noise, save_figure, write_csv)
 from torchladar.readout import axes
 from torchladar.simulator import Simulator
 from torchladar.units import db_to_ratio
@@ -55,7 +55,7 @@ def one_point(cfg: Any, snr_db: float, target: str, trials: int, pfas: list[floa
     probe = Simulator.from_config(c, input_power_w=power_w)
     _, _, kt = probe.truth()
     centre_m = float(axes(probe.setup)[1][int(kt[0])])  # the target on a bin centre: no sidelobes in the far bins
-    sim = Simulator.from_config(c, input_power_w=power_w, range_m=centre_m)
+    sim = noisy_simulator(c, input_power_w=power_w, range_m=centre_m)
     out = sim.run(progress=False)
     _, _, kt = sim.truth()
     N = out.results["noise_power"]
@@ -85,6 +85,7 @@ def one_point(cfg: Any, snr_db: float, target: str, trials: int, pfas: list[floa
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     e = cfg.experiment
     snrs = [float(x) for x in (e.snrs_db or [3.0, 8.0, 13.0])]
     targets = list(e.targets or ["none", "speckle"])

@@ -35,8 +35,8 @@ from torchladar import budget as lb
 from torchladar.config import ConfigError
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import crlb_range_m
-from torchladar.experiments._common import (Timer, derived, figure_wanted, finite, machine, pyplot, save_figure,
-                                            write_csv)
+from torchladar.experiments._common import (Timer, derived, figure_wanted, finite, machine, pyplot, require_noise,
+                                            save_figure, write_csv)
 from torchladar.pointcloud import write_las, write_ply
 from torchladar.scene import Scene
 from torchladar.simulator import Simulator
@@ -205,6 +205,7 @@ def height_m(range_m: np.ndarray, x: np.ndarray, y: np.ndarray, altitude_m: floa
 
 def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
     timer = Timer()
+    require_noise(cfg)
     scene, px, geo = scan_scene(cfg)
     n = geo["pixels"] ** 2
     c = derived(cfg, {"sim.trials": n, "sim.keep_spectra": False, "sim.per_trial_file": False})

@@ -23,5 +23,8 @@ LEVELS = {"passband": PassbandLevel, "if": IFLevel, "baseband": BasebandLevel, "
           "rician": RicianLevel}
 #: cheapest first
 COST_ORDER = ("budget", "beat", "rician", "baseband", "if", "passband")
+#: the levels whose output has no noise: ``budget`` is the beat level's expectations in closed form (no
+#: random numbers, torchladar/levels/closed_form.py); every other level draws the receiver's noise
+NOISE_FREE_LEVELS = ("budget",)
 
-__all__ = ["LEVELS", "COST_ORDER", "Setup", "PassbandLevel", "IFLevel", "BasebandLevel", "BeatLevel", "RicianLevel"]
+__all__ = ["LEVELS", "COST_ORDER", "NOISE_FREE_LEVELS", "Setup", "PassbandLevel", "IFLevel", "BasebandLevel", "BeatLevel", "RicianLevel"]

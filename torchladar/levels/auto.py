@@ -332,13 +332,14 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
 
 
 def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False,
-           exact_mean: bool | None = None, targets: int = 1) -> tuple[str, str]:
+           exact_mean: bool | None = None, targets: int = 1, exclude: tuple[str, ...] = ()) -> tuple[str, str]:
     """The level ``auto`` runs and why (one sentence): the cheapest level that is exact by
     construction in this scene's domain (:func:`exact_domain`) and not refuted by its own
     calibration (:func:`refuting_error`), or whose calibrated error, bracketed in CNR
     (:func:`bracketed_bound`), is within ``sim.tolerance_db`` for every power of the scene.
     ``passband`` is the reference. ``targets``: the scene's point targets (several: only the levels
-    that model them, exact by construction; the calibration has one target)."""
+    that model them, exact by construction; the calibration has one target). ``exclude``: levels it
+    may not pick (a caller that measures noise in the spectra excludes :data:`NOISE_FREE_LEVELS`)."""
     calibration = load_calibration() if calibration is None else calibration
     tol, det = cfg.sim.tolerance_db, cfg.receiver.detector
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
@@ -348,6 +349,9 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
         exact_mean = exact_mean_on(cfg, powers, per_trial)
     notes = []
     for level in COST_ORDER[:-1]:
+        if level in exclude:
+            notes.append(f"{level}: excluded by the caller")
+            continue
         if level == "rician" and det != "envelope":
             continue  # the I/Q receiver is linear: beat is its fast exact level
         rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == level]
@@ -380,9 +384,11 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
 
 
 def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
-                     exact_mean: bool | None = None, targets: int = 1) -> tuple[str, str]:
+                     exact_mean: bool | None = None, targets: int = 1, exclude: tuple[str, ...] = ()
+                     ) -> tuple[str, str]:
     """The level a run uses and why: ``sim.fidelity`` as configured, or ``auto``'s choice
-    (:func:`choose`; an up/down chirp pair needs a simulated level, so budget becomes beat)."""
+    (:func:`choose`, never one of ``exclude``; an up/down chirp pair needs a simulated level, so
+    budget becomes beat)."""
     if cfg.sim.fidelity != "auto":
         return cfg.sim.fidelity, "as configured"
     from torchladar.config import custom_stages
@@ -390,7 +396,8 @@ def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
     if custom_stages(cfg):
         return "passband", (f"custom receiver stages {custom_stages(cfg)}: no cheaper level is calibrated "
                             "for them (passband is the reference)")
-    fidelity, reason = choose(cfg, input_power_w, per_trial=per_trial, exact_mean=exact_mean, targets=targets)
+    fidelity, reason = choose(cfg, input_power_w, per_trial=per_trial, exact_mean=exact_mean, targets=targets,
+                              exclude=exclude)
     if cfg.system.chirp_direction == "up_down" and fidelity == "budget":
         return "beat", reason + "; beat instead of budget: the closed form has no up/down chirp pair"
     return fidelity, reason
