@@ -100,3 +100,88 @@ def test_a_second_run_in_the_same_directory_is_refused_and_a_stale_lock_taken_ov
     (tmp_path / LOCK).write_text("999999999")  # a process that does not exist: the lock is stale
     run(c, tmp_path, echo=lambda *_: None)
     assert (tmp_path / "results.json").exists() and not (tmp_path / LOCK).exists()
+
+
+def test_the_lock_keeps_the_holders_files_after_its_process_id(tmp_path):
+    """The lock's first line stays the process id (the stale-lock check reads it); the holder's
+    kept files follow as JSON, a refused run puts them back from there, and the holder rewrites
+    any that differ before it lets go of the lock."""
+    import os
+
+    from torchladar.app import LOCK, DirectoryInUse, restore_kept, run_lock
+
+    keep = {".hydra/overrides.yaml": "- MARKER=1\n", ".hydra/config.yaml": "sim:\n  trials: 2\n"}
+    (tmp_path / ".hydra").mkdir()
+    for name, text in keep.items():  # as Hydra wrote them for the holder
+        (tmp_path / name).write_text(text)
+    with run_lock(tmp_path, keep=keep):
+        first, _, rest = (tmp_path / LOCK).read_text().partition("\n")
+        assert int(first) == os.getpid() and json.loads(rest) == {"keep": keep}
+        with pytest.raises(DirectoryInUse):
+            with run_lock(tmp_path):
+                pass
+        (tmp_path / ".hydra" / "overrides.yaml").write_text("- sim.trials=3\n")  # what Hydra did for the refused run
+        restore_kept(tmp_path)
+        assert (tmp_path / ".hydra" / "overrides.yaml").read_text() == keep[".hydra/overrides.yaml"]
+        (tmp_path / ".hydra" / "config.yaml").write_text("clobbered\n")  # a refused run that died first
+    assert {k: (tmp_path / k).read_text() for k in keep} == keep and not (tmp_path / LOCK).exists()
+    (tmp_path / LOCK).write_text("999999999\n" + json.dumps({"keep": keep}))  # a stale lock of the new form
+    with run_lock(tmp_path):
+        assert (tmp_path / LOCK).read_text() == str(os.getpid())  # the Python API keeps nothing
+    restore_kept(tmp_path)  # no lock: nothing to put back, no error
+
+
+def test_a_refused_run_leaves_the_live_runs_hydra_files_as_it_wrote_them(tmp_path):
+    """docs/sweeps.md (Resume): a second run in a live run's directory exits 2 and leaves the
+    directory as the live run has it, though Hydra rewrote .hydra/ before torchladar saw the lock."""
+    import os
+    import subprocess
+    import sys
+
+    from torchladar.app import LOCK
+
+    run_dir = tmp_path / "run"
+    spy = tmp_path / "lock.copy"
+    # the first run records its lock as it runs: the kept files must be those Hydra wrote
+    code = ("import sys, shutil, torchladar.app as a\n"
+            "real = a._locked_job\n"
+            f"def spy(cfg, out, h):\n    shutil.copy(out / a.LOCK, {str(spy)!r})\n    return real(cfg, out, h)\n"
+            "a._locked_job = spy\n"
+            "sys.argv = ['torchladar'] + sys.argv[1:]\n"
+            "a.main()\n")
+    base = ["sim.fidelity=budget", "sim.plots=false", f"hydra.run.dir={run_dir}"]
+    first = subprocess.run([sys.executable, "-c", code, "sim.trials=2", *base], capture_output=True, text=True,
+                           timeout=300)
+    assert first.returncode == 0, first.stderr
+    kept = json.loads(spy.read_text().partition("\n")[2])["keep"]
+    hydra_dir = run_dir / ".hydra"
+    written = {f".hydra/{p.name}": p.read_text() for p in hydra_dir.glob("*.yaml")}
+    assert kept == written and set(kept) == {f".hydra/{n}.yaml" for n in ("config", "hydra", "overrides")}
+    assert not (run_dir / LOCK).exists()
+    before = (run_dir / "results.json").stat().st_mtime_ns
+
+    (run_dir / LOCK).write_text(f"{os.getpid()}\n" + json.dumps({"keep": kept}))  # this process: the live holder
+    second = subprocess.run([sys.executable, "-m", "torchladar", "sim.trials=3", *base], capture_output=True,
+                            text=True, timeout=300)
+    assert second.returncode == 2 and "is in use by another torchladar run" in second.stderr
+    assert {f".hydra/{p.name}": p.read_text() for p in hydra_dir.glob("*.yaml")} == written
+    assert "sim.trials=2" in (hydra_dir / "overrides.yaml").read_text()  # what torchladar.collect reads
+    assert (run_dir / "results.json").stat().st_mtime_ns == before and not (run_dir / "error.txt").exists()
+
+
+def test_a_job_removes_the_half_written_files_of_a_killed_run(cfg, tmp_path):
+    """A run killed while it wrote results.json or per_trial.parquet (to a temporary file, then
+    renamed) leaves the temporary file; the next job in that directory removes it."""
+    from types import SimpleNamespace
+
+    from hydra.types import RunMode
+
+    from torchladar.app import _locked_job
+
+    killed = [tmp_path / ".results.json.4242.tmp", tmp_path / ".per_trial.parquet.4242.tmp"]
+    for path in killed:
+        path.write_text("half")
+    keep = tmp_path / ".other.4242.tmp"  # not one of the run's files: left alone
+    keep.write_text("x")
+    _locked_job(cfg("sim.trials=2", "sim.pulses=1", "sim.fidelity=budget"), tmp_path, SimpleNamespace(mode=RunMode.RUN))
+    assert (tmp_path / "results.json").exists() and not any(p.exists() for p in killed) and keep.exists()

@@ -187,6 +187,42 @@ def test_an_aborted_sweep_reports_the_jobs_that_never_ran(tmp_path):
     assert df["system.lo_power_w"].tolist() == [1e-3, -1.0, 1e-4, 1e-5, 1e-6]
 
 
+def test_a_sweep_with_a_failed_job_is_collected_when_it_ends(tmp_path):
+    """Hydra skips the callbacks' on_multirun_end when a job failed; the sweep is collected all the
+    same, in process, and the exit status stays 1. The glob(...) sweep is expanded inside the
+    running Hydra (its jobs counted exactly: the two that never ran are missing, not unknown)."""
+    sweep = tmp_path / "sweep"
+    out = multirun(sweep, "hydra.sweeper.max_batch_size=2", "system=glob(thesis_*)", "system.lo_power_w=-1,1e-3")
+    assert out.returncode == 1
+    assert "Error executing job with overrides" in out.stderr
+    log = out.stdout + out.stderr
+    assert "4 jobs: 1 ok, 1 failed, 2 missing" in log, log
+    assert "could not expand" not in log and "failed  job 0" in log
+    df = pd.read_csv(sweep / "sweep.csv")
+    assert list(df.status) == ["failed", "ok", "missing", "missing"] and (sweep / "sweep.parquet").is_file()
+    assert list(df.system) == ["thesis_link_budget"] * 2 + ["thesis_simulation"] * 2
+
+
+def test_a_glob_sweep_expands_inside_a_running_hydra_and_leaves_it_as_it_was(grid, tmp_path):
+    from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.utils import JobRuntime
+
+    sweep = tmp_path / "copy"
+    shutil.copytree(grid, sweep)
+    mr = OmegaConf.load(sweep / "multirun.yaml")
+    mr.hydra.overrides.task = ["system=glob(thesis_*)", "sim.seed=3"]
+    OmegaConf.save(mr, sweep / "multirun.yaml")
+    with initialize_config_module(config_module="torchladar.conf", job_name="running", version_base="1.3"):
+        running = GlobalHydra.instance()
+        hydra = running.hydra
+        jobs = tc.read_sweep(sweep)  # as CollectSweep does at the end of a multirun
+        assert GlobalHydra.instance() is running and running.hydra is hydra
+        assert JobRuntime.instance().get("name") == "running"
+    assert not jobs.note and jobs.jobs == [[f"system={s}", "sim.seed=3"] for s in ("thesis_link_budget",
+                                                                                      "thesis_simulation")]
+
+
 # ---------------------------------------------------------------------------------- resume
 
 
@@ -240,6 +276,16 @@ def test_joblib_launcher_runs_a_glob_sweep_in_parallel(tmp_path):
     # the group option really changed the system (section 5.3: 1 A/W, modulation index 0.9)
     snr = df.pivot(index="system.lo_power_w", columns="system", values="budget.snr_coherent_db")
     assert (snr.thesis_link_budget != snr.thesis_simulation).all()
+
+
+@pytest.mark.slow
+def test_joblib_launcher_sweep_with_a_failed_job_is_collected(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    sweep = tmp_path / "sweep"
+    out = multirun(sweep, "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "system.lo_power_w=-1,1e-3")
+    assert out.returncode == 1
+    assert "2 jobs: 1 ok, 1 failed, 0 missing" in out.stdout + out.stderr
+    assert list(pd.read_csv(sweep / "sweep.csv").status) == ["failed", "ok"]
 
 
 @pytest.mark.slow

@@ -33,11 +33,12 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchladar.compose import CONF_DIR, CONF_MODULE, compose  # noqa: F401 - re-exported: torchladar.app.compose
+from torchladar.callbacks import collect_unfinished
 from torchladar.checkpoints import Checkpoints
 from torchladar.config import ConfigError, register_configs
 from torchladar.validation import check_overrides, validate
 from torchladar.link_budget import LinkBudget
-from torchladar.objective import objective
+from torchladar.objective import check_keys as check_objective_keys, objective
 from torchladar.per_trial import DETECTIONS_FILE, FILE
 from torchladar.resources import check_disk, per_trial_bytes
 from torchladar.logs import console_unless_configured
@@ -69,10 +70,15 @@ class DirectoryInUse(ConfigError):
 
 
 @contextlib.contextmanager
-def run_lock(out_dir: Path):
+def run_lock(out_dir: Path, keep: dict[str, str] | None = None):
     """Exclusive use of a run directory: a lock file created exclusively, holding the process id.
     A second run in the same directory is refused while the first one lives (a ConfigError naming
-    it); a lock left by a process that no longer exists is taken over."""
+    it); a lock left by a process that no longer exists is taken over.
+
+    ``keep``: files of the run directory (relative path -> text: the Hydra job's ``.hydra/`` files,
+    :func:`hydra_files`) that are the holder's, kept in the lock file after the process id; a run
+    that is refused puts them back (:func:`restore_kept`), since Hydra rewrote them before the task
+    function could see the lock, and the holder does the same before it lets go of the lock."""
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / LOCK
     for _ in range(2):
@@ -80,22 +86,73 @@ def run_lock(out_dir: Path):
             fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
             break
         except FileExistsError:
-            try:
-                pid = int(path.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
+            pid = _lock_pid(path)
             if pid and _alive(pid):
                 raise DirectoryInUse(f"hydra.run.dir = {str(out_dir)!r} is in use by another torchladar run (process "
                                   f"{pid}): wait for it, or choose another directory") from None
             path.unlink(missing_ok=True)  # a stale lock: its process is gone
     else:
         raise DirectoryInUse(f"hydra.run.dir = {str(out_dir)!r}: its lock {LOCK} cannot be taken")
-    with os.fdopen(fd, "w") as f:
-        f.write(str(os.getpid()))
+    with os.fdopen(fd, "w") as f:  # line 1: the process id; then, as JSON, what the holder keeps
+        f.write(str(os.getpid()) + (f"\n{json.dumps({'keep': keep})}\n" if keep else ""))
     try:
         yield
     finally:
+        if keep:
+            _put_back(out_dir, keep)  # a refused run that died before it put them back
         path.unlink(missing_ok=True)
+
+
+def _lock_pid(path: Path) -> int:
+    """The process id on the lock file's first line (0: none, or unreadable)."""
+    try:
+        return int(path.read_text().partition("\n")[0].strip() or 0)
+    except (OSError, ValueError):
+        return 0
+
+
+def hydra_files(cfg: DictConfig, hydra_cfg: Any) -> dict[str, str]:
+    """The Hydra job's ``.hydra/`` files as its ``run_job`` wrote them before the task function
+    (``config.yaml``, ``hydra.yaml``, ``overrides.yaml``: ``OmegaConf.to_yaml`` of the job's config,
+    Hydra config and task overrides), by path relative to the run directory; none when
+    ``hydra.output_subdir`` is null. Made from the job's own configs, not read back, so that a run
+    started at the same moment cannot slip its files in."""
+    subdir = getattr(hydra_cfg, "output_subdir", None)
+    if subdir is None:
+        return {}
+    where = Path(str(subdir))
+    return {str(where / "config.yaml"): OmegaConf.to_yaml(cfg),
+            str(where / "hydra.yaml"): OmegaConf.to_yaml(HydraConfig.instance().cfg),
+            str(where / "overrides.yaml"): OmegaConf.to_yaml(hydra_cfg.overrides.task)}
+
+
+def restore_kept(out_dir: Path) -> None:
+    """Put back the files that the run holding ``out_dir``'s lock keeps in it (:func:`run_lock`)."""
+    try:
+        text = (out_dir / LOCK).read_text().partition("\n")[2]
+        keep = json.loads(text)["keep"] if text.strip() else {}
+    except (OSError, ValueError, KeyError, TypeError):
+        return  # no lock any more (its holder put them back itself), or a lock of the Python API
+    if isinstance(keep, dict):
+        _put_back(out_dir, {str(k): str(v) for k, v in keep.items()})
+
+
+def _put_back(out_dir: Path, keep: dict[str, str]) -> None:
+    """Rewrite each kept file whose text differs (atomically: a reader sees one or the other)."""
+    for name, text in keep.items():
+        path = out_dir / name
+        try:
+            if path.is_file() and path.read_text(encoding="utf-8") == text:
+                continue
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            try:
+                tmp.write_text(text, encoding="utf-8")
+                os.replace(tmp, path)
+            finally:
+                tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
 
 
 def _alive(pid: int) -> bool:
@@ -126,8 +183,8 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
     else:
         from torchladar.simulator import Simulator
 
+        sim = Simulator.from_config(cfg, budget=budget)  # first: a level that refuses the scene says so at once
         echo(f"link budget ({cfg.budget.name} conventions):\n{budget.table()}")
-        sim = Simulator.from_config(cfg, budget=budget)
         echo(sim.plan_text())
         partial = None if out_dir is None else out_dir / "partial"
         if partial is not None and not cfg.sim.resume:
@@ -208,35 +265,50 @@ def _hydra_main(cfg: DictConfig) -> float | list[float] | None:
     if cfg.sim.resume:
         done = complete_results(cfg, out_dir)
         if done is not None:
+            try:  # the objective is not part of the comparison: a misspelt key is refused as in a run
+                check_objective_keys(cfg.sim.objective, cfg)
+            except ConfigError as err:
+                _config_error(err, out_dir, hydra_cfg, record=False)
             log.info(f"skipping: complete results exist: {done}")
             return objective(json.loads(done.read_text()), cfg.sim.objective, cfg.sim.objective_target)
     try:
-        with run_lock(out_dir):
+        with run_lock(out_dir, keep=hydra_files(cfg, hydra_cfg)):
             results = _locked_job(cfg, out_dir, hydra_cfg)
         return objective(results, cfg.sim.objective, cfg.sim.objective_target)
-    except DirectoryInUse as err:  # another run has the directory: touch nothing of it
+    except DirectoryInUse as err:  # another run has the directory: leave it as that run has it
+        restore_kept(out_dir)  # Hydra rewrote the holder's .hydra/ files before this job began
         print(f"torchladar: configuration error: {err}", file=sys.stderr)
         sys.exit(2)
 
 
 def _locked_job(cfg: DictConfig, out_dir: Path, hydra_cfg) -> dict[str, Any]:
-    # a job that runs starts clean: no stale results (of another config) or error from before
+    # a job that runs starts clean: no stale results (of another config) or error from before, and
+    # no half-written temporary file of a run that was killed (this job holds the directory's lock)
     for name in (RESULTS, ERROR, PER_TRIAL, DETECTIONS):
         (out_dir / name).unlink(missing_ok=True)
+        for stale in out_dir.glob(f".{name}.*.tmp"):
+            stale.unlink(missing_ok=True)
     try:
         return run(cfg, out_dir, lock=False)
     except ConfigError as err:
-        message = f"torchladar: configuration error: {err}"
-        print(message, file=sys.stderr)
-        _record_failure(out_dir, message)
-        if hydra_cfg.mode == RunMode.MULTIRUN:
-            raise  # fails this job only: the launcher runs the rest, then reports it (exit 1)
-        sys.exit(2)
+        _config_error(err, out_dir, hydra_cfg)
     except BaseException as err:  # noqa: BLE001 - recorded for torchladar.collect, then re-raised
         summary = (str(err).strip().splitlines() or [""])[0]
         _record_failure(out_dir, f"{type(err).__name__}: {summary}\n\n"
                         + "".join(traceback.format_exception(err)).rstrip())
         raise
+
+
+def _config_error(err: ConfigError, out_dir: Path, hydra_cfg: Any, record: bool = True):
+    """A job's configuration error: one line on stderr (and in ``error.txt``, ``record``); in a
+    multirun it fails this job only, re-raised, else the run exits 2."""
+    message = f"torchladar: configuration error: {err}"
+    print(message, file=sys.stderr)
+    if record:
+        _record_failure(out_dir, message)
+    if hydra_cfg.mode == RunMode.MULTIRUN:
+        raise err  # fails this job only: the launcher runs the rest, then reports it (exit 1)
+    sys.exit(2)
 
 
 def _record_failure(out_dir: Path, message: str) -> None:
@@ -257,4 +329,10 @@ def main() -> None:
     except ConfigError as err:
         print(f"torchladar: configuration error: {err}", file=sys.stderr)
         sys.exit(2)
-    _hydra_main()
+    try:
+        _hydra_main()
+    except (Exception, SystemExit):  # not KeyboardInterrupt: an interrupted sweep is left to torchladar-collect
+        # a multirun with a failed job ends in the sweeper's re-raise (Hydra's exit 1), and Hydra
+        # then skips the callbacks' on_multirun_end: CollectSweep collects it here instead
+        collect_unfinished()
+        raise

@@ -165,12 +165,14 @@ def _split(args: list[str], config_dir: Path | None) -> tuple[list[list[str]], l
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
+    from torchladar.compose import hydra_set_aside
     from torchladar.config import register_configs
 
     register_configs()
-    with initialize_config_dir(config_dir=str(config_dir.resolve()), version_base="1.3"):
-        loader = GlobalHydra.instance().config_loader()
-        jobs = _jobs(_parse(args, loader))
+    with hydra_set_aside():
+        with initialize_config_dir(config_dir=str(config_dir.resolve()), version_base="1.3"):
+            loader = GlobalHydra.instance().config_loader()
+            jobs = _jobs(_parse(args, loader))
     return jobs, swept
 
 

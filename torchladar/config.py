@@ -340,7 +340,7 @@ def targets_override(*targets: dict) -> str:
 def safe_dirname(name: Any) -> str:
     """A job directory name made from Hydra's ``override_dirname`` as one harmless path component:
     path separators become ``_``, a run of dots ``..`` becomes ``__`` (so no value such as
-    ``scene.name=../../x`` can leave the sweep directory), control characters go, and a name
+    ``scene.name=../../x`` can leave the sweep directory), control characters become ``_``, and a name
     over :data:`MAX_DIRNAME_BYTES` bytes is cut and ends with a hash of the whole name (kept unique).
     The ``torchladar.dirname`` resolver of ``hydra.sweep.subdir`` (``torchladar/conf/config.yaml``).
 

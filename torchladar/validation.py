@@ -22,6 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchladar.config import Config, ConfigError, custom_stages, doppler_cfar
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
+from torchladar.objective import check_keys as check_objective_keys
 from torchladar.photodetector import is_homodyne
 from torchladar.waveform import (NONLINEARITY_MODELS, NONLINEARITY_ORDERS, SWEEPS, WAVEFORMS, chirp_nonlinearity,
                                  chirp_rate_hz_s, chirp_stop_hz, is_fmcw, window_length_s)
@@ -1101,6 +1102,7 @@ def _validate(cfg: Any, resolved: Any = None) -> None:
     validate_scene(cfg.scene, cfg.system)
     validate_receiver(cfg.receiver)
     validate_sim(cfg.sim, cfg.system)
+    check_objective_keys(getattr(cfg.sim, "objective", None), cfg)  # keys results.json can have
     validate_chain(cfg.system, cfg.receiver.detector)
     validate_adc(cfg.receiver, cfg.system)
     _mode_estimator(cfg)
