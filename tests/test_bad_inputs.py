@@ -99,6 +99,24 @@ def test_the_memory_refusal_states_keep_spectra_as_set():
         check_held(2, 1 * GB, 3 * GB, machine, True, None, 1 * GB)
 
 
+@pytest.mark.parametrize("override, message", [
+    ("sim.fidelity=passbnd", "must be one of passband, if, baseband, beat, rician, budget, auto; did you mean 'passband'?"),
+    ("receiver.estimator=candn", "did you mean 'candan'?"),
+    ("receiver.detector=envlope", "must be one of envelope, iq; did you mean 'envelope'?"),
+    ("receiver.cfar.method=os_", "did you mean 'os'?"),
+])
+def test_a_misspelt_choice_gets_the_nearest_option(override, message):
+    with pytest.raises(ConfigError) as err:
+        validate(compose([override]))
+    assert str(err.value).endswith(message)
+
+
+def test_a_choice_far_from_every_option_gets_no_guess():
+    with pytest.raises(ConfigError) as err:
+        validate(compose(["receiver.detector=xyz"]))
+    assert str(err.value).endswith("must be one of envelope, iq")
+
+
 def test_a_users_config_directory_may_add_options():
     check_overrides(["--config-dir", "/somewhere", "system=my_laser"])
     check_overrides(["system=thesis_link_budget,thesis_simulation", "-m"])  # a sweep is Hydra's to expand
