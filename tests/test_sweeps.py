@@ -394,3 +394,21 @@ def test_the_jobs_are_those_of_hydras_basic_sweeper(args):
     from torchladar.collect import _jobs, _parse
 
     assert _jobs(_parse(args)) == BasicSweeper.split_arguments(_parse(args), None)[0]
+
+
+def test_a_sweep_figure_says_where_no_job_has_a_value_and_labels_close_ticks_apart():
+    """A panel whose metric is NaN in every job (an output SNR that no job could measure) says so
+    instead of staying blank; close values (a range RMSE that barely changes) get distinct ticks."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    df = pd.DataFrame({"job": [0, 1, 2], "scene.input_power_dbm": [-130.0, -128.0, -126.0],
+                       "simulation.output_snr_db": [float("nan")] * 3,
+                       "simulation.range_rmse_m": [75.2333, 75.2318, 75.2297]})
+    fig = tc._figure(df, "scene.input_power_dbm", None, ["simulation.output_snr_db", "simulation.range_rmse_m"],
+                  "sweep", None)
+    FigureCanvasAgg(fig).draw()  # the tick labels exist once drawn
+    snr, rmse = fig.axes[:2]
+    assert [t.get_text() for t in snr.texts] == ["no job has a finite value\n(output SNR: no measurable signal)"]
+    assert rmse.get_yscale() == "linear"  # less than a decade: linear
+    labels = [t.get_text() for t in rmse.get_yticklabels() if t.get_text()]
+    assert len(labels) >= 3 and len(set(labels)) == len(labels), labels

@@ -452,9 +452,10 @@ def log_spaced(values: Sequence[float]) -> bool:
 
 
 def _plain_ticks(axis: Any, log: bool) -> None:
-    """Plain tick labels ("0.0005", "50"), never "4.58x10^1" or an offset; on a log axis the minor
-    ticks are labelled only where it spans less than a decade (all of them under half a decade)."""
-    from matplotlib.ticker import FuncFormatter
+    """Plain tick labels ("0.0005", "50"), never "4.58x10^1" or an offset, with the digits that tell
+    close ticks apart on a linear axis ("80.1002", "80.1004"); on a log axis the minor ticks are
+    labelled only where it spans less than a decade (all of them under half a decade)."""
+    from matplotlib.ticker import FuncFormatter, ScalarFormatter
 
     def minor(v: float, _pos: Any) -> str:
         lo, hi = sorted(axis.get_view_interval())
@@ -462,9 +463,13 @@ def _plain_ticks(axis: Any, log: bool) -> None:
         mantissa = round(v / 10 ** math.floor(math.log10(v) + 1e-9), 6) if v > 0 else 0
         return f"{v:.3g}" if decades < 0.5 or (decades < 1 and mantissa in (2, 5)) else ""
 
-    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.6g}"))
     if log:
+        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.6g}"))
         axis.set_minor_formatter(FuncFormatter(minor))
+    else:
+        plain = ScalarFormatter(useOffset=False)
+        plain.set_scientific(False)
+        axis.set_major_formatter(plain)
 
 
 def _series(ax: Any, g: Any, metric: str, xv: list, label: str | None) -> None:
@@ -481,6 +486,7 @@ def _series(ax: Any, g: Any, metric: str, xv: list, label: str | None) -> None:
 
 
 def _figure(df: Any, xk: str, bk: str | None, metrics: list[str], heading: str, warm: int | None) -> Any:
+    import numpy as np
     from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
 
@@ -507,9 +513,15 @@ def _figure(df: Any, xk: str, bk: str | None, metrics: list[str], heading: str, 
                 ax.plot(place(first), first[metric].astype(float), "o", mfc="none", color="0.4", ms=6,
                         label=f"job {warm}: includes the process's warm-up")
                 title = f"{name.split(' [')[0]} against {xk} (job {warm} with warm-up: hollow)"
+        if not np.isfinite(df[metric].astype(float)).any():
+            ax.text(0.5, 0.5, "no job has a finite value\n(output SNR: no measurable signal)"
+                    if "output_snr" in metric else "no job has a finite value", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=8, color="0.4")
         if logx:
             ax.set_xscale("log")
-        logy = metric in LOG_Y and bool((df[metric].astype(float) > 0).all())
+        values = df[metric].astype(float)
+        # log where the values are positive and span a decade or more (closer ones read better linear)
+        logy = metric in LOG_Y and bool((values > 0).all()) and values.max() >= 10 * values.min()
         if logy:
             ax.set_yscale("log")
         if metric.endswith("detection_probability"):
