@@ -233,6 +233,22 @@ def test_budget_level_draws_nothing_and_predicts_the_stretch_snr(short_cfg):
     assert 0.0 < res["detection_probability"] < 1.0
 
 
+def test_the_budget_level_keeps_one_expected_spectrum_whatever_the_trials(short_cfg):
+    """A fixed scene's closed form is one expected spectrum: every trial's row is a view of it (a
+    million trials took 20 GB when each got a copy), and the results do not depend on the trials."""
+    from torchladar.estimation import power_spectrum
+    from torchladar.resources import READOUT_VECTORS, readout_bytes
+
+    few, many = (Simulator.from_config(short_cfg("sim.fidelity=budget", f"sim.trials={n}")) for n in (2, 20000))
+    out, ref = many.run(progress=False), few.run(progress=False)
+    assert out.spectrum.shape[0] == 20000 and out.spectrum.stride(0) == 0
+    assert torch.equal(out.spectrum[0], ref.spectrum[0]) and torch.equal(out.mean_power, power_spectrum(ref.spectrum[:1])[0])
+    same = ("output_snr_db", "detection_probability", "range_rmse_m", "range_bias_m", "signal_power", "noise_power")
+    assert {k: out.results[k] for k in same} == {k: ref.results[k] for k in same}
+    # the read-out's memory estimate grows by its per-trial vectors only, not a window per trial
+    assert readout_bytes(many, 20000) - readout_bytes(few, 2) == (20000 - 2) * READOUT_VECTORS * 8
+
+
 @pytest.mark.parametrize("level", ["if", "baseband", "beat", "budget"])
 def test_every_level_scales_the_noise_by_the_rf_amplifiers_gain(short_cfg, level):
     """With ``system.rf_amplifier`` the noise is amplified with the signal: the I/Q receiver's output

@@ -364,9 +364,11 @@ def closed_form_outcome(level, facts: dict[str, Any]) -> Outcome:
     true_range, _, true_idx = truth(setup, setup.cfg.sim.trials)
     cf = closed_form(level, true_idx)
     est = cf.pop("range_estimates_m")
-    Y = setup.windowed(level.tone_bins(setup.scene))
+    Y = setup.windowed(level.tone_bins(setup.scene)).to(setup.cdtype)
+    mean_power = power_spectrum(Y).mean(0)
+    # a fixed scene: one expected spectrum, the same in every trial (a view: no copy per trial)
     Y = Y.expand(setup.cfg.sim.trials, -1) if Y.shape[0] == 1 else Y
     results = dict(facts)
     results.update(cf)
     beat_axis, range_axis = axes(setup)
-    return Outcome(results, Y.to(setup.cdtype), beat_axis, range_axis, est, true_range, {}, {})
+    return Outcome(results, Y, beat_axis, range_axis, est, true_range, {}, {}, mean_power=mean_power)

@@ -156,10 +156,13 @@ def map_bytes_per_trial(sim: Any) -> float:
 
 def readout_bytes(sim: Any, chunk_trials: int) -> float:
     """One chunk's read-out (see the module docstring) [bytes]; the budget level's is its whole
-    closed form (:data:`READOUT_VECTORS` per trial and :data:`READOUT_SPECTRA` window arrays)."""
+    closed form (:data:`READOUT_VECTORS` per trial, and :data:`READOUT_SPECTRA` window arrays: per
+    trial for a per-trial scene, else one, the same expected spectrum in every trial)."""
     K = len(sim.setup.window_bins)
-    rows = sim.cfg.sim.trials if sim.fidelity == "budget" else chunk_trials
-    return float(rows * (READOUT_VECTORS * 8 + READOUT_SPECTRA * K * 8))
+    if sim.fidelity == "budget":
+        trials = sim.cfg.sim.trials
+        return float(trials * READOUT_VECTORS * 8 + (trials if sim.scene.per_trial else 1) * READOUT_SPECTRA * K * 8)
+    return float(chunk_trials * (READOUT_VECTORS * 8 + READOUT_SPECTRA * K * 8))
 
 
 def runtime_s(sim: Any) -> float:
