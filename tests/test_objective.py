@@ -67,7 +67,13 @@ def test_a_key_no_results_json_holds_is_refused_with_the_nearest(key, hint):
     "experiment.anything",
 ])
 def test_keys_of_some_run_are_accepted_whatever_this_run_is(key):
-    validate(compose([f"sim.objective={key}"]))
+    from torchladar.objective import unknown_key
+
+    cfg = compose([f"sim.objective={key}"])
+    assert unknown_key(key, cfg) is None  # the check names no reason to refuse it
+    validate(cfg)  # and the whole configuration check lets it through (a refusal raises ConfigError)
+    assert unknown_key(key + "_typo", cfg) is not None or key.startswith(("experiment.", "validity.",
+                                                                          "simulation.validity."))
 
 
 def _flat(results: dict, prefix: str = "") -> set[str]:

@@ -142,15 +142,8 @@ def _put_back(out_dir: Path, keep: dict[str, str]) -> None:
     for name, text in keep.items():
         path = out_dir / name
         try:
-            if path.is_file() and path.read_text(encoding="utf-8") == text:
-                continue
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-            try:
-                tmp.write_text(text, encoding="utf-8")
-                os.replace(tmp, path)
-            finally:
-                tmp.unlink(missing_ok=True)
+            if not (path.is_file() and path.read_text(encoding="utf-8") == text):
+                write_text_atomic(path, text)
         except OSError:
             pass
 
@@ -220,11 +213,16 @@ PER_TRIAL, DETECTIONS = FILE, DETECTIONS_FILE  # the per-trial table and receive
 
 def write_json_atomic(path: Path, obj: Any) -> None:
     """Write ``obj`` as JSON to ``path`` so that readers see the old file or the whole new one."""
-    text = json.dumps(obj, indent=2, allow_nan=False)  # fails before anything is written
+    write_text_atomic(path, json.dumps(obj, indent=2, allow_nan=False))  # json fails before anything is written
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` (UTF-8) so that readers see the old file or the whole new one: a
+    temporary file beside it, synced, then renamed over it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with open(tmp, "w") as f:
+        with open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
