@@ -166,3 +166,24 @@ def test_every_experiment_config_has_a_figure_check():
 
     names = {p.stem for p in (Path(CONF_DIR) / "experiment").glob("*.yaml")} - {"none"}
     assert names == set(EXPERIMENTS)
+
+
+@pytest.mark.parametrize("n", [10, 3999, 4001, 200_001])
+def test_min_max_columns_keeps_every_columns_extremes(n):
+    import torch
+
+    from torchladar.plots import min_max_columns
+
+    x = torch.linspace(0.0, 1.0, n, dtype=torch.float64)
+    y = torch.randn(n, generator=torch.Generator().manual_seed(n), dtype=torch.float64)
+    xs, ys = min_max_columns(x, y, columns=2000)
+    if n <= 4000:
+        assert torch.equal(xs, x) and torch.equal(ys, y)
+        return
+    assert len(ys) <= 4000 and torch.all(xs[1:] >= xs[:-1])
+    assert float(ys.max()) == float(y.max()) and float(ys.min()) == float(y.min())
+    per = -(-n // 2000)
+    for c in (0, 7, len(ys) // 2 - 1):  # a column's pair is that run's minimum and maximum
+        run = y[c * per:(c + 1) * per]
+        assert (float(ys[2 * c]), float(ys[2 * c + 1])) == (float(run.min()), float(run.max()))
+        assert float(x[c * per]) <= float(xs[2 * c]) <= float(x[min(n, (c + 1) * per) - 1])

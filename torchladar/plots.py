@@ -37,6 +37,10 @@ TAPS = {
 DYNAMIC_RANGE_DB = 120.0
 #: the depth shown below the range spectrum's noise floor [dB]
 BELOW_FLOOR_DB = 20.0
+#: a tap panel longer than twice this is drawn as each of this many columns' minimum and maximum
+#: (:func:`min_max_columns`): a panel is about 550 pixels wide, so the picture is the same, and a
+#: passband run's twelve panels of up to 200 001 bins each draw in a fraction of the time
+PLOT_COLUMNS = 2000
 
 
 def tap_title(name: str) -> str:
@@ -62,6 +66,31 @@ def _db_re_peak(amplitude: torch.Tensor) -> torch.Tensor:
     return (2 * ratio_to_db((a / peak).clamp_min(1e-300))).clamp_min(-DYNAMIC_RANGE_DB)
 
 
+def min_max_columns(x: torch.Tensor, y: torch.Tensor, columns: int = PLOT_COLUMNS) -> tuple[torch.Tensor, torch.Tensor]:
+    """The curve ``y(x)`` (1-D, ``x`` increasing) as the minimum and maximum of each of ``columns``
+    runs of consecutive points, in turn, at each run's middle ``x``: the line drawn through them
+    covers every pixel column that the full curve does, peaks and floors alike (min-max decimation).
+    A curve of at most ``2*columns`` points is returned as it is.
+
+    >>> import torch
+    >>> x, y = torch.arange(10.0), torch.tensor([0., 5, 1, 2, 9, 3, 4, 4, 0, 1])
+    >>> xs, ys = min_max_columns(x, y, columns=2)
+    >>> xs.tolist(), ys.tolist()
+    ([2.0, 2.0, 7.0, 7.0], [0.0, 9.0, 0.0, 4.0])
+    """
+    n = y.numel()
+    if n <= 2 * columns:
+        return x, y
+    per = math.ceil(n / columns)
+    runs = math.ceil(n / per)
+    pad = runs * per - n
+    lo = torch.nn.functional.pad(y, (0, pad), value=math.inf).reshape(runs, per).amin(1)
+    hi = torch.nn.functional.pad(y, (0, pad), value=-math.inf).reshape(runs, per).amax(1)
+    starts = torch.arange(runs) * per
+    middle = x[((starts + (starts + per - 1).clamp_max(n - 1)) // 2)]
+    return middle.repeat_interleave(2), torch.stack([lo, hi], 1).reshape(-1)
+
+
 def taps_figure(snapshot: dict[str, torch.Tensor], rates_hz: dict[str, float],
                 range_axis_m: torch.Tensor | None = None) -> Figure:
     """One panel per tap: |DFT| in dB re the panel's peak against frequency [MHz] (the range
@@ -82,14 +111,14 @@ def taps_figure(snapshot: dict[str, torch.Tensor], rates_hz: dict[str, float],
             else:
                 axis = torch.arange(1, x.numel() + 1) * fs / 1e6
             db = _db_re_peak(x)
-            ax.plot(axis, db, lw=0.6)
+            ax.plot(*min_max_columns(axis, db), lw=0.6)
         elif x.is_complex():
             db = _db_re_peak(torch.fft.fftshift(torch.fft.fft(x)))
-            ax.plot(torch.fft.fftshift(torch.fft.fftfreq(x.numel(), 1 / fs)) / 1e6, db, lw=0.4)
+            ax.plot(*min_max_columns(torch.fft.fftshift(torch.fft.fftfreq(x.numel(), 1 / fs)) / 1e6, db), lw=0.4)
             xlabel = "frequency of the complex envelope [MHz]"
         else:
             db = _db_re_peak(torch.fft.rfft(x))
-            ax.plot(torch.fft.rfftfreq(x.numel(), 1 / fs) / 1e6, db, lw=0.4)
+            ax.plot(*min_max_columns(torch.fft.rfftfreq(x.numel(), 1 / fs) / 1e6, db), lw=0.4)
         ax.set_ylim(float(db.min()) - 3, 3)
         ax.set_title(tap_title(name), fontsize=9)
         ax.set_xlabel(xlabel, fontsize=8)
