@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -117,6 +119,26 @@ def test_wilson_interval_is_the_closed_form(n, confidence):
         got = wilson_interval(k, n, confidence)
         assert got == pytest.approx(_wilson_closed_form(k, n, confidence), rel=1e-12, abs=1e-15), (k, n)
     assert wilson_interval(float(n // 2), n, confidence) == wilson_interval(n // 2, n, confidence)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 64, 256, 4096, 1_000_000])
+def test_wilson_interval_is_scipys_to_the_bit(n):
+    from scipy.stats import binomtest
+
+    for k in sorted({0, 1, n // 7, n // 3, n // 2, n - 1, n}):
+        for confidence in (0.9, 0.95, 0.99, 0.999):
+            ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+            assert wilson_interval(k, n, confidence) == (float(ci.low), float(ci.high)), (k, n, confidence)
+
+
+def test_a_run_does_not_import_scipy_stats():
+    """Every run reports Wilson intervals; importing scipy.stats for them took 1-4 s per process."""
+    code = ("import sys; from torchladar.compose import compose; from torchladar.simulator import Simulator; "
+            "Simulator.from_config(compose(['sim.trials=2', 'sim.pulses=1', 'sim.fidelity=baseband', "
+            "'system.pulse_length_s=4e-6', 'system.pri_s=10e-6', 'scene.gate_m=599990'])).run(progress=False); "
+            "print('scipy.stats' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr
 
 
 def test_wilson_interval_refuses_counts_that_are_not_counts():

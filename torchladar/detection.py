@@ -93,18 +93,27 @@ def albersheim_snr_db(pd: float, pfa: float, pulses: int = 1) -> float:
 
 
 def wilson_interval(successes: int | float, trials: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion (``scipy.stats.binomtest(...).proportion_ci``
-    with ``method="wilson"``): ``successes`` a whole number in ``[0, trials]``; ``(0, 1)`` for no
-    trials."""
+    """Wilson score interval for a binomial proportion (Wilson 1927; Newcombe 1998, method 3):
+    ``centre +- z/(2*(n + z**2))*sqrt(4*n*p*q + z**2)``, ``centre = (2*n*p + z**2)/(2*(n + z**2))``,
+    ``z`` the normal quantile at ``(1 + confidence)/2``; the bound at ``p = 0`` is 0 and at ``p = 1``
+    is 1. ``successes`` a whole number in ``[0, trials]``; ``(0, 1)`` for no trials. The same
+    arithmetic as ``scipy.stats.binomtest(k, n).proportion_ci(confidence, method="wilson")``, so
+    the same bits (``tests/test_detection.py``), without importing ``scipy.stats`` (1 to 4 s, once
+    per process: every run reports its detection probability's interval)."""
     if trials <= 0:
         return (0.0, 1.0)
     k = float(successes)
     if not (k.is_integer() and 0 <= k <= trials):
         raise ValueError(f"successes = {successes} is invalid: must be a whole number in [0, trials = {trials}]")
-    from scipy.stats import binomtest  # noqa: PLC0415 - scipy.stats takes a while to import
+    from scipy.special import ndtri  # noqa: PLC0415
 
-    ci = binomtest(int(k), int(trials)).proportion_ci(confidence_level=confidence, method="wilson")
-    return (float(ci.low), float(ci.high))
+    n = int(trials)
+    p = int(k) / n
+    z = float(ndtri(0.5 + 0.5 * confidence))
+    denom = 2 * (n + z**2)
+    centre = (2 * n * p + z**2) / denom
+    delta = z / denom * math.sqrt(4 * n * p * (1 - p) + z**2)
+    return (0.0 if k == 0 else float(centre - delta), 1.0 if k == n else float(centre + delta))
 
 
 def ca_noise(power: torch.Tensor, train: int = 16, guard: int = 2) -> tuple[torch.Tensor, torch.Tensor]:

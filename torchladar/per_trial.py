@@ -59,6 +59,7 @@ class TableWriter:
         self._pa = pa
         self.schema = pa.schema(fields)
         self.writer = pq.ParquetWriter(self.tmp, self.schema)
+        pa.array(np.empty(0))  # pyarrow loads pandas (where installed) at its first array: here, not in a chunk
 
     def write(self, rows: list[dict[str, torch.Tensor]]) -> None:
         """One trial chunk: a dict of equally long columns per chirp direction (``chirp`` aside)."""

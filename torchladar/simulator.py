@@ -327,9 +327,13 @@ class Simulator:
         chunk; ``results["per_trial_file"]`` names it (None: not written). ``detections_file``:
         the same for the CFAR detections (``receiver.cfar``), ``results["detections_file"]``.
         """
-        self._synchronize()
-        start = time.perf_counter()
+        # runtime_s times the simulation, not a module's first import (once per process, 1 to 4 s):
+        # scipy.stats for the closed form's Marcum Q, pyarrow (and the pandas it loads) for the tables
         if self.fidelity == "budget":
+            import scipy.stats  # noqa: F401, PLC0415
+
+            self._synchronize()
+            start = time.perf_counter()
             outcome = closed_form_outcome(self.level, self._facts(0.0))
             outcome.results["per_trial_file"] = None  # the closed form draws no trials
             return self._timed(outcome, start)
@@ -337,6 +341,8 @@ class Simulator:
         writers = {"rows": None if per_trial_file is None else per_trial_writer(per_trial_file, self._chirps()),
                    "detections": None if detections_file is None or not cfar else
                    detection_writer(detections_file, self._chirps(), self.doppler)}
+        self._synchronize()
+        start = time.perf_counter()
         try:
             readout, Y, estimates, taps, store = self._all_chunks(progress, checkpoint_dir, writers)
             paths = {k: w.close() if w else None for k, w in writers.items()}
