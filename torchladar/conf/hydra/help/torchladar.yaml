@@ -54,8 +54,8 @@ template: |
     python -m torchladar
     # the linear I/Q receiver
     python -m torchladar receiver=iq
-    # the closed form: no random numbers; tens of milliseconds of arithmetic, seconds in all (imports,
-    # scipy.stats's first among them, counted in its run time)
+    # the closed form: no random numbers; tens of milliseconds of arithmetic (its run time), seconds in
+    # all (Python's imports, torch's and scipy.stats's among them)
     python -m torchladar sim.fidelity=budget
     # the cheapest fidelity level that is exact for this scene, 1000 trials
     python -m torchladar receiver=iq sim.fidelity=auto sim.trials=1000
