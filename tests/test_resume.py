@@ -4,6 +4,7 @@ rerun resumes from them to the uninterrupted result."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -129,6 +130,34 @@ def test_the_lock_keeps_the_holders_files_after_its_process_id(tmp_path):
     with run_lock(tmp_path):
         assert (tmp_path / LOCK).read_text() == str(os.getpid())  # the Python API keeps nothing
     restore_kept(tmp_path)  # no lock: nothing to put back, no error
+
+
+@pytest.mark.parametrize("hard_links", [True, False])
+def test_the_lock_appears_with_its_process_id_already_in_it(tmp_path, monkeypatch, hard_links):
+    """A lock seen empty would be taken for a stale one (no process id) and taken over: the lock is
+    a hard link to a file written first, so it appears whole; without hard links, an exclusive create."""
+    import os
+
+    from torchladar import app
+
+    seen = []
+    link = os.link
+
+    def watched_link(src, dst):
+        if not hard_links:
+            raise OSError("no hard links on this file system")
+        link(src, dst)
+        seen.append(Path(dst).read_text())  # what another run reading the lock now would find
+
+    monkeypatch.setattr(os, "link", watched_link)
+    with app.run_lock(tmp_path, keep={".hydra/config.yaml": "x: 1\n"}):
+        assert app._lock_pid(tmp_path / app.LOCK) == os.getpid()
+        with pytest.raises(app.DirectoryInUse, match=f"process {os.getpid()}"):
+            with app.run_lock(tmp_path):
+                pass
+    assert seen == ([f"{os.getpid()}\n" + json.dumps({"keep": {".hydra/config.yaml": "x: 1\n"}}) + "\n"]
+                    if hard_links else [])
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".hydra"]  # no lock and no temporary file left
 
 
 def test_a_refused_run_leaves_the_live_runs_hydra_files_as_it_wrote_them(tmp_path):

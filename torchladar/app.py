@@ -81,26 +81,48 @@ def run_lock(out_dir: Path, keep: dict[str, str] | None = None):
     function could see the lock, and the holder does the same before it lets go of the lock."""
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / LOCK
+    # line 1: the process id; then, as JSON, what the holder keeps
+    text = str(os.getpid()) + (f"\n{json.dumps({'keep': keep})}\n" if keep else "")
     for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        if _create_with(path, text):
             break
-        except FileExistsError:
-            pid = _lock_pid(path)
-            if pid and _alive(pid):
-                raise DirectoryInUse(f"hydra.run.dir = {str(out_dir)!r} is in use by another torchladar run (process "
-                                  f"{pid}): wait for it, or choose another directory") from None
-            path.unlink(missing_ok=True)  # a stale lock: its process is gone
+        pid = _lock_pid(path)
+        if pid and _alive(pid):
+            raise DirectoryInUse(f"hydra.run.dir = {str(out_dir)!r} is in use by another torchladar run (process "
+                                 f"{pid}): wait for it, or choose another directory") from None
+        path.unlink(missing_ok=True)  # a stale lock: its process is gone
     else:
         raise DirectoryInUse(f"hydra.run.dir = {str(out_dir)!r}: its lock {LOCK} cannot be taken")
-    with os.fdopen(fd, "w") as f:  # line 1: the process id; then, as JSON, what the holder keeps
-        f.write(str(os.getpid()) + (f"\n{json.dumps({'keep': keep})}\n" if keep else ""))
     try:
         yield
     finally:
         if keep:
             _put_back(out_dir, keep)  # a refused run that died before it put them back
         path.unlink(missing_ok=True)
+
+
+def _create_with(path: Path, text: str) -> bool:
+    """Create ``path`` holding ``text`` unless it exists (False then), atomically: the text goes to
+    a file of this process's own, which is hard-linked to ``path``, so that another run never finds
+    the lock empty (it would take an empty lock for a stale one). Without hard links (some network
+    file systems), an exclusive create and then the write."""
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    try:
+        os.link(tmp, path)
+        return True
+    except FileExistsError:
+        return False
+    except OSError:  # no hard links here
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            return False
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        return True
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _lock_pid(path: Path) -> int:
