@@ -435,12 +435,14 @@ def level_validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = Fal
     measured there)."""
     det, tol = cfg.receiver.detector, cfg.sim.tolerance_db
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
-    if fidelity in ("passband", "if", "baseband"):
-        return {"exact": True, "model": "sampled chain" + (" (the reference)" if fidelity == "passband" else "")}
-    if fidelity in EXACT[det]:
+    if fidelity == "passband":
+        return {"exact": True, "model": "sampled chain (the reference)"}
+    if fidelity in EXACT[det]:  # baseband and if too: verified against passband up to VERIFIED_SNR_DB
         if exact_mean is None and fidelity in LEVELS_WITH_EXACT_MEAN:
             exact_mean = exact_mean_on(cfg, powers, per_trial)
         why = exact_domain(fidelity, cfg, powers, per_trial, exact_mean, targets)
+        if why is None and fidelity in ("baseband", "if"):
+            return {"exact": True, "model": "sampled chain"}
         if why is None:
             mean = bool(exact_mean) and fidelity in LEVELS_WITH_EXACT_MEAN
             return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
