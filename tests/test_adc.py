@@ -190,6 +190,21 @@ def test_the_budget_refuses_a_quantiser_the_noise_does_not_dither():
         run("sim.fidelity=budget", "receiver=iq", *adc(8, 1e-3))
 
 
+@pytest.mark.parametrize("level", ["passband", "baseband"])
+def test_an_adc_whose_step_exceeds_every_sample_reads_zeros_and_says_so(level):
+    """A 4-bit ADC of the default full scale (1e-6 A) on a -95 dBm return: every sample is under half a
+    step, so every sample reads 0 and the far bins hold no power: the SNR is not measurable (it divided
+    by zero), and the report says why."""
+    from torchladar.report import report_text
+
+    out = run(f"sim.fidelity={level}", "sim.trials=2", "sim.pulses=1", *WEAK, "receiver.adc_bits=4")
+    r = out.results
+    assert r["noise_power"] == 0 and float(out.spectrum.abs().max()) == 0
+    assert r["output_snr"] is None and r["output_snr_db"] is None and r["output_snr_db_ci95"] == [None, None]
+    assert r["detection_probability"] == 0
+    assert "an ADC whose step exceeds every sample reads only zeros" in report_text(r)
+
+
 # ------------------------------------------------------------------------------ refusals and auto
 
 

@@ -307,8 +307,12 @@ def snr_figures(s: float, se: float, n: float) -> dict[str, float | None]:
     """The output SNR (``docs/conventions.md``) from the mean signal-bin power ``s``, its standard
     error ``se`` (NaN: unknown) and the noise level ``n``: the levels, the linear SNR, its dB value
     (``None`` when S <= N: no measurable signal) and a 95 % interval in dB (``None`` ends where the
-    bound is <= 0)."""
-    snr = (s - n) / n if n > 0 else float("inf")
+    bound is <= 0). No power in the far bins (``n = 0``: an ADC whose step exceeds every sample, which
+    then all read zero) leaves nothing to measure against: every SNR figure is ``None``."""
+    if n <= 0:
+        return {"signal_power": s, "noise_power": n, "output_snr": None, "output_snr_db": None,
+                "output_snr_db_ci95": [None, None]}
+    snr = (s - n) / n
     lo, hi = (s - 1.96 * se - n) / n, (s + 1.96 * se - n) / n
     return {"signal_power": s, "noise_power": n, "output_snr": snr, "output_snr_db": finite_db(snr),
             "output_snr_db_ci95": [finite_db(lo), finite_db(hi)] if math.isfinite(se) else [None, None]}

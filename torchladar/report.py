@@ -120,7 +120,9 @@ def report_text(r: dict[str, Any], budget=None) -> str:
     snr = r["output_snr_db"]
     ci = _ci_text(*r["output_snr_db_ci95"])
     snr_txt = (f"{snr:.2f} dB ({ci})" if snr is not None
-               else f"no measurable signal (S <= N; linear {r['output_snr']:.3g}; {ci})")
+               else f"no measurable signal (S <= N; linear {r['output_snr']:.3g}; {ci})" if r["output_snr"] is not None
+               else "not measurable: no power in the bins away from the target (an ADC whose step exceeds every "
+                    "sample reads only zeros: raise receiver.adc_bits or lower receiver.adc_full_scale_a)")
     lines = [f"simulation ({r['fidelity']}, {r['detector']} receiver, {r['trials']} trials x "
              f"{r['pulses']} pulses, {r['dtype']} on {r['device']}):",
              f"  input power            {r['input_power_dbm']:.2f} dBm",
