@@ -93,6 +93,8 @@ def agree(ref: dict, fast: dict, tolerance_db: float) -> tuple[bool, float | Non
     if measurable(ref) and measurable(fast):
         d = fast["output_snr_db"] - ref["output_snr_db"]
         return abs(d) <= tolerance_db + 2 * math.hypot(se(ref), se(fast)), d
+    if ref["output_snr"] is None or fast["output_snr"] is None:  # no power in the far bins (an ADC reading zeros)
+        return ref["output_snr"] is None and fast["output_snr"] is None, None
     # an interval reaching S <= N in one of them: the linear SNR (S - N)/N, whose standard error
     # is about (1 + SNR)/sqrt(trials) (the target bin's power is exponential-like there)
     lin = lambda r: r["output_snr"]  # noqa: E731
