@@ -119,6 +119,9 @@ def summarise(rows: list[dict], levels: tuple[str, ...]) -> dict:
         runs = [r["levels"][level] for r in ran if level in r["levels"]]
         claimed = [x for x in runs if "refused" not in x and x["exact"]]
         other = [x for x in runs if "refused" not in x and not x["exact"]]
+        measured = [(r, r["levels"][level]) for r in ran if level in r["levels"] and "refused" not in r["levels"][level]
+                    and r["levels"][level]["exact"] and r["levels"][level]["snr_error_db"] is not None]
+        worst = max(measured, key=lambda rx: abs(rx[1]["snr_error_db"]), default=None)
         errors = [abs(x["snr_error_db"]) for x in claimed if x["snr_error_db"] is not None]
         out["levels"][level] = {
             "refused": sum("refused" in x for x in runs), "exact": len(claimed),
@@ -126,8 +129,17 @@ def summarise(rows: list[dict], levels: tuple[str, ...]) -> dict:
             "not_exact_warned": sum(x["warned"] for x in other),
             "silent": sum(not x["warned"] for x in other),
             "silent_within_tolerance": sum(x["ok"] and not x["warned"] for x in other),
-            "largest_exact_error_db": max(errors) if errors else None}
+            "largest_exact_error_db": max(errors) if errors else None,
+            "largest_exact_error_where": None if worst is None else {
+                "passband_db": worst[0]["passband"]["output_snr_db"], "passband_ci95": worst[0]["passband"]["output_snr_db_ci95"],
+                "level_db": worst[1]["output_snr_db"], "level_ci95": worst[1]["output_snr_db_ci95"]}}
     return out
+
+
+def _with_ci(db: float | None, ci: list) -> str:
+    """``x.x dB [lo, hi]`` (``n/m`` for an unmeasurable value or bound)."""
+    f = lambda v: "n/m" if v is None else f"{v:.1f}"  # noqa: E731
+    return f"{f(db)} dB [{f(ci[0])}, {f(ci[1])}]"
 
 
 def by_variant(rows: list[dict], levels: tuple[str, ...]) -> list[str]:
@@ -162,14 +174,18 @@ def markdown(summary: dict, rows: list[dict], a, m: dict, date: str) -> str:
              f"Produced by `{command}` on {machine_line(m)} ({date}). {scenes}; "
              "the rule is in the module's docstring: a level whose own `simulation.validity` says `exact` must agree "
              "with passband within `sim.tolerance_db` (0.5 dB) plus twice the two runs' Monte Carlo error, and so must "
-             "a model that does not warn.", "",
+             "a model that does not warn. The largest error where a level says exact is shown with both runs' output "
+             "SNR and 95 % interval there: a large one is a weak scene, whose intervals are wide.", "",
              f"* scenes: {summary['scenes']} drawn, {summary['ran']} with a passband reference "
              f"({summary['passband_reused']} of them reused from `--reference`, the rest computed in this run)", "",
              "| level | refused by a configuration check | says exact | of those, within tolerance | largest error "
              "where exact | a model here | of those, warned | not warned | of those, within tolerance |",
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for level, s in summary["levels"].items():
-        largest = "-" if s["largest_exact_error_db"] is None else f"{s['largest_exact_error_db']:.3f} dB"
+        where = s.get("largest_exact_error_where")
+        largest = "-" if s["largest_exact_error_db"] is None else f"{s['largest_exact_error_db']:.3f} dB" + (
+            "" if where is None else f" (passband {_with_ci(where['passband_db'], where['passband_ci95'])}, "
+            f"{level} {_with_ci(where['level_db'], where['level_ci95'])})")
         lines.append(f"| {level} | {s['refused']} | {s['exact']} | {s['exact_within_tolerance']} | {largest} | "
                      f"{s['not_exact']} | {s['not_exact_warned']} | {s['silent']} | {s['silent_within_tolerance']} |")
     if variants:
