@@ -127,6 +127,7 @@ def summarise(rows: list[dict], levels: tuple[str, ...]) -> dict:
             "refused": sum("refused" in x for x in runs), "exact": len(claimed),
             "exact_within_tolerance": sum(x["ok"] for x in claimed), "not_exact": len(other),
             "not_exact_warned": sum(x["warned"] for x in other),
+            "warned_outside_tolerance": sum(x["warned"] and not x["ok"] for x in other),
             "silent": sum(not x["warned"] for x in other),
             "silent_within_tolerance": sum(x["ok"] and not x["warned"] for x in other),
             "largest_exact_error_db": max(errors) if errors else None,
@@ -179,15 +180,17 @@ def markdown(summary: dict, rows: list[dict], a, m: dict, date: str) -> str:
              f"* scenes: {summary['scenes']} drawn, {summary['ran']} with a passband reference "
              f"({summary['passband_reused']} of them reused from `--reference`, the rest computed in this run)", "",
              "| level | refused by a configuration check | says exact | of those, within tolerance | largest error "
-             "where exact | a model here | of those, warned | not warned | of those, within tolerance |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "where exact | a model here | of those, warned | warned and outside tolerance | not warned | "
+             "of those, within tolerance |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for level, s in summary["levels"].items():
         where = s.get("largest_exact_error_where")
         largest = "-" if s["largest_exact_error_db"] is None else f"{s['largest_exact_error_db']:.3f} dB" + (
             "" if where is None else f" (passband {_with_ci(where['passband_db'], where['passband_ci95'])}, "
             f"{level} {_with_ci(where['level_db'], where['level_ci95'])})")
         lines.append(f"| {level} | {s['refused']} | {s['exact']} | {s['exact_within_tolerance']} | {largest} | "
-                     f"{s['not_exact']} | {s['not_exact_warned']} | {s['silent']} | {s['silent_within_tolerance']} |")
+                     f"{s['not_exact']} | {s['not_exact_warned']} | {s.get('warned_outside_tolerance', '-')} | "
+                     f"{s['silent']} | {s['silent_within_tolerance']} |")
     if variants:
         lines += by_variant(rows, a.levels)
     bad = [(r, lv, x) for r in rows if "error" not in r for lv, x in r["levels"].items()
