@@ -63,7 +63,8 @@ VARIANTS = (
     ("FMCW", lambda rng: ["system.waveform=fmcw", "system.pri_s=4e-06"]),
     ("laser phase noise", lambda rng: [f"impairments.laser_linewidth_hz={10 ** rng.uniform(3, 5):.3g}"]),
     ("fading target", lambda rng: [f"impairments.target={rng.choice(['glint', 'speckle', 'mixture'])}"]),
-    # 1.5 MHz per m/s at 1319 nm: within +-20 m/s the shifted IF stays inside the receiver's bands
+    # 1.5 MHz per m/s at 1319 nm: within +-20 m/s the envelope receiver's shifted IF stays inside its bands;
+    # the I/Q receiver's beat can leave the range window, which passband refuses (a scene without a reference)
     ("Doppler", lambda rng: [f"impairments.target_velocity_m_s={rng.uniform(-20, 20):.2f}"]),
 )
 #: what each run keeps of its results
@@ -122,7 +123,6 @@ def summarise(rows: list[dict], levels: tuple[str, ...]) -> dict:
         measured = [(r, r["levels"][level]) for r in ran if level in r["levels"] and "refused" not in r["levels"][level]
                     and r["levels"][level]["exact"] and r["levels"][level]["snr_error_db"] is not None]
         worst = max(measured, key=lambda rx: abs(rx[1]["snr_error_db"]), default=None)
-        errors = [abs(x["snr_error_db"]) for x in claimed if x["snr_error_db"] is not None]
         out["levels"][level] = {
             "refused": sum("refused" in x for x in runs), "exact": len(claimed),
             "exact_within_tolerance": sum(x["ok"] for x in claimed), "not_exact": len(other),
@@ -130,7 +130,7 @@ def summarise(rows: list[dict], levels: tuple[str, ...]) -> dict:
             "warned_outside_tolerance": sum(x["warned"] and not x["ok"] for x in other),
             "silent": sum(not x["warned"] for x in other),
             "silent_within_tolerance": sum(x["ok"] and not x["warned"] for x in other),
-            "largest_exact_error_db": max(errors) if errors else None,
+            "largest_exact_error_db": None if worst is None else abs(worst[1]["snr_error_db"]),
             "largest_exact_error_where": None if worst is None else {
                 "passband_db": worst[0]["passband"]["output_snr_db"], "passband_ci95": worst[0]["passband"]["output_snr_db_ci95"],
                 "level_db": worst[1]["output_snr_db"], "level_ci95": worst[1]["output_snr_db_ci95"]}}
