@@ -125,12 +125,27 @@ def _create_with(path: Path, text: str) -> bool:
         tmp.unlink(missing_ok=True)
 
 
+def _read_lock(path: Path) -> tuple[int, dict[str, str]]:
+    """The lock file's process id (its first line; 0: none, or unreadable) and the files its holder
+    keeps (the JSON after it, :func:`run_lock`; empty: none, or unreadable)."""
+    try:
+        first, _, rest = path.read_text().partition("\n")
+    except OSError:
+        return 0, {}
+    try:
+        pid = int(first.strip() or 0)
+    except ValueError:
+        pid = 0
+    try:
+        keep = json.loads(rest)["keep"] if rest.strip() else {}
+    except (ValueError, KeyError, TypeError):
+        keep = {}
+    return pid, ({str(k): str(v) for k, v in keep.items()} if isinstance(keep, dict) else {})
+
+
 def _lock_pid(path: Path) -> int:
     """The process id on the lock file's first line (0: none, or unreadable)."""
-    try:
-        return int(path.read_text().partition("\n")[0].strip() or 0)
-    except (OSError, ValueError):
-        return 0
+    return _read_lock(path)[0]
 
 
 def hydra_files(cfg: DictConfig, hydra_cfg: Any) -> dict[str, str]:
@@ -149,14 +164,10 @@ def hydra_files(cfg: DictConfig, hydra_cfg: Any) -> dict[str, str]:
 
 
 def restore_kept(out_dir: Path) -> None:
-    """Put back the files that the run holding ``out_dir``'s lock keeps in it (:func:`run_lock`)."""
-    try:
-        text = (out_dir / LOCK).read_text().partition("\n")[2]
-        keep = json.loads(text)["keep"] if text.strip() else {}
-    except (OSError, ValueError, KeyError, TypeError):
-        return  # no lock any more (its holder put them back itself), or a lock of the Python API
-    if isinstance(keep, dict):
-        _put_back(out_dir, {str(k): str(v) for k, v in keep.items()})
+    """Put back the files that the run holding ``out_dir``'s lock keeps in it (:func:`run_lock`);
+    nothing when there is no lock any more (its holder put them back itself) or it keeps none (a
+    lock of the Python API)."""
+    _put_back(out_dir, _read_lock(out_dir / LOCK)[1])
 
 
 def _put_back(out_dir: Path, keep: dict[str, str]) -> None:
