@@ -117,12 +117,12 @@ def summarise(rows: list[dict], levels: tuple[str, ...]) -> dict:
     out = {"scenes": len(rows), "ran": len(ran), "passband_reused": sum(r["reference"]["reused"] for r in ran),
            "levels": {}}
     for level in levels:
-        runs = [r["levels"][level] for r in ran if level in r["levels"]]
+        pairs = [(r, r["levels"][level]) for r in ran if level in r["levels"]]  # (scene row, the level's run)
+        runs = [x for _, x in pairs]
         claimed = [x for x in runs if "refused" not in x and x["exact"]]
         other = [x for x in runs if "refused" not in x and not x["exact"]]
-        measured = [(r, r["levels"][level]) for r in ran if level in r["levels"] and "refused" not in r["levels"][level]
-                    and r["levels"][level]["exact"] and r["levels"][level]["snr_error_db"] is not None]
-        worst = max(measured, key=lambda rx: abs(rx[1]["snr_error_db"]), default=None)
+        worst = max(((r, x) for r, x in pairs if "refused" not in x and x["exact"] and x["snr_error_db"] is not None),
+                    key=lambda rx: abs(rx[1]["snr_error_db"]), default=None)
         out["levels"][level] = {
             "refused": sum("refused" in x for x in runs), "exact": len(claimed),
             "exact_within_tolerance": sum(x["ok"] for x in claimed), "not_exact": len(other),
