@@ -112,6 +112,11 @@ def scene_rows(i: int, overrides: list[str], levels: tuple[str, ...], reused: di
     return row
 
 
+def _span(values: list[float]) -> list[float] | None:
+    """``[smallest, largest]`` of ``values`` (None: none)."""
+    return [min(values), max(values)] if values else None
+
+
 def summarise(rows: list[dict], levels: tuple[str, ...]) -> dict:
     ran = [r for r in rows if "error" not in r]
     out = {"scenes": len(rows), "ran": len(ran), "passband_reused": sum(r["reference"]["reused"] for r in ran),
@@ -128,6 +133,8 @@ def summarise(rows: list[dict], levels: tuple[str, ...]) -> dict:
             "exact_within_tolerance": sum(x["ok"] for x in claimed), "not_exact": len(other),
             "not_exact_warned": sum(x["warned"] for x in other),
             "warned_outside_tolerance": sum(x["warned"] and not x["ok"] for x in other),
+            "warned_outside_errors_db": _span([abs(x["snr_error_db"]) for x in other if x["warned"] and not x["ok"]
+                                               and x["snr_error_db"] is not None]),
             "silent": sum(not x["warned"] for x in other),
             "silent_within_tolerance": sum(x["ok"] and not x["warned"] for x in other),
             "largest_exact_error_db": None if worst is None else abs(worst[1]["snr_error_db"]),
@@ -189,7 +196,9 @@ def markdown(summary: dict, rows: list[dict], a, m: dict, date: str) -> str:
             "" if where is None else f" (passband {_with_ci(where['passband_db'], where['passband_ci95'])}, "
             f"{level} {_with_ci(where['level_db'], where['level_ci95'])})")
         lines.append(f"| {level} | {s['refused']} | {s['exact']} | {s['exact_within_tolerance']} | {largest} | "
-                     f"{s['not_exact']} | {s['not_exact_warned']} | {s.get('warned_outside_tolerance', '-')} | "
+                     f"{s['not_exact']} | {s['not_exact_warned']} | {s.get('warned_outside_tolerance', '-')}"
+                     + (f" ({s['warned_outside_errors_db'][0]:.2f} to {s['warned_outside_errors_db'][1]:.2f} dB off)"
+                        if s.get("warned_outside_errors_db") else "") + " | "
                      f"{s['silent']} | {s['silent_within_tolerance']} |")
     if variants:
         lines += by_variant(rows, a.levels)
