@@ -261,7 +261,12 @@ def refuting_error(rows: list[dict], cnrs: list[float], tolerance_db: float) -> 
     return None
 
 
-def noise_free_reason(cfg: Any, level: str, input_power_w: float) -> str:
+class NoiseFreeReason(str):
+    """:func:`noise_free_reason`'s text, told apart by its type: :func:`level_validity` words its
+    warning for it on its own (it names its remedy), whatever the wording."""
+
+
+def noise_free_reason(cfg: Any, level: str, input_power_w: float) -> NoiseFreeReason:
     """Why ``level`` is not exact in a noise-free run (the photodiode's thermal and shot noise and the LO's
     RIN off: no noise floor, its expected output SNR is infinite): what it leaves out is deterministic
     and is then the far bins' floor with the tone's own sidelobes (``docs/conventions.md``: they cap a
@@ -275,8 +280,9 @@ def noise_free_reason(cfg: Any, level: str, input_power_w: float) -> str:
         left_out = "the rectifier's harmonics and " + left_out
     elif level == "if":
         left_out = "the stand-in carrier's double-frequency terms' tails (about 81 dB below the peak)"
-    return (f"noise-free, {level} leaves out {left_out}, which no noise hides"
-            + ("; sim.exact_mean=true takes the window from the exact chain" if level in LEVELS_WITH_EXACT_MEAN else ""))
+    return NoiseFreeReason(f"noise-free, {level} leaves out {left_out}, which no noise hides"
+                           + ("; sim.exact_mean=true takes the window from the exact chain"
+                              if level in LEVELS_WITH_EXACT_MEAN else ""))
 
 
 def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
@@ -448,7 +454,7 @@ def level_validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = Fal
             return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
                     "mean": (f"the exact chain (the {'baseband' if is_homodyne(cfg.system) else 'if'} level, "
                              "noise-free)") if mean else "the level's model"}
-        if why.startswith("noise-free"):  # noise_free_reason: brief, its own remedy
+        if isinstance(why, NoiseFreeReason):  # brief, its own remedy
             return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
                     "warning": f"sim.fidelity = {fidelity!r} is not exact here: {why}"}
         return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
