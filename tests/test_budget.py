@@ -252,7 +252,6 @@ def test_image_snr_speckle_saturates_at_one():
 def test_sideband_fraction():
     assert_f64(lb.sideband_fraction(1.0), (1.0**2 / 4) / (1 + 1.0**2 / 2))  # 1/6
     assert_f64(lb.sideband_fraction(0.9, "field"), (0.9**2 / 4) / (1 + 0.9**2 / 2))
-    assert_f64(lb.sideband_fraction(0.9, "intensity"), 0.9**2 / 16)
     with pytest.raises(ValueError, match="modulation"):
         lb.sideband_fraction(0.9, "phase")
 
@@ -262,7 +261,20 @@ def test_stretch_output_snr():
     expected = 5.0e-4 * 800e6 * 40e-6 * ((1.0 / 4) / (1 + 1.0 / 2)) * 10
     assert_f64(lb.stretch_output_snr(snr_pd, B_REC, T_PULSE, 1.0, 10), expected)
     assert_f64(lb.stretch_output_snr(snr_pd, B_REC, T_PULSE, 0.9, 1, "intensity"),
-          5.0e-4 * 800e6 * 40e-6 * 0.9**2 / 16)
+               5.0e-4 * 800e6 * 40e-6 * float(lb.sideband_fraction(0.9, "intensity")))
+
+
+def test_intensity_sideband_fraction_against_its_closed_forms():
+    """Intensity modulation's field sqrt(1 + a*cos): at a = 1 it is sqrt(2)*|cos(theta/2)|, whose first
+    harmonic is 4*sqrt(2)/(3*pi), a sideband 8/(9*pi**2) (the harmonics' 4096-point sum aliases its
+    1/k**2 tail: 3e-7); for small a the series c1 = a/2 + 3*a**3/64 gives a**2/16*(1 + 3*a**2/16)."""
+    assert float(lb.sideband_fraction(1.0, "intensity")) == pytest.approx(8 / (9 * math.pi**2), rel=1e-6)
+    for a in (0.05, 0.1):
+        assert float(lb.sideband_fraction(a, "intensity")) == pytest.approx(a**2 / 16 * (1 + 3 * a**2 / 16), rel=2e-5)
+    from scipy.integrate import quad
+
+    c1 = quad(lambda th: math.sqrt(1 + 0.9 * math.cos(th)) * math.cos(th), 0, 2 * math.pi)[0] / math.pi
+    assert float(lb.sideband_fraction(0.9, "intensity")) == pytest.approx(c1**2 / 4, rel=1e-9)  # 0.98 dB above a**2/16
 
 
 # ------------------------------------------------------------------------ physics: Lambertian target

@@ -33,6 +33,7 @@ import math
 import torch
 
 from torchladar.constants import ELECTRON_CHARGE_C, PLANCK_J_S, SPEED_OF_LIGHT_M_S
+from torchladar.waveform import envelope_harmonics
 
 Number = float | torch.Tensor
 
@@ -396,16 +397,20 @@ def image_snr(cnr: Number, saturation_snr: Number = math.inf) -> torch.Tensor:
 def sideband_fraction(modulation_index: Number, modulation: str = "field") -> torch.Tensor:
     """Fraction of the IF signal power in one chirp sideband.
 
-    Field modulation ``[1 + a*m]`` (eq. 4-2): the IF amplitude follows the field, so a sideband
-    carries ``(a**2/4)/(1 + a**2/2)`` of the power. Intensity modulation (``P ~ 1 + a*m``): the
-    field is ``sqrt(1 + a*m) ~ 1 + a*m/2 - a**2*m**2/8``; to second order in ``a`` a sideband
-    carries ``a**2/16``. (The exact value needs the Bessel expansion; the simulation has it.)
+    A sideband carries ``(c1/2)**2`` of the power, ``c1`` the first harmonic's amplitude of the
+    field envelope (unit mean power, :func:`~torchladar.waveform.envelope_harmonics`). Field
+    modulation ``[1 + a*m]`` (eq. 4-2): ``c1 = a/sqrt(1 + a**2/2)``, so ``(a**2/4)/(1 + a**2/2)``.
+    Intensity modulation (``P ~ 1 + a*m``): the field is ``sqrt(1 + a*m)``, whose ``c1`` has no
+    elementary form but at ``a = 1`` (``sqrt(2)*|cos(theta/2)|``: ``c1 = 4*sqrt(2)/(3*pi)``, a
+    sideband ``8/(9*pi**2) = 0.0901``); it is taken from the envelope's harmonics, computed as
+    the simulation's envelope is (``a**2/16``, its second-order value, is 1.59 dB low at ``a = 1``).
     """
     a = _t(modulation_index)
     if modulation == "field":
         return (a**2 / 4.0) / (1.0 + a**2 / 2.0)
     if modulation == "intensity":
-        return a**2 / 16.0
+        c1 = envelope_harmonics(a, "intensity")[1]
+        return (c1.square() / 4.0).reshape(a.shape).to(a.dtype)
     raise ValueError(f"modulation={modulation!r} is invalid: use 'field' or 'intensity'")
 
 
