@@ -173,3 +173,24 @@ def test_which_levels_run_a_multimode_receiver_and_auto_knows():
     assert Simulator.from_config(compose(base + ["sim.fidelity=auto"])).fidelity in ("budget", "beat")
     env = Simulator.from_config(compose(base + INCOHERENT + ["sim.fidelity=auto", "receiver=envelope"]))
     assert env.fidelity == "baseband"  # rician refuses it; the sampled chains run a level per mode
+
+
+def test_the_speckle_cells_in_the_aperture_and_the_warning_beyond_them(caplog):
+    """``N_s = A_ap*A_ill/(lambda*R)**2`` by hand for the 600 km scene; a link-budget run with more modes
+    than ``max(1, N_s)`` warns (its M*P_r is more than the aperture holds), one with a power per mode does not."""
+    cfg = compose(IQ)
+    s, sc = cfg.system, cfg.scene
+    b = LinkBudget.from_config(s, sc, cfg.budget, 1, cfg.receiver)
+    by_hand = math.pi * s.aperture_diameter_m**2 / 4 * b.illuminated_area_m2 / (s.wavelength_m * sc.range_m) ** 2
+    assert b.aperture_speckle_cells == pytest.approx(by_hand, rel=1e-12)
+    assert b.modes_warning() is None  # one mode
+    many = compose(IQ + ["system.receiver_modes=8", "sim.fidelity=budget"])
+    b8 = LinkBudget.from_config(many.system, many.scene, many.budget, 1, many.receiver)
+    assert "system.receiver_modes = 8 exceeds" in b8.modes_warning()
+    assert f"{10 * math.log10(8 / max(1.0, by_hand)):.1f} dB more" in b8.modes_warning()
+    with caplog.at_level("WARNING", logger="torchladar"):
+        Simulator.from_config(many)
+        assert any("speckle cells" in r.getMessage() for r in caplog.records)
+        caplog.clear()
+        Simulator.from_config(compose(IQ + ["system.receiver_modes=8", "sim.fidelity=budget", "scene.input_power_dbm=-90"]))
+        assert not any("speckle cells" in r.getMessage() for r in caplog.records)

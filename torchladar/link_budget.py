@@ -48,13 +48,16 @@ def _coherent_noise_a2(s: Any, b: Any, lo_noise: dict, p_r: float, q: float) -> 
     return lb.shot_noise_power_a2(i_coh, bw, q), rin
 
 
-def _mode_fields(s: Any) -> dict[str, Any]:
-    """``receiver_modes`` and ``mode_mixing_efficiency`` of :class:`LinkBudget` (docs/physics.md, section 9)."""
+def _mode_fields(s: Any, illuminated_area_m2: float, range_m: float) -> dict[str, Any]:
+    """``receiver_modes``, ``mode_mixing_efficiency`` and ``aperture_speckle_cells`` of :class:`LinkBudget`
+    (docs/physics.md, section 9)."""
     from torchladar.impairments import mode_mixing_efficiency, receiver_modes  # noqa: PLC0415
 
     m = receiver_modes(s)
+    cells = float(lb.aperture_area_m2(s.aperture_diameter_m)) * illuminated_area_m2 / (s.wavelength_m * range_m) ** 2
     return {"receiver_modes": m,
-            "mode_mixing_efficiency": mode_mixing_efficiency(m, getattr(s, "mode_combining", "single_lo"))}
+            "mode_mixing_efficiency": mode_mixing_efficiency(m, getattr(s, "mode_combining", "single_lo")),
+            "aperture_speckle_cells": cells}
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,10 @@ class LinkBudget:
     (:func:`torchladar.impairments.mode_mixing_efficiency`): ``1/M`` with one LO (``single_lo``; the
     coherent signal is one mode's, the shot noise all M modes'), 1 for modes detected each against its
     own LO (``incoherent``; the coherent SNR is each channel's). The turbulence efficiency multiplies it."""
+    aperture_speckle_cells: float | None = None
+    """The speckle cells of a diffuse return in the receiver aperture, ``N_s = A_ap*A_ill/(lambda*R)**2``
+    (the aperture over the speckle's coherence area ``(lambda*R)**2/A_ill``: the spatial modes the
+    received field occupies; docs/physics.md, section 9). The link equation's P_r is spread over them."""
 
     @classmethod
     def from_config(cls, system: Any, scene: Any, budget: Any, pulses: int, receiver: Any = None) -> "LinkBudget":
@@ -161,8 +168,23 @@ class LinkBudget:
             range_resolution_m=f(lb.range_resolution_m(s.chirp_bandwidth_hz)),
             near_field=near, snr_stretch_db=f(ratio_to_db(stretch)), turbulence_efficiency=f(eta),
             link_received_power_w=f(link_p_r), power_source="link equation" if given is None else "scene.input_power_dbm",
-            lo_rin_noise_power_a2=f(rin), **_mode_fields(s),
+            lo_rin_noise_power_a2=f(rin), **_mode_fields(s, float(area), scene.range_m),
         )
+
+    def modes_warning(self) -> str | None:
+        """Why the multimode model overstates the collected power here (None: it does not): it gives each
+        of the M modes the mean power P_r (docs/physics.md, section 9), which a diffuse return can only
+        have in modes that its speckle fills, ``N_s`` of them (:attr:`aperture_speckle_cells`), and then
+        with P_r the power of the whole aperture: more modes than ``max(1, N_s)`` collect power it does not send."""
+        m, cells = self.receiver_modes, self.aperture_speckle_cells
+        if m == 1 or cells is None or m <= max(1.0, cells):
+            return None
+        return (f"system.receiver_modes = {m} exceeds the {cells:.2g} speckle cells that a diffuse return fills in "
+                f"the aperture (A_ap*A_ill/(lambda*R)^2): the model gives each mode the link budget's P_r, as a "
+                f"single-mode receiver has it, so the modes beyond {max(1.0, cells):.2g} collect power that the "
+                f"return does not send ({m}*P_r collected, {ratio_to_db(m / max(1.0, cells)):.1f} dB more than "
+                "the aperture holds); set scene.input_power_dbm to the power per mode you mean "
+                "(docs/physics.md, section 9)")
 
     @classmethod
     def thesis_example(cls, convention: str = "physical", pulses: int = 10) -> "LinkBudget":
@@ -215,6 +237,8 @@ class LinkBudget:
             rows.insert(11, ("receiver modes M, mixing efficiency", f"{self.receiver_modes}, "
                              f"{ratio_to_db(self.mode_mixing_efficiency):.2f} dB",
                              "of the collected M*P_r (1/M: one LO mode)"))
+            rows.insert(12, ("speckle cells in the aperture N_s", f"{self.aperture_speckle_cells:.3g}",
+                             "A_ap*A_ill/(lambda*R)^2: the modes a diffuse return fills"))
         if self.turbulence_efficiency != 1.0:
             rows.insert(11, ("turbulence mixing efficiency", f"{ratio_to_db(self.turbulence_efficiency):.2f} dB",
                              "[1 + (D/r0)^(5/3)]^(-6/5), on the coherent signal"))

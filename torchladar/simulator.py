@@ -157,6 +157,8 @@ class Simulator:
                     budget = LinkBudget.from_config(typed.system, typed.scene, typed.budget, typed.sim.pulses,
                                                     typed.receiver)
                 input_power_w = budget.received_power_w
+                if (warning := budget.modes_warning()) is not None:
+                    log.warning(warning)
             else:
                 input_power_w = float(dbm_to_watts(typed.scene.input_power_dbm))
         scene = Scene(typed.scene.range_m if range_m is None else range_m, typed.scene.gate_m,
