@@ -67,7 +67,7 @@ class SystemConfig:
     homodyne_filter_high_hz: float = 400e6  # homodyne: its upper edge, a low-pass above the chirp's stop [Hz]
     # the LO laser's relative intensity noise, one-sided, white over the IF band [dB/Hz]; null: none
     lo_rin_db_hz: Optional[float] = None
-    polarization_angle_rad: float = 0.0  # angle gamma between the return's and the LO's polarisations [rad]
+    polarization_angle_rad: float = 0.0  # angle gamma between the return's and the LO's polarisation states on the Poincare sphere (twice the angle between two linear polarisations; eq. 3-17's cos(gamma/2)) [rad]
     # a multimode (large-core) receiver (docs/physics.md, section 9): the spatial modes of the return it collects
     receiver_modes: int = 1  # M, an integer 1..64 (1: single-mode fibre, the thesis's receiver)
     mode_combining: str = "single_lo"  # single_lo (one LO mode: the heterodyne signal is one mode's) | incoherent (each mode against its own LO, powers summed)
