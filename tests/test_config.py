@@ -193,6 +193,19 @@ def test_run_writes_results_json_with_design_keys(tmp_path):
     assert on_disk["simulation"]["trials"] == 2
 
 
+def test_a_result_that_is_not_finite_is_written_as_null_and_named(tmp_path, caplog):
+    """A realistic extinction over 600 km underflows the direct-detection signal current squared:
+    its SNR is -inf dB, which JSON cannot hold; the run writes null there and says which keys."""
+    cfg = compose(["sim.fidelity=budget", "sim.plots=false", "scene.extinction_per_m=3e-4"])
+    with caplog.at_level("WARNING", logger="torchladar"):
+        results = run(cfg, tmp_path, echo=lambda *_: None)
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    assert on_disk["budget"]["snr_incoherent_db"] is None and results["budget"]["snr_incoherent_db"] is None
+    assert on_disk["complete"] is True
+    assert any("budget.snr_incoherent_db" in r.getMessage() and "written as null" in r.getMessage()
+               for r in caplog.records)
+
+
 def test_budget_fidelity_gives_the_same_keys_in_closed_form(tmp_path):
     results = run(compose(["sim.fidelity=budget", "sim.plots=false"]), tmp_path, echo=lambda *_: None)
     full = run(compose(["sim.trials=2", "sim.pulses=1", "sim.plots=false"]), tmp_path, echo=lambda *_: None)

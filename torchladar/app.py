@@ -42,6 +42,7 @@ from torchladar.objective import check_keys as check_objective_keys, objective
 from torchladar.per_trial import DETECTIONS_FILE, FILE
 from torchladar.resources import check_disk, per_trial_bytes
 from torchladar.logs import console_unless_configured
+from torchladar.units import finite_or_null
 
 log = logging.getLogger("torchladar")
 
@@ -231,6 +232,11 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
                 echo(f"figure: {path}")
     results["config"] = OmegaConf.to_container(cfg, resolve=True)
     results["complete"] = True
+    nulled: list[str] = []
+    results = finite_or_null(results, nulled)  # JSON has no infinity: a zero power's -inf dB is null
+    if nulled:
+        log.warning("results.json: %s not finite (a power that underflows to 0 is -inf dB, an overflow inf or "
+                    "NaN), written as null", ", ".join(nulled[:6]) + (f" and {len(nulled) - 6} more" if len(nulled) > 6 else ""))
     if out_dir is not None:
         path = out_dir / RESULTS
         write_json_atomic(path, results)

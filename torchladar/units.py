@@ -67,6 +67,26 @@ def finite_db(ratio: float) -> float | None:
     return ratio_to_db(ratio) if ratio > 0 and math.isfinite(ratio) else None
 
 
+def finite_or_null(x, nulled: list[str] | None = None, where: str = ""):
+    """``x`` (nested dicts and lists) with every non-finite float as None, for JSON, which has no
+    infinity or NaN (a zero power's ``-inf`` dB is then null); ``nulled`` collects the paths of
+    the values it replaced, as ``"key.sub[2]"``.
+
+    >>> nulled = []
+    >>> finite_or_null({"a": 1.0, "b": [2.0, -math.inf]}, nulled), nulled
+    ({'a': 1.0, 'b': [2.0, None]}, ['b[1]'])
+    """
+    if isinstance(x, float):
+        if not math.isfinite(x) and nulled is not None:
+            nulled.append(where)
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: finite_or_null(v, nulled, f"{where}.{k}" if where else str(k)) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [finite_or_null(v, nulled, f"{where}[{i}]") for i, v in enumerate(x)]
+    return x
+
+
 def watts_to_dbw(power_w: Value) -> Value:
     """Power [W] -> [dBW]."""
     return ratio_to_db(power_w)

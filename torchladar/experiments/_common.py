@@ -7,7 +7,6 @@ starting with ``_`` are helpers).
 from __future__ import annotations
 
 import csv
-import math
 import time
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -16,7 +15,7 @@ from omegaconf import OmegaConf
 
 from torchladar.config import ConfigError
 from torchladar.levels import COST_ORDER, NOISE_FREE_LEVELS
-from torchladar.units import finite_db
+from torchladar.units import finite_db, finite_or_null
 
 THESIS_CHARGE_C = 1.6e-19  # the thesis's rounded electron charge (section 3.3, section 5.3)
 #: the changes that make a run noise-free: the photodiode's thermal and shot noise off, and no LO
@@ -79,14 +78,8 @@ def dbm(power_w: float | None) -> float | None:
 
 
 def finite(x: Any) -> Any:
-    """JSON-safe: non-finite floats become ``None`` (results.json is written with allow_nan=False)."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [finite(v) for v in x]
-    return x
+    """JSON-safe: non-finite floats become ``None`` (:func:`~torchladar.units.finite_or_null`)."""
+    return finite_or_null(x)
 
 
 def write_csv(out_dir: Path | None, name: str, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str | None:
