@@ -58,6 +58,7 @@ def test_booleans_are_booleans(key):
     (["scene.rang_m=5"], "did you mean scene.range_m"),
     (["system=thesis_simulatoin"], "did you mean 'thesis_simulation'"),
     (["receiver=square"], "the options are envelope, iq"),
+    (["reciever=iq"], "unknown key or config group .*; did you mean 'receiver'"),
     (["sim.trials=1.5"], "must be an integer"),
     (["sim.pulses=ten"], "must be an integer"),
     (["system.lo_power_w=one"], "must be a number"),
@@ -378,6 +379,18 @@ CORPUS = [
     ("experiment=adc experiment.adc_loading=0", "experiment.adc_loading"),
     ("experiment=adc sim.fidelity=beat", "sim.fidelity"),
     ("experiment=adc receiver.adc_bits=null", "receiver.adc_bits"),
+    # the second fuzzing review: a hang, an overflow, a runaway mean, a band with no beat, empty experiment lists
+    ("sim.fidelity=beat sim.passband_sample_rate_hz=1e30", "sim.passband_sample_rate_hz"),
+    ("sim.fidelity=budget sim.passband_sample_rate_hz=1e17", "sim.passband_sample_rate_hz"),
+    ("sim.fidelity=baseband sim.baseband_sample_rate_hz=1e30", "sim.baseband_sample_rate_hz"),
+    ("sim.fidelity=rician sim.baseband_sample_rate_hz=1.25e12", "sim.max_memory_gb"),
+    ("sim.fidelity=rician system.receiver_bandwidth_hz=2e8", "system.receiver_bandwidth_hz"),
+    ("sim.fidelity=budget system.receiver_bandwidth_hz=8e5", "system.receiver_bandwidth_hz"),
+    ("sim.fidelity=auto receiver=iq system.receiver_bandwidth_hz=1e8", "system.receiver_bandwidth_hz"),
+    ("experiment=excess_pulse experiment.ranges_m=[]", "experiment.ranges_m"),
+    ("experiment=adc experiment.adc_bits=[] experiment.adc_loadings=[]", "experiment.adc_bits"),
+    ("experiment=batch_sweep experiment.batch.input_power_dbm=[] experiment.batch.lo_power_w=[] "
+     "experiment.batch.nep_w_rthz=[] experiment.batch.modulation_index=[]", "experiment.batch.input_power_dbm"),
 ]
 
 #: what a configuration error says besides the key and its value: the range, the inequality or the fix

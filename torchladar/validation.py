@@ -278,7 +278,7 @@ def validate_chain(s: Any, detector: str) -> None:
 
     The return's field envelope ``1 + a*m(t)`` puts the chirp band ``[f0, f_stop]`` on both sides
     of the IF carrier: ``f_IF -+ [f0, f_stop]``. Both sidebands must lie inside BPF1 (either
-    receiver); for the envelope receiver, up-converted by ``f_up``, inside BPF2, which must reject
+    receiver), and the photoreceiver's band must reach into the lower one; for the envelope receiver, up-converted by ``f_up``, inside BPF2, which must reject
     the lower mixing products ``|f_up - f|``; LPF1 must pass ``f_stop`` (:func:`validate_system`)
     and reject the rectifier's second harmonic from ``2*(f_up + f_IF) - f_stop``. Each failure
     names the inequality, its numbers and its keys."""
@@ -293,6 +293,11 @@ def validate_chain(s: Any, detector: str) -> None:
                 ("system.bpf1_low_hz", s.bpf1_low_hz), "<=", ("f_IF - f_stop", f_if - f_stop), where)
     _inequality("system.bpf1_high_hz", s.bpf1_high_hz, "the chirp's upper AM sideband must lie inside BPF1",
                 ("f_IF + f_stop", f_if + f_stop), "<=", ("system.bpf1_high_hz", s.bpf1_high_hz), where)
+    # the thesis's 800 MHz photoreceiver cuts the upper sideband (700-960 MHz) in part; below f_IF - f_stop it cuts both
+    _inequality("system.receiver_bandwidth_hz", s.receiver_bandwidth_hz,
+                "the photoreceiver must pass the chirp's lower AM sideband, or part of it (without it no beat "
+                "reaches the range window)", ("f_IF - f_stop", f_if - f_stop), "<",
+                ("system.receiver_bandwidth_hz", s.receiver_bandwidth_hz), where)
     if detector != "envelope":
         return
     where += f", f_up = system.upconversion_hz = {f_up:g} Hz"
@@ -679,6 +684,22 @@ def validate_objective(keys: Any, target: Any) -> None:
            "applies to a single sim.objective, not a list of them")
 
 
+#: the most samples a pulse may have at a level's sample rate (an FFT of 2**31 complex64 samples is 16 GB)
+MAX_PULSE_SAMPLES = 2**31
+#: the levels that take the passband chain's dechirp rate from ``sim.passband_sample_rate_hz`` (the beat tone's DFT)
+TONE_RATE_LEVELS = ("beat", "budget", "rician")
+#: the bytes per sample of the rician level's float64 mean, computed once per scene at the baseband rate
+#: (the complex envelope, its spectrum, |s|**2 and the Rician mean, and the receiver stages' copies)
+RICIAN_MEAN_BYTES_PER_SAMPLE = 64
+
+
+def _pulse_samples(key: str, fs: float, s: Any, why: str) -> float:
+    """The samples of one pulse at ``fs``, refused beyond :data:`MAX_PULSE_SAMPLES`."""
+    n = window_length_s(s) * fs
+    _check(n <= MAX_PULSE_SAMPLES, key, fs, f"gives {n:.3g} samples per pulse, more than {MAX_PULSE_SAMPLES:.3g}: {why}")
+    return n
+
+
 def validate_sim(m: Any, s: Any) -> None:
     _choice(m, "sim", "fidelity", ("passband", "if", "baseband", "beat", "rician", "budget", "auto"))
     pilot = getattr(m, "pilot_pulses", None)
@@ -700,9 +721,24 @@ def validate_sim(m: Any, s: Any) -> None:
 
     for t in m.taps:
         _check(t in TAP_NAMES, "sim.taps", t, _one_of(t, TAP_NAMES, "each tap must be one of"))
-    if s is not None and m.fidelity in ("baseband", "rician", "auto"):
+    if s is not None:
+        validate_sample_rates(m, s)
+
+
+def validate_sample_rates(m: Any, s: Any) -> None:
+    """The sample rates of the levels that use them: whole samples per pulse, at most
+    :data:`MAX_PULSE_SAMPLES`, above the chain's bands, and one pulse within ``sim.max_memory_gb``."""
+    if m.fidelity in TONE_RATE_LEVELS:
+        _pulse_samples("sim.passband_sample_rate_hz", m.passband_sample_rate_hz, s,
+                       f"{m.fidelity} computes its tone at the rate the passband chain dechirps at")
+    if m.fidelity in ("baseband", "rician", "auto"):
         fs = m.baseband_sample_rate_hz
-        n = window_length_s(s) * fs
+        n = _pulse_samples("sim.baseband_sample_rate_hz", fs, s, "the baseband chain samples the pulse at this rate")
+        if m.fidelity == "rician":  # its mean, once per scene in float64, before any memory check of the draws
+            mean_gb = RICIAN_MEAN_BYTES_PER_SAMPLE * n / 2**30
+            _check(m.max_memory_gb >= mean_gb, "sim.max_memory_gb", m.max_memory_gb,
+                   f"too small for the rician level's mean, one pulse of {n:.0f} samples at "
+                   f"sim.baseband_sample_rate_hz in float64: need at least {mean_gb:.3f} GB")
         _check(abs(n - round(n)) < 1e-6 * n, "sim.baseband_sample_rate_hz", fs,
                f"must give a whole number of samples per pulse (T*fs = {n:g})")
         need = s.lpf1_hz + s.chirp_start_hz + s.chirp_bandwidth_hz + s.lpf2_hz
@@ -715,7 +751,7 @@ def validate_sim(m: Any, s: Any) -> None:
             band = min(s.bpf1_high_hz, s.receiver_bandwidth_hz) - s.bpf1_low_hz
         _check(fs >= band, "sim.baseband_sample_rate_hz", fs,
                f"must hold the IF band ({band:g} Hz wide) as a complex envelope")
-    if s is not None and m.fidelity in ("passband", "if", "auto"):
+    if m.fidelity in ("passband", "if", "auto"):
         fs, fc = m.passband_sample_rate_hz, m.passband_carrier_hz
         nyq = fs / 2
         _check(fc > s.if_offset_hz + s.receiver_bandwidth_hz, "sim.passband_carrier_hz", fc,
@@ -731,7 +767,7 @@ def validate_sim(m: Any, s: Any) -> None:
             v = getattr(s, key)
             _check(v < nyq, f"system.{key}", v,
                    f"must be below the Nyquist frequency sim.passband_sample_rate_hz/2 = {nyq:g} Hz")
-        n = round(window_length_s(s) * fs)
+        n = round(_pulse_samples("sim.passband_sample_rate_hz", fs, s, "the passband chain samples the pulse at this rate"))
         one_pulse_gb = 24 * n / 2**30  # a few float64/complex64 copies of one pulse
         _check(m.max_memory_gb >= one_pulse_gb, "sim.max_memory_gb", m.max_memory_gb,
                f"too small for one pulse of {n} samples: need at least {one_pulse_gb:.3f} GB")
@@ -772,8 +808,18 @@ IMPAIRMENT_SWEEPS = ("speckle", "phase_noise", "doppler", "turbulence")
 BATCH_KEYS = ("input_power_dbm", "lo_power_w", "nep_w_rthz", "modulation_index")
 
 
+#: the lists an experiment makes its rows from, of which at least one must have an entry
+EXPERIMENT_ROWS = {"excess_pulse": ("ranges_m",), "adc": ("adc_bits", "adc_loadings"),
+                   "batch_sweep": tuple(f"batch.{k}" for k in BATCH_KEYS)}
+
+
 def validate_experiment(e: Any) -> None:
     _choice(e, "experiment", "name", EXPERIMENT_NAMES)
+    if e.name in EXPERIMENT_ROWS:
+        keys = EXPERIMENT_ROWS[e.name]
+        lists = [e.batch[k.split(".", 1)[1]] if k.startswith("batch.") else getattr(e, k) for k in keys]
+        _check(any(len(v) for v in lists), f"experiment.{keys[0]}", list(lists[0]),
+               f"experiment={e.name} needs at least one value in " + " or ".join(f"experiment.{k}" for k in keys))
     if e.name == "scan":
         _check(isinstance(e.scan_pixels, int) and 2 <= e.scan_pixels <= 1024, "experiment.scan_pixels",
                e.scan_pixels, "must be an integer in 2..1024")
@@ -1336,6 +1382,10 @@ def check_overrides(argv: list[str]) -> None:
         listed = value.strip().startswith("[")
         sweep = ("," in value and not listed) or "(" in value
         if "." not in key:
+            if key not in groups and not own_configs:  # a misspelt group: Hydra's own message asks to append it
+                hint = difflib.get_close_matches(key, list(groups), n=1)
+                raise ConfigError(f"{key} = {value!r} is invalid: unknown key or config group (the groups are "
+                                  f"{', '.join(groups)})" + (f"; did you mean {hint[0]!r}?" if hint else ""))
             if key in groups and not own_configs and not sweep and value not in group_options(key) + ["schema"]:
                 hint = difflib.get_close_matches(value, group_options(key), n=1)
                 raise ConfigError(f"{key} = {value!r} is invalid: the options are {', '.join(group_options(key))}"
