@@ -317,6 +317,15 @@ def test_multirun_runs_the_experiments(tmp_path):
     assert names == ["lo_snr", "noise_tables"]
 
 
+def test_an_unreachable_roc_snr_is_a_configuration_error(tmp_path):
+    """A bin SNR beyond the system's shot-noise limit has no input power: a ConfigError naming the key."""
+    from torchladar.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"experiment.snrs_db = 300.0 is invalid: .*shot-noise limit"):
+        run(compose(["experiment=roc", "experiment.snrs_db=[300.0]", "experiment.trials_per_point=4", "sim.plots=false"]),
+            tmp_path, echo=lambda *_: None)
+
+
 def test_the_roc_matches_marcum_q_and_swerling_within_its_intervals(tmp_path):
     """experiment=roc at two bin SNRs, 20 000 trials each: of the 36 (target, SNR, Pfa) points, at
     most 2 closed forms fall outside the simulated Pd's 99 % Wilson interval (0.4 expected), none

@@ -28,6 +28,7 @@ from typing import Any
 
 import torch
 
+from torchladar.config import ConfigError
 from torchladar.detection import marcum_q1, wilson_interval
 from torchladar.estimation import GUARD_BINS, power_spectrum
 from torchladar.experiments._common import (NOISE_FREE, Timer, derived, figure_wanted, finite, machine, noisy_simulator,
@@ -50,7 +51,10 @@ def theory_pd(snr: float, eta: torch.Tensor, target: str) -> torch.Tensor:
 def one_point(cfg: Any, snr_db: float, target: str, trials: int, pfas: list[float]) -> list[dict[str, Any]]:
     from torchladar.data import power_for_output_snr  # noqa: PLC0415
 
-    power_w = float(power_for_output_snr(cfg, db_to_ratio(snr_db)))
+    try:
+        power_w = float(power_for_output_snr(cfg, db_to_ratio(snr_db)))
+    except ValueError as err:  # no receiver noise, or beyond the shot-noise limit: the requested SNR is unreachable
+        raise ConfigError(f"experiment.snrs_db = {snr_db!r} is invalid: {err}") from None
     c = derived(cfg, {"sim.trials": trials, "impairments.target": target})
     probe = Simulator.from_config(c, input_power_w=power_w)
     _, _, kt = probe.truth()
