@@ -305,6 +305,21 @@ def test_receiver_filter_edges_are_refused_and_located(short_cfg):
     assert any(b.split(":")[0].endswith("filters.py") for b in breaks), breaks
 
 
+def test_build_level_refuses_a_negative_seed_and_a_level_without_checked_gradients(short_cfg):
+    """A negative seed looped for ever in the seed words (rng._words) and rician's had no entry in
+    DIFFERENTIABLE_PARAMS (a KeyError): both are now a message."""
+    from torchladar.config import ConfigError
+    from torchladar.rng import trial_seeds
+
+    cfg = short_cfg("receiver.detector=iq")
+    with pytest.raises(ConfigError, match="sim.seed = -5 is invalid"):
+        D.build_level(cfg, RANGES, POWERS, seed=-5)
+    with pytest.raises(ValueError, match="fidelity = 'rician' is invalid here: use one of beat, baseband, if, passband"):
+        D.build_level(cfg, RANGES, POWERS, fidelity="rician")
+    with pytest.raises(ValueError, match="integer >= 0"):
+        trial_seeds(-1, [0])  # the vectorised SeedSequence (NumPy's own refuses it too)
+
+
 def test_bandpass_low_edge_gradient_is_finite_on_the_fft_grid(short_cfg):
     """Baseband: BPF1's lower edge on the FFT grid (f = 0 inside) has a finite gradient (it was NaN
     when band_mask's high-pass factor overflowed at DC); gradchecked in the parameter cases above."""

@@ -48,7 +48,7 @@ import torch
 from omegaconf import OmegaConf
 
 from torchladar.budget import range_from_beat_m
-from torchladar.validation import validate
+from torchladar.validation import validate, validate_seed
 from torchladar.estimation import dtft_from_bins
 from torchladar.levels import LEVELS
 from torchladar.levels.common import Setup
@@ -108,8 +108,10 @@ def build_level(cfg: Any, range_m, input_power_w, *, params: Mapping[str, torch.
         sim.fidelity = fidelity
     if seed is not None:
         sim.seed = int(seed)
-    if sim.fidelity not in LEVELS:
-        raise ValueError(f"fidelity = {sim.fidelity!r} is invalid here: use one of {', '.join(LEVELS)}")
+        validate_seed(sim)
+    if sim.fidelity not in DIFFERENTIABLE_PARAMS:
+        raise ValueError(f"fidelity = {sim.fidelity!r} is invalid here: use one of {', '.join(DIFFERENTIABLE_PARAMS)}"
+                         " (the levels whose gradients are checked, docs/ml.md)")
     allowed = DIFFERENTIABLE_PARAMS[sim.fidelity]
     bad = [k for k in params if k not in allowed]
     if bad:

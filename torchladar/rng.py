@@ -52,8 +52,10 @@ _MIX_L, _MIX_R, _POOL = 0xCA01F9DD, 0x4973F715, 4
 
 
 def _words(value: int) -> list[int]:
-    """An int as little-endian 32-bit words (0 -> [0]), as SeedSequence coerces it."""
+    """An int >= 0 as little-endian 32-bit words (0 -> [0]), as SeedSequence coerces it."""
     value, out = int(value), []
+    if value < 0:
+        raise ValueError(f"seed words of {value} are invalid: a seed, trial, stream or block is an integer >= 0")
     while True:
         out.append(value & 0xFFFFFFFF)
         value >>= 32
