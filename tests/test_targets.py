@@ -78,10 +78,22 @@ def test_a_scene_of_several_targets_reads_as_its_first_and_splits():
     (torch.ones(1, 2), 1e-9, torch.tensor([0.0, 1.0, 2.0])),  # a phase per target, wrong count
     (torch.ones(1, 2, 1), 1e-9, 0.0),  # three axes
     (torch.tensor([[10.0, -1.0]]), 1e-9, 0.0),  # a negative range
+    (torch.tensor([10.0, float("nan")]), 1e-9, 0.0),  # a NaN range
+    (torch.ones(3), torch.ones(2), 0.0),  # three trials' ranges, two trials' powers
 ])
 def test_bad_target_tables_are_refused(ranges, powers, phases):
     with pytest.raises(ValueError):
         Scene(ranges, 1.0, powers, phases)
+
+
+def test_per_trial_values_must_match_the_trials(cfg):
+    """A scene of three trials' values with sim.trials = 2 is refused (it dropped the third), as are
+    params of another length than the ranges."""
+    many = torch.full((3,), 600e3, dtype=torch.float64)
+    with pytest.raises(ValueError, match="holds 3 trials' values.*sim.trials = 2"):
+        Simulator.from_config(cfg("sim.trials=2", "sim.fidelity=beat"), range_m=many)
+    with pytest.raises(ValueError, match=r"range_m 3, input_power_w 1, phase_rad 1, params\['lo_power_w'\] 2"):
+        Scene(many, 1.0, 1e-12, 0.0, {"lo_power_w": torch.tensor([1e-3, 2e-3])})
 
 
 @pytest.mark.parametrize("level,bound", [("if", 1e-3), ("baseband", 1e-3), ("beat", 2e-3)])

@@ -78,8 +78,13 @@ class Scene:
         self.input_power_w = powers.reshape(-1) if count == 1 else self.powers_w[:, 0]
         if not isinstance(self.phase_rad, float):  # a float, or (trials or 1, 1, 1)
             self.phase_rad = float(phases[0, 0]) if phases.shape[0] == 1 else phases[:, 0].reshape(-1, 1, 1)
-        if torch.any(self.ranges_m <= 0):
-            raise ValueError(f"range_m must be > 0, got {self.ranges_m.tolist()}")
+        if not torch.all(torch.isfinite(self.ranges_m) & (self.ranges_m > 0)):
+            raise ValueError(f"range_m must be finite and > 0, got {self.ranges_m.tolist()}")
+        sizes = {"range_m": self.ranges_m.shape[0], "input_power_w": self.powers_w.shape[0],
+                 "phase_rad": self.phases_rad.shape[0], **{f"params[{k!r}]": v.numel() for k, v in self.params.items()}}
+        if len(set(sizes.values()) - {1}) > 1:
+            raise ValueError("the per-trial values must have one row each or the same number of trials: "
+                             + ", ".join(f"{k} {n}" for k, n in sizes.items()))
         if torch.any(self.powers_w < 0) or not torch.all(torch.isfinite(self.powers_w)):
             raise ValueError(f"input_power_w must be finite and >= 0, got {self.powers_w.tolist()}")
         if self.gate_m < 0:

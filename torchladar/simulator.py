@@ -82,6 +82,9 @@ class Simulator:
         self.config = cfg
         cfg = read_once(cfg) if typed is None else typed  # typed: read_once(cfg) already (from_config reads it)
         self.cfg, self.scene = cfg, scene
+        if scene.rows not in (1, cfg.sim.trials):
+            raise ValueError(f"the scene holds {scene.rows} trials' values (range, power or params), but sim.trials = "
+                             f"{cfg.sim.trials}: give one value, or one per trial")
         self.device = resolve_device(cfg.sim.device)
         self.dtype = DTYPES[cfg.sim.dtype]
         self.setup = Setup(cfg, scene, self.device, self.dtype)
