@@ -8,6 +8,7 @@ import re
 import pytest
 
 from torchladar.link_budget import LinkBudget
+from torchladar.readout import axes
 from torchladar.report import ESTIMATION_THRESHOLD_SNR_DB, NOISE_NAMES, RECTIFIER_THRESHOLD_CNR_DB, report_text
 from torchladar.simulator import Simulator
 
@@ -104,3 +105,16 @@ def test_a_range_rmse_the_closed_form_cannot_give_is_said_and_cfar_is_reported(c
     out = Simulator.from_config(cfg("receiver.detector=iq", "sim.fidelity=beat", "receiver.cfar.method=ca",
                                     "scene.input_power_dbm=-85")).run(progress=False)
     assert "CFAR                   Pd 1.000" in out.report() and "(design 0.0001)" in out.report()
+
+
+def test_the_closed_forms_range_error_far_below_threshold_is_the_windows_outliers(cfg):
+    """Far below threshold a noise bin wins the peak search: the budget level's RMSE is that of a
+    bin uniform over the range window (span/sqrt(12) about its middle, span/sqrt(3) from an edge). The
+    linearised spread of the trials whose peak is found, 1/sqrt(SNR), is held to the three bins the
+    search accepts (it made the RMSE 1.2e12 m at 1e-30 W transmitted)."""
+    sim = Simulator.from_config(cfg("sim.fidelity=budget", "receiver.detector=iq", "system.transmit_power_w=1e-30"))
+    res = sim.run(progress=False).results
+    r = axes(sim.setup)[1]
+    span = float(r[-1] - r[0])
+    assert 0.2 * span < res["range_rmse_m"] < 0.6 * span, (res["range_rmse_m"], span)
+    assert res["range_std_m"] <= 3 * float(r[1] - r[0]) / 12**0.5 * (1 + 1e-12)

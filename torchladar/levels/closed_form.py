@@ -288,14 +288,18 @@ def linearised_std_m(tone: torch.Tensor, n_bin: torch.Tensor, level) -> torch.Te
 def range_error_m(tone, n_bin, snr_bin, bias, kt, level) -> tuple[torch.Tensor | None, torch.Tensor | None]:
     """RMS range error [m] and the spread above threshold, per scene row, of the configured
     estimator: with probability ``1 - p_o`` the peak is found (error ``bias`` plus the linearised
-    spread, :func:`linearised_std_m`), with ``p_o`` (:func:`outlier_probability`, over the window's
-    bins more than one from the peak) a noise bin wins and the error is that bin's range offset,
-    uniform over them. ``(None, None)`` when the estimator's spread cannot be propagated."""
+    spread, :func:`linearised_std_m`, at most that of an estimate uniform over the three bins the peak
+    search accepts, ``3*cell/sqrt(12)``: the linearisation's ``1/sqrt(SNR)`` grows without bound below
+    threshold, where a peak found there lies in them), with ``p_o`` (:func:`outlier_probability`, over
+    the window's bins more than one from the peak) a noise bin wins and the error is that bin's range
+    offset, uniform over them. ``(None, None)`` when the estimator's spread cannot be propagated."""
     spread = linearised_std_m(tone, n_bin, level)
     if spread is None:
         return None, None
     su = level.setup
     K = tone.shape[-1]
+    cell_m = SPEED_OF_LIGHT_M_S / su.system.pulse_length_s / (2 * su.chirp_rate_hz_s)  # one bin in range
+    spread = spread.clamp_max(3 * cell_m / math.sqrt(12))
     r_axis = su.scene.gate_m + SPEED_OF_LIGHT_M_S * (torch.arange(K, dtype=torch.float64) + su.window_bins.start) \
         / su.system.pulse_length_s / (2 * su.chirp_rate_hz_s)
     truth = su.scene.range_m.reshape(-1, 1).to(torch.float64)
