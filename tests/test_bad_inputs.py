@@ -388,6 +388,7 @@ CORPUS = [
     ("sim.fidelity=budget system.receiver_bandwidth_hz=8e5", "system.receiver_bandwidth_hz"),
     ("sim.fidelity=auto receiver=iq system.receiver_bandwidth_hz=1e8", "system.receiver_bandwidth_hz"),
     ("experiment=excess_pulse experiment.ranges_m=[]", "experiment.ranges_m"),
+    ("scene.targets=[{input_power_dbm:-80}]", "scene.targets[0].range_m"),
     ("experiment=adc experiment.adc_bits=[] experiment.adc_loadings=[]", "experiment.adc_bits"),
     ("experiment=batch_sweep experiment.batch.input_power_dbm=[] experiment.batch.lo_power_w=[] "
      "experiment.batch.nep_w_rthz=[] experiment.batch.modulation_index=[]", "experiment.batch.input_power_dbm"),

@@ -1080,6 +1080,10 @@ def validate_complete(cfg: Any, raw: Any = None) -> None:
     if not isinstance(cfg, DictConfig):
         return
     missing = sorted(_missing_keys(OmegaConf.to_container(cfg, resolve=False) if raw is None else raw))
+    entries = [k for k in missing if re.search(r"\[\d+\]\.", k)]  # a field of a list entry (scene.targets[0].range_m)
+    if entries:
+        raise ConfigError(f"{', '.join(entries[:4])} {'is' if len(entries) == 1 else 'are'} unset: "
+                          "must be given in each entry (it has no default)")
     if missing:
         group = missing[0].split(".")[0]
         options = group_options(group)
