@@ -44,6 +44,14 @@ def test_batches_are_reproducible_and_seeded_per_epoch():
     assert s1 != s2 and 0 <= s1 < 2**63
 
 
+def test_negative_epochs_and_batches_and_an_empty_saved_set_are_refused(tmp_path):
+    ds = dataset()
+    for call in (lambda: ds.set_epoch(-1), lambda: ds.batch(-1), lambda: ds.batch(0, epoch=-2),
+                 lambda: write_dataset(tmp_path / "none.pt", ds, batches=0)):
+        with pytest.raises(ValueError, match="is invalid"):
+            call()
+
+
 def test_batch_contents_and_targets():
     ds = dataset("data.input_format=channels", "data.spectrum=true", "data.low=10", "data.high=20")
     b = ds.batch(0)

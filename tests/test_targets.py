@@ -80,6 +80,7 @@ def test_a_scene_of_several_targets_reads_as_its_first_and_splits():
     (torch.tensor([[10.0, -1.0]]), 1e-9, 0.0),  # a negative range
     (torch.tensor([10.0, float("nan")]), 1e-9, 0.0),  # a NaN range
     (torch.ones(3), torch.ones(2), 0.0),  # three trials' ranges, two trials' powers
+    (torch.ones(0), 1e-9, 0.0),  # an empty batch
 ])
 def test_bad_target_tables_are_refused(ranges, powers, phases):
     with pytest.raises(ValueError):

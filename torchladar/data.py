@@ -288,6 +288,8 @@ class RangeDataset(IterableDataset):
         return cls(compose([o for o in overrides if not o.startswith("data.")]), data_config(data))
 
     def set_epoch(self, epoch: int) -> None:
+        if int(epoch) < 0:
+            raise ValueError(f"epoch = {epoch} is invalid: an epoch is an integer >= 0")
         self.epoch = int(epoch)
 
     def __len__(self) -> int:
@@ -345,6 +347,8 @@ class RangeDataset(IterableDataset):
         """Batch ``index`` of ``epoch`` (a pure function of ``(data.seed, epoch, index)``)."""
         from torchladar.simulator import Simulator  # noqa: PLC0415
 
+        if int(index) < 0 or int(epoch) < 0:
+            raise ValueError(f"batch index {index} of epoch {epoch} is invalid: both are integers >= 0")
         d, B = self.data, self.data.batch_size
         rng, sim_seed = batch_seeds(d.seed, epoch, index)
         several = d.targets > 1
@@ -435,6 +439,8 @@ def write_dataset(path: str | Path, dataset: RangeDataset, batches: int | None =
     the :class:`DataConfig`)."""
     path = Path(path)
     n = dataset.data.batches_per_epoch if batches is None else int(batches)
+    if n < 1:
+        raise ValueError(f"batches = {batches} is invalid: a saved data set holds at least one batch")
     parts: dict[str, list[torch.Tensor]] = {}
     for b in range(n):
         for k, v in dataset.batch(b, epoch).items():

@@ -78,6 +78,8 @@ class Scene:
         self.input_power_w = powers.reshape(-1) if count == 1 else self.powers_w[:, 0]
         if not isinstance(self.phase_rad, float):  # a float, or (trials or 1, 1, 1)
             self.phase_rad = float(phases[0, 0]) if phases.shape[0] == 1 else phases[:, 0].reshape(-1, 1, 1)
+        if self.ranges_m.shape[0] == 0 or self.powers_w.shape[0] == 0:
+            raise ValueError("range_m and input_power_w must hold at least one trial's value (an empty batch)")
         if not torch.all(torch.isfinite(self.ranges_m) & (self.ranges_m > 0)):
             raise ValueError(f"range_m must be finite and > 0, got {self.ranges_m.tolist()}")
         sizes = {"range_m": self.ranges_m.shape[0], "input_power_w": self.powers_w.shape[0],
