@@ -172,7 +172,7 @@ class ReceiverConfig:
     chain: ChainConfig = field(default_factory=ChainConfig)
     # a name of torchladar.estimation.ESTIMATORS, or a {_target_: ...} node of the user's own
     estimator: Any = "candan"
-    detection_pfa: float = 1e-4  # per-cell false-alarm probability of the simple threshold
+    detection_pfa: float = 1e-4  # per-cell false-alarm probability of the simple threshold at a known noise level (-ln(Pfa); against the floor estimated from the far bins rect realises 1.11 Pfa at 1e-4 in the 40 us window: docs/conventions.md)
     integration: str = "coherent"  # coherent (mean of Y, eq. 3-25) | noncoherent (mean of |Y|^2)
     cfar: CfarConfig = field(default_factory=CfarConfig)  # detections without the truth (detections.parquet)
     # an ADC on the dechirped beat after LPF2, before the range FFT (docs/physics.md, section 7)
