@@ -235,8 +235,9 @@ def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
     nulled: list[str] = []
     results = finite_or_null(results, nulled)  # JSON has no infinity: a zero power's -inf dB is null
     if nulled:
+        named = ", ".join(nulled[:6]) + (f" and {len(nulled) - 6} more" if len(nulled) > 6 else "")
         log.warning("results.json: %s not finite (a power that underflows to 0 is -inf dB, an overflow inf or "
-                    "NaN), written as null", ", ".join(nulled[:6]) + (f" and {len(nulled) - 6} more" if len(nulled) > 6 else ""))
+                    "NaN), written as null", named)
     if out_dir is not None:
         path = out_dir / RESULTS
         write_json_atomic(path, results)

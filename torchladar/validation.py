@@ -278,10 +278,11 @@ def validate_chain(s: Any, detector: str) -> None:
 
     The return's field envelope ``1 + a*m(t)`` puts the chirp band ``[f0, f_stop]`` on both sides
     of the IF carrier: ``f_IF -+ [f0, f_stop]``. Both sidebands must lie inside BPF1 (either
-    receiver), and the photoreceiver's band must reach into the lower one; for the envelope receiver, up-converted by ``f_up``, inside BPF2, which must reject
-    the lower mixing products ``|f_up - f|``; LPF1 must pass ``f_stop`` (:func:`validate_system`)
-    and reject the rectifier's second harmonic from ``2*(f_up + f_IF) - f_stop``. Each failure
-    names the inequality, its numbers and its keys."""
+    receiver), and the photoreceiver's band must reach into the lower one; for the envelope
+    receiver, up-converted by ``f_up``, inside BPF2, which must reject the lower mixing products
+    ``|f_up - f|``; LPF1 must pass ``f_stop`` (:func:`validate_system`) and reject the rectifier's
+    second harmonic from ``2*(f_up + f_IF) - f_stop``. Each failure names the inequality, its
+    numbers and its keys."""
     if is_homodyne(s):
         _check(detector == "iq", "system.if_offset_hz", s.if_offset_hz,
                f"0 (homodyne) needs receiver.detector = 'iq' (a 90-degree optical hybrid gives I and Q at the "
