@@ -205,6 +205,18 @@ def test_soft_peak_matches_candan_at_low_temperature():
         assert abs(float(D.soft_peak_bins(y, 0.3, None, 64)) - pos) <= 0.5  # plain soft argmax: quantised
 
 
+def test_soft_peak_and_smoothed_power_refuse_degenerate_arguments():
+    """A zero temperature, no bins or a zero smoothing width was a silent NaN (or a ZeroDivisionError);
+    a spectrum of zeros has no peak and reads as the window's centre."""
+    y = tone_spectrum(9.3)
+    for bad in (lambda: D.soft_peak_bins(y, 0.0), lambda: D.soft_peak_bins(y[:0], 1.0),
+                lambda: D.smoothed_power(y, 0), lambda: D.smoothed_power(y, 64, oversample=0),
+                lambda: D.smoothed_power(y, 64, width_bins=0.0)):
+        with pytest.raises(ValueError, match="invalid"):
+            bad()
+    assert float(D.soft_peak_bins(torch.zeros(24, dtype=torch.complex128), 1.0, None)) == pytest.approx(11.5)
+
+
 def test_classical_estimator_is_piecewise_differentiable():
     """estimate_range_m (candan) is smooth in Y while the peak bin stays put: gradcheck passes
     there. Its argmax makes it jump when the peak bin changes; the soft read-out does not."""

@@ -212,11 +212,16 @@ def soft_peak_bins(spectrum: torch.Tensor, temperature: float = 1.0, refine: str
     computed at each bin (:func:`candan_offsets`), so that the bins of the main lobe all point at
     the same sub-bin peak: at low temperature this is the classical ``candan`` estimate with
     smooth weights instead of a hard argmax. ``temperature`` is in units of the spectrum's mean
-    power: at 1 a bin ``x`` times the mean power gets weight ``e**x``.
+    power: at 1 a bin ``x`` times the mean power gets weight ``e**x``. A spectrum of zeros has no
+    peak: its weights are uniform (the window's centre), not NaN.
     """
+    if not (temperature > 0 and math.isfinite(temperature)) or spectrum.shape[-1] < 1:
+        raise ValueError(f"temperature = {temperature} over {spectrum.shape[-1]} bins is invalid: a temperature "
+                         "> 0 and at least one bin")
     p = spectrum.abs() ** 2
     p = p.to(torch.float64) if p.dtype != torch.float64 else p
-    w = torch.softmax(p / (p.mean(-1, keepdim=True) * temperature), dim=-1)
+    mean = p.mean(-1, keepdim=True).clamp_min(torch.finfo(torch.float64).tiny)  # all zeros: 0/tiny, uniform weights
+    w = torch.softmax(p / (mean * temperature), dim=-1)
     pos = torch.arange(spectrum.shape[-1], dtype=torch.float64, device=spectrum.device)
     if refine == "candan":
         pos = pos + candan_offsets(spectrum.to(torch.complex128), dft_length)
@@ -251,6 +256,9 @@ def smoothed_power(spectrum: torch.Tensor, dft_length: int, oversample: int = 4,
                    ) -> torch.Tensor:
     """The DTFT power on an ``oversample`` x finer grid, normalised to unit sum and smoothed by a
     Gaussian of ``width_bins``: a shift-invariant, unimodal picture of a tone's peak."""
+    if not (int(dft_length) >= 1 and int(oversample) == oversample >= 1 and width_bins > 0):
+        raise ValueError(f"dft_length = {dft_length}, oversample = {oversample}, width_bins = {width_bins} are invalid: "
+                         "a DFT length >= 1, an integer oversampling >= 1 and a width > 0 bins")
     K = spectrum.shape[-1]
     nu = torch.arange(0, (K - 1) * oversample + 1, dtype=torch.float64, device=spectrum.device) / oversample
     p = dtft_from_bins(spectrum.to(torch.complex128), nu, dft_length).abs() ** 2
