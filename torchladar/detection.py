@@ -5,9 +5,10 @@ The cell under test is a bin of the integrated range spectrum, ``|Y_k|**2``. Wit
 complex Gaussian noise of mean power ``N`` its power is exponential: ``P(|Y|**2 > eta*N) =
 exp(-eta)``, so a per-cell false-alarm probability ``Pfa`` needs ``eta = -ln(Pfa)`` when N is
 known (:func:`threshold_factor`; against a floor estimated from M cells a noise cell exceeds it with
-probability ``(1 + eta/M)**-M``, 1.11 Pfa at Pfa 1e-4 and M = 411: ``docs/conventions.md``). A tone of SNR ``s = |A|**2/N`` exceeds it with probability
-``Q1(sqrt(2*s), sqrt(2*eta))`` (:func:`detection_probability_known_tone`; Marcum's Q, the
-non-central chi-square survival function with 2 degrees of freedom).
+probability ``(1 + eta/M)**-M``, 1.11 Pfa at Pfa 1e-4 and M = 411: ``docs/conventions.md``). A
+tone of SNR ``s = |A|**2/N`` exceeds it with probability ``Q1(sqrt(2*s), sqrt(2*eta))``
+(:func:`detection_probability_known_tone`; Marcum's Q, the non-central chi-square survival
+function with 2 degrees of freedom).
 
 Cell-averaging CFAR (:func:`ca_cfar`) estimates N from ``2*train`` cells around the cell under
 test (``guard`` cells each side excluded); for exponential noise the factor
