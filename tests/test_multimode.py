@@ -55,6 +55,12 @@ def test_one_lo_mixes_one_mode_of_m_and_sees_all_their_shot_noise():
                                         s.receiver_bandwidth_hz, ELECTRON_CHARGE_C))
     assert b4.coherent_shot_noise_power_a2 == pytest.approx(shot, rel=1e-12)
     assert b4.coherent_shot_noise_power_a2 > b1.coherent_shot_noise_power_a2
+    # direct detection (the comparison receiver without an LO) collects all M modes: (resp*M*P_r)**2
+    assert b4.incoherent_signal_power_a2 == pytest.approx((s.responsivity_a_w * 4 * p_r) ** 2, rel=1e-12)
+    assert b4.incoherent_signal_power_a2 == pytest.approx(16 * b1.incoherent_signal_power_a2, rel=1e-12)
+    shot_dd = float(lb.shot_noise_power_a2(s.responsivity_a_w * 4 * p_r + s.dark_current_a,
+                                           s.receiver_bandwidth_hz, ELECTRON_CHARGE_C))
+    assert b4.incoherent_shot_noise_power_a2 == pytest.approx(shot_dd, rel=1e-12)
     # the simulation: the same heterodyne tone, the photodiode's shot noise of the collected power
     sims = [Simulator.from_config(compose(IQ + ["scene.input_power_dbm=-60", "sim.fidelity=beat",
                                                 f"system.receiver_modes={m}"])) for m in (1, 4)]

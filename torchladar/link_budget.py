@@ -73,6 +73,8 @@ class LinkBudget:
     thermal_noise_power_a2: float
     incoherent_shot_noise_power_a2: float
     snr_incoherent_db: float
+    """Direct detection of the same return (eq. 3-14), for comparison: of ``M*P_r`` on an M-mode
+    receiver (``system.receiver_modes``; a photodiode needs no LO to collect every mode)."""
     coherent_signal_power_a2: float
     coherent_shot_noise_power_a2: float
     snr_coherent_db: float
@@ -133,17 +135,18 @@ class LinkBudget:
         resp, bw = s.responsivity_a_w, s.receiver_bandwidth_hz
         thermal = lb.thermal_noise_power_a2(resp, s.nep_w_rthz, bw)
 
+        from torchladar.impairments import mixing_efficiency, receiver_modes  # noqa: PLC0415
+
+        p_dd = p_r * receiver_modes(s)  # a direct-detection photodiode behind the aperture: all M modes' power
         i_inc = b.incoherent_shot_current_a
         if i_inc is None:
-            i_inc = lb.photocurrent_a(resp, p_r) + s.dark_current_a
+            i_inc = lb.photocurrent_a(resp, p_dd) + s.dark_current_a
         shot_inc = lb.shot_noise_power_a2(i_inc, bw, q)
-        sig_inc = lb.direct_signal_power_a2(resp, p_r)
+        sig_inc = lb.direct_signal_power_a2(resp, p_dd)
 
         shot_coh, rin = _coherent_noise_a2(s, b, lo_noise, p_r, q)
         sig_coh = lb.coherent_signal_power_a2(resp, p_r, s.lo_power_w, s.polarization_angle_rad,
                                               b.coherent_factor)  # one mode's P_r mixes (docs/physics.md, section 9)
-        from torchladar.impairments import mixing_efficiency  # noqa: PLC0415
-
         eta = mixing_efficiency(s, scene)
         if eta != 1.0:  # turbulence: only the mode-matched part of the field mixes with the LO
             sig_coh = sig_coh * eta
