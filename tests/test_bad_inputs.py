@@ -304,6 +304,9 @@ CORPUS = [
     ("system.wavelength_m=0", "system.wavelength_m"),
     ("system.transmit_power_w=-1", "system.transmit_power_w"),
     ("system.aperture_diameter_m=0", "system.aperture_diameter_m"),
+    # radius 1/6 of the 600 km range: past the small angle of eq. 3-2's Lambertian fraction
+    ("system.aperture_diameter_m=2e5", "system.aperture_diameter_m"),
+    ("system.aperture_diameter_m=1e30", "system.aperture_diameter_m"),  # P_r 2e47 W, then NaN
     ("system.chirp_bandwidth_hz=0", "system.chirp_bandwidth_hz"),
     ("system.pulse_length_s=0", "system.pulse_length_s"),
     ("system.responsivity_a_w=-0.7", "system.responsivity_a_w"),
@@ -433,6 +436,14 @@ def test_the_reproducer_names_the_failing_inequality():
     msg = refusal(["system.chirp_start_hz=500e6", "system.lpf1_hz=800e6", "sim.fidelity=beat"])
     assert "need system.bpf1_low_hz <= f_IF - f_stop, but 1.6e+08 <= -1.6e+08 Hz fails" in msg
     assert "system.if_offset_hz" in msg and "system.chirp_start_hz + system.chirp_bandwidth_hz" in msg
+
+
+def test_a_large_aperture_is_refused_only_where_the_link_equation_sets_the_power():
+    """eq. 3-2's small angle (radius <= 0.1 R) binds only a scene whose power comes from it."""
+    validate(compose(["system.aperture_diameter_m=1.2e5"]))  # radius 0.1 R at 600 km: the limit
+    validate(compose(["system.aperture_diameter_m=2e5", "scene.input_power_dbm=-80"]))
+    with pytest.raises(ConfigError, match=r"0\.167 times scene\.range_m"):
+        validate(compose(["system.aperture_diameter_m=2e5"]))
 
 
 def test_environment_values_are_allowed_when_the_user_opts_in(monkeypatch):

@@ -357,6 +357,8 @@ def validate_scene(sc: Any, s: Any) -> None:
                v, "must be a finite power in dBm (<= 60 dBm), or null for the link budget's value")
     if s is not None and not getattr(sc, "targets", None):  # scene.targets replace the one target
         _in_beat_window(sc.range_m, "scene.range_m", sc.gate_m, s)
+        if sc.input_power_dbm is None:
+            _small_aperture(sc.range_m, "scene.range_m", s)
     for i, target in enumerate(getattr(sc, "targets", None) or []):
         key = f"scene.targets[{i}]"
         r = target.range_m
@@ -369,6 +371,8 @@ def validate_scene(sc: Any, s: Any) -> None:
         _target_motion(target, key)
         if s is not None:
             _in_beat_window(r, f"{key}.range_m", sc.gate_m, s)
+            if v is None:
+                _small_aperture(r, f"{key}.range_m", s)
 
 
 def _target_motion(target: Any, key: str) -> None:
@@ -382,6 +386,23 @@ def _target_motion(target: Any, key: str) -> None:
            "must be a finite line-of-sight velocity [m/s], |v| < c/100 (positive away from the transceiver)")
     m = getattr(target, "model", "none")
     _check(m in TARGET_MODELS, f"{key}.model", m, _one_of(m, TARGET_MODELS))
+
+
+#: the largest aperture radius over range for the link equation's power: its Lambertian fraction
+#: ``A_ap/(pi*R**2) = (a/R)**2`` is the exact on-axis ``a**2/(a**2 + R**2)`` to ``(a/R)**2``, 1 %
+MAX_APERTURE_RADIUS_OVER_RANGE = 0.1
+
+
+def _small_aperture(range_m: float, key: str, s: Any) -> None:
+    """The link equation (eq. 3-2) assumes that the aperture subtends a small angle from the target
+    at ``range_m`` (``key``) (:data:`MAX_APERTURE_RADIUS_OVER_RANGE`); beyond it, its P_r grows as
+    D**2 without bound, past the power the target scatters."""
+    ratio = s.aperture_diameter_m / 2 / range_m
+    _check(ratio <= MAX_APERTURE_RADIUS_OVER_RANGE, "system.aperture_diameter_m", s.aperture_diameter_m,
+           f"gives a radius {ratio:.3g} times {key} = {range_m:g} m: the link equation's received power "
+           f"(eq. 3-2, the Lambertian fraction A_ap/(pi*R^2)) holds for a small angle only, a radius of at most "
+           f"{MAX_APERTURE_RADIUS_OVER_RANGE:g} of the range (1 %); set scene.input_power_dbm (or the "
+           "target's) to the power received, or a smaller aperture")
 
 
 def _in_beat_window(range_m: float, key: str, gate_m: float, s: Any) -> None:
