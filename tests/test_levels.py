@@ -104,6 +104,16 @@ def test_chunking_never_changes_results(short_cfg, level, impaired):
     torch.testing.assert_close(sim.run().spectrum, whole, rtol=1e-5, atol=1e-6 * float(whole.abs().max()))
 
 
+@pytest.mark.parametrize("level", ["baseband", "beat"])
+def test_run_chunk_refuses_a_tap_its_level_does_not_have(short_cfg, level):
+    sim = Simulator.from_config(short_cfg(f"sim.fidelity={level}", "sim.trials=1", "sim.pulses=1"), input_power_w=1e-9)
+    bogus = "z3gig" if level == "beat" else "zz"  # the envelope chain's tap, or none's
+    with pytest.raises(ValueError, match=f"the {level} level has no tap {bogus}; its taps: .*presum_fft"):
+        sim.run_chunk(range(0, 1), want=("presum_fft", bogus))
+    _, taps = sim.run_chunk(range(0, 1), want="presum_fft")  # one name as a string
+    assert set(taps) == {"presum_fft"}
+
+
 @pytest.mark.parametrize("level", LEVELS + ["budget"])
 def test_every_level_same_keys_and_per_trial_scenes(short_cfg, level):
     cfg = short_cfg(f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=2", "receiver.detector=iq")

@@ -212,8 +212,12 @@ class Simulator:
         mode's level and keeps ``sqrt(mean_m |Y_m|^2)`` (the taps: mode 0's), as non-coherent
         integration keeps ``sqrt(mean_p |Y_p|^2)``.
         """
-        subset = self.directions[direction].pulses
-        y, taps = self._level_chunk(self.directions[direction].level, subset, trials, want, pulses, on_pulses)
+        subset, level = self.directions[direction].pulses, self.directions[direction].level
+        want = (want,) if isinstance(want, str) else tuple(want)
+        if unknown := sorted(set(want) - set(level.tap_names)):
+            raise ValueError(f"run_chunk(want={list(want)}): the {level.name} level has no tap "
+                             f"{', '.join(unknown)}; its taps: {', '.join(level.tap_names) or 'none'}")
+        y, taps = self._level_chunk(level, subset, trials, want, pulses, on_pulses)
         modes = self.mode_levels[direction]
         if not modes:
             return y, taps
