@@ -330,6 +330,10 @@ def test_build_level_refuses_a_negative_seed_and_a_level_without_checked_gradien
         D.build_level(cfg, RANGES, POWERS, fidelity="rician")
     with pytest.raises(ValueError, match="integer >= 0"):
         trial_seeds(-1, [0])  # the vectorised SeedSequence (NumPy's own refuses it too)
+    # a filter edge is one value per run (it gave torch's broadcast error): only SWEEPABLE ones are per trial
+    edge = short_cfg("receiver.detector=iq", "sim.fidelity=beat", "system.filter_shape=butterworth")
+    with pytest.raises(ValueError, match=r"params\['lpf2_hz'\] has shape \(2,\).*lo_power_w, nep_w_rthz"):
+        D.build_level(edge, RANGES, POWERS, params={"lpf2_hz": torch.full((2,), 1e7, dtype=F64)})
 
 
 def test_bandpass_low_edge_gradient_is_finite_on_the_fft_grid(short_cfg):

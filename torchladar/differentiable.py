@@ -124,7 +124,11 @@ def build_level(cfg: Any, range_m, input_power_w, *, params: Mapping[str, torch.
     sweep = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in params.items() if k in SWEEPABLE}
     for k, v in params.items():
         if k not in sweep:
-            setattr(system, k, torch.as_tensor(v, dtype=torch.float64))
+            value = torch.as_tensor(v, dtype=torch.float64)
+            if value.dim() != 0:
+                raise ValueError(f"params[{k!r}] has shape {tuple(value.shape)}: it is one value for the run, a 0-d "
+                                 f"tensor; only {', '.join(SWEEPABLE)} may be per trial, (trials,)")
+            setattr(system, k, value)
     groups = {k: _namespace(cfg[k]) for k in cfg.keys() if OmegaConf.is_dict(cfg[k])}  # every group, as read
     ns = SimpleNamespace(**{**groups, "system": system, "sim": sim})
     phase = cfg.scene.phase_rad if phase_rad is None else phase_rad
