@@ -114,6 +114,17 @@ def test_run_chunk_refuses_a_tap_its_level_does_not_have(short_cfg, level):
     assert set(taps) == {"presum_fft"}
 
 
+def test_auto_takes_rician_only_where_its_float64_mean_fits_the_memory(cfg):
+    """rician's mean, one float64 pulse at the baseband rate (64 B per sample), must fit
+    sim.max_memory_gb: auto checks it as it checks the level's other refusals."""
+    from torchladar.levels.auto import exact_domain
+
+    fast = cfg("sim.fidelity=auto", "sim.baseband_sample_rate_hz=1.25e11")  # 5e6 samples: 0.298 GB
+    assert exact_domain("rician", fast, [1e-12], False) is None
+    small = cfg("sim.fidelity=auto", "sim.baseband_sample_rate_hz=1.25e11", "sim.max_memory_gb=0.25")
+    assert "too small for the rician level's mean" in exact_domain("rician", small, [1e-12], False)
+
+
 @pytest.mark.parametrize("level", LEVELS + ["budget"])
 def test_every_level_same_keys_and_per_trial_scenes(short_cfg, level):
     cfg = short_cfg(f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=2", "receiver.detector=iq")

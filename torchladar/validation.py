@@ -756,11 +756,6 @@ def validate_sample_rates(m: Any, s: Any) -> None:
     if m.fidelity in ("baseband", "rician", "auto"):
         fs = m.baseband_sample_rate_hz
         n = _pulse_samples("sim.baseband_sample_rate_hz", fs, s, "the baseband chain samples the pulse at this rate")
-        if m.fidelity == "rician":  # its mean, once per scene in float64, before any memory check of the draws
-            mean_gb = RICIAN_MEAN_BYTES_PER_SAMPLE * n / 2**30
-            _check(m.max_memory_gb >= mean_gb, "sim.max_memory_gb", m.max_memory_gb,
-                   f"too small for the rician level's mean, one pulse of {n:.0f} samples at "
-                   f"sim.baseband_sample_rate_hz in float64: need at least {mean_gb:.3f} GB")
         _check(abs(n - round(n)) < 1e-6 * n, "sim.baseband_sample_rate_hz", fs,
                f"must give a whole number of samples per pulse (T*fs = {n:g})")
         need = s.lpf1_hz + s.chirp_start_hz + s.chirp_bandwidth_hz + s.lpf2_hz
@@ -1359,9 +1354,18 @@ def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
 
 
 def _rician_domain(cfg: Any) -> None:
+    """What rician refuses by name (:func:`rician_refusals`), and its mean, once per scene in float64
+    at the baseband rate, within ``sim.max_memory_gb`` (before any memory check of the draws; auto,
+    which checks its levels here, then takes another)."""
     why = rician_refusals(cfg)
     if why:
         raise ConfigError("sim.fidelity = 'rician' is invalid with " + "; ".join(why) + ": use baseband, if or passband")
+    m = cfg.sim
+    n = window_length_s(cfg.system) * m.baseband_sample_rate_hz
+    mean_gb = RICIAN_MEAN_BYTES_PER_SAMPLE * n / 2**30
+    _check(m.max_memory_gb >= mean_gb, "sim.max_memory_gb", m.max_memory_gb,
+           f"too small for the rician level's mean, one pulse of {n:.0f} samples at "
+           f"sim.baseband_sample_rate_hz in float64: need at least {mean_gb:.3f} GB")
 
 
 def _closed_form_models(cfg: Any) -> None:
