@@ -217,6 +217,21 @@ def test_soft_peak_and_smoothed_power_refuse_degenerate_arguments():
     assert float(D.soft_peak_bins(torch.zeros(24, dtype=torch.complex128), 1.0, None)) == pytest.approx(11.5)
 
 
+def test_the_losses_of_a_spectrum_of_zeros_are_finite():
+    """coherent_loss was 0/0 and smoothed_power(_loss) p/0 for a spectrum of zeros (NaN, and NaN
+    gradients in a training step): no overlap is a loss of 1, no peak a uniform picture."""
+    y, zero = tone_spectrum(9.3), torch.zeros(24, dtype=torch.complex128)
+    assert float(D.coherent_loss(zero, y)) == 1.0 and float(D.coherent_loss(y, zero)) == 1.0
+    assert float(D.coherent_loss(y, y)) == pytest.approx(0.0, abs=1e-12)
+    flat = D.smoothed_power(zero, 64)
+    inner = flat[..., 24:-24]  # uniform away from the smoothing's edges (24 fine bins: 4 widths)
+    torch.testing.assert_close(inner, torch.full_like(inner, 1 / flat.shape[-1]), rtol=1e-12, atol=0)
+    x = zero.clone().requires_grad_(True)
+    loss = D.smoothed_power_loss(x, y, 64) + D.coherent_loss(x, y)
+    loss.backward()
+    assert math.isfinite(float(loss.detach())) and torch.isfinite(torch.view_as_real(x.grad)).all()
+
+
 def test_classical_estimator_is_piecewise_differentiable():
     """estimate_range_m (candan) is smooth in Y while the peak bin stays put: gradcheck passes
     there. Its argmax makes it jump when the peak bin changes; the soft read-out does not."""

@@ -251,22 +251,26 @@ def coherent_loss(model: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """``1 - |<Y_m, Y_t>|**2/(|Y_m|**2 |Y_t|**2)`` over the last axis: 0 at a match, phase-blind.
 
     Sharp (its main lobe is one bin wide) with sidelobe minima at whole-bin offsets: a fine loss.
+    A spectrum of zeros overlaps nothing: 1 (not 0/0).
     """
     num = (model.conj() * target).sum(-1).abs() ** 2
-    return 1 - num / ((model.abs() ** 2).sum(-1) * (target.abs() ** 2).sum(-1))
+    den = (model.abs() ** 2).sum(-1) * (target.abs() ** 2).sum(-1)
+    return 1 - num / den.clamp_min(torch.finfo(den.dtype).tiny)
 
 
 def smoothed_power(spectrum: torch.Tensor, dft_length: int, oversample: int = 4, width_bins: float = 1.5
                    ) -> torch.Tensor:
     """The DTFT power on an ``oversample`` x finer grid, normalised to unit sum and smoothed by a
-    Gaussian of ``width_bins``: a shift-invariant, unimodal picture of a tone's peak."""
+    Gaussian of ``width_bins``: a shift-invariant, unimodal picture of a tone's peak. A spectrum
+    of zeros has no peak: uniform (as :func:`soft_peak_bins` reads it), not 0/0."""
     if not (int(dft_length) >= 1 and int(oversample) == oversample >= 1 and width_bins > 0):
         raise ValueError(f"dft_length = {dft_length}, oversample = {oversample}, width_bins = {width_bins} are invalid: "
                          "a DFT length >= 1, an integer oversampling >= 1 and a width > 0 bins")
     K = spectrum.shape[-1]
     nu = torch.arange(0, (K - 1) * oversample + 1, dtype=torch.float64, device=spectrum.device) / oversample
     p = dtft_from_bins(spectrum.to(torch.complex128), nu, dft_length).abs() ** 2
-    p = p / p.sum(-1, keepdim=True)
+    total = p.sum(-1, keepdim=True)
+    p = torch.where(total > 0, p / total.clamp_min(torch.finfo(torch.float64).tiny), 1.0 / p.shape[-1])
     half = int(math.ceil(4 * width_bins * oversample))
     x = torch.arange(-half, half + 1, dtype=torch.float64, device=spectrum.device) / oversample
     ker = torch.exp(-0.5 * (x / width_bins) ** 2)
