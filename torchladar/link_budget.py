@@ -48,6 +48,19 @@ def _coherent_noise_a2(s: Any, b: Any, lo_noise: dict, p_r: float, q: float) -> 
     return lb.shot_noise_power_a2(i_coh, bw, q), rin
 
 
+def _direct_detection_a2(s: Any, b: Any, p_r: float, q: float) -> tuple[Any, Any]:
+    """The direct-detection comparison receiver's signal power (eq. 3-10) and shot noise (eq. 3-13,
+    of ``resp*P + I_dark``, or ``budget.incoherent_shot_current_a``) [A^2]: a photodiode behind the
+    aperture, which needs no LO to collect every mode, so ``P = M*P_r`` on an M-mode receiver."""
+    from torchladar.impairments import receiver_modes  # noqa: PLC0415
+
+    p_dd = p_r * receiver_modes(s)
+    i_inc = b.incoherent_shot_current_a
+    if i_inc is None:
+        i_inc = lb.photocurrent_a(s.responsivity_a_w, p_dd) + s.dark_current_a
+    return lb.direct_signal_power_a2(s.responsivity_a_w, p_dd), lb.shot_noise_power_a2(i_inc, s.receiver_bandwidth_hz, q)
+
+
 def _mode_fields(s: Any, illuminated_area_m2: float, range_m: float) -> dict[str, Any]:
     """``receiver_modes``, ``mode_mixing_efficiency`` and ``aperture_speckle_cells`` of :class:`LinkBudget`
     (docs/physics.md, section 9)."""
@@ -135,18 +148,13 @@ class LinkBudget:
         resp, bw = s.responsivity_a_w, s.receiver_bandwidth_hz
         thermal = lb.thermal_noise_power_a2(resp, s.nep_w_rthz, bw)
 
-        from torchladar.impairments import mixing_efficiency, receiver_modes  # noqa: PLC0415
-
-        p_dd = p_r * receiver_modes(s)  # a direct-detection photodiode behind the aperture: all M modes' power
-        i_inc = b.incoherent_shot_current_a
-        if i_inc is None:
-            i_inc = lb.photocurrent_a(resp, p_dd) + s.dark_current_a
-        shot_inc = lb.shot_noise_power_a2(i_inc, bw, q)
-        sig_inc = lb.direct_signal_power_a2(resp, p_dd)
+        sig_inc, shot_inc = _direct_detection_a2(s, b, p_r, q)
 
         shot_coh, rin = _coherent_noise_a2(s, b, lo_noise, p_r, q)
         sig_coh = lb.coherent_signal_power_a2(resp, p_r, s.lo_power_w, s.polarization_angle_rad,
                                               b.coherent_factor)  # one mode's P_r mixes (docs/physics.md, section 9)
+        from torchladar.impairments import mixing_efficiency  # noqa: PLC0415
+
         eta = mixing_efficiency(s, scene)
         if eta != 1.0:  # turbulence: only the mode-matched part of the field mixes with the LO
             sig_coh = sig_coh * eta
