@@ -125,6 +125,26 @@ def test_auto_takes_rician_only_where_its_float64_mean_fits_the_memory(cfg):
     assert "too small for the rician level's mean" in exact_domain("rician", small, [1e-12], False)
 
 
+def test_run_chunk_takes_consecutive_trials_of_the_run(short_cfg):
+    sim = Simulator.from_config(short_cfg("sim.fidelity=beat", "receiver.detector=iq", "sim.trials=4"))
+    for bad in (range(2, 8), range(0, 4, 2), [0, 1], range(0, 0)):  # torch's size errors, or MKL's, before
+        with pytest.raises(ValueError, match=r"consecutive trials, range\(a, b\) with 0 <= a < b <= sim.trials = 4"):
+            sim.run_chunk(bad)
+
+
+def test_a_per_trial_range_outside_the_window_is_refused(short_cfg):
+    """A tensor of ranges does not pass the config's check of scene.range_m: outside the window, the
+    truth was clamped to an edge and a noise-only spectrum read out as a normal result."""
+    cfg = short_cfg("sim.fidelity=beat", "receiver.detector=iq", "sim.trials=3")
+    inside = on_bin_range_m(cfg, 9.0)
+    for outside in (601000.0, 599980.0):
+        ranges = torch.tensor([inside, outside, inside], dtype=torch.float64)
+        with pytest.raises(ValueError, match=r"trial\(s\) \[1\] .* outside the gate's range window"):
+            Simulator.from_config(cfg, range_m=ranges, input_power_w=1e-9)
+    sim = Simulator.from_config(cfg, range_m=torch.full((3,), inside, dtype=torch.float64), input_power_w=1e-9)
+    assert sim.truth()[2].tolist() == [8, 8, 8]  # bin 9 of the DFT, the window starting at bin 1
+
+
 @pytest.mark.parametrize("level", LEVELS + ["budget"])
 def test_every_level_same_keys_and_per_trial_scenes(short_cfg, level):
     cfg = short_cfg(f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=2", "receiver.detector=iq")

@@ -86,6 +86,26 @@ def truth(setup: Setup, trials: int) -> tuple[torch.Tensor, torch.Tensor, torch.
     return true_range, true_beat, true_idx
 
 
+def check_in_window(setup: Setup) -> None:
+    """Every target's beat (from its range) rounds to a bin of the gate's range window, so that
+    :func:`truth` need not clamp it to an edge: a scene of per-trial tensors does not pass the
+    config's check of ``scene.range_m``, and a target outside the window would give a noise-only
+    spectrum read out as a normal result. Raises ValueError naming the trials."""
+    scene, bins = setup.scene, setup.window_bins
+    beat = beat_frequency_hz(scene.ranges_m, setup.chirp_rate_hz_s, scene.gate_m)
+    index = torch.round(beat * setup.window_s) - bins.start
+    outside = ((index < 0) | (index > len(bins) - 1)).any(-1)
+    if bool(outside.any()):
+        rows = torch.nonzero(outside).flatten().tolist()
+        edges = [range_from_beat_m(torch.tensor((bins.start + i) / setup.window_s, dtype=torch.float64),
+                                   abs(setup.chirp_rate_hz_s), scene.gate_m) for i in (-0.5, len(bins) - 0.5)]
+        raise ValueError(f"the targets of trial(s) {rows[:5]}{' ...' if len(rows) > 5 else ''} (range "
+                         f"{scene.ranges_m[rows[0]].tolist()} m) lie outside the gate's range window "
+                         f"[{float(edges[0]):.8g}, {float(edges[1]):.8g}] m (scene.gate_m = {scene.gate_m:g}): their "
+                         "beat falls outside the window's bins, whose truth would be clamped to an edge; move "
+                         "scene.gate_m or the ranges")
+
+
 def target_positions(setup: Setup) -> torch.Tensor:
     """The fractional window index of every target's beat, ``(trials or 1, targets)`` float64
     (rounded, :func:`truth`'s ``true_idx`` for each target of a scene with several)."""

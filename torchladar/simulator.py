@@ -43,7 +43,8 @@ from torchladar.levels.auto import resolve_fidelity, validity
 from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
 from torchladar.per_trial import TableWriter, detection_writer, per_trial_writer
-from torchladar.readout import Outcome, RunReadout, closed_form_outcome, run_facts, simulated_outcome, truth
+from torchladar.readout import (Outcome, RunReadout, check_in_window, closed_form_outcome, run_facts,
+                                simulated_outcome, truth)
 from torchladar.report import plan_text
 from torchladar.resources import (Resources, check_held, check_runtime, device_memory_bytes, held_bytes,
                                   map_bytes_per_trial, readout_bytes, runtime_s, spectra_kept, taps_bytes)
@@ -88,6 +89,7 @@ class Simulator:
         self.device = resolve_device(cfg.sim.device)
         self.dtype = DTYPES[cfg.sim.dtype]
         self.setup = Setup(cfg, scene, self.device, self.dtype)
+        check_in_window(self.setup)
         exact_mean = self.setup.exact_mean
         # several targets: the levels' strength limits see their power together
         power = scene.input_power_w if scene.targets == 1 else scene.powers_w.sum(-1)
@@ -203,7 +205,8 @@ class Simulator:
                   direction: int = 0):
         """Integrated range spectra ``(len(trials), K)`` (``(1, K)`` when noise-free) and taps.
 
-        ``pulses``: a range of each trial's pulses, or the first ``n`` (the run's random streams
+        ``trials``: consecutive trials, ``range(a, b)`` within ``sim.trials``; ``want``: the names
+        of taps to return (the level's ``tap_names``; one name may be a string). ``pulses``: a range of each trial's pulses, or the first ``n`` (the run's random streams
         do not depend on it, so ``pulses=1`` is a cheap snapshot of pulse 0); by default all of
         the direction's pulses (``direction`` 1: up_down's down chirps, the odd pulses), in pulse
         chunks when one trial's pulses exceed ``sim.max_memory_gb`` (:meth:`chunking`),
@@ -212,6 +215,10 @@ class Simulator:
         mode's level and keeps ``sqrt(mean_m |Y_m|^2)`` (the taps: mode 0's), as non-coherent
         integration keeps ``sqrt(mean_p |Y_p|^2)``.
         """
+        total = self.cfg.sim.trials
+        if not (isinstance(trials, range) and trials.step == 1 and 0 <= trials.start < trials.stop <= total):
+            raise ValueError(f"trials = {trials!r} is invalid: consecutive trials, range(a, b) with 0 <= a < b <= "
+                             f"sim.trials = {total} (each trial draws from its own random stream)")
         subset, level = self.directions[direction].pulses, self.directions[direction].level
         want = (want,) if isinstance(want, str) else tuple(want)
         if unknown := sorted(set(want) - set(level.tap_names)):
