@@ -347,6 +347,8 @@ def test_build_level_refuses_a_negative_seed_and_a_level_without_checked_gradien
         trial_seeds(-1, [0])  # the vectorised SeedSequence (NumPy's own refuses it too)
     # a filter edge is one value per run (it gave torch's broadcast error): only SWEEPABLE ones are per trial
     edge = short_cfg("receiver.detector=iq", "sim.fidelity=beat", "system.filter_shape=butterworth")
+    with pytest.raises(ValueError, match="phase_rad is not differentiable"):  # detached silently before
+        D.build_level(cfg, RANGES, POWERS, phase_rad=torch.tensor(0.3, dtype=F64, requires_grad=True))
     with pytest.raises(ValueError, match=r"params\['lpf2_hz'\] has shape \(2,\).*lo_power_w, nep_w_rthz"):
         D.build_level(edge, RANGES, POWERS, params={"lpf2_hz": torch.full((2,), 1e7, dtype=F64)})
 

@@ -132,6 +132,9 @@ def build_level(cfg: Any, range_m, input_power_w, *, params: Mapping[str, torch.
     groups = {k: _namespace(cfg[k]) for k in cfg.keys() if OmegaConf.is_dict(cfg[k])}  # every group, as read
     ns = SimpleNamespace(**{**groups, "system": system, "sim": sim})
     phase = cfg.scene.phase_rad if phase_rad is None else phase_rad
+    if isinstance(phase, torch.Tensor) and phase.requires_grad:
+        raise ValueError("phase_rad is not differentiable (the levels take the target's phase as a number): pass a "
+                         "float, or the tensor detached")
     scene = Scene(range_m, cfg.scene.gate_m, input_power_w, phase, sweep) if sweep else \
         Scene(range_m, cfg.scene.gate_m, input_power_w, phase)
     dtype = torch.float64 if sim.dtype == "float64" else torch.float32
