@@ -139,6 +139,27 @@ def test_dataloader_workers_give_the_same_batches_in_the_same_order():
     assert same(other[2], ds.batch(2, epoch=1))
 
 
+@pytest.mark.parametrize("context", ["fork", "spawn"])
+def test_persistent_workers_see_each_epoch(context):
+    """A persistent worker keeps its copy of the dataset between epochs: the epoch lives in shared
+    memory (torchladar.epochs), so set_epoch reaches it (it repeated epoch 0 before)."""
+    ds = dataset("data.batches_per_epoch=2")
+    loader = DataLoader(ds, batch_size=None, num_workers=2, persistent_workers=True, multiprocessing_context=context)
+    for epoch in (0, 1, 3):
+        ds.set_epoch(epoch)
+        got = collect(loader)
+        assert len(got) == 2 and all(same(b, ds.batch(i, epoch=epoch)) for i, b in enumerate(got))
+
+
+def test_epochs_and_batch_indices_are_whole_numbers():
+    ds = dataset()
+    for call in (lambda: ds.set_epoch(1.5), lambda: ds.batch(1.7), lambda: ds.batch(0, epoch=0.5)):
+        with pytest.raises(ValueError, match="is invalid: an integer >= 0"):
+            call()
+    ds.set_epoch(torch.tensor(2))  # an integer tensor is a whole number
+    assert ds.epoch == 2
+
+
 def test_writer_reader_round_trip(tmp_path):
     ds = dataset("data.spectrum=true")
     path = write_dataset(tmp_path / "test.pt", ds, batches=3)
@@ -248,6 +269,42 @@ def test_the_gaussian_echo_map():
     g = lambda b: torch.exp(-(k - b) ** 2 / (2 * 1.5**2))  # noqa: E731
     assert torch.allclose(m[0].double(), g(3.25), atol=1e-7)
     assert torch.allclose(m[1].double(), torch.maximum(g(1.0), g(7.5)), atol=1e-7)
+
+
+def test_what_a_dataset_cannot_hold_is_refused_and_its_modes_are_combined():
+    """up_down's two spectra per sample, and one mode's tap of a receiver that combines M modes, are
+    refused (the data set ran every pulse as an up chirp, and mode 0 alone); its spectrum is the
+    modes' combination, as Simulator.run_chunk's."""
+    from torchladar.config import ConfigError
+
+    with pytest.raises(ConfigError, match="up_down' is not supported by torchladar.data"):
+        dataset("system.chirp_direction=up_down", "sim.pulses=2")
+    modes = ["system.receiver_modes=4", "system.mode_combining=incoherent", "receiver.estimator=parabolic"]
+    with pytest.raises(ConfigError, match="a tap is one mode's signal"):
+        dataset(*modes)
+    ds = dataset(*modes, "data.input=spectrum")
+    b = ds.batch(2)
+    cfg = ds.cfg.copy()
+    cfg.sim.seed = batch_seeds(0, 0, 2)[1]
+    from torchladar.simulator import Simulator
+
+    sim = Simulator.from_config(cfg, range_m=b["range_m"], input_power_w=b["input_power_w"])
+    assert torch.equal(b["x"], sim.run_chunk(range(0, 4))[0])
+    assert not torch.equal(b["x"], dataset("data.input=spectrum").batch(2)["x"])
+
+
+def test_bad_strengths_and_files_get_clear_errors(tmp_path):
+    for extra, message in ((["data.high=inf"], "data.high = inf is invalid: must be finite"),
+                           (["data.low=-inf"], "data.low = -inf is invalid: must be finite"),
+                           (["data.high=200"], "data.high = 200.0 dB is invalid .* beyond the shot-noise limit"),
+                           (["data.targets=2", "data.label_sigma_bins=nan"], "data.label_sigma_bins = nan")):
+        with pytest.raises(ValueError, match=message):  # at construction, not in a worker's first batch
+            dataset(*extra)
+    (tmp_path / "notes.txt").write_text("hello\n")
+    torch.save([1, 2], tmp_path / "list.pt")
+    for name, message in (("notes.txt", "torch.load failed"), ("list.pt", "it holds a list")):
+        with pytest.raises(ValueError, match=f"is not a torchladar data set .*{message}"):
+            SavedRangeDataset(tmp_path / name)
 
 
 def test_one_target_default_is_unchanged_and_refusals():

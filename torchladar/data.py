@@ -62,7 +62,8 @@ each trial from ``(sim.seed, trial)``, :mod:`torchladar.rng`). A DataLoader work
 worker in turn, so the stream is batch 0, 1, 2, ... whatever ``num_workers`` is: the same batches
 in the same order as ``num_workers=0``, none duplicated, none missing. The worker id is
 deliberately *not* part of the seed: that would make the data depend on the worker count.
-Call :meth:`RangeDataset.set_epoch` before each epoch (as with ``DistributedSampler``).
+Call :meth:`RangeDataset.set_epoch` before each epoch (as with ``DistributedSampler``): the
+epoch is in shared memory (:mod:`torchladar.epochs`), so persistent workers see it too.
 CUDA and CPU generators differ: a dataset is reproducible per device type.
 
 A fixed test set: :func:`write_dataset` saves batches to a ``.pt`` file with the composed
@@ -83,12 +84,14 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-from torch.utils.data import Dataset, IterableDataset, get_worker_info
+from torch.utils.data import Dataset, get_worker_info
 
 from torchladar.budget import beat_frequency_hz, stretch_output_snr
 from torchladar.scene import Scene
 from torchladar.config import ConfigError
+from torchladar.epochs import EpochDataset, whole_number
 from torchladar.validation import check_taps, validate, validate_targets
+from torchladar.impairments import incoherent_modes
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import detect, detected, estimate_range_m, trial_levels
 from torchladar.photodetector import (HYBRID_SPLIT, is_homodyne, lo_noise_options, photodiode_noise_psd_a2_hz,
@@ -137,17 +140,20 @@ class DataConfig:
             bad("strength", self.strength, f"use one of {', '.join(STRENGTHS)}")
         if self.input_format not in INPUT_FORMATS:
             bad("input_format", self.input_format, f"use one of {', '.join(INPUT_FORMATS)}")
+        for key in ("low", "high"):
+            if not math.isfinite(getattr(self, key)):
+                bad(key, getattr(self, key), "must be finite (an output SNR in dB or an input power in dBm)")
         if not self.low <= self.high:
             bad("low", self.low, f"must be <= data.high = {self.high}")
         if not 0.0 <= self.present_probability <= 1.0:
             bad("present_probability", self.present_probability, "must be in [0, 1]")
-        if self.range_margin_bins < 0:
+        if not self.range_margin_bins >= 0:  # NaN too
             bad("range_margin_bins", self.range_margin_bins, "must be >= 0")
         if self.max_chunk_trials < 1:
             bad("max_chunk_trials", self.max_chunk_trials, "must be >= 1")
         if self.targets < 1:
             bad("targets", self.targets, "must be >= 1")
-        if self.label_sigma_bins < 0:
+        if not self.label_sigma_bins >= 0:  # NaN too
             bad("label_sigma_bins", self.label_sigma_bins, "must be >= 0")
         if self.echo_map and self.targets < 2:
             bad("echo_map", self.echo_map, "is the multi-echo label map: set data.targets >= 2")
@@ -212,8 +218,8 @@ def power_for_output_snr(cfg: Any, snr) -> torch.Tensor:
                          "sim.shot_noise are both off): use data.strength=input_power_dbm")
     den = kappa - snr * s1
     if torch.any(den <= 0):
-        raise ValueError(f"output SNR up to {float(snr.max()):.3g} is beyond the shot-noise limit "
-                         f"{kappa / s1:.3g} of this system")
+        raise ValueError(f"output SNR up to {float(ratio_to_db(snr.max())):.3g} dB is beyond the shot-noise limit "
+                         f"{float(ratio_to_db(torch.tensor(kappa / s1))):.3g} dB of this system")
     return snr * s0 / den
 
 
@@ -246,7 +252,7 @@ def as_channels(x: torch.Tensor) -> torch.Tensor:
 # ------------------------------------------------------------------------------- the dataset
 
 
-class RangeDataset(IterableDataset):
+class RangeDataset(EpochDataset):
     """Simulated batches on the fly; see the module docstring for what a batch holds."""
 
     def __init__(self, cfg: Any, data: DataConfig | None = None):
@@ -260,8 +266,13 @@ class RangeDataset(IterableDataset):
                              "passband, if, baseband or beat (a dataset needs a fixed level with signals)")
         self.cfg.sim.trials = self.data.batch_size
         self.cfg.sim.taps = []
+        if self.data.strength == "output_snr_db":  # the strongest label mapped to a power now, not in a worker later
+            try:
+                power_for_output_snr(self.cfg, db_to_ratio(torch.tensor(self.data.high, dtype=torch.float64)))
+            except ValueError as err:
+                raise ValueError(f"data.high = {self.data.high!r} dB is invalid for data.strength=output_snr_db: "
+                                 f"{err}") from None
         self.range_window_m = beat_window_m(self.cfg, self.data.range_margin_bins)
-        self.epoch = 0
         from torchladar.simulator import Simulator  # noqa: PLC0415 - a light import cycle guard
 
         probe = Simulator.from_config(self.cfg, input_power_w=1e-12)  # checks the tap against the level
@@ -274,6 +285,13 @@ class RangeDataset(IterableDataset):
         if window is not None:  # the labels' bins and the strength mapping take the whole pulse as the window
             raise ConfigError(f"system.processing_window_s = {window!r} is not supported by torchladar.data: its "
                               "labels and SNR mapping take the whole pulse as the processed window (use null)")
+        if self.cfg.system.chirp_direction == "up_down":  # a sample is one spectrum; the pair makes two
+            raise ConfigError("system.chirp_direction = 'up_down' is not supported by torchladar.data: a sample's "
+                              "input, estimate and detection are one chirp direction's spectrum (use up or down)")
+        if incoherent_modes(self.cfg.system) > 1 and self.data.input != "spectrum":
+            raise ConfigError(f"data.input = {self.data.input!r} is invalid for a receiver of "
+                              f"{incoherent_modes(self.cfg.system)} modes combined in power: a tap is one mode's "
+                              "signal, the spectrum the modes' combination; use data.input=spectrum")
         self.input_rate_hz = (1.0 / self.cfg.system.pulse_length_s if self.data.input == "spectrum"
                               else probe.level.tap_rate_hz(self.data.input))
         self.device = probe.device
@@ -286,11 +304,6 @@ class RangeDataset(IterableDataset):
 
         data = [o for o in overrides if o.startswith("data.")]
         return cls(compose([o for o in overrides if not o.startswith("data.")]), data_config(data))
-
-    def set_epoch(self, epoch: int) -> None:
-        if int(epoch) < 0:
-            raise ValueError(f"epoch = {epoch} is invalid: an epoch is an integer >= 0")
-        self.epoch = int(epoch)
 
     def __len__(self) -> int:
         return self.data.batches_per_epoch
@@ -347,8 +360,7 @@ class RangeDataset(IterableDataset):
         """Batch ``index`` of ``epoch`` (a pure function of ``(data.seed, epoch, index)``)."""
         from torchladar.simulator import Simulator  # noqa: PLC0415
 
-        if int(index) < 0 or int(epoch) < 0:
-            raise ValueError(f"batch index {index} of epoch {epoch} is invalid: both are integers >= 0")
+        index, epoch = whole_number(index, "batch index"), whole_number(epoch, "epoch")
         d, B = self.data, self.data.batch_size
         rng, sim_seed = batch_seeds(d.seed, epoch, index)
         several = d.targets > 1
@@ -363,7 +375,7 @@ class RangeDataset(IterableDataset):
         spectra, parts = [], []
         with torch.no_grad():
             for a in range(0, B, d.max_chunk_trials):
-                y, taps = sim.level.run_chunk(range(a, min(a + d.max_chunk_trials, B)), want)
+                y, taps = sim.run_chunk(range(a, min(a + d.max_chunk_trials, B)), want)  # every mode
                 spectra.append(y)
                 if want:
                     parts.append(taps[d.input])
@@ -474,7 +486,16 @@ class SavedRangeDataset(Dataset):
     """
 
     def __init__(self, path: str | Path, map_location: str | torch.device = "cpu"):
-        payload = torch.load(Path(path), map_location=map_location, weights_only=True)
+        try:
+            payload = torch.load(Path(path), map_location=map_location, weights_only=True)
+        except FileNotFoundError:
+            raise
+        except Exception as err:  # noqa: BLE001 - any unreadable file: say what was expected
+            raise ValueError(f"{path} is not a torchladar data set (written by torchladar.data.write_dataset): "
+                             f"torch.load failed ({type(err).__name__}: {str(err).splitlines()[0][:200]})") from err
+        if not isinstance(payload, dict) or "tensors" not in payload:
+            raise ValueError(f"{path} is not a torchladar data set (written by torchladar.data.write_dataset): it "
+                             f"holds a {type(payload).__name__}{' without tensors' if isinstance(payload, dict) else ''}")
         if payload.get("format") != FORMAT_VERSION:
             raise ValueError(f"{path}: unknown dataset format {payload.get('format')!r}")
         self.tensors: dict[str, torch.Tensor] = payload["tensors"]

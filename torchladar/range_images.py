@@ -44,9 +44,10 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 import torch
-from torch.utils.data import IterableDataset, get_worker_info
+from torch.utils.data import get_worker_info
 
 from torchladar.budget import beat_frequency_hz
+from torchladar.epochs import EpochDataset, whole_number
 from torchladar.terrain import Crown, Terrain
 from torchladar.waveform import chirp_rate_hz_s
 
@@ -91,7 +92,7 @@ def beat_bin(cfg: Any, range_m: torch.Tensor, gate_m: float, first_bin: int) -> 
     return beat_frequency_hz(range_m, chirp_rate_hz_s(cfg.system), gate_m) * cfg.system.pulse_length_s - first_bin
 
 
-class RangeImageDataset(IterableDataset):
+class RangeImageDataset(EpochDataset):
     """Scans of random scenes, one image per item (see the module docstring)."""
 
     def __init__(self, cfg: Any, images: int = 64, seed: int = 0, input_format: str = "complex"):
@@ -105,11 +106,11 @@ class RangeImageDataset(IterableDataset):
             raise ConfigError(f"input_format = {input_format!r} is invalid: use one of {', '.join(INPUT_FORMATS)}")
         if not (isinstance(images, int) and images >= 1):
             raise ConfigError(f"images = {images!r} is invalid: must be a positive integer")
-        self.cfg, self.images, self.seed, self.input_format = cfg, images, int(seed), input_format
+        super().__init__()
+        self.cfg, self.images, self.seed, self.input_format = cfg, images, whole_number(seed, "seed"), input_format
         e = cfg.experiment
         self.pixels = int(e.scan_pixels)
         self.extent_m = float(e.extent_m) if e.extent_m is not None else self.pixels * 2 * footprint_radius_m(cfg)
-        self.epoch = 0
 
     @classmethod
     def from_overrides(cls, overrides: Sequence[str] = (), **kw: Any) -> "RangeImageDataset":
@@ -117,9 +118,6 @@ class RangeImageDataset(IterableDataset):
         from torchladar.app import compose
 
         return cls(compose(["experiment=scan", "sim.plots=false", *overrides]), **kw)
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = int(epoch)
 
     def __len__(self) -> int:
         return self.images
@@ -133,7 +131,7 @@ class RangeImageDataset(IterableDataset):
     def image(self, index: int, epoch: int | None = None) -> dict[str, torch.Tensor]:
         """Image ``index`` of ``epoch`` (None: the dataset's, :meth:`set_epoch`): a random scene
         scanned and simulated in one batch."""
-        epoch = self.epoch if epoch is None else epoch
+        index, epoch = whole_number(index, "image index"), self.epoch if epoch is None else whole_number(epoch, "epoch")
         from torchladar.experiments._common import derived
         from torchladar.experiments.scan import height_m, scan_scene
         from torchladar.simulator import Simulator
