@@ -316,3 +316,25 @@ def test_one_target_default_is_unchanged_and_refusals():
                                              "data.targets=2", "data.batch_size=2"])
     with pytest.raises(ValueError, match="data.echo_map"):
         dataset("data.echo_map=true")
+
+
+def python_blocks(path: Path) -> list[str]:
+    """The ```python blocks of a markdown file, in order."""
+    text, blocks = path.read_text(), []
+    for part in text.split("```python\n")[1:]:
+        blocks.append(part.split("```", 1)[0])
+    return blocks
+
+
+def test_the_code_of_docs_ml_runs_as_written():
+    """docs/ml.md's gradient and dataset examples, copied as a reader would (the gradient one
+    failed on sim.trials; the dataset one ran for hours at the thesis's pulse length)."""
+    gradients, data = python_blocks(ROOT / "docs" / "ml.md")[:2]
+    space: dict = {}
+    exec(compile(gradients, "docs/ml.md (gradients)", "exec"), space)
+    assert space["Y"].requires_grad and space["Y"].shape == (2, 428)
+    space["Y"].abs().sum().backward()
+    assert all(torch.isfinite(space[k].grad).all() for k in ("r", "p", "lo"))
+    space = {}
+    exec(compile(data, "docs/ml.md (datasets)", "exec"), space)
+    assert space["epoch"] == 1 and space["x"].shape == (64, 2, 86)
