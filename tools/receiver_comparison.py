@@ -112,12 +112,25 @@ def noise_free_diagnostics() -> list[dict]:
     return out
 
 
+#: trials of the I/Q receiver's default scene at the beat level (exact for I/Q), for its outliers
+OUTLIER_TRIALS = 4000
+
+
 def thesis_scene(trials: int) -> dict[str, dict]:
-    """Both receivers on the default scene itself: the link budget's 600 km return, 10 pulses."""
+    """Both receivers on the default scene itself: the link budget's 600 km return, 10 pulses; and
+    the I/Q receiver's at the beat level on :data:`OUTLIER_TRIALS` trials (``iq_large``), whose
+    rare outliers (a noise bin's peak above the target's) a few trials miss: their share (an error
+    beyond 3 range cells) and the RMSE of the others beside the whole RMSE."""
     out = {}
     for detector in ("envelope", "iq"):
         cfg = compose([f"receiver.detector={detector}", f"sim.trials={trials}", "sim.plots=false"])
         out[detector] = Simulator.from_config(cfg).run().results
+    cfg = compose(["receiver.detector=iq", "sim.fidelity=beat", f"sim.trials={OUTLIER_TRIALS}", "sim.plots=false"])
+    run = Simulator.from_config(cfg).run(progress=False)
+    error = (run.range_estimates_m - cfg.scene.range_m).abs()
+    outlier = error > 3 * run.results["range_resolution_m"]
+    out["iq_large"] = {**run.results, "outlier_share": float(outlier.double().mean()),
+                       "inlier_rmse_m": float(error[~outlier].square().mean().sqrt())}
     return out
 
 
@@ -129,7 +142,7 @@ def _slope(rows, det, lo, hi):
 
 
 def _findings(rows, diag, scene) -> str:
-    env, iq = scene["envelope"], scene["iq"]
+    env, iq, big = scene["envelope"], scene["iq"], scene["iq_large"]
     d = {(x["receiver_bandwidth_hz"], x["detector"]): x for x in diag}
     env_slope, iq_slope = _slope(rows, "envelope", -80.0, -70.0), _slope(rows, "iq", -80.0, -70.0)
     detected = [r["input_power_dbm"] for r in rows if r["envelope_pd"] >= 0.9]
@@ -145,8 +158,13 @@ def _findings(rows, diag, scene) -> str:
         f"{env['pulses']} pulses, {env['trials']} trials): envelope output SNR {_f(env['output_snr_db'])} dB, "
         f"Pd {env['detection_probability']:.2f}, range RMSE {env['range_rmse_m']:.3g} m; I/Q output SNR "
         f"{_f(iq['output_snr_db'])} dB, Pd {iq['detection_probability']:.2f}, range RMSE "
-        f"{100 * iq['range_rmse_m']:.1f} cm (the 10 cm requirement of thesis section 3.2). "
-        "(`python -m torchladar` and `python -m torchladar receiver.detector=iq`.)",
+        f"{iq['range_rmse_m']:.3g} m (`python -m torchladar sim.trials={env['trials']}` and `python -m torchladar "
+        f"receiver.detector=iq sim.trials={env['trials']}`). So few trials say little of the I/Q receiver's "
+        f"outliers, a noise bin's peak above the target's: on {big['trials']} trials at the beat level (exact "
+        f"for I/Q; Pd {big['detection_probability']:.3f}) {100 * big['outlier_share']:.2f} % of the estimates "
+        f"are more than 3 range cells off, each anywhere in the window, and the range RMSE is "
+        f"{big['range_rmse_m']:.3g} m; the others' RMSE is {100 * big['inlier_rmse_m']:.1f} cm, against the "
+        "10 cm requirement of thesis section 3.2.",
         "* The I/Q receiver sits about 3.3 dB under the budget's stretch line: the target's beat "
         "(173.45 bins) is 0.45 bin off a bin centre (scalloping, -3.1 dB) and overlaps the window "
         "for 98.3 % of the pulse (-0.15 dB).",
