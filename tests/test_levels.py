@@ -222,6 +222,30 @@ def test_the_validity_warning_quotes_the_calibration_at_the_scene(cfg, level):
     assert "219" not in low["warning"] and "99" not in low["warning"]
 
 
+@pytest.mark.parametrize("level", ["beat", "budget"])
+def test_the_linearised_envelope_below_the_calibration_is_called_invalid(cfg, level):
+    """budget=thesis: CNR -34 dB, under the calibration's lowest; budget said 8.6 dB and Pd 0.47 where
+    passband measures -14 dB and 0, with "its error is unknown" as the only warning."""
+    from torchladar.levels.auto import load_calibration, validity
+
+    thesis = cfg(f"sim.fidelity={level}", "budget=thesis")
+    out = validity(thesis, level, thesis_power_w(thesis))
+    rows = [r for r in load_calibration()["entries"] if r["detector"] == "envelope" and r["fidelity"] == level]
+    worst = max((r for r in rows if r["snr_error_sigma_db"] < 10), key=lambda r: r["snr_error_db"])
+    assert out["warning"].startswith(f"sim.fidelity = {level!r} (")
+    assert "is invalid here: the envelope detector is below" in out["warning"]
+    assert f"by up to {worst['snr_error_db']:+.0f} dB, at CNR {worst['cnr_db']:.0f} dB" in out["warning"]
+    assert "sim.fidelity=rician is exact here" in out["warning"]
+    iq = cfg(f"sim.fidelity={level}", "budget=thesis", "receiver.detector=iq")  # linear: no threshold
+    assert "below its threshold" not in validity(iq, level, thesis_power_w(iq)).get("warning", "")
+
+
+def thesis_power_w(c) -> float:
+    from torchladar.link_budget import LinkBudget
+
+    return LinkBudget.from_config(c.system, c.scene, c.budget, c.sim.pulses, c.receiver).received_power_w
+
+
 def test_a_noise_free_run_says_what_the_level_leaves_out_and_experiments_are_not_warned(cfg):
     """No noise: the expected output SNR is infinite, so "a strong return (expected output SNR inf dB)" was
     no reason; beat leaves out what no noise floor hides. An experiment's noise-free sub-run keeps it as a note."""

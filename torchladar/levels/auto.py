@@ -337,6 +337,26 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
     return None
 
 
+def below_threshold_text(fidelity: str, detector: str, rows: list[dict], cnrs_db: list[float]) -> str | None:
+    """Why the linearised envelope detector (``beat``, ``budget``) is wrong at CNRs below the
+    calibration's lowest (None: it is not below): there the rectifier's signal x noise product
+    suppresses the weak signal, so the receiver's output SNR falls 2 dB per dB of CNR where the
+    linearised one falls 1 dB, and the error only grows beyond the calibration's largest."""
+    if detector != "envelope" or fidelity not in ("beat", "budget") or not rows:
+        return None
+    lowest = min(r["cnr_db"] for r in rows)
+    if min(cnrs_db) >= lowest:
+        return None
+    measured = [r for r in rows if r["snr_error_sigma_db"] < UNMEASURABLE_SIGMA_DB]
+    worst = max(measured, key=lambda r: r["snr_error_db"]) if measured else None
+    most = (f" (in the calibration by up to {worst['snr_error_db']:+.0f} dB, at CNR {worst['cnr_db']:.0f} dB)"
+            if worst is not None and worst["snr_error_db"] > 0 else "")
+    return (f"the envelope detector is below its threshold (photodiode CNR {min(cnrs_db):.1f} dB, under the "
+            f"calibration's lowest, {lowest:.1f} dB), where {fidelity} linearises it and overstates the output "
+            f"SNR{most}: the rectifier's signal x noise product suppresses the weak signal; sim.fidelity=rician "
+            "is exact here (or auto)")
+
+
 def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False,
            exact_mean: bool | None = None, targets: int = 1, exclude: tuple[str, ...] = ()) -> tuple[str, str]:
     """The level ``auto`` runs and why (one sentence): the cheapest level that is exact by
@@ -466,6 +486,9 @@ def level_validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = Fal
     model = {"beat": "the envelope detector linearised above its threshold" if det == "envelope" else "the beat tone",
              "budget": "the beat level's model in closed form", "rician": "rician"}.get(fidelity, fidelity)
     uncovered = uncovered_options(cfg)
+    if not uncovered and (below := below_threshold_text(fidelity, det, rows, [scene_cnr_db(cfg, p) for p in powers])):
+        return {"exact": False, "model": model, "expected_snr_error_db": None,
+                "warning": f"sim.fidelity = {fidelity!r} ({model}) is invalid here: {below}"}
     if uncovered or not all(here):
         what = (f"options {', '.join(uncovered[:3])} are not calibrated" if uncovered
                 else "the scene's CNR is outside the calibrated range")
