@@ -118,3 +118,20 @@ def test_the_closed_forms_range_error_far_below_threshold_is_the_windows_outlier
     span = float(r[-1] - r[0])
     assert 0.2 * span < res["range_rmse_m"] < 0.6 * span, (res["range_rmse_m"], span)
     assert res["range_std_m"] <= 3 * float(r[1] - r[0]) / 12**0.5 * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("power", [None, -100.0])
+def test_the_closed_forms_range_error_at_threshold_is_the_beat_levels(cfg, power):
+    """At the I/Q receiver's threshold (the default scene: Pd 0.91; -100 dBm: Pd 0.34) the outliers
+    dominate the RMSE. The closed form took the target's power in one cell, where an off-centre beat
+    (0.45 bin here) splits it between two that the peak search both accepts: 20.1 m against beat's
+    11-12.5 m. Within 3 Monte Carlo errors of beat's 2000 trials (the RMSE's relative error ~
+    1/sqrt(2*outliers), the outliers' share from the closed form)."""
+    extra = [] if power is None else [f"scene.input_power_dbm={power}"]
+    budget = Simulator.from_config(cfg("sim.fidelity=budget", "receiver.detector=iq", *extra)).run(progress=False).results
+    beat = Simulator.from_config(cfg("sim.fidelity=beat", "receiver.detector=iq", "sim.trials=2000", "sim.seed=1",
+                                     *extra)).run(progress=False).results
+    outliers = 2000 * min(1.0, (budget["range_rmse_m"] / 70.0) ** 2)  # an outlier's rms error is ~70 m here
+    tolerance = 3 / (2 * outliers) ** 0.5
+    assert abs(budget["range_rmse_m"] / beat["range_rmse_m"] - 1) < tolerance, (budget["range_rmse_m"],
+                                                                                beat["range_rmse_m"], tolerance)

@@ -315,5 +315,14 @@ def test_auto_with_a_window(cfg):
     assert uncovered_options(cfg("receiver.window=hann", "receiver.taylor_nbar=6")) == ["receiver.window"]
     assert set(uncovered_options(cfg("receiver.window=taylor", "receiver.taylor_nbar=6"))) == {
         "receiver.window", "receiver.taylor_nbar"}
-    sim = Simulator.from_config(cfg("sim.fidelity=auto", "receiver.detector=iq", "receiver.window=hann"))
+    sim = Simulator.from_config(cfg("sim.fidelity=auto", "receiver.detector=iq", "receiver.window=hann",
+                                    "scene.input_power_dbm=-80"))
     assert sim.fidelity == "budget" and "exact by construction" in sim.fidelity_reason
+    # near the range estimate's threshold the window's correlated bins matter to Pd and the outliers,
+    # which the closed form takes as independent: beat (the default scene, 11.4 dB)
+    from torchladar.levels.auto import exact_domain
+
+    near = cfg("sim.fidelity=auto", "receiver.detector=iq", "receiver.window=hann")
+    assert Simulator.from_config(near).fidelity == "beat"
+    why = exact_domain("budget", near, [float(Simulator.from_config(near).scene.input_power_w)], False)
+    assert why.startswith("a range window (receiver.window = 'hann') at an expected output SNR of 14.3 dB")

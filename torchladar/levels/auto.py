@@ -334,7 +334,22 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
     impairments = getattr(cfg, "impairments", None)
     if level == "budget" and impairments is not None and impairments.target in ("speckle", "mixture"):
         return "a fading target: the closed form's range error assumes a steady tone"
+    window = getattr(cfg.receiver, "window", "rect")
+    if level == "budget" and window not in (None, "rect"):
+        snr = min(expected_output_snr_db(cfg, p) for p in powers_w)
+        if snr < WINDOWED_BUDGET_MIN_SNR_DB:
+            return (f"a range window (receiver.window = {window!r}) at an expected output SNR of {snr:.1f} dB: the "
+                    "closed form's detection probability and outliers take the bins' noise as independent, which "
+                    f"the window correlates (verified from {WINDOWED_BUDGET_MIN_SNR_DB:g} dB up, where neither "
+                    "matters; its output SNR holds at any strength); use beat")
     return None
+
+
+#: the expected output SNR [dB] from which the closed form's detection probability and range error hold
+#: with a range window: there Pd is 1 and outliers are none (the linearised spread was checked against beat
+#: at 20 dB, tests/test_windows.py); below, the window's correlated bins matter (hann, the default I/Q
+#: scene, expected 14.3 dB, measured 11.4: Pd 0.960 and RMSE 6.7 m against beat's 0.896 and 13.2 m on 4000 trials)
+WINDOWED_BUDGET_MIN_SNR_DB = 20.0
 
 
 def below_threshold_text(fidelity: str, detector: str, rows: list[dict], cnrs_db: list[float]) -> str | None:

@@ -87,7 +87,9 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     sig_bin = p.gather(-1, kt).squeeze(-1)
     snr_bin = torch.where(n_bin > 0, sig_bin / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)),
                           torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
-    rmse, spread = range_error_m(tone, n_raw, snr_bin, bias, kt, level)
+    snr_cells = torch.where(n_bin.reshape(-1, 1) > 0, p / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)).reshape(-1, 1),
+                            torch.full_like(p, math.inf))  # each cell's signal over its noise (noise-free: inf)
+    rmse, spread = range_error_m(tone, n_raw, snr_cells, bias, kt, level)
     eta = threshold_factor(su)
     if looks > 1:
         pd = detection_of_modes(p / gain, n_bin, kt, steady, diffuse, cfg.receiver.detection_pfa, looks)
@@ -245,21 +247,55 @@ def detection_of_modes(tone_power: torch.Tensor, n_bin: torch.Tensor, kt: torch.
     return (1 - miss.mean(-1)).clamp(0.0, 1.0)
 
 
-def outlier_probability(snr_bin: torch.Tensor, cells: int, points: int = 20001) -> torch.Tensor:
-    """The probability that the strongest of ``cells`` noise-only cells (exponential powers of unit
-    mean) exceeds the target's cell (a tone of power ``snr_bin`` plus the same noise): the
-    threshold effect of a peak search over the range window. ``1 - int f(x)*(1 - exp(-x))**cells dx``
-    with ``f(x) = exp(-(x + s))*I0(2*sqrt(s*x))`` the target cell's density (Simpson quadrature)."""
-    s = torch.as_tensor(snr_bin, dtype=torch.float64).clamp(0, 1e6).reshape(-1, 1)
-    top = s + 60 + 12 * s.sqrt()
-    x = torch.linspace(0.0, 1.0, points, dtype=torch.float64) * top
-    arg = 2 * torch.sqrt(s * x)
-    pdf = torch.exp(-(x + s) + arg) * torch.special.i0e(arg)
-    cdf_max = torch.exp(cells * torch.log1p(-torch.exp(-x).clamp_max(1 - 1e-300)))
-    w = torch.ones(points, dtype=torch.float64)
-    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
-    correct = (pdf * cdf_max * w).sum(-1) * (top.reshape(-1) / (points - 1)) / 3
-    return (1 - correct).clamp(0.0, 1.0).reshape(torch.as_tensor(snr_bin).shape)
+#: far cells whose own signal (the tone's sidelobes) :func:`outlier_probability` counts, the strongest
+#: ones; the others are taken as noise alone
+OUTLIER_SIDELOBE_CELLS = 8
+
+
+def outlier_probability(snr_cells: torch.Tensor, kt: torch.Tensor, points: int = 20001) -> torch.Tensor:
+    """The probability that the peak search's strongest cell lies more than one bin from the
+    target's, ``kt``: the threshold effect of a search over the range window. Each cell's power over
+    its noise is Rician, ``f(x) = exp(-(x + s))*I0(2*sqrt(s*x))`` with ``s`` its own signal over noise
+    (``snr_cells``, ``(rows, K)``): the three cells the search accepts (``kt - 1 .. kt + 1``: an
+    off-centre beat splits its power between two of them) and, beside the far cells' noise, the
+    :data:`OUTLIER_SIDELOBE_CELLS` strongest far ones' sidelobes. ``1 - int h(x) dg(x)``, with ``g``
+    the near cells' joint CDF (the largest of them below x) and ``h`` the far cells'; CDFs by the
+    cumulative trapezoid of the densities on ``points`` abscissae, each normalised to end at 1 (its
+    quadrature error, ~1e-5, would otherwise read as an outlier probability), rows in blocks (memory)."""
+    s = torch.as_tensor(snr_cells, dtype=torch.float64).clamp(0, 1e6)
+    s = s.reshape(1, -1) if s.dim() == 1 else s
+    rows, K = s.shape
+    near = (torch.arange(K).unsqueeze(0) - kt.reshape(-1, 1).expand(rows, 1)).abs() <= 1
+    out = torch.empty(rows, dtype=torch.float64)
+    for a in range(0, rows, 16):
+        out[a:a + 16] = _outlier_block(s[a:a + 16], near[a:a + 16], points)
+    return out
+
+
+def _outlier_block(s: torch.Tensor, near: torch.Tensor, points: int) -> torch.Tensor:
+    """:func:`outlier_probability` for a block of rows."""
+    far_s = torch.where(near, torch.full_like(s, -1.0), s)  # -1: a near cell
+    strong = far_s.topk(min(OUTLIER_SIDELOBE_CELLS, s.shape[-1]), dim=-1).values  # (rows, c)
+    is_far = strong >= 0  # fewer far cells than c in a short window: the rest are near ones
+    rest = (~near).sum(-1, keepdim=True) - is_far.sum(-1, keepdim=True)
+    near_s = torch.where(near, s, torch.zeros_like(s)).topk(3, dim=-1).values  # (rows, 3); an edge's missing cell: 0
+    n_near = near.sum(-1, keepdim=True)
+    peak = s.amax(-1, keepdim=True)
+    x = torch.linspace(0.0, 1.0, points, dtype=torch.float64).unsqueeze(0) * (peak + 60 + 12 * peak.sqrt())  # (rows, P)
+
+    def cdf(level: torch.Tensor) -> torch.Tensor:  # (rows, c) -> (rows, c, P)
+        arg = 2 * torch.sqrt(level.unsqueeze(-1) * x.unsqueeze(1))
+        pdf = torch.exp(-(x.unsqueeze(1) + level.unsqueeze(-1)) + arg) * torch.special.i0e(arg)
+        steps = (pdf[..., 1:] + pdf[..., :-1]) / 2 * (x[:, 1:2] - x[:, :1]).unsqueeze(1)
+        total = torch.cat([torch.zeros_like(pdf[..., :1]), steps.cumsum(-1)], -1)
+        return total / total[..., -1:]  # the mass past the top is negligible; the quadrature's own error is not
+
+    noise = -torch.expm1(-x)  # 1 - exp(-x): a cell of noise alone
+    g = torch.where(torch.arange(3).reshape(1, 3, 1) < n_near.unsqueeze(-1), cdf(near_s), torch.ones(1)).prod(1)
+    h = torch.where(is_far.unsqueeze(-1), cdf(strong.clamp_min(0)), torch.ones(1)).prod(1) \
+        * torch.exp(rest * torch.log(noise.clamp_min(1e-300)))
+    correct = ((g[:, 1:] - g[:, :-1]) * (h[:, 1:] + h[:, :-1]) / 2).sum(-1)
+    return (1 - correct).clamp(0.0, 1.0)
 
 
 def linearised_std_m(tone: torch.Tensor, n_bin: torch.Tensor, level) -> torch.Tensor | None:
@@ -285,14 +321,14 @@ def linearised_std_m(tone: torch.Tensor, n_bin: torch.Tensor, level) -> torch.Te
     return torch.sqrt((grad.abs() ** 2).sum(-1) * n_bin / 2)
 
 
-def range_error_m(tone, n_bin, snr_bin, bias, kt, level) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+def range_error_m(tone, n_bin, snr_cells, bias, kt, level) -> tuple[torch.Tensor | None, torch.Tensor | None]:
     """RMS range error [m] and the spread above threshold, per scene row, of the configured
     estimator: with probability ``1 - p_o`` the peak is found (error ``bias`` plus the linearised
     spread, :func:`linearised_std_m`, at most that of an estimate uniform over the three bins the peak
     search accepts, ``3*cell/sqrt(12)``: the linearisation's ``1/sqrt(SNR)`` grows without bound below
-    threshold, where a peak found there lies in them), with ``p_o`` (:func:`outlier_probability`, over
-    the window's bins more than one from the peak) a noise bin wins and the error is that bin's range
-    offset, uniform over them. ``(None, None)`` when the estimator's spread cannot be propagated."""
+    threshold, where a peak found there lies in them), with ``p_o`` (:func:`outlier_probability` of
+    every cell's signal over noise, ``snr_cells``) a bin more than one from the peak wins and the
+    error is that bin's range offset, uniform over them. ``(None, None)`` when the estimator's spread cannot be propagated."""
     spread = linearised_std_m(tone, n_bin, level)
     if spread is None:
         return None, None
@@ -305,6 +341,6 @@ def range_error_m(tone, n_bin, snr_bin, bias, kt, level) -> tuple[torch.Tensor |
     truth = su.scene.range_m.reshape(-1, 1).to(torch.float64)
     far = ((torch.arange(K).unsqueeze(0) - kt).abs() > 1).to(torch.float64)
     outlier_ms = ((r_axis - truth) ** 2 * far).sum(-1) / far.sum(-1)
-    p_o = outlier_probability(snr_bin, K - 3)
+    p_o = outlier_probability(snr_cells, kt)
     rmse = torch.sqrt((1 - p_o) * (bias**2 + spread**2) + p_o * outlier_ms)
     return rmse, spread
