@@ -194,8 +194,9 @@ def _alive(pid: int) -> bool:
 
 def _run(cfg: DictConfig, out_dir: Path | None, echo) -> dict[str, Any]:
     budget = LinkBudget.from_config(cfg.system, cfg.scene, cfg.budget, cfg.sim.pulses, cfg.receiver)
-    echo(f"torchladar: system={cfg.system.name} scene={cfg.scene.name} "
-         f"receiver={cfg.receiver.detector} fidelity={cfg.sim.fidelity}")
+    rcv = cfg.receiver  # the option's name, as system= and scene= (a user's option may keep a detector's)
+    receiver = rcv.name if rcv.name == rcv.detector else f"{rcv.name} ({rcv.detector} detector)"
+    echo(f"torchladar: system={cfg.system.name} scene={cfg.scene.name} receiver={receiver} fidelity={cfg.sim.fidelity}")
     results: dict[str, Any] = {"budget": budget.results()}
     if cfg.experiment.name != "none":  # a thesis experiment (torchladar/conf/experiment/), not the scene
         from torchladar.experiments import run_experiment

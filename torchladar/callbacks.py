@@ -61,8 +61,9 @@ class CollectSweep(Callback):
         for path in paths:
             log.info("sweep table: %s", path)
         if bad:
-            log.warning("%d job(s) of the sweep failed or are missing (listed above); rerun the sweep into "
-                        "the same hydra.sweep.dir to compute them", bad)
+            log.warning("%d job(s) of the sweep failed or are missing (listed above): a failed job's error.txt says "
+                        "why, and a configuration error fails again until its override is fixed; rerun the sweep into "
+                        "the same hydra.sweep.dir to compute the missing (killed) jobs and the fixed ones", bad)
 
 
 def collect_unfinished() -> None:
