@@ -830,6 +830,11 @@ EXPERIMENT_ROWS = {"excess_pulse": ("ranges_m",), "adc": ("adc_bits", "adc_loadi
                    "batch_sweep": tuple(f"batch.{k}" for k in BATCH_KEYS)}
 
 
+_HEIGHT_MAP_HELP = ("must be null (the built-in scene) or the path of a .npy array of heights [m]: no file {} (a "
+                    "relative path is from the directory the run starts in; python -c \"import numpy; "
+                    "numpy.save('heights.npy', numpy.zeros((64, 64)))\" makes a flat one)")
+
+
 def validate_experiment(e: Any) -> None:
     _choice(e, "experiment", "name", EXPERIMENT_NAMES)
     if e.name in EXPERIMENT_ROWS:
@@ -845,9 +850,7 @@ def validate_experiment(e: Any) -> None:
         _check(e.extent_m is None or (math.isfinite(e.extent_m) and e.extent_m > 0), "experiment.extent_m",
                e.extent_m, "must be null (pixels x footprint) or a length > 0 m")
         _check(e.height_map is None or os.path.isfile(e.height_map), "experiment.height_map", e.height_map,
-               "must be null (the built-in scene) or the path of a .npy array of heights [m]: no file "
-               f"{os.path.abspath(str(e.height_map))} (a relative path is from the directory the run starts in; "
-               "python -c \"import numpy; numpy.save('heights.npy', numpy.zeros((64, 64)))\" makes a flat one)")
+               _HEIGHT_MAP_HELP.format(os.path.abspath(str(e.height_map))))
     for r in e.receivers:
         _check(r in ("envelope", "iq"), "experiment.receivers", r, "each must be envelope or iq")
     for est in e.estimators:

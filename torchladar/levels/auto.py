@@ -489,27 +489,24 @@ def level_validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = Fal
             return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
                     "mean": (f"the exact chain (the {'baseband' if is_homodyne(cfg.system) else 'if'} level, "
                              "noise-free)") if mean else "the level's model"}
-        if isinstance(why, NoiseFreeReason):  # brief, its own remedy
-            return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
-                    "warning": f"sim.fidelity = {fidelity!r} is not exact here: {why}"}
+        text = (f"is not exact here: {why}" if isinstance(why, NoiseFreeReason)  # brief, its own remedy
+                else f"runs outside the domain where it is exact: {why}; compare with sim.fidelity=passband (or auto)")
         return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
-                "warning": f"sim.fidelity = {fidelity!r} runs outside the domain where it is exact: {why}; "
-                           "compare with sim.fidelity=passband (or auto)"}
+                "warning": f"sim.fidelity = {fidelity!r} {text}"}
     calibration = load_calibration() if calibration is None else calibration
     rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == fidelity]
     here = [calibrated_error(rows, scene_cnr_db(cfg, p)) for p in powers]
     model = {"beat": "the envelope detector linearised above its threshold" if det == "envelope" else "the beat tone",
              "budget": "the beat level's model in closed form", "rician": "rician"}.get(fidelity, fidelity)
     uncovered = uncovered_options(cfg)
-    if not uncovered and (below := below_threshold_text(fidelity, det, rows, [scene_cnr_db(cfg, p) for p in powers])):
-        return {"exact": False, "model": model, "expected_snr_error_db": None,
-                "warning": f"sim.fidelity = {fidelity!r} ({model}) is invalid here: {below}"}
-    if uncovered or not all(here):
+    below = None if uncovered else below_threshold_text(fidelity, det, rows, [scene_cnr_db(cfg, p) for p in powers])
+    if below or uncovered or not all(here):
         what = (f"options {', '.join(uncovered[:3])} are not calibrated" if uncovered
                 else "the scene's CNR is outside the calibrated range")
         return {"exact": False, "model": model, "expected_snr_error_db": None,
-                "warning": f"sim.fidelity = {fidelity!r} ({model}) may be wrong here and its error is unknown: {what}; "
-                           "compare with sim.fidelity=passband (or auto)"}
+                "warning": f"sim.fidelity = {fidelity!r} ({model}) " + (f"is invalid here: {below}" if below else
+                           f"may be wrong here and its error is unknown: {what}; compare with sim.fidelity=passband "
+                           "(or auto)")}
     # the scene's power with the worst calibration (an unknown bound first, then the largest)
     c = max(here, key=lambda c: (c["bound"] is None, math.inf if c["bound"] is None else c["bound"],
                                  c["error"] or 0.0))

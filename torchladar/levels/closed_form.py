@@ -84,11 +84,8 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
                            cfg.receiver.estimator, level.dft_length, window)
     truth = su.scene.range_m.expand(rows) if su.scene.range_m.numel() == 1 else su.scene.range_m
     bias = est - truth
-    sig_bin = p.gather(-1, kt).squeeze(-1)
-    snr_bin = torch.where(n_bin > 0, sig_bin / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)),
-                          torch.full_like(n_bin, math.inf))  # noise-free: infinite SNR, not 0
-    snr_cells = torch.where(n_bin.reshape(-1, 1) > 0, p / torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin)).reshape(-1, 1),
-                            torch.full_like(p, math.inf))  # each cell's signal over its noise (noise-free: inf)
+    snr_cells = over_noise(p, n_bin)  # each cell's signal over its noise
+    snr_bin = snr_cells.gather(-1, kt).squeeze(-1)
     rmse, spread = range_error_m(tone, n_raw, snr_cells, bias, kt, level)
     eta = threshold_factor(su)
     if looks > 1:
@@ -110,6 +107,12 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         "detection_probability_ci95": [float(pd.mean())] * 2,  # an expectation: no Monte Carlo spread
         "range_estimates_m": est.expand(trials) if rows == 1 else est,
     }
+
+
+def over_noise(power: torch.Tensor, n_bin: torch.Tensor) -> torch.Tensor:
+    """Each cell's power over its row's noise ``n_bin``, ``(rows, K)``; noise-free: infinite, not 0/0."""
+    n = n_bin.reshape(-1, 1)
+    return torch.where(n > 0, power / torch.where(n > 0, n, torch.ones_like(n)), torch.full_like(power, math.inf))
 
 
 def noise_per_bin(level, tone: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
