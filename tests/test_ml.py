@@ -338,3 +338,17 @@ def test_the_code_of_docs_ml_runs_as_written():
     space = {}
     exec(compile(data, "docs/ml.md (datasets)", "exec"), space)
     assert space["epoch"] == 1 and space["x"].shape == (64, 2, 86)
+
+
+def test_a_levels_warning_is_logged_once_per_dataset_not_per_batch(caplog):
+    """Each batch builds a simulator; the envelope's beat level warns that it is linearised, which
+    20 batches logged 20 times."""
+    import logging
+
+    with caplog.at_level(logging.WARNING, logger="torchladar"):
+        ds = RangeDataset.from_overrides(SHORT + ["sim.fidelity=beat", "receiver.detector=envelope", "sim.pulses=1",
+                                                  "data.batch_size=2", "data.low=10", "data.high=12"])
+        for b in range(3):
+            ds.batch(b)
+    warned = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
+    assert warned and len(warned) == len(set(warned)), warned

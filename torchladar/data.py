@@ -76,7 +76,9 @@ throughput per fidelity level and eager against ``torch.compile`` (docs/ml.md).
 from __future__ import annotations
 
 import copy
+import logging
 import math
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Iterator, Sequence
@@ -275,7 +277,9 @@ class RangeDataset(EpochDataset):
         self.range_window_m = beat_window_m(self.cfg, self.data.range_margin_bins)
         from torchladar.simulator import Simulator  # noqa: PLC0415 - a light import cycle guard
 
-        probe = Simulator.from_config(self.cfg, input_power_w=1e-12)  # checks the tap against the level
+        self._warned: set[str] = set()  # the simulators' warnings so far: each is logged once (_warnings_once)
+        with _warnings_once(self._warned):
+            probe = Simulator.from_config(self.cfg, input_power_w=1e-12)  # checks the tap against the level
         self.window_first_bin = probe.setup.window_bins.start
         self.window_bins = len(probe.setup.window_bins)
         if self.data.input != "spectrum":
@@ -367,10 +371,12 @@ class RangeDataset(EpochDataset):
         truth = self.draw_echoes(rng) if several else self.draw_scene(rng)
         cfg = self.cfg
         cfg.sim.seed = sim_seed  # the private copy: every batch sets its own
-        if several:  # a scene of (B, n) targets, each trial its own phases
-            sim = Simulator(cfg, Scene(truth["range_m"], cfg.scene.gate_m, truth["input_power_w"], truth["phase_rad"]))
-        else:
-            sim = Simulator.from_config(cfg, range_m=truth["range_m"], input_power_w=truth["input_power_w"])
+        with _warnings_once(self._warned):  # a level's validity warning is the same batch after batch
+            if several:  # a scene of (B, n) targets, each trial its own phases
+                sim = Simulator(cfg, Scene(truth["range_m"], cfg.scene.gate_m, truth["input_power_w"],
+                                           truth["phase_rad"]))
+            else:
+                sim = Simulator.from_config(cfg, range_m=truth["range_m"], input_power_w=truth["input_power_w"])
         want = () if d.input == "spectrum" else (d.input,)
         spectra, parts = [], []
         with torch.no_grad():
@@ -424,6 +430,27 @@ class RangeDataset(EpochDataset):
         if self.data.echo_map:
             out["echo_map"] = echo_map(out["beat_bins"], self.window_bins, self.data.label_sigma_bins)
         return out
+
+
+@contextmanager
+def _warnings_once(seen: set[str]):
+    """Drop the warnings of the ``torchladar`` logger already in ``seen`` (and add the new ones): a
+    dataset builds a simulator per batch, and would repeat its level's warning in every batch."""
+    logger = logging.getLogger("torchladar")
+
+    def once(record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING:
+            return True
+        text = record.getMessage()
+        new = text not in seen
+        seen.add(text)
+        return new
+
+    logger.addFilter(once)
+    try:
+        yield
+    finally:
+        logger.removeFilter(once)
 
 
 def echo_map(beat_bins: torch.Tensor, bins: int, sigma_bins: float = 0.0) -> torch.Tensor:
