@@ -62,7 +62,16 @@ def optuna_sweep(out: Path, trials: int, seed: int) -> tuple[float, list[tuple[f
            f"system.lo_power_w=tag(log, interval({LO_RANGE_W[0]:g}, {LO_RANGE_W[1]:g}))",
            "sim.objective=detection_probability", f"sim.objective_target={TARGET_PD}",
            f"hydra.sweep.dir={out}", *SCENE]
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    print(f"Optuna: {trials} trials, each a job of the application (a few seconds each)", flush=True)
+    lines = []
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) as proc:
+        for line in proc.stdout:  # Hydra's launcher names each job as it starts: the progress
+            lines.append(line)
+            if "[HYDRA]" in line and "\t#" in line:
+                print("  job " + line.split("\t#", 1)[1].strip(), flush=True)
+    if proc.returncode:
+        print("".join(lines[-30:]), file=sys.stderr)
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
     best = yaml.safe_load((out / "optimization_results.yaml").read_text())["best_params"]["system.lo_power_w"]
     points = []
     for path in sorted(out.glob("*/results.json")):
