@@ -31,6 +31,7 @@ peak; ``tests/test_chain.py``).
 
 from __future__ import annotations
 
+import difflib
 import math
 from typing import Any, Iterable, Mapping
 
@@ -110,7 +111,8 @@ def build_receiver(cfg: Any, *, input_rate_hz: float, n: int, decimate: bool = T
     except (ValueError, TypeError, ImportError, AttributeError, HydraException) as err:
         if isinstance(err, ConfigError):
             raise
-        raise ConfigError(f"receiver.chain cannot be built for the {domain!r} chain: {type(err).__name__}: "
+        raise ConfigError(f"receiver.chain cannot be built (sim.fidelity = {cfg.sim.fidelity!r}, the chain after the "
+                          f"photodiode on its {domain} signal): {type(err).__name__}: "
                           f"{str(err).strip().splitlines()[0] if str(err).strip() else ''}") from err
     if getattr(rcv, "adc_bits", None) is not None:  # off: nothing is added (the chain is bitwise unchanged)
         receiver.add_adc(rcv.adc_bits, rcv.adc_full_scale_a,
@@ -236,7 +238,9 @@ class Receiver(nn.Module):
         for name, stage in (stages or {}).items():
             where = front if name in front else back if name in back else None
             if where is None:
-                raise ValueError(f"stages: {name!r} is not a stage of this chain: its stages are "
+                near = difflib.get_close_matches(name, [*front, *back], n=1)
+                raise ValueError(f"stages: {name!r} is not a stage of this chain"
+                                 + (f" (did you mean {near[0]!r}?)" if near else "") + ": its stages are "
                                  + ", ".join([*front, *back]))
             where[name] = stage
         self.custom_stages = tuple(stages or ())
