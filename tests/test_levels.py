@@ -145,6 +145,14 @@ def test_a_per_trial_range_outside_the_window_is_refused(short_cfg):
     assert sim.truth()[2].tolist() == [8, 8, 8]  # bin 9 of the DFT, the window starting at bin 1
 
 
+def test_a_float32_range_tensor_is_warned_of():
+    """600 km in float32 is held to 6 cm before the scene casts it to float64: silently, before."""
+    from torchladar.scene import Scene
+
+    with pytest.warns(UserWarning, match="range_m is a torch.float32 tensor: at 600001 m it holds ranges to 0.072 m"):
+        Scene(torch.tensor([600000.0, 600001.3]), 599990.0, 1e-9)
+
+
 @pytest.mark.parametrize("level", LEVELS + ["budget"])
 def test_every_level_same_keys_and_per_trial_scenes(short_cfg, level):
     cfg = short_cfg(f"sim.fidelity={level}", "sim.trials=3", "sim.pulses=2", "receiver.detector=iq")

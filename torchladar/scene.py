@@ -27,6 +27,7 @@ indexed as :meth:`Scene.each_target` lists the targets; target ``k`` of ``each_t
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import torch
@@ -57,6 +58,12 @@ class Scene:
         for k, v in self.params.items():
             if torch.any(v < 0) or not torch.all(torch.isfinite(v)):
                 raise ValueError(f"params[{k!r}] must be finite and >= 0, got {v.tolist()}")
+        if isinstance(self.range_m, torch.Tensor) and self.range_m.is_floating_point() \
+                and torch.finfo(self.range_m.dtype).bits < 64 and self.range_m.numel():
+            far = float(self.range_m.detach().abs().max())
+            step = far * torch.finfo(self.range_m.dtype).eps  # the tensor's spacing at its largest range
+            warnings.warn(f"range_m is a {self.range_m.dtype} tensor: at {far:.6g} m it holds ranges to {step:.2g} m "
+                          "before the simulator takes it as float64; pass a float64 tensor", stacklevel=3)
         ranges = torch.as_tensor(self.range_m, dtype=torch.float64)
         powers = torch.as_tensor(self.input_power_w, dtype=torch.float64)
         count = max(ranges.shape[1] if ranges.ndim == 2 else 1, powers.shape[1] if powers.ndim == 2 else 1)
