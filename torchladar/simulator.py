@@ -206,8 +206,9 @@ class Simulator:
         """Integrated range spectra ``(len(trials), K)`` (``(1, K)`` when noise-free) and taps.
 
         ``trials``: consecutive trials, ``range(a, b)`` within ``sim.trials``; ``want``: the names
-        of taps to return (the level's ``tap_names``; one name may be a string). ``pulses``: a range of each trial's pulses, or the first ``n`` (the run's random streams
-        do not depend on it, so ``pulses=1`` is a cheap snapshot of pulse 0); by default all of
+        of taps to return (the level's ``tap_names``; one name may be a string). ``pulses``: a range
+        of each trial's pulses, or the first ``n`` (the run's random streams do not depend on it,
+        so ``pulses=1`` is a cheap snapshot of pulse 0); by default all of
         the direction's pulses (``direction`` 1: up_down's down chirps, the odd pulses), in pulse
         chunks when one trial's pulses exceed ``sim.max_memory_gb`` (:meth:`chunking`),
         integrated as if at once. ``on_pulses(n)`` is called as each chunk of ``n`` pulses per

@@ -331,7 +331,8 @@ def range_error_m(tone, n_bin, snr_cells, bias, kt, level) -> tuple[torch.Tensor
     search accepts, ``3*cell/sqrt(12)``: the linearisation's ``1/sqrt(SNR)`` grows without bound below
     threshold, where a peak found there lies in them), with ``p_o`` (:func:`outlier_probability` of
     every cell's signal over noise, ``snr_cells``) a bin more than one from the peak wins and the
-    error is that bin's range offset, uniform over them. ``(None, None)`` when the estimator's spread cannot be propagated."""
+    error is that bin's range offset, uniform over them. ``(None, None)`` when the estimator's
+    spread cannot be propagated."""
     spread = linearised_std_m(tone, n_bin, level)
     if spread is None:
         return None, None
