@@ -39,6 +39,11 @@ from torchladar.constants import SPEED_OF_LIGHT_M_S
 SWEEPABLE = ("lo_power_w", "nep_w_rthz", "modulation_index")
 
 
+#: the spacing of a range tensor's values [m] beyond which a Scene warns that a narrower dtype than
+#: float64 has rounded them (float32 passes it from about 84 m; at 600 km it holds 6-7 cm)
+COARSE_RANGE_STEP_M = 1e-5
+
+
 @dataclass
 class Scene:
     """The targets of each trial. ``range_m``, ``input_power_w``: a float, ``(trials,)`` (one
@@ -60,10 +65,11 @@ class Scene:
                 raise ValueError(f"params[{k!r}] must be finite and >= 0, got {v.tolist()}")
         if isinstance(self.range_m, torch.Tensor) and self.range_m.is_floating_point() \
                 and torch.finfo(self.range_m.dtype).bits < 64 and self.range_m.numel():
-            far = float(self.range_m.detach().abs().max())
+            far = float(torch.nan_to_num(self.range_m.detach().abs(), nan=0.0, posinf=0.0).max())
             step = far * torch.finfo(self.range_m.dtype).eps  # the tensor's spacing at its largest range
-            warnings.warn(f"range_m is a {self.range_m.dtype} tensor: at {far:.6g} m it holds ranges to {step:.2g} m "
-                          "before the simulator takes it as float64; pass a float64 tensor", stacklevel=3)
+            if step > COARSE_RANGE_STEP_M:
+                warnings.warn(f"range_m is a {self.range_m.dtype} tensor: at {far:.6g} m it holds ranges to {step:.2g} "
+                              "m before the simulator takes it as float64; pass a float64 tensor", stacklevel=3)
         ranges = torch.as_tensor(self.range_m, dtype=torch.float64)
         powers = torch.as_tensor(self.input_power_w, dtype=torch.float64)
         count = max(ranges.shape[1] if ranges.ndim == 2 else 1, powers.shape[1] if powers.ndim == 2 else 1)
