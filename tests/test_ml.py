@@ -158,6 +158,8 @@ def test_epochs_and_batch_indices_are_whole_numbers():
             call()
     ds.set_epoch(torch.tensor(2))  # an integer tensor is a whole number
     assert ds.epoch == 2
+    with pytest.raises(TypeError, match=r"is an iterable dataset .* ds\.batch\(3, epoch\)"):
+        ds[3]  # PyTorch's bare "Subclasses of Dataset should implement __getitem__" before
 
 
 def test_writer_reader_round_trip(tmp_path):

@@ -49,6 +49,13 @@ class EpochDataset(IterableDataset):
         """The epoch that iterating the dataset draws (0 until :meth:`set_epoch`)."""
         return int(self._epoch)
 
+    #: the method that gives item ``i`` of an epoch (``batch``, ``image``): what ``ds[i]`` points to
+    item_method = "batch"
+
+    def __getitem__(self, index):
+        raise TypeError(f"{type(self).__name__} is an iterable dataset (iterate it, or hand it to a DataLoader): "
+                        f"item {index!r} of an epoch is ds.{self.item_method}({index!r}, epoch)")
+
     def set_epoch(self, epoch: int) -> None:
         """Draw ``epoch`` (an integer >= 0) from now on, in this process and in every DataLoader
         worker, persistent ones included: call it before each epoch's ``iter(loader)``."""

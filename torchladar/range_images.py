@@ -95,6 +95,8 @@ def beat_bin(cfg: Any, range_m: torch.Tensor, gate_m: float, first_bin: int) -> 
 class RangeImageDataset(EpochDataset):
     """Scans of random scenes, one image per item (see the module docstring)."""
 
+    item_method = "image"
+
     def __init__(self, cfg: Any, images: int = 64, seed: int = 0, input_format: str = "complex"):
         from torchladar.config import ConfigError
         from torchladar.experiments.scan import footprint_radius_m
