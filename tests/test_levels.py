@@ -146,11 +146,23 @@ def test_a_per_trial_range_outside_the_window_is_refused(short_cfg):
 
 
 def test_a_float32_range_tensor_is_warned_of():
-    """600 km in float32 is held to 6 cm before the scene casts it to float64: silently, before."""
+    """600 km in float32 is held to 6-7 cm before the scene casts it to float64: silently, before.
+    float64, and float32 where its spacing is below 10 um (10 m: 1e-6 m), pass without a word."""
+    import warnings
+
     from torchladar.scene import Scene
 
-    with pytest.warns(UserWarning, match="range_m is a torch.float32 tensor: at 600001 m it holds ranges to 0.072 m"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         Scene(torch.tensor([600000.0, 600001.3]), 599990.0, 1e-9)
+        far = [str(w.message) for w in caught]
+        caught.clear()
+        Scene(torch.tensor([600000.0, 600001.3], dtype=torch.float64), 599990.0, 1e-9)
+        Scene(torch.tensor([10.0, 11.0]), 1.0, 1e-9)
+        quiet = [str(w.message) for w in caught]
+    assert far == ["range_m is a torch.float32 tensor: at 600001 m it holds ranges to 0.072 m before the simulator "
+                   "takes it as float64; pass a float64 tensor"]
+    assert quiet == []
 
 
 @pytest.mark.parametrize("level", LEVELS + ["budget"])
