@@ -135,3 +135,12 @@ def test_the_closed_forms_range_error_at_threshold_is_the_beat_levels(cfg, power
     tolerance = 3 / (2 * outliers) ** 0.5
     assert abs(budget["range_rmse_m"] / beat["range_rmse_m"] - 1) < tolerance, (budget["range_rmse_m"],
                                                                                 beat["range_rmse_m"], tolerance)
+
+
+def test_the_closed_forms_range_error_without_noise_is_its_bias(cfg):
+    """No receiver noise: every cell's SNR is infinite, so the outlier share must come from the peak
+    search on the tone itself (it read every cell as a rival and gave 64 m)."""
+    res = Simulator.from_config(cfg("sim.fidelity=budget", "receiver.detector=iq", "sim.thermal_noise=false",
+                                    "sim.shot_noise=false")).run(progress=False).results
+    assert res["range_rmse_m"] == pytest.approx(abs(res["range_bias_m"]), rel=1e-12)
+    assert res["range_rmse_m"] < 0.01

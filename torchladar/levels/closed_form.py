@@ -89,14 +89,14 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     rmse, spread = range_error_m(tone, n_raw, snr_cells, bias, kt, level)
     eta = threshold_factor(su)
     if looks > 1:
-        pd = detection_of_modes(p / gain, n_bin, kt, steady, diffuse, cfg.receiver.detection_pfa, looks)
+        pd = detection_of_modes(over_noise(p / gain, n_bin), kt, steady, diffuse, cfg.receiver.detection_pfa, looks)
     elif imp.target in ("speckle", "mixture") and not level.envelope:
         k = 0.0 if imp.target == "speckle" else imp.rician_k
         steady = snr_bin * (k / (k + 1.0)) / gain  # the glint part's power over N_bin
         v = 1.0 + (snr_bin - snr_bin * (k / (k + 1.0)) / gain)  # noise + the speckle part, over N_bin
         pd = marcum_q1(torch.sqrt(2 * steady / v), torch.sqrt(2 * eta / v))
     else:
-        pd = detection_within_one_bin(p, n_bin, kt, eta)
+        pd = detection_within_one_bin(snr_cells, kt, eta)
     db = finite_db(snr)
     return {
         "signal_power": S, "noise_power": N, "output_snr": snr, "output_snr_db": db,
@@ -191,18 +191,16 @@ def adc_noise_per_bin(level, tone: torch.Tensor, n_bin: torch.Tensor) -> torch.T
     return torch.full_like(n_bin.to(torch.float64), parts * q**2 / (12 * n_adc))
 
 
-def detection_within_one_bin(p: torch.Tensor, n_bin: torch.Tensor, kt: torch.Tensor, eta: float) -> torch.Tensor:
+def detection_within_one_bin(snr_cells: torch.Tensor, kt: torch.Tensor, eta: float) -> torch.Tensor:
     """Pd of the simulated detector's rule (:func:`~torchladar.estimation.detect`): a bin within one
     of the true beat's exceeds ``eta`` times the noise level. The three cells' noise is
     independent (white noise, rectangular window), so ``Pd = 1 - prod_j (1 - Q1(sqrt(2*s_j), sqrt(2*eta)))``
-    with ``s_j`` each cell's tone power over ``N_bin`` (the rule's other condition, that no far
-    noise bin is stronger, is left out: it matters only near ``Pd ~ K*Pfa``)."""
-    K = p.shape[-1]
-    miss = torch.ones(p.shape[0], dtype=torch.float64)
-    safe = torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin))
+    with ``s_j`` each cell's tone power over ``N_bin`` (``snr_cells``, :func:`over_noise`; the rule's
+    other condition, that no far noise bin is stronger, is left out: it matters only near ``Pd ~ K*Pfa``)."""
+    K = snr_cells.shape[-1]
+    miss = torch.ones(snr_cells.shape[0], dtype=torch.float64)
     for j in (-1, 0, 1):
-        cell = (kt + j).clamp(0, K - 1)
-        snr = torch.where(n_bin > 0, p.gather(-1, cell).squeeze(-1) / safe, torch.full_like(n_bin, 1e6))
+        snr = snr_cells.gather(-1, (kt + j).clamp(0, K - 1)).squeeze(-1)
         miss = miss * (1 - marcum_q1(torch.sqrt(2 * snr.clamp_max(1e6)), math.sqrt(2 * eta)))
     return 1 - miss
 
@@ -214,7 +212,7 @@ def _modes_gain(imp, looks: int, pulses: int) -> tuple[float, float, float]:
     return (steady + looks * diffuse) / looks, steady, diffuse
 
 
-def detection_of_modes(tone_power: torch.Tensor, n_bin: torch.Tensor, kt: torch.Tensor, steady: float, diffuse: float,
+def detection_of_modes(snr_cells: torch.Tensor, kt: torch.Tensor, steady: float, diffuse: float,
                        pfa: float, looks: int, points: int = 2001) -> torch.Tensor:
     """Pd of M modes combined in power, per scene row (docs/physics.md, section 9): the simulated rule,
     a cell within one of the true beat's whose mean of the M modes' powers exceeds the Gamma(M)
@@ -224,7 +222,7 @@ def detection_of_modes(tone_power: torch.Tensor, n_bin: torch.Tensor, kt: torch.
     ``sqrt(steady)`` plus speckle of power ``diffuse`` in every mode, :func:`~torchladar.impairments.mode_signal_parts`),
     and cell ``j`` holds ``c_m*t_j`` plus independent noise. Given ``W = sum_m |c_m|**2``, distributed as
     ``(diffuse/2)*chi2'(2M, 2*steady/diffuse)`` (a constant for a steady target), each cell's
-    ``2*sum_m |Y_m|**2/N_bin`` is ``chi2'(2M, 2*W*s_j)`` (``s_j = |t_j|**2/N_bin``) and the cells are
+    ``2*sum_m |Y_m|**2/N_bin`` is ``chi2'(2M, 2*W*s_j)`` (``s_j = |t_j|**2/N_bin``, ``snr_cells``) and the cells are
     independent, so ``Pd = 1 - E_W[prod_j F(2*M*eta; 2M, 2*W*s_j)]``, ``F`` the non-central chi-square
     CDF (``scipy.stats.ncx2``), ``E_W`` on ``points`` midpoint quantiles of ``W``. At bin centre
     (``s_{+-1} = 0``) it is :func:`~torchladar.impairments.pd_looks`."""
@@ -232,7 +230,7 @@ def detection_of_modes(tone_power: torch.Tensor, n_bin: torch.Tensor, kt: torch.
 
     from torchladar.impairments import noncoherent_threshold_factor  # noqa: PLC0415
 
-    K, dof = tone_power.shape[-1], 2 * looks
+    K, dof = snr_cells.shape[-1], 2 * looks
     x = 2 * looks * noncoherent_threshold_factor(pfa, looks)
     u = (torch.arange(points, dtype=torch.float64) + 0.5) / points
     if diffuse > 0:
@@ -240,11 +238,9 @@ def detection_of_modes(tone_power: torch.Tensor, n_bin: torch.Tensor, kt: torch.
         w = torch.as_tensor(q, dtype=torch.float64) * (diffuse / 2)
     else:
         w = torch.full((1,), float(steady), dtype=torch.float64)
-    safe = torch.where(n_bin > 0, n_bin, torch.ones_like(n_bin))
-    miss = torch.ones((tone_power.shape[0], w.numel()), dtype=torch.float64)
+    miss = torch.ones((snr_cells.shape[0], w.numel()), dtype=torch.float64)
     for j in (-1, 0, 1):
-        snr = tone_power.gather(-1, (kt + j).clamp(0, K - 1)).squeeze(-1) / safe
-        snr = torch.where(n_bin > 0, snr, torch.full_like(snr, 1e6)).clamp_max(1e6)
+        snr = snr_cells.gather(-1, (kt + j).clamp(0, K - 1)).squeeze(-1).clamp_max(1e6)
         nc = (2 * snr.reshape(-1, 1) * w.reshape(1, -1)).clamp_min(1e-300)
         miss = miss * torch.as_tensor(ncx2.cdf(x, dof, nc.numpy()), dtype=torch.float64)
     return (1 - miss.mean(-1)).clamp(0.0, 1.0)
@@ -255,7 +251,7 @@ def detection_of_modes(tone_power: torch.Tensor, n_bin: torch.Tensor, kt: torch.
 OUTLIER_SIDELOBE_CELLS = 8
 
 
-def outlier_probability(snr_cells: torch.Tensor, kt: torch.Tensor, points: int = 20001) -> torch.Tensor:
+def outlier_probability(snr_cells: torch.Tensor, kt: torch.Tensor, points: int = 4001) -> torch.Tensor:
     """The probability that the peak search's strongest cell lies more than one bin from the
     target's, ``kt``: the threshold effect of a search over the range window. Each cell's power over
     its noise is Rician, ``f(x) = exp(-(x + s))*I0(2*sqrt(s*x))`` with ``s`` its own signal over noise
@@ -264,7 +260,9 @@ def outlier_probability(snr_cells: torch.Tensor, kt: torch.Tensor, points: int =
     :data:`OUTLIER_SIDELOBE_CELLS` strongest far ones' sidelobes. ``1 - int h(x) dg(x)``, with ``g``
     the near cells' joint CDF (the largest of them below x) and ``h`` the far cells'; CDFs by the
     cumulative trapezoid of the densities on ``points`` abscissae, each normalised to end at 1 (its
-    quadrature error, ~1e-5, would otherwise read as an outlier probability), rows in blocks (memory)."""
+    quadrature error, ~1e-5, would otherwise read as an outlier probability), rows in blocks (memory).
+    4001 abscissae give the budget's RMSE of 20001 to five digits on the threshold scenes it was
+    checked on (the default I/Q scene, -80 to -104 dBm), in a fifth of the time."""
     s = torch.as_tensor(snr_cells, dtype=torch.float64).clamp(0, 1e6)
     s = s.reshape(1, -1) if s.dim() == 1 else s
     rows, K = s.shape
@@ -346,5 +344,9 @@ def range_error_m(tone, n_bin, snr_cells, bias, kt, level) -> tuple[torch.Tensor
     far = ((torch.arange(K).unsqueeze(0) - kt).abs() > 1).to(torch.float64)
     outlier_ms = ((r_axis - truth) ** 2 * far).sum(-1) / far.sum(-1)
     p_o = outlier_probability(snr_cells, kt)
+    noise_free = (n_bin.reshape(-1) == 0).expand(p_o.shape[0])  # every cell's SNR infinite: no order to weigh
+    if bool(noise_free.any()):  # the peak search finds the strongest cell itself: an outlier or not
+        off = ((tone.abs().argmax(-1) - kt.reshape(-1)).abs() > 1).to(torch.float64).expand(p_o.shape[0])
+        p_o = torch.where(noise_free, off, p_o)
     rmse = torch.sqrt((1 - p_o) * (bias**2 + spread**2) + p_o * outlier_ms)
     return rmse, spread
