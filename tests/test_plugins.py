@@ -83,7 +83,7 @@ def test_a_plugged_in_estimator_is_used(short_cfg):
 
 @pytest.mark.parametrize("override, message", [
     ("+receiver.chain.stages.detectr._target_=test_plugins.SameDetector",
-     r"sim.fidelity = .passband., .*not a stage of this chain \(did you mean .detector.\?\)"),
+     r"sim.fidelity = .passband., .*not a stage of this chain: its stages are .*; did you mean .detector.\?"),
     ("+receiver.chain.stages.detector._target_=test_plugins.NoSuchClass", "receiver.chain cannot be built"),
     ("receiver.estimator=nearest", "receiver.estimator"),
     ("receiver.estimator={_target_:test_plugins.NoSuchEstimator}", "receiver.estimator"),

@@ -31,7 +31,6 @@ peak; ``tests/test_chain.py``).
 
 from __future__ import annotations
 
-import difflib
 import math
 from typing import Any, Iterable, Mapping
 
@@ -238,10 +237,10 @@ class Receiver(nn.Module):
         for name, stage in (stages or {}).items():
             where = front if name in front else back if name in back else None
             if where is None:
-                near = difflib.get_close_matches(name, [*front, *back], n=1)
-                raise ValueError(f"stages: {name!r} is not a stage of this chain"
-                                 + (f" (did you mean {near[0]!r}?)" if near else "") + ": its stages are "
-                                 + ", ".join([*front, *back]))
+                from torchladar.validation import _one_of  # noqa: PLC0415 - validation imports this module
+
+                raise ValueError(f"stages: {name!r} is not a stage of this chain: "
+                                 + _one_of(name, [*front, *back], "its stages are"))
             where[name] = stage
         self.custom_stages = tuple(stages or ())
         self.front = nn.ModuleDict(front)

@@ -1418,9 +1418,8 @@ def check_overrides(argv: list[str]) -> None:
         sweep = ("," in value and not listed) or "(" in value
         if "." not in key:
             if key not in groups and not own_configs:  # a misspelt group: Hydra's own message asks to append it
-                hint = difflib.get_close_matches(key, list(groups), n=1)
-                raise ConfigError(f"{key} = {value!r} is invalid: unknown key or config group (the groups are "
-                                  f"{', '.join(groups)})" + (f"; did you mean {hint[0]!r}?" if hint else ""))
+                raise ConfigError(f"{key} = {value!r} is invalid: "
+                                  + _one_of(key, groups, "unknown key or config group (the groups are", ")"))
             if key in groups and not own_configs and not sweep and value not in group_options(key) + ["schema"]:
                 hint = difflib.get_close_matches(value, group_options(key), n=1)
                 raise ConfigError(f"{key} = {value!r} is invalid: the options are {', '.join(group_options(key))}"
