@@ -316,10 +316,16 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
     if level in LEVELS_WITH_EXACT_MEAN and (exact_mean_on(cfg, powers_w, per_trial) if exact_mean is None
                                             else exact_mean):
         return None  # the mean from the exact chain: no strength limit (torchladar/levels/exact_mean.py)
+    window = getattr(cfg.receiver, "window", "rect")
     for p in powers_w:
         snr = expected_output_snr_db(cfg, p)
         if snr == math.inf:  # no noise: no floor to hide what the level leaves out, at any strength
             return noise_free_reason(cfg, level, p)
+        if level == "budget" and window not in (None, "rect") and snr < WINDOWED_BUDGET_MIN_SNR_DB:
+            return (f"a range window (receiver.window = {window!r}) at an expected output SNR of {snr:.1f} dB: the "
+                    "closed form's detection probability and outliers take the bins' noise as independent, which "
+                    f"the window correlates (verified from {WINDOWED_BUDGET_MIN_SNR_DB:g} dB up, where neither "
+                    "matters; its output SNR holds at any strength); use beat")
         if snr > VERIFIED_SNR_DB[level]:
             return (f"a strong return (expected output SNR {snr:.0f} dB): {level} is verified against passband up "
                     f"to {VERIFIED_SNR_DB[level]:.0f} dB")
@@ -334,14 +340,6 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
     impairments = getattr(cfg, "impairments", None)
     if level == "budget" and impairments is not None and impairments.target in ("speckle", "mixture"):
         return "a fading target: the closed form's range error assumes a steady tone"
-    window = getattr(cfg.receiver, "window", "rect")
-    if level == "budget" and window not in (None, "rect"):
-        snr = min(expected_output_snr_db(cfg, p) for p in powers_w)
-        if snr < WINDOWED_BUDGET_MIN_SNR_DB:
-            return (f"a range window (receiver.window = {window!r}) at an expected output SNR of {snr:.1f} dB: the "
-                    "closed form's detection probability and outliers take the bins' noise as independent, which "
-                    f"the window correlates (verified from {WINDOWED_BUDGET_MIN_SNR_DB:g} dB up, where neither "
-                    "matters; its output SNR holds at any strength); use beat")
     return None
 
 
