@@ -18,6 +18,7 @@ Groups (``torchladar/conf/<group>/<option>.yaml``):
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import typing
 from dataclasses import dataclass, field
@@ -381,6 +382,13 @@ def register_configs() -> None:
 
 class ConfigError(ValueError):
     """A configuration value is out of range or inconsistent; the message names the key."""
+
+
+def one_of(value: Any, options: Any, lead: str = "must be one of", tail: str = "") -> str:
+    """``must be one of a, b, c`` (then ``tail``), with the nearest option to a misspelt ``value``."""
+    options = [str(o) for o in options]
+    hint = difflib.get_close_matches(value, options, n=1) if isinstance(value, str) else []
+    return f"{lead} {', '.join(options)}{tail}" + (f"; did you mean {hint[0]!r}?" if hint else "")
 
 
 def doppler_cfar(cfg: Any) -> bool:

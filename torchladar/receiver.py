@@ -237,10 +237,10 @@ class Receiver(nn.Module):
         for name, stage in (stages or {}).items():
             where = front if name in front else back if name in back else None
             if where is None:
-                from torchladar.validation import _one_of  # noqa: PLC0415 - validation imports this module
+                from torchladar.config import one_of  # noqa: PLC0415 - as build_receiver imports config
 
                 raise ValueError(f"stages: {name!r} is not a stage of this chain: "
-                                 + _one_of(name, [*front, *back], "its stages are"))
+                                 + one_of(name, [*front, *back], "its stages are"))
             where[name] = stage
         self.custom_stages = tuple(stages or ())
         self.front = nn.ModuleDict(front)

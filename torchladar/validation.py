@@ -19,7 +19,7 @@ from typing import Any, get_type_hints
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchladar.config import Config, ConfigError, custom_stages, doppler_cfar
+from torchladar.config import Config, ConfigError, custom_stages, doppler_cfar, one_of
 from torchladar.constants import SPEED_OF_LIGHT_M_S
 from torchladar.estimation import ESTIMATORS, resolve_estimator
 from torchladar.objective import check_keys as check_objective_keys
@@ -33,13 +33,6 @@ __all__ = ["ConfigError", "validate", "validate_run", "check_memory"]
 def _check(ok: bool, key: str, value: Any, allowed: str) -> None:
     if not ok:
         raise ConfigError(f"{key} = {value!r} is invalid: {allowed}")
-
-
-def _one_of(value: Any, options: Any, lead: str = "must be one of", tail: str = "") -> str:
-    """``must be one of a, b, c`` (then ``tail``), with the nearest option to a misspelt ``value``."""
-    options = [str(o) for o in options]
-    hint = difflib.get_close_matches(value, options, n=1) if isinstance(value, str) else []
-    return f"{lead} {', '.join(options)}{tail}" + (f"; did you mean {hint[0]!r}?" if hint else "")
 
 
 def _positive(cfg: Any, prefix: str, *names: str) -> None:
@@ -64,7 +57,7 @@ def _fraction(cfg: Any, prefix: str, *names: str) -> None:
 
 def _choice(cfg: Any, prefix: str, name: str, options: tuple[str, ...]) -> None:
     v = getattr(cfg, name)
-    _check(v in options, f"{prefix}.{name}", v, _one_of(v, options))
+    _check(v in options, f"{prefix}.{name}", v, one_of(v, options))
 
 
 #: the LO RIN ``system.lo_rin_db_hz`` accepts [dB/Hz]: from far below any laser's to a noisy diode's
@@ -385,7 +378,7 @@ def _target_motion(target: Any, key: str) -> None:
            and abs(v) < SPEED_OF_LIGHT_M_S / 100, f"{key}.velocity_m_s", v,
            "must be a finite line-of-sight velocity [m/s], |v| < c/100 (positive away from the transceiver)")
     m = getattr(target, "model", "none")
-    _check(m in TARGET_MODELS, f"{key}.model", m, _one_of(m, TARGET_MODELS))
+    _check(m in TARGET_MODELS, f"{key}.model", m, one_of(m, TARGET_MODELS))
 
 
 #: the largest aperture radius over range for the link equation's power: its Lambertian fraction
@@ -641,7 +634,7 @@ def validate_cfar(c: Any, window_bins: int | None = None) -> None:
     bins) that the window holds the training and guard cells."""
     from torchladar.cfar import METHODS  # noqa: PLC0415
 
-    _check(c.method in METHODS, "receiver.cfar.method", c.method, _one_of(c.method, METHODS))
+    _check(c.method in METHODS, "receiver.cfar.method", c.method, one_of(c.method, METHODS))
     _check(isinstance(c.pfa, (int, float)) and 0 < c.pfa < 1, "receiver.cfar.pfa", c.pfa, "must be in (0, 1)")
     _check(isinstance(c.train, int) and c.train >= 1, "receiver.cfar.train", c.train, "must be an integer >= 1")
     _check(isinstance(c.guard, int) and c.guard >= 0, "receiver.cfar.guard", c.guard, "must be an integer >= 0")
@@ -676,7 +669,7 @@ def _check_estimator(est: Any) -> None:
     Hydra instantiates to a callable."""
     if isinstance(est, str):
         _check(est in ESTIMATORS, "receiver.estimator", est,
-               _one_of(est, ESTIMATORS, tail=", or a {_target_: ...} node of your own estimator"))
+               one_of(est, ESTIMATORS, tail=", or a {_target_: ...} node of your own estimator"))
         return
     target = est.get("_target_") if hasattr(est, "get") else None
     _check(isinstance(target, str), "receiver.estimator", est,
@@ -742,7 +735,7 @@ def validate_sim(m: Any, s: Any) -> None:
     from torchladar.receiver import TAP_NAMES  # noqa: PLC0415
 
     for t in m.taps:
-        _check(t in TAP_NAMES, "sim.taps", t, _one_of(t, TAP_NAMES, "each tap must be one of"))
+        _check(t in TAP_NAMES, "sim.taps", t, one_of(t, TAP_NAMES, "each tap must be one of"))
     if s is not None:
         validate_sample_rates(m, s)
 
@@ -854,7 +847,7 @@ def validate_experiment(e: Any) -> None:
     for r in e.receivers:
         _check(r in ("envelope", "iq"), "experiment.receivers", r, "each must be envelope or iq")
     for est in e.estimators:
-        _check(est in ESTIMATORS, "experiment.estimators", est, _one_of(est, ESTIMATORS, "each must be one of"))
+        _check(est in ESTIMATORS, "experiment.estimators", est, one_of(est, ESTIMATORS, "each must be one of"))
     _check(0 < e.pd_target < 1, "experiment.pd_target", e.pd_target, "must be in (0, 1)")
     _check(isinstance(e.trials_per_point, int) and e.trials_per_point >= 1, "experiment.trials_per_point",
            e.trials_per_point, "must be an integer >= 1")
@@ -1419,7 +1412,7 @@ def check_overrides(argv: list[str]) -> None:
         if "." not in key:
             if key not in groups and not own_configs:  # a misspelt group: Hydra's own message asks to append it
                 raise ConfigError(f"{key} = {value!r} is invalid: "
-                                  + _one_of(key, groups, "unknown key or config group (the groups are", ")"))
+                                  + one_of(key, groups, "unknown key or config group (the groups are", ")"))
             if key in groups and not own_configs and not sweep and value not in group_options(key) + ["schema"]:
                 hint = difflib.get_close_matches(value, group_options(key), n=1)
                 raise ConfigError(f"{key} = {value!r} is invalid: the options are {', '.join(group_options(key))}"
