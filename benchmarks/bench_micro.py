@@ -9,9 +9,9 @@
 3. unit phasors of a 50 000-sample float64 pulse: ``torch.polar`` and ``exp(1j*phi)`` against
    ``waveform.phasor`` (vectorised ``cos + j*sin``);
 4. the Rician mean's ``L_1/2(-u)`` on a 50 000-sample pulse below threshold (u < 2e-3, the thesis's
-   scene): ``i0e``/``i1e`` against ``levels.rician.laguerre_half`` (its power series there);
+   scene): ``i0e``/``i1e`` against ``levels.rician_statistics.laguerre_half`` (its power series there);
 5. the Rician mean's ``|s|**2`` from a 50 000-sample complex128 envelope: ``abs()**2`` against
-   ``re**2 + im**2`` (``levels.rician.rician_mean_of_power``).
+   ``re**2 + im**2`` (``levels.rician_statistics.rician_mean_of_power``).
 
 Medians of 5 runs, one process, so the ratios compare like with like; writes
 ``benchmarks/results/micro.json``.
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import torch
 
-from torchladar.levels.rician import laguerre_half
+from torchladar.levels.rician_statistics import laguerre_half
 from torchladar.rng import trial_seed, trial_seeds
 from torchladar.waveform import phasor
 

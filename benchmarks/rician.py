@@ -114,6 +114,7 @@ def accuracy(quick: bool) -> list[dict]:
         fast = statistics(out)
         row = {"scene": name, "overrides": overrides, "pulses": pulses, "passband": ref, "rician": fast,
                "pilot_noise_error_db": out.results["validity"].get("pilot_noise_error_db"),
+               "noise_profile": out.results["validity"].get("noise_profile"),
                "seconds": {"passband": t_ref, "rician": t_fast}, **compare(ref, fast)}
         rows.append(row)
         print(f"{name:<40} SNR {fmt(ref['snr_db'])} vs {fmt(fast['snr_db'])}  Pd {ref['pd']:.3f} vs {fast['pd']:.3f}  "
@@ -184,6 +185,46 @@ def noise_profile_check() -> list[dict]:
     return rows
 
 
+#: the signal x noise check's pulse lengths and pilots (about 0.015 dB of Monte Carlo error each)
+SIGNAL_PROFILE_PULSES = (("40 us", [], 200), (PROFILE_PULSES[1][0], PROFILE_PULSES[1][1], 800),
+                         (PROFILE_PULSES[2][0], PROFILE_PULSES[2][1], 2000))
+
+
+def signal_noise_check(quick: bool) -> list[dict]:
+    """The closed form with the signal x noise products (the default profile above CNR -27 dB)
+    against a long pilot of the baseband chain, photodiode CNR -20 to +19 dB at three pulse lengths:
+    the mean noise level's ratio, its worst eighth of the pulse, the noise-only form's ratio, and the
+    closed form's time (best of 3, one torch thread)."""
+    from torchladar.levels.common import scene_cnr_db
+
+    torch.set_num_threads(1)
+    rows = []
+    for length, overrides, pulses in SIGNAL_PROFILE_PULSES[:1] if quick else SIGNAL_PROFILE_PULSES:
+        for power in (-84, -72, -59) if quick else (-84, -78, -72, -66, -59, -50, -45):
+            cfg = configure(overrides + [f"scene.input_power_dbm={power}", f"sim.pilot_pulses={pulses}"], "rician", 2, 1)
+            with torch.no_grad():
+                level = Simulator.from_config(cfg).level
+                scene = level.setup.scene
+                pilot = level.pilot_profile(scene)
+                seconds = []
+                for _ in range(3):
+                    begin = time.perf_counter()
+                    closed = level.signal_noise_profile(scene)
+                    seconds.append(time.perf_counter() - begin)
+                noise_only = level.noise_only_profile()
+            eighths = [float(c.mean() / p.mean()) for c, p in zip(closed.chunk(8), pilot.chunk(8))]
+            rows.append({"pulse_length": length, "input_power_dbm": power, "pilot_pulses": pulses,
+                         "cnr_db": scene_cnr_db(cfg, float(dbm_to_watts(power))), "controlled": level.controlled,
+                         "closed_over_pilot": float(closed.mean() / pilot.mean()), "pilot_error_db": level.pilot_error_db,
+                         "worst_eighth": max(eighths, key=lambda r: abs(r - 1)),
+                         "noise_only_over_pilot": float(noise_only.mean() / pilot.mean()), "seconds": min(seconds)})
+            r = rows[-1]
+            print(f"{length}, {power} dBm, CNR {r['cnr_db']:.1f} dB: closed form / pilot {r['closed_over_pilot']:.4f} "
+                  f"(pilot {r['pilot_error_db']:.3f} dB; worst eighth {r['worst_eighth']:.3f}), noise-only / pilot "
+                  f"{r['noise_only_over_pilot']:.4f}, {r['seconds'] * 1e3:.1f} ms", flush=True)
+    return rows
+
+
 def gaussianity(quick: bool) -> list[dict]:
     rows = []
     trials = 600 if quick else 4096
@@ -249,7 +290,7 @@ def time_case(baseline_cfg, overrides: list[str], trials: int, pulses: int) -> d
         best["numpy"] = min(best["numpy"], run_baseline(baseline_cfg, trials=1, pulses=2, seed=rep)[1] / 2)
         for start in ("cold", "warm"):
             scene_cache.clear()
-            if start == "warm":  # the scene's values kept by a run of another seed (the pilot is per seed)
+            if start == "warm":  # the scene's values kept by a run of another seed
                 run(overrides, "rician", trials, pulses, seed=100 + rep)
             cfg = configure(overrides, "rician", trials, pulses, seed=rep)  # composing the config is not timed
             begin = time.perf_counter()
@@ -292,9 +333,9 @@ def ensemble_for_speedup(small: dict, large: dict, target: float = TARGET_SPEEDU
     return out
 
 
-#: the speed scenes: the noise profile in closed form (the thesis's scene) and from the pilot
-SPEED_SCENES = (("default scene (closed-form noise profile)", []),
-                ("-72 dBm (noise profile from the pilot)", ["scene.input_power_dbm=-72"]))
+#: the speed scenes: the noise-only closed form (the thesis's scene) and the one with signal x noise
+SPEED_SCENES = (("default scene (noise-only closed form)", []),
+                ("-72 dBm (closed form with signal x noise)", ["scene.input_power_dbm=-72"]))
 
 
 MODEL = """## The model
@@ -322,19 +363,20 @@ zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws
     `C[m] = (sigma^2/pi^2)*(pi/4)*[2F1(-1/2, -1/2; 1; |rho[m]|^2) - 1]`, with `rho` the envelope's
     correlation coefficient from the front end's `|H|^2` (Middleton; Davenport & Root), evaluated by
     complete elliptic integrals.
-  * Above it the rectifier's signal x noise products add to it, as bivariate Rician integrals. There
-    the profile is measured instead, by a pilot of the exact baseband chain from a random stream of
-    its own, smoothed over 2 % of the pulse. Its squared window noise at the beat rate holds the
-    window's 2K real degrees of freedom on `n_beat = 2K + 2` samples, so it is scaled by `n_beat/(2K)`
-    to give the draws the chain's noise per bin.
-  * Up to CNR -10 dB the pilot runs the same noise without the signal alongside, as a control
-    variate: it measures only the signal x noise excess over the closed form, whose spread from pulse
-    to pulse is far smaller (the first table below: the variance falls 3 to 100 times).
-  * The pilot is sized for a 0.1 dB Monte Carlo error of the noise level (three of them make the
-    0.3 dB target), the controlled one from its own spread after 8 pulse pairs; each run reports the
-    error (`simulation.validity.pilot_noise_error_db`).
-  * Against the plain pilot (the first table below), the closed form falls short by the signal x
-    noise share, about `1.3 % * 10^((CNR + 20.2)/10)`: 0.33 % at the switch.
+  * Above it the rectifier's signal x noise products add to it. Their covariance is the complex
+    Mehler expansion of `Cov(|s + n1|, |s + n2|)` in the noise's correlation coefficient, whose
+    coefficients are the derivatives of the Rician mean (`torchladar/levels/rician_statistics.py`);
+    each term is a modulated stationary process whose local spectrum at the reference's instantaneous
+    frequency the dechirp keeps. Orders up to 4 term by term, the rest by the sum rule
+    `Var|x| = |s|^2 + sigma^2 - E|x|^2`. It is computed once per scene, without a random number.
+  * The first table below checks the noise-only form against a pilot of the exact baseband chain
+    (from a random stream of its own; `sim.pilot_pulses=P` runs one instead of the closed form), the
+    second the form with the signal x noise products. The pilot's squared window noise at the beat
+    rate holds the window's 2K real degrees of freedom on `n_beat = 2K + 2` samples, so it is scaled by
+    `n_beat/(2K)`, and up to CNR -10 dB it runs the same noise without the signal alongside, as a
+    control variate on the noise-only form (the variance of its estimate falls 3 to 100 times).
+  * Against the plain pilot, the noise-only form falls short by the signal x noise share, about
+    `1.3 % * 10^((CNR + 20.2)/10)`: 0.33 % at the switch.
 * **What it shares with the baseband level**: the ideal envelope detector. It leaves out the
   rectifier's harmonics and their aliasing, which the benchmark below finds below Monte Carlo
   error against passband.
@@ -382,12 +424,14 @@ def markdown(result: dict) -> str:
                f"{r['plain_over_closed_form']:.4f} | {r['plain_error_db']:.3f} dB | {r['profile_correlation']:.3f} | "
                f"{r['controlled_over_closed_form']:.4f} | {r['controlled_error_db']:.3f} dB | "
                f"{r['variance_reduction']:.1f} |" for r in result["noise_profile"]], "",
+             *signal_noise_lines(result.get("signal_noise")),
              "## Accuracy against passband", "",
              "rician draws 2048 trials, passband 160 (1 pulse) or 48 (4 or 10 pulses), other seeds. Targets: "
              "output SNR within max(0.3 dB, 2 sigma) (linear SNR within 2 sigma where one run has no measurable "
              "signal), Pd within 2 sigma, range RMSE within max(10 %, 2 sigma). sigma: the two runs' Monte Carlo "
              "standard errors combined.", "",
-             "| scene | pulses | passband SNR [dB] | rician SNR [dB] | error | Pd passband / rician | RMSE ratio | pilot error [dB] | targets met |",
+             "| scene | pulses | passband SNR [dB] | rician SNR [dB] | error | Pd passband / rician | RMSE ratio | "
+             "noise profile | targets met |",
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     for r in result["accuracy"]:
         ref, fast = r["passband"], r["rician"]
@@ -397,7 +441,7 @@ def markdown(result: dict) -> str:
             "no: " + ", ".join(k for k in ("snr", "pd", "rmse") if not r[f"{k}_ok"])
         lines.append(f"| {r['scene']} | {r['pulses']} | {fmt(ref['snr_db'])} | {fmt(fast['snr_db'])} | {err} | "
                      f"{ref['pd']:.3f} / {fast['pd']:.3f} | {r['rmse_ratio']:.3f} +- {r['rmse_ratio_sigma']:.3f} | "
-                     f"{r['pilot_noise_error_db'] or 0:.3f} | {ok} |")
+                     f"{r.get('noise_profile') or 'pilot'} | {ok} |")
     met = sum(r["snr_ok"] and r["pd_ok"] and r["rmse_ok"] for r in result["accuracy"])
     lines += ["", f"All three targets met in {met} of {len(result['accuracy'])} scenes.", "",
               "## Gaussianity: false alarms at the design Pfa", "",
@@ -408,6 +452,23 @@ def markdown(result: dict) -> str:
                      f"{r['pfa_1e-06']:.2e} |")
     lines += ["", *speed_lines(result["speed"])]
     return "\n".join(lines) + "\n"
+
+
+def signal_noise_lines(rows: list[dict] | None) -> list[str]:
+    """The signal x noise closed form's table (:func:`signal_noise_check`)."""
+    if not rows:
+        return []
+    return ["## The closed form with the signal x noise products against the pilot", "",
+            "The default noise profile above photodiode CNR -27 dB (`signal_noise_check`): its mean level over a "
+            "long pilot's (200, 800 and 2000 baseband pulses for 40, 10 and 4 us; with the control variate below "
+            "CNR -10 dB), the eighth of the pulse where the two differ most, the noise-only form's level over the "
+            "pilot's (what the signal x noise products add), and the closed form's time (best of 3, one torch "
+            "thread).", "",
+            "| pulse | input power | CNR | closed form / pilot | pilot's error | worst eighth | noise-only / pilot | "
+            "time |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+            *[f"| {r['pulse_length']} | {r['input_power_dbm']} dBm | {r['cnr_db']:.1f} dB | {r['closed_over_pilot']:.4f} | "
+              f"{r['pilot_error_db']:.3f} dB | {r['worst_eighth']:.3f} | {r['noise_only_over_pilot']:.4f} | "
+              f"{r['seconds'] * 1e3:.1f} ms |" for r in rows], ""]
 
 
 def speed_lines(rows: list[dict]) -> list[str]:
@@ -432,7 +493,7 @@ def speed_lines(rows: list[dict]) -> list[str]:
                      f"{r['warm_per_pulse_s'] * 1e6:.1f} us | {r['warm_speedup']:.0f}x | "
                      f"{r['numpy_per_pulse_s'] * 1e3:.1f} ms |")
     lines = ["## Speed (one torch thread)", "",
-             "The whole run (building the simulator and the level, the pilot included; composing the config "
+             "The whole run (building the simulator and the level, the noise profile included; composing the config "
              f"not) over trials x pulses, best of {REPEATS} after one untimed run of each scene, against the NumPy/SciPy "
              "float64 chain's time per pulse measured "
              f"in the same process, in turn with each row's runs (its first 2 pulses, the deterministic part included, "
@@ -441,15 +502,16 @@ def speed_lines(rows: list[dict]) -> list[str]:
              "scene's first run in the process, computing everything. *warm*: a run of a scene that an earlier run "
              "with another `sim.seed` computed (a seed sweep, a data loader drawing ensemble after ensemble): its "
              "per-scene values are kept (`torchladar/levels/scene_cache.py`: the mean, the exact chain's correction, "
-             "the closed-form profile; the pilot is drawn again, it is per seed), bitwise the same results. *mean*: "
+             "the closed-form profile; a pilot, `sim.pilot_pulses`, would be drawn again, per seed), bitwise the same "
+             "results. *mean*: "
              "where the level's mean comes from: its model, or for a return strong enough that the model's "
              "deterministic error could reach 1 % of the noise floor (256 pulses at -72 dBm) the exact chain (the if "
              "level once without noise, a 400 000-sample pulse: most of that scene's cold time).", "",
              "The cost is fixed per scene; the pulses' draws add little to it. The whole run, measured: "
              f"{fixed}. Cold, it is validating and reading the configuration, building the level, the mean (one "
              "50 000-sample float64 pulse of the complex envelope, its Rician mean through the stages) and the noise "
-             "profile (the closed form, or the pilot), each once per scene; warm, the configuration, the level and "
-             "the pilot.", "", *header, *map(row, sizes)]
+             "profile (the noise-only closed form, or the one with the signal x noise products), each once per scene; "
+             "warm, the configuration and the level.", "", *header, *map(row, sizes)]
     if grid:
         cold = sum(r["cold_speedup"] >= TARGET_SPEEDUP for r in grid)
         warm = sum(r["warm_speedup"] >= TARGET_SPEEDUP for r in grid)
@@ -459,9 +521,9 @@ def speed_lines(rows: list[dict]) -> list[str]:
                   f"{ENSEMBLE_PULSES} pulses or more, timed as above. At least {TARGET_SPEEDUP}x the NumPy chain: cold in "
                   f"{cold} of {len(grid)} scenes, warm in {warm} of {len(grid)}. The {len(exact)} scenes whose mean "
                   "comes from the exact chain pay its noise-free 400 000-sample pulse once per scene, cold (exact by "
-                  "definition, it needs the passband rate and float64); a scene above the closed form's CNR pays its "
-                  "pilot in every run, warm too (it is drawn per seed, so that a seed sweep averages its error "
-                  "out); a run of many trials draws each from its own random stream and reads each out.", "",
+                  "definition, it needs the passband rate and float64); a scene above CNR -27 dB pays the closed "
+                  "form with the signal x noise products once per scene, cold; a run of many trials draws each from "
+                  "its own random stream and reads each out.", "",
                   *header, *map(row, grid)]
     if grid and large:
         lines += large_ensemble_lines(grid, large)
@@ -512,7 +574,7 @@ def large_ensemble_lines(grid: list[dict], large: dict[str, dict]) -> list[str]:
 
 
 #: the benchmark's sections, in the order it runs them
-SECTIONS = ("noise_profile", "accuracy", "gaussianity", "speed")
+SECTIONS = ("noise_profile", "signal_noise", "accuracy", "gaussianity", "speed")
 
 
 def main(argv=None) -> None:
@@ -529,7 +591,8 @@ def main(argv=None) -> None:
     result = json.loads(Path(a.json).read_text()) if set(wanted) != set(SECTIONS) else {}
     dates = result.get("dates") or {k: result.get("date") for k in SECTIONS}
     machines = result.get("machines") or {k: result.get("machine") for k in SECTIONS if result.get("machine")}
-    runs = {"noise_profile": lambda: noise_profile_check(), "accuracy": lambda: accuracy(a.quick),
+    runs = {"noise_profile": lambda: noise_profile_check(), "signal_noise": lambda: signal_noise_check(a.quick),
+            "accuracy": lambda: accuracy(a.quick),
             "gaussianity": lambda: gaussianity(a.quick), "speed": lambda: speed(a.quick)}
     for name in SECTIONS:
         if name in wanted:

@@ -10,8 +10,8 @@ import torch
 from scipy import special, stats  # a runtime dependency: the reference for the closed forms
 
 from torchladar.config import ConfigError
-from torchladar.levels.rician import (NOISE_ONLY_BELOW_CNR_DB, SERIES_BELOW_U, laguerre_half, rayleigh_correlation,
-                                     rician_mean)
+from torchladar.levels.rician import NOISE_ONLY_BELOW_CNR_DB
+from torchladar.levels.rician_statistics import SERIES_BELOW_U, laguerre_half, rayleigh_correlation, rician_mean
 from torchladar.simulator import Simulator
 
 
@@ -74,15 +74,15 @@ def test_the_noise_and_the_signal_match_the_baseband_chain(short_cfg, power_dbm)
 
 @pytest.mark.parametrize("power_dbm, controlled", [(-80, True), (-68, False)])
 def test_the_pilot_gives_the_draws_the_chains_noise_per_bin(short_cfg, power_dbm, controlled):
-    """The noise per range bin the rician level draws (the pilot's profile, ``mean(q)/n_beat``)
-    against the baseband chain's own, measured over 2000 pulses (the window bins minus the exact
-    mean), for a 4 us pulse: within 3 standard errors (the two Monte Carlo errors, 0.5 % together;
+    """The noise per range bin the rician level draws with a pilot (``sim.pilot_pulses``: its
+    profile, ``mean(q)/n_beat``) against the baseband chain's own, measured over 2000 pulses (the
+    window bins minus the exact mean), for a 4 us pulse: within 3 standard errors (the two Monte Carlo errors, 0.5 % together;
     the closed form the control variate leans on is 0.6 % high there). Without the pilot's
     ``n_beat/(2K)`` scale the draws were K/(K + 1) = 0.977 of the chain's."""
     base = [f"scene.input_power_dbm={power_dbm}", "sim.pulses=1", "sim.pilot_pulses=2000"]
     sim = Simulator.from_config(short_cfg(*base, "sim.fidelity=rician", "sim.trials=2"))
     level = sim.level
-    assert level.controlled == controlled and not level.noise_only
+    assert level.controlled == controlled and level.measured and not level.noise_only
     with torch.no_grad():
         drawn = float(level.expected_noise_per_bin())
         mean = level._mean_bins(level.setup.scene).reshape(-1)
@@ -91,6 +91,30 @@ def test_the_pilot_gives_the_draws_the_chains_noise_per_bin(short_cfg, power_dbm
     K = len(level.setup.window_bins)
     sigma = math.hypot(1 / math.sqrt(2000 * K), 10 ** (level.pilot_error_db / 10) - 1)
     assert abs(drawn / measured - 1) < 3 * sigma + (0.006 if controlled else 0.0)
+
+
+@pytest.mark.parametrize("power_dbm", [-80, -68, -56])
+def test_the_closed_form_gives_the_draws_the_chains_noise_per_bin(short_cfg, power_dbm):
+    """The default noise profile (the closed form with the signal x noise products, no pilot)
+    against the baseband chain's noise per range bin over 2000 pulses of 4 us, at photodiode CNR
+    -16, -4 and +8 dB, where the signal x noise products add 3 % to 120 % to the noise: within 3
+    standard errors of the chain's estimate plus 1.1 %, the closed form's largest excess over a long
+    pilot at this pulse length (0.7 %) and that pilot's standard error (0.4 %; python -m
+    benchmarks.rician). Measured here: +0.6 %, +0.8 %, +0.3 %. The noise-only profile is 3 % to
+    54 % short of the chain there, so the check tells the signal x noise products' share from none."""
+    base = [f"scene.input_power_dbm={power_dbm}", "sim.pulses=1"]
+    level = Simulator.from_config(short_cfg(*base, "sim.fidelity=rician", "sim.trials=2")).level
+    assert not level.noise_only and not level.measured
+    with torch.no_grad():
+        drawn = float(level.expected_noise_per_bin())
+        noise_only = float(level.windowed_mean(level.closed_form_profile()) / level.n_beat)
+        mean = level._mean_bins(level.setup.scene).reshape(-1)
+    chain = Simulator.from_config(short_cfg(*base, "sim.fidelity=baseband", "sim.trials=2000", "sim.dtype=float64"))
+    measured = float((chain.run().spectrum.to(torch.complex128) - mean).abs().square().mean())
+    sigma = 1 / math.sqrt(2000 * len(level.setup.window_bins))
+    assert abs(drawn / measured - 1) < 3 * sigma + 0.011
+    assert noise_only / measured < 1 - 0.02
+    assert level.validity()["noise_profile"] == "closed form, signal x noise"
 
 
 def test_rician_refuses_what_it_does_not_model(short_cfg):

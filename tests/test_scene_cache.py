@@ -24,8 +24,8 @@ def same(a, b) -> None:
 
 @pytest.mark.parametrize("overrides", [
     [],  # the thesis scene: the closed-form noise profile
-    NEAR + ["scene.input_power_dbm=-72"],  # the pilot (seeded) and, for 64 pulses, the exact chain's mean
-    NEAR + ["scene.input_power_dbm=-84"],  # the controlled pilot
+    NEAR + ["scene.input_power_dbm=-72"],  # the signal x noise closed form and, for 64 pulses, the exact chain's mean
+    NEAR + ["scene.input_power_dbm=-84", "sim.pilot_pulses=6"],  # a controlled pilot (seeded)
     NEAR + ["receiver.detector=iq", "scene.input_power_dbm=-60"],  # beat: the if level's exact mean
 ])
 def test_a_run_that_finds_the_scene_kept_is_the_run_that_computes_it(cfg, overrides):

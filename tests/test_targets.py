@@ -157,7 +157,7 @@ def test_the_rician_mean_of_two_targets_is_the_baseband_chains(short_cfg, bins, 
     assert rel_diff(ri, bb) < 1e-10
 
 
-@pytest.mark.parametrize("powers_dbm", [(-95.0, -98.0), (-70.0, -72.0)])  # the noise-only closed form, the pilot
+@pytest.mark.parametrize("powers_dbm", [(-95.0, -98.0), (-70.0, -72.0)])  # the noise-only closed form, with signal x noise
 def test_two_targets_at_the_rician_level_match_the_baseband_chain(short_cfg, powers_dbm):
     """400 baseband trials against 4000 rician ones, two targets through the envelope detector:
     the far-bin noise level, and each target bin's mean power, within 3 standard errors. Its

@@ -192,9 +192,9 @@ class SimConfig:
 
     name: str = MISSING
     fidelity: str = "passband"  # passband | if | baseband | beat | rician | budget | auto
-    # rician: pulses of the baseband chain that measure the noise profile (null: enough for a
-    # 0.1 dB Monte Carlo error of the noise level, 5 for the thesis's 40 us pulse, 44 for a 4 us one;
-    # below photodiode CNR -10 dB pulse pairs with a control variate, 8 or more as their spread asks)
+    # rician: null: the noise profile in closed form (signal x noise products included); P: measured
+    # instead by a pilot of P pulses of the baseband chain, a check (below photodiode CNR -10 dB
+    # pulse pairs, the same noise without the signal as a control variate)
     pilot_pulses: Optional[int] = None
     # beat, budget, rician: the range window's mean from the exact chain (the if level, noise-free,
     # once per scene); null: for a strong return only (torchladar/levels/exact_mean.py)

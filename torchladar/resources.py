@@ -174,8 +174,8 @@ def runtime_s(sim: Any) -> float:
     pulses = 1 if sim.noise_free else cfg.sim.pulses
     trials = 1 if sim.noise_free and not sim.scene.per_trial and not sim.taps else cfg.sim.trials
     total = trials * pulses * n * SECONDS_PER_SAMPLE[sim.fidelity] * incoherent_modes(cfg.system)  # a level per mode
-    if sim.fidelity == "rician":  # the pilot: single pulses of the baseband chain (pairs with its control variate)
-        pairs = 2 if getattr(level, "controlled", False) else 1
+    if sim.fidelity == "rician" and level.measured:  # a pilot: single pulses of the baseband chain (pairs with
+        pairs = 2 if level.controlled else 1  # its control variate)
         total += pairs * level.pilot_pulses * level.pilot_samples * SECONDS_PER_SAMPLE["baseband"]
     return float(total)
 

@@ -719,7 +719,7 @@ def validate_sim(m: Any, s: Any) -> None:
     _choice(m, "sim", "fidelity", ("passband", "if", "baseband", "beat", "rician", "budget", "auto"))
     pilot = getattr(m, "pilot_pulses", None)
     _check(pilot is None or (isinstance(pilot, int) and 2 <= pilot <= 65536), "sim.pilot_pulses", pilot,
-           "must be null (automatic) or an integer in [2, 65536]")
+           "must be null (the closed-form noise profile) or an integer in [2, 65536] (a pilot of that many pulses)")
     _positive(m, "sim", "tolerance_db", "baseband_sample_rate_hz")
     _choice(m, "sim", "dtype", ("float32", "float64"))
     _choice(m, "sim", "device", ("cpu", "cuda", "auto"))

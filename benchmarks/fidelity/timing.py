@@ -178,10 +178,9 @@ def build_timing_cases(plan: Plan, device: str, baseline) -> list[Case]:
                         if level == "rician":
                             lv = probe.level
                             extra["pilot_note"] = (
-                                " (here the closed form)" if lv.noise_only else
-                                f" (here a pilot of {lv.pilot_first_pulses()} to {lv.pilot_pulses} pulse pairs)"
-                                if lv.controlled and cfg.sim.pilot_pulses is None else
-                                f" (here {lv.pilot_pulses} pulses)")
+                                " (here the noise-only closed form)" if lv.noise_only else
+                                f" (here a pilot of {lv.pilot_pulses} pulses)" if lv.measured else
+                                " (here the closed form with the signal x noise products)")
                         cases.append(Case(tkey(th, det, P, level, dtype), "level", det, level, dtype, P, T, fn,
                                           extra=extra, threads=th))
                         if level in FLOOR_LEVELS:

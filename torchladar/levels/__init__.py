@@ -7,7 +7,7 @@ level          what it computes                                                m
 ``if``         the photocurrent in closed form at IF, the RF chain at 10 GS/s   passband
 ``baseband``   the IF band's complex envelope at 1.25 GS/s                      baseband
 ``beat``       the dechirped beat signal at ~2x LPF2, in the range window only  beat
-``rician``     envelope receiver: exact mean, Gaussian noise of pilot profile   rician
+``rician``     envelope receiver: exact mean, noise of closed-form profile     rician
 ``budget``     closed form: the beat level's expectations, no random numbers    closed_form
 ``auto``       the cheapest level whose calibrated error is within tolerance    auto
 =============  ==============================================================  ==========

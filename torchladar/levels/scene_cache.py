@@ -2,8 +2,8 @@
 
 The ``beat`` and ``rician`` levels spend nearly all of a run on work that depends on the scene
 alone: the range window's exact mean (the Rician mean of a 50 000-sample complex envelope through
-the receiver's stages, or the ``if`` level run noise-free at 10 GS/s), the noise-only closed-form
-profile, the pilot. Their draws cost microseconds per pulse. A run of the same scene with another
+the receiver's stages, or the ``if`` level run noise-free at 10 GS/s), the closed-form noise
+profiles (a pilot, with ``sim.pilot_pulses``). Their draws cost microseconds per pulse. A run of the same scene with another
 ``sim.seed`` or ``sim.trials`` (a seed sweep, an ML data loader asking for ensemble after ensemble)
 gets the same values, so they are kept here, keyed by what they depend on:
 
