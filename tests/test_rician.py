@@ -98,9 +98,9 @@ def test_the_closed_form_gives_the_draws_the_chains_noise_per_bin(short_cfg, pow
     """The default noise profile (the closed form with the signal x noise products, no pilot)
     against the baseband chain's noise per range bin over 2000 pulses of 4 us, at photodiode CNR
     -16, -4 and +8 dB, where the signal x noise products add 3 % to 120 % to the noise: within 3
-    standard errors of the chain's estimate plus 1.1 %, the closed form's largest excess over a long
-    pilot at this pulse length (0.7 %) and that pilot's standard error (0.4 %; python -m
-    benchmarks.rician). Measured here: +0.6 %, +0.8 %, +0.3 %. The noise-only profile is 3 % to
+    standard errors of the chain's estimate plus 1.2 %, the closed form's largest excess over a long
+    pilot at this pulse length (0.8 %) and that pilot's standard error (0.4 %; python -m
+    benchmarks.rician). Measured here: +0.6 %, +0.8 %, +0.6 %. The noise-only profile is 3 % to
     54 % short of the chain there, so the check tells the signal x noise products' share from none."""
     base = [f"scene.input_power_dbm={power_dbm}", "sim.pulses=1"]
     level = Simulator.from_config(short_cfg(*base, "sim.fidelity=rician", "sim.trials=2")).level
@@ -112,7 +112,7 @@ def test_the_closed_form_gives_the_draws_the_chains_noise_per_bin(short_cfg, pow
     chain = Simulator.from_config(short_cfg(*base, "sim.fidelity=baseband", "sim.trials=2000", "sim.dtype=float64"))
     measured = float((chain.run().spectrum.to(torch.complex128) - mean).abs().square().mean())
     sigma = 1 / math.sqrt(2000 * len(level.setup.window_bins))
-    assert abs(drawn / measured - 1) < 3 * sigma + 0.011
+    assert abs(drawn / measured - 1) < 3 * sigma + 0.012
     assert noise_only / measured < 1 - 0.02
     assert level.validity()["noise_profile"] == "closed form, signal x noise"
 

@@ -30,8 +30,8 @@ expectation plus zero-mean noise, and this level draws exactly that, in the beat
   function of the correlation coefficient, Middleton; Davenport & Root); above it the signal x
   noise products too (:meth:`RicianLevel.signal_noise_profile`), which add 1.4 % at CNR -20 dB,
   53 % at -2 dB and 140 % at +19 dB (40 us chirp). Against long pilots of the exact baseband chain
-  its mean level is within 0.5 % from CNR -20 to +19 dB for the 40 us chirp, up to 1.0 % high for a
-  10 us one and 0.7 % for 4 us (``python -m benchmarks.rician``, ``docs/rician.md``), and it is
+  its mean level is within 0.5 % from CNR -20 to +19 dB for the 40 us chirp, up to 0.8 % high for
+  10 and 4 us ones (``python -m benchmarks.rician``, ``docs/rician.md``), and it is
   computed once per scene, in float64, without a random number.
 * **The pilot, a check.** ``sim.pilot_pulses=P`` measures the profile instead, with a pilot of P
   pulses of the exact baseband chain, from a random stream of its own

@@ -43,8 +43,8 @@ every beat-rate sample).
 
 Against long pilots of the exact baseband chain (``python -m benchmarks.rician``, "The closed form
 with the signal x noise products", ``docs/rician.md``) the mean level is within 0.5 % from
-photodiode CNR -20 to +19 dB for the 40 us chirp, and up to 1.0 % high for a 10 us chirp and
-0.7 % for a 4 us one (0.04 dB at most). What it assumes: a
+photodiode CNR -20 to +19 dB for the 40 us chirp, and up to 0.8 % high for 10 and 4 us chirps
+(0.035 dB). What it assumes: a
 local spectrum (``b_pq`` and ``f_i`` change little over the window, the ``S_pq`` little over its
 resolution), and, as the pilot did, noise drawn white at the beat rate with this variance profile.
 """
