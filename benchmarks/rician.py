@@ -1,11 +1,15 @@
 """The rician level against the exact chains: accuracy on scenes it was not tuned on, Gaussianity, speed.
 
     python -m benchmarks.rician [--quick] [--out docs/rician.md] [--json benchmarks/results/rician.json]
-                                [--sections noise_profile,accuracy,gaussianity,speed]
+                                [--sections noise_profile,signal_noise,accuracy,gaussianity,speed] [--render]
 
 ``--sections`` reruns only those (the others are read back from ``--json``, each with the date it
-was measured on, which the document prints).
+was measured on, which the document prints); ``--render`` rewrites the document from ``--json``.
 
+* **noise_profile**: the noise-only closed form against a pilot of the baseband chain (plain and
+  with its control variate), three pulse lengths, CNR -36 to -8 dB.
+* **signal_noise**: the closed form with the signal x noise products (the default profile above
+  CNR -27 dB) against long pilots, three pulse lengths, CNR -20 to +19 dB, and its time.
 * **accuracy**: on the default thesis scene (600 km, link-budget power), the fidelity benchmark's
   grid (envelope receiver, -95 .. -50 dBm, 1 and 10 pulses) and off-grid scenes (the section-5.3
   system at 100 m, other LO powers, NEP, modulation index, a Butterworth chain, an up/down pair),
@@ -363,12 +367,20 @@ zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws
     `C[m] = (sigma^2/pi^2)*(pi/4)*[2F1(-1/2, -1/2; 1; |rho[m]|^2) - 1]`, with `rho` the envelope's
     correlation coefficient from the front end's `|H|^2` (Middleton; Davenport & Root), evaluated by
     complete elliptic integrals.
-  * Above it the rectifier's signal x noise products add to it. Their covariance is the complex
-    Mehler expansion of `Cov(|s + n1|, |s + n2|)` in the noise's correlation coefficient, whose
-    coefficients are the derivatives of the Rician mean (`torchladar/levels/rician_statistics.py`);
-    each term is a modulated stationary process whose local spectrum at the reference's instantaneous
-    frequency the dechirp keeps. Orders up to 4 term by term, the rest by the sum rule
-    `Var|x| = |s|^2 + sigma^2 - E|x|^2`. It is computed once per scene, without a random number.
+  * Above it the rectifier's signal x noise products add to it (`torchladar/levels/rician_statistics.py`).
+    For `x = s + n` with `E[n(t1) conj(n(t2))] = sigma^2 rho(t1 - t2)`, the covariance of `|x|` is the
+    complex Mehler (Hermite) expansion, Price's theorem term by term:
+    `Cov(|x1|, |x2|) = sum_{(p,q) != 0} (sigma^2 rho)^p (sigma^2 conj(rho))^q/(p! q!) b_pq(s1) conj(b_pq(s2))`,
+    `b_pq = d^p/ds^p d^q/dconj(s)^q E|s + n|`, the derivatives of the Rician mean (closed forms in
+    `1F1(m - 1/2; m + 1; -|s|^2/sigma^2)`). Without a signal it is the noise-only form above.
+    Each term is a modulated stationary process `b_pq(t) Z_pq(t)`; the dechirp keeps its local
+    spectrum at the reference's instantaneous frequency, `sum_tau a_pq(t, tau) r_pq(tau) 2 cos(2 pi f_i tau)`,
+    `a_pq` the autocorrelation of `b_pq` under a 200 ns Hann window (T/40 for a short pulse),
+    `r_pq = rho^p conj(rho)^q/(p! q!)`. Orders `p + q <= 4` term by term, the rest by the sum rule
+    `Var|x| = |s|^2 + sigma^2 - (E|x|)^2` (the tail's variance exact at every sample, its correlation
+    the noise-only tail's). Its approximations: the local spectrum (`b_pq` and `f_i` change little
+    over the window) and the tail's shape, measured in the second table below. It is computed once
+    per scene, without a random number.
   * The first table below checks the noise-only form against a pilot of the exact baseband chain
     (from a random stream of its own; `sim.pilot_pulses=P` runs one instead of the closed form), the
     second the form with the signal x noise products. The pilot's squared window noise at the beat
@@ -583,7 +595,12 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="docs/rician.md")
     ap.add_argument("--json", default="benchmarks/results/rician.json")
     ap.add_argument("--sections", default=",".join(SECTIONS), help="the sections to run (the rest from --json)")
+    ap.add_argument("--render", action="store_true", help="rewrite --out from --json without running")
     a = ap.parse_args(argv)
+    if a.render:
+        Path(a.out).write_text(markdown(json.loads(Path(a.json).read_text())))
+        print(f"wrote {a.out} from {a.json}")
+        return
     wanted = a.sections.split(",")
     unknown = sorted(set(wanted) - set(SECTIONS))
     if unknown:

@@ -11,6 +11,7 @@ from scipy import special, stats  # a runtime dependency: the reference for the 
 
 from torchladar.config import ConfigError
 from torchladar.levels.rician import NOISE_ONLY_BELOW_CNR_DB
+from torchladar.levels import rician_statistics
 from torchladar.levels.rician_statistics import SERIES_BELOW_U, laguerre_half, rayleigh_correlation, rician_mean
 from torchladar.simulator import Simulator
 
@@ -45,6 +46,31 @@ def test_the_rayleigh_correlation_is_the_hypergeometric_function():
     assert torch.allclose(rayleigh_correlation(z), ref, rtol=5e-15, atol=0)
 
 
+@pytest.mark.parametrize("s1, s2", [(1.2, 1.2), (1.2, 0.7 * complex(math.cos(0.5), math.sin(0.5))), (0.3, 2.5j)])
+def test_the_mehler_expansion_is_the_envelopes_covariance(monkeypatch, s1, s2):
+    """``Cov(|s1 + n1|, |s2 + n2|)`` for two circular complex Gaussians of unit variance and
+    correlation ``rho``, by the expansion (:mod:`torchladar.levels.rician_statistics`, orders to 12)
+    against 10**6 Monte Carlo pairs: within 4 standard errors. Equal and unequal means, phases, and
+    one weak beside one strong."""
+    monkeypatch.setattr(rician_statistics, "ORDER", 12)
+    rho = 0.5 * complex(math.cos(0.8), math.sin(0.8))
+    u = torch.tensor([s1, s2], dtype=torch.complex128)
+    x = u.real.square() + u.imag.square()
+    betas = rician_statistics.beta_terms(u, x, rician_statistics.phi_at(x, *rician_statistics.phi_table(float(x.max()), 12)))
+    series = 0.0
+    for (p, q), b in betas.items():
+        term = rho**p * rho.conjugate() ** q / (math.factorial(p) * math.factorial(q)) * complex(b[0] * b[1].conj())
+        series += (term + (term.conjugate() if p != q else 0)).real  # (q, p): the conjugate term
+    series *= math.pi / 4  # c**2 = sigma**2*pi/4
+    g = torch.Generator().manual_seed(7)
+    n1 = torch.randn(10**6, dtype=torch.complex128, generator=g)
+    n2 = rho.conjugate() * n1 + math.sqrt(1 - abs(rho) ** 2) * torch.randn(10**6, dtype=torch.complex128, generator=g)
+    a, b = (s1 + n1).abs(), (s2 + n2).abs()
+    cov = float(((a - a.mean()) * (b - b.mean())).mean())
+    se = float(((a - a.mean()) * (b - b.mean())).std()) / 1e3
+    assert abs(series - cov) < 4 * se
+
+
 def test_without_noise_the_mean_is_the_baseband_chain(short_cfg):
     quiet = ["sim.thermal_noise=false", "sim.shot_noise=false", "sim.trials=1", "sim.pulses=1", "sim.dtype=float64"]
     bb = Simulator.from_config(short_cfg(*quiet, "sim.fidelity=baseband"), input_power_w=1e-9).run().spectrum
@@ -52,7 +78,7 @@ def test_without_noise_the_mean_is_the_baseband_chain(short_cfg):
     assert float((ri - bb).abs().max() / bb.abs().max()) < 1e-10
 
 
-@pytest.mark.parametrize("power_dbm", [-95, -78])  # the noise-only closed form, and the pilot
+@pytest.mark.parametrize("power_dbm", [-95, -78])  # the noise-only closed form, and the one with signal x noise
 def test_the_noise_and_the_signal_match_the_baseband_chain(short_cfg, power_dbm):
     """400 baseband trials against the rician level's expectations: the far-bin noise level and
     the target bin's power, each within 3 standard errors (about 2 % and 3-5 %)."""

@@ -46,7 +46,8 @@ with the signal x noise products", ``docs/rician.md``) the mean level is within 
 photodiode CNR -20 to +19 dB for the 40 us chirp, and up to 0.8 % high for 10 and 4 us chirps
 (0.035 dB). What it assumes: a
 local spectrum (``b_pq`` and ``f_i`` change little over the window, the ``S_pq`` little over its
-resolution), and, as the pilot did, noise drawn white at the beat rate with this variance profile.
+resolution), the tail's correlation shaped as the noise-only tail's, and, as the pilot did, noise
+drawn white at the beat rate with this variance profile.
 """
 
 from __future__ import annotations
