@@ -6,6 +6,7 @@
     python -m benchmarks.bench_passband    the passband chain against the NumPy/SciPy baseline
                                            (benchmarks/numpy_baseline.py)
     python -m benchmarks.bench_batch_sweep a parameter grid as Hydra jobs against one batch
+    python -m benchmarks.per_scene         a batch sweep at the rician level (per distinct scene) against baseband
     python -m benchmarks.bench_micro       the micro-benchmarks quoted in docs/numerics.md
     python -m benchmarks.data_throughput   dataset generation throughput per fidelity level, and eager
                                            against torch.compile (docs/ml.md)

@@ -91,8 +91,8 @@ different noise; output SNR with its 95 % interval):
 """
 
 
-def replace_section(doc: Path, text: str) -> None:
-    head = "## Sweeps inside one job"
+def replace_section(doc: Path, text: str, head: str = "## Sweeps inside one job") -> None:
+    """``text`` in place of the section ``head`` of ``doc`` (to the next ``## ``), or appended."""
     old = doc.read_text() if doc.exists() else "# Benchmarks\n"
     if head in old:
         start = old.index(head)

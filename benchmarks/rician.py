@@ -394,9 +394,11 @@ zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws
   error against passband.
 * **Integration**: N pulses are drawn as one pulse of noise with 1/N of the variance (exact for
   Gaussian noise); the up/down pair runs one level per direction.
-* **Refused by name**: the I/Q receiver (`beat` is exact for it), per-trial scenes (one noise
-  profile per scene), target models, laser phase noise, Doppler, non-coherent integration and
-  custom receiver stages. `auto` uses it wherever its domain holds: it is verified against passband
+* **Per-trial scenes** (a batch sweep): each distinct scene gets its own mean and noise profile
+  (`torchladar/levels/per_scene.py`), and each trial is bitwise what a run of its scene alone
+  gives it; `auto` takes it from 16 pulses per distinct scene.
+* **Refused by name**: the I/Q receiver (`beat` is exact for it), target models, laser phase
+  noise, Doppler, non-coherent integration and custom receiver stages. `auto` uses it wherever its domain holds: it is verified against passband
   up to an expected output SNR of 71 dB.""".split("\n")
 
 

@@ -191,8 +191,9 @@ def test_auto_picks_the_cheapest_level_within_tolerance_never_extrapolating(cfg)
     low = cfg("scene.input_power_dbm=-84")
     level, why = choose(low, p_low, table)
     assert level == "rician" and "exact by construction" in why  # the envelope receiver's exact fast level
-    level, why = choose(low, p_low, table, per_trial=True)  # rician needs one scene: baseband is next
-    assert level == "baseband" and "exact by construction" in why
+    assert choose(low, p_low, table, per_trial=True, scenes=2)[0] == "rician"  # 40 pulses per scene
+    level, why = choose(low, p_low, table, per_trial=True, scenes=8)  # 10 pulses per scene: baseband is cheaper
+    assert level == "baseband" and "exact by construction" in why and "not rician" in why
     # CNR about +64 dB: with the mean from the exact chain (levels/exact_mean.py) rician stays exact
     assert choose(cfg("scene.input_power_dbm=0"), 1e-3, table)[0] == "rician"
     strong = cfg("scene.input_power_dbm=0", "sim.exact_mean=false")  # the models' tails would show

@@ -150,9 +150,6 @@ def test_rician_refuses_what_it_does_not_model(short_cfg):
         extra = ["receiver.estimator=parabolic"] if "noncoherent" in override else []
         with pytest.raises(ConfigError, match=key):
             Simulator.from_config(short_cfg("sim.fidelity=rician", override, *extra))
-    with pytest.raises(ConfigError, match="per-trial scene"):
-        Simulator.from_config(short_cfg("sim.fidelity=rician", "sim.trials=2"),
-                              input_power_w=torch.tensor([1e-10, 2e-10], dtype=torch.float64))
 
 
 def test_auto_runs_rician_on_the_thesis_scene_and_says_so(cfg):

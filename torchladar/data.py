@@ -266,6 +266,10 @@ class RangeDataset(EpochDataset):
         if self.cfg.sim.fidelity in ("budget", "auto"):
             raise ValueError(f"sim.fidelity = {self.cfg.sim.fidelity!r} is invalid for a dataset: use "
                              "passband, if, baseband or beat (a dataset needs a fixed level with signals)")
+        if self.cfg.sim.fidelity == "rician":  # every sample its own range: a distinct scene each
+            raise ValueError("sim.fidelity = 'rician' is invalid for a dataset: it computes each distinct scene's mean "
+                             "and noise profile once (about 0.1 s), and every sample has a range of its own; use "
+                             "baseband (exact for the envelope receiver) or beat (the I/Q receiver's exact level)")
         self.cfg.sim.trials = self.data.batch_size
         self.cfg.sim.taps = []
         if self.data.strength == "output_snr_db":  # the strongest label mapped to a power now, not in a worker later

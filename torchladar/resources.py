@@ -39,6 +39,10 @@ GB = 2**30
 #: (4.9e-9 for the I/Q receiver), if 1.3e-8 to 3.9e-8, baseband 3.2e-8 to 1.2e-7, beat 2e-9 to
 #: 6.6e-9, rician 1.5e-8 to 2.5e-8 (per beat-window sample); the table is about 2.5 times the slowest.
 SECONDS_PER_SAMPLE = {"passband": 1e-7, "if": 1e-7, "baseband": 2.5e-7, "beat": 2e-8, "rician": 5e-8}
+#: seconds per distinct scene of what a level computes once per scene, on the CPU: rician's mean and noise
+#: profile took 30 to 140 ms per scene cold (``python -m benchmarks.rician``, a 2-core EPYC; the most with
+#: the exact chain's mean), about 2.5 times that here
+SECONDS_PER_SCENE = {"rician": 0.25}
 #: a run estimated longer than this gets a warning in its plan and its log [s]
 WARN_RUNTIME_S = 3600.0
 #: per-trial float64 vectors of the read-out (estimates, truth, errors, detections, ...)
@@ -174,9 +178,11 @@ def runtime_s(sim: Any) -> float:
     pulses = 1 if sim.noise_free else cfg.sim.pulses
     trials = 1 if sim.noise_free and not sim.scene.per_trial and not sim.taps else cfg.sim.trials
     total = trials * pulses * n * SECONDS_PER_SAMPLE[sim.fidelity] * incoherent_modes(cfg.system)  # a level per mode
-    if sim.fidelity == "rician" and level.measured:  # a pilot: single pulses of the baseband chain (pairs with
-        pairs = 2 if level.controlled else 1  # its control variate)
-        total += pairs * level.pilot_pulses * level.pilot_samples * SECONDS_PER_SAMPLE["baseband"]
+    for scene in getattr(level, "scenes", [level]):  # a per-trial scene's distinct scenes (levels/per_scene.py)
+        total += SECONDS_PER_SCENE.get(sim.fidelity, 0.0)
+        if sim.fidelity == "rician" and scene.measured:  # a pilot: single pulses of the baseband chain (pairs with
+            pairs = 2 if scene.controlled else 1  # its control variate)
+            total += pairs * scene.pilot_pulses * scene.pilot_samples * SECONDS_PER_SAMPLE["baseband"]
     return float(total)
 
 

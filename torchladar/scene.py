@@ -134,6 +134,34 @@ class Scene:
         return max([self.ranges_m.shape[0], self.powers_w.shape[0], self.phases_rad.shape[0]]
                    + [v.numel() for v in self.params.values()])
 
+    def distinct(self) -> tuple[list[int], torch.Tensor]:
+        """The scene's distinct trials: the first trial of each distinct one (every target's range,
+        power and phase and the swept parameters, equal in value), in the order they first appear,
+        and for each of the :attr:`rows` trials the index of its distinct scene, ``(rows,)`` int64.
+
+        >>> first, of_trial = Scene(torch.tensor([5.0, 5.0, 7.0, 5.0]), 0.0, 1e-9).distinct()
+        >>> first, of_trial.tolist()
+        ([0, 2], [0, 0, 1, 0])
+        """
+        n = self.rows
+        columns = [self.ranges_m, self.powers_w, self.phases_rad,
+                   *(self.params[k].reshape(-1, 1) for k in sorted(self.params))]
+        table = torch.cat([c.detach().to(torch.float64).expand(n, -1) for c in columns], dim=1)
+        _, of_trial = torch.unique(table, dim=0, return_inverse=True)
+        first = torch.full((int(of_trial.max()) + 1,), n, dtype=torch.int64)
+        first = first.scatter_reduce(0, of_trial, torch.arange(n), "amin")
+        order = torch.argsort(first)  # the distinct scenes in the order their first trials come
+        rank = torch.empty_like(order)
+        rank[order] = torch.arange(len(order))
+        return first[order].tolist(), rank[of_trial]
+
+    def trial(self, i: int) -> tuple["Scene", dict[str, float]]:
+        """Trial ``i`` as a scene of its own (one row, no swept parameters), and its swept
+        parameters' values (:data:`SWEEPABLE`: the system's, for that trial)."""
+        one = self.select(slice(i, i + 1)) if self.per_trial else self
+        values = {k: float(v.reshape(-1)[0]) for k, v in one.params.items()}
+        return Scene(one.ranges_m, one.gate_m, one.powers_w, one.phases_rad), values
+
     def value(self, name: str, default: float):
         """A swept parameter as ``(trials or 1, 1, 1)`` float64, or ``default`` (a float)."""
         v = self.params.get(name)

@@ -38,7 +38,7 @@ from torchladar.config import doppler_cfar, read_once
 from torchladar.device import DTYPES, resolve_device
 from torchladar.directions import make_directions, plan_row
 from torchladar.impairments import incoherent_modes, mode_config, mode_targets
-from torchladar.levels import LEVELS, NOISE_FREE_LEVELS, BeatLevel, Setup
+from torchladar.levels import NOISE_FREE_LEVELS, Setup, make_level
 from torchladar.levels.auto import resolve_fidelity, validity
 from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
@@ -93,8 +93,9 @@ class Simulator:
         exact_mean = self.setup.exact_mean
         # several targets: the levels' strength limits see their power together
         power = scene.input_power_w if scene.targets == 1 else scene.powers_w.sum(-1)
+        scenes = len(scene.distinct()[0]) if scene.per_trial and cfg.sim.fidelity == "auto" else 1
         self.fidelity, self.fidelity_reason = resolve_fidelity(cfg, power, scene.per_trial, exact_mean, scene.targets,
-                                                               NOISE_FREE_LEVELS if noisy else ())
+                                                               NOISE_FREE_LEVELS if noisy else (), scenes)
         validate_run(cfg, self.fidelity, scene.targets)
         validate_cfar(cfg.receiver.cfar, len(self.setup.window_bins))
         self.validity = validity(cfg, self.fidelity, power, scene.per_trial, exact_mean=exact_mean,
@@ -102,14 +103,14 @@ class Simulator:
         if "warning" in self.validity:
             log.warning(self.validity["warning"])
         # budget: the beat level's model in closed form
-        self.level = (BeatLevel if self.fidelity == "budget" else LEVELS[self.fidelity])(self.setup)
+        self.level = make_level(self.fidelity, self.setup)
         self.taps = tuple(cfg.sim.taps)
         # receiver.cfar.doppler: each chunk's per-pulse spectra for the range-Doppler map (read out, not kept)
         self.doppler = doppler_cfar(cfg) and self.fidelity != "budget"
         self.chunk_taps = self.taps + (("presum_fft",) if self.doppler and "presum_fft" not in self.taps else ())
         self._chunking: tuple[int, int] | None = None
-        self.directions = make_directions(self.level, lambda: LEVELS[self.fidelity](
-            Setup(cfg, scene, self.device, self.dtype, direction="down")))
+        self.directions = make_directions(self.level, lambda: make_level(
+            self.fidelity, Setup(cfg, scene, self.device, self.dtype, direction="down")))
         self.mode_levels = self._mode_levels()
         self._held_gb = 0.0
         self.resources = self._plan_resources()
@@ -197,7 +198,7 @@ class Simulator:
                 scene = Scene(self.scene.range_m, self.scene.gate_m, self.scene.input_power_w * power,
                               self.scene.phase_rad, self.scene.params)
                 setup = Setup(mode_config(cfg, m, target), scene, self.device, self.dtype, direction=d.level.setup.direction)
-                levels.append(LEVELS[self.fidelity](setup))
+                levels.append(make_level(self.fidelity, setup))
             out.append(levels)
         return out
 

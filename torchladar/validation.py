@@ -1328,7 +1328,7 @@ def check_taps(taps, fidelity: str, detector: str) -> None:
                           f"receiver.detector = {detector!r}: its taps are " + ", ".join(available))
 
 
-def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
+def rician_refusals(cfg: Any) -> list[str]:
     """What the rician level does not model in this configuration (empty: it runs)."""
     from torchladar.impairments import ImpairmentModel, receiver_modes  # noqa: PLC0415
 
@@ -1346,8 +1346,7 @@ def rician_refusals(cfg: Any, per_trial_scene: bool = False) -> list[str]:
         ("FMCW (system.waveform = 'fmcw')", is_fmcw(cfg.system)),
         ("a window shorter than the pulse (system.processing_window_s)",
          window_length_s(cfg.system) != cfg.system.pulse_length_s),
-        ("a multimode receiver (system.receiver_modes > 1)", receiver_modes(cfg.system) > 1),
-        ("a per-trial scene (the noise profile is measured per scene)", per_trial_scene)) if on]
+        ("a multimode receiver (system.receiver_modes > 1)", receiver_modes(cfg.system) > 1)) if on]
     return why
 
 

@@ -63,7 +63,7 @@ def run(cfg, out_dir: Path | None, echo=print) -> dict:
                      "range_rmse_m": float(err.pow(2).mean().sqrt()), "range_bias_m": float(err.mean()),
                      "detection_probability": float(detect(y, kt, cfg.receiver.detection_pfa).double().mean())})
     result = {"points": rows, "trials_per_point": n, "fidelity": out.results["fidelity"],
-              "runtime_s": out.results["runtime_s"], "input_power_dbm": base_dbm}
+              "validity": out.results["validity"], "runtime_s": out.results["runtime_s"], "input_power_dbm": base_dbm}
     if out_dir is not None:
         _write(rows, list(batch), out_dir)
     for r in rows:

@@ -17,6 +17,7 @@ from torchladar.levels.baseband import BasebandLevel
 from torchladar.levels.beat import BeatLevel
 from torchladar.levels.common import Setup
 from torchladar.levels.passband import IFLevel, PassbandLevel
+from torchladar.levels.per_scene import PerSceneLevel
 from torchladar.levels.rician import RicianLevel
 
 LEVELS = {"passband": PassbandLevel, "if": IFLevel, "baseband": BasebandLevel, "beat": BeatLevel,
@@ -27,4 +28,20 @@ COST_ORDER = ("budget", "beat", "rician", "baseband", "if", "passband")
 #: random numbers, torchladar/levels/closed_form.py); every other level draws the receiver's noise
 NOISE_FREE_LEVELS = ("budget",)
 
-__all__ = ["LEVELS", "COST_ORDER", "NOISE_FREE_LEVELS", "Setup", "PassbandLevel", "IFLevel", "BasebandLevel", "BeatLevel", "RicianLevel"]
+#: the levels that compute once per scene what a per-trial scene needs per distinct scene
+#: (:class:`~torchladar.levels.per_scene.PerSceneLevel`; the others take per-trial tensors directly)
+PER_SCENE_LEVELS = ("rician",)
+
+
+def make_level(fidelity: str, setup: Setup):
+    """The level that computes ``setup`` at ``fidelity`` (``budget``: the beat level, whose model the
+    closed form evaluates); a per-trial scene at a level of :data:`PER_SCENE_LEVELS` runs as its
+    distinct scenes."""
+    cls = BeatLevel if fidelity == "budget" else LEVELS[fidelity]
+    if fidelity in PER_SCENE_LEVELS and setup.scene.per_trial:
+        return PerSceneLevel(cls, setup)
+    return cls(setup)
+
+
+__all__ = ["LEVELS", "COST_ORDER", "NOISE_FREE_LEVELS", "PER_SCENE_LEVELS", "Setup", "make_level", "PassbandLevel",
+           "IFLevel", "BasebandLevel", "BeatLevel", "RicianLevel", "PerSceneLevel"]

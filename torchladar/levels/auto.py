@@ -300,7 +300,7 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
     from torchladar.validation import rician_refusals, validate_run
 
     if level == "rician":
-        why = rician_refusals(cfg, per_trial)
+        why = rician_refusals(cfg)
         if why:
             return "; ".join(why)
     try:
@@ -370,15 +370,34 @@ def below_threshold_text(fidelity: str, detector: str, rows: list[dict], cnrs_db
             "is exact here (or auto)")
 
 
+#: auto takes rician for a per-trial scene (:class:`~torchladar.levels.per_scene.PerSceneLevel`) only where its
+#: trials hold at least this many pulses per distinct scene: each distinct scene's mean and noise profile cost
+#: about as much as 7 pulses of the baseband chain, so that rician is the faster from 8 trials per scene, and
+#: 2.4x faster from here (a batch sweep of 8 scenes, one thread: ``python -m benchmarks.per_scene``)
+MIN_PULSES_PER_SCENE = 16
+
+
+def per_scene_cost_note(cfg: Any, scenes: int) -> str | None:
+    """Why rician costs more than baseband for a per-trial scene of ``scenes`` distinct scenes (None: it does not)."""
+    trials, pulses = int(cfg.sim.trials), int(cfg.sim.pulses)
+    if trials * pulses >= MIN_PULSES_PER_SCENE * scenes:
+        return None
+    return (f"rician: {scenes} distinct scenes in {trials} trials x {pulses} pulses; its mean and noise profile, "
+            f"once per distinct scene, pay from {MIN_PULSES_PER_SCENE} pulses per scene")
+
+
 def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False,
-           exact_mean: bool | None = None, targets: int = 1, exclude: tuple[str, ...] = ()) -> tuple[str, str]:
+           exact_mean: bool | None = None, targets: int = 1, exclude: tuple[str, ...] = (),
+           scenes: int = 1) -> tuple[str, str]:
     """The level ``auto`` runs and why (one sentence): the cheapest level that is exact by
     construction in this scene's domain (:func:`exact_domain`) and not refuted by its own
     calibration (:func:`refuting_error`), or whose calibrated error, bracketed in CNR
     (:func:`bracketed_bound`), is within ``sim.tolerance_db`` for every power of the scene.
     ``passband`` is the reference. ``targets``: the scene's point targets (several: only the levels
     that model them, exact by construction; the calibration has one target). ``exclude``: levels it
-    may not pick (a caller that measures noise in the spectra excludes :data:`NOISE_FREE_LEVELS`)."""
+    may not pick (a caller that measures noise in the spectra excludes :data:`NOISE_FREE_LEVELS`). ``scenes``:
+    the distinct scenes of a per-trial scene (:meth:`~torchladar.scene.Scene.distinct`), for rician's cost
+    (:func:`per_scene_cost_note`)."""
     calibration = load_calibration() if calibration is None else calibration
     tol, det = cfg.sim.tolerance_db, cfg.receiver.detector
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
@@ -386,13 +405,17 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
     uncovered = None  # uncovered_options(cfg), only once a calibrated-only level is reached (it is slow)
     if exact_mean is None:  # the same for every level: once (a Simulator passes its Setup's)
         exact_mean = exact_mean_on(cfg, powers, per_trial)
-    notes = []
+    notes, skipped = [], ""
     for level in COST_ORDER[:-1]:
         if level in exclude:
             notes.append(f"{level}: excluded by the caller")
             continue
         if level == "rician" and det != "envelope":
             continue  # the I/Q receiver is linear: beat is its fast exact level
+        if level == "rician" and per_trial and (costly := per_scene_cost_note(cfg, scenes)):
+            notes.append(costly)
+            skipped = f"; not rician, which is exact here but costs more ({costly.split(': ', 1)[1]})"
+            continue
         rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == level]
         bounds = [bracketed_bound(rows, c) for c in cnrs]
         measured = all(b is not None for b in bounds) and bool(bounds)
@@ -402,7 +425,7 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
             if why is None:
                 return level, (f"{level}: exact by construction for the {det} receiver in this scene's domain"
                                + (f" (and {bounds[0][1]}: measured error {bounds[0][2]:.2f} dB, bound "
-                                  f"{worst:.2f} dB)" if measured and worst < UNMEASURABLE_SIGMA_DB else ""))
+                                  f"{worst:.2f} dB)" if measured and worst < UNMEASURABLE_SIGMA_DB else "") + skipped)
             notes.append(f"{level}: {why}")
             continue
         uncovered = uncovered_options(cfg) if uncovered is None else uncovered
@@ -423,8 +446,8 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
 
 
 def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
-                     exact_mean: bool | None = None, targets: int = 1, exclude: tuple[str, ...] = ()
-                     ) -> tuple[str, str]:
+                     exact_mean: bool | None = None, targets: int = 1, exclude: tuple[str, ...] = (),
+                     scenes: int = 1) -> tuple[str, str]:
     """The level a run uses and why: ``sim.fidelity`` as configured, or ``auto``'s choice
     (:func:`choose`, never one of ``exclude``; an up/down chirp pair needs a simulated level, so
     budget becomes beat)."""
@@ -436,7 +459,7 @@ def resolve_fidelity(cfg: Any, input_power_w, per_trial: bool = False,
         return "passband", (f"custom receiver stages {custom_stages(cfg)}: no cheaper level is calibrated "
                             "for them (passband is the reference)")
     fidelity, reason = choose(cfg, input_power_w, per_trial=per_trial, exact_mean=exact_mean, targets=targets,
-                              exclude=exclude)
+                              exclude=exclude, scenes=scenes)
     if cfg.system.chirp_direction == "up_down" and fidelity == "budget":
         return "beat", reason + "; beat instead of budget: the closed form has no up/down chirp pair"
     return fidelity, reason

@@ -55,8 +55,9 @@ What it takes from the baseband level, it keeps: the ideal envelope detector (th
 harmonics and their aliasing are left out; ``docs/benchmarks.md`` measures baseband against
 passband). Coherent integration of N pulses is drawn as one pulse of noise with 1/N of the
 variance (exact for Gaussian noise). Refused by name (:func:`~torchladar.validation.validate_run`):
-the I/Q receiver (``beat`` is exact for it), a per-trial scene (the noise profile is per scene), target
-models, laser phase noise, Doppler, non-coherent integration and custom receiver stages.
+the I/Q receiver (``beat`` is exact for it), target models, laser phase noise, Doppler, non-coherent
+integration and custom receiver stages. A per-trial scene (a batch sweep) runs as its distinct scenes,
+each with its own mean and noise profile (:class:`~torchladar.levels.per_scene.PerSceneLevel`).
 """
 
 from __future__ import annotations
@@ -97,10 +98,8 @@ class RicianLevel(BeatLevel):
 
     def __init__(self, setup: Setup):
         if setup.scene.per_trial:
-            from torchladar.config import ConfigError
-
-            raise ConfigError("sim.fidelity = 'rician' is invalid for a per-trial scene (a batch sweep, per-trial "
-                              "ranges or powers): its noise profile is one per scene; use baseband")
+            raise ValueError("a RicianLevel computes one scene: a per-trial scene runs as its distinct scenes, "
+                             "PerSceneLevel(RicianLevel, setup) (torchladar.levels.make_level builds it)")
         super().__init__(setup)
         self._baseband: BasebandLevel | None = None  # built when first needed (:attr:`baseband`)
         self.pilot_pulses: int | None = setup.sim.pilot_pulses  # null: the closed form; P: a pilot of P pulses
@@ -162,6 +161,16 @@ class RicianLevel(BeatLevel):
         """The exact chain's noise-free window minus the ideal detector's (:mod:`~torchladar.levels.exact_mean`):
         the direct-detection term, the real rectifier's harmonics and the filters' transients."""
         return IFLevel.cached_window_mean(self) - self._stages(self._envelope(scene).abs() / math.pi)
+
+    def release(self) -> None:
+        """Drop what only the per-scene values were computed from (the baseband level, the envelope's
+        spectrum, the front end's noise correlation: megabytes), keeping the values themselves; what a
+        later call needs again is rebuilt (:class:`~torchladar.levels.per_scene.PerSceneLevel` calls it
+        once a scene has run)."""
+        self._baseband = None
+        self.__dict__.pop("front_end_noise", None)
+        if getattr(self, "envelope_spectrum_cache", None) is not None:
+            delattr(self, "envelope_spectrum_cache")  # a buffer: nn.Module removes it
 
     def noise_scale(self, trials: range, scene) -> torch.Tensor:
         su = self.setup
