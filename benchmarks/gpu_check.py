@@ -1,7 +1,7 @@
 """CUDA against the CPU for every level, and the GPU's speed: one command, a few minutes on one GPU.
 
     python -m benchmarks.gpu_check [--json benchmarks/results/gpu.json]   # needs a CUDA device
-    python -m benchmarks.gpu_check --device cpu --quick                  # a dry run of the script
+    python -m benchmarks.gpu_check --device cpu --quick                  # a dry run (results/gpu_dry_run.json)
 
 * **correctness**: every level (passband, if, baseband, beat, rician, budget; both receivers where
   the level has them) noise-free on both devices (the same numbers to float32 precision: the
@@ -141,8 +141,12 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default="cuda")
     ap.add_argument("--quick", action="store_true", help="1 % of the speed sizes (a dry run)")
-    ap.add_argument("--json", default="benchmarks/results/gpu.json")
+    ap.add_argument("--json", default=None, help="where the results go (default: benchmarks/results/gpu.json on a "
+                                                 "CUDA device, benchmarks/results/gpu_dry_run.json otherwise, which "
+                                                 "git ignores: a dry run never replaces a GPU's record)")
     a = ap.parse_args(argv)
+    if a.json is None:
+        a.json = "benchmarks/results/" + ("gpu.json" if a.device == "cuda" else "gpu_dry_run.json")
     if a.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("no CUDA device: run it where one is, or use --device cpu for a dry run")
     name = torch.cuda.get_device_name(0) if a.device == "cuda" else "cpu"
