@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from torchladar.app import compose
@@ -28,6 +29,9 @@ def test_keys_address_results_json():
     assert lookup(RESULTS, "config.system.lo_power_w") == 1e-3
     assert math.isnan(lookup(RESULTS, "output_snr_db"))  # not measurable: a failed trial, not a number
     assert math.isnan(lookup(RESULTS, "simulation.no_such_key"))
+    numpy_scalars = {"simulation": {"a": np.float32(1.5), "b": np.int64(3), "c": np.bool_(True), "d": np.float64("inf")}}
+    assert [lookup(numpy_scalars, k) for k in "ab"] == [1.5, 3.0]  # a caller's NumPy scalars are numbers
+    assert math.isnan(lookup(numpy_scalars, "c")) and math.isnan(lookup(numpy_scalars, "d"))
     assert objective(RESULTS, None) is None
     assert objective(RESULTS, "detection_probability", 0.9) == pytest.approx(0.15)
     assert objective(RESULTS, ["config.system.lo_power_w", "detection_probability"]) == [1e-3, 0.75]

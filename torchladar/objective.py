@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 from typing import Any
 
 #: the results blocks a key may start with; any other key is a ``simulation`` key
@@ -64,7 +65,7 @@ def lookup(results: dict[str, Any], key: str) -> float:
         if not isinstance(node, dict) or part not in node:
             return math.nan
         node = node[part]
-    if isinstance(node, bool) or not isinstance(node, (int, float)):
+    if isinstance(node, bool) or not isinstance(node, numbers.Real):  # NumPy's scalars are Reals too
         return math.nan
     return float(node) if math.isfinite(node) else math.nan
 

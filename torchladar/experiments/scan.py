@@ -244,13 +244,16 @@ def run(cfg: Any, out_dir: Path | None, echo=print) -> dict[str, Any]:
              "canopy_pixels": int(interior.sum()), "canopy_two_returns_fraction": float(two.sum() / max(interior.sum(), 1)),
              "canopy_height_rmse_m": rms(canopy_error[two]),
              "canopy_height_bias_m": float(np.mean(canopy_error[two])) if two.any() else math.nan}
-    echo(f"scan: first-return RMSE over CRLB (SNR > {SNR_FLOOR_DB:g} dB): {stats['flat_rmse_over_crlb']:.2f} on "
-         f"{stats['flat_pixels']} flat pixels, {stats['sloped_rmse_over_crlb']:.2f} on {stats['sloped_pixels']} sloped "
-         f"ones (their surface spread {1e3 * stats['sloped_spread_rms_m']:.0f} mm rms, speckle shift "
-         f"{1e3 * stats['sloped_speckle_rms_m']:.0f} mm rms; over the bound with it "
-         f"{stats['sloped_rmse_over_bound']:.2f}, the noise's part over the CRLB "
-         f"{stats['sloped_noise_rmse_over_crlb']:.2f}), "
-         f"{stats['bright_rmse_over_crlb']:.2f} on all {stats['bright_pixels']}; canopy height error "
+    def on(group: str, what: str) -> str:  # a group's ratio on its pixels ("{n}" in what), or that it has none
+        n = stats[f"{group}_pixels"]
+        return f"{stats[f'{group}_rmse_over_crlb']:.2f} on {what.format(n=n)}" if n else f"no {group} pixels"
+
+    sloped = (f" (their surface spread {1e3 * stats['sloped_spread_rms_m']:.0f} mm rms, speckle shift "
+              f"{1e3 * stats['sloped_speckle_rms_m']:.0f} mm rms; over the bound with it "
+              f"{stats['sloped_rmse_over_bound']:.2f}, the noise's part over the CRLB "
+              f"{stats['sloped_noise_rmse_over_crlb']:.2f})" if stats["sloped_pixels"] else "")
+    echo(f"scan: first-return RMSE over CRLB (SNR > {SNR_FLOOR_DB:g} dB): {on('flat', '{n} flat pixels')}, "
+         f"{on('sloped', '{n} sloped ones')}{sloped}, {on('bright', 'all {n}')}; canopy height error "
          f"{stats['canopy_height_bias_m']:+.2f} m bias, {stats['canopy_height_rmse_m']:.2f} m RMS over "
          f"{int(two.sum())} of {stats['canopy_pixels']} canopy pixels with two returns")
     heights = {name: height_m(r, x, y, H) for name, r in (("true_first", truth_first), ("true_last", truth_last),

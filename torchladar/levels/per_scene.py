@@ -120,7 +120,7 @@ class PerSceneLevel(Level):
         n = len(self.scenes)
         for row in rows:
             if row["note"].endswith("once per scene") or "once per scene;" in row["note"]:
-                row["note"] = row["note"].replace("once per scene", f"once per distinct scene ({n} of "
+                row["note"] = row["note"].replace("once per scene", f"once per distinct scene ({n} in "
                                                   f"{self.setup.scene.rows} trials; the first's shown)")
         return rows
 
