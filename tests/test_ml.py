@@ -7,12 +7,13 @@ import math
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from torch.utils.data import DataLoader
 
 from torchladar.data import (
-    RangeDataset, SavedRangeDataset, as_channels, batch_seeds, beat_window_m, data_config,
+    DataConfig, RangeDataset, SavedRangeDataset, as_channels, batch_seeds, beat_window_m, data_config,
     output_snr_for_power, power_for_output_snr, write_dataset,
 )
 
@@ -50,6 +51,13 @@ def test_negative_epochs_and_batches_and_an_empty_saved_set_are_refused(tmp_path
                  lambda: write_dataset(tmp_path / "none.pt", ds, batches=0)):
         with pytest.raises(ValueError, match="is invalid"):
             call()
+
+
+def test_a_data_config_built_in_python_takes_integers_only():
+    for key, value in (("batch_size", 4.0), ("batches_per_epoch", True), ("targets", 1.5), ("seed", "3")):
+        with pytest.raises(ValueError, match=f"data.{key} = .* must be an integer"):
+            DataConfig(**{key: value}).check()
+    DataConfig(batch_size=np.int64(4)).check()  # a NumPy integer is one
 
 
 def test_batch_contents_and_targets():

@@ -78,6 +78,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import numbers
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -132,6 +133,10 @@ class DataConfig:
         def bad(key, value, allowed):
             raise ValueError(f"data.{key} = {value!r} is invalid: {allowed}")
 
+        for key in ("batch_size", "batches_per_epoch", "seed", "max_chunk_trials", "targets"):
+            value = getattr(self, key)  # a DataConfig built in Python is not type-checked
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                bad(key, value, "must be an integer")
         if self.batch_size < 1:
             bad("batch_size", self.batch_size, "must be >= 1")
         if self.batches_per_epoch < 1:
