@@ -105,6 +105,8 @@ def test_help_lists_every_option_of_every_group_and_its_default(help_text):
         marked = [o.removesuffix(" (default)") for o in listed if o.endswith(" (default)")]
         assert sorted(o.removesuffix(" (default)") for o in listed) == options(g), g
         assert marked == [defaults[g]], g
+        rest = [o for o in listed if not o.endswith(" (default)")]
+        assert listed[0].endswith(" (default)") and rest == sorted(rest), g  # the default, then the rest sorted
 
 
 def test_every_example_composes_and_validates(help_text):

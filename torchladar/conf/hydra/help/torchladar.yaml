@@ -31,10 +31,10 @@ template: |
     impairments   none (default)
                   speckle/glint targets, laser phase noise, Doppler, turbulence (keys of it:
                   impairments.target=speckle, impairments.laser_linewidth_hz=1e4, ...)
-    experiment    none (default), batch_sweep, impairment_doppler, impairment_phase_noise,
-                  impairment_speckle, impairment_turbulence, integration, lo_rin, lo_snr, mdp_lo,
-                  mdp_modulation, mdp_nep, noise_tables, range_accuracy, range_doppler,
-                roc, chirp_nonlinearity, adc, homodyne, multimode, scan, fmcw, excess_pulse
+    experiment    none (default), adc, batch_sweep, chirp_nonlinearity, excess_pulse, fmcw, homodyne,
+                  impairment_doppler, impairment_phase_noise, impairment_speckle, impairment_turbulence,
+                  integration, lo_rin, lo_snr, mdp_lo, mdp_modulation, mdp_nep, multimode, noise_tables,
+                  range_accuracy, range_doppler, roc, scan
                   the thesis's chapter-5 tables and figures, the impairment studies, the
                   LO's intensity noise with one photodiode or a balanced pair (lo_rin), a
                   nonlinear chirp with and without the reference correction (chirp_nonlinearity),
