@@ -12,22 +12,24 @@ from torchladar.simulator import Simulator
 from torchladar.units import dbm_to_watts
 
 RICIAN = ["sim.fidelity=rician", "sim.pulses=2"]
-#: (input power [dBm], LO power [W]) per trial: the noise-only closed form (CNR <= -27 dB), the closed form
-#: with the signal x noise products, and a return strong enough for the exact chain's mean; repeated, and
-#: not in blocks, so that a chunk holds several runs of one scene
-TRIALS = [(-95.0, 1e-3), (-95.0, 1e-3), (-75.0, 1e-4), (-50.0, 1e-3), (-95.0, 1e-3), (-75.0, 1e-4)]
+#: (input power [dBm], LO power [W], NEP [W/sqrt(Hz)], modulation index) per trial: the noise-only closed form
+#: (CNR <= -27 dB), the closed form with the signal x noise products, and a return strong enough for the exact
+#: chain's mean; repeated, and not in blocks, so that a chunk holds several runs of one scene
+TRIALS = [(-95.0, 1e-3, 2.4e-12, 1.0), (-95.0, 1e-3, 2.4e-12, 1.0), (-75.0, 1e-4, 1e-11, 0.6),
+          (-50.0, 1e-3, 2.4e-12, 1.0), (-95.0, 1e-3, 2.4e-12, 1.0), (-75.0, 1e-4, 1e-11, 0.6)]
+SWEPT = ("lo_power_w", "nep_w_rthz", "modulation_index")
 
 
 def batch(short_cfg, *extra):
-    powers = torch.tensor([float(dbm_to_watts(p)) for p, _ in TRIALS], dtype=torch.float64)
-    lo = torch.tensor([lo for _, lo in TRIALS], dtype=torch.float64)
+    powers = torch.tensor([float(dbm_to_watts(t[0])) for t in TRIALS], dtype=torch.float64)
+    params = {k: torch.tensor([t[1 + i] for t in TRIALS], dtype=torch.float64) for i, k in enumerate(SWEPT)}
     cfg = short_cfg(*RICIAN, f"sim.trials={len(TRIALS)}", *extra)
-    return Simulator.from_config(cfg, input_power_w=powers, params={"lo_power_w": lo})
+    return Simulator.from_config(cfg, input_power_w=powers, params=params)
 
 
-def alone(short_cfg, power_dbm, lo_w, *extra):
+def alone(short_cfg, power_dbm, *values):
     return Simulator.from_config(short_cfg(*RICIAN, f"sim.trials={len(TRIALS)}", f"scene.input_power_dbm={power_dbm}",
-                                           f"system.lo_power_w={lo_w}", *extra))
+                                           *(f"system.{k}={v}" for k, v in zip(SWEPT, values))))
 
 
 def test_each_trial_is_bitwise_its_scene_run_alone(short_cfg):
