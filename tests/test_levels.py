@@ -228,7 +228,7 @@ def test_the_calibrated_error_is_interpolated_between_the_bracketing_cnrs():
     assert calibrated_error(rows, 5.0) is None and calibrated_error(rows, -21.0) is None  # never extrapolated
 
 
-@pytest.mark.parametrize("level", ["beat", "budget"])
+@pytest.mark.parametrize("level", ["beat"])
 def test_the_validity_warning_quotes_the_calibration_at_the_scene(cfg, level):
     """The audit's scenes (envelope receiver): at -60 dBm (CNR 3.8 dB, between the calibrated 4.8 and -8.2 dB)
     the warning said "measured 6.7 dB off" (the -8.2 dB point's) where the level is 0.4 dB off passband; at
@@ -243,10 +243,24 @@ def test_the_validity_warning_quotes_the_calibration_at_the_scene(cfg, level):
     assert "219" not in low["warning"] and "99" not in low["warning"]
 
 
-@pytest.mark.parametrize("level", ["beat", "budget"])
+def test_the_envelope_receivers_closed_form_is_rician_s_where_rician_runs(cfg):
+    """budget=thesis: CNR -34 dB. budget took the linearised detector (8.6 dB and Pd 0.47 where passband
+    measures -14 dB and 0); it now evaluates the rician level's expectations, exact there, and outside
+    rician's domain (a speckle target) it is the linearised one again, with its warning."""
+    from torchladar.levels.auto import validity
+
+    thesis = cfg("sim.fidelity=budget", "budget=thesis")
+    out = validity(thesis, "budget", thesis_power_w(thesis))
+    assert out["exact"] is True and "warning" not in out and "rician level's mean and noise profile" in out["model"]
+    fading = cfg("sim.fidelity=budget", "budget=thesis", "impairments.target=speckle")
+    assert "warning" in validity(fading, "budget", thesis_power_w(fading))
+
+
+@pytest.mark.parametrize("level", ["beat"])
 def test_the_linearised_envelope_below_the_calibration_is_called_invalid(cfg, level):
-    """budget=thesis: CNR -34 dB, under the calibration's lowest; budget said 8.6 dB and Pd 0.47 where
-    passband measures -14 dB and 0, with "its error is unknown" as the only warning."""
+    """budget=thesis: CNR -34 dB, under the calibration's lowest; beat (and budget, which was its closed
+    form) said 8.6 dB and Pd 0.47 where passband measures -14 dB and 0, with "its error is unknown" as
+    the only warning."""
     from torchladar.levels.auto import load_calibration, validity
 
     thesis = cfg(f"sim.fidelity={level}", "budget=thesis")

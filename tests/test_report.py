@@ -137,6 +137,29 @@ def test_the_closed_forms_range_error_at_threshold_is_the_beat_levels(cfg, power
                                                                                 beat["range_rmse_m"], tolerance)
 
 
+@pytest.mark.parametrize("power", [-90, -76, -74])
+def test_the_envelope_receivers_closed_form_is_the_rician_levels_expectation(cfg, power):
+    """The envelope receiver's budget evaluates the rician level's mean and noise profile: far below
+    threshold (-90 dBm at 100 m, the noise-only profile) and across it (-76 and -74 dBm: Pd 0.24 and 0.90)
+    its output SNR, Pd and RMSE are those of 2000 rician trials within 3 Monte Carlo errors (the linearised
+    closed form it replaced was 3-16 dB high below threshold)."""
+    base = ["system=thesis_simulation", "scene.range_m=100", "scene.gate_m=0.001", f"scene.input_power_dbm={power}",
+            "sim.pulses=1"]
+    budget = Simulator.from_config(cfg("sim.fidelity=budget", *base)).run(progress=False).results
+    rician = Simulator.from_config(cfg("sim.fidelity=rician", "sim.trials=2000", "sim.seed=1", *base)).run(
+        progress=False).results
+    assert budget["validity"]["exact"] and "warning" not in budget["validity"]
+    lo, hi = rician["output_snr_db_ci95"]
+    if lo is not None:  # a measurable signal: its 95 % interval is about 2 sigma each side
+        assert abs(budget["output_snr_db"] - rician["output_snr_db"]) < 1.5 * (hi - lo), (budget, rician)
+    else:  # none: the closed form is below the interval's top
+        assert budget["output_snr_db"] < hi
+    pd = budget["detection_probability"]
+    assert abs(pd - rician["detection_probability"]) < 3 * max(pd * (1 - pd), 1 / 2000) ** 0.5 / 2000**0.5 + 1e-3
+    outliers = 2000 * min(1.0, (budget["range_rmse_m"] / 70.0) ** 2)  # an outlier's rms error is ~70 m here
+    assert abs(budget["range_rmse_m"] / rician["range_rmse_m"] - 1) < 3 / (2 * max(outliers, 1)) ** 0.5
+
+
 def test_the_closed_forms_range_error_without_noise_is_its_bias(cfg):
     """No receiver noise: every cell's SNR is infinite, so the outlier share must come from the peak
     search on the tone itself (it read every cell as a rival and gave 64 m)."""

@@ -217,20 +217,23 @@ def test_the_link_budget_and_the_scene_cnr_carry_the_rin():
 
 
 def test_auto_trusts_a_calibrated_level_only_on_its_calibrations_configuration():
-    """A -55 dBm scene: auto takes the calibrated budget level for the envelope receiver; with the
-    LO's RIN or a balanced pair (neither in the calibration grid) only an exact level. A CMRR
-    without a balanced pair changes nothing and keeps the calibration."""
+    """A -55 dBm scene: auto takes the calibrated beat level for the envelope receiver (the linearised
+    detector; budget there is rician's expectations, at rician's cost); with the LO's RIN or a balanced
+    pair (neither in the calibration grid) only an exact level. A CMRR without a balanced pair changes
+    nothing and keeps the calibration."""
     over = ["sim.fidelity=auto", "scene.input_power_dbm=-55", "sim.tolerance_db=1", "sim.exact_mean=false"]
     p = float(dbm_to_watts(-55))
-    assert choose(compose(over), p)[0] == "budget"
+    level, why = choose(compose(over), p)
+    assert level == "beat" and "calibrated output-SNR error bound" in why
     assert uncovered_options(compose(over + ["receiver.cmrr_db=40"])) == []
-    assert choose(compose(over + ["receiver.cmrr_db=40"]), p)[0] == "budget"
+    assert choose(compose(over + ["receiver.cmrr_db=40"]), p)[0] == "beat"
     for extra, key in ((["system.lo_rin_db_hz=-150"], "system.lo_rin_db_hz"), (["receiver.balanced=true"], "receiver.balanced")):
         cfg = compose(over + extra)
         assert key in uncovered_options(cfg)
         level, why = choose(cfg, p)
         assert level == "rician" and "exact by construction" in why
-        assert "not calibrated" in validity(cfg, "budget", p)["warning"]
+        assert "not calibrated" in validity(cfg, "beat", p)["warning"]
+        assert validity(cfg, "budget", p)["exact"] is True  # rician's expectations: exact with the RIN too
     iq = compose(over + ["receiver.detector=iq", "system.lo_rin_db_hz=-150", "receiver.balanced=true"])
     assert choose(iq, p)[0] == "budget" and validity(iq, "budget", p)["exact"] is True  # exact for I/Q
 

@@ -39,7 +39,7 @@ from torchladar.device import DTYPES, resolve_device
 from torchladar.directions import make_directions, plan_row
 from torchladar.impairments import incoherent_modes, mode_config, mode_targets
 from torchladar.levels import NOISE_FREE_LEVELS, Setup, make_level
-from torchladar.levels.auto import resolve_fidelity, validity
+from torchladar.levels.auto import budget_on_rician, resolve_fidelity, validity
 from torchladar.chunking import chunk_shape
 from torchladar.memory import release_freed_memory
 from torchladar.per_trial import TableWriter, detection_writer, per_trial_writer
@@ -102,8 +102,9 @@ class Simulator:
                                  targets=scene.targets)
         if "warning" in self.validity:
             log.warning(self.validity["warning"])
-        # budget: the beat level's model in closed form
-        self.level = make_level(self.fidelity, self.setup)
+        # budget: the beat level's model in closed form, or for the envelope receiver the rician level's
+        on_rician = self.fidelity == "budget" and budget_on_rician(cfg, scene.per_trial, scene.targets) is None
+        self.level = make_level(self.fidelity, self.setup, budget_on_rician=on_rician)
         self.taps = tuple(cfg.sim.taps)
         # receiver.cfar.doppler: each chunk's per-pulse spectra for the range-Doppler map (read out, not kept)
         self.doppler = doppler_cfar(cfg) and self.fidelity != "budget"
@@ -313,8 +314,10 @@ class Simulator:
     def plan(self) -> list[dict[str, Any]]:
         """The stages that will run: name, domain, rate, shape per trial, dtype, notes."""
         if self.fidelity == "budget":
+            model = ("the rician level's expectations (the Rician mean, the closed-form noise profile)"
+                     if self.level.name == "rician" else "beat-level expectations")
             return [dict(stage="closed_form", domain="-", rate_hz=0.0, shape=[len(self.setup.window_bins)],
-                         dtype="float64", note="beat-level expectations; no random numbers")]
+                         dtype="float64", note=f"{model}; no random numbers")]
         rows = self.level.plan()
         if self.mode_levels[0]:
             m = len(self.mode_levels[0]) + 1
@@ -462,7 +465,9 @@ class Simulator:
         _, true_beat, _ = truth(self.setup, self.cfg.sim.trials)
         facts = run_facts(self.setup, self.fidelity, self.fidelity_reason, self.device, runtime_s, true_beat,
                           self.plan())
-        facts["validity"] = {**self.validity, **self.level.validity()}
+        level = self.level.validity()  # the budget's level: its noise profile; the model is the closed form's
+        facts["validity"] = {**self.validity, **({k: v for k, v in level.items() if k != "model"}
+                                                 if self.fidelity == "budget" else level)}
         return facts
 
     def _timed(self, outcome: Outcome, start: float) -> Outcome:

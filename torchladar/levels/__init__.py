@@ -8,7 +8,7 @@ level          what it computes                                                m
 ``baseband``   the IF band's complex envelope at 1.25 GS/s                      baseband
 ``beat``       the dechirped beat signal at ~2x LPF2, in the range window only  beat
 ``rician``     envelope receiver: exact mean, noise of closed-form profile     rician
-``budget``     closed form: the beat level's expectations, no random numbers    closed_form
+``budget``     closed form: beat's (envelope: rician's) expectations, no draws  closed_form
 ``auto``       the cheapest level whose calibrated error is within tolerance    auto
 =============  ==============================================================  ==========
 """
@@ -33,11 +33,15 @@ NOISE_FREE_LEVELS = ("budget",)
 PER_SCENE_LEVELS = ("rician",)
 
 
-def make_level(fidelity: str, setup: Setup):
-    """The level that computes ``setup`` at ``fidelity`` (``budget``: the beat level, whose model the
-    closed form evaluates); a per-trial scene at a level of :data:`PER_SCENE_LEVELS` runs as its
-    distinct scenes."""
-    cls = BeatLevel if fidelity == "budget" else LEVELS[fidelity]
+def make_level(fidelity: str, setup: Setup, budget_on_rician: bool = False):
+    """The level that computes ``setup`` at ``fidelity``; a per-trial scene at a level of
+    :data:`PER_SCENE_LEVELS` runs as its distinct scenes. ``budget``: the level whose expectations
+    the closed form evaluates (:mod:`~torchladar.levels.closed_form`): the beat level's, or with
+    ``budget_on_rician`` (the envelope receiver in rician's domain,
+    :func:`~torchladar.levels.auto.budget_on_rician`) the rician level's."""
+    if fidelity == "budget":
+        return RicianLevel(setup) if budget_on_rician else BeatLevel(setup)
+    cls = LEVELS[fidelity]
     if fidelity in PER_SCENE_LEVELS and setup.scene.per_trial:
         return PerSceneLevel(cls, setup)
     return cls(setup)

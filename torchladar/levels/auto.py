@@ -122,7 +122,9 @@ ADC_EXACT = ("passband", "if", "baseband")
 #: levels that are exact by construction inside a domain (:func:`exact_domain`), per receiver:
 #: for the I/Q receiver every level models the linear chain (budget and beat without the
 #: direct-detection term); for the envelope receiver rician and baseband are the ideal envelope
-#: detector (measured against passband, ``python -m benchmarks.rician``) and if is the chain itself
+#: detector (measured against passband, ``python -m benchmarks.rician``) and if is the chain itself; the envelope
+#: receiver's budget is exact where it evaluates rician's expectations (:func:`budget_on_rician`), which auto
+#: passes over for rician itself (:func:`cost_note`)
 EXACT = {"iq": ("budget", "beat", "baseband", "if"), "envelope": ("rician", "baseband", "if")}
 #: the levels that leave out the direct-detection term ``resp*P_in(t)``
 WITHOUT_DIRECT_DETECTION = ("budget", "beat")
@@ -285,6 +287,26 @@ def noise_free_reason(cfg: Any, level: str, input_power_w: float) -> NoiseFreeRe
                               if level in LEVELS_WITH_EXACT_MEAN else ""))
 
 
+def budget_on_rician(cfg: Any, per_trial: bool = False, targets: int = 1) -> str | None:
+    """Why the ``budget`` level cannot evaluate the ``rician`` level's expectations for the envelope receiver
+    (None: it does, and its closed form is then exact wherever rician is; :mod:`~torchladar.levels.closed_form`).
+    Otherwise its closed form is the beat level's, the envelope detector linearised above its threshold."""
+    from torchladar.config import ConfigError
+    from torchladar.validation import rician_refusals, validate_run
+
+    if cfg.receiver.detector != "envelope":
+        return "the I/Q receiver (its closed form is the beat level's, exact for it)"
+    why = rician_refusals(cfg) + (["a per-trial scene (its closed form holds one scene's expectations)"]
+                                  if per_trial else [])
+    if why:
+        return "; ".join(why)
+    try:
+        validate_run(cfg, "rician", targets)  # its mean within sim.max_memory_gb
+    except ConfigError as err:
+        return str(err)
+    return None
+
+
 def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
                  exact_mean: bool | None = None, targets: int = 1) -> str | None:
     """Why ``level`` is not exact by construction for this configuration (None: it is).
@@ -307,6 +329,13 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
         validate_run(cfg, level, targets)
     except ConfigError as err:
         return str(err)
+    if level == "budget" and cfg.receiver.detector == "envelope":  # rician's expectations in closed form
+        why = budget_on_rician(cfg, per_trial, targets)
+        if why is not None:
+            return (f"{why}: its closed form is then the beat level's, the envelope detector linearised above its "
+                    "threshold, which the calibration covers")
+        return exact_domain("rician", cfg, powers_w, per_trial, exact_mean, targets) or next(
+            filter(None, (windowed_budget_reason(cfg, expected_output_snr_db(cfg, p)) for p in powers_w)), None)
     if level == "baseband" and is_homodyne(cfg.system):
         return None  # I + jQ itself: no carrier or IF terms left out, at any strength
     bits = getattr(cfg.receiver, "adc_bits", None)
@@ -316,16 +345,12 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
     if level in LEVELS_WITH_EXACT_MEAN and (exact_mean_on(cfg, powers_w, per_trial) if exact_mean is None
                                             else exact_mean):
         return None  # the mean from the exact chain: no strength limit (torchladar/levels/exact_mean.py)
-    window = getattr(cfg.receiver, "window", "rect")
     for p in powers_w:
         snr = expected_output_snr_db(cfg, p)
         if snr == math.inf:  # no noise: no floor to hide what the level leaves out, at any strength
             return noise_free_reason(cfg, level, p)
-        if level == "budget" and window not in (None, "rect") and snr < WINDOWED_BUDGET_MIN_SNR_DB:
-            return (f"a range window (receiver.window = {window!r}) at an expected output SNR of {snr:.1f} dB: the "
-                    "closed form's detection probability and outliers take the bins' noise as independent, which "
-                    f"the window correlates (verified from {WINDOWED_BUDGET_MIN_SNR_DB:g} dB up, where neither "
-                    "matters; its output SNR holds at any strength); use beat")
+        if level == "budget" and (why := windowed_budget_reason(cfg, snr)):
+            return why
         if snr > VERIFIED_SNR_DB[level]:
             return (f"a strong return (expected output SNR {snr:.0f} dB): {level} is verified against passband up "
                     f"to {VERIFIED_SNR_DB[level]:.0f} dB")
@@ -348,6 +373,19 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
 #: at 20 dB, tests/test_windows.py); below, the window's correlated bins matter (hann, the default I/Q
 #: scene, expected 14.3 dB, measured 11.4: Pd 0.960 and RMSE 6.7 m against beat's 0.896 and 13.2 m on 4000 trials)
 WINDOWED_BUDGET_MIN_SNR_DB = 20.0
+
+
+def windowed_budget_reason(cfg: Any, snr_db: float) -> str | None:
+    """Why the closed form's detection and outliers are not exact with the range window at an expected output
+    SNR of ``snr_db`` (None: they are, or there is no window)."""
+    window = getattr(cfg.receiver, "window", "rect")
+    if window in (None, "rect") or snr_db >= WINDOWED_BUDGET_MIN_SNR_DB:
+        return None
+    alternative = "rician" if cfg.receiver.detector == "envelope" else "beat"
+    return (f"a range window (receiver.window = {window!r}) at an expected output SNR of {snr_db:.1f} dB: the "
+            "closed form's detection probability and outliers take the bins' noise as independent, which "
+            f"the window correlates (verified from {WINDOWED_BUDGET_MIN_SNR_DB:g} dB up, where neither "
+            f"matters; its output SNR holds at any strength); use {alternative}")
 
 
 def below_threshold_text(fidelity: str, detector: str, rows: list[dict], cnrs_db: list[float]) -> str | None:
@@ -386,6 +424,19 @@ def per_scene_cost_note(cfg: Any, scenes: int) -> str | None:
             f"once per distinct scene, pay from {MIN_PULSES_PER_SCENE} pulses per scene")
 
 
+def cost_note(level: str, cfg: Any, per_trial: bool, targets: int, scenes: int) -> str | None:
+    """Why auto passes over ``level`` for a level of the same or lower cost (None: it does not): ``budget``
+    for the envelope receiver in rician's domain evaluates rician's own mean and noise profile, at rician's
+    cost, where rician gives an ensemble; ``rician`` for a per-trial scene of many distinct scenes
+    (:func:`per_scene_cost_note`)."""
+    if level == "budget" and cfg.receiver.detector == "envelope" and budget_on_rician(cfg, per_trial, targets) is None:
+        return ("budget: for the envelope receiver it evaluates rician's mean and noise profile, at rician's own cost, "
+                "so auto runs rician, an ensemble")
+    if level == "rician" and per_trial:
+        return per_scene_cost_note(cfg, scenes)
+    return None
+
+
 def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: bool = False,
            exact_mean: bool | None = None, targets: int = 1, exclude: tuple[str, ...] = (),
            scenes: int = 1) -> tuple[str, str]:
@@ -412,9 +463,10 @@ def choose(cfg: Any, input_power_w, calibration: dict | None = None, per_trial: 
             continue
         if level == "rician" and det != "envelope":
             continue  # the I/Q receiver is linear: beat is its fast exact level
-        if level == "rician" and per_trial and (costly := per_scene_cost_note(cfg, scenes)):
+        if costly := cost_note(level, cfg, per_trial, targets, scenes):
             notes.append(costly)
-            skipped = f"; not rician, which is exact here but costs more ({costly.split(': ', 1)[1]})"
+            if level == "rician":
+                skipped = f"; not rician, which is exact here but costs more ({costly.split(': ', 1)[1]})"
             continue
         rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == level]
         bounds = [bracketed_bound(rows, c) for c in cnrs]
@@ -485,6 +537,30 @@ def noise_free(cfg: Any, input_power_w) -> bool:
     return bool(powers) and all(expected_output_snr_db(cfg, p) == math.inf for p in powers)
 
 
+def exact_validity(cfg: Any, fidelity: str, powers: list[float], per_trial: bool, exact_mean: bool | None,
+                   targets: int, on_rician: bool = False) -> dict[str, Any]:
+    """:func:`level_validity` of a level exact by construction somewhere: exact in this scene's domain
+    (:func:`exact_domain`), or not, with the warning that says why. ``on_rician``: the budget level on the
+    rician level's expectations (:func:`budget_on_rician`)."""
+    det = cfg.receiver.detector
+    if exact_mean is None and fidelity in LEVELS_WITH_EXACT_MEAN:
+        exact_mean = exact_mean_on(cfg, powers, per_trial)
+    why = exact_domain(fidelity, cfg, powers, per_trial, exact_mean, targets)
+    if why is None and fidelity in ("baseband", "if"):
+        return {"exact": True, "model": "sampled chain"}
+    if why is None:
+        mean = bool(exact_mean) and fidelity in LEVELS_WITH_EXACT_MEAN
+        model = (f"{fidelity}: exact by construction for the {det} receiver in this domain"
+                 + (" (the rician level's mean and noise profile in closed form)" if on_rician else ""))
+        return {"exact": True, "model": model,
+                "mean": (f"the exact chain (the {'baseband' if is_homodyne(cfg.system) else 'if'} level, "
+                         "noise-free)") if mean else "the level's model"}
+    text = (f"is not exact here: {why}" if isinstance(why, NoiseFreeReason)  # brief, its own remedy
+            else f"runs outside the domain where it is exact: {why}; compare with sim.fidelity=passband (or auto)")
+    return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
+            "warning": f"sim.fidelity = {fidelity!r} {text}"}
+
+
 def level_validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = False,
                    calibration: dict | None = None, exact_mean: bool | None = None,
                    targets: int = 1) -> dict[str, Any]:
@@ -499,21 +575,9 @@ def level_validity(cfg: Any, fidelity: str, input_power_w, per_trial: bool = Fal
     powers = sorted({float(p) for p in torch.as_tensor(input_power_w, dtype=torch.float64).detach().reshape(-1)})
     if fidelity == "passband":
         return {"exact": True, "model": "sampled chain (the reference)"}
-    if fidelity in EXACT[det]:  # baseband and if too: verified against passband up to VERIFIED_SNR_DB
-        if exact_mean is None and fidelity in LEVELS_WITH_EXACT_MEAN:
-            exact_mean = exact_mean_on(cfg, powers, per_trial)
-        why = exact_domain(fidelity, cfg, powers, per_trial, exact_mean, targets)
-        if why is None and fidelity in ("baseband", "if"):
-            return {"exact": True, "model": "sampled chain"}
-        if why is None:
-            mean = bool(exact_mean) and fidelity in LEVELS_WITH_EXACT_MEAN
-            return {"exact": True, "model": f"{fidelity}: exact by construction for the {det} receiver in this domain",
-                    "mean": (f"the exact chain (the {'baseband' if is_homodyne(cfg.system) else 'if'} level, "
-                             "noise-free)") if mean else "the level's model"}
-        text = (f"is not exact here: {why}" if isinstance(why, NoiseFreeReason)  # brief, its own remedy
-                else f"runs outside the domain where it is exact: {why}; compare with sim.fidelity=passband (or auto)")
-        return {"exact": False, "model": fidelity, "expected_snr_error_db": None,
-                "warning": f"sim.fidelity = {fidelity!r} {text}"}
+    on_rician = fidelity == "budget" and det == "envelope" and budget_on_rician(cfg, per_trial, targets) is None
+    if fidelity in EXACT[det] or on_rician:  # baseband and if too: verified against passband up to VERIFIED_SNR_DB
+        return exact_validity(cfg, fidelity, powers, per_trial, exact_mean, targets, on_rician)
     calibration = load_calibration() if calibration is None else calibration
     rows = [r for r in (calibration or {}).get("entries", []) if r["detector"] == det and r["fidelity"] == fidelity]
     here = [calibrated_error(rows, scene_cnr_db(cfg, p)) for p in powers]

@@ -1,8 +1,11 @@
 """``budget``: the run's figures of merit in closed form, without a random number.
 
-The deterministic range-window spectrum is the beat level's (:meth:`BeatLevel.tone_bins`); the
-noise in each bin has the expectation ``E|N_k|**2`` of the beat level's noise model, divided
-by N for N pulses. Then, as ``docs/conventions.md`` defines them,
+The deterministic range-window spectrum is the level's (:meth:`BeatLevel.tone_bins`); the noise in
+each bin has the expectation ``E|N_k|**2`` of its noise model, divided by N for N pulses. The level is
+the beat level's, or for the envelope receiver where the rician level runs
+(:func:`~torchladar.levels.auto.budget_on_rician`) the rician level's: the Rician mean of the detector
+through the linear stages and its closed-form noise profile (signal x noise products included), whose
+Gaussian draws are what the closed form takes in expectation. Then, as ``docs/conventions.md`` defines them,
 
 * output SNR: ``S = |Y_k_t|**2 + N_bin``, ``N = N_bin + mean over the far bins of |Y_k|**2``
   (the deterministic sidelobes count as noise there too), ``SNR = (S - N)/N``;
@@ -13,7 +16,10 @@ by N for N pulses. Then, as ``docs/conventions.md`` defines them,
   window (``receiver.window``) ``eta`` is the simulated detector's factor for it and the three
   cells' noise, correlated by the window, is still taken as independent (an approximation).
 
-Exact in expectation for the linear receiver; for the envelope receiver only above threshold.
+Exact in expectation for the linear receiver, and for the envelope receiver on the rician level's
+expectations, below, near and above threshold (``tests/test_report.py``: output SNR, Pd and RMSE within
+Monte Carlo error of 2000 rician trials); on the linearised beat model (rician's options refused: a
+fading target, Doppler, several modes, ...) only above threshold.
 
 Impairments (:mod:`torchladar.impairments`): Doppler and turbulence are in the tone; Doppler's
 pulse-to-pulse phase multiplies the I/Q tone by ``mean_p exp(j*2*pi*f_D*p*PRI)``. A target
@@ -50,7 +56,7 @@ from torchladar.units import finite_db
 
 
 def closed_form(level, true_idx: torch.Tensor) -> dict:
-    """Figures of merit of the beat-level model ``level`` in expectation."""
+    """Figures of merit of ``level``'s model (beat's, or rician's for the envelope receiver) in expectation."""
     su = level.setup
     s, cfg = su.system, su.cfg
     pulses = cfg.sim.pulses

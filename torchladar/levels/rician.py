@@ -295,6 +295,8 @@ class RicianLevel(BeatLevel):
     def expected_noise_per_bin(self, windowed: bool = True) -> torch.Tensor:
         """``E|N_k|**2`` of one pulse in the range window (the noise profile's mean level over n_beat; with
         ``windowed``, weighted by the range window's ``w**2``, :meth:`BeatLevel.windowed_mean`)."""
+        if self.setup.psd_zero:  # no receiver noise (the closed form of a noise-free run): no profile to compute
+            return torch.zeros(1, dtype=torch.float64)
         std = self.noise_scale(range(0, 1), self.setup.scene).double().reshape(-1).cpu()
         return (self.windowed_mean(std.square(), windowed) / self.n_beat).reshape(1)
 
