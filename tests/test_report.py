@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 
 import pytest
+import torch
 
 from torchladar.link_budget import LinkBudget
 from torchladar.readout import axes
@@ -158,6 +159,8 @@ def test_the_envelope_receivers_closed_form_is_the_rician_levels_expectation(cfg
     assert abs(pd - rician["detection_probability"]) < 3 * max(pd * (1 - pd), 1 / 2000) ** 0.5 / 2000**0.5 + 1e-3
     outliers = 2000 * min(1.0, (budget["range_rmse_m"] / 70.0) ** 2)  # an outlier's rms error is ~70 m here
     assert abs(budget["range_rmse_m"] / rician["range_rmse_m"] - 1) < 3 / (2 * max(outliers, 1)) ** 0.5
+    # the mean error: the outliers' mean offset (the window is not centred on the target) included
+    assert abs(budget["range_bias_m"] - rician["range_bias_m"]) < 3 * rician["range_rmse_m"] / 2000**0.5 + 0.01
 
 
 def test_the_closed_forms_range_error_without_noise_is_its_bias(cfg):
@@ -167,3 +170,34 @@ def test_the_closed_forms_range_error_without_noise_is_its_bias(cfg):
                                     "sim.shot_noise=false")).run(progress=False).results
     assert res["range_rmse_m"] == pytest.approx(abs(res["range_bias_m"]), rel=1e-12)
     assert res["range_rmse_m"] < 0.01
+
+
+@pytest.mark.parametrize("snr", [3.0, 8.0, 15.0])
+def test_the_outlier_probability_is_the_peak_searchs(snr):
+    """A tone of signal over noise ``snr`` in one of 100 cells, a sidelobe of a third of it beside it and a
+    tenth of it far off: the closed form's outlier probability against 40 000 Monte Carlo peak searches."""
+    from torchladar.levels.closed_form import outlier_probability
+
+    s = torch.zeros(1, 100, dtype=torch.float64)
+    s[0, 50], s[0, 51], s[0, 80] = snr, snr / 3, snr / 10
+    g = torch.Generator().manual_seed(3)
+    n = 40000
+    y = torch.complex(torch.randn(n, 100, generator=g, dtype=torch.float64),
+                      torch.randn(n, 100, generator=g, dtype=torch.float64)) / 2**0.5 + s.sqrt()
+    mc = float(((y.abs().argmax(-1) - 50).abs() > 1).double().mean())
+    p = float(outlier_probability(s, torch.tensor([50])))
+    assert abs(p - mc) < 4 * (max(mc, 1 / n) * (1 - mc) / n) ** 0.5, (p, mc)
+
+
+def test_the_outlier_probability_of_a_very_strong_return_is_zero():
+    """An 88 dB target beside 77 to 86 dB sidelobes (a strong return's exact mean, P_in >> P_LO): the SNRs
+    had been clamped at 60 dB, which tied them and gave an outlier probability of 0.73 (budget RMSE 6.5 m,
+    passband 0.09 m); the grid now follows the target at any SNR."""
+    from torchladar.levels.closed_form import outlier_probability
+
+    s = torch.full((1, 42), 10**7.66, dtype=torch.float64)
+    s[0, 15:19] = torch.tensor([10**8.22, 10**8.84, 10**8.60, 10**7.91])
+    s[0, 22] = 10**7.78
+    assert float(outlier_probability(s, torch.tensor([16]))) < 1e-12
+    s[0, 30] = 10**8.90  # a far cell stronger than the target: it wins
+    assert float(outlier_probability(s, torch.tensor([16]))) > 1 - 1e-12

@@ -10,7 +10,8 @@ Gaussian draws are what the closed form takes in expectation. Then, as ``docs/co
 * output SNR: ``S = |Y_k_t|**2 + N_bin``, ``N = N_bin + mean over the far bins of |Y_k|**2``
   (the deterministic sidelobes count as noise there too), ``SNR = (S - N)/N``;
 * range: the estimator applied to the noise-free spectrum gives the bias; the spread is eq.
-  3-1, ``sigma_R = c/(2*B*sqrt(2*SNR))``; RMSE = sqrt(bias**2 + sigma_R**2);
+  3-1, ``sigma_R = c/(2*B*sqrt(2*SNR))``; RMSE = sqrt(bias**2 + sigma_R**2), and below threshold the
+  peak search's outliers in both RMSE and the mean error (:func:`range_error_m`);
 * detection: a known tone of SNR ``s`` in circular Gaussian noise exceeds ``eta = -ln(Pfa)``
   times the noise power with probability ``Q1(sqrt(2*s), sqrt(2*eta))`` (Marcum Q); with a range
   window (``receiver.window``) ``eta`` is the simulated detector's factor for it and the three
@@ -92,7 +93,7 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
     bias = est - truth
     snr_cells = over_noise(p, n_bin)  # each cell's signal over its noise
     snr_bin = snr_cells.gather(-1, kt).squeeze(-1)
-    rmse, spread = range_error_m(tone, n_raw, snr_cells, bias, kt, level)
+    rmse, spread, mean_error = range_error_m(tone, n_raw, snr_cells, bias, kt, level)
     eta = threshold_factor(su)
     if looks > 1:
         pd = detection_of_modes(over_noise(p / gain, n_bin), kt, steady, diffuse, cfg.receiver.detection_pfa, looks)
@@ -108,7 +109,8 @@ def closed_form(level, true_idx: torch.Tensor) -> dict:
         "signal_power": S, "noise_power": N, "output_snr": snr, "output_snr_db": db,
         "output_snr_db_ci95": [db, db],
         "range_rmse_m": None if rmse is None else float(torch.sqrt(torch.mean(rmse**2))),
-        "range_bias_m": float(bias.mean()), "range_std_m": None if spread is None else float(spread.mean()),
+        "range_bias_m": float((bias if mean_error is None else mean_error).mean()),
+        "range_std_m": None if spread is None else float(spread.mean()),
         "detection_probability": float(pd.mean()),
         "detection_probability_ci95": [float(pd.mean())] * 2,  # an expectation: no Monte Carlo spread
         "range_estimates_m": est.expand(trials) if rows == 1 else est,
@@ -260,16 +262,17 @@ OUTLIER_SIDELOBE_CELLS = 8
 def outlier_probability(snr_cells: torch.Tensor, kt: torch.Tensor, points: int = 4001) -> torch.Tensor:
     """The probability that the peak search's strongest cell lies more than one bin from the
     target's, ``kt``: the threshold effect of a search over the range window. Each cell's power over
-    its noise is Rician, ``f(x) = exp(-(x + s))*I0(2*sqrt(s*x))`` with ``s`` its own signal over noise
-    (``snr_cells``, ``(rows, K)``): the three cells the search accepts (``kt - 1 .. kt + 1``: an
-    off-centre beat splits its power between two of them) and, beside the far cells' noise, the
-    :data:`OUTLIER_SIDELOBE_CELLS` strongest far ones' sidelobes. ``1 - int h(x) dg(x)``, with ``g``
-    the near cells' joint CDF (the largest of them below x) and ``h`` the far cells'; CDFs by the
-    cumulative trapezoid of the densities on ``points`` abscissae, each normalised to end at 1 (its
-    quadrature error, ~1e-5, would otherwise read as an outlier probability), rows in blocks (memory).
-    4001 abscissae give the budget's RMSE of 20001 to five digits on the threshold scenes it was
-    checked on (the default I/Q scene, -80 to -104 dBm), in a fifth of the time."""
-    s = torch.as_tensor(snr_cells, dtype=torch.float64).clamp(0, 1e6)
+    its noise is Rician, ``f(x) = exp(-(x + s))*I0(2*sqrt(s*x)) = exp(-(sqrt(x) - sqrt(s))**2)*i0e(2*sqrt(s*x))``
+    with ``s`` its own signal over noise (``snr_cells``, ``(rows, K)``): the three cells the search
+    accepts (``kt - 1 .. kt + 1``: an off-centre beat splits its power between two of them) and, beside
+    the far cells' noise, the :data:`OUTLIER_SIDELOBE_CELLS` strongest far ones' sidelobes. ``1 - int h(x)
+    dg(x)``, with ``g`` the near cells' joint CDF (the largest of them below x) and ``h`` the far cells'.
+    The integral runs where ``dg`` lives: ``points`` abscissae uniform in amplitude over +-10 (about 14
+    sigma) around the strongest accepted cell's ``sqrt(s)``, at any SNR (a grid from 0 cannot resolve a
+    cell of 60 dB or more, and the SNRs had been clamped there, which tied an 88 dB target with its 77 dB
+    neighbours). Each CDF on the grid is the cumulative trapezoid of its density, scaled to its exact
+    values at the grid's ends (:func:`_rician_cdf`), rows in blocks (memory); ``s`` at most 1e10 (100 dB)."""
+    s = torch.as_tensor(snr_cells, dtype=torch.float64).clamp(0, 1e10)
     s = s.reshape(1, -1) if s.dim() == 1 else s
     rows, K = s.shape
     near = (torch.arange(K).unsqueeze(0) - kt.reshape(-1, 1).expand(rows, 1)).abs() <= 1
@@ -277,6 +280,21 @@ def outlier_probability(snr_cells: torch.Tensor, kt: torch.Tensor, points: int =
     for a in range(0, rows, 16):
         out[a:a + 16] = _outlier_block(s[a:a + 16], near[a:a + 16], points)
     return out
+
+
+#: above this signal over noise the Rician CDF is taken as its amplitude's Gaussian limit (relative error
+#: ~1/sqrt(s), 1e-3 here): SciPy's non-central chi-square, behind the Marcum Q, fails to converge from ~1e7
+GAUSSIAN_ABOVE_SNR = 1e6
+
+
+def _rician_cdf(level: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``P(X <= x)`` of a cell of signal over noise ``level``: ``1 - Q1(sqrt(2*level), sqrt(2*x))``, or
+    above :data:`GAUSSIAN_ABOVE_SNR` the amplitude's Gaussian limit ``Phi(sqrt(2)*(sqrt(x) - sqrt(level)))``."""
+    level, x = torch.broadcast_tensors(level, x)
+    weak = level <= GAUSSIAN_ABOVE_SNR
+    exact = 1 - marcum_q1(torch.sqrt(2 * level.clamp_max(GAUSSIAN_ABOVE_SNR)), torch.sqrt(2 * x))
+    gaussian = 0.5 * torch.special.erfc(x.sqrt() - level.sqrt())  # Phi(sqrt(2)*d) = erfc(-d)/2: the sign below
+    return torch.where(weak, exact, 1 - gaussian)
 
 
 def _outlier_block(s: torch.Tensor, near: torch.Tensor, points: int) -> torch.Tensor:
@@ -287,21 +305,24 @@ def _outlier_block(s: torch.Tensor, near: torch.Tensor, points: int) -> torch.Te
     rest = (~near).sum(-1, keepdim=True) - is_far.sum(-1, keepdim=True)
     near_s = torch.where(near, s, torch.zeros_like(s)).topk(3, dim=-1).values  # (rows, 3); an edge's missing cell: 0
     n_near = near.sum(-1, keepdim=True)
-    peak = s.amax(-1, keepdim=True)
-    x = torch.linspace(0.0, 1.0, points, dtype=torch.float64).unsqueeze(0) * (peak + 60 + 12 * peak.sqrt())  # (rows, P)
+    top = near_s[:, :1].sqrt()  # the strongest accepted cell's amplitude over the noise's
+    amp = (top - 10).clamp_min(0) + 20 * torch.linspace(0.0, 1.0, points, dtype=torch.float64).unsqueeze(0)
+    x = amp**2  # (rows, P)
 
     def cdf(level: torch.Tensor) -> torch.Tensor:  # (rows, c) -> (rows, c, P)
-        arg = 2 * torch.sqrt(level.unsqueeze(-1) * x.unsqueeze(1))
-        pdf = torch.exp(-(x.unsqueeze(1) + level.unsqueeze(-1)) + arg) * torch.special.i0e(arg)
-        steps = (pdf[..., 1:] + pdf[..., :-1]) / 2 * (x[:, 1:2] - x[:, :1]).unsqueeze(1)
+        root = level.sqrt().unsqueeze(-1)
+        pdf = torch.exp(-(amp.unsqueeze(1) - root) ** 2) * torch.special.i0e(2 * root * amp.unsqueeze(1))
+        steps = (pdf[..., 1:] + pdf[..., :-1]) / 2 * (x[:, 1:] - x[:, :-1]).unsqueeze(1)
         total = torch.cat([torch.zeros_like(pdf[..., :1]), steps.cumsum(-1)], -1)
-        return total / total[..., -1:]  # the mass past the top is negligible; the quadrature's own error is not
+        lo, hi = _rician_cdf(level, x[:, :1]), _rician_cdf(level, x[:, -1:])  # (rows, c): the exact ends
+        return lo.unsqueeze(-1) + (hi - lo).unsqueeze(-1) * total / total[..., -1:].clamp_min(1e-300)
 
     noise = -torch.expm1(-x)  # 1 - exp(-x): a cell of noise alone
     g = torch.where(torch.arange(3).reshape(1, 3, 1) < n_near.unsqueeze(-1), cdf(near_s), torch.ones(1)).prod(1)
     h = torch.where(is_far.unsqueeze(-1), cdf(strong.clamp_min(0)), torch.ones(1)).prod(1) \
         * torch.exp(rest * torch.log(noise.clamp_min(1e-300)))
     correct = ((g[:, 1:] - g[:, :-1]) * (h[:, 1:] + h[:, :-1]) / 2).sum(-1)
+    correct = correct + g[:, 0] * h[:, 0] + (1 - g[:, -1]) * h[:, -1]  # below and above the grid (~1e-40)
     return (1 - correct).clamp(0.0, 1.0)
 
 
@@ -328,18 +349,19 @@ def linearised_std_m(tone: torch.Tensor, n_bin: torch.Tensor, level) -> torch.Te
     return torch.sqrt((grad.abs() ** 2).sum(-1) * n_bin / 2)
 
 
-def range_error_m(tone, n_bin, snr_cells, bias, kt, level) -> tuple[torch.Tensor | None, torch.Tensor | None]:
-    """RMS range error [m] and the spread above threshold, per scene row, of the configured
-    estimator: with probability ``1 - p_o`` the peak is found (error ``bias`` plus the linearised
+def range_error_m(tone, n_bin, snr_cells, bias, kt, level) -> tuple[torch.Tensor | None, ...]:
+    """RMS range error [m], the spread above threshold and the mean error [m], per scene row, of the
+    configured estimator: with probability ``1 - p_o`` the peak is found (error ``bias`` plus the linearised
     spread, :func:`linearised_std_m`, at most that of an estimate uniform over the three bins the peak
     search accepts, ``3*cell/sqrt(12)``: the linearisation's ``1/sqrt(SNR)`` grows without bound below
     threshold, where a peak found there lies in them), with ``p_o`` (:func:`outlier_probability` of
     every cell's signal over noise, ``snr_cells``) a bin more than one from the peak wins and the
-    error is that bin's range offset, uniform over them. ``(None, None)`` when the estimator's
-    spread cannot be propagated."""
+    error is that bin's range offset, uniform over them (so the mean error is ``(1 - p_o)*bias + p_o*``
+    their mean offset: a window not centred on the target pulls the mean of a run below threshold).
+    ``(None, None, None)`` when the estimator's spread cannot be propagated."""
     spread = linearised_std_m(tone, n_bin, level)
     if spread is None:
-        return None, None
+        return None, None, None
     su = level.setup
     K = tone.shape[-1]
     cell_m = SPEED_OF_LIGHT_M_S / su.system.pulse_length_s / (2 * su.chirp_rate_hz_s)  # one bin in range
@@ -349,10 +371,11 @@ def range_error_m(tone, n_bin, snr_cells, bias, kt, level) -> tuple[torch.Tensor
     truth = su.scene.range_m.reshape(-1, 1).to(torch.float64)
     far = ((torch.arange(K).unsqueeze(0) - kt).abs() > 1).to(torch.float64)
     outlier_ms = ((r_axis - truth) ** 2 * far).sum(-1) / far.sum(-1)
+    outlier_mean = ((r_axis - truth) * far).sum(-1) / far.sum(-1)
     p_o = outlier_probability(snr_cells, kt)
     noise_free = (n_bin.reshape(-1) == 0).expand(p_o.shape[0])  # every cell's SNR infinite: no order to weigh
     if bool(noise_free.any()):  # the peak search finds the strongest cell itself: an outlier or not
         off = ((tone.abs().argmax(-1) - kt.reshape(-1)).abs() > 1).to(torch.float64).expand(p_o.shape[0])
         p_o = torch.where(noise_free, off, p_o)
     rmse = torch.sqrt((1 - p_o) * (bias**2 + spread**2) + p_o * outlier_ms)
-    return rmse, spread
+    return rmse, spread, (1 - p_o) * bias + p_o * outlier_mean
