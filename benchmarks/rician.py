@@ -394,6 +394,10 @@ zero-mean noise, and `sim.fidelity=rician` (`torchladar/levels/rician.py`) draws
   error against passband.
 * **Integration**: N pulses are drawn as one pulse of noise with 1/N of the variance (exact for
   Gaussian noise); the up/down pair runs one level per direction.
+* **In closed form**: the envelope receiver's `budget` evaluates this mean and noise profile without
+  a random number (`torchladar/levels/closed_form.py`): output SNR, Pd and range RMSE within Monte
+  Carlo error of 2000 rician trials below and across threshold (`tests/test_report.py`). `auto` runs
+  rician itself: the same per-scene work, and an ensemble.
 * **Per-trial scenes** (a batch sweep): each distinct scene gets its own mean and noise profile
   (`torchladar/levels/per_scene.py`), and each trial is bitwise what a run of its scene alone
   gives it; `auto` takes it from 16 pulses per distinct scene.
