@@ -307,6 +307,22 @@ def budget_on_rician(cfg: Any, per_trial: bool = False, targets: int = 1) -> str
     return None
 
 
+def envelope_budget_domain(cfg: Any, powers_w: list[float], per_trial: bool, exact_mean: bool | None,
+                           targets: int) -> str | None:
+    """:func:`exact_domain` of the envelope receiver's budget: rician's domain (its expectations are what the
+    closed form evaluates) and the closed form's own limit with a range window."""
+    why = budget_on_rician(cfg, per_trial, targets)
+    if why is not None:
+        return (f"{why}: its closed form is then the beat level's, the envelope detector linearised above its "
+                "threshold, which the calibration covers")
+    why = exact_domain("rician", cfg, powers_w, per_trial, exact_mean, targets)
+    for p in powers_w if why is None else ():
+        why = windowed_budget_reason(cfg, expected_output_snr_db(cfg, p))
+        if why is not None:
+            break
+    return why
+
+
 def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
                  exact_mean: bool | None = None, targets: int = 1) -> str | None:
     """Why ``level`` is not exact by construction for this configuration (None: it is).
@@ -330,12 +346,7 @@ def exact_domain(level: str, cfg: Any, powers_w: list[float], per_trial: bool,
     except ConfigError as err:
         return str(err)
     if level == "budget" and cfg.receiver.detector == "envelope":  # rician's expectations in closed form
-        why = budget_on_rician(cfg, per_trial, targets)
-        if why is not None:
-            return (f"{why}: its closed form is then the beat level's, the envelope detector linearised above its "
-                    "threshold, which the calibration covers")
-        return exact_domain("rician", cfg, powers_w, per_trial, exact_mean, targets) or next(
-            filter(None, (windowed_budget_reason(cfg, expected_output_snr_db(cfg, p)) for p in powers_w)), None)
+        return envelope_budget_domain(cfg, powers_w, per_trial, exact_mean, targets)
     if level == "baseband" and is_homodyne(cfg.system):
         return None  # I + jQ itself: no carrier or IF terms left out, at any strength
     bits = getattr(cfg.receiver, "adc_bits", None)

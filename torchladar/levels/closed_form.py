@@ -283,7 +283,8 @@ def outlier_probability(snr_cells: torch.Tensor, kt: torch.Tensor, points: int =
 
 
 #: above this signal over noise the Rician CDF is taken as its amplitude's Gaussian limit (relative error
-#: ~1/sqrt(s), 1e-3 here): SciPy's non-central chi-square, behind the Marcum Q, fails to converge from ~1e7
+#: ~1/sqrt(s), 1e-3 here; 5e-5 measured against the Marcum Q): SciPy's non-central chi-square, behind the
+#: Marcum Q, returns NaN for a cell of 1e10 just above its mean, and does not converge at 1e12
 GAUSSIAN_ABOVE_SNR = 1e6
 
 

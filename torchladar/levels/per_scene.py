@@ -62,13 +62,9 @@ def runs_of(scene_of_trial: torch.Tensor, trials: range) -> list[tuple[range, in
     >>> runs_of(torch.tensor([0, 0, 1, 1, 0]), range(1, 5))
     [(range(1, 2), 0), (range(2, 4), 1), (range(4, 5), 0)]
     """
-    ids = scene_of_trial[trials.start:trials.stop].tolist()
-    out, start = [], trials.start
-    for i in range(1, len(ids) + 1):
-        if i == len(ids) or ids[i] != ids[i - 1]:
-            out.append((range(start, trials.start + i), ids[i - 1]))
-            start = trials.start + i
-    return out
+    scenes, counts = torch.unique_consecutive(scene_of_trial[trials.start:trials.stop], return_counts=True)
+    ends = (trials.start + counts.cumsum(0)).tolist()
+    return [(range(end - n, end), k) for k, n, end in zip(scenes.tolist(), counts.tolist(), ends)]
 
 
 class PerSceneLevel(Level):
